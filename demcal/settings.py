@@ -1,0 +1,34 @@
+"""demcal's settings: one class, read from DEMCAL_* environment variables."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="DEMCAL_", env_file=".env", extra="ignore")
+
+    database_url: str = "sqlite:///var/demcal.db"
+    """Any SQLAlchemy URL; the default is a SQLite file under ./var."""
+    sqlite_busy_timeout_ms: int = 30_000
+
+    # Worker
+    work_dir: Path = Path("var/work")
+    """Where each simulation's input, output and log go."""
+    packing_cache_dir: Path = Path("var/packings")
+    max_parallel_simulations: int = 2
+    """Yade processes one worker runs at once (one lab test each)."""
+    simulation_timeout_s: float = 3600.0
+    yade_python: str = "/usr/bin/python3"
+    """Debian's interpreter, which imports Yade as a module (no open ports)."""
+    poll_interval_s: float = 1.0
+    lease_s: float = 60.0
+    """A running calibration whose worker stops renewing this lease is taken over."""
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

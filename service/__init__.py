@@ -1,0 +1,1 @@
+"""demcal's HTTP API (FastAPI)."""

@@ -1,0 +1,28 @@
+"""`demcal-api`: serve the API with uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import uvicorn
+
+from demcal.settings import get_settings
+from storage.database import SchemaOutdated, check_schema, create_database_engine
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(prog="demcal-api", description=__doc__)
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, default=8000)
+    args = parser.parse_args()
+    settings = get_settings()
+    try:
+        check_schema(create_database_engine(settings.database_url))
+    except SchemaOutdated as error:
+        sys.exit(f"demcal-api: {error}")
+    uvicorn.run("service.main:create_app", factory=True, host=args.host, port=args.port)
+
+
+if __name__ == "__main__":
+    main()

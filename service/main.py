@@ -1,0 +1,56 @@
+"""The FastAPI application."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from pydantic.json_schema import models_json_schema
+
+from demcal.settings import Settings, get_settings
+from service.routes import calibrations
+from service.schemas import CalibrationRequest
+from storage.database import check_schema, create_database_engine, create_session_factory
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        engine = create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+        check_schema(engine)
+        app.state.settings = settings
+        app.state.sessions = create_session_factory(engine)
+        yield
+        engine.dispose()
+
+    app = FastAPI(
+        title="demcal",
+        description="Calibrates Yade JCFpm microparameters against triaxial compression curves by "
+        "Generalized Simulated Annealing, scored with the R2 reliability factor.",
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+    app.include_router(calibrations.router)
+
+    def openapi() -> dict:
+        # The submission route reads its body itself (JSON or multipart), so
+        # its schema is added here for the docs.
+        if app.openapi_schema is None:
+            schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+            _, definitions = models_json_schema(
+                [(CalibrationRequest, "validation")], ref_template="#/components/schemas/{model}"
+            )
+            schema.setdefault("components", {}).setdefault("schemas", {}).update(definitions["$defs"])
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi
+
+    @app.get("/health", tags=["service"])
+    def health() -> dict[str, str]:
+        return {"status": "ok"}
+
+    return app

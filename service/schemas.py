@@ -1,0 +1,286 @@
+"""The API's request and response bodies (Pydantic), apart from the ORM models."""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from demcal.annealing import AnnealingSettings
+from demcal.calibration import MIN_CURVE_POINTS
+from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
+from demcal.presets import SAMPLE_PRESETS, SampleGeometry
+
+MAX_POINTS_PER_TEST = 20_000
+MAX_TESTS = 12
+MAX_SPHERES = 200_000
+_DEFAULTS = AnnealingSettings()
+
+# Physically admissible values, whatever the search bounds.
+PARAMETER_LIMITS: dict[str, tuple[float, float]] = {
+    "em_gpa": (0.0, 2000.0),
+    "ks_kn": (0.0, 10.0),
+    "t_mpa": (0.0, 10_000.0),
+    "c_mpa": (0.0, 10_000.0),
+    "phi_b_deg": (0.0, 89.0),
+    "phi_c_deg": (0.0, 89.0),
+    "damping": (0.0, 0.99),
+}
+
+_PARAMETER_DOC = "; ".join(
+    f"`{p.name}`: {p.symbol}, {p.description} [{p.unit}] (Table 3.2: {p.default:g})" for p in MICROPARAMETERS.values()
+)
+
+
+class StrictModel(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class LabTestIn(StrictModel):
+    """One triaxial test. Compression is positive for stress and strain."""
+
+    confining_pressure_mpa: float = Field(gt=0, le=1000, description="σ3 = σ2, MPa")
+    axial_strain: list[float] = Field(description="axial engineering strain, fraction (0.005 = 0.5 %), increasing")
+    deviatoric_stress_mpa: list[float] = Field(description="σ1 − σ3, MPa")
+    volumetric_strain: list[float] = Field(description="volumetric strain, fraction, compaction positive")
+
+    @model_validator(mode="after")
+    def _curves_are_scorable(self) -> "LabTestIn":
+        lengths = {len(self.axial_strain), len(self.deviatoric_stress_mpa), len(self.volumetric_strain)}
+        if len(lengths) != 1:
+            raise ValueError(
+                "axial_strain, deviatoric_stress_mpa and volumetric_strain must have equal lengths, got "
+                f"{len(self.axial_strain)}, {len(self.deviatoric_stress_mpa)}, {len(self.volumetric_strain)}"
+            )
+        points = len(self.axial_strain)
+        if points < MIN_CURVE_POINTS:
+            raise ValueError(f"a test needs at least {MIN_CURVE_POINTS} points, got {points}")
+        if points > MAX_POINTS_PER_TEST:
+            raise ValueError(f"a test may have at most {MAX_POINTS_PER_TEST} points, got {points}")
+        for i in range(1, points):
+            if not self.axial_strain[i] > self.axial_strain[i - 1]:
+                raise ValueError(
+                    f"axial_strain must be strictly increasing: point {i} ({self.axial_strain[i]:g}) "
+                    f"is not above point {i - 1} ({self.axial_strain[i - 1]:g})"
+                )
+        if not any(self.deviatoric_stress_mpa):
+            raise ValueError("deviatoric_stress_mpa is zero everywhere")
+        if not any(self.volumetric_strain):
+            raise ValueError("volumetric_strain is zero everywhere")
+        if max(abs(v) for v in self.axial_strain) > 1.0 or max(abs(v) for v in self.volumetric_strain) > 1.0:
+            raise ValueError("strains are fractions: a magnitude above 1 (100 %) is not a triaxial test")
+        return self
+
+
+class ParameterBoundsIn(StrictModel):
+    lower: float
+    upper: float
+    start: float | None = Field(default=None, description="first point of the search; the middle of the bounds if absent")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "ParameterBoundsIn":
+        if not self.lower < self.upper:
+            raise ValueError(f"lower ({self.lower:g}) must be below upper ({self.upper:g})")
+        if self.start is not None and not self.lower <= self.start <= self.upper:
+            raise ValueError(f"start ({self.start:g}) must lie within [{self.lower:g}, {self.upper:g}]")
+        return self
+
+
+class OptimizerIn(StrictModel):
+    """GSA settings; the defaults are the thesis's (section 4.1)."""
+
+    visiting_q: float = Field(_DEFAULTS.visiting_q, gt=1.0, lt=3.0, description="qv")
+    acceptance_q: float = Field(_DEFAULTS.acceptance_q, gt=-10_000.0, le=1.0, description="qa")
+    initial_temperature: float = Field(_DEFAULTS.initial_temperature, gt=0.01, le=50_000.0, description="T0")
+    max_chains: int = Field(_DEFAULTS.max_chains, ge=1, le=10_000, description="Markov chains (2·D evaluations each)")
+    seed: int = Field(_DEFAULTS.seed, ge=0, le=2**32 - 1)
+    target_r2: float = Field(_DEFAULTS.target_objective, ge=0.0, description="stop once the best R2 is at or below it")
+    max_evaluations: int | None = Field(
+        None, ge=1, le=100_000, description="objective evaluations at most; default 2·D·max_chains + 1"
+    )
+
+
+class SampleIn(StrictModel):
+    """A named preset, or an explicit prism (all three sizes, in mm)."""
+
+    preset: Literal["tiny", "small", "paper"] | None = Field(
+        None, description="tiny ≈ 300 spheres (tests), small ≈ 1,500, paper = the thesis's 44.3 × 88.6 mm"
+    )
+    width_mm: float | None = Field(None, gt=0, le=1000)
+    height_mm: float | None = Field(None, gt=0, le=2000)
+    mean_radius_mm: float | None = Field(None, gt=0, le=100)
+    radius_fuzz: float = Field(1.0 / 3.0, ge=0.0, lt=1.0, description="radii uniform in mean·(1 ± fuzz)")
+    packing_seed: int = Field(1, ge=0, le=2**31 - 1)
+
+    @model_validator(mode="after")
+    def _one_way(self) -> "SampleIn":
+        sizes = (self.width_mm, self.height_mm, self.mean_radius_mm)
+        if self.preset is not None and any(v is not None for v in sizes):
+            raise ValueError("give either preset or width_mm, height_mm and mean_radius_mm, not both")
+        if self.preset is None:
+            if any(v is None for v in sizes):
+                raise ValueError("without a preset, width_mm, height_mm and mean_radius_mm are all required")
+            geometry = self.geometry()
+            if self.width_mm < 4 * self.mean_radius_mm * (1 + self.radius_fuzz):
+                raise ValueError("width_mm must be at least 4 largest sphere radii")
+            if not 50 <= geometry.estimated_spheres() <= MAX_SPHERES:
+                raise ValueError(
+                    f"the sample would hold about {geometry.estimated_spheres()} spheres; "
+                    f"between 50 and {MAX_SPHERES} are supported"
+                )
+        return self
+
+    def geometry(self) -> SampleGeometry:
+        if self.preset is not None:
+            preset = SAMPLE_PRESETS[self.preset]
+            return SampleGeometry(preset.width_mm, preset.height_mm, preset.mean_radius_mm, preset.radius_fuzz,
+                                  self.packing_seed)
+        return SampleGeometry(self.width_mm, self.height_mm, self.mean_radius_mm, self.radius_fuzz, self.packing_seed)
+
+
+class CalibrationRequest(StrictModel):
+    name: str | None = Field(None, max_length=200)
+    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS)
+    parameters: dict[str, ParameterBoundsIn] = Field(
+        min_length=1, description=f"the microparameters to calibrate, with bounds in their units. {_PARAMETER_DOC}"
+    )
+    fixed: dict[str, float] = Field(
+        default_factory=dict,
+        description="microparameters held at a value other than Table 3.2's (same names and units); "
+        "φc follows φb unless given",
+    )
+    optimizer: OptimizerIn = Field(default_factory=OptimizerIn)
+    sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
+
+    @field_validator("parameters", "fixed")
+    @classmethod
+    def _known_names(cls, values: dict) -> dict:
+        for name, value in values.items():
+            if name not in MICROPARAMETERS:
+                raise ValueError(f"unknown parameter {name!r}; known: {', '.join(PARAMETER_NAMES)}")
+            low, high = PARAMETER_LIMITS[name]
+            candidates = [value.lower, value.upper] if isinstance(value, ParameterBoundsIn) else [value]
+            for candidate in candidates:
+                if not (low <= candidate <= high) or not math.isfinite(candidate):
+                    raise ValueError(f"{name} = {candidate:g} is outside its admissible range [{low:g}, {high:g}]")
+        return values
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "CalibrationRequest":
+        pressures = [test.confining_pressure_mpa for test in self.tests]
+        duplicates = sorted({p for p in pressures if pressures.count(p) > 1})
+        if duplicates:
+            raise ValueError(f"tests: duplicate confining_pressure_mpa {', '.join(f'{p:g}' for p in duplicates)}")
+        both = sorted(set(self.parameters) & set(self.fixed))
+        if both:
+            raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
+        return self
+
+    def max_evaluations(self) -> int:
+        return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
+
+
+Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+class CalibrationCreated(BaseModel):
+    id: int
+    status: Status
+    url: str
+
+
+class CalibrationSummary(BaseModel):
+    id: int
+    name: str | None
+    status: Status
+    status_reason: str | None
+    warnings: list[str]
+    sample: dict
+    free_parameters: list[str]
+    confining_pressures_mpa: list[float]
+    evaluations_done: int
+    failed_evaluations: int
+    max_evaluations: int
+    best_r2: float | None
+    best_parameters: dict[str, float] | None
+    best_evaluation_index: int | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    elapsed_s: float | None
+    evaluations_per_hour: float | None
+    estimated_time_left_s: float | None
+    """Evaluations left at the rate so far; an upper bound, since convergence may come first."""
+
+
+class CalibrationPage(BaseModel):
+    items: list[CalibrationSummary]
+    total: int
+    page: int
+    page_size: int
+
+
+class TestResultOut(BaseModel):
+    confining_pressure_mpa: float
+    r2: float | None
+    r2_deviatoric_stress: float | None
+    r2_volumetric_strain: float | None
+    status: Literal["succeeded", "failed"]
+    failure_reason: str | None
+    duration_s: float
+    diagnostics: dict
+    log_tail: str | None
+
+
+class EvaluationOut(BaseModel):
+    index: int
+    chain: int
+    temperature: float
+    parameters: dict[str, float]
+    microparameters: dict[str, float]
+    r2: float | None
+    status: Literal["succeeded", "failed"]
+    failure_reason: str | None
+    duration_s: float
+    created_at: datetime
+    tests: list[TestResultOut]
+
+
+class EvaluationPage(BaseModel):
+    items: list[EvaluationOut]
+    next_after: int | None
+    """Pass as `after` to get the following page; null when this page was the last one stored."""
+
+
+class AcceptedPointOut(BaseModel):
+    index: int
+    evaluation_index: int
+    chain: int
+    temperature: float
+    r2: float
+    parameters: dict[str, float]
+
+
+class CurvesOut(BaseModel):
+    axial_strain: list[float]
+    deviatoric_stress_mpa: list[float]
+    volumetric_strain: list[float]
+
+
+class BestTestOut(BaseModel):
+    confining_pressure_mpa: float
+    r2: float | None
+    experimental: CurvesOut
+    simulated: CurvesOut | None
+    diagnostics: dict
+
+
+class BestOut(BaseModel):
+    calibration_id: int
+    evaluation_index: int
+    r2: float
+    parameters: dict[str, float]
+    microparameters: dict[str, float]
+    tests: list[BestTestOut]

@@ -1,0 +1,103 @@
+"""ORM rows to response bodies."""
+
+from __future__ import annotations
+
+from service.schemas import (
+    AcceptedPointOut,
+    BestOut,
+    BestTestOut,
+    CalibrationSummary,
+    CurvesOut,
+    EvaluationOut,
+    TestResultOut,
+)
+from storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
+
+
+def summary(calibration: Calibration) -> CalibrationSummary:
+    request = calibration.request
+    elapsed_s = rate_per_hour = time_left_s = None
+    if calibration.started_at is not None:
+        elapsed_s = ((calibration.finished_at or utcnow()) - calibration.started_at).total_seconds()
+        if calibration.evaluations_done and elapsed_s > 0:
+            rate_per_hour = calibration.evaluations_done / elapsed_s * 3600.0
+            if calibration.finished_at is None:
+                left = max(calibration.max_evaluations - calibration.evaluations_done, 0)
+                time_left_s = left / rate_per_hour * 3600.0
+    if calibration.finished_at is not None:
+        time_left_s = 0.0
+    return CalibrationSummary(
+        id=calibration.id,
+        name=request.get("name"),
+        status=calibration.status,
+        status_reason=calibration.status_reason,
+        warnings=calibration.warnings,
+        sample=request["sample"],
+        free_parameters=list(request["parameters"]),
+        confining_pressures_mpa=[t["confining_pressure_mpa"] for t in request["tests"]],
+        evaluations_done=calibration.evaluations_done,
+        failed_evaluations=calibration.failed_evaluations,
+        max_evaluations=calibration.max_evaluations,
+        best_r2=calibration.best_objective,
+        best_parameters=calibration.best_parameters,
+        best_evaluation_index=calibration.best_evaluation_index,
+        created_at=calibration.created_at,
+        started_at=calibration.started_at,
+        finished_at=calibration.finished_at,
+        elapsed_s=elapsed_s,
+        evaluations_per_hour=rate_per_hour,
+        estimated_time_left_s=time_left_s,
+    )
+
+
+def evaluation(row: Evaluation) -> EvaluationOut:
+    return EvaluationOut(
+        index=row.index,
+        chain=row.chain,
+        temperature=row.temperature,
+        parameters=row.parameters,
+        microparameters=row.microparameters,
+        r2=row.objective,
+        status=row.status,
+        failure_reason=row.failure_reason,
+        duration_s=row.duration_s,
+        created_at=row.created_at,
+        tests=[TestResultOut(**test) for test in row.tests],
+    )
+
+
+def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
+    return AcceptedPointOut(
+        index=row.index,
+        evaluation_index=row.evaluation_index,
+        chain=row.chain,
+        temperature=row.temperature,
+        r2=row.objective,
+        parameters=row.parameters,
+    )
+
+
+def best(calibration: Calibration, row: Evaluation) -> BestOut:
+    tests = []
+    for lab_test, result, simulated in zip(calibration.request["tests"], row.tests, row.simulated_curves, strict=True):
+        tests.append(
+            BestTestOut(
+                confining_pressure_mpa=lab_test["confining_pressure_mpa"],
+                r2=result["r2"],
+                experimental=CurvesOut(
+                    axial_strain=lab_test["axial_strain"],
+                    deviatoric_stress_mpa=lab_test["deviatoric_stress_mpa"],
+                    volumetric_strain=lab_test["volumetric_strain"],
+                ),
+                simulated=CurvesOut(**simulated) if simulated else None,
+                diagnostics=result["diagnostics"],
+            )
+        )
+    return BestOut(
+        calibration_id=calibration.id,
+        evaluation_index=row.index,
+        r2=row.objective,
+        parameters=row.parameters,
+        microparameters=row.microparameters,
+        tests=tests,
+    )

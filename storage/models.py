@@ -1,0 +1,87 @@
+"""All of demcal's tables. Migrations in `migrations/versions` must follow them."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, UniqueConstraint
+from sqlalchemy.orm import DeclarativeBase, Mapped, deferred, mapped_column
+
+
+def utcnow() -> datetime:
+    """Naive UTC, the form SQLite hands back."""
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class CalibrationStatus:
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+    FINISHED = (SUCCEEDED, FAILED, CANCELLED)
+
+
+class Calibration(Base):
+    __tablename__ = "calibrations"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    status: Mapped[str] = mapped_column(String(16), index=True, default=CalibrationStatus.QUEUED)
+    status_reason: Mapped[str | None] = mapped_column(Text)
+    request: Mapped[dict] = mapped_column(JSON)
+    """The validated submission: tests, bounds, fixed values, optimizer, sample."""
+    max_evaluations: Mapped[int] = mapped_column(Integer)
+    evaluations_done: Mapped[int] = mapped_column(Integer, default=0)
+    failed_evaluations: Mapped[int] = mapped_column(Integer, default=0)
+    best_objective: Mapped[float | None] = mapped_column(Float)
+    best_evaluation_index: Mapped[int | None] = mapped_column(Integer)
+    best_parameters: Mapped[dict | None] = mapped_column(JSON)
+    warnings: Mapped[list] = mapped_column(JSON, default=list)
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    worker_id: Mapped[str | None] = mapped_column(String(128))
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime)
+
+
+class Evaluation(Base):
+    __tablename__ = "evaluations"
+    __table_args__ = (UniqueConstraint("calibration_id", "index"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    calibration_id: Mapped[int] = mapped_column(ForeignKey("calibrations.id", ondelete="CASCADE"), index=True)
+    index: Mapped[int] = mapped_column(Integer)
+    chain: Mapped[int] = mapped_column(Integer)
+    temperature: Mapped[float] = mapped_column(Float)
+    parameters: Mapped[dict] = mapped_column(JSON)
+    microparameters: Mapped[dict] = mapped_column(JSON)
+    objective: Mapped[float | None] = mapped_column(Float)
+    """R2; NULL when the evaluation failed."""
+    status: Mapped[str] = mapped_column(String(16))
+    failure_reason: Mapped[str | None] = mapped_column(Text)
+    tests: Mapped[list] = mapped_column(JSON)
+    """Per lab test: σ3, R2 per curve, simulation diagnostics, duration, log tail on failure."""
+    simulated_curves: Mapped[list] = deferred(mapped_column(JSON))
+    """Per lab test: the simulated curves, or null where the simulation failed."""
+    duration_s: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class AcceptedPoint(Base):
+    __tablename__ = "accepted_points"
+    __table_args__ = (UniqueConstraint("calibration_id", "index"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    calibration_id: Mapped[int] = mapped_column(ForeignKey("calibrations.id", ondelete="CASCADE"), index=True)
+    index: Mapped[int] = mapped_column(Integer)
+    evaluation_index: Mapped[int] = mapped_column(Integer)
+    chain: Mapped[int] = mapped_column(Integer)
+    temperature: Mapped[float] = mapped_column(Float)
+    objective: Mapped[float] = mapped_column(Float)
+    parameters: Mapped[dict] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)

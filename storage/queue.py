@@ -1,0 +1,131 @@
+"""The calibration queue: claims, leases, and the worker's short write transactions."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+from sqlalchemy import and_, or_, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation, utcnow
+
+
+def _claimable(now):
+    # A running calibration whose lease has lapsed lost its worker.
+    return or_(
+        Calibration.status == CalibrationStatus.QUEUED,
+        and_(Calibration.status == CalibrationStatus.RUNNING, Calibration.lease_expires_at < now),
+    )
+
+
+def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) -> int | None:
+    """Take the oldest claimable calibration for `worker_id`, atomically.
+
+    One UPDATE with the choice as a subquery, so two workers can never both
+    win: the loser's statement finds the row no longer claimable.
+    """
+    now = utcnow()
+    oldest = select(Calibration.id).where(_claimable(now)).order_by(Calibration.id).limit(1).scalar_subquery()
+    with sessions.begin() as session:
+        claimed = session.execute(
+            update(Calibration)
+            .where(Calibration.id == oldest, _claimable(now), Calibration.cancel_requested.is_(False))
+            .values(
+                status=CalibrationStatus.RUNNING,
+                worker_id=worker_id,
+                lease_expires_at=now + timedelta(seconds=lease_s),
+            )
+            .returning(Calibration.id)
+        ).scalar_one_or_none()
+        if claimed is not None:
+            session.execute(
+                update(Calibration)
+                .where(Calibration.id == claimed, Calibration.started_at.is_(None))
+                .values(started_at=now)
+            )
+    return claimed
+
+
+def renew_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id: str, lease_s: float) -> bool:
+    """Extend the lease; False when this worker no longer holds it."""
+    with sessions.begin() as session:
+        result = session.execute(
+            update(Calibration)
+            .where(
+                Calibration.id == calibration_id,
+                Calibration.worker_id == worker_id,
+                Calibration.status == CalibrationStatus.RUNNING,
+            )
+            .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
+        )
+        return result.rowcount == 1
+
+
+def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id: str) -> None:
+    """Give a running calibration back to the queue at once (graceful shutdown)."""
+    with sessions.begin() as session:
+        session.execute(
+            update(Calibration)
+            .where(Calibration.id == calibration_id, Calibration.worker_id == worker_id,
+                   Calibration.status == CalibrationStatus.RUNNING)
+            .values(worker_id=None, lease_expires_at=utcnow())
+        )
+
+
+def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) -> None:
+    """Commit one evaluation and the calibration's running totals together."""
+    with sessions.begin() as session:
+        calibration = session.get(Calibration, evaluation.calibration_id)
+        session.add(evaluation)
+        calibration.evaluations_done += 1
+        if evaluation.objective is None:
+            calibration.failed_evaluations += 1
+        elif calibration.best_objective is None or evaluation.objective < calibration.best_objective:
+            calibration.best_objective = evaluation.objective
+            calibration.best_evaluation_index = evaluation.index
+            calibration.best_parameters = evaluation.parameters
+
+
+def store_accepted_point(sessions: sessionmaker[Session], point: AcceptedPoint) -> None:
+    with sessions.begin() as session:
+        session.add(point)
+
+
+def add_warning(sessions: sessionmaker[Session], calibration_id: int, warning: str) -> None:
+    with sessions.begin() as session:
+        calibration = session.get(Calibration, calibration_id)
+        if warning not in calibration.warnings:
+            calibration.warnings = [*calibration.warnings, warning]
+
+
+def cancel_requested(sessions: sessionmaker[Session], calibration_id: int) -> bool:
+    with sessions() as session:
+        return bool(session.scalar(select(Calibration.cancel_requested).where(Calibration.id == calibration_id)))
+
+
+def finish(sessions: sessionmaker[Session], calibration_id: int, status: str, reason: str | None) -> None:
+    with sessions.begin() as session:
+        session.execute(
+            update(Calibration)
+            .where(Calibration.id == calibration_id)
+            .values(status=status, status_reason=reason, finished_at=utcnow(), lease_expires_at=None)
+        )
+
+
+def request_cancel(session: Session, calibration_id: int) -> None:
+    """A queued calibration is cancelled now; a running one after its current evaluation.
+
+    Both are conditional UPDATEs, so a worker claiming the calibration at the
+    same moment either never gets it or sees the request.
+    """
+    session.execute(
+        update(Calibration)
+        .where(Calibration.id == calibration_id, Calibration.status == CalibrationStatus.QUEUED)
+        .values(status=CalibrationStatus.CANCELLED, status_reason="cancelled before it started",
+                finished_at=utcnow(), cancel_requested=True)
+    )
+    session.execute(
+        update(Calibration)
+        .where(Calibration.id == calibration_id, Calibration.status == CalibrationStatus.RUNNING)
+        .values(cancel_requested=True)
+    )

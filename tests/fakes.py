@@ -1,0 +1,35 @@
+"""An analytic stand-in for Yade, for unit tests of the loop and the queue only."""
+
+import numpy as np
+
+from demcal.calibration import SimulationOutcome
+from demcal.curves import LabTest, TriaxialCurves
+
+STRAIN = np.linspace(0.0, 0.006, 60)
+
+
+def analytic_curves(microparameters, confining_pressure_mpa):
+    modulus_mpa = 500.0 * microparameters["em_gpa"]
+    peak_strain = 0.001 + 0.0001 * microparameters["phi_b_deg"] + 0.00005 * confining_pressure_mpa
+    stress = modulus_mpa * STRAIN * np.exp(-STRAIN / peak_strain)
+    volumetric = 0.3 * STRAIN - 40.0 * STRAIN**2 * (1.0 + microparameters["t_mpa"] / 10.0)
+    return TriaxialCurves(STRAIN.copy(), stress, volumetric)
+
+
+class FakeSimulator:
+    def __init__(self, fail_when=lambda microparameters: None):
+        self.calls = []
+        self.fail_when = fail_when
+
+    def __call__(self, microparameters, pressures):
+        self.calls.append(dict(microparameters))
+        failure = self.fail_when(microparameters)
+        return [
+            SimulationOutcome(p, None if failure else analytic_curves(microparameters, p),
+                              {"bonds_created": 100, "bonds_at_loading_start": 100}, failure, "log" if failure else "")
+            for p in pressures
+        ]
+
+
+def lab_tests(microparameters, pressures=(1.0, 5.0)):
+    return [LabTest(p, analytic_curves(microparameters, p)) for p in pressures]

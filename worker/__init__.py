@@ -1,0 +1,1 @@
+"""demcal's worker: claims queued calibrations and runs them against Yade."""

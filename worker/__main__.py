@@ -1,0 +1,79 @@
+"""`demcal-worker` / `python -m worker`: claim queued calibrations and run them.
+
+SIGTERM or SIGINT: stop taking work, abandon the evaluation in flight (its
+Yade runs are killed, nothing of it is stored), give the calibration's lease
+back so another worker resumes it at once, exit 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import socket
+import sys
+import threading
+
+from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.settings import get_settings
+from storage.database import SchemaOutdated, check_schema, create_database_engine, create_session_factory
+from storage.queue import claim_next
+from worker.runner import run_calibration
+from worker.simulator import YadeSimulator
+
+log = logging.getLogger("demcal.worker")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="demcal-worker", description=__doc__)
+    parser.add_argument("--once", action="store_true", help="exit when the queue is empty")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    settings = get_settings()
+    engine = create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+    try:
+        check_schema(engine)
+    except SchemaOutdated as error:
+        sys.exit(f"demcal-worker: {error}")
+    sessions = create_session_factory(engine)
+    worker_id = f"{socket.gethostname()}:{os.getpid()}"
+    shutdown = threading.Event()
+    simulators: list[YadeSimulator] = []
+
+    def make_simulator(sample: SampleGeometry) -> YadeSimulator:
+        simulator = YadeSimulator(
+            sample,
+            LoadingProtocol(),
+            yade_python=settings.yade_python,
+            work_dir=settings.work_dir,
+            packing_cache_dir=settings.packing_cache_dir,
+            max_parallel=settings.max_parallel_simulations,
+            timeout_s=settings.simulation_timeout_s,
+        )
+        simulators[:] = [simulator]
+        return simulator
+
+    def on_signal(signum, _frame) -> None:
+        log.info("%s: stopping", signal.Signals(signum).name)
+        shutdown.set()
+        for simulator in simulators:
+            simulator.terminate_all()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    log.info("worker %s on %s", worker_id, engine.url.render_as_string(hide_password=True))
+    while not shutdown.is_set():
+        calibration_id = claim_next(sessions, worker_id, settings.lease_s)
+        if calibration_id is None:
+            if args.once:
+                break
+            shutdown.wait(settings.poll_interval_s)
+            continue
+        log.info("claimed calibration %s", calibration_id)
+        run_calibration(sessions, calibration_id, worker_id, make_simulator, settings.lease_s, shutdown)
+    engine.dispose()
+
+
+if __name__ == "__main__":
+    main()

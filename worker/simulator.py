@@ -1,0 +1,179 @@
+"""Yade triaxial simulations as subprocesses, one per lab test, several at once."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from demcal.calibration import SimulationOutcome
+from demcal.curves import TriaxialCurves
+from demcal.parameters import to_simulator_microparameters
+from demcal.presets import LoadingProtocol, SampleGeometry
+
+TRIAXIAL_SCRIPT = Path(__file__).resolve().parent.parent / "yade_scripts" / "triaxial.py"
+LOG_TAIL_CHARS = 4000
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    # A Yade run must not outlive the worker thread that waits for it, even
+    # when the worker is killed with SIGKILL.
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def simulation_input(
+    microparameters: Mapping[str, float],
+    confining_pressure_mpa: float,
+    sample: SampleGeometry,
+    protocol: LoadingProtocol,
+    packing_cache_dir: Path,
+) -> dict:
+    """The JSON document `yade_scripts/triaxial.py` reads, in SI units."""
+    return {
+        "confining_pressure_pa": confining_pressure_mpa * 1e6,
+        "microparameters": to_simulator_microparameters(microparameters),
+        "sample": {
+            "width_m": sample.width_mm * 1e-3,
+            "height_m": sample.height_mm * 1e-3,
+            "mean_radius_m": sample.mean_radius_mm * 1e-3,
+            "radius_fuzz": sample.radius_fuzz,
+            "density_kg_m3": protocol.density_kg_m3,
+            "interaction_range": protocol.interaction_range,
+            "packing_seed": sample.packing_seed,
+        },
+        "loading": {
+            "platen_velocity_m_s": protocol.platen_velocity_m_s,
+            "max_axial_strain": protocol.max_axial_strain,
+            "record_every_iterations": protocol.record_every_iterations,
+            "max_iterations": protocol.max_iterations,
+        },
+        "packing_cache_dir": str(packing_cache_dir),
+    }
+
+
+def _exit_description(returncode: int) -> str:
+    if returncode < 0:
+        return f"Yade was killed by {signal.Signals(-returncode).name}"
+    return f"Yade exited with code {returncode}"
+
+
+class YadeSimulator:
+    """A `demcal.calibration.Simulator` running real Yade, with no listening socket.
+
+    Each test runs `yade_scripts/triaxial.py` in Debian's Python, which
+    imports Yade as a module (the `yade` launcher would open two servers).
+    """
+
+    def __init__(
+        self,
+        sample: SampleGeometry,
+        protocol: LoadingProtocol = LoadingProtocol(),
+        *,
+        yade_python: str = "/usr/bin/python3",
+        work_dir: Path = Path("var/work"),
+        packing_cache_dir: Path = Path("var/packings"),
+        max_parallel: int = 2,
+        timeout_s: float = 3600.0,
+        script: Path = TRIAXIAL_SCRIPT,
+    ):
+        self.sample = sample
+        self.protocol = protocol
+        self.yade_python = yade_python
+        self.work_dir = Path(work_dir).resolve()
+        self.packing_cache_dir = Path(packing_cache_dir).resolve()
+        self.max_parallel = max_parallel
+        self.timeout_s = timeout_s
+        self.script = script
+        self._running: set[subprocess.Popen] = set()
+        self._terminated = False
+        self._lock = threading.Lock()
+
+    def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float]) -> list[SimulationOutcome]:
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
+        with ThreadPoolExecutor(max_workers=min(self.max_parallel, len(confining_pressures_mpa))) as pool:
+            return list(pool.map(lambda p: self.run_test(microparameters, p), confining_pressures_mpa))
+
+    def terminate_all(self) -> None:
+        """Kill every Yade run in flight (worker shutdown)."""
+        with self._lock:
+            self._terminated = True
+            for process in self._running:
+                _kill_group(process)
+
+    def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float) -> SimulationOutcome:
+        started = time.monotonic()
+        run_dir = Path(tempfile.mkdtemp(prefix=f"sigma3-{confining_pressure_mpa:g}MPa-", dir=self.work_dir))
+        try:
+            input_path, output_path, log_path = run_dir / "input.json", run_dir / "output.json", run_dir / "yade.log"
+            input_path.write_text(json.dumps(simulation_input(
+                microparameters, confining_pressure_mpa, self.sample, self.protocol, self.packing_cache_dir
+            )))
+            failure = self._run_process(input_path, output_path, log_path)
+            outcome = (_read_output(output_path, confining_pressure_mpa) if failure is None
+                       else SimulationOutcome(confining_pressure_mpa, None, failure=failure))
+            log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:] if outcome.failure else ""
+            return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started)
+        finally:
+            shutil.rmtree(run_dir, ignore_errors=True)
+
+    def _run_process(self, input_path: Path, output_path: Path, log_path: Path) -> str | None:
+        environment = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+        # Debian's interpreter must not pick up the service's virtual environment.
+        for name in ("VIRTUAL_ENV", "PYTHONHOME", "PYTHONPATH"):
+            environment.pop(name, None)
+        with self._lock, open(log_path, "wb") as log:
+            if self._terminated:
+                return "not started: the worker is shutting down"
+            process = subprocess.Popen(
+                [self.yade_python, str(self.script), str(input_path), str(output_path)],
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                env=environment, start_new_session=True, preexec_fn=_die_with_parent,
+            )
+            self._running.add(process)
+        try:
+            process.wait(timeout=self.timeout_s)
+        except subprocess.TimeoutExpired:
+            _kill_group(process)
+            process.wait()
+            return f"simulation timed out after {self.timeout_s:g} s"
+        finally:
+            with self._lock:
+                self._running.discard(process)
+        if process.returncode != 0:
+            return _exit_description(process.returncode)
+        if not output_path.exists():
+            return "Yade exited without writing its output"
+        return None
+
+
+def _kill_group(process: subprocess.Popen) -> None:
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+def _read_output(path: Path, confining_pressure_mpa: float) -> SimulationOutcome:
+    try:
+        document = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
+        curves = TriaxialCurves.from_lists(
+            document["axial_strain"], document["deviatoric_stress_mpa"], document["volumetric_strain"]
+        )
+        diagnostics = document.get("diagnostics", {})
+    except (ValueError, KeyError, TypeError) as error:
+        return SimulationOutcome(confining_pressure_mpa, None, failure=f"unreadable simulation output: {error}")
+    return SimulationOutcome(confining_pressure_mpa, curves, diagnostics)
+
