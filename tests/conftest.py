@@ -1,0 +1,45 @@
+import pytest
+from fastapi.testclient import TestClient
+
+from demcal.parameters import complete_microparameters
+from demcal.settings import Settings
+from service.main import create_app
+from storage.database import create_database_engine, create_session_factory, upgrade_database
+from tests.fakes import analytic_curves
+
+
+@pytest.fixture
+def database_url(tmp_path):
+    url = f"sqlite:///{tmp_path / 'demcal.db'}"
+    create_database_engine(url).dispose()
+    upgrade_database(url)
+    return url
+
+
+@pytest.fixture
+def sessions(database_url):
+    engine = create_database_engine(database_url)
+    yield create_session_factory(engine)
+    engine.dispose()
+
+
+@pytest.fixture
+def client(database_url, tmp_path):
+    settings = Settings(database_url=database_url, work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings")
+    with TestClient(create_app(settings)) as test_client:
+        yield test_client
+
+
+def lab_test_json(confining_pressure_mpa=5.0):
+    curves = analytic_curves(complete_microparameters({}), confining_pressure_mpa)
+    return {"confining_pressure_mpa": confining_pressure_mpa, **curves.to_lists()}
+
+
+@pytest.fixture
+def valid_request():
+    return {
+        "tests": [lab_test_json(1.0), lab_test_json(5.0)],
+        "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9}, "phi_b_deg": {"lower": 10, "upper": 50}},
+        "optimizer": {"max_evaluations": 3},
+        "sample": {"preset": "tiny"},
+    }

@@ -1,0 +1,134 @@
+import copy
+import io
+import json
+import math
+
+import pytest
+from sqlalchemy import func, select
+
+from storage.models import Calibration
+
+
+def queued_count(sessions):
+    with sessions() as session:
+        return session.scalar(select(func.count(Calibration.id)))
+
+
+def test_valid_submission_is_queued_with_a_location(client, valid_request, sessions):
+    response = client.post("/calibrations", json=valid_request)
+    assert response.status_code == 202, response.text
+    body = response.json()
+    assert response.headers["location"] == f"/calibrations/{body['id']}" == body["url"]
+    calibration = client.get(body["url"]).json()
+    assert calibration["status"] == "queued"
+    assert calibration["max_evaluations"] == 3
+    assert calibration["free_parameters"] == ["em_gpa", "phi_b_deg"]
+    assert calibration["sample"]["width_mm"] is None and calibration["sample"]["preset"] == "tiny"
+    assert queued_count(sessions) == 1
+
+
+def _mutate(request, path, value):
+    target = request
+    for key in path[:-1]:
+        target = target[key]
+    if value is _DELETE:
+        del target[path[-1]]
+    else:
+        target[path[-1]] = value
+
+
+_DELETE = object()
+INVALID = [
+    ("lengths differ", ("tests", 0, "volumetric_strain"), [0.001] * 5, "equal lengths"),
+    ("NaN", ("tests", 0, "deviatoric_stress_mpa", 3), math.nan, "finite number"),
+    ("infinite", ("tests", 1, "axial_strain", 3), math.inf, "finite number"),
+    ("too few points", ("tests", 0), {"confining_pressure_mpa": 1.0, "axial_strain": [0.001 * i for i in range(5)],
+                                      "deviatoric_stress_mpa": [1.0] * 5, "volumetric_strain": [0.001] * 5},
+     "at least 10 points"),
+    ("strain not increasing", ("tests", 0, "axial_strain", 4), 0.0, "strictly increasing"),
+    ("lower >= upper", ("parameters", "em_gpa"), {"lower": 50, "upper": 50}, "must be below upper"),
+    ("start outside", ("parameters", "em_gpa", "start"), 200.0, "must lie within"),
+    ("unknown parameter", ("parameters", "young"), {"lower": 1, "upper": 2}, "unknown parameter 'young'"),
+    ("negative sigma3", ("tests", 0, "confining_pressure_mpa"), -1.0, "greater than 0"),
+    ("duplicate sigma3", ("tests", 1, "confining_pressure_mpa"), 1.0, "duplicate confining_pressure_mpa 1"),
+    ("unknown field", ("tests", 0, "color"), "red", "Extra inputs are not permitted"),
+    ("no parameters", ("parameters",), {}, "at least 1 item"),
+    ("fixed and free", ("fixed",), {"em_gpa": 40.0}, "both calibrated and fixed"),
+    ("bad preset", ("sample", "preset"), "huge", "tiny"),
+    ("absurd bound", ("parameters", "phi_b_deg"), {"lower": 10, "upper": 95}, "outside its admissible range"),
+]
+
+
+@pytest.mark.parametrize("case, path, value, message", INVALID, ids=[case[0] for case in INVALID])
+def test_invalid_submission_names_the_problem_and_queues_nothing(client, valid_request, sessions, case, path, value, message):
+    request = copy.deepcopy(valid_request)
+    _mutate(request, path, value)
+    response = client.post("/calibrations", content=json.dumps(request), headers={"content-type": "application/json"})
+    assert response.status_code == 422, response.text
+    details = response.json()["detail"]
+    assert any(message in d["msg"] for d in details), details
+    assert all(d["loc"][0] == "body" for d in details)
+    assert queued_count(sessions) == 0
+
+
+def test_error_location_names_the_test_and_field(client, valid_request):
+    valid_request["tests"][1]["deviatoric_stress_mpa"][2] = "abc"
+    detail = client.post("/calibrations", json=valid_request).json()["detail"]
+    assert detail[0]["loc"] == ["body", "tests", 1, "deviatoric_stress_mpa", 2]
+
+
+def test_malformed_json_is_422(client):
+    response = client.post("/calibrations", content=b'{"tests": [', headers={"content-type": "application/json"})
+    assert response.status_code == 422 and "not valid JSON" in response.json()["detail"][0]["msg"]
+
+
+def csv_file(test):
+    rows = ["axial_strain,deviatoric_stress_mpa,volumetric_strain"]
+    rows += [f"{a},{s},{v}" for a, s, v in zip(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"])]
+    return io.BytesIO("\n".join(rows).encode())
+
+
+def test_multipart_with_pressures_in_file_names(client, valid_request):
+    tests = valid_request.pop("tests")
+    files = [("tests", ("sandstone_1MPa.csv", csv_file(tests[0]), "text/csv")),
+             ("tests", ("sandstone_5MPa.csv", csv_file(tests[1]), "text/csv"))]
+    response = client.post("/calibrations", data={"job": json.dumps(valid_request)}, files=files)
+    assert response.status_code == 202, response.text
+    assert client.get(response.headers["location"]).json()["confining_pressures_mpa"] == [1.0, 5.0]
+
+
+def test_multipart_errors_name_the_file_and_line(client, valid_request):
+    tests = valid_request.pop("tests")
+    broken = csv_file(tests[0]).getvalue().decode().replace("\n0.0001", "\nabc", 1).encode()
+    files = [("tests", ("t.csv", io.BytesIO(broken), "text/csv"))]
+    response = client.post("/calibrations", data={"job": json.dumps(valid_request), "confining_pressures_mpa": "1"},
+                           files=files)
+    assert response.status_code == 422
+    detail = response.json()["detail"][0]
+    assert detail["loc"] == ["body", "tests", "t.csv"] and "line" in detail["msg"] and "not a number" in detail["msg"]
+
+    files = [("tests", ("no_pressure.csv", csv_file(tests[0]), "text/csv"))]
+    response = client.post("/calibrations", data={"job": json.dumps(valid_request)}, files=files)
+    assert response.status_code == 422 and "confining pressure" in response.json()["detail"][0]["msg"]
+
+
+def test_unknown_calibration_is_404(client):
+    assert client.get("/calibrations/999").status_code == 404
+    assert client.post("/calibrations/999/cancel").status_code == 404
+
+
+def test_list_is_paginated_newest_first(client, valid_request):
+    ids = [client.post("/calibrations", json=valid_request).json()["id"] for _ in range(3)]
+    page = client.get("/calibrations", params={"page": 1, "page_size": 2}).json()
+    assert [c["id"] for c in page["items"]] == ids[::-1][:2] and page["total"] == 3
+    assert [c["id"] for c in client.get("/calibrations", params={"page": 2, "page_size": 2}).json()["items"]] == [ids[0]]
+
+
+def test_cancel_a_queued_calibration_and_it_never_starts(client, valid_request, sessions):
+    from storage.queue import claim_next
+
+    calibration_id = client.post("/calibrations", json=valid_request).json()["id"]
+    response = client.post(f"/calibrations/{calibration_id}/cancel")
+    assert response.status_code == 202 and response.json()["status"] == "cancelled"
+    assert claim_next(sessions, "w", 60) is None
+    assert client.post(f"/calibrations/{calibration_id}/cancel").status_code == 409

@@ -1,0 +1,56 @@
+import threading
+from datetime import timedelta
+
+from sqlalchemy import select, update
+
+from storage.models import Calibration, CalibrationStatus, utcnow
+from storage.queue import claim_next, release_lease, renew_lease
+
+
+def add_calibrations(sessions, count):
+    with sessions.begin() as session:
+        for _ in range(count):
+            session.add(Calibration(request={}, max_evaluations=1, warnings=[]))
+
+
+def test_concurrent_claims_take_each_calibration_exactly_once(sessions):
+    add_calibrations(sessions, 40)
+    claims: dict[str, list[int]] = {f"worker-{i}": [] for i in range(4)}
+    start = threading.Barrier(4)
+
+    def claim_all(worker_id):
+        start.wait()
+        while (claimed := claim_next(sessions, worker_id, 60)) is not None:
+            claims[worker_id].append(claimed)
+
+    threads = [threading.Thread(target=claim_all, args=(w,)) for w in claims]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    taken = sorted(i for ids in claims.values() for i in ids)
+    assert taken == list(range(1, 41))
+    with sessions() as session:
+        rows = session.scalars(select(Calibration)).all()
+    assert all(r.status == CalibrationStatus.RUNNING and r.started_at is not None for r in rows)
+    assert all(r.id in claims[r.worker_id] for r in rows)
+
+
+def test_oldest_first_and_an_expired_lease_is_taken_over(sessions):
+    add_calibrations(sessions, 2)
+    assert claim_next(sessions, "a", 60) == 1
+    assert renew_lease(sessions, 1, "a", 60)
+    assert claim_next(sessions, "b", 60) == 2
+    assert claim_next(sessions, "b", 60) is None
+    with sessions.begin() as session:
+        session.execute(update(Calibration).where(Calibration.id == 1)
+                        .values(lease_expires_at=utcnow() - timedelta(seconds=1)))
+    assert claim_next(sessions, "b", 60) == 1
+    assert not renew_lease(sessions, 1, "a", 60)  # "a" lost it
+
+
+def test_released_lease_is_claimable_at_once(sessions):
+    add_calibrations(sessions, 1)
+    assert claim_next(sessions, "a", 600) == 1
+    release_lease(sessions, 1, "a")
+    assert claim_next(sessions, "b", 600) == 1

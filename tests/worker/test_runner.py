@@ -1,0 +1,101 @@
+import threading
+
+from sqlalchemy import select
+
+from storage.models import AcceptedPoint, Calibration, Evaluation
+from storage.queue import claim_next
+from tests.fakes import FakeSimulator
+from worker.runner import run_calibration
+
+
+def submit(client, request):
+    response = client.post("/calibrations", json=request)
+    assert response.status_code == 202
+    return response.json()["id"]
+
+
+def run_next(sessions, simulator, worker_id="w1", shutdown=None):
+    calibration_id = claim_next(sessions, worker_id, 60)
+    status = run_calibration(sessions, calibration_id, worker_id, lambda sample: simulator, 60,
+                             shutdown or threading.Event())
+    return calibration_id, status
+
+
+def test_every_evaluation_and_accepted_point_is_stored_and_served(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 12
+    calibration_id = submit(client, valid_request)
+    simulator = FakeSimulator()
+    _, status = run_next(sessions, simulator)
+    assert status == "succeeded"
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert summary["status_reason"] == "evaluation limit reached"
+    assert summary["evaluations_done"] == 12 == len(simulator.calls)
+    assert summary["estimated_time_left_s"] == 0.0 and summary["evaluations_per_hour"] > 0
+    evaluations = client.get(f"/calibrations/{calibration_id}/evaluations", params={"limit": 5}).json()
+    assert [e["index"] for e in evaluations["items"]] == [0, 1, 2, 3, 4] and evaluations["next_after"] == 4
+    rest = client.get(f"/calibrations/{calibration_id}/evaluations", params={"after": 4}).json()
+    assert [e["index"] for e in rest["items"]] == list(range(5, 12)) and rest["next_after"] is None
+    first = evaluations["items"][0]
+    assert first["parameters"] == {"em_gpa": 38.9, "phi_b_deg": 30.0}
+    assert [t["confining_pressure_mpa"] for t in first["tests"]] == [1.0, 5.0]
+    assert all(t["r2"] is not None and t["r2_deviatoric_stress"] is not None for t in first["tests"])
+    accepted = client.get(f"/calibrations/{calibration_id}/accepted").json()
+    assert accepted[0]["evaluation_index"] == 0 and [a["index"] for a in accepted] == list(range(len(accepted)))
+    best = client.get(f"/calibrations/{calibration_id}/best").json()
+    all_r2 = [e["r2"] for e in evaluations["items"] + rest["items"]]
+    assert best["r2"] == min(all_r2) == summary["best_r2"]
+    assert len(best["tests"]) == 2 and len(best["tests"][0]["simulated"]["axial_strain"]) == 60
+
+
+def test_failures_are_recorded_with_reason_and_end_the_calibration(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 50
+    calibration_id = submit(client, valid_request)
+    _, status = run_next(sessions, FakeSimulator(lambda m: "simulation timed out after 5 s"))
+    assert status == "failed"
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert summary["status_reason"] == "5 evaluations failed in a row" and summary["failed_evaluations"] == 5
+    evaluation = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"][0]
+    assert evaluation["status"] == "failed" and evaluation["r2"] is None
+    assert "timed out" in evaluation["failure_reason"] and evaluation["tests"][0]["log_tail"] == "log"
+    assert client.get(f"/calibrations/{calibration_id}/best").status_code == 404
+
+
+def test_cancel_while_running_stops_after_the_current_evaluation(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 100
+    calibration_id = submit(client, valid_request)
+    simulator = FakeSimulator()
+
+    def cancel_on_third_call(microparameters):
+        if len(simulator.calls) == 3:
+            assert client.post(f"/calibrations/{calibration_id}/cancel").status_code == 202
+        return None
+
+    simulator.fail_when = cancel_on_third_call
+    _, status = run_next(sessions, simulator)
+    assert status == "cancelled" and len(simulator.calls) == 3
+    assert client.get(f"/calibrations/{calibration_id}").json()["evaluations_done"] == 3
+
+
+def test_an_interrupted_calibration_resumes_without_simulating_twice(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 20
+    reference_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    interrupted_id = submit(client, valid_request)
+    shutdown = threading.Event()
+    first = FakeSimulator(lambda m: shutdown.set() if len(first.calls) == 8 else None)
+    _, status = run_next(sessions, first, "w1", shutdown)
+    assert status == "running"  # lease given back, nothing finished
+    second = FakeSimulator()
+    assert run_next(sessions, second, "w2")[1] == "succeeded"
+    assert len(first.calls) + len(second.calls) == 20 + 1  # the abandoned 8th evaluation ran again
+    with sessions() as session:
+        def history(calibration_id):
+            evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == calibration_id)
+                                          .order_by(Evaluation.index)).all()
+            accepted = session.scalars(select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id)
+                                       .order_by(AcceptedPoint.index)).all()
+            calibration = session.get(Calibration, calibration_id)
+            return ([(e.index, e.parameters, e.objective) for e in evaluations],
+                    [(a.evaluation_index, a.objective) for a in accepted],
+                    (calibration.best_objective, calibration.best_parameters, calibration.status))
+        assert history(interrupted_id) == history(reference_id)
