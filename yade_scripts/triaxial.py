@@ -214,7 +214,7 @@ def generate_packing(sample):
     ]
     O.dt = DT_SAFETY * utils.PWaveTimeStep()
     while True:
-        O.run(PACKING_CHUNK_ITERATIONS, True)
+        advance(PACKING_CHUNK_ITERATIONS)
         unbalanced = utils.unbalancedForce()
         if math.isfinite(unbalanced) and unbalanced < PACKING_UNBALANCED and \
                 abs(grower.meanStress + PACKING_STRESS_PA) / PACKING_STRESS_PA < PACKING_STRESS_TOLERANCE:
@@ -342,6 +342,17 @@ def check_sample_intact(triax, r_max):
                                        % (b.id, tuple(p)))
 
 
+def advance(iterations):
+    """Run the simulation for some steps, synchronously.
+
+    O.step() rather than O.run(n, True): the latter waits for the simulation
+    thread by polling and costs ~40 ms of wall time per call (measured: 20
+    steps of a 478-sphere sample take 40 ms with O.run, 15 ms with O.step).
+    """
+    for _ in range(iterations):
+        O.step()
+
+
 def progress(msg):
     print(msg, flush=True)
 
@@ -359,7 +370,7 @@ def run_test(cfg):
              % (n_spheres, "hit" if cache_hit else "miss", packing_seconds, O.dt))
 
     # --- bonding: one step with the enlarged range, then back to contact range
-    O.run(1, True)
+    advance(1)
     sphere_aabb.aabbEnlargeFactor = 1.0
     sphere_geom.interactionDetectionFactor = 1.0
     bonds_created = count_bonds()
@@ -372,7 +383,7 @@ def run_test(cfg):
     iter0 = O.iter
     converged = False
     while O.iter - iter0 < MAX_CONFINEMENT_ITERATIONS:
-        O.run(CONFINEMENT_CHUNK_ITERATIONS, True)
+        advance(CONFINEMENT_CHUNK_ITERATIONS)
         unbalanced = utils.unbalancedForce()  # NaN while every force is zero
         stress_error = abs(triax.meanStress + sigma3) / sigma3
         if (O.iter - iter0) % PROGRESS_EVERY_ITERATIONS == 0:
@@ -428,7 +439,7 @@ def run_test(cfg):
     peak, strain_at_peak = -math.inf, 0.0
     stop_reason = None
     while stop_reason is None:
-        O.run(record_every, True)
+        advance(record_every)
         loading_iterations = O.iter - iter_load0
         e_a, sigma_d = record()
         if sigma_d > peak:

@@ -1,0 +1,1 @@
+"""`demcal`: the command line client; it talks to the API over HTTP."""

@@ -1,0 +1,125 @@
+"""demcal command line: submit CSV files, follow a calibration.
+
+  demcal submit lab/*_5MPa.csv --free em:5:120:38.9 --free phi_b:10:50 --preset tiny
+  demcal status 3
+  demcal watch 3
+
+Parameter names may drop their unit suffix (em = em_gpa, phi_b = phi_b_deg).
+σ3 comes from the file names (`..._5MPa.csv`) unless --sigma3 gives it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from demcal.parameters import MICROPARAMETERS
+
+_SHORT_NAMES = {name.rsplit("_", 1)[0] if name.endswith(("_gpa", "_mpa", "_deg")) else name: name
+                for name in MICROPARAMETERS}
+_FINISHED = {"succeeded", "failed", "cancelled"}
+
+
+def parameter_name(text: str) -> str:
+    name = _SHORT_NAMES.get(text, text)
+    if name not in MICROPARAMETERS:
+        raise argparse.ArgumentTypeError(f"unknown parameter {text!r}; known: {', '.join(MICROPARAMETERS)}")
+    return name
+
+
+def free_parameter(text: str) -> tuple[str, dict]:
+    fields = text.split(":")
+    if len(fields) not in (3, 4):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME:LOWER:UPPER[:START]")
+    try:
+        bounds = {"lower": float(fields[1]), "upper": float(fields[2])}
+        if len(fields) == 4:
+            bounds["start"] = float(fields[3])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: bounds must be numbers") from None
+    return parameter_name(fields[0]), bounds
+
+
+def fixed_parameter(text: str) -> tuple[str, float]:
+    name, _, value = text.partition("=")
+    try:
+        return parameter_name(name), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE") from None
+
+
+def _check(response: httpx.Response) -> dict:
+    if response.status_code >= 400:
+        try:
+            detail = response.json().get("detail")
+        except ValueError:
+            detail = response.text
+        if isinstance(detail, list):
+            detail = "\n".join(f"  {'.'.join(map(str, d['loc']))}: {d['msg']}" for d in detail)
+        sys.exit(f"demcal: HTTP {response.status_code}\n{detail}")
+    return response.json()
+
+
+def progress_line(calibration: dict) -> str:
+    best = calibration["best_r2"]
+    left = calibration["estimated_time_left_s"]
+    return (f"#{calibration['id']} {calibration['status']}: {calibration['evaluations_done']}/"
+            f"{calibration['max_evaluations']} evaluations, best R2 {best:.3g}" if best is not None else
+            f"#{calibration['id']} {calibration['status']}: {calibration['evaluations_done']}/"
+            f"{calibration['max_evaluations']} evaluations, no successful one yet") + (
+            f", ≤ {left / 60:.0f} min left" if left else "") + (
+            f" ({calibration['status_reason']})" if calibration["status_reason"] else "")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="demcal", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--url", default=os.environ.get("DEMCAL_URL", "http://127.0.0.1:8000"))
+    commands = parser.add_subparsers(dest="command", required=True)
+    submit = commands.add_parser("submit", help="queue a calibration from CSV files")
+    submit.add_argument("files", nargs="+", type=Path)
+    submit.add_argument("--free", type=free_parameter, action="append", required=True,
+                        metavar="NAME:LOWER:UPPER[:START]")
+    submit.add_argument("--fixed", type=fixed_parameter, action="append", default=[], metavar="NAME=VALUE")
+    submit.add_argument("--sigma3", help="confining pressures in MPa, in file order: 1,5,10")
+    submit.add_argument("--preset", choices=["tiny", "small", "paper"], default="small")
+    submit.add_argument("--max-evaluations", type=int)
+    submit.add_argument("--seed", type=int)
+    submit.add_argument("--name")
+    for name in ("status", "watch"):
+        command = commands.add_parser(name, help="show a calibration" if name == "status" else "follow it to its end")
+        command.add_argument("id", type=int)
+    args = parser.parse_args(argv)
+
+    with httpx.Client(base_url=args.url, timeout=60.0) as client:
+        if args.command == "submit":
+            optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed)) if v}
+            job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,
+                   "sample": {"preset": args.preset}}
+            if args.name:
+                job["name"] = args.name
+            form = {"job": json.dumps(job)}
+            if args.sigma3:
+                form["confining_pressures_mpa"] = args.sigma3
+            files = [("tests", (path.name, path.read_bytes(), "text/csv")) for path in args.files]
+            created = _check(client.post("/calibrations", data=form, files=files))
+            print(f"calibration {created['id']} queued: {args.url}{created['url']}")
+        elif args.command == "status":
+            print(json.dumps(_check(client.get(f"/calibrations/{args.id}")), indent=2))
+        else:
+            while True:
+                calibration = _check(client.get(f"/calibrations/{args.id}"))
+                print(progress_line(calibration), flush=True)
+                if calibration["status"] in _FINISHED:
+                    break
+                time.sleep(5.0)
+
+
+if __name__ == "__main__":
+    main()

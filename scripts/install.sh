@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Installs demcal on Debian 12: Yade from Debian's packages, Python packages in .venv.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+if ! dpkg -s yade >/dev/null 2>&1 || ! python3 -m venv --help >/dev/null 2>&1; then
+  $SUDO apt-get update
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends yade python3-venv python3-pip
+fi
+if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
+.venv/bin/python -m pip install --quiet --upgrade pip
+.venv/bin/python -m pip install --quiet -e '.[test]'
+# Yade runs in Debian's interpreter (it imports Yade as a module, opening no port).
+/usr/bin/python3 -c "import sys; sys.path.insert(0, '/usr/lib/x86_64-linux-gnu/yade-double/py'); import yade" \
+  >/dev/null
+echo "demcal installed: $(.venv/bin/python --version), Yade $(dpkg-query -W -f='${Version}' yade)"
