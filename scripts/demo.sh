@@ -17,7 +17,9 @@ echo $! >var/worker.pid
 echo "making the synthetic 'experimental' curves with real Yade (about 30 s)..."
 .venv/bin/python -m worker.synthetic --preset tiny --sigma3 5 --out var/demo
 for _ in $(seq 50); do .venv/bin/python -c "import httpx; httpx.get('$URL/health').raise_for_status()" 2>/dev/null && break; sleep 0.2; done
-.venv/bin/demcal --url "$URL" submit var/demo/synthetic_tiny_5MPa.csv \
-  --free em:5:120:38.9 --free phi_b:10:50:31.4 --preset tiny --max-evaluations 30 --name "demo: Table 3.2, tiny"
-echo "follow it:  .venv/bin/demcal --url $URL watch 1    or    $URL/calibrations   (API docs: $URL/docs)"
+SUBMITTED=$(.venv/bin/demcal --url "$URL" submit var/demo/synthetic_tiny_5MPa.csv \
+  --free em:5:120:38.9 --free phi_b:10:50:31.4 --preset tiny --max-evaluations 30 --name "demo: Table 3.2, tiny")
+echo "$SUBMITTED"
+ID=$(echo "$SUBMITTED" | sed -E 's/^calibration ([0-9]+) .*/\1/')
+echo "follow it:  .venv/bin/demcal --url $URL watch $ID    or    $URL/calibrations/$ID   (API docs: $URL/docs)"
 echo "logs: var/api.log var/worker.log"

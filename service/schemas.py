@@ -181,6 +181,13 @@ class CalibrationRequest(StrictModel):
     def max_evaluations(self) -> int:
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
 
+    def to_stored(self) -> dict:
+        """The request as the worker reads it: the sample's sizes and the evaluation limit made explicit."""
+        stored = self.model_dump(mode="json")
+        stored["sample"] = {"preset": self.sample.preset, **self.sample.geometry().to_dict()}
+        stored["optimizer"]["max_evaluations"] = self.max_evaluations()
+        return stored
+
 
 Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 

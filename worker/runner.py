@@ -41,7 +41,7 @@ _SUCCESS_REASONS = {
 }
 
 
-def problem_from_request(request: dict) -> tuple[CalibrationProblem, AnnealingSettings, SampleGeometry, int]:
+def problem_from_request(request: dict) -> tuple[CalibrationProblem, AnnealingSettings, SampleGeometry]:
     lab_tests = [
         LabTest(
             test["confining_pressure_mpa"],
@@ -57,7 +57,6 @@ def problem_from_request(request: dict) -> tuple[CalibrationProblem, AnnealingSe
         fixed=request.get("fixed", {}),
     )
     optimizer = request["optimizer"]
-    max_evaluations = optimizer["max_evaluations"] or 2 * len(parameters) * optimizer["max_chains"] + 1
     settings = AnnealingSettings(
         visiting_q=optimizer["visiting_q"],
         acceptance_q=optimizer["acceptance_q"],
@@ -65,13 +64,13 @@ def problem_from_request(request: dict) -> tuple[CalibrationProblem, AnnealingSe
         max_chains=optimizer["max_chains"],
         seed=optimizer["seed"],
         target_objective=optimizer["target_r2"],
-        max_evaluations=max_evaluations,
+        max_evaluations=optimizer["max_evaluations"],
     )
     sample = request["sample"]
     geometry = SampleGeometry(
         sample["width_mm"], sample["height_mm"], sample["mean_radius_mm"], sample["radius_fuzz"], sample["packing_seed"]
     )
-    return problem, settings, geometry, max_evaluations
+    return problem, settings, geometry
 
 
 def evaluation_row(calibration_id: int, record: EvaluationRecord) -> Evaluation:
@@ -139,7 +138,7 @@ def run_calibration(
         accepted_already = len(session.scalars(
             select(AcceptedPoint.id).where(AcceptedPoint.calibration_id == calibration_id)
         ).all())
-    problem, settings, geometry, _ = problem_from_request(request)
+    problem, settings, geometry = problem_from_request(request)
     simulator = make_simulator(geometry)
     lease = _LeaseKeeper(sessions, calibration_id, worker_id, lease_s)
     accepted_count = 0

@@ -8,9 +8,9 @@ Protocol (thesis section 3.2 / appendix B, corrected so that bonds survive):
 
 1. dense packing of the box: a seeded random cloud compacted against six
    walls by particle growth, before any bond exists (cached on disk);
-2. one step with interaction range gamma creates the JCFpm bonds, then the
-   detection factors go back to 1 -- the dense packing *is* the compaction,
-   particles are never grown after bonding;
+2. one step with interaction range gamma creates the (stress-free) JCFpm
+   bonds, then the detection factors go back to 1 -- the dense packing *is*
+   the compaction, particles are never grown after bonding;
 3. isotropic confinement to sigma3 by stress-controlled walls;
 4. axial (y) strain-controlled loading, lateral (x, z) walls held at sigma3,
    recorded every ``record_every_iterations`` steps until the post-peak drop,
@@ -32,6 +32,7 @@ import os
 import sys
 import tempfile
 import time
+import traceback
 
 # Yade's OpenMP loops sum forces in thread order: one thread keeps the results
 # bit-for-bit reproducible.  Must be set before Yade (libgomp) is loaded.
@@ -114,7 +115,8 @@ ESCAPE_DISTANCE_IN_RADII = 2.0
 PROGRESS_EVERY_ITERATIONS = 5000  # stdout progress line (and explosion check) period
 
 # TriaxialStressController.stress(i) takes the controller's boundary number,
-# not a body id; measured: 0, 1 are the x walls, 2, 3 the y walls, 4, 5 the z walls.
+# not a body id; measured: 0, 1 are the x walls, 2, 3 the y walls, 4, 5 the z walls
+# (with the walls as bodies 0..5, as here, both readings coincide).
 STRESS_INDEX = {"x": (0, 1), "y": (2, 3), "z": (4, 5)}
 AXIS_COMPONENT = {"x": 0, "y": 1, "z": 2}
 
@@ -268,19 +270,20 @@ def build_scene(cfg, spheres):
         tensileStrength=micro["tensile_strength_pa"], cohesion=micro["cohesion_pa"],
         frictionAngle=math.radians(micro["bond_friction_angle_deg"]),
         residualFrictionAngle=math.radians(micro["residual_friction_angle_deg"]),
-        density=sample["density_kg_m3"], label="rock"))
+        density=sample["density_kg_m3"]))
     # Frictionless platens.  Wall young = Em gives wall contacts the stiffness
     # of sphere-sphere contacts (kn ~ E r), so they do not need a smaller time
     # step than PWaveTimeStep() of the spheres (the thesis's 1e12 Pa walls
     # would be 20x stiffer than the sample's contacts).
     wall_mat = O.materials.append(FrictMat(
         young=micro["young_modulus_pa"], poisson=micro["stiffness_ratio"],
-        frictionAngle=0.0, density=0.0, label="platens"))
+        frictionAngle=0.0, density=0.0))
 
     # Walls first, so that their body ids 0..5 are the controller's defaults
-    # (left/right x, bottom/top y, back/front z).  They enclose the spheres'
-    # own bounding box: the packing is cropped with whole spheres, so the box
-    # given as input is slightly larger than the sample.
+    # (left/right x, bottom/top y, back/front z).  They are put on the
+    # spheres' bounding box: touching the packing's flat faces without the
+    # tiny overlaps left from the packing walls, which Em would turn into
+    # an initial platen stress.
     radii = [r for _, r in spheres]
     mn = [min(c[i] - r for c, r in spheres) for i in range(3)]
     mx = [max(c[i] + r for c, r in spheres) for i in range(3)]
@@ -288,21 +291,23 @@ def build_scene(cfg, spheres):
     for c, r in spheres:
         O.bodies.append(utils.sphere(c, r, material=sphere_mat))
 
-    sphere_aabb = Bo1_Sphere_Aabb(aabbEnlargeFactor=gamma, label="sphere_aabb")
-    sphere_geom = Ig2_Sphere_Sphere_ScGeom(interactionDetectionFactor=gamma, label="sphere_geom")
+    sphere_aabb = Bo1_Sphere_Aabb(aabbEnlargeFactor=gamma)
+    sphere_geom = Ig2_Sphere_Sphere_ScGeom(interactionDetectionFactor=gamma)
     # Bonds form for every contact created while O.iter < cohesiveTresholdIteration,
-    # i.e. in the first (bonding) step only.
+    # i.e. in the first (bonding) step only.  JCFpm takes each fresh contact's
+    # current distance as its equilibrium one (JCFpmPhys.initD), so the bonds
+    # start stress-free whatever the overlaps of the packing.
     triax = TriaxialStressController(
         thickness=0, internalCompaction=False, stressMask=0b111,
-        computeStressStrainInterval=STRESS_STRAIN_INTERVAL, label="triax")
+        computeStressStrainInterval=STRESS_STRAIN_INTERVAL)
     O.engines = [
         ForceResetter(),
         InsertionSortCollider([sphere_aabb, Bo1_Box_Aabb()]),
         InteractionLoop(
             [sphere_geom, Ig2_Box_Sphere_ScGeom()],
             [Ip2_FrictMat_FrictMat_FrictPhys(),
-             Ip2_JCFpmMat_JCFpmMat_JCFpmPhys(cohesiveTresholdIteration=1, label="bonding")],
-            [Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(label="jcfpm"),
+             Ip2_JCFpmMat_JCFpmMat_JCFpmPhys(cohesiveTresholdIteration=1)],
+            [Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(),
              Law2_ScGeom_FrictPhys_CundallStrack()]),
         triax,
         NewtonIntegrator(damping=micro["damping"], gravity=(0, 0, 0)),
@@ -366,8 +371,9 @@ def run_test(cfg):
     spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"])
     triax, sphere_aabb, sphere_geom, r_max = build_scene(cfg, spheres)
     n_spheres = len(spheres)
-    progress("packing: %d spheres, cache %s, %.1f s; dt = %.3e s"
-             % (n_spheres, "hit" if cache_hit else "miss", packing_seconds, O.dt))
+    progress("packing: %d spheres, mean radius %.4g m, cache %s, %.1f s; dt = %.3e s"
+             % (n_spheres, sum(r for _, r in spheres) / n_spheres,
+                "hit" if cache_hit else "miss", packing_seconds, O.dt))
 
     # --- bonding: one step with the enlarged range, then back to contact range
     advance(1)
@@ -415,7 +421,7 @@ def run_test(cfg):
     triax.goal2 = -strain_rate
 
     record_every = int(loading["record_every_iterations"])
-    max_iterations = int(loading["max_iterations"])
+    max_iterations = int(loading["max_iterations"])  # loading phase only
     max_strain = float(loading["max_axial_strain"])
     drop_ratio = POST_PEAK_RATIO_LOW_CONFINEMENT if sigma3 <= LOW_CONFINEMENT_PA else POST_PEAK_RATIO
     curves = {"axial_strain": [], "deviatoric_stress_mpa": [], "volumetric_strain": [],
@@ -499,7 +505,6 @@ def main(argv):
         print("simulation failed: %s" % exc, file=sys.stderr)
         return EXIT_SIMULATION_FAILED
     except Exception as exc:  # any other failure: report it, no output file
-        import traceback
         traceback.print_exc()
         print("error: %s: %s" % (type(exc).__name__, exc), file=sys.stderr)
         return EXIT_ERROR

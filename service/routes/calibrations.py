@@ -104,7 +104,7 @@ async def submit_calibration(request: Request, response: Response, session: Sess
         ) from None
     calibration = Calibration(
         status=CalibrationStatus.QUEUED,
-        request=job.model_dump(mode="json"),
+        request=job.to_stored(),
         max_evaluations=job.max_evaluations(),
         warnings=[],
     )

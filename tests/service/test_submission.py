@@ -23,7 +23,7 @@ def test_valid_submission_is_queued_with_a_location(client, valid_request, sessi
     assert calibration["status"] == "queued"
     assert calibration["max_evaluations"] == 3
     assert calibration["free_parameters"] == ["em_gpa", "phi_b_deg"]
-    assert calibration["sample"]["width_mm"] is None and calibration["sample"]["preset"] == "tiny"
+    assert calibration["sample"]["preset"] == "tiny" and calibration["sample"]["width_mm"] == 10.0
     assert queued_count(sessions) == 1
 
 

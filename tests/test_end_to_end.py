@@ -1,0 +1,124 @@
+"""The whole path, real: API and worker processes, SQLite file, HTTP, Yade.
+
+Tiny preset, one lab test (σ3 = 5 MPa) made by Yade with Table 3.2's
+microparameters, Em and φb free, a handful of evaluations.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from demcal.parameters import complete_microparameters
+from demcal.presets import SAMPLE_PRESETS
+from worker.simulator import YadeSimulator
+
+pytestmark = pytest.mark.yade
+EVALUATIONS = 4
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def synthetic_test(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("packings")
+    simulator = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=cache / "work", packing_cache_dir=cache)
+    (outcome,) = simulator(complete_microparameters({}), [5.0])
+    assert outcome.failure is None, outcome.log_tail
+    return {"confining_pressure_mpa": 5.0, **outcome.curves.to_lists()}, cache
+
+
+@pytest.fixture
+def running_service(tmp_path, synthetic_test):
+    _, packing_cache = synthetic_test
+    environment = {
+        **os.environ,
+        "DEMCAL_DATABASE_URL": f"sqlite:///{tmp_path / 'demcal.db'}",
+        "DEMCAL_WORK_DIR": str(tmp_path / "work"),
+        "DEMCAL_PACKING_CACHE_DIR": str(packing_cache),
+        "DEMCAL_POLL_INTERVAL_S": "0.2",
+    }
+    subprocess.run([sys.executable, "-m", "storage", "upgrade"], env=environment, check=True, capture_output=True)
+    port = free_port()
+    logs = {name: open(tmp_path / f"{name}.log", "wb") for name in ("api", "worker")}
+    processes = [
+        subprocess.Popen([sys.executable, "-m", "service", "--port", str(port)], env=environment,
+                         stdout=logs["api"], stderr=subprocess.STDOUT),
+        subprocess.Popen([sys.executable, "-m", "worker"], env=environment,
+                         stdout=logs["worker"], stderr=subprocess.STDOUT),
+    ]
+    url = f"http://127.0.0.1:{port}"
+    for _ in range(100):
+        try:
+            httpx.get(f"{url}/health").raise_for_status()
+            break
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    yield url, tmp_path
+    for process in processes:
+        process.terminate()
+    api, worker = processes
+    # uvicorn shuts down gracefully, then re-raises SIGTERM; the worker exits 0.
+    assert api.wait(timeout=30) in (0, -signal.SIGTERM)
+    assert worker.wait(timeout=30) == 0
+    for log in logs.values():
+        log.close()
+
+
+def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_test):
+    url, tmp_path = running_service
+    lab_test, _ = synthetic_test
+    started = time.monotonic()
+    with httpx.Client(base_url=url, timeout=30.0) as client:
+        response = client.post("/calibrations", json={
+            "name": "end to end",
+            "tests": [lab_test],
+            "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
+                           "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
+            "optimizer": {"max_evaluations": EVALUATIONS},
+            "sample": {"preset": "tiny"},
+        })
+        assert response.status_code == 202, response.text
+        location = response.headers["location"]
+        while (calibration := client.get(location).json())["status"] in ("queued", "running"):
+            assert time.monotonic() - started < 600, calibration
+            time.sleep(1.0)
+        worker_log = (tmp_path / "worker.log").read_text()
+        assert calibration["status"] == "succeeded", (calibration, worker_log[-3000:])
+        assert calibration["evaluations_done"] == EVALUATIONS and calibration["failed_evaluations"] == 0
+
+        evaluations = client.get(f"{location}/evaluations").json()["items"]
+        assert [e["index"] for e in evaluations] == list(range(EVALUATIONS))
+        assert evaluations[0]["parameters"] == {"em_gpa": 38.9, "phi_b_deg": 31.4}
+        for evaluation in evaluations:
+            assert evaluation["status"] == "succeeded" and evaluation["r2"] > 0.0
+            (test,) = evaluation["tests"]
+            diagnostics = test["diagnostics"]
+            assert diagnostics["spheres"] > 100 and diagnostics["time_step_s"] > 0
+            assert diagnostics["loading_iterations"] > 1000
+            assert 0 < diagnostics["bonds_at_loading_start"] <= diagnostics["bonds_created"]
+
+        accepted = client.get(f"{location}/accepted").json()
+        assert accepted and accepted[0]["evaluation_index"] == 0
+        by_index = {e["index"]: e for e in evaluations}
+        for point in accepted:
+            assert point["r2"] == by_index[point["evaluation_index"]]["r2"]
+
+        best = client.get(f"{location}/best").json()
+        assert best["r2"] == min(e["r2"] for e in evaluations) == calibration["best_r2"]
+        (best_test,) = best["tests"]
+        assert best_test["experimental"]["axial_strain"] == lab_test["axial_strain"]
+        assert len(best_test["simulated"]["axial_strain"]) > 10
+    print(f"end-to-end calibration: {time.monotonic() - started:.1f} s for {EVALUATIONS} evaluations")
