@@ -1,0 +1,75 @@
+"""The Yade triaxial test itself, at the tiny preset: does it behave like rock?"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from demcal.parameters import complete_microparameters
+from demcal.presets import SAMPLE_PRESETS
+from worker.simulator import YadeSimulator
+
+pytestmark = pytest.mark.yade
+TABLE_3_2 = complete_microparameters({})
+
+
+@pytest.fixture(scope="module")
+def simulator(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("yade")
+    return YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=directory / "work", packing_cache_dir=directory / "packings")
+
+
+@pytest.fixture(scope="module")
+def table32_runs(simulator):
+    outcomes = simulator(TABLE_3_2, [1.0, 10.0])
+    for outcome in outcomes:
+        assert outcome.failure is None, outcome.log_tail
+    return outcomes
+
+
+def test_strength_grows_with_confinement(table32_runs):
+    low, high = table32_runs
+    assert high.diagnostics["peak_deviatoric_stress_mpa"] > 1.3 * low.diagnostics["peak_deviatoric_stress_mpa"]
+
+
+def test_softening_after_the_peak_and_compaction_then_dilation(table32_runs):
+    for outcome in table32_runs:
+        curves, diagnostics = outcome.curves, outcome.diagnostics
+        assert diagnostics["stop_reason"] == "post_peak_drop"
+        peak = int(np.argmax(curves.deviatoric_stress_mpa))
+        assert 0 < peak < len(curves.deviatoric_stress_mpa) - 1
+        assert curves.deviatoric_stress_mpa[-1] < 0.95 * curves.deviatoric_stress_mpa[peak]
+        assert curves.axial_strain[0] == 0.0 and np.all(np.diff(curves.axial_strain) > 0)
+        most_compacted = int(np.argmax(curves.volumetric_strain))
+        assert curves.volumetric_strain[most_compacted] > 0.0
+        assert curves.volumetric_strain[-1] < curves.volumetric_strain[most_compacted]
+
+
+def test_bonds_survive_confinement_and_break_in_failure(table32_runs):
+    for outcome in table32_runs:
+        d = outcome.diagnostics
+        assert d["bonds_created"] > 5 * d["spheres"]  # γint = 1.5 gives a dense bond network
+        assert d["bonds_at_loading_start"] >= 0.95 * d["bonds_created"]
+        assert d["bonds_at_end"] < d["bonds_at_loading_start"]
+        assert d["confinement_converged"] and d["time_step_s"] > 0
+
+
+def test_single_threaded_runs_are_deterministic(simulator, table32_runs):
+    (again,) = simulator(TABLE_3_2, [1.0])
+    first = table32_runs[0]
+    assert again.diagnostics["packing_cache_hit"]
+    for name, values in first.curves.to_lists().items():
+        assert getattr(again.curves, name).tolist() == values
+
+
+def test_a_simulation_past_its_time_limit_is_killed_and_reported(tmp_path):
+    hasty = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=tmp_path, packing_cache_dir=tmp_path, timeout_s=1.0)
+    (outcome,) = hasty(TABLE_3_2, [5.0])
+    assert outcome.curves is None and outcome.failure == "simulation timed out after 1 s"
+    assert list(tmp_path.glob("sigma3-*")) == []  # its run folder is gone too
+
+
+def test_a_yade_error_is_reported_with_its_message(simulator):
+    (outcome,) = simulator({**TABLE_3_2, "em_gpa": -1.0}, [5.0])
+    assert outcome.failure and outcome.failure.startswith("Yade exited with code")
+    assert outcome.log_tail.strip()
