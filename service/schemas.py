@@ -280,8 +280,17 @@ class BestTestOut(BaseModel):
     confining_pressure_mpa: float
     r2: float | None
     experimental: CurvesOut
-    simulated: CurvesOut | None
+    simulated: CurvesOut
     diagnostics: dict
+
+
+class MacroComparisonOut(BaseModel):
+    """The thesis's Tables 4.2/4.5: what the lab measured against what the best fit gives."""
+
+    experimental: dict
+    simulated: dict
+    relative_difference: dict[str, float | None]
+    """(simulated − experimental)/|experimental| for E, ν, φ, C0 and each test's peak σd."""
 
 
 class BestOut(BaseModel):
@@ -291,3 +300,4 @@ class BestOut(BaseModel):
     parameters: dict[str, float]
     microparameters: dict[str, float]
     tests: list[BestTestOut]
+    macro_properties: MacroComparisonOut

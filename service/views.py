@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.macro import MacroProperties, macro_properties, relative_difference
 from service.schemas import (
     AcceptedPointOut,
     BestOut,
@@ -9,6 +11,7 @@ from service.schemas import (
     CalibrationSummary,
     CurvesOut,
     EvaluationOut,
+    MacroComparisonOut,
     TestResultOut,
 )
 from storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
@@ -77,6 +80,25 @@ def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
     )
 
 
+def macro_comparison(experimental: list[LabTest], simulated: list[LabTest]) -> MacroComparisonOut:
+    lab, model = macro_properties(experimental), macro_properties(simulated)
+
+    def envelope(properties: MacroProperties, field: str) -> float | None:
+        return getattr(properties.mohr_coulomb, field) if properties.mohr_coulomb else None
+
+    differences = {
+        "youngs_modulus": relative_difference(model.youngs_modulus_gpa, lab.youngs_modulus_gpa),
+        "poissons_ratio": relative_difference(model.poissons_ratio, lab.poissons_ratio),
+        "friction_angle": relative_difference(envelope(model, "friction_angle_deg"), envelope(lab, "friction_angle_deg")),
+        "ucs": relative_difference(envelope(model, "ucs_mpa"), envelope(lab, "ucs_mpa")),
+    }
+    for lab_test, model_test in zip(lab.tests, model.tests):
+        differences[f"peak_deviatoric_stress_{lab_test.confining_pressure_mpa:g}mpa"] = relative_difference(
+            model_test.peak_deviatoric_stress_mpa, lab_test.peak_deviatoric_stress_mpa
+        )
+    return MacroComparisonOut(experimental=lab.to_dict(), simulated=model.to_dict(), relative_difference=differences)
+
+
 def best(calibration: Calibration, row: Evaluation) -> BestOut:
     tests = []
     for lab_test, result, simulated in zip(calibration.request["tests"], row.tests, row.simulated_curves, strict=True):
@@ -89,10 +111,14 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
                     deviatoric_stress_mpa=lab_test["deviatoric_stress_mpa"],
                     volumetric_strain=lab_test["volumetric_strain"],
                 ),
-                simulated=CurvesOut(**simulated) if simulated else None,
+                simulated=CurvesOut(**simulated),
                 diagnostics=result["diagnostics"],
             )
         )
+    experimental = [LabTest(t.confining_pressure_mpa, TriaxialCurves.from_lists(**t.experimental.model_dump()))
+                    for t in tests]
+    simulated = [LabTest(t.confining_pressure_mpa, TriaxialCurves.from_lists(**t.simulated.model_dump()))
+                 for t in tests]
     return BestOut(
         calibration_id=calibration.id,
         evaluation_index=row.index,
@@ -100,4 +126,5 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
         parameters=row.parameters,
         microparameters=row.microparameters,
         tests=tests,
+        macro_properties=macro_comparison(experimental, simulated),
     )

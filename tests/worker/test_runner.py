@@ -45,6 +45,9 @@ def test_every_evaluation_and_accepted_point_is_stored_and_served(client, sessio
     all_r2 = [e["r2"] for e in evaluations["items"] + rest["items"]]
     assert best["r2"] == min(all_r2) == summary["best_r2"]
     assert len(best["tests"]) == 2 and len(best["tests"][0]["simulated"]["axial_strain"]) == 60
+    macro = best["macro_properties"]
+    assert macro["experimental"]["youngs_modulus_gpa"] > 0 and macro["simulated"]["youngs_modulus_gpa"] > 0
+    assert set(macro["relative_difference"]) >= {"youngs_modulus", "poissons_ratio", "peak_deviatoric_stress_1mpa"}
 
 
 def test_failures_are_recorded_with_reason_and_end_the_calibration(client, sessions, valid_request):
