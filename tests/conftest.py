@@ -2,10 +2,12 @@ import pytest
 from fastapi.testclient import TestClient
 
 from demcal.parameters import complete_microparameters
+from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings
 from service.main import create_app
 from storage.database import create_database_engine, create_session_factory, upgrade_database
 from tests.fakes import analytic_curves
+from worker.simulator import YadeSimulator
 
 
 @pytest.fixture
@@ -43,3 +45,22 @@ def valid_request():
         "optimizer": {"max_evaluations": 3},
         "sample": {"preset": "tiny"},
     }
+
+
+@pytest.fixture(scope="session")
+def packing_cache(tmp_path_factory):
+    """One packing cache for every Yade test: each sample is packed once per session."""
+    return tmp_path_factory.mktemp("packings")
+
+
+@pytest.fixture(scope="session")
+def synthetic_lab_tests(packing_cache):
+    """Real Yade curves at the tiny preset with Table 3.2's microparameters, by σ3 (MPa)."""
+    simulator = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
+    tests = {}
+    for outcome in simulator(complete_microparameters({}), [1.0, 5.0]):
+        assert outcome.failure is None, outcome.log_tail
+        tests[outcome.confining_pressure_mpa] = {
+            "confining_pressure_mpa": outcome.confining_pressure_mpa, **outcome.curves.to_lists()
+        }
+    return tests

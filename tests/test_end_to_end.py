@@ -6,20 +6,14 @@ microparameters, Em and φb free, a handful of evaluations.
 
 from __future__ import annotations
 
-import os
 import signal
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import httpx
 import pytest
 
-from demcal.parameters import complete_microparameters
-from demcal.presets import SAMPLE_PRESETS
-from worker.simulator import YadeSimulator
+from tests.processes import service_environment, start
 
 pytestmark = pytest.mark.yade
 EVALUATIONS = 4
@@ -31,34 +25,12 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def synthetic_test(tmp_path_factory):
-    cache = tmp_path_factory.mktemp("packings")
-    simulator = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=cache / "work", packing_cache_dir=cache)
-    (outcome,) = simulator(complete_microparameters({}), [5.0])
-    assert outcome.failure is None, outcome.log_tail
-    return {"confining_pressure_mpa": 5.0, **outcome.curves.to_lists()}, cache
-
-
 @pytest.fixture
-def running_service(tmp_path, synthetic_test):
-    _, packing_cache = synthetic_test
-    environment = {
-        **os.environ,
-        "DEMCAL_DATABASE_URL": f"sqlite:///{tmp_path / 'demcal.db'}",
-        "DEMCAL_WORK_DIR": str(tmp_path / "work"),
-        "DEMCAL_PACKING_CACHE_DIR": str(packing_cache),
-        "DEMCAL_POLL_INTERVAL_S": "0.2",
-    }
-    subprocess.run([sys.executable, "-m", "storage", "upgrade"], env=environment, check=True, capture_output=True)
+def running_service(tmp_path, packing_cache):
+    environment = service_environment(tmp_path, packing_cache)
     port = free_port()
-    logs = {name: open(tmp_path / f"{name}.log", "wb") for name in ("api", "worker")}
-    processes = [
-        subprocess.Popen([sys.executable, "-m", "service", "--port", str(port)], env=environment,
-                         stdout=logs["api"], stderr=subprocess.STDOUT),
-        subprocess.Popen([sys.executable, "-m", "worker"], env=environment,
-                         stdout=logs["worker"], stderr=subprocess.STDOUT),
-    ]
+    api = start("service", environment, tmp_path / "api.log", "--port", str(port))
+    worker = start("worker", environment, tmp_path / "worker.log")
     url = f"http://127.0.0.1:{port}"
     for _ in range(100):
         try:
@@ -67,19 +39,16 @@ def running_service(tmp_path, synthetic_test):
         except httpx.HTTPError:
             time.sleep(0.1)
     yield url, tmp_path
-    for process in processes:
-        process.terminate()
-    api, worker = processes
+    api.terminate()
+    worker.terminate()
     # uvicorn shuts down gracefully, then re-raises SIGTERM; the worker exits 0.
     assert api.wait(timeout=30) in (0, -signal.SIGTERM)
     assert worker.wait(timeout=30) == 0
-    for log in logs.values():
-        log.close()
 
 
-def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_test):
+def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_lab_tests):
     url, tmp_path = running_service
-    lab_test, _ = synthetic_test
+    lab_test = synthetic_lab_tests[5.0]
     started = time.monotonic()
     with httpx.Client(base_url=url, timeout=30.0) as client:
         response = client.post("/calibrations", json={
@@ -121,4 +90,5 @@ def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_test
         (best_test,) = best["tests"]
         assert best_test["experimental"]["axial_strain"] == lab_test["axial_strain"]
         assert len(best_test["simulated"]["axial_strain"]) > 10
+        assert best["macro_properties"]["simulated"]["tests"][0]["peak_deviatoric_stress_mpa"] > 0
     print(f"end-to-end calibration: {time.monotonic() - started:.1f} s for {EVALUATIONS} evaluations")

@@ -170,6 +170,7 @@ def write_json_atomically(path, data):
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(data, f)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are read by other users
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

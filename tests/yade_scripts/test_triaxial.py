@@ -14,9 +14,8 @@ TABLE_3_2 = complete_microparameters({})
 
 
 @pytest.fixture(scope="module")
-def simulator(tmp_path_factory):
-    directory = tmp_path_factory.mktemp("yade")
-    return YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=directory / "work", packing_cache_dir=directory / "packings")
+def simulator(packing_cache):
+    return YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
 
 
 @pytest.fixture(scope="module")

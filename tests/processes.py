@@ -1,0 +1,46 @@
+"""Real demcal processes for the end-to-end tests."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from storage.database import upgrade_database, create_database_engine
+
+
+def service_environment(tmp_path: Path, packing_cache: Path, **overrides: str) -> dict[str, str]:
+    """Settings for processes sharing one migrated SQLite file under tmp_path."""
+    database_url = f"sqlite:///{tmp_path / 'demcal.db'}"
+    create_database_engine(database_url).dispose()
+    upgrade_database(database_url)
+    return {
+        **os.environ,
+        "DEMCAL_DATABASE_URL": database_url,
+        "DEMCAL_WORK_DIR": str(tmp_path / "work"),
+        "DEMCAL_PACKING_CACHE_DIR": str(packing_cache),
+        "DEMCAL_POLL_INTERVAL_S": "0.2",
+        **overrides,
+    }
+
+
+def start(module: str, environment: dict[str, str], log_path: Path, *arguments: str) -> subprocess.Popen:
+    with open(log_path, "ab") as log:
+        return subprocess.Popen([sys.executable, "-m", module, *arguments], env=environment,
+                                stdout=log, stderr=subprocess.STDOUT)
+
+
+def yade_processes_under(directory: Path) -> list[int]:
+    """PIDs of running Yade simulations whose input lies under `directory`."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command_line = (entry / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if "triaxial.py" in command_line and str(directory) in command_line:
+            pids.append(int(entry.name))
+    return pids

@@ -1,0 +1,106 @@
+"""Workers as real processes over one SQLite file, with real Yade (tiny preset, σ3 = 1 MPa)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+from sqlalchemy import select
+
+from service.schemas import CalibrationRequest
+from storage.database import create_database_engine, create_session_factory
+from storage.models import AcceptedPoint, Calibration, Evaluation
+from tests.processes import service_environment, start, yade_processes_under
+
+pytestmark = pytest.mark.yade
+
+
+def submit(sessions, lab_test, evaluations) -> int:
+    request = CalibrationRequest.model_validate({
+        "tests": [lab_test],
+        "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9}, "phi_b_deg": {"lower": 10, "upper": 50}},
+        "optimizer": {"max_evaluations": evaluations, "seed": 20261213},
+        "sample": {"preset": "tiny"},
+    })
+    with sessions.begin() as session:
+        calibration = Calibration(request=request.to_stored(), max_evaluations=evaluations, warnings=[])
+        session.add(calibration)
+        session.flush()
+        return calibration.id
+
+
+def history(sessions, calibration_id):
+    with sessions() as session:
+        evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == calibration_id)
+                                      .order_by(Evaluation.index)).all()
+        accepted = session.scalars(select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id)
+                                   .order_by(AcceptedPoint.index)).all()
+        calibration = session.get(Calibration, calibration_id)
+        return {
+            "evaluations": [(e.index, e.parameters, e.objective) for e in evaluations],
+            "accepted": [(a.evaluation_index, a.parameters, a.objective) for a in accepted],
+            "final": (calibration.status, calibration.status_reason, calibration.best_objective,
+                      calibration.best_parameters, calibration.evaluations_done),
+        }
+
+
+def wait_for(condition, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.1)
+
+
+def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically(tmp_path, packing_cache,
+                                                                                 synthetic_lab_tests):
+    environment = service_environment(tmp_path, packing_cache, DEMCAL_LEASE_S="3")
+    engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
+    sessions = create_session_factory(engine)
+    lab_test, evaluations, killed_during = synthetic_lab_tests[1.0], 5, 2
+
+    reference = submit(sessions, lab_test, evaluations)
+    assert start("worker", environment, tmp_path / "reference.log", "--once").wait(timeout=600) == 0
+
+    interrupted = submit(sessions, lab_test, evaluations)
+    first = start("worker", environment, tmp_path / "first.log")
+    wait_for(lambda: history(sessions, interrupted)["final"][4] == killed_during, 300, "two evaluations")
+    wait_for(lambda: yade_processes_under(tmp_path), 60, "evaluation 3 to start")
+    os.kill(first.pid, signal.SIGKILL)
+    first.wait()
+    # Its Yade run dies with it (PR_SET_PDEATHSIG), leaving no orphan.
+    wait_for(lambda: not yade_processes_under(tmp_path), 10, "the orphaned Yade process to die")
+    assert history(sessions, interrupted)["final"][0] == "running"
+
+    second = start("worker", environment, tmp_path / "second.log")
+    wait_for(lambda: history(sessions, interrupted)["final"][0] != "running", 600, "the calibration to finish")
+    second.send_signal(signal.SIGTERM)
+    assert second.wait(timeout=30) == 0
+
+    assert history(sessions, interrupted) == history(sessions, reference)
+    second_log = (tmp_path / "second.log").read_text()
+    assert f"resuming after {killed_during} stored evaluations" in second_log
+    simulated_by_second = [line for line in second_log.splitlines() if f"calibration {interrupted}: evaluation" in line]
+    assert len(simulated_by_second) == evaluations - killed_during
+    engine.dispose()
+
+
+def test_two_workers_and_ten_calibrations_each_runs_exactly_once(tmp_path, packing_cache, synthetic_lab_tests):
+    environment = service_environment(tmp_path, packing_cache, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
+    engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
+    sessions = create_session_factory(engine)
+    ids = [submit(sessions, synthetic_lab_tests[1.0], 1) for _ in range(10)]
+    workers = [start("worker", environment, tmp_path / f"worker{i}.log", "--once") for i in range(2)]
+    assert [w.wait(timeout=600) for w in workers] == [0, 0]
+    claims = {i: [] for i in ids}
+    for i in range(2):
+        for line in (tmp_path / f"worker{i}.log").read_text().splitlines():
+            if "claimed calibration" in line:
+                claims[int(line.rsplit(" ", 1)[1])].append(i)
+    assert all(len(workers_) == 1 for workers_ in claims.values()), claims
+    assert {w for workers_ in claims.values() for w in workers_} == {0, 1}  # both took a share
+    for calibration_id in ids:
+        final = history(sessions, calibration_id)
+        assert final["final"][0] == "succeeded" and len(final["evaluations"]) == 1
+    engine.dispose()
