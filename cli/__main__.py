@@ -81,6 +81,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="demcal", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--url", default=os.environ.get("DEMCAL_URL", "http://127.0.0.1:8000"))
+    parser.add_argument("--api-key", default=os.environ.get("DEMCAL_API_KEY"),
+                        help="the team's key (default: $DEMCAL_API_KEY); make one with demcal-admin create-key")
     commands = parser.add_subparsers(dest="command", required=True)
     submit = commands.add_parser("submit", help="queue a calibration from CSV files")
     submit.add_argument("files", nargs="+", type=Path)
@@ -97,7 +99,9 @@ def main(argv: list[str] | None = None) -> None:
         command.add_argument("id", type=int)
     args = parser.parse_args(argv)
 
-    with httpx.Client(base_url=args.url, timeout=60.0) as client:
+    if not args.api_key:
+        parser.error("an API key is needed: --api-key or DEMCAL_API_KEY")
+    with httpx.Client(base_url=args.url, timeout=60.0, headers={"X-API-Key": args.api_key}) as client:
         if args.command == "submit":
             optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed)) if v}
             job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,

@@ -19,4 +19,4 @@ ENV PATH=/venv/bin:$PATH \
     DEMCAL_PACKING_CACHE_DIR=/data/packings
 VOLUME /data
 EXPOSE 8000
-CMD ["sh", "-c", "demcal-db upgrade && demcal-api --host 0.0.0.0 --port 8000"]
+CMD ["sh", "-c", "demcal-admin upgrade && demcal-api --host 0.0.0.0 --port 8000"]

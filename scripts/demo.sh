@@ -7,7 +7,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install.sh
 mkdir -p var
-.venv/bin/demcal-db upgrade
+.venv/bin/demcal-admin upgrade
+export DEMCAL_API_KEY="$(.venv/bin/demcal-admin create-key --team demo)"
+echo "$DEMCAL_API_KEY" >var/demo-api-key
 PORT="${DEMCAL_PORT:-8000}"
 URL="http://127.0.0.1:${PORT}"
 nohup .venv/bin/demcal-api --port "$PORT" >var/api.log 2>&1 &
@@ -21,5 +23,6 @@ SUBMITTED=$(.venv/bin/demcal --url "$URL" submit var/demo/synthetic_tiny_5MPa.cs
   --free em:5:120:38.9 --free phi_b:10:50:31.4 --preset tiny --max-evaluations 30 --name "demo: Table 3.2, tiny")
 echo "$SUBMITTED"
 ID=$(echo "$SUBMITTED" | sed -E 's/^calibration ([0-9]+) .*/\1/')
-echo "follow it:  .venv/bin/demcal --url $URL watch $ID    or    $URL/calibrations/$ID   (API docs: $URL/docs)"
+echo "follow it:  DEMCAL_API_KEY=\$(cat var/demo-api-key) .venv/bin/demcal --url $URL watch $ID"
+echo "       or:  curl -H \"X-API-Key: \$(cat var/demo-api-key)\" $URL/calibrations/$ID      (API docs: $URL/docs)"
 echo "logs: var/api.log var/worker.log"

@@ -13,7 +13,7 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
-UPGRADE_COMMAND = "demcal-db upgrade"
+UPGRADE_COMMAND = "demcal-admin upgrade"
 
 
 class SchemaOutdated(RuntimeError):

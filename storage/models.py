@@ -26,10 +26,35 @@ class CalibrationStatus:
     FINISHED = (SUCCEEDED, FAILED, CANCELLED)
 
 
+class Team(Base):
+    """A lab team: it sees its own calibrations and no one else's."""
+
+    __tablename__ = "teams"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+
+
+class ApiKey(Base):
+    """Only the key's SHA-256 is stored; `prefix` finds the row, the digest proves the key."""
+
+    __tablename__ = "api_keys"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    team_id: Mapped[int] = mapped_column(ForeignKey("teams.id", ondelete="CASCADE"), index=True)
+    prefix: Mapped[str] = mapped_column(String(16), unique=True)
+    key_sha256: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime)
+
+
 class Calibration(Base):
     __tablename__ = "calibrations"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    team_id: Mapped[int | None] = mapped_column(ForeignKey("teams.id", name="fk_calibrations_team_id_teams"), index=True)
+    """NULL only for calibrations submitted before teams existed (migration 0002): no key sees them."""
     status: Mapped[str] = mapped_column(String(16), index=True, default=CalibrationStatus.QUEUED)
     status_reason: Mapped[str | None] = mapped_column(Text)
     request: Mapped[dict] = mapped_column(JSON)

@@ -6,6 +6,7 @@ from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings
 from service.main import create_app
 from storage.database import create_database_engine, create_session_factory, upgrade_database
+from storage.keys import create_key
 from tests.fakes import analytic_curves
 from worker.simulator import YadeSimulator
 
@@ -26,9 +27,17 @@ def sessions(database_url):
 
 
 @pytest.fixture
-def client(database_url, tmp_path):
+def api_keys(sessions):
+    """A key for each of two teams."""
+    with sessions.begin() as session:
+        return {"lab-a": create_key(session, "lab-a"), "lab-b": create_key(session, "lab-b")}
+
+
+@pytest.fixture
+def client(database_url, tmp_path, api_keys):
+    """An HTTP client of team lab-a."""
     settings = Settings(database_url=database_url, work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings")
-    with TestClient(create_app(settings)) as test_client:
+    with TestClient(create_app(settings), headers={"X-API-Key": api_keys["lab-a"]}) as test_client:
         yield test_client
 
 

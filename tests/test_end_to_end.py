@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import signal
 import socket
+import subprocess
+import sys
 import time
 
 import httpx
@@ -28,6 +30,8 @@ def free_port() -> int:
 @pytest.fixture
 def running_service(tmp_path, packing_cache):
     environment = service_environment(tmp_path, packing_cache)
+    api_key = subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", "e2e"], env=environment,
+                             check=True, capture_output=True, text=True).stdout.strip()
     port = free_port()
     api = start("service", environment, tmp_path / "api.log", "--port", str(port))
     worker = start("worker", environment, tmp_path / "worker.log")
@@ -38,7 +42,7 @@ def running_service(tmp_path, packing_cache):
             break
         except httpx.HTTPError:
             time.sleep(0.1)
-    yield url, tmp_path
+    yield url, api_key, tmp_path
     api.terminate()
     worker.terminate()
     # uvicorn shuts down gracefully, then re-raises SIGTERM; the worker exits 0.
@@ -47,10 +51,11 @@ def running_service(tmp_path, packing_cache):
 
 
 def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_lab_tests):
-    url, tmp_path = running_service
+    url, api_key, tmp_path = running_service
     lab_test = synthetic_lab_tests[5.0]
     started = time.monotonic()
-    with httpx.Client(base_url=url, timeout=30.0) as client:
+    assert httpx.get(f"{url}/calibrations").status_code == 401
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
         response = client.post("/calibrations", json={
             "name": "end to end",
             "tests": [lab_test],

@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import undefer
 
 from service import views
-from service.deps import SessionDep
+from service.deps import SessionDep, TeamDep
 from service.schemas import (
     AcceptedPointOut,
     BestOut,
@@ -94,7 +94,7 @@ async def _submission_payload(request: Request) -> dict:
     openapi_extra=_SUBMISSION_BODY,
     summary="Queue a calibration (JSON, or multipart with one CSV per test)",
 )
-async def submit_calibration(request: Request, response: Response, session: SessionDep) -> CalibrationCreated:
+async def submit_calibration(request: Request, response: Response, session: SessionDep, team: TeamDep) -> CalibrationCreated:
     payload = await _submission_payload(request)
     try:
         job = CalibrationRequest.model_validate(payload)
@@ -103,6 +103,7 @@ async def submit_calibration(request: Request, response: Response, session: Sess
             [{"loc": ("body", *e["loc"]), "msg": e["msg"], "type": e["type"]} for e in error.errors()]
         ) from None
     calibration = Calibration(
+        team_id=team.id,
         status=CalibrationStatus.QUEUED,
         request=job.to_stored(),
         max_evaluations=job.max_evaluations(),
@@ -118,38 +119,42 @@ async def submit_calibration(request: Request, response: Response, session: Sess
 @router.get("", response_model=CalibrationPage, summary="List calibrations, newest first")
 def list_calibrations(
     session: SessionDep,
+    team: TeamDep,
     page: Annotated[int, Query(ge=1, le=1_000_000)] = 1,
     page_size: Annotated[int, Query(ge=1, le=100)] = 20,
 ) -> CalibrationPage:
-    total = session.scalar(select(func.count(Calibration.id)))
+    total = session.scalar(select(func.count(Calibration.id)).where(Calibration.team_id == team.id))
     calibrations = session.scalars(
-        select(Calibration).order_by(Calibration.id.desc()).offset((page - 1) * page_size).limit(page_size)
+        select(Calibration).where(Calibration.team_id == team.id)
+        .order_by(Calibration.id.desc()).offset((page - 1) * page_size).limit(page_size)
     )
     return CalibrationPage(
         items=[views.summary(c) for c in calibrations], total=total, page=page, page_size=page_size
     )
 
 
-def _get_calibration(session, calibration_id: int) -> Calibration:
+def _get_calibration(session, team, calibration_id: int) -> Calibration:
+    """The team's calibration; another team's is 404, as if it did not exist."""
     calibration = session.get(Calibration, calibration_id)
-    if calibration is None:
+    if calibration is None or calibration.team_id != team.id:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration_id} not found")
     return calibration
 
 
 @router.get("/{calibration_id}", response_model=CalibrationSummary)
-def get_calibration(calibration_id: int, session: SessionDep) -> CalibrationSummary:
-    return views.summary(_get_calibration(session, calibration_id))
+def get_calibration(calibration_id: int, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+    return views.summary(_get_calibration(session, team, calibration_id))
 
 
 @router.get("/{calibration_id}/evaluations", response_model=EvaluationPage, summary="Evaluations in order")
 def list_evaluations(
     calibration_id: int,
     session: SessionDep,
+    team: TeamDep,
     after: Annotated[int, Query(ge=-1, description="return evaluations with index > after")] = -1,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
 ) -> EvaluationPage:
-    _get_calibration(session, calibration_id)
+    _get_calibration(session, team, calibration_id)
     evaluations = list(
         session.scalars(
             select(Evaluation)
@@ -165,8 +170,8 @@ def list_evaluations(
 
 
 @router.get("/{calibration_id}/accepted", response_model=list[AcceptedPointOut], summary="Accepted points in order")
-def list_accepted(calibration_id: int, session: SessionDep) -> list[AcceptedPointOut]:
-    _get_calibration(session, calibration_id)
+def list_accepted(calibration_id: int, session: SessionDep, team: TeamDep) -> list[AcceptedPointOut]:
+    _get_calibration(session, team, calibration_id)
     points = session.scalars(
         select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id).order_by(AcceptedPoint.index)
     )
@@ -174,8 +179,8 @@ def list_accepted(calibration_id: int, session: SessionDep) -> list[AcceptedPoin
 
 
 @router.get("/{calibration_id}/best", response_model=BestOut, summary="Best parameters and curves per test")
-def get_best(calibration_id: int, session: SessionDep) -> BestOut:
-    calibration = _get_calibration(session, calibration_id)
+def get_best(calibration_id: int, session: SessionDep, team: TeamDep) -> BestOut:
+    calibration = _get_calibration(session, team, calibration_id)
     if calibration.best_evaluation_index is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration_id} has no successful evaluation yet")
     best = session.scalars(
@@ -192,8 +197,8 @@ def get_best(calibration_id: int, session: SessionDep) -> BestOut:
     response_model=CalibrationSummary,
     summary="Cancel: a queued calibration never starts, a running one stops after its current evaluation",
 )
-def cancel_calibration(calibration_id: int, session: SessionDep) -> CalibrationSummary:
-    calibration = _get_calibration(session, calibration_id)
+def cancel_calibration(calibration_id: int, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+    calibration = _get_calibration(session, team, calibration_id)
     if calibration.status in CalibrationStatus.FINISHED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"calibration {calibration_id} already {calibration.status}")
     request_cancel(session, calibration_id)
