@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 
@@ -17,20 +18,21 @@ class SampleGeometry:
     packing_seed: int = 1
 
     def estimated_spheres(self) -> int:
-        """About how many spheres a dense random packing (porosity ~0.37) holds."""
-        mean_volume = 4.0 / 3.0 * 3.141592653589793 * self.mean_radius_mm**3 * (1.0 + self.radius_fuzz**2)
-        return int(0.63 * self.width_mm**2 * self.height_mm / mean_volume)
+        """How many spheres the packing holds: solid fraction 0.57 in a walled box, as the Yade script packs."""
+        smallest, largest = self.mean_radius_mm * (1 - self.radius_fuzz), self.mean_radius_mm * (1 + self.radius_fuzz)
+        mean_cube = (largest**4 - smallest**4) / (4 * (largest - smallest)) if self.radius_fuzz else smallest**3
+        return round(0.57 * self.width_mm**2 * self.height_mm / (4.0 / 3.0 * math.pi * mean_cube))
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 SAMPLE_PRESETS: dict[str, SampleGeometry] = {
-    # For tests: about 300 spheres, ≤ 30 s per triaxial test on one core.
+    # For tests: about 480 spheres, 5–20 s per triaxial test on one core.
     "tiny": SampleGeometry(width_mm=10.0, height_mm=20.0, mean_radius_mm=0.8),
-    # About 1,500 spheres, ~5 minutes per test.
+    # About 1,600 spheres, about 2 minutes per test.
     "small": SampleGeometry(width_mm=15.0, height_mm=30.0, mean_radius_mm=0.8),
-    # The thesis's sample: 44.3 × 88.6 mm, ~38,000 spheres, hours per test.
+    # The thesis's sample: 44.3 × 88.6 mm, about 42,000 spheres here, hours per test.
     "paper": SampleGeometry(width_mm=44.311, height_mm=88.622, mean_radius_mm=0.8),
 }
 

@@ -122,9 +122,13 @@ class YadeSimulator:
                 microparameters, confining_pressure_mpa, self.sample, self.protocol, self.packing_cache_dir
             )))
             failure = self._run_process(input_path, output_path, log_path)
-            outcome = (_read_output(output_path, confining_pressure_mpa) if failure is None
-                       else SimulationOutcome(confining_pressure_mpa, None, failure=failure))
-            log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:] if outcome.failure else ""
+            log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
+            if failure is None:
+                outcome = _read_output(output_path, confining_pressure_mpa)
+            else:
+                last_lines = [line for line in log_tail.splitlines() if line.strip()][-1:]
+                outcome = SimulationOutcome(confining_pressure_mpa, None, failure=": ".join([failure, *last_lines]))
+            log_tail = log_tail if outcome.failure else ""
             return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started)
         finally:
             shutil.rmtree(run_dir, ignore_errors=True)

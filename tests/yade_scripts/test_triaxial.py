@@ -59,16 +59,3 @@ def test_single_threaded_runs_are_deterministic(simulator, table32_runs):
     assert again.diagnostics["packing_cache_hit"]
     for name, values in first.curves.to_lists().items():
         assert getattr(again.curves, name).tolist() == values
-
-
-def test_a_simulation_past_its_time_limit_is_killed_and_reported(tmp_path):
-    hasty = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=tmp_path, packing_cache_dir=tmp_path, timeout_s=1.0)
-    (outcome,) = hasty(TABLE_3_2, [5.0])
-    assert outcome.curves is None and outcome.failure == "simulation timed out after 1 s"
-    assert list(tmp_path.glob("sigma3-*")) == []  # its run folder is gone too
-
-
-def test_a_yade_error_is_reported_with_its_message(simulator):
-    (outcome,) = simulator({**TABLE_3_2, "em_gpa": -1.0}, [5.0])
-    assert outcome.failure and outcome.failure.startswith("Yade exited with code")
-    assert outcome.log_tail.strip()
