@@ -16,6 +16,7 @@ from demcal.presets import SAMPLE_PRESETS, SampleGeometry
 MAX_POINTS_PER_TEST = 20_000
 MAX_TESTS = 12
 MAX_SPHERES = 200_000
+MAX_DEVIATORIC_STRESS_MPA = 10_000.0
 _DEFAULTS = AnnealingSettings()
 
 # Physically admissible values, whatever the search bounds.
@@ -71,6 +72,11 @@ class LabTestIn(StrictModel):
             raise ValueError("volumetric_strain is zero everywhere")
         if max(abs(v) for v in self.axial_strain) > 1.0 or max(abs(v) for v in self.volumetric_strain) > 1.0:
             raise ValueError("strains are fractions: a magnitude above 1 (100 %) is not a triaxial test")
+        if max(abs(v) for v in self.deviatoric_stress_mpa) > MAX_DEVIATORIC_STRESS_MPA:
+            raise ValueError(
+                f"deviatoric_stress_mpa must be at most {MAX_DEVIATORIC_STRESS_MPA:g} MPa in magnitude: "
+                "is it in Pa or kPa?"
+            )
         return self
 
 

@@ -7,7 +7,6 @@ microparameters, Em and φb free, a handful of evaluations.
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -15,16 +14,10 @@ import time
 import httpx
 import pytest
 
-from tests.processes import service_environment, start
+from tests.processes import free_port, service_environment, start, wait_until_healthy
 
 pytestmark = pytest.mark.yade
 EVALUATIONS = 4
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 @pytest.fixture
@@ -36,12 +29,7 @@ def running_service(tmp_path, packing_cache):
     api = start("service", environment, tmp_path / "api.log", "--port", str(port))
     worker = start("worker", environment, tmp_path / "worker.log")
     url = f"http://127.0.0.1:{port}"
-    for _ in range(100):
-        try:
-            httpx.get(f"{url}/health").raise_for_status()
-            break
-        except httpx.HTTPError:
-            time.sleep(0.1)
+    wait_until_healthy(url)
     yield url, api_key, tmp_path
     api.terminate()
     worker.terminate()

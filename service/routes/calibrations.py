@@ -75,12 +75,17 @@ async def _submission_payload(request: Request) -> dict:
                 return await read_multipart(form)
         except UploadError as error:
             raise _invalid(error.location, str(error)) from None
+    if content_type and not content_type.startswith("application/json"):
+        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                            f"send application/json or multipart/form-data, not {content_type.split(';')[0]}")
     body = await request.body()
     if len(body) > MAX_BODY_BYTES:
         raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
     try:
-        payload = json.loads(body)
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
+        payload = json.loads(body.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _invalid(("body",), "not UTF-8 text (JSON must be UTF-8)") from None
+    except (json.JSONDecodeError, RecursionError) as error:
         raise _invalid(("body",), f"not valid JSON: {error}") from None
     if not isinstance(payload, dict):
         raise _invalid(("body",), "must be a JSON object")

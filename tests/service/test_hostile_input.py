@@ -1,0 +1,282 @@
+"""A corpus of bad submissions: each gets a 4xx naming the problem, none a 5xx, nothing is queued."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import httpx
+import pytest
+from sqlalchemy import func, select
+
+from storage.database import create_database_engine, create_session_factory
+from storage.keys import create_key
+from storage.models import Calibration
+from tests.conftest import lab_test_json
+from tests.processes import free_port, service_environment, start, wait_until_healthy
+
+
+GOOD_TEST = lab_test_json(5.0)
+GOOD_REQUEST = {
+    "tests": [GOOD_TEST],
+    "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9}, "phi_b_deg": {"lower": 10, "upper": 50}},
+    "optimizer": {"max_evaluations": 3},
+    "sample": {"preset": "tiny"},
+}
+HEADER = "axial_strain,deviatoric_stress_mpa,volumetric_strain"
+
+
+def good_csv(delimiter=",") -> str:
+    rows = zip(GOOD_TEST["axial_strain"], GOOD_TEST["deviatoric_stress_mpa"], GOOD_TEST["volumetric_strain"])
+    return "\n".join([HEADER.replace(",", delimiter)] + [delimiter.join(map(repr, row)) for row in rows]) + "\n"
+
+
+def mutated(path, value):
+    request = copy.deepcopy(GOOD_REQUEST)
+    target = request
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return request
+
+
+def json_cases():
+    body = json.dumps(GOOD_REQUEST)
+    for cut in range(1, len(body), max(1, len(body) // 60)):
+        yield f"truncated JSON at byte {cut}", body[:cut].encode()
+    for text in ["", "null", "[]", '"calibrate"', "42", "true", "{", "}", '{"tests": }', "{'tests': []}",
+                 "NaN", '{"tests": [1, 2,]}']:
+        yield f"not a calibration object: {text!r}", text.encode()
+    yield "invalid UTF-8", b'{"name": "\xff\xfe"}'
+    yield "UTF-16 encoded JSON", json.dumps(GOOD_REQUEST).encode("utf-16")
+    yield "deeply nested arrays", b"[" * 100_000 + b"]" * 100_000
+    yield "deeply nested objects", b'{"a":' * 50_000 + b"1" + b"}" * 50_000
+    yield "nested JSON inside a field", json.dumps(mutated(("name",), {"a": [[[[[]]]]]})).encode()
+
+
+FIELD_CASES = [
+    (("tests",), [], "at least 1 item"),
+    (("tests",), None, "valid list"),
+    (("tests",), "tests.csv", "valid list"),
+    (("tests",), [GOOD_TEST] * 2000, "at most 12 items"),
+    (("tests", 0), [], "valid dictionary"),
+    (("tests", 0, "confining_pressure_mpa"), "five", "valid number"),
+    (("tests", 0, "confining_pressure_mpa"), None, "valid number"),
+    (("tests", 0, "confining_pressure_mpa"), 0, "greater than 0"),
+    (("tests", 0, "confining_pressure_mpa"), 1e9, "less than or equal to 1000"),
+    (("tests", 0, "confining_pressure_mpa"), [5], "valid number"),
+    (("tests", 0, "axial_strain"), "0,0.001", "valid list"),
+    (("tests", 0, "axial_strain"), [0.0] * 60, "strictly increasing"),
+    (("tests", 0, "axial_strain"), list(reversed(GOOD_TEST["axial_strain"])), "strictly increasing"),
+    (("tests", 0, "axial_strain"), [i * 0.5 for i in range(60)], "magnitude above 1"),
+    (("tests", 0, "axial_strain"), [i * 1e-5 for i in range(59)] + [None], "valid number"),
+    (("tests", 0, "axial_strain"), [i * 1e-5 for i in range(30_000)], "equal lengths"),
+    (("tests", 0, "deviatoric_stress_mpa"), [1e12] * 60, "at most 10000 MPa"),
+    (("tests", 0, "deviatoric_stress_mpa"), [0.0] * 60, "zero everywhere"),
+    (("tests", 0, "deviatoric_stress_mpa"), ["1"] * 59 + ["x"], "valid number"),
+    (("tests", 0, "volumetric_strain"), [0.0] * 60, "zero everywhere"),
+    (("tests", 0, "volumetric_strain"), [3.0] * 60, "magnitude above 1"),
+    (("tests", 0, "volumetric_strain"), {"a": 1}, "valid list"),
+    (("tests", 0, "volumetric_strain"), [[0.1]] * 60, "valid number"),
+    (("parameters",), [], "valid dictionary"),
+    (("parameters",), {"em_gpa": [5, 120]}, "valid dictionary"),
+    (("parameters",), {"em_gpa": {"lower": 5}}, "Field required"),
+    (("parameters",), {"em_gpa": {"lower": "low", "upper": 1}}, "valid number"),
+    (("parameters",), {"em_gpa": {"lower": 120, "upper": 5}}, "must be below upper"),
+    (("parameters",), {"em_gpa": {"lower": -5, "upper": 5}}, "admissible range"),
+    (("parameters",), {"em_gpa": {"lower": 5, "upper": 1e300}}, "admissible range"),
+    (("parameters",), {"damping": {"lower": 0.1, "upper": 1.5}}, "admissible range"),
+    (("parameters",), {"ks_kn": {"lower": 0.2, "upper": 0.8, "start": 0.9}}, "must lie within"),
+    (("parameters",), {"em_gpa": {"lower": 5, "upper": 10, "step": 1}}, "Extra inputs"),
+    (("parameters",), {"EM": {"lower": 5, "upper": 10}}, "unknown parameter"),
+    (("parameters",), {"": {"lower": 5, "upper": 10}}, "unknown parameter"),
+    (("parameters",), {"em_gpa" * 1000: {"lower": 5, "upper": 10}}, "unknown parameter"),
+    (("fixed",), {"c_mpa": "forty"}, "valid number"),
+    (("fixed",), {"gravity": 9.81}, "unknown parameter"),
+    (("fixed",), {"t_mpa": -1}, "admissible range"),
+    (("fixed",), [1, 2], "valid dictionary"),
+    (("optimizer",), "fast", "valid dictionary"),
+    (("optimizer", "visiting_q"), 3.5, "less than 3"),
+    (("optimizer", "visiting_q"), 1.0, "greater than 1"),
+    (("optimizer", "acceptance_q"), 2.0, "less than or equal to 1"),
+    (("optimizer", "initial_temperature"), -10, "greater than 0.01"),
+    (("optimizer", "max_chains"), 0, "greater than or equal to 1"),
+    (("optimizer", "max_chains"), 1.5, "valid integer"),
+    (("optimizer", "seed"), -1, "greater than or equal to 0"),
+    (("optimizer", "seed"), "419303a", "valid integer"),
+    (("optimizer", "target_r2"), -0.1, "greater than or equal to 0"),
+    (("optimizer", "max_evaluations"), 10**9, "less than or equal to 100000"),
+    (("optimizer", "local_search"), True, "Extra inputs"),
+    (("sample",), "tiny", "valid dictionary"),
+    (("sample",), {"preset": "tiny", "width_mm": 10}, "not both"),
+    (("sample",), {"width_mm": 10}, "all required"),
+    (("sample",), {"width_mm": 10, "height_mm": 20, "mean_radius_mm": 0.001}, "spheres"),
+    (("sample",), {"width_mm": 1, "height_mm": 2, "mean_radius_mm": 0.8}, "at least 4 largest sphere radii"),
+    (("sample",), {"width_mm": -10, "height_mm": 20, "mean_radius_mm": 0.8}, "greater than 0"),
+    (("sample",), {"preset": "tiny", "radius_fuzz": 1.0}, "less than 1"),
+    (("name",), "x" * 10_000, "at most 200 characters"),
+    (("name",), 42, "valid string"),
+    (("priority",), "high", "Extra inputs"),
+]
+for name in ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain"):
+    for bad in (float("nan"), float("inf"), float("-inf")):
+        for position in (0, 30, 59):
+            values = list(GOOD_TEST[name])
+            values[position] = bad
+            FIELD_CASES.append((("tests", 0, name), values, "finite number"))
+    FIELD_CASES.append((("tests", 0, name), GOOD_TEST[name][:9], "equal lengths"))
+for short in range(0, 10):
+    FIELD_CASES.append((("tests", 0), {**{k: v[:short] for k, v in GOOD_TEST.items() if k != "confining_pressure_mpa"},
+                                       "confining_pressure_mpa": 5.0}, f"at least 10 points, got {short}"))
+FIELD_CASES.append((("tests",), [GOOD_TEST, GOOD_TEST], "duplicate confining_pressure_mpa 5"))
+
+
+def csv_cases():
+    text = good_csv()
+    lines = text.splitlines()
+    yield "empty file", b"", "empty"
+    yield "only blank lines", b"\n\n\n", "empty"
+    yield "header but no rows", (HEADER + "\n").encode(), "no data rows"
+    yield "no header", "\n".join(lines[1:]).encode(), "header row lacks"
+    yield "wrong column names", text.replace("deviatoric_stress_mpa", "q").encode(), "deviatoric_stress_mpa"
+    yield "space delimited", text.replace(",", " ").encode(), "header row lacks"
+    yield "pipe delimited", text.replace(",", "|").encode(), "header row lacks"
+    yield "UTF-16", text.encode("utf-16"), "not UTF-8"
+    yield "latin-1 bytes", (HEADER + "\n0,1,\xb5\n").encode("latin-1"), "not UTF-8"
+    yield "binary garbage", bytes(range(256)) * 4, "not UTF-8"
+    yield "truncated row", "\n".join(lines[:20] + ["0.0021,3"]).encode(), "not a number"
+    yield "text in a number", "\n".join(lines[:5] + ["0.0005,abc,0.0001"] + lines[6:]).encode(), "not a number"
+    yield "comma decimal with semicolons", text.replace(",", ";").replace(".", ",").encode(), "not a number"
+    yield "nan in file", "\n".join(lines[:5] + ["0.0005,nan,0.0001"] + lines[6:]).encode(), "finite number"
+    yield "inf in file", "\n".join(lines[:5] + ["0.0005,inf,0.0001"] + lines[6:]).encode(), "finite number"
+    yield "duplicated strain", "\n".join(lines[:5] + [lines[4]] + lines[5:]).encode(), "strictly increasing"
+    yield "decreasing strain", "\n".join([lines[0]] + lines[1:][::-1]).encode(), "strictly increasing"
+    yield "percent strain", "\n".join([lines[0]] + [
+        ",".join([str(float(a) * 1000), s, v]) for a, s, v in (line.split(",") for line in lines[1:])]).encode(), \
+        "magnitude above 1"
+    yield "stress in Pa", "\n".join([lines[0]] + [
+        ",".join([a, str(float(s) * 1e6 + 1), v]) for a, s, v in (line.split(",") for line in lines[1:])]).encode(), \
+        "at most 10000 MPa"
+    yield "too few rows", "\n".join(lines[:6]).encode(), "at least 10 points"
+    yield "over the size limit", (text + "9" * (6 * 1024 * 1024)).encode(), "larger than 5 MiB"
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """One real API process for the whole corpus, so the last test sees what the corpus left."""
+    directory = tmp_path_factory.mktemp("hostile")
+    environment = service_environment(directory, directory / "packings")
+    engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
+    sessions = create_session_factory(engine)
+    with sessions.begin() as session:
+        key = create_key(session, "lab-a")
+    port = free_port()
+    api = start("service", environment, directory / "api.log", "--port", str(port))
+    url = f"http://127.0.0.1:{port}"
+    wait_until_healthy(url)
+    with httpx.Client(base_url=url, headers={"X-API-Key": key}, timeout=60.0) as client:
+        yield client, sessions
+    api.terminate()
+    api.wait(timeout=30)
+    engine.dispose()
+
+
+@pytest.fixture
+def client(live):
+    return live[0]
+
+
+@pytest.fixture
+def sessions(live):
+    return live[1]
+
+
+def count_calibrations(sessions) -> int:
+    with sessions() as session:
+        return session.scalar(select(func.count(Calibration.id)))
+
+
+JSON_CASES = list(json_cases())
+CSV_CASES = list(csv_cases())
+
+
+@pytest.mark.parametrize("case, body", JSON_CASES, ids=[c for c, _ in JSON_CASES])
+def test_malformed_bodies(client, sessions, case, body):
+    response = client.post("/calibrations", content=body, headers={"content-type": "application/json"})
+    assert 400 <= response.status_code < 500, (case, response.text[:500])
+    assert response.json()["detail"]
+    assert count_calibrations(sessions) == 0
+
+
+@pytest.mark.parametrize("path, value, message", FIELD_CASES,
+                         ids=[f"{'.'.join(map(str, p))[:40]}-{m[:30]}" for p, _, m in FIELD_CASES])
+def test_invalid_fields(client, sessions, path, value, message):
+    response = client.post("/calibrations", content=json.dumps(mutated(path, value)),
+                           headers={"content-type": "application/json"})
+    assert response.status_code == 422, response.text[:500]
+    assert any(message in d["msg"] for d in response.json()["detail"]), response.json()["detail"][:3]
+    assert count_calibrations(sessions) == 0
+
+
+@pytest.mark.parametrize("case, content, message", CSV_CASES, ids=[c for c, _, _ in CSV_CASES])
+def test_bad_csv_files(client, sessions, case, content, message):
+    job = {k: v for k, v in GOOD_REQUEST.items() if k != "tests"}
+    response = client.post("/calibrations", data={"job": json.dumps(job)},
+                           files=[("tests", ("lab_5MPa.csv", content, "text/csv"))])
+    assert response.status_code == 422, (case, response.text[:500])
+    assert any(message in d["msg"] for d in response.json()["detail"]), (case, response.json())
+    assert count_calibrations(sessions) == 0
+
+
+def form(job=None, pressures=None, files=()):
+    """Multipart parts: the job and σ3 as plain fields, the CSVs as files."""
+    parts = [] if job is None else [("job", (None, job))]
+    parts += [] if pressures is None else [("confining_pressures_mpa", (None, pressures))]
+    return parts + [("tests", (name, content, "text/csv")) for name, content in files]
+
+
+JOB = json.dumps({"parameters": GOOD_REQUEST["parameters"]})
+ONE_FILE = [("a_5MPa.csv", good_csv().encode())]
+MULTIPART_CASES = [
+    ("no job part", form(files=ONE_FILE), "'job' part"),
+    ("job is not JSON", form("{tests", files=ONE_FILE), "not valid JSON"),
+    ("job is a list", form("[]", files=ONE_FILE), "must be a JSON object"),
+    ("tests in the job too", form(json.dumps(GOOD_REQUEST), files=ONE_FILE), "tests come as CSV files"),
+    ("no files", form(JOB), "at least one CSV"),
+    ("pressure count mismatch", form(JOB, "1,5", [("a.csv", good_csv().encode())]), "2 pressures for 1 files"),
+    ("pressure not a number", form(JOB, "five", [("a.csv", good_csv().encode())]), "numbers separated by commas"),
+    ("no pressure anywhere", form(JOB, files=[("a.csv", good_csv().encode())]), "no confining pressure"),
+    ("thousands of files", form(JOB, files=[(f"t_{i}MPa.csv", b"x") for i in range(2000)]), "Too many files"),
+]
+
+
+@pytest.mark.parametrize("case, parts, message", MULTIPART_CASES, ids=[c[0] for c in MULTIPART_CASES])
+def test_bad_multipart_forms(client, sessions, case, parts, message):
+    response = client.post("/calibrations", files=parts)
+    assert 400 <= response.status_code < 500, (case, response.text[:300])
+    assert message in json.dumps(response.json()), (case, response.json())
+    assert count_calibrations(sessions) == 0
+
+
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", "application/xml"])
+def test_other_media_types_are_415(client, sessions, content_type):
+    response = client.post("/calibrations", content=json.dumps(GOOD_REQUEST), headers={"content-type": content_type})
+    assert response.status_code == 415 and "application/json" in response.json()["detail"]
+    assert count_calibrations(sessions) == 0
+
+
+def test_a_body_over_the_size_limit_is_413(client, sessions):
+    response = client.post("/calibrations", content=b" " * (33 * 1024 * 1024),
+                           headers={"content-type": "application/json"})
+    assert response.status_code == 413
+    assert count_calibrations(sessions) == 0
+
+
+def test_the_corpus_has_at_least_200_cases():
+    size = len(JSON_CASES) + len(FIELD_CASES) + len(CSV_CASES) + len(MULTIPART_CASES) + 3 + 1
+    assert size >= 200, size
+
+
+def test_the_service_is_still_up_and_accepts_a_good_job_after_the_corpus(client):
+    assert client.get("/health").json() == {"status": "ok"}
+    assert client.post("/calibrations", json=GOOD_REQUEST).status_code == 202
