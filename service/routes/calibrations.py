@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Query, Request, Response, status
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 from sqlalchemy import func, select
@@ -29,6 +29,8 @@ from storage.queue import request_cancel
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
+# SQLite integers are 64-bit: a larger id is not "not found", it cannot exist.
+CalibrationId = Annotated[int, Path(ge=1, le=2**63 - 1)]
 
 _SUBMISSION_BODY = {
     "requestBody": {
@@ -147,16 +149,16 @@ def _get_calibration(session, team, calibration_id: int) -> Calibration:
 
 
 @router.get("/{calibration_id}", response_model=CalibrationSummary)
-def get_calibration(calibration_id: int, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+def get_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
     return views.summary(_get_calibration(session, team, calibration_id))
 
 
 @router.get("/{calibration_id}/evaluations", response_model=EvaluationPage, summary="Evaluations in order")
 def list_evaluations(
-    calibration_id: int,
+    calibration_id: CalibrationId,
     session: SessionDep,
     team: TeamDep,
-    after: Annotated[int, Query(ge=-1, description="return evaluations with index > after")] = -1,
+    after: Annotated[int, Query(ge=-1, le=2**31, description="return evaluations with index > after")] = -1,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
 ) -> EvaluationPage:
     _get_calibration(session, team, calibration_id)
@@ -175,7 +177,7 @@ def list_evaluations(
 
 
 @router.get("/{calibration_id}/accepted", response_model=list[AcceptedPointOut], summary="Accepted points in order")
-def list_accepted(calibration_id: int, session: SessionDep, team: TeamDep) -> list[AcceptedPointOut]:
+def list_accepted(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> list[AcceptedPointOut]:
     _get_calibration(session, team, calibration_id)
     points = session.scalars(
         select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id).order_by(AcceptedPoint.index)
@@ -184,7 +186,7 @@ def list_accepted(calibration_id: int, session: SessionDep, team: TeamDep) -> li
 
 
 @router.get("/{calibration_id}/best", response_model=BestOut, summary="Best parameters and curves per test")
-def get_best(calibration_id: int, session: SessionDep, team: TeamDep) -> BestOut:
+def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> BestOut:
     calibration = _get_calibration(session, team, calibration_id)
     if calibration.best_evaluation_index is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration_id} has no successful evaluation yet")
@@ -202,7 +204,7 @@ def get_best(calibration_id: int, session: SessionDep, team: TeamDep) -> BestOut
     response_model=CalibrationSummary,
     summary="Cancel: a queued calibration never starts, a running one stops after its current evaluation",
 )
-def cancel_calibration(calibration_id: int, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+def cancel_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
     calibration = _get_calibration(session, team, calibration_id)
     if calibration.status in CalibrationStatus.FINISHED:
         raise HTTPException(status.HTTP_409_CONFLICT, f"calibration {calibration_id} already {calibration.status}")
