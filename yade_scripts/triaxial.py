@@ -486,6 +486,7 @@ def run_test(cfg):
         "packing_cache_hit": cache_hit,
         "packing_seconds": packing_seconds,
         "wall_seconds": time.time() - t_start,
+        "cpu_seconds": time.process_time(),
         "yade_version": yade.config.version,
     }
     return curves

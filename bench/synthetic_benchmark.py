@@ -1,0 +1,166 @@
+"""The thesis's synthetic benchmark (Table 4.1), through the real service.
+
+    .venv/bin/python bench/synthetic_benchmark.py --preset tiny --seeds 419303 1 2 --max-evaluations 120
+
+1. "Experimental" curves: Yade with Table 3.2's microparameters at σ3 = 1, 5, 10 MPa.
+2. An API and a worker process on the benchmark's own SQLite file
+   (var/bench-<preset>/demcal.db); one calibration of (φb, t, Em) per seed from
+   the thesis's x0 = (31.4°, 9.0 MPa, 38.9 GPa) within φb 10–50°, t 1–15 MPa,
+   Em 5–120 GPa, qv 2.2, qa −5, T0 10, stop at R2 ≤ 2e-4 or the evaluation cap.
+3. Rows for docs/benchmarks.md: evaluations until R2 ≤ 2e-4 and ≤ 1e-3, wall and
+   Yade CPU time, recovered parameters and their relative errors.
+
+Resumable: everything lives in that SQLite file. Run the same command again
+after an interruption; calibrations already submitted are not submitted again,
+and the worker resumes an interrupted one by replaying its stored evaluations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from demcal.parameters import complete_microparameters  # noqa: E402
+from storage.database import create_database_engine, create_session_factory, upgrade_database  # noqa: E402
+from storage.keys import create_key  # noqa: E402
+
+TRUTH = complete_microparameters({})
+FREE = {"phi_b_deg": (10.0, 50.0, 31.4), "t_mpa": (1.0, 15.0, 9.0), "em_gpa": (5.0, 120.0, 38.9)}
+PRESSURES = (1.0, 5.0, 10.0)
+
+
+def lab_tests(preset: str, directory: Path, environment: dict) -> list[dict]:
+    csv_dir = directory / "lab"
+    if not all((csv_dir / f"synthetic_{preset}_{p:g}MPa.csv").exists() for p in PRESSURES):
+        subprocess.run([sys.executable, "-m", "worker.synthetic", "--preset", preset, "--sigma3",
+                        *map(str, PRESSURES), "--out", str(csv_dir)], env=environment, check=True, cwd=ROOT)
+    tests = []
+    for pressure in PRESSURES:
+        lines = (csv_dir / f"synthetic_{preset}_{pressure:g}MPa.csv").read_text().split()
+        columns = list(zip(*(map(float, line.split(",")) for line in lines[1:])))
+        tests.append({"confining_pressure_mpa": pressure, "axial_strain": list(columns[0]),
+                      "deviatoric_stress_mpa": list(columns[1]), "volumetric_strain": list(columns[2])})
+    return tests
+
+
+def row(client: httpx.Client, calibration: dict) -> dict:
+    evaluations, after = [], -1
+    while True:
+        page = client.get(f"/calibrations/{calibration['id']}/evaluations", params={"after": after, "limit": 500}).json()
+        evaluations += page["items"]
+        if page["next_after"] is None:
+            break
+        after = page["next_after"]
+
+    def first_at_or_below(threshold):
+        hits = [e["index"] + 1 for e in evaluations if e["r2"] is not None and e["r2"] <= threshold]
+        return hits[0] if hits else None
+
+    best = calibration["best_parameters"] or {}
+    return {
+        "calibration_id": calibration["id"],
+        "status": calibration["status"],
+        "status_reason": calibration["status_reason"],
+        "evaluations": len(evaluations),
+        "evaluations_to_2e-4": first_at_or_below(2e-4),
+        "evaluations_to_1e-3": first_at_or_below(1e-3),
+        "wall_seconds": calibration["elapsed_s"],
+        "yade_cpu_seconds": sum(t["diagnostics"].get("cpu_seconds", 0.0) for e in evaluations for t in e["tests"]),
+        "best_r2": calibration["best_r2"],
+        "best_parameters": best,
+        "relative_errors": {name: abs(best[name] - TRUTH[name]) / TRUTH[name] for name in best},
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", default="tiny")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[419303, 1, 2])
+    parser.add_argument("--max-evaluations", type=int, default=120)
+    parser.add_argument("--port", type=int, default=8765)
+    args = parser.parse_args()
+    directory = ROOT / "var" / f"bench-{args.preset}"
+    directory.mkdir(parents=True, exist_ok=True)
+    database_url = f"sqlite:///{directory / 'demcal.db'}"
+    create_database_engine(database_url).dispose()
+    upgrade_database(database_url)
+    environment = {**os.environ, "DEMCAL_DATABASE_URL": database_url,
+                   "DEMCAL_WORK_DIR": str(directory / "work"), "DEMCAL_LEASE_S": "20"}
+    key_file = directory / "api-key"
+    if not key_file.exists():
+        with create_session_factory(create_database_engine(database_url)).begin() as session:
+            key_file.write_text(create_key(session, "benchmark"))
+    tests = lab_tests(args.preset, directory, environment)
+
+    url = f"http://127.0.0.1:{args.port}"
+    with open(directory / "api.log", "ab") as api_log, open(directory / "worker.log", "ab") as worker_log:
+        api = subprocess.Popen([sys.executable, "-m", "service", "--port", str(args.port)], env=environment,
+                               stdout=api_log, stderr=subprocess.STDOUT, cwd=ROOT)
+        worker = subprocess.Popen([sys.executable, "-m", "worker"], env=environment,
+                                  stdout=worker_log, stderr=subprocess.STDOUT, cwd=ROOT)
+    try:
+        for _ in range(200):
+            try:
+                httpx.get(f"{url}/health").raise_for_status()
+                break
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        with httpx.Client(base_url=url, headers={"X-API-Key": key_file.read_text()}, timeout=60.0) as client:
+            existing = {c["name"]: c["id"] for c in client.get("/calibrations", params={"page_size": 100}).json()["items"]}
+            ids = []
+            for seed in args.seeds:
+                name = f"bench {args.preset} seed {seed} max {args.max_evaluations}"
+                if name not in existing:
+                    existing[name] = client.post("/calibrations", json={
+                        "name": name, "tests": tests,
+                        "parameters": {n: {"lower": lo, "upper": hi, "start": x0} for n, (lo, hi, x0) in FREE.items()},
+                        "optimizer": {"seed": seed, "max_evaluations": args.max_evaluations},
+                        "sample": {"preset": args.preset},
+                    }).raise_for_status().json()["id"]
+                ids.append(existing[name])
+            while True:
+                calibrations = [client.get(f"/calibrations/{i}").json() for i in ids]
+                rows = [row(client, c) | {"seed": seed} for c, seed in zip(calibrations, args.seeds)]
+                (directory / "results.json").write_text(json.dumps(rows, indent=2))
+                print(" | ".join(f"#{c['id']} {c['status']} {c['evaluations_done']} best {c['best_r2']}"
+                                 for c in calibrations), flush=True)
+                if all(c["status"] in ("succeeded", "failed", "cancelled") for c in calibrations):
+                    break
+                time.sleep(30)
+    finally:
+        worker.send_signal(signal.SIGTERM)
+        api.send_signal(signal.SIGTERM)
+        worker.wait(timeout=60)
+        api.wait(timeout=60)
+    print(markdown(rows))
+
+
+def markdown(rows: list[dict]) -> str:
+    def number(value, pattern):
+        return "—" if value is None else format(value, pattern)
+
+    lines = ["| seed | status | evaluations | to R2 ≤ 1e-3 | to R2 ≤ 2e-4 | best R2·1e5 | φb ° (err) | t MPa (err) "
+             "| Em GPa (err) | wall h | Yade CPU h |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        p, e = r["best_parameters"], r["relative_errors"]
+        cells = [f"{p[n]:.2f} ({100 * e[n]:.1f} %)" if n in p else "—" for n in ("phi_b_deg", "t_mpa", "em_gpa")]
+        lines.append(f"| {r['seed']} | {r['status']} | {r['evaluations']} | {number(r['evaluations_to_1e-3'], 'd')} "
+                     f"| {number(r['evaluations_to_2e-4'], 'd')} | {number(r['best_r2'] and r['best_r2'] * 1e5, '.2f')} "
+                     f"| {' | '.join(cells)} | {number(r['wall_seconds'] and r['wall_seconds'] / 3600, '.2f')} "
+                     f"| {r['yade_cpu_seconds'] / 3600:.2f} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
