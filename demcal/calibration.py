@@ -11,6 +11,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
+import numpy as np
+
 from demcal.annealing import AcceptedPoint, AnnealingResult, AnnealingSettings, Proposal, anneal
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.objective import CurvesDoNotOverlap, TestScore, objective_value, score_test
@@ -72,8 +74,11 @@ class CalibrationProblem:
     def names(self) -> list[str]:
         return list(self.bounds)
 
-    def start_point(self) -> list[float]:
-        """Given starts; the middle of the bounds for a parameter without one."""
+    def start_point(self, random_seed: int | None = None) -> list[float]:
+        """Given starts, the middle of the bounds for a parameter without one; or a random point for the seed."""
+        if random_seed is not None:
+            rng = np.random.default_rng(random_seed)
+            return [float(rng.uniform(low, high)) for low, high in self.bounds.values()]
         return [self.start.get(name, 0.5 * (low + high)) for name, (low, high) in self.bounds.items()]
 
 
@@ -138,6 +143,7 @@ def calibrate(
     on_accept: Callable[[AcceptedPoint], None] = lambda point: None,
     should_stop: Callable[[], str | None] = lambda: None,
     replay: Sequence[StoredEvaluation] = (),
+    start: Sequence[float] | None = None,
 ) -> AnnealingResult:
     """Run GSA until convergence, the evaluation limit, a stop request or too many failures.
 
@@ -176,7 +182,7 @@ def calibrate(
         objective,
         bounds=list(problem.bounds.values()),
         settings=settings,
-        start=problem.start_point(),
+        start=problem.start_point() if start is None else start,
         on_accept=on_accept,
         should_stop=stop_requested,
     )

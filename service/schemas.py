@@ -104,7 +104,14 @@ class OptimizerIn(StrictModel):
     seed: int = Field(_DEFAULTS.seed, ge=0, le=2**32 - 1)
     target_r2: float = Field(_DEFAULTS.target_objective, ge=0.0, description="stop once the best R2 is at or below it")
     max_evaluations: int | None = Field(
-        None, ge=1, le=100_000, description="objective evaluations at most; default 2·D·max_chains + 1"
+        None, ge=1, le=100_000, description="objective evaluations per run at most; default 2·D·max_chains + 1"
+    )
+    independent_runs: int = Field(
+        1, ge=1, le=16, description="K independent annealing runs, seeds seed, seed+1, …; they run concurrently "
+        "within the worker's process budget and the result gives each run's best and mean ± std per parameter",
+    )
+    random_starts: bool = Field(
+        False, description="start each run at a random point of the bounds (drawn from its seed) instead of `start`"
     )
 
 
@@ -185,6 +192,7 @@ class CalibrationRequest(StrictModel):
         return self
 
     def max_evaluations(self) -> int:
+        """Per run."""
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
 
     def to_stored(self) -> dict:
@@ -202,6 +210,30 @@ class CalibrationCreated(BaseModel):
     id: int
     status: Status
     url: str
+
+
+class RunSummary(BaseModel):
+    """One independent annealing run of a calibration."""
+
+    run: int
+    seed: int
+    start: dict[str, float]
+    evaluations_done: int
+    failed_evaluations: int
+    best_r2: float | None
+    best_parameters: dict[str, float] | None
+    best_evaluation_index: int | None
+    stop_reason: str | None
+    """None while the run goes on."""
+
+
+class ParameterStatistics(BaseModel):
+    """Across the runs' best points, as the thesis's Table 4.1."""
+
+    mean: float
+    std: float
+    """Sample standard deviation (n − 1); 0 for a single run."""
+    runs: int
 
 
 class CalibrationSummary(BaseModel):
@@ -226,6 +258,8 @@ class CalibrationSummary(BaseModel):
     evaluations_per_hour: float | None
     estimated_time_left_s: float | None
     """Evaluations left at the rate so far; an upper bound, since convergence may come first."""
+    runs: list[RunSummary]
+    parameter_statistics: dict[str, ParameterStatistics]
 
 
 class CalibrationPage(BaseModel):
@@ -249,7 +283,12 @@ class TestResultOut(BaseModel):
 
 class EvaluationOut(BaseModel):
     index: int
+    """Order of completion in the calibration."""
+    run: int
+    run_index: int
+    """Order within its run."""
     chain: int
+    """Markov chain (temperature step) of the annealing; 0 is the start point."""
     temperature: float
     parameters: dict[str, float]
     microparameters: dict[str, float]
@@ -269,6 +308,7 @@ class EvaluationPage(BaseModel):
 
 class AcceptedPointOut(BaseModel):
     index: int
+    run: int
     evaluation_index: int
     chain: int
     temperature: float

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import statistics
+
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from service.schemas import (
@@ -12,6 +14,7 @@ from service.schemas import (
     CurvesOut,
     EvaluationOut,
     MacroComparisonOut,
+    ParameterStatistics,
     TestResultOut,
 )
 from storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
@@ -50,12 +53,30 @@ def summary(calibration: Calibration) -> CalibrationSummary:
         elapsed_s=elapsed_s,
         evaluations_per_hour=rate_per_hour,
         estimated_time_left_s=time_left_s,
+        runs=calibration.runs,
+        parameter_statistics=parameter_statistics(calibration.runs),
     )
+
+
+def parameter_statistics(runs: list[dict]) -> dict[str, ParameterStatistics]:
+    bests = [run["best_parameters"] for run in runs if run["best_parameters"]]
+    if not bests:
+        return {}
+    return {
+        name: ParameterStatistics(
+            mean=statistics.fmean(b[name] for b in bests),
+            std=statistics.stdev([b[name] for b in bests]) if len(bests) > 1 else 0.0,
+            runs=len(bests),
+        )
+        for name in bests[0]
+    }
 
 
 def evaluation(row: Evaluation) -> EvaluationOut:
     return EvaluationOut(
         index=row.index,
+        run=row.run,
+        run_index=row.run_index,
         chain=row.chain,
         temperature=row.temperature,
         parameters=row.parameters,
@@ -72,6 +93,7 @@ def evaluation(row: Evaluation) -> EvaluationOut:
 def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
     return AcceptedPointOut(
         index=row.index,
+        run=row.run,
         evaluation_index=row.evaluation_index,
         chain=row.chain,
         temperature=row.temperature,

@@ -49,12 +49,18 @@ class ApiKey(Base):
     revoked_at: Mapped[datetime | None] = mapped_column(DateTime)
 
 
+class JobKind:
+    CALIBRATION = "calibration"
+    SENSITIVITY = "sensitivity"
+
+
 class Calibration(Base):
     __tablename__ = "calibrations"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     team_id: Mapped[int | None] = mapped_column(ForeignKey("teams.id", name="fk_calibrations_team_id_teams"), index=True)
     """NULL only for calibrations submitted before teams existed (migration 0002): no key sees them."""
+    kind: Mapped[str] = mapped_column(String(16), default=JobKind.CALIBRATION)
     status: Mapped[str] = mapped_column(String(16), index=True, default=CalibrationStatus.QUEUED)
     status_reason: Mapped[str | None] = mapped_column(Text)
     request: Mapped[dict] = mapped_column(JSON)
@@ -62,10 +68,13 @@ class Calibration(Base):
     max_evaluations: Mapped[int] = mapped_column(Integer)
     evaluations_done: Mapped[int] = mapped_column(Integer, default=0)
     failed_evaluations: Mapped[int] = mapped_column(Integer, default=0)
+    accepted_points: Mapped[int] = mapped_column(Integer, default=0)
     best_objective: Mapped[float | None] = mapped_column(Float)
     best_evaluation_index: Mapped[int | None] = mapped_column(Integer)
     best_parameters: Mapped[dict | None] = mapped_column(JSON)
     warnings: Mapped[list] = mapped_column(JSON, default=list)
+    runs: Mapped[list] = mapped_column(JSON, default=list)
+    """Per independent annealing run: seed, start, evaluations, best R2 and parameters, how it ended."""
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     worker_id: Mapped[str | None] = mapped_column(String(128))
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
@@ -76,11 +85,18 @@ class Calibration(Base):
 
 class Evaluation(Base):
     __tablename__ = "evaluations"
-    __table_args__ = (UniqueConstraint("calibration_id", "index"),)
+    __table_args__ = (
+        UniqueConstraint("calibration_id", "index"),
+        UniqueConstraint("calibration_id", "run", "run_index", name="uq_evaluations_run_index"),
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     calibration_id: Mapped[int] = mapped_column(ForeignKey("calibrations.id", ondelete="CASCADE"), index=True)
     index: Mapped[int] = mapped_column(Integer)
+    """Order of completion within the calibration, all runs together."""
+    run: Mapped[int] = mapped_column(Integer, default=0)
+    run_index: Mapped[int] = mapped_column(Integer)
+    """Order within its run: what a resumed search replays."""
     chain: Mapped[int] = mapped_column(Integer)
     temperature: Mapped[float] = mapped_column(Float)
     parameters: Mapped[dict] = mapped_column(JSON)
@@ -104,7 +120,9 @@ class AcceptedPoint(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     calibration_id: Mapped[int] = mapped_column(ForeignKey("calibrations.id", ondelete="CASCADE"), index=True)
     index: Mapped[int] = mapped_column(Integer)
+    run: Mapped[int] = mapped_column(Integer, default=0)
     evaluation_index: Mapped[int] = mapped_column(Integer)
+    """The evaluation's `index` (calibration-wide)."""
     chain: Mapped[int] = mapped_column(Integer)
     temperature: Mapped[float] = mapped_column(Float)
     objective: Mapped[float] = mapped_column(Float)

@@ -72,22 +72,60 @@ def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_i
         )
 
 
-def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) -> None:
-    """Commit one evaluation and the calibration's running totals together."""
+def start_runs(sessions: sessionmaker[Session], calibration_id: int, runs: list[dict]) -> None:
+    """Record the independent runs once; a resumed calibration keeps its record."""
     with sessions.begin() as session:
-        calibration = session.get(Calibration, evaluation.calibration_id)
+        calibration = session.get(Calibration, calibration_id)
+        if not calibration.runs:
+            calibration.runs = runs
+
+
+def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) -> int:
+    """Commit one evaluation and the running totals together; returns its calibration-wide index."""
+    with sessions.begin() as session:
+        # The counter's UPDATE comes first: it takes SQLite's write lock, so the
+        # reads below are current and two runs cannot draw the same index.
+        done = session.execute(
+            update(Calibration).where(Calibration.id == evaluation.calibration_id)
+            .values(evaluations_done=Calibration.evaluations_done + 1).returning(Calibration.evaluations_done)
+        ).scalar_one()
+        evaluation.index = done - 1
         session.add(evaluation)
-        calibration.evaluations_done += 1
+        calibration = session.get(Calibration, evaluation.calibration_id)
+        session.refresh(calibration)
+        runs = [dict(run) for run in calibration.runs]
+        run = runs[evaluation.run]
+        run["evaluations_done"] += 1
         if evaluation.objective is None:
             calibration.failed_evaluations += 1
-        elif calibration.best_objective is None or evaluation.objective < calibration.best_objective:
-            calibration.best_objective = evaluation.objective
-            calibration.best_evaluation_index = evaluation.index
-            calibration.best_parameters = evaluation.parameters
+            run["failed_evaluations"] += 1
+        else:
+            if run["best_r2"] is None or evaluation.objective < run["best_r2"]:
+                run.update(best_r2=evaluation.objective, best_parameters=evaluation.parameters,
+                           best_evaluation_index=evaluation.index)
+            if calibration.best_objective is None or evaluation.objective < calibration.best_objective:
+                calibration.best_objective = evaluation.objective
+                calibration.best_evaluation_index = evaluation.index
+                calibration.best_parameters = evaluation.parameters
+        calibration.runs = runs
+        return evaluation.index
+
+
+def finish_run(sessions: sessionmaker[Session], calibration_id: int, run: int, stop_reason: str) -> None:
+    with sessions.begin() as session:
+        calibration = session.get(Calibration, calibration_id)
+        runs = [dict(r) for r in calibration.runs]
+        runs[run]["stop_reason"] = stop_reason
+        calibration.runs = runs
 
 
 def store_accepted_point(sessions: sessionmaker[Session], point: AcceptedPoint) -> None:
     with sessions.begin() as session:
+        # Counter first, as in store_evaluation: a write opens the transaction.
+        point.index = session.execute(
+            update(Calibration).where(Calibration.id == point.calibration_id)
+            .values(accepted_points=Calibration.accepted_points + 1).returning(Calibration.accepted_points)
+        ).scalar_one() - 1
         session.add(point)
 
 

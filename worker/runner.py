@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
 from typing import Callable
 
 from sqlalchemy import select
@@ -41,7 +43,22 @@ _SUCCESS_REASONS = {
 }
 
 
-def problem_from_request(request: dict) -> tuple[CalibrationProblem, AnnealingSettings, SampleGeometry]:
+@dataclass(frozen=True)
+class Job:
+    problem: CalibrationProblem
+    settings: AnnealingSettings
+    sample: SampleGeometry
+    independent_runs: int
+    random_starts: bool
+
+    def run_settings(self, run: int) -> AnnealingSettings:
+        return replace(self.settings, seed=self.settings.seed + run)
+
+    def run_start(self, run: int) -> list[float]:
+        return self.problem.start_point(self.settings.seed + run if self.random_starts else None)
+
+
+def job_from_request(request: dict) -> Job:
     lab_tests = [
         LabTest(
             test["confining_pressure_mpa"],
@@ -70,10 +87,10 @@ def problem_from_request(request: dict) -> tuple[CalibrationProblem, AnnealingSe
     geometry = SampleGeometry(
         sample["width_mm"], sample["height_mm"], sample["mean_radius_mm"], sample["radius_fuzz"], sample["packing_seed"]
     )
-    return problem, settings, geometry
+    return Job(problem, settings, geometry, optimizer.get("independent_runs", 1), optimizer.get("random_starts", False))
 
 
-def evaluation_row(calibration_id: int, record: EvaluationRecord) -> Evaluation:
+def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> Evaluation:
     scores = {score.confining_pressure_mpa: score for score in record.scores}
     tests = []
     for outcome in record.outcomes:
@@ -91,7 +108,8 @@ def evaluation_row(calibration_id: int, record: EvaluationRecord) -> Evaluation:
         })
     return Evaluation(
         calibration_id=calibration_id,
-        index=record.index,
+        run=run,
+        run_index=record.index,
         chain=record.chain,
         temperature=record.temperature,
         parameters=record.parameters,
@@ -105,7 +123,7 @@ def evaluation_row(calibration_id: int, record: EvaluationRecord) -> Evaluation:
     )
 
 
-def bond_warnings(record: EvaluationRecord) -> list[str]:
+def bond_warnings(record: EvaluationRecord, index: int) -> list[str]:
     warnings = []
     for outcome in record.outcomes:
         created = outcome.diagnostics.get("bonds_created")
@@ -113,7 +131,7 @@ def bond_warnings(record: EvaluationRecord) -> list[str]:
         if created and intact is not None and intact / created < BOND_SURVIVAL_WARNING:
             warnings.append(
                 f"σ3 = {outcome.confining_pressure_mpa:g} MPa: samples lose most bonds before loading "
-                f"(evaluation {record.index}: {intact} of {created} intact); the fit may describe a granular "
+                f"(evaluation {index}: {intact} of {created} intact); the fit may describe a granular "
                 "packing, not a bonded rock"
             )
     return warnings
@@ -127,47 +145,29 @@ def run_calibration(
     lease_s: float,
     shutdown: threading.Event,
 ) -> str:
-    """Run a claimed calibration to its end; returns the status it was left in."""
+    """Run a claimed calibration's independent runs to their end; returns the status it was left in."""
     with sessions() as session:
-        calibration = session.get(Calibration, calibration_id)
-        request = calibration.request
-        stored = session.scalars(
-            select(Evaluation).where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index)
-        ).all()
-        replay = [StoredEvaluation(tuple(e.parameters[n] for n in request["parameters"]), e.objective) for e in stored]
-        accepted_already = len(session.scalars(
-            select(AcceptedPoint.id).where(AcceptedPoint.calibration_id == calibration_id)
-        ).all())
-    problem, settings, geometry = problem_from_request(request)
-    simulator = make_simulator(geometry)
+        request = session.get(Calibration, calibration_id).request
+        stored = session.scalars(select(Evaluation).where(Evaluation.calibration_id == calibration_id)
+                                 .order_by(Evaluation.run, Evaluation.run_index)).all()
+        accepted_runs = session.scalars(select(AcceptedPoint.run)
+                                        .where(AcceptedPoint.calibration_id == calibration_id)).all()
+    job = job_from_request(request)
+    names = job.problem.names
+    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective)
+                     for e in stored if e.run == run] for run in range(job.independent_runs)}
+    queue.start_runs(sessions, calibration_id, [
+        {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run))),
+         "evaluations_done": 0, "failed_evaluations": 0, "best_r2": None, "best_parameters": None,
+         "best_evaluation_index": None, "stop_reason": None}
+        for run in range(job.independent_runs)
+    ])
+    if stored:
+        log.info("calibration %s: resuming after %d stored evaluations", calibration_id, len(stored))
+    simulator = make_simulator(job.sample)
     lease = _LeaseKeeper(sessions, calibration_id, worker_id, lease_s)
-    accepted_count = 0
-    if replay:
-        log.info("calibration %s: resuming after %d stored evaluations", calibration_id, len(replay))
-
-    def on_evaluation(record: EvaluationRecord) -> None:
-        if shutdown.is_set():
-            raise _Abandon()  # its simulations were killed: not a result to keep
-        queue.store_evaluation(sessions, evaluation_row(calibration_id, record))
-        for warning in bond_warnings(record):
-            queue.add_warning(sessions, calibration_id, warning)
-        log.info("calibration %s: evaluation %d R2=%s (%.1f s)%s", calibration_id, record.index,
-                 record.objective, record.duration_s, f" failed: {record.failure}" if record.failure else "")
-
-    def on_accept(point: AcceptedPointRecord) -> None:
-        nonlocal accepted_count
-        accepted_count += 1
-        if accepted_count <= accepted_already:
-            return  # stored before the interruption; met again while replaying
-        queue.store_accepted_point(sessions, AcceptedPoint(
-            calibration_id=calibration_id,
-            index=accepted_count - 1,
-            evaluation_index=point.evaluation_index,
-            chain=point.chain,
-            temperature=point.temperature,
-            objective=point.objective,
-            parameters=dict(zip(problem.names, point.x)),
-        ))
+    # One lock for this calibration's writes: its runs update the same row.
+    writes = threading.Lock()
 
     def should_stop() -> str | None:
         if shutdown.is_set():
@@ -178,33 +178,76 @@ def run_calibration(
             return CANCELLED
         return None
 
+    def one_run(run: int) -> str:
+        accepted_already = accepted_runs.count(run)
+        accepted_seen = 0
+
+        def on_evaluation(record: EvaluationRecord) -> None:
+            if shutdown.is_set():
+                raise _Abandon()  # its simulations were killed: not a result to keep
+            with writes:
+                index = queue.store_evaluation(sessions, evaluation_row(calibration_id, run, record))
+                for warning in bond_warnings(record, index):
+                    queue.add_warning(sessions, calibration_id, warning)
+            log.info("calibration %s: evaluation %d (run %d #%d) R2=%s (%.1f s)%s", calibration_id, index, run,
+                     record.index, record.objective, record.duration_s,
+                     f" failed: {record.failure}" if record.failure else "")
+
+        def on_accept(point: AcceptedPointRecord) -> None:
+            nonlocal accepted_seen
+            accepted_seen += 1
+            if accepted_seen <= accepted_already:
+                return  # stored before the interruption; met again while replaying
+            with writes:
+                with sessions() as session:
+                    evaluation_index = session.scalar(select(Evaluation.index).where(
+                        Evaluation.calibration_id == calibration_id, Evaluation.run == run,
+                        Evaluation.run_index == point.evaluation_index))
+                queue.store_accepted_point(sessions, AcceptedPoint(
+                    calibration_id=calibration_id, run=run, evaluation_index=evaluation_index,
+                    chain=point.chain, temperature=point.temperature, objective=point.objective,
+                    parameters=dict(zip(names, point.x)),
+                ))
+
+        try:
+            result = calibrate(job.problem, simulator, job.run_settings(run), on_evaluation, on_accept,
+                               should_stop, replays[run], job.run_start(run))
+            reason = result.stop_reason
+            if reason in _SUCCESS_REASONS and result.best_objective >= FAILED_EVALUATION_OBJECTIVE:
+                reason = f"{_SUCCESS_REASONS[reason]}, but no evaluation succeeded"
+        except _Abandon:
+            reason = SHUTDOWN
+        except ReplayDiverged as error:
+            reason = f"could not resume: {error}"
+        except Exception as error:  # a bug or a broken environment: record it, keep the worker alive
+            log.exception("calibration %s run %d failed", calibration_id, run)
+            reason = f"{type(error).__name__}: {error}"
+        if reason not in (SHUTDOWN, LEASE_LOST):
+            with writes:
+                queue.finish_run(sessions, calibration_id, run, reason)
+        return reason
+
     lease.start()
     try:
-        result = calibrate(problem, simulator, settings, on_evaluation, on_accept, should_stop, replay)
-    except _Abandon:
-        result = None
-    except ReplayDiverged as error:
-        queue.finish(sessions, calibration_id, CalibrationStatus.FAILED, f"could not resume: {error}")
-        return CalibrationStatus.FAILED
-    except Exception as error:  # a bug or a broken environment: record it, keep the worker alive
-        log.exception("calibration %s failed", calibration_id)
-        queue.finish(sessions, calibration_id, CalibrationStatus.FAILED, f"{type(error).__name__}: {error}")
-        return CalibrationStatus.FAILED
+        if job.independent_runs == 1:
+            reasons = [one_run(0)]
+        else:
+            with ThreadPoolExecutor(max_workers=job.independent_runs, thread_name_prefix=f"cal{calibration_id}") as pool:
+                reasons = list(pool.map(one_run, range(job.independent_runs)))
     finally:
         lease.stop()
 
-    if result is None or result.stop_reason in (SHUTDOWN, LEASE_LOST):
-        if result is None or result.stop_reason == SHUTDOWN:
+    if SHUTDOWN in reasons or LEASE_LOST in reasons:
+        if LEASE_LOST not in reasons:
             queue.release_lease(sessions, calibration_id, worker_id)
         return CalibrationStatus.RUNNING
-    if result.stop_reason == CANCELLED:
+    if CANCELLED in reasons:
         status, reason = CalibrationStatus.CANCELLED, "cancelled by request"
-    elif result.stop_reason in _SUCCESS_REASONS:
-        status, reason = CalibrationStatus.SUCCEEDED, _SUCCESS_REASONS[result.stop_reason]
-        if result.best_objective >= FAILED_EVALUATION_OBJECTIVE:
-            status, reason = CalibrationStatus.FAILED, f"{reason}, but no evaluation succeeded"
+    elif any(r in _SUCCESS_REASONS for r in reasons):
+        status = CalibrationStatus.SUCCEEDED
+        reason = "; ".join(sorted({_SUCCESS_REASONS.get(r, r) for r in reasons}))
     else:
-        status, reason = CalibrationStatus.FAILED, result.stop_reason
+        status, reason = CalibrationStatus.FAILED, "; ".join(sorted(set(reasons)))
     queue.finish(sessions, calibration_id, status, reason)
     log.info("calibration %s %s: %s", calibration_id, status, reason)
     return status

@@ -93,9 +93,10 @@ class YadeSimulator:
         self.yade_python = yade_python
         self.work_dir = Path(work_dir).resolve()
         self.packing_cache_dir = Path(packing_cache_dir).resolve()
-        self.max_parallel = max_parallel
         self.timeout_s = timeout_s
         self.script = script
+        # Shared by every caller: concurrent runs of a calibration stay within the budget.
+        self._slots = threading.BoundedSemaphore(max_parallel)
         self._running: set[subprocess.Popen] = set()
         self._terminated = False
         self._lock = threading.Lock()
@@ -103,7 +104,7 @@ class YadeSimulator:
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float]) -> list[SimulationOutcome]:
         self.work_dir.mkdir(parents=True, exist_ok=True)
         self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
-        with ThreadPoolExecutor(max_workers=min(self.max_parallel, len(confining_pressures_mpa))) as pool:
+        with ThreadPoolExecutor(max_workers=len(confining_pressures_mpa)) as pool:
             return list(pool.map(lambda p: self.run_test(microparameters, p), confining_pressures_mpa))
 
     def terminate_all(self) -> None:
@@ -121,7 +122,8 @@ class YadeSimulator:
             input_path.write_text(json.dumps(simulation_input(
                 microparameters, confining_pressure_mpa, self.sample, self.protocol, self.packing_cache_dir
             )))
-            failure = self._run_process(input_path, output_path, log_path)
+            with self._slots:
+                failure = self._run_process(input_path, output_path, log_path)
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
             if failure is None:
                 outcome = _read_output(output_path, confining_pressure_mpa)

@@ -113,7 +113,7 @@ async def submit_calibration(request: Request, response: Response, session: Sess
         team_id=team.id,
         status=CalibrationStatus.QUEUED,
         request=job.to_stored(),
-        max_evaluations=job.max_evaluations(),
+        max_evaluations=job.max_evaluations() * job.optimizer.independent_runs,
         warnings=[],
     )
     session.add(calibration)

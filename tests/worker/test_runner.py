@@ -1,5 +1,7 @@
 import threading
 
+import pytest
+
 from sqlalchemy import select
 
 from storage.models import AcceptedPoint, Calibration, Evaluation
@@ -102,3 +104,55 @@ def test_an_interrupted_calibration_resumes_without_simulating_twice(client, ses
                     [(a.evaluation_index, a.objective) for a in accepted],
                     (calibration.best_objective, calibration.best_parameters, calibration.status))
         assert history(interrupted_id) == history(reference_id)
+
+
+def test_independent_runs_each_report_their_best_and_the_spread_across_them(client, sessions, valid_request):
+    valid_request["optimizer"].update(max_evaluations=10, independent_runs=3, random_starts=True, seed=100)
+    calibration_id = submit(client, valid_request)
+    simulator = FakeSimulator()
+    assert run_next(sessions, simulator)[1] == "succeeded"
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert summary["max_evaluations"] == 30 == summary["evaluations_done"] == len(simulator.calls)
+    runs = summary["runs"]
+    assert [r["seed"] for r in runs] == [100, 101, 102]
+    assert len({tuple(r["start"].values()) for r in runs}) == 3  # random starts differ
+    assert all(r["evaluations_done"] == 10 and r["stop_reason"] == "max_evaluations" for r in runs)
+    assert summary["best_r2"] == min(r["best_r2"] for r in runs)
+    statistics = summary["parameter_statistics"]
+    values = [r["best_parameters"]["em_gpa"] for r in runs]
+    assert statistics["em_gpa"]["runs"] == 3
+    assert statistics["em_gpa"]["mean"] == pytest.approx(sum(values) / 3)
+    assert statistics["em_gpa"]["std"] > 0
+    evaluations = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
+    assert sorted(e["index"] for e in evaluations) == list(range(30))
+    for run in range(3):
+        mine = [e for e in evaluations if e["run"] == run]
+        assert sorted(e["run_index"] for e in mine) == list(range(10))
+        first = next(e for e in mine if e["run_index"] == 0)
+        assert first["parameters"] == runs[run]["start"]
+    accepted = client.get(f"/calibrations/{calibration_id}/accepted").json()
+    assert {a["run"] for a in accepted} == {0, 1, 2}
+    assert [a["index"] for a in accepted] == list(range(len(accepted)))
+
+
+def test_independent_runs_resume_each_from_their_own_history(client, sessions, valid_request):
+    valid_request["optimizer"].update(max_evaluations=8, independent_runs=2, seed=5)
+    reference_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    interrupted_id = submit(client, valid_request)
+    shutdown = threading.Event()
+    first = FakeSimulator(lambda m: shutdown.set() if len(first.calls) == 7 else None)
+    assert run_next(sessions, first, "w1", shutdown)[1] == "running"
+    assert run_next(sessions, FakeSimulator(), "w2")[1] == "succeeded"
+
+    def per_run(calibration_id):
+        items = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
+        return sorted((e["run"], e["run_index"], e["parameters"], e["r2"]) for e in items)
+
+    assert per_run(interrupted_id) == per_run(reference_id)
+    reference, resumed = (client.get(f"/calibrations/{i}").json() for i in (reference_id, interrupted_id))
+    def without_global_index(runs):  # which run finishes an evaluation first is up to the threads
+        return [{k: v for k, v in run.items() if k != "best_evaluation_index"} for run in runs]
+
+    assert without_global_index(resumed["runs"]) == without_global_index(reference["runs"])
+    assert resumed["best_r2"] == reference["best_r2"]
