@@ -91,16 +91,21 @@ def unscorable_reason(curves: TriaxialCurves) -> str | None:
     return None
 
 
-def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal) -> EvaluationRecord:
-    """Simulate every lab test at the proposal and score it against the lab."""
+def evaluate_microparameters(
+    lab_tests: Sequence[LabTest],
+    simulator: Simulator,
+    microparameters: dict[str, float],
+    parameters: dict[str, float],
+    index: int,
+    chain: int = 0,
+    temperature: float = 0.0,
+) -> EvaluationRecord:
+    """Simulate every lab test with these microparameters and score it against the lab."""
     started = time.monotonic()
-    parameters = dict(zip(problem.names, proposal.x))
-    microparameters = complete_microparameters(parameters, problem.fixed)
-    pressures = [test.confining_pressure_mpa for test in problem.lab_tests]
-    outcomes = simulator(microparameters, pressures)
+    outcomes = simulator(microparameters, [test.confining_pressure_mpa for test in lab_tests])
     failures = []
     scores: list[TestScore] = []
-    for test, outcome in zip(problem.lab_tests, outcomes, strict=True):
+    for test, outcome in zip(lab_tests, outcomes, strict=True):
         reason = outcome.failure or (outcome.curves is None and "no curves") or unscorable_reason(outcome.curves)
         if reason:
             failures.append(f"σ3 = {test.confining_pressure_mpa:g} MPa: {reason}")
@@ -111,9 +116,9 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
             failures.append(f"σ3 = {test.confining_pressure_mpa:g} MPa: {error}")
     failure = "; ".join(failures) or None
     return EvaluationRecord(
-        index=proposal.evaluation_index,
-        chain=proposal.chain,
-        temperature=proposal.temperature,
+        index=index,
+        chain=chain,
+        temperature=temperature,
         parameters=parameters,
         microparameters=microparameters,
         objective=None if failure else objective_value(scores),
@@ -121,6 +126,15 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
         outcomes=outcomes,
         failure=failure,
         duration_s=time.monotonic() - started,
+    )
+
+
+def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal) -> EvaluationRecord:
+    """One annealing proposal: its free parameters completed with the fixed ones."""
+    parameters = dict(zip(problem.names, proposal.x))
+    return evaluate_microparameters(
+        problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
+        proposal.evaluation_index, proposal.chain, proposal.temperature,
     )
 
 

@@ -9,8 +9,8 @@ from fastapi.openapi.utils import get_openapi
 from pydantic.json_schema import models_json_schema
 
 from demcal.settings import Settings, get_settings
-from service.routes import calibrations
-from service.schemas import CalibrationRequest
+from service.routes import calibrations, sensitivities
+from service.schemas import CalibrationRequest, SensitivityRequest
 from storage.database import check_schema, create_database_engine, create_session_factory
 
 
@@ -34,6 +34,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.include_router(calibrations.router)
+    app.include_router(sensitivities.router)
 
     def openapi() -> dict:
         # The submission route reads its body itself (JSON or multipart), so
@@ -41,7 +42,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if app.openapi_schema is None:
             schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
             _, definitions = models_json_schema(
-                [(CalibrationRequest, "validation")], ref_template="#/components/schemas/{model}"
+                [(CalibrationRequest, "validation"), (SensitivityRequest, "validation")], ref_template="#/components/schemas/{model}"
             )
             schema.setdefault("components", {}).setdefault("schemas", {}).update(definitions["$defs"])
             app.openapi_schema = schema

@@ -35,6 +35,22 @@ _PARAMETER_DOC = "; ".join(
 )
 
 
+def check_parameter_values(name: str, values: list[float]) -> None:
+    if name not in MICROPARAMETERS:
+        raise ValueError(f"unknown parameter {name!r}; known: {', '.join(PARAMETER_NAMES)}")
+    low, high = PARAMETER_LIMITS[name]
+    for value in values:
+        if not (low <= value <= high) or not math.isfinite(value):
+            raise ValueError(f"{name} = {value:g} is outside its admissible range [{low:g}, {high:g}]")
+
+
+def _check_distinct_pressures(tests: list["LabTestIn"]) -> None:
+    pressures = [test.confining_pressure_mpa for test in tests]
+    duplicates = sorted({p for p in pressures if pressures.count(p) > 1})
+    if duplicates:
+        raise ValueError(f"tests: duplicate confining_pressure_mpa {', '.join(f'{p:g}' for p in duplicates)}")
+
+
 class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -171,21 +187,14 @@ class CalibrationRequest(StrictModel):
     @classmethod
     def _known_names(cls, values: dict) -> dict:
         for name, value in values.items():
-            if name not in MICROPARAMETERS:
-                raise ValueError(f"unknown parameter {name!r}; known: {', '.join(PARAMETER_NAMES)}")
-            low, high = PARAMETER_LIMITS[name]
-            candidates = [value.lower, value.upper] if isinstance(value, ParameterBoundsIn) else [value]
-            for candidate in candidates:
-                if not (low <= candidate <= high) or not math.isfinite(candidate):
-                    raise ValueError(f"{name} = {candidate:g} is outside its admissible range [{low:g}, {high:g}]")
+            check_parameter_values(
+                name, [value.lower, value.upper] if isinstance(value, ParameterBoundsIn) else [value]
+            )
         return values
 
     @model_validator(mode="after")
     def _consistent(self) -> "CalibrationRequest":
-        pressures = [test.confining_pressure_mpa for test in self.tests]
-        duplicates = sorted({p for p in pressures if pressures.count(p) > 1})
-        if duplicates:
-            raise ValueError(f"tests: duplicate confining_pressure_mpa {', '.join(f'{p:g}' for p in duplicates)}")
+        _check_distinct_pressures(self.tests)
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
@@ -200,6 +209,58 @@ class CalibrationRequest(StrictModel):
         stored = self.model_dump(mode="json")
         stored["sample"] = {"preset": self.sample.preset, **self.sample.geometry().to_dict()}
         stored["optimizer"]["max_evaluations"] = self.max_evaluations()
+        return stored
+
+
+MAX_SWEEP_VALUES = 50
+MAX_REPEATS = 50
+
+
+class SensitivityRequest(StrictModel):
+    """One-at-a-time sweeps around a base point (thesis Table 3.5), and repeats of the base for determinism."""
+
+    name: str | None = Field(None, max_length=200)
+    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS)
+    base: dict[str, float] = Field(
+        default_factory=dict, description="microparameters of the base point; Table 3.2 for the others "
+        "(φc follows φb unless given)"
+    )
+    sweeps: dict[str, list[float]] = Field(
+        default_factory=dict, description="values to try for each microparameter, one at a time"
+    )
+    repeats: int = Field(0, ge=0, le=MAX_REPEATS, description="extra runs of the base point: the spread of their "
+                         "R2 says whether the simulation is deterministic")
+    sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
+
+    @field_validator("base")
+    @classmethod
+    def _base_names(cls, values: dict[str, float]) -> dict[str, float]:
+        for name, value in values.items():
+            check_parameter_values(name, [value])
+        return values
+
+    @field_validator("sweeps")
+    @classmethod
+    def _sweep_values(cls, sweeps: dict[str, list[float]]) -> dict[str, list[float]]:
+        for name, values in sweeps.items():
+            if not 1 <= len(values) <= MAX_SWEEP_VALUES:
+                raise ValueError(f"{name}: between 1 and {MAX_SWEEP_VALUES} values, got {len(values)}")
+            check_parameter_values(name, values)
+        return sweeps
+
+    @model_validator(mode="after")
+    def _something_to_do(self) -> "SensitivityRequest":
+        _check_distinct_pressures(self.tests)
+        if not self.sweeps and not self.repeats:
+            raise ValueError("give at least one sweep or repeats > 0")
+        return self
+
+    def points(self) -> int:
+        return 1 + sum(len(v) for v in self.sweeps.values()) + self.repeats
+
+    def to_stored(self) -> dict:
+        stored = self.model_dump(mode="json")
+        stored["sample"] = {"preset": self.sample.preset, **self.sample.geometry().to_dict()}
         return stored
 
 
@@ -238,6 +299,7 @@ class ParameterStatistics(BaseModel):
 
 class CalibrationSummary(BaseModel):
     id: int
+    kind: Literal["calibration", "sensitivity"]
     name: str | None
     status: Status
     status_reason: str | None
@@ -347,3 +409,30 @@ class BestOut(BaseModel):
     microparameters: dict[str, float]
     tests: list[BestTestOut]
     macro_properties: MacroComparisonOut
+
+
+class SensitivityRowOut(BaseModel):
+    parameter: str
+    value: float
+    r2: float | None
+    r2_per_test: list[float | None]
+    status: Literal["succeeded", "failed"]
+    failure_reason: str | None
+
+
+class DeterminismOut(BaseModel):
+    runs: int
+    r2_values: list[float | None]
+    spread: float | None
+    """max − min of R2 over identical runs of the base point."""
+    standard_deviation: float | None
+    deterministic: bool | None
+    """True when the spread is exactly 0; None with fewer than two successful runs."""
+
+
+class SensitivityOut(BaseModel):
+    job: CalibrationSummary
+    base_microparameters: dict[str, float]
+    base_r2: float | None
+    table: list[SensitivityRowOut]
+    determinism: DeterminismOut

@@ -6,6 +6,8 @@ import statistics
 
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.macro import MacroProperties, macro_properties, relative_difference
+from demcal.parameters import complete_microparameters
+from demcal.sensitivity import determinism
 from service.schemas import (
     AcceptedPointOut,
     BestOut,
@@ -15,6 +17,8 @@ from service.schemas import (
     EvaluationOut,
     MacroComparisonOut,
     ParameterStatistics,
+    SensitivityOut,
+    SensitivityRowOut,
     TestResultOut,
 )
 from storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
@@ -34,12 +38,13 @@ def summary(calibration: Calibration) -> CalibrationSummary:
         time_left_s = 0.0
     return CalibrationSummary(
         id=calibration.id,
+        kind=calibration.kind,
         name=request.get("name"),
         status=calibration.status,
         status_reason=calibration.status_reason,
         warnings=calibration.warnings,
         sample=request["sample"],
-        free_parameters=list(request["parameters"]),
+        free_parameters=list(request.get("parameters", {})),
         confining_pressures_mpa=[t["confining_pressure_mpa"] for t in request["tests"]],
         evaluations_done=calibration.evaluations_done,
         failed_evaluations=calibration.failed_evaluations,
@@ -149,4 +154,24 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
         microparameters=row.microparameters,
         tests=tests,
         macro_properties=macro_comparison(experimental, simulated),
+    )
+
+
+def sensitivity(job: Calibration, evaluations: list[Evaluation]) -> SensitivityOut:
+    """Evaluations that varied nothing are the base point and its repeats; the others are table rows."""
+    base = complete_microparameters({}, job.request["base"])
+    base_runs = [e for e in evaluations if not e.parameters]
+    rows = [
+        SensitivityRowOut(
+            parameter=name, value=value, r2=e.objective, r2_per_test=[t["r2"] for t in e.tests],
+            status=e.status, failure_reason=e.failure_reason,
+        )
+        for e in evaluations for name, value in e.parameters.items()
+    ]
+    return SensitivityOut(
+        job=summary(job),
+        base_microparameters=base,
+        base_r2=base_runs[0].objective if base_runs else None,
+        table=rows,
+        determinism=determinism([e.objective for e in base_runs]),
     )

@@ -19,7 +19,7 @@ from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from storage.database import SchemaOutdated, check_schema, create_database_engine, create_session_factory
 from storage.queue import claim_next
-from worker.runner import run_calibration
+from worker.runner import run_job
 from worker.simulator import YadeSimulator
 
 log = logging.getLogger("demcal.worker")
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> None:
             shutdown.wait(settings.poll_interval_s)
             continue
         log.info("claimed calibration %s", calibration_id)
-        run_calibration(sessions, calibration_id, worker_id, make_simulator, settings.lease_s, shutdown)
+        run_job(sessions, calibration_id, worker_id, make_simulator, settings.lease_s, shutdown)
     engine.dispose()
 
 

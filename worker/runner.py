@@ -22,10 +22,11 @@ from demcal.calibration import (
     StoredEvaluation,
     calibrate,
 )
+from demcal import sensitivity
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.presets import SampleGeometry
 from storage import queue
-from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation
+from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation, JobKind
 
 log = logging.getLogger("demcal.worker")
 
@@ -58,17 +59,27 @@ class Job:
         return self.problem.start_point(self.settings.seed + run if self.random_starts else None)
 
 
-def job_from_request(request: dict) -> Job:
-    lab_tests = [
+def lab_tests_from_request(request: dict) -> list[LabTest]:
+    return [
         LabTest(
             test["confining_pressure_mpa"],
             TriaxialCurves.from_lists(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"]),
         )
         for test in request["tests"]
     ]
+
+
+def sample_from_request(request: dict) -> SampleGeometry:
+    sample = request["sample"]
+    return SampleGeometry(
+        sample["width_mm"], sample["height_mm"], sample["mean_radius_mm"], sample["radius_fuzz"], sample["packing_seed"]
+    )
+
+
+def job_from_request(request: dict) -> Job:
     parameters = request["parameters"]
     problem = CalibrationProblem(
-        lab_tests=lab_tests,
+        lab_tests=lab_tests_from_request(request),
         bounds={name: (b["lower"], b["upper"]) for name, b in parameters.items()},
         start={name: b["start"] for name, b in parameters.items() if b.get("start") is not None},
         fixed=request.get("fixed", {}),
@@ -83,11 +94,7 @@ def job_from_request(request: dict) -> Job:
         target_objective=optimizer["target_r2"],
         max_evaluations=optimizer["max_evaluations"],
     )
-    sample = request["sample"]
-    geometry = SampleGeometry(
-        sample["width_mm"], sample["height_mm"], sample["mean_radius_mm"], sample["radius_fuzz"], sample["packing_seed"]
-    )
-    return Job(problem, settings, geometry, optimizer.get("independent_runs", 1), optimizer.get("random_starts", False))
+    return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1), optimizer.get("random_starts", False))
 
 
 def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> Evaluation:
@@ -250,6 +257,75 @@ def run_calibration(
         status, reason = CalibrationStatus.FAILED, "; ".join(sorted(set(reasons)))
     queue.finish(sessions, calibration_id, status, reason)
     log.info("calibration %s %s: %s", calibration_id, status, reason)
+    return status
+
+
+def run_job(
+    sessions: sessionmaker[Session],
+    job_id: int,
+    worker_id: str,
+    make_simulator: Callable[[SampleGeometry], Simulator],
+    lease_s: float,
+    shutdown: threading.Event,
+) -> str:
+    with sessions() as session:
+        kind = session.get(Calibration, job_id).kind
+    run = run_sensitivity_job if kind == JobKind.SENSITIVITY else run_calibration
+    return run(sessions, job_id, worker_id, make_simulator, lease_s, shutdown)
+
+
+def run_sensitivity_job(
+    sessions: sessionmaker[Session],
+    job_id: int,
+    worker_id: str,
+    make_simulator: Callable[[SampleGeometry], Simulator],
+    lease_s: float,
+    shutdown: threading.Event,
+) -> str:
+    """Evaluate the sweep plan in order; a resumed job starts after its last stored point."""
+    with sessions() as session:
+        job = session.get(Calibration, job_id)
+        request, done = job.request, job.evaluations_done
+    lab_tests = lab_tests_from_request(request)
+    simulator = make_simulator(sample_from_request(request))
+    points = sensitivity.plan(request["base"], request["sweeps"], request["repeats"])
+    queue.start_runs(sessions, job_id, [{"run": 0, "seed": 0, "start": {}, "evaluations_done": 0,
+                                         "failed_evaluations": 0, "best_r2": None, "best_parameters": None,
+                                         "best_evaluation_index": None, "stop_reason": None}])
+    lease = _LeaseKeeper(sessions, job_id, worker_id, lease_s)
+
+    def on_evaluation(record: EvaluationRecord) -> None:
+        if shutdown.is_set():
+            raise _Abandon()
+        index = queue.store_evaluation(sessions, evaluation_row(job_id, 0, record))
+        for warning in bond_warnings(record, index):
+            queue.add_warning(sessions, job_id, warning)
+        log.info("sensitivity %s: point %d/%d %s R2=%s", job_id, record.index + 1, len(points), record.parameters,
+                 record.objective)
+
+    def should_stop() -> str | None:
+        if shutdown.is_set() or lease.lost.is_set():
+            return SHUTDOWN
+        return CANCELLED if queue.cancel_requested(sessions, job_id) else None
+
+    lease.start()
+    try:
+        reason = sensitivity.run_sensitivity(lab_tests, simulator, points, on_evaluation, should_stop, done)
+    except _Abandon:
+        reason = SHUTDOWN
+    except Exception as error:
+        log.exception("sensitivity %s failed", job_id)
+        queue.finish(sessions, job_id, CalibrationStatus.FAILED, f"{type(error).__name__}: {error}")
+        return CalibrationStatus.FAILED
+    finally:
+        lease.stop()
+    if reason == SHUTDOWN:
+        if not lease.lost.is_set():
+            queue.release_lease(sessions, job_id, worker_id)
+        return CalibrationStatus.RUNNING
+    status = CalibrationStatus.CANCELLED if reason == CANCELLED else CalibrationStatus.SUCCEEDED
+    queue.finish(sessions, job_id, status, "cancelled by request" if reason == CANCELLED else
+                 f"all {len(points)} points evaluated")
     return status
 
 

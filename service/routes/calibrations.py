@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
-from fastapi.exceptions import RequestValidationError
-from pydantic import ValidationError
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import undefer
 
-from service import views
+from service import jobs, views
 from service.deps import SessionDep, TeamDep
 from service.schemas import (
     AcceptedPointOut,
@@ -22,13 +19,10 @@ from service.schemas import (
     CalibrationSummary,
     EvaluationPage,
 )
-from service.uploads import UploadError, read_multipart
-from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation
-from storage.queue import request_cancel
+from storage.models import AcceptedPoint, Calibration, Evaluation, JobKind
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 
-MAX_BODY_BYTES = 32 * 1024 * 1024
 # SQLite integers are 64-bit: a larger id is not "not found", it cannot exist.
 CalibrationId = Annotated[int, Path(ge=1, le=2**63 - 1)]
 
@@ -62,38 +56,6 @@ _SUBMISSION_BODY = {
 }
 
 
-def _invalid(location: tuple, message: str) -> RequestValidationError:
-    return RequestValidationError([{"loc": location, "msg": message, "type": "value_error"}])
-
-
-async def _submission_payload(request: Request) -> dict:
-    declared_size = request.headers.get("content-length")
-    if declared_size and declared_size.isdigit() and int(declared_size) > MAX_BODY_BYTES:
-        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
-    content_type = request.headers.get("content-type", "")
-    if content_type.startswith("multipart/form-data"):
-        try:
-            async with request.form(max_files=50, max_fields=50) as form:
-                return await read_multipart(form)
-        except UploadError as error:
-            raise _invalid(error.location, str(error)) from None
-    if content_type and not content_type.startswith("application/json"):
-        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
-                            f"send application/json or multipart/form-data, not {content_type.split(';')[0]}")
-    body = await request.body()
-    if len(body) > MAX_BODY_BYTES:
-        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
-    try:
-        payload = json.loads(body.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise _invalid(("body",), "not UTF-8 text (JSON must be UTF-8)") from None
-    except (json.JSONDecodeError, RecursionError) as error:
-        raise _invalid(("body",), f"not valid JSON: {error}") from None
-    if not isinstance(payload, dict):
-        raise _invalid(("body",), "must be a JSON object")
-    return payload
-
-
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
@@ -102,22 +64,10 @@ async def _submission_payload(request: Request) -> dict:
     summary="Queue a calibration (JSON, or multipart with one CSV per test)",
 )
 async def submit_calibration(request: Request, response: Response, session: SessionDep, team: TeamDep) -> CalibrationCreated:
-    payload = await _submission_payload(request)
-    try:
-        job = CalibrationRequest.model_validate(payload)
-    except ValidationError as error:
-        raise RequestValidationError(
-            [{"loc": ("body", *e["loc"]), "msg": e["msg"], "type": e["type"]} for e in error.errors()]
-        ) from None
-    calibration = Calibration(
-        team_id=team.id,
-        status=CalibrationStatus.QUEUED,
-        request=job.to_stored(),
-        max_evaluations=job.max_evaluations() * job.optimizer.independent_runs,
-        warnings=[],
-    )
-    session.add(calibration)
-    session.commit()
+    payload = await jobs.read_submission(request)
+    job = jobs.validated(CalibrationRequest, payload)
+    calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
+                                 job.max_evaluations() * job.optimizer.independent_runs)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
     return CalibrationCreated(id=calibration.id, status=calibration.status, url=url)
@@ -130,22 +80,11 @@ def list_calibrations(
     page: Annotated[int, Query(ge=1, le=1_000_000)] = 1,
     page_size: Annotated[int, Query(ge=1, le=100)] = 20,
 ) -> CalibrationPage:
-    total = session.scalar(select(func.count(Calibration.id)).where(Calibration.team_id == team.id))
-    calibrations = session.scalars(
-        select(Calibration).where(Calibration.team_id == team.id)
-        .order_by(Calibration.id.desc()).offset((page - 1) * page_size).limit(page_size)
-    )
-    return CalibrationPage(
-        items=[views.summary(c) for c in calibrations], total=total, page=page, page_size=page_size
-    )
+    return jobs.job_page(session, team, JobKind.CALIBRATION, page, page_size)
 
 
 def _get_calibration(session, team, calibration_id: int) -> Calibration:
-    """The team's calibration; another team's is 404, as if it did not exist."""
-    calibration = session.get(Calibration, calibration_id)
-    if calibration is None or calibration.team_id != team.id:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration_id} not found")
-    return calibration
+    return jobs.get_job(session, team, calibration_id, JobKind.CALIBRATION)
 
 
 @router.get("/{calibration_id}", response_model=CalibrationSummary)
@@ -162,18 +101,7 @@ def list_evaluations(
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
 ) -> EvaluationPage:
     _get_calibration(session, team, calibration_id)
-    evaluations = list(
-        session.scalars(
-            select(Evaluation)
-            .where(Evaluation.calibration_id == calibration_id, Evaluation.index > after)
-            .order_by(Evaluation.index)
-            .limit(limit)
-        )
-    )
-    return EvaluationPage(
-        items=[views.evaluation(e) for e in evaluations],
-        next_after=evaluations[-1].index if len(evaluations) == limit else None,
-    )
+    return jobs.evaluation_page(session, calibration_id, after, limit)
 
 
 @router.get("/{calibration_id}/accepted", response_model=list[AcceptedPointOut], summary="Accepted points in order")
@@ -205,10 +133,4 @@ def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) 
     summary="Cancel: a queued calibration never starts, a running one stops after its current evaluation",
 )
 def cancel_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
-    calibration = _get_calibration(session, team, calibration_id)
-    if calibration.status in CalibrationStatus.FINISHED:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"calibration {calibration_id} already {calibration.status}")
-    request_cancel(session, calibration_id)
-    session.commit()
-    session.refresh(calibration)
-    return views.summary(calibration)
+    return jobs.cancel(session, _get_calibration(session, team, calibration_id))

@@ -7,7 +7,7 @@ from sqlalchemy import select
 from storage.models import AcceptedPoint, Calibration, Evaluation
 from storage.queue import claim_next
 from tests.fakes import FakeSimulator
-from worker.runner import run_calibration
+from worker.runner import run_job
 
 
 def submit(client, request):
@@ -18,7 +18,7 @@ def submit(client, request):
 
 def run_next(sessions, simulator, worker_id="w1", shutdown=None):
     calibration_id = claim_next(sessions, worker_id, 60)
-    status = run_calibration(sessions, calibration_id, worker_id, lambda sample: simulator, 60,
+    status = run_job(sessions, calibration_id, worker_id, lambda sample: simulator, 60,
                              shutdown or threading.Event())
     return calibration_id, status
 
@@ -156,3 +156,38 @@ def test_independent_runs_resume_each_from_their_own_history(client, sessions, v
 
     assert without_global_index(resumed["runs"]) == without_global_index(reference["runs"])
     assert resumed["best_r2"] == reference["best_r2"]
+
+
+def test_a_sensitivity_job_sweeps_one_at_a_time_and_checks_determinism(client, sessions, valid_request):
+    analysis = {
+        "tests": valid_request["tests"],
+        "base": {"em_gpa": 50.0},
+        "sweeps": {"em_gpa": [5.0, 28.0, 74.0, 120.0], "phi_b_deg": [10.0, 30.0, 50.0]},
+        "repeats": 2,
+        "sample": {"preset": "tiny"},
+    }
+    response = client.post("/sensitivities", json=analysis)
+    assert response.status_code == 202, response.text
+    job_id = response.json()["id"]
+    assert client.get(f"/calibrations/{job_id}").status_code == 404  # not a calibration
+    simulator = FakeSimulator()
+    assert run_next(sessions, simulator)[1] == "succeeded"
+    assert len(simulator.calls) == 1 + 4 + 3 + 2
+    result = client.get(f"/sensitivities/{job_id}").json()
+    assert result["job"]["status"] == "succeeded" and result["job"]["evaluations_done"] == 10
+    assert result["base_r2"] == 0.0  # the fake's lab curves are made at Table 3.2
+    table = [(row["parameter"], row["value"]) for row in result["table"]]
+    assert table == [("em_gpa", 5.0), ("em_gpa", 28.0), ("em_gpa", 74.0), ("em_gpa", 120.0),
+                     ("phi_b_deg", 10.0), ("phi_b_deg", 30.0), ("phi_b_deg", 50.0)]
+    em_r2 = [row["r2"] for row in result["table"][:4]]
+    assert em_r2[0] > em_r2[1] > 0 and em_r2[3] > em_r2[2] > 0  # worse the further from 50 GPa
+    assert simulator.calls[5]["phi_c_deg"] == 10.0  # φc follows the swept φb
+    assert result["determinism"] == {"runs": 3, "r2_values": [0.0, 0.0, 0.0], "spread": 0.0,
+                                     "standard_deviation": 0.0, "deterministic": True}
+
+
+def test_sensitivity_requests_are_validated(client, valid_request):
+    response = client.post("/sensitivities", json={"tests": valid_request["tests"], "sweeps": {"em_gpa": [-1]}})
+    assert response.status_code == 422 and "admissible range" in response.text
+    response = client.post("/sensitivities", json={"tests": valid_request["tests"]})
+    assert response.status_code == 422 and "at least one sweep" in response.text

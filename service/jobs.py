@@ -1,0 +1,106 @@
+"""What the calibration and sensitivity routes share: validation, lookup, paging, cancel."""
+
+from __future__ import annotations
+
+import json
+
+from fastapi import HTTPException, Request, status
+from fastapi.exceptions import RequestValidationError
+from pydantic import BaseModel, ValidationError
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from service import views
+from service.schemas import CalibrationPage, CalibrationSummary, EvaluationPage
+from service.uploads import UploadError, read_multipart
+from storage.models import Calibration, CalibrationStatus, Evaluation, Team
+from storage.queue import request_cancel
+
+MAX_BODY_BYTES = 32 * 1024 * 1024
+
+
+def _invalid(location: tuple, message: str) -> RequestValidationError:
+    return RequestValidationError([{"loc": location, "msg": message, "type": "value_error"}])
+
+
+async def read_submission(request: Request) -> dict:
+    """The submitted JSON object, from a JSON body or a multipart form (see service.uploads)."""
+    declared_size = request.headers.get("content-length")
+    if declared_size and declared_size.isdigit() and int(declared_size) > MAX_BODY_BYTES:
+        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
+    content_type = request.headers.get("content-type", "")
+    if content_type.startswith("multipart/form-data"):
+        try:
+            async with request.form(max_files=50, max_fields=50) as form:
+                return await read_multipart(form)
+        except UploadError as error:
+            raise _invalid(error.location, str(error)) from None
+    if content_type and not content_type.startswith("application/json"):
+        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                            f"send application/json or multipart/form-data, not {content_type.split(';')[0]}")
+    body = await request.body()
+    if len(body) > MAX_BODY_BYTES:
+        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
+    try:
+        payload = json.loads(body.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _invalid(("body",), "not UTF-8 text (JSON must be UTF-8)") from None
+    except (json.JSONDecodeError, RecursionError) as error:
+        raise _invalid(("body",), f"not valid JSON: {error}") from None
+    if not isinstance(payload, dict):
+        raise _invalid(("body",), "must be a JSON object")
+    return payload
+
+
+def validated(model: type[BaseModel], payload: dict):
+    try:
+        return model.model_validate(payload)
+    except ValidationError as error:
+        raise RequestValidationError(
+            [{"loc": ("body", *e["loc"]), "msg": e["msg"], "type": e["type"]} for e in error.errors()]
+        ) from None
+
+
+def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int) -> Calibration:
+    job = Calibration(team_id=team.id, kind=kind, status=CalibrationStatus.QUEUED, request=stored_request,
+                      max_evaluations=max_evaluations, warnings=[], runs=[])
+    session.add(job)
+    session.commit()
+    return job
+
+
+def get_job(session: Session, team: Team, job_id: int, kind: str) -> Calibration:
+    """The team's job of that kind; another team's is 404, as if it did not exist."""
+    job = session.get(Calibration, job_id)
+    if job is None or job.team_id != team.id or job.kind != kind:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"{kind} {job_id} not found")
+    return job
+
+
+def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> CalibrationPage:
+    mine = (Calibration.team_id == team.id, Calibration.kind == kind)
+    total = session.scalar(select(func.count(Calibration.id)).where(*mine))
+    jobs = session.scalars(
+        select(Calibration).where(*mine).order_by(Calibration.id.desc()).offset((page - 1) * page_size).limit(page_size)
+    )
+    return CalibrationPage(items=[views.summary(j) for j in jobs], total=total, page=page, page_size=page_size)
+
+
+def evaluation_page(session: Session, job_id: int, after: int, limit: int) -> EvaluationPage:
+    evaluations = list(session.scalars(
+        select(Evaluation).where(Evaluation.calibration_id == job_id, Evaluation.index > after)
+        .order_by(Evaluation.index).limit(limit)
+    ))
+    return EvaluationPage(
+        items=[views.evaluation(e) for e in evaluations],
+        next_after=evaluations[-1].index if len(evaluations) == limit else None,
+    )
+
+
+def cancel(session: Session, job: Calibration) -> CalibrationSummary:
+    if job.status in CalibrationStatus.FINISHED:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"{job.kind} {job.id} already {job.status}")
+    request_cancel(session, job.id)
+    session.commit()
+    session.refresh(job)
+    return views.summary(job)

@@ -1,0 +1,72 @@
+"""/sensitivities: one-at-a-time sweeps of R2 and the determinism check."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request, Response, status
+from sqlalchemy import select
+
+from service import jobs, views
+from service.deps import SessionDep, TeamDep
+from service.routes.calibrations import CalibrationId
+from service.schemas import CalibrationCreated, CalibrationPage, CalibrationSummary, EvaluationPage, \
+    SensitivityOut, SensitivityRequest
+from storage.models import Calibration, Evaluation, JobKind
+
+router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=CalibrationCreated,
+    openapi_extra={"requestBody": {"required": True, "content": {
+        "application/json": {"schema": {"$ref": "#/components/schemas/SensitivityRequest"}}}}},
+    summary="Queue a sensitivity analysis (JSON, or multipart with one CSV per test as for calibrations)",
+)
+async def submit_sensitivity(request: Request, response: Response, session: SessionDep, team: TeamDep):
+    analysis = jobs.validated(SensitivityRequest, await jobs.read_submission(request))
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points())
+    url = f"/sensitivities/{job.id}"
+    response.headers["Location"] = url
+    return CalibrationCreated(id=job.id, status=job.status, url=url)
+
+
+@router.get("", response_model=CalibrationPage, summary="List sensitivity analyses, newest first")
+def list_sensitivities(
+    session: SessionDep,
+    team: TeamDep,
+    page: Annotated[int, Query(ge=1, le=1_000_000)] = 1,
+    page_size: Annotated[int, Query(ge=1, le=100)] = 20,
+) -> CalibrationPage:
+    return jobs.job_page(session, team, JobKind.SENSITIVITY, page, page_size)
+
+
+def _get(session, team, job_id: int) -> Calibration:
+    return jobs.get_job(session, team, job_id, JobKind.SENSITIVITY)
+
+
+@router.get("/{job_id}", response_model=SensitivityOut, summary="Progress, the R2 table and the determinism check")
+def get_sensitivity(job_id: CalibrationId, session: SessionDep, team: TeamDep) -> SensitivityOut:
+    job = _get(session, team, job_id)
+    evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == job_id)
+                                  .order_by(Evaluation.run_index)).all()
+    return views.sensitivity(job, evaluations)
+
+
+@router.get("/{job_id}/evaluations", response_model=EvaluationPage, summary="Evaluations in order")
+def list_sensitivity_evaluations(
+    job_id: CalibrationId,
+    session: SessionDep,
+    team: TeamDep,
+    after: Annotated[int, Query(ge=-1, le=2**31)] = -1,
+    limit: Annotated[int, Query(ge=1, le=500)] = 100,
+) -> EvaluationPage:
+    _get(session, team, job_id)
+    return jobs.evaluation_page(session, job_id, after, limit)
+
+
+@router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, response_model=CalibrationSummary)
+def cancel_sensitivity(job_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+    return jobs.cancel(session, _get(session, team, job_id))
