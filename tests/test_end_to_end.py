@@ -85,3 +85,36 @@ def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_lab_
         assert len(best_test["simulated"]["axial_strain"]) > 10
         assert best["macro_properties"]["simulated"]["tests"][0]["peak_deviatoric_stress_mpa"] > 0
     print(f"end-to-end calibration: {time.monotonic() - started:.1f} s for {EVALUATIONS} evaluations")
+
+
+def test_independent_runs_and_a_sensitivity_job_end_to_end(running_service, synthetic_lab_tests):
+    url, api_key, tmp_path = running_service
+    lab_test = synthetic_lab_tests[1.0]
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
+        calibration = client.post("/calibrations", json={
+            "tests": [lab_test],
+            "parameters": {"em_gpa": {"lower": 5, "upper": 120}, "phi_b_deg": {"lower": 10, "upper": 50}},
+            "optimizer": {"max_evaluations": 2, "independent_runs": 2, "random_starts": True},
+            "sample": {"preset": "tiny"},
+        }).raise_for_status().headers["location"]
+        sensitivity = client.post("/sensitivities", json={
+            "tests": [lab_test], "sweeps": {"em_gpa": [28.0, 74.0]}, "repeats": 1, "sample": {"preset": "tiny"},
+        }).raise_for_status().headers["location"]
+        deadline = time.monotonic() + 600
+        while client.get(calibration).json()["status"] in ("queued", "running") or \
+                client.get(sensitivity).json()["job"]["status"] in ("queued", "running"):
+            assert time.monotonic() < deadline
+            time.sleep(1.0)
+
+        summary = client.get(calibration).json()
+        assert summary["status"] == "succeeded", summary
+        assert [r["evaluations_done"] for r in summary["runs"]] == [2, 2]
+        assert set(summary["parameter_statistics"]) == {"em_gpa", "phi_b_deg"}
+
+        result = client.get(sensitivity).json()
+        assert result["job"]["status"] == "succeeded", result
+        # The lab curves were made with Table 3.2, the base point: R2 is exactly 0 there.
+        assert result["base_r2"] == 0.0
+        assert [(row["parameter"], row["value"]) for row in result["table"]] == [("em_gpa", 28.0), ("em_gpa", 74.0)]
+        assert all(row["r2"] > 0 for row in result["table"])
+        assert result["determinism"]["runs"] == 2 and result["determinism"]["deterministic"] is True
