@@ -11,6 +11,7 @@ from alembic.script import ScriptDirectory
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.pool import NullPool
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
 UPGRADE_COMMAND = "demcal-admin upgrade"
@@ -26,7 +27,11 @@ def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000) -> 
         return create_engine(url, pool_pre_ping=True)
     if url.database and url.database != ":memory:":
         Path(url.database).parent.mkdir(parents=True, exist_ok=True)
-    engine = create_engine(url, connect_args={"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False})
+    # No pool: a SQLite connection costs well under a millisecond, and a
+    # bounded pool smaller than the API's thread pool deadlocks under load
+    # (threads waiting for a connection starve the requests holding one).
+    engine = create_engine(url, poolclass=NullPool,
+                           connect_args={"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False})
 
     @event.listens_for(engine, "connect")
     def _sqlite_pragmas(dbapi_connection, _record):

@@ -1,0 +1,45 @@
+"""Concurrent HTTP polling, for the load test and its benchmark."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import httpx
+
+
+async def poll(url: str, headers: dict, paths: list[str], clients: int, seconds: float, interval_s: float) -> dict:
+    """`clients` concurrent clients, each cycling through `paths`, one request per `interval_s`
+    (or back to back when a request takes longer), until `seconds` have passed."""
+    latencies: list[float] = []
+    failures: list[str] = []
+    deadline = time.monotonic() + seconds
+
+    async def client_loop(number: int) -> None:
+        async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30.0) as client:
+            i = number
+            await asyncio.sleep(interval_s * number / clients)
+            while time.monotonic() < deadline:
+                path = paths[i % len(paths)]
+                i += 1
+                started = time.monotonic()
+                try:
+                    response = await client.get(path)
+                except httpx.HTTPError as error:
+                    failures.append(f"{path}: {type(error).__name__}: {error}")
+                    continue
+                latencies.append(time.monotonic() - started)
+                await asyncio.sleep(max(0.0, interval_s - latencies[-1]))
+                if response.status_code != 200 or "database is locked" in response.text:
+                    failures.append(f"{path}: HTTP {response.status_code} {response.text[:200]}")
+
+    await asyncio.gather(*(client_loop(n) for n in range(clients)))
+    ordered = sorted(latencies)
+
+    def percentile(p: float) -> float:
+        return ordered[min(len(ordered) - 1, int(p / 100 * len(ordered)))] * 1000 if ordered else float("nan")
+
+    return {"requests": len(latencies) + sum("HTTP" not in f for f in failures), "failures": failures,
+            "p50_ms": percentile(50), "p90_ms": percentile(90), "p99_ms": percentile(99),
+            "max_ms": ordered[-1] * 1000 if ordered else float("nan"), "seconds": seconds, "clients": clients,
+            "interval_s": interval_s}
