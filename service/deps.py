@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Iterator
 
 from fastapi import Depends, HTTPException, Request, Security, status
-from fastapi.security import APIKeyHeader
+from fastapi.security import APIKeyCookie, APIKeyHeader
 from sqlalchemy.orm import Session
 
 from demcal.settings import Settings
@@ -13,8 +13,11 @@ from storage.keys import team_for_key
 from storage.models import Team
 
 API_KEY_HEADER = "X-API-Key"
+API_KEY_COOKIE = "demcal_api_key"
 _api_key = APIKeyHeader(name=API_KEY_HEADER, auto_error=False,
                         description="a key from `demcal-admin create-key --team NAME`")
+# The web page's EventSource and <img> requests cannot set headers: it keeps the key in a cookie.
+_api_key_cookie = APIKeyCookie(name=API_KEY_COOKIE, auto_error=False, description="the same key, for the web page")
 
 
 def get_settings(request: Request) -> Settings:
@@ -30,7 +33,12 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 SessionDep = Annotated[Session, Depends(get_session)]
 
 
-def get_team(session: SessionDep, key: Annotated[str | None, Security(_api_key)]) -> Team:
+def get_team(
+    session: SessionDep,
+    key: Annotated[str | None, Security(_api_key)],
+    cookie_key: Annotated[str | None, Security(_api_key_cookie)],
+) -> Team:
+    key = key or cookie_key
     team = team_for_key(session, key) if key else None
     if team is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing, unknown or revoked API key (header {API_KEY_HEADER})",

@@ -8,12 +8,12 @@ from fastapi import HTTPException, Request, status
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 from sqlalchemy import func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, undefer
 
 from service import views
 from service.schemas import CalibrationPage, CalibrationSummary, EvaluationPage
 from service.uploads import UploadError, read_multipart
-from storage.models import Calibration, CalibrationStatus, Evaluation, Team
+from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation, JobKind, Team
 from storage.queue import request_cancel
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
@@ -75,6 +75,31 @@ def get_job(session: Session, team: Team, job_id: int, kind: str) -> Calibration
     if job is None or job.team_id != team.id or job.kind != kind:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"{kind} {job_id} not found")
     return job
+
+
+def get_calibration(session: Session, team: Team, calibration_id: int) -> Calibration:
+    return get_job(session, team, calibration_id, JobKind.CALIBRATION)
+
+
+def best_evaluation(session: Session, calibration: Calibration) -> Evaluation:
+    if calibration.best_evaluation_index is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration.id} has no successful evaluation yet")
+    return session.scalars(
+        select(Evaluation).options(undefer(Evaluation.simulated_curves))
+        .where(Evaluation.calibration_id == calibration.id, Evaluation.index == calibration.best_evaluation_index)
+    ).one()
+
+
+def accepted_points(session: Session, calibration_id: int) -> list[AcceptedPoint]:
+    return list(session.scalars(
+        select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id).order_by(AcceptedPoint.index)
+    ))
+
+
+def all_evaluations(session: Session, calibration_id: int) -> list[Evaluation]:
+    return list(session.scalars(
+        select(Evaluation).where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index)
+    ))
 
 
 def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> CalibrationPage:

@@ -9,7 +9,7 @@ from fastapi.openapi.utils import get_openapi
 from pydantic.json_schema import models_json_schema
 
 from demcal.settings import Settings, get_settings
-from service.routes import calibrations, sensitivities
+from service.routes import calibrations, events, exports, sensitivities
 from service.schemas import CalibrationRequest, SensitivityRequest
 from storage.database import check_schema, create_database_engine, create_session_factory
 
@@ -34,6 +34,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.include_router(calibrations.router)
+    app.include_router(exports.router)
+    app.include_router(events.router)
     app.include_router(sensitivities.router)
 
     def openapi() -> dict:

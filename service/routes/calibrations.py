@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
-from sqlalchemy import select
-from sqlalchemy.orm import undefer
+from fastapi import APIRouter, Path, Query, Request, Response, status
 
 from service import jobs, views
 from service.deps import SessionDep, TeamDep
@@ -19,7 +17,7 @@ from service.schemas import (
     CalibrationSummary,
     EvaluationPage,
 )
-from storage.models import AcceptedPoint, Calibration, Evaluation, JobKind
+from storage.models import Calibration, JobKind
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 
@@ -84,7 +82,7 @@ def list_calibrations(
 
 
 def _get_calibration(session, team, calibration_id: int) -> Calibration:
-    return jobs.get_job(session, team, calibration_id, JobKind.CALIBRATION)
+    return jobs.get_calibration(session, team, calibration_id)
 
 
 @router.get("/{calibration_id}", response_model=CalibrationSummary)
@@ -107,23 +105,13 @@ def list_evaluations(
 @router.get("/{calibration_id}/accepted", response_model=list[AcceptedPointOut], summary="Accepted points in order")
 def list_accepted(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> list[AcceptedPointOut]:
     _get_calibration(session, team, calibration_id)
-    points = session.scalars(
-        select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id).order_by(AcceptedPoint.index)
-    )
-    return [views.accepted_point(p) for p in points]
+    return [views.accepted_point(p) for p in jobs.accepted_points(session, calibration_id)]
 
 
 @router.get("/{calibration_id}/best", response_model=BestOut, summary="Best parameters and curves per test")
 def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> BestOut:
     calibration = _get_calibration(session, team, calibration_id)
-    if calibration.best_evaluation_index is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration_id} has no successful evaluation yet")
-    best = session.scalars(
-        select(Evaluation)
-        .options(undefer(Evaluation.simulated_curves))
-        .where(Evaluation.calibration_id == calibration_id, Evaluation.index == calibration.best_evaluation_index)
-    ).one()
-    return views.best(calibration, best)
+    return views.best(calibration, jobs.best_evaluation(session, calibration))
 
 
 @router.post(

@@ -14,6 +14,13 @@ ROUTES = [
     ("get", "/calibrations/{id}/accepted"),
     ("get", "/calibrations/{id}/best"),
     ("post", "/calibrations/{id}/cancel"),
+    ("get", "/calibrations/{id}/plots/r2.png"),
+    ("get", "/calibrations/{id}/plots/curves.svg"),
+    ("get", "/calibrations/{id}/evaluations.csv"),
+    ("get", "/calibrations/{id}/accepted.csv"),
+    ("get", "/calibrations/{id}/best/curves.csv"),
+    ("get", "/calibrations/{id}/export"),
+    ("get", "/calibrations/{id}/events"),
 ]
 
 

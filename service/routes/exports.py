@@ -1,0 +1,99 @@
+"""Downloads for reports: plots (PNG, SVG), CSV tables, the whole calibration as JSON."""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Literal
+
+from fastapi import APIRouter, Response
+from fastapi.concurrency import run_in_threadpool
+
+from service import jobs, plots, views
+from service.deps import SessionDep, TeamDep
+from service.routes.calibrations import CalibrationId
+
+router = APIRouter(prefix="/calibrations", tags=["downloads"])
+ImageFormat = Literal["png", "svg"]
+
+
+def _csv(filename: str, header: list[str], rows: list[list]) -> Response:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(header)
+    writer.writerows(rows)
+    return Response(buffer.getvalue(), media_type="text/csv",
+                    headers={"Content-Disposition": f'attachment; filename="{filename}"'})
+
+
+@router.get("/{calibration_id}/plots/r2.{image_format}", summary="R2 and best R2 against evaluation number",
+            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}})
+async def plot_r2(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    history = [(e.index, e.objective) for e in jobs.all_evaluations(session, calibration_id)]
+    image = await run_in_threadpool(plots.r2_history, history, f"calibration {calibration.id}: R2 history",
+                                    image_format)
+    return Response(image, media_type=plots.MEDIA_TYPES[image_format])
+
+
+@router.get("/{calibration_id}/plots/curves.{image_format}", summary="Lab against best simulated curves",
+            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}})
+async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    best = views.best(calibration, jobs.best_evaluation(session, calibration))
+    title = f"calibration {calibration.id}: best R2 = {best.r2:.3g} (evaluation {best.evaluation_index})"
+    image = await run_in_threadpool(plots.curve_comparison, [t.model_dump() for t in best.tests], title, image_format)
+    return Response(image, media_type=plots.MEDIA_TYPES[image_format])
+
+
+@router.get("/{calibration_id}/evaluations.csv", summary="Every evaluation as CSV", response_class=Response)
+def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    names = list(calibration.request["parameters"])
+    rows = []
+    for e in jobs.all_evaluations(session, calibration_id):
+        per_test = [t["r2"] for t in e.tests]
+        rows.append([e.index, e.run, e.run_index, e.chain, e.temperature, *(e.parameters[n] for n in names),
+                     e.objective, *per_test, e.status, e.failure_reason or "", round(e.duration_s, 3)])
+    pressures = [f"r2_sigma3_{t['confining_pressure_mpa']:g}mpa" for t in calibration.request["tests"]]
+    return _csv(f"calibration-{calibration_id}-evaluations.csv",
+                ["index", "run", "run_index", "markov_chain", "temperature", *names, "r2", *pressures, "status",
+                 "failure_reason", "duration_s"], rows)
+
+
+@router.get("/{calibration_id}/accepted.csv", summary="Accepted points as CSV", response_class=Response)
+def accepted_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    names = list(calibration.request["parameters"])
+    rows = [[p.index, p.run, p.evaluation_index, p.chain, p.temperature, *(p.parameters[n] for n in names), p.objective]
+            for p in jobs.accepted_points(session, calibration_id)]
+    return _csv(f"calibration-{calibration_id}-accepted.csv",
+                ["index", "run", "evaluation_index", "markov_chain", "temperature", *names, "r2"], rows)
+
+
+@router.get("/{calibration_id}/best/curves.csv", summary="Lab and best simulated curves as CSV",
+            response_class=Response)
+def best_curves_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    best = views.best(calibration, jobs.best_evaluation(session, calibration))
+    rows = []
+    for test in best.tests:
+        for source, curves in (("lab", test.experimental), ("dem", test.simulated)):
+            rows += [[test.confining_pressure_mpa, source, a, s, v] for a, s, v in
+                     zip(curves.axial_strain, curves.deviatoric_stress_mpa, curves.volumetric_strain)]
+    return _csv(f"calibration-{calibration_id}-best-curves.csv",
+                ["confining_pressure_mpa", "source", "axial_strain", "deviatoric_stress_mpa", "volumetric_strain"], rows)
+
+
+@router.get("/{calibration_id}/export", summary="The whole calibration as one JSON document")
+def export(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> dict:
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    best = (views.best(calibration, jobs.best_evaluation(session, calibration)).model_dump(mode="json")
+            if calibration.best_evaluation_index is not None else None)
+    return {
+        "calibration": views.summary(calibration).model_dump(mode="json"),
+        "request": calibration.request,
+        "evaluations": [views.evaluation(e).model_dump(mode="json") for e in jobs.all_evaluations(session, calibration_id)],
+        "accepted": [views.accepted_point(p).model_dump(mode="json") for p in jobs.accepted_points(session, calibration_id)],
+        "best": best,
+    }

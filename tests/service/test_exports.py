@@ -1,0 +1,74 @@
+import csv
+import io
+import json
+
+import pytest
+
+from tests.fakes import FakeSimulator
+from tests.worker.test_runner import run_next, submit
+
+
+@pytest.fixture
+def finished(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 8
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    return calibration_id
+
+
+@pytest.mark.parametrize("plot", ["r2", "curves"])
+def test_plots_come_as_png_and_svg_with_labelled_axes(client, finished, plot):
+    png = client.get(f"/calibrations/{finished}/plots/{plot}.png")
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert png.content.startswith(b"\x89PNG")
+    svg = client.get(f"/calibrations/{finished}/plots/{plot}.svg")
+    assert svg.headers["content-type"].startswith("image/svg+xml")
+    expected = "evaluation number" if plot == "r2" else "axial strain εa (%)"
+    assert "<svg" in svg.text and expected in svg.text
+
+
+def test_csv_downloads(client, finished):
+    rows = list(csv.DictReader(io.StringIO(client.get(f"/calibrations/{finished}/evaluations.csv").text)))
+    assert len(rows) == 8 and {"em_gpa", "phi_b_deg", "r2", "r2_sigma3_1mpa", "r2_sigma3_5mpa"} <= set(rows[0])
+    accepted = list(csv.DictReader(io.StringIO(client.get(f"/calibrations/{finished}/accepted.csv").text)))
+    assert accepted[0]["evaluation_index"] == "0"
+    curves = list(csv.DictReader(io.StringIO(client.get(f"/calibrations/{finished}/best/curves.csv").text)))
+    assert {row["source"] for row in curves} == {"lab", "dem"}
+    assert {row["confining_pressure_mpa"] for row in curves} == {"1.0", "5.0"}
+
+
+def test_the_whole_calibration_as_one_json_document(client, finished):
+    document = client.get(f"/calibrations/{finished}/export").json()
+    assert document["calibration"]["id"] == finished and len(document["evaluations"]) == 8
+    assert document["best"]["r2"] == document["calibration"]["best_r2"]
+    assert document["request"]["parameters"]["em_gpa"]["lower"] == 5
+
+
+def events(text):
+    parsed = []
+    for block in text.strip().split("\n\n"):
+        fields = dict(line.split(": ", 1) for line in block.splitlines() if ": " in line and not line.startswith(":"))
+        if "event" in fields:
+            parsed.append((fields["event"], fields.get("id"), json.loads(fields["data"])))
+    return parsed
+
+
+def test_events_stream_every_evaluation_then_ends_and_resume_with_last_event_id(client, finished):
+    with client.stream("GET", f"/calibrations/{finished}/events") as response:
+        assert response.headers["content-type"].startswith("text/event-stream")
+        stream = events(response.read().decode())
+    evaluations = [(i, data["r2"]) for kind, i, data in stream if kind == "evaluation"]
+    assert [i for i, _ in evaluations] == [str(n) for n in range(8)]
+    assert stream[-1][0] == "end"
+    progress = [data for kind, _, data in stream if kind == "progress"]
+    assert progress[-1]["status"] == "succeeded"
+    with client.stream("GET", f"/calibrations/{finished}/events", headers={"Last-Event-ID": "5"}) as response:
+        resumed = events(response.read().decode())
+    assert [i for kind, i, _ in resumed if kind == "evaluation"] == ["6", "7"]
+
+
+def test_the_api_key_also_works_as_a_cookie_for_the_web_page(client, finished, api_keys):
+    key = client.headers.pop("X-API-Key")
+    assert client.get(f"/calibrations/{finished}").status_code == 401
+    client.cookies.set("demcal_api_key", key)
+    assert client.get(f"/calibrations/{finished}").status_code == 200
