@@ -3,6 +3,7 @@
   demcal submit lab/*_5MPa.csv --free em:5:120:38.9 --free phi_b:10:50 --preset tiny
   demcal status 3
   demcal watch 3
+  demcal results 3 --out report/
 
 Parameter names may drop their unit suffix (em = em_gpa, phi_b = phi_b_deg).
 σ3 comes from the file names (`..._5MPa.csv`) unless --sigma3 gives it.
@@ -24,6 +25,16 @@ from demcal.parameters import MICROPARAMETERS
 _SHORT_NAMES = {name.rsplit("_", 1)[0] if name.endswith(("_gpa", "_mpa", "_deg")) else name: name
                 for name in MICROPARAMETERS}
 _FINISHED = {"succeeded", "failed", "cancelled"}
+RESULT_FILES = [
+    ("export", "calibration.json"),
+    ("evaluations.csv", "evaluations.csv"),
+    ("accepted.csv", "accepted.csv"),
+    ("best/curves.csv", "best_curves.csv"),
+    ("plots/r2.png", "r2_history.png"),
+    ("plots/r2.svg", "r2_history.svg"),
+    ("plots/curves.png", "curves.png"),
+    ("plots/curves.svg", "curves.svg"),
+]
 
 
 def parameter_name(text: str) -> str:
@@ -68,13 +79,14 @@ def _check(response: httpx.Response) -> dict:
 
 def progress_line(calibration: dict) -> str:
     best = calibration["best_r2"]
-    left = calibration["estimated_time_left_s"]
-    return (f"#{calibration['id']} {calibration['status']}: {calibration['evaluations_done']}/"
-            f"{calibration['max_evaluations']} evaluations, best R2 {best:.3g}" if best is not None else
-            f"#{calibration['id']} {calibration['status']}: {calibration['evaluations_done']}/"
-            f"{calibration['max_evaluations']} evaluations, no successful one yet") + (
-            f", ≤ {left / 60:.0f} min left" if left else "") + (
-            f" ({calibration['status_reason']})" if calibration["status_reason"] else "")
+    parts = [f"#{calibration['id']} {calibration['status']}",
+             f"{calibration['evaluations_done']}/{calibration['max_evaluations']} evaluations",
+             f"best R2 {best:.3g}" if best is not None else "no successful evaluation yet"]
+    if calibration["estimated_time_left_s"]:
+        parts.append(f"≤ {calibration['estimated_time_left_s'] / 60:.0f} min left")
+    if calibration["status_reason"]:
+        parts.append(calibration["status_reason"])
+    return ", ".join(parts)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -97,6 +109,9 @@ def main(argv: list[str] | None = None) -> None:
     for name in ("status", "watch"):
         command = commands.add_parser(name, help="show a calibration" if name == "status" else "follow it to its end")
         command.add_argument("id", type=int)
+    results = commands.add_parser("results", help="download curves, plots and tables of a calibration")
+    results.add_argument("id", type=int)
+    results.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
 
     if not args.api_key:
@@ -114,6 +129,18 @@ def main(argv: list[str] | None = None) -> None:
             files = [("tests", (path.name, path.read_bytes(), "text/csv")) for path in args.files]
             created = _check(client.post("/calibrations", data=form, files=files))
             print(f"calibration {created['id']} queued: {args.url}{created['url']}")
+        elif args.command == "results":
+            args.out.mkdir(parents=True, exist_ok=True)
+            base = f"/calibrations/{args.id}"
+            for remote, local in RESULT_FILES:
+                response = client.get(f"{base}/{remote}")
+                if response.status_code == 404 and remote != "export":
+                    print(f"skipped {local}: {response.json().get('detail')}")
+                    continue
+                if response.status_code >= 400:
+                    _check(response)
+                (args.out / local).write_bytes(response.content)
+                print(args.out / local)
         elif args.command == "status":
             print(json.dumps(_check(client.get(f"/calibrations/{args.id}")), indent=2))
         else:

@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
 from pydantic.json_schema import models_json_schema
 
+from demcal.parameters import MICROPARAMETERS
+from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings, get_settings
 from service.routes import calibrations, events, exports, sensitivities
-from service.schemas import CalibrationRequest, SensitivityRequest
+from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
+
+STATIC_DIR = Path(__file__).resolve().parent / "static"
 from storage.database import check_schema, create_database_engine, create_session_factory
 
 
@@ -55,5 +62,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/health", tags=["service"])
     def health() -> dict[str, str]:
         return {"status": "ok"}
+
+    @app.get("/parameters", tags=["service"], summary="The microparameters: names, units, Table 3.2 values, bounds")
+    def parameters() -> dict:
+        return {
+            "parameters": [
+                {"name": p.name, "symbol": p.symbol, "description": p.description, "unit": p.unit,
+                 "default": p.default, "thesis_bounds": p.thesis_bounds}
+                for p in MICROPARAMETERS.values()
+            ],
+            "optimizer_defaults": OptimizerIn().model_dump(),
+            "sample_presets": {name: preset.to_dict() for name, preset in SAMPLE_PRESETS.items()},
+        }
+
+    @app.get("/", include_in_schema=False)
+    def web_page() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html")
+
+    app.mount("/ui", StaticFiles(directory=STATIC_DIR), name="ui")
 
     return app

@@ -1,0 +1,220 @@
+// demcal's web page: plain JavaScript, no build step, charts drawn as SVG.
+"use strict";
+
+const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"];
+const FINISHED = ["succeeded", "failed", "cancelled"];
+let currentEvents = null;
+
+// ---------------------------------------------------------------- API access
+function apiKey() { return localStorage.getItem("demcal_api_key") || ""; }
+function setApiKey(key) {
+  localStorage.setItem("demcal_api_key", key);
+  // EventSource and plain links cannot send headers: the API also reads this cookie.
+  document.cookie = `demcal_api_key=${encodeURIComponent(key)}; path=/; SameSite=Strict`;
+}
+async function api(path, options = {}) {
+  const response = await fetch(path, { ...options, headers: { "X-API-Key": apiKey(), ...(options.headers || {}) } });
+  const body = response.headers.get("content-type")?.includes("json") ? await response.json() : await response.text();
+  if (!response.ok) throw Object.assign(new Error(describeError(body)), { status: response.status });
+  return body;
+}
+function describeError(body) {
+  const detail = body && body.detail;
+  if (Array.isArray(detail)) return detail.map(d => `${d.loc.join(".")}: ${d.msg}`).join("\n");
+  return typeof detail === "string" ? detail : JSON.stringify(body);
+}
+
+// ---------------------------------------------------------------- SVG charts
+function lineChart(container, series, { xlabel, ylabel, logY = false, width = 420, height = 300 }) {
+  const margin = { left: 62, right: 12, top: 12, bottom: 44 };
+  const points = series.flatMap(s => s.x.map((x, i) => [x, s.y[i]])).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0));
+  const svg = [`<svg xmlns="http://www.w3.org/2000/svg" width="${width}" height="${height}" role="img" aria-label="${ylabel} against ${xlabel}">`];
+  if (points.length) {
+    const ty = v => (logY ? Math.log10(v) : v);
+    let [x0, x1] = [Math.min(...points.map(p => p[0])), Math.max(...points.map(p => p[0]))];
+    let [y0, y1] = [Math.min(...points.map(p => ty(p[1]))), Math.max(...points.map(p => ty(p[1])))];
+    if (x1 === x0) x1 = x0 + 1;
+    if (y1 === y0) { y0 -= 0.5; y1 += 0.5; }
+    const sx = x => margin.left + (x - x0) / (x1 - x0) * (width - margin.left - margin.right);
+    const sy = y => height - margin.bottom - (ty(y) - y0) / (y1 - y0) * (height - margin.top - margin.bottom);
+    for (let k = 0; k <= 4; k++) {
+      const xv = x0 + k * (x1 - x0) / 4, yv = y0 + k * (y1 - y0) / 4;
+      const ylab = logY ? (10 ** yv).toExponential(1) : yv.toPrecision(3);
+      svg.push(`<text x="${sx(xv)}" y="${height - margin.bottom + 14}" font-size="10" text-anchor="middle">${xv.toPrecision(3)}</text>`);
+      svg.push(`<text x="${margin.left - 4}" y="${sy(logY ? 10 ** yv : yv) + 3}" font-size="10" text-anchor="end">${ylab}</text>`);
+    }
+    series.forEach((s, n) => {
+      const path = s.x.map((x, i) => [x, s.y[i]]).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0))
+        .map(([x, y], i) => `${i ? "L" : "M"}${sx(x).toFixed(1)},${sy(y).toFixed(1)}`).join("");
+      const colour = s.colour || COLOURS[n % COLOURS.length];
+      svg.push(`<path d="${path}" fill="none" stroke="${colour}" stroke-width="1.6"${s.dashed ? ' stroke-dasharray="5,3"' : ""}/>`);
+      svg.push(`<text x="${width - margin.right - 4}" y="${margin.top + 12 + 12 * n}" font-size="10" text-anchor="end" fill="${colour}">${s.label}</text>`);
+    });
+  }
+  svg.push(`<text x="${(width + margin.left) / 2}" y="${height - 8}" font-size="11" text-anchor="middle">${xlabel}</text>`);
+  svg.push(`<text transform="translate(14,${(height - margin.bottom) / 2}) rotate(-90)" font-size="11" text-anchor="middle">${ylabel}</text>`);
+  container.innerHTML = svg.join("") + "</svg>";
+}
+function curveCharts(stressEl, volumeEl, tests) {
+  const series = (pick, scale) => tests.flatMap((t, n) => t.curves.map(c => ({
+    x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v),
+    label: `σ3 ${t.sigma3} MPa ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" })));
+  lineChart(stressEl, series("deviatoric_stress_mpa", 1), { xlabel: "axial strain εa (%)", ylabel: "σ1 − σ3 (MPa)" });
+  lineChart(volumeEl, series("volumetric_strain", 100), { xlabel: "axial strain εa (%)", ylabel: "εv (%, compaction +)" });
+}
+
+// ---------------------------------------------------------------- views
+function show(templateId) {
+  const view = document.getElementById("view");
+  view.replaceChildren(document.getElementById(templateId).content.cloneNode(true));
+  return view;
+}
+function cell(row, text) { const td = row.insertCell(); td.textContent = text; return td; }
+const fmt = v => (v === null || v === undefined ? "—" : typeof v === "number" ? v.toPrecision(4) : String(v));
+
+async function listView() {
+  const view = show("tpl-list");
+  const body = view.querySelector("#calibrations tbody");
+  try {
+    const page = await api("/calibrations?page_size=100");
+    for (const c of page.items) {
+      const row = body.insertRow();
+      row.insertCell().innerHTML = `<a href="#/calibrations/${c.id}">${c.id}</a>`;
+      cell(row, c.name || ""); cell(row, c.status).className = `status-${c.status}`;
+      cell(row, `${c.evaluations_done} / ${c.max_evaluations}`); cell(row, fmt(c.best_r2)); cell(row, c.created_at);
+    }
+  } catch (error) { body.insertRow().insertCell().textContent = error.message; }
+}
+
+function parseCsv(text) {
+  const lines = text.trim().split(/\r?\n/);
+  const delimiter = [",", ";", "\t"].find(d => lines[0].includes(d)) || ",";
+  const header = lines[0].split(delimiter).map(h => h.trim());
+  const columns = Object.fromEntries(header.map(h => [h, []]));
+  for (const line of lines.slice(1)) line.split(delimiter).forEach((v, i) => columns[header[i]]?.push(Number(v)));
+  return columns;
+}
+
+async function newView() {
+  const view = show("tpl-new");
+  const meta = await fetch("/parameters").then(r => r.json());
+  const table = view.querySelector("#parameters tbody");
+  for (const p of meta.parameters) {
+    const row = table.insertRow();
+    const free = ["em_gpa", "phi_b_deg", "t_mpa"].includes(p.name);
+    row.insertCell().innerHTML = `<input type="checkbox" name="free-${p.name}" ${free ? "checked" : ""}>`;
+    cell(row, `${p.symbol} (${p.name})`).title = p.description; cell(row, p.unit);
+    for (const [field, value] of [["lower", p.thesis_bounds[0]], ["upper", p.thesis_bounds[1]], ["start", ""], ["fixed", ""]])
+      row.insertCell().innerHTML = `<input type="number" step="any" name="${field}-${p.name}" value="${value}" placeholder="${field === "fixed" ? p.default : ""}">`;
+  }
+  const uploaded = [];
+  view.querySelector("#csv-files").addEventListener("change", async event => {
+    uploaded.length = 0;
+    const body = view.querySelector("#uploaded tbody");
+    body.replaceChildren();
+    for (const file of event.target.files) {
+      const columns = parseCsv(await file.text());
+      const match = file.name.match(/(\d+(?:\.\d+)?)\s*mpa/i);
+      uploaded.push({ file, columns });
+      const row = body.insertRow();
+      cell(row, file.name);
+      row.insertCell().innerHTML = `<input type="number" step="any" class="sigma3" value="${match ? match[1] : ""}">`;
+      cell(row, (columns.axial_strain || []).length);
+      cell(row, columns.deviatoric_stress_mpa ? Math.max(...columns.deviatoric_stress_mpa).toFixed(1) : "missing column");
+    }
+    curveCharts(view.querySelector("#preview-stress"), view.querySelector("#preview-volume"),
+      uploaded.filter(u => u.columns.axial_strain && u.columns.deviatoric_stress_mpa && u.columns.volumetric_strain)
+        .map(u => ({ sigma3: u.file.name, curves: [{ kind: "lab", data: u.columns }] })));
+  });
+  view.querySelector("#submit-form").addEventListener("submit", async event => {
+    event.preventDefault();
+    const form = new FormData(event.target);
+    const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
+    const job = { parameters: {}, fixed: {}, optimizer: {}, sample: { preset: form.get("preset") } };
+    for (const p of meta.parameters) {
+      if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
+      else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);
+    }
+    for (const name of ["visiting_q", "acceptance_q", "initial_temperature", "max_chains", "target_r2", "max_evaluations", "seed", "independent_runs"])
+      if (number(name) !== undefined) job.optimizer[name] = number(name);
+    if (form.get("name")) job.name = form.get("name");
+    const body = new FormData();
+    body.append("job", JSON.stringify(job));
+    body.append("confining_pressures_mpa", [...view.querySelectorAll(".sigma3")].map(i => i.value).join(","));
+    for (const u of uploaded) body.append("tests", u.file, u.file.name);
+    try {
+      const created = await api("/calibrations", { method: "POST", body });
+      location.hash = `#/calibrations/${created.id}`;
+    } catch (error) { view.querySelector("#submit-errors").textContent = error.message; }
+  });
+}
+
+async function calibrationView(id) {
+  const view = show("tpl-calibration");
+  view.querySelector("#title").textContent = `Calibration ${id}`;
+  view.querySelectorAll("a[data-href]").forEach(a => (a.href = `/calibrations/${id}/${a.dataset.href}`));
+  view.querySelector("#cancel").addEventListener("click", () => api(`/calibrations/${id}/cancel`, { method: "POST" }).catch(e => alert(e.message)));
+  const history = [];
+  const evaluationsBody = view.querySelector("#evaluations tbody");
+  let bestShownFor = null;
+
+  const drawHistory = () => {
+    let best = Infinity;
+    const bestSoFar = history.map(e => (best = Math.min(best, e.r2 ?? Infinity)));
+    lineChart(view.querySelector("#r2-chart"), [{ x: history.map(e => e.index + 1), y: bestSoFar, label: "best R2" }],
+      { xlabel: "evaluation number", ylabel: "best R2 so far", logY: true });
+  };
+  const addEvaluation = e => {
+    history.push(e);
+    const row = evaluationsBody.insertRow(0);
+    cell(row, e.index); cell(row, e.run);
+    cell(row, Object.entries(e.parameters).map(([k, v]) => `${k} ${v.toPrecision(4)}`).join(", "));
+    cell(row, fmt(e.r2)); cell(row, e.status).className = `status-${e.status}`;
+    cell(row, e.tests.map(t => t.diagnostics.bonds_created ? `${(100 * t.diagnostics.bonds_at_loading_start / t.diagnostics.bonds_created).toFixed(0)} %` : "—").join(" / "));
+    cell(row, e.duration_s.toFixed(1));
+  };
+  const showProgress = async summary => {
+    const line = view.querySelector("#status-line");
+    line.className = `status-${summary.status}`;
+    const left = summary.estimated_time_left_s ? `, ≤ ${(summary.estimated_time_left_s / 60).toFixed(0)} min left` : "";
+    line.textContent = `${summary.status}${summary.status_reason ? ` (${summary.status_reason})` : ""}: ${summary.evaluations_done} / ${summary.max_evaluations} evaluations, best R2 ${fmt(summary.best_r2)}${left}` +
+      (summary.warnings.length ? ` — ${summary.warnings.join("; ")}` : "");
+    view.querySelector("#cancel").disabled = FINISHED.includes(summary.status);
+    if (summary.best_evaluation_index !== null && summary.best_evaluation_index !== bestShownFor) {
+      bestShownFor = summary.best_evaluation_index;
+      const best = await api(`/calibrations/${id}/best`);
+      curveCharts(view.querySelector("#stress-chart"), view.querySelector("#volume-chart"), best.tests.map(t => ({
+        sigma3: t.confining_pressure_mpa, curves: [{ kind: "lab", data: t.experimental }, { kind: "DEM", data: t.simulated }] })));
+      const body = view.querySelector("#best tbody");
+      body.replaceChildren();
+      const macro = best.macro_properties;
+      const rows = [["best R2", fmt(best.r2), ""], ...Object.entries(best.parameters).map(([k, v]) => [k, fmt(v), ""]),
+        ["E (GPa): lab / DEM", `${fmt(macro.experimental.youngs_modulus_gpa)} / ${fmt(macro.simulated.youngs_modulus_gpa)}`, fmt(macro.relative_difference.youngs_modulus)],
+        ["ν: lab / DEM", `${fmt(macro.experimental.poissons_ratio)} / ${fmt(macro.simulated.poissons_ratio)}`, fmt(macro.relative_difference.poissons_ratio)],
+        ...macro.experimental.tests.map((t, i) => [`peak σd at σ3 ${t.confining_pressure_mpa} MPa: lab / DEM`,
+          `${fmt(t.peak_deviatoric_stress_mpa)} / ${fmt(macro.simulated.tests[i].peak_deviatoric_stress_mpa)}`, ""])];
+      for (const [name, value, difference] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, difference ? `rel. diff ${difference}` : ""); }
+    }
+  };
+
+  currentEvents = new EventSource(`/calibrations/${id}/events`);
+  currentEvents.addEventListener("evaluation", message => { addEvaluation(JSON.parse(message.data)); drawHistory(); });
+  currentEvents.addEventListener("progress", message => showProgress(JSON.parse(message.data)));
+  currentEvents.addEventListener("end", () => { currentEvents.close(); document.body.dataset.finished = "true"; });
+}
+
+function route() {
+  if (currentEvents) { currentEvents.close(); currentEvents = null; }
+  delete document.body.dataset.finished;
+  const match = location.hash.match(/^#\/calibrations\/(\d+)/);
+  if (match) return calibrationView(match[1]);
+  if (location.hash === "#/new") return newView();
+  return listView();
+}
+
+const keyInput = document.getElementById("api-key");
+keyInput.value = apiKey();
+keyInput.addEventListener("change", () => { setApiKey(keyInput.value.trim()); route(); });
+if (apiKey()) setApiKey(apiKey());
+window.addEventListener("hashchange", route);
+route();

@@ -1,0 +1,49 @@
+// Drives the web page in Debian's Chromium: upload a CSV, see its curves, submit,
+// watch a tiny calibration finish live, check the plots, save a screenshot.
+// usage: node tests/browser/calibration_page.mjs URL API_KEY CSV_FILE SCREENSHOT_PNG
+import { chromium } from "playwright-core";
+
+const [url, apiKey, csvFile, screenshot] = process.argv.slice(2);
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync"],
+});
+const fail = async message => { console.error(message); await browser.close(); process.exit(1); };
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1100 } });
+  page.on("pageerror", error => console.error("page error:", error.message));
+  await page.goto(url);
+  await page.fill("#api-key", apiKey);
+  await page.dispatchEvent("#api-key", "change");
+  await page.waitForSelector("#calibrations");
+
+  await page.click("#nav-new");
+  await page.waitForSelector("#parameters input[name=free-em_gpa]");
+  await page.setInputFiles("#csv-files", csvFile);
+  await page.waitForSelector("#preview-stress svg path");
+  const sigma3 = await page.inputValue(".sigma3");
+  if (sigma3 !== "1") await fail(`σ3 read from the file name: ${sigma3}`);
+  await page.uncheck("input[name=free-t_mpa]");
+  await page.fill("input[name=max_evaluations]", "3");
+  await page.selectOption("select[name=preset]", "tiny");
+  await page.fill("input[name=name]", "browser test");
+  await page.click("#submit-button");
+  await page.waitForURL(/#\/calibrations\/\d+$/);
+
+  await page.waitForSelector("body[data-finished=true]", { timeout: 300_000 });
+  await page.waitForSelector("#stress-chart svg path");
+  const status = await page.textContent("#status-line");
+  if (!status.startsWith("succeeded")) await fail(`status line: ${status}`);
+  const rows = await page.locator("#evaluations tbody tr").count();
+  if (rows !== 3) await fail(`${rows} evaluation rows, expected 3`);
+  const r2Paths = await page.locator("#r2-chart svg path").count();
+  const curvePaths = await page.locator("#stress-chart svg path").count();
+  if (r2Paths < 1 || curvePaths < 2) await fail(`plots not drawn: ${r2Paths} R2 paths, ${curvePaths} curve paths`);
+  if (!(await page.textContent("#best")).includes("E (GPa)")) await fail("macro properties missing");
+  await page.screenshot({ path: screenshot, fullPage: true });
+  console.log(`ok: ${status}`);
+} catch (error) {
+  await fail(error.stack || String(error));
+}
+await browser.close();

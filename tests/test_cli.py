@@ -1,0 +1,39 @@
+"""The command line against the API (in-process transport), from CSV files to downloaded results."""
+
+import httpx
+import pytest
+
+from cli.__main__ import main
+from tests.fakes import FakeSimulator
+from tests.worker.test_runner import run_next
+from worker.synthetic import write_curves_csv
+
+
+@pytest.fixture
+def cli(client, monkeypatch, api_keys):
+    # The TestClient speaks httpx's API over the ASGI app: the CLI's requests reach the real routes.
+    monkeypatch.setattr(httpx, "Client", lambda base_url, timeout, headers: client)
+    monkeypatch.setenv("DEMCAL_API_KEY", api_keys["lab-a"])
+    return main
+
+
+def test_submit_watch_and_download_results(cli, sessions, valid_request, tmp_path, capsys):
+    for test in valid_request["tests"]:
+        write_curves_csv(tmp_path / f"lab_{test['confining_pressure_mpa']:g}MPa.csv", test)
+    cli(["submit", str(tmp_path / "lab_1MPa.csv"), str(tmp_path / "lab_5MPa.csv"), "--free", "em:5:120:38.9",
+         "--free", "phi_b:10:50", "--fixed", "c=40", "--preset", "tiny", "--max-evaluations", "4"])
+    assert "calibration 1 queued" in capsys.readouterr().out
+    run_next(sessions, FakeSimulator())
+    cli(["watch", "1"])
+    assert "#1 succeeded, 4/4 evaluations, best R2" in capsys.readouterr().out
+    cli(["results", "1", "--out", str(tmp_path / "report")])
+    files = sorted(p.name for p in (tmp_path / "report").iterdir())
+    assert files == sorted(["calibration.json", "evaluations.csv", "accepted.csv", "best_curves.csv",
+                            "r2_history.png", "r2_history.svg", "curves.png", "curves.svg"])
+
+
+def test_bad_input_is_reported_by_field(cli, tmp_path, valid_request):
+    write_curves_csv(tmp_path / "lab_5MPa.csv", valid_request["tests"][1])
+    with pytest.raises(SystemExit) as exit_info:
+        cli(["submit", str(tmp_path / "lab_5MPa.csv"), "--free", "em:120:5"])
+    assert "must be below upper" in str(exit_info.value)
