@@ -1,4 +1,5 @@
 import threading
+import time
 
 import pytest
 
@@ -191,3 +192,19 @@ def test_sensitivity_requests_are_validated(client, valid_request):
     assert response.status_code == 422 and "admissible range" in response.text
     response = client.post("/sensitivities", json={"tests": valid_request["tests"]})
     assert response.status_code == 422 and "at least one sweep" in response.text
+
+
+def test_a_slow_but_alive_worker_keeps_its_calibration(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 3
+    calibration_id = submit(client, valid_request)
+    stolen = []
+
+    def slow(microparameters):
+        time.sleep(1.0)  # each evaluation lasts over three leases of 0.3 s
+        stolen.append(claim_next(sessions, "thief", 0.3))
+        return None
+
+    simulator = FakeSimulator(slow)
+    claimed = claim_next(sessions, "w1", 0.3)
+    assert run_job(sessions, claimed, "w1", lambda sample: simulator, 0.3, threading.Event()) == "succeeded"
+    assert stolen == [None] * len(simulator.calls) and calibration_id == claimed
