@@ -7,6 +7,9 @@
 - σ3 of each file: the form field `confining_pressures_mpa` ("1,5,10", in the
   order of the files), or else a number followed by "MPa" in the file name
   (`sandstone_5MPa.csv`, `s3-10.5mpa.csv`).
+- Or a single CSV holding the whole series with a fourth column
+  `confining_pressure_mpa`: its rows are split into one test per σ3 value, in
+  order of first appearance (such a file needs no σ3 from the form or its name).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import re
 from starlette.datastructures import UploadFile
 
 CURVE_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
+PRESSURE_COLUMN = "confining_pressure_mpa"
 MAX_FILE_BYTES = 5 * 1024 * 1024
 _PRESSURE_IN_NAME = re.compile(r"(\d+(?:\.\d+)?)\s*mpa", re.IGNORECASE)
 
@@ -44,8 +48,9 @@ def parse_curves_csv(text: str, file_name: str) -> dict[str, list[float]]:
     missing = [column for column in CURVE_COLUMNS if column not in header]
     if missing:
         raise UploadError(location, f"header row lacks column(s) {', '.join(missing)}; found {header}")
-    positions = {column: header.index(column) for column in CURVE_COLUMNS}
-    columns: dict[str, list[float]] = {column: [] for column in CURVE_COLUMNS}
+    wanted = CURVE_COLUMNS + ((PRESSURE_COLUMN,) if PRESSURE_COLUMN in header else ())
+    positions = {column: header.index(column) for column in wanted}
+    columns: dict[str, list[float]] = {column: [] for column in wanted}
     for line_number, row in enumerate(rows[1:], start=2):
         for column, position in positions.items():
             try:
@@ -56,6 +61,16 @@ def parse_curves_csv(text: str, file_name: str) -> dict[str, list[float]]:
     if not columns["axial_strain"]:
         raise UploadError(location, "the file has a header but no data rows")
     return columns
+
+
+def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
+    """Tests from a series file with a σ3 column, one per value, in order of first appearance."""
+    tests: dict[float, dict[str, list[float]]] = {}
+    for i, pressure in enumerate(columns[PRESSURE_COLUMN]):
+        test = tests.setdefault(pressure, {column: [] for column in CURVE_COLUMNS})
+        for column in CURVE_COLUMNS:
+            test[column].append(columns[column][i])
+    return [{PRESSURE_COLUMN: pressure, **curves} for pressure, curves in tests.items()]
 
 
 def pressures_from_names(names: list[str]) -> list[float]:
@@ -90,21 +105,9 @@ async def read_multipart(form) -> dict:
     files = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
     if not files:
         raise UploadError(("body", "tests"), "attach at least one CSV file as 'tests'")
-    names = [upload.filename or f"file {i + 1}" for i, upload in enumerate(files)]
-    pressure_field = form.get("confining_pressures_mpa")
-    if pressure_field:
-        try:
-            pressures = [float(v) for v in str(pressure_field).replace(";", ",").split(",") if v.strip()]
-        except ValueError:
-            raise UploadError(("body", "confining_pressures_mpa"), "must be numbers separated by commas") from None
-        if len(pressures) != len(files):
-            raise UploadError(
-                ("body", "confining_pressures_mpa"), f"{len(pressures)} pressures for {len(files)} files"
-            )
-    else:
-        pressures = pressures_from_names(names)
-    tests = []
-    for upload, name, pressure in zip(files, names, pressures):
+    parsed = []
+    for i, upload in enumerate(files):
+        name = upload.filename or f"file {i + 1}"
         content = await upload.read(MAX_FILE_BYTES + 1)
         if len(content) > MAX_FILE_BYTES:
             raise UploadError(("body", "tests", name), f"file larger than {MAX_FILE_BYTES // 1024 // 1024} MiB")
@@ -112,5 +115,25 @@ async def read_multipart(form) -> dict:
             text = content.decode("utf-8-sig")
         except UnicodeDecodeError:
             raise UploadError(("body", "tests", name), "not UTF-8 text") from None
-        tests.append({"confining_pressure_mpa": pressure, **parse_curves_csv(text, name)})
+        parsed.append((name, parse_curves_csv(text, name)))
+    single = [(name, columns) for name, columns in parsed if PRESSURE_COLUMN not in columns]
+    pressure_field = form.get("confining_pressures_mpa")
+    if pressure_field:
+        try:
+            pressures = [float(v) for v in str(pressure_field).replace(";", ",").split(",") if v.strip()]
+        except ValueError:
+            raise UploadError(("body", "confining_pressures_mpa"), "must be numbers separated by commas") from None
+        if len(pressures) != len(single):
+            raise UploadError(
+                ("body", "confining_pressures_mpa"), f"{len(pressures)} pressures for {len(single)} files"
+            )
+    else:
+        pressures = pressures_from_names([name for name, _ in single])
+    given = iter(pressures)
+    tests = []
+    for _, columns in parsed:
+        if PRESSURE_COLUMN in columns:
+            tests += split_by_pressure(columns)
+        else:
+            tests.append({PRESSURE_COLUMN: next(given), **columns})
     return {**job, "tests": tests}

@@ -112,19 +112,31 @@ async function newView() {
     uploaded.length = 0;
     const body = view.querySelector("#uploaded tbody");
     body.replaceChildren();
+    const previews = [];
     for (const file of event.target.files) {
       const columns = parseCsv(await file.text());
-      const match = file.name.match(/(\d+(?:\.\d+)?)\s*mpa/i);
       uploaded.push({ file, columns });
       const row = body.insertRow();
       cell(row, file.name);
-      row.insertCell().innerHTML = `<input type="number" step="any" class="sigma3" value="${match ? match[1] : ""}">`;
+      if (columns.confining_pressure_mpa) {
+        // A series file: one test per σ3 value of its column.
+        cell(row, "from its confining_pressure_mpa column");
+        for (const sigma3 of new Set(columns.confining_pressure_mpa)) {
+          const rows = columns.confining_pressure_mpa.map((p, i) => (p === sigma3 ? i : -1)).filter(i => i >= 0);
+          const pick = name => rows.map(i => columns[name][i]);
+          previews.push({ sigma3, curves: [{ kind: "lab", data: { axial_strain: pick("axial_strain"),
+            deviatoric_stress_mpa: pick("deviatoric_stress_mpa"), volumetric_strain: pick("volumetric_strain") } }] });
+        }
+      } else {
+        const match = file.name.match(/(\d+(?:\.\d+)?)\s*mpa/i);
+        row.insertCell().innerHTML = `<input type="number" step="any" class="sigma3" value="${match ? match[1] : ""}">`;
+        if (columns.axial_strain && columns.deviatoric_stress_mpa && columns.volumetric_strain)
+          previews.push({ sigma3: match ? match[1] : file.name, curves: [{ kind: "lab", data: columns }] });
+      }
       cell(row, (columns.axial_strain || []).length);
       cell(row, columns.deviatoric_stress_mpa ? Math.max(...columns.deviatoric_stress_mpa).toFixed(1) : "missing column");
     }
-    curveCharts(view.querySelector("#preview-stress"), view.querySelector("#preview-volume"),
-      uploaded.filter(u => u.columns.axial_strain && u.columns.deviatoric_stress_mpa && u.columns.volumetric_strain)
-        .map(u => ({ sigma3: u.file.name, curves: [{ kind: "lab", data: u.columns }] })));
+    curveCharts(view.querySelector("#preview-stress"), view.querySelector("#preview-volume"), previews);
   });
   view.querySelector("#submit-form").addEventListener("submit", async event => {
     event.preventDefault();

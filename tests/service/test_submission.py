@@ -132,3 +132,16 @@ def test_cancel_a_queued_calibration_and_it_never_starts(client, valid_request, 
     assert response.status_code == 202 and response.json()["status"] == "cancelled"
     assert claim_next(sessions, "w", 60) is None
     assert client.post(f"/calibrations/{calibration_id}/cancel").status_code == 409
+
+
+def test_multipart_with_one_series_file_holding_a_sigma3_column(client, valid_request):
+    tests = valid_request.pop("tests")
+    rows = ["confining_pressure_mpa,axial_strain,deviatoric_stress_mpa,volumetric_strain"]
+    for test in tests:
+        rows += [f"{test['confining_pressure_mpa']},{a},{s},{v}" for a, s, v in
+                 zip(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"])]
+    files = [("tests", ("series.csv", io.BytesIO("\n".join(rows).encode()), "text/csv"))]
+    response = client.post("/calibrations", data={"job": json.dumps(valid_request)}, files=files)
+    assert response.status_code == 202, response.text
+    calibration_id = response.json()["id"]
+    assert client.get(f"/calibrations/{calibration_id}").json()["confining_pressures_mpa"] == [1.0, 5.0]
