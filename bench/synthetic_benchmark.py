@@ -32,7 +32,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from demcal.parameters import complete_microparameters  # noqa: E402
-from storage.database import create_database_engine, create_session_factory, upgrade_database  # noqa: E402
+from storage.database import (  # noqa: E402
+    create_database_engine,
+    create_session_factory,
+    upgrade_database,
+)
 from storage.keys import create_key  # noqa: E402
 
 TRUTH = complete_microparameters({})

@@ -13,7 +13,13 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from demcal.annealing import AcceptedPoint, AnnealingResult, AnnealingSettings, Proposal, anneal
+from demcal.annealing import (
+    AcceptedPoint,
+    AnnealingResult,
+    AnnealingSettings,
+    Proposal,
+    anneal,
+)
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.objective import CurvesDoNotOverlap, TestScore, objective_value, score_test
 from demcal.parameters import complete_microparameters

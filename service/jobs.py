@@ -13,7 +13,14 @@ from sqlalchemy.orm import Session, undefer
 from service import views
 from service.schemas import CalibrationPage, CalibrationSummary, EvaluationPage
 from service.uploads import UploadError, read_multipart
-from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation, JobKind, Team
+from storage.models import (
+    AcceptedPoint,
+    Calibration,
+    CalibrationStatus,
+    Evaluation,
+    JobKind,
+    Team,
+)
 from storage.queue import request_cancel
 
 MAX_BODY_BYTES = 32 * 1024 * 1024

@@ -18,7 +18,11 @@ from service.routes import calibrations, events, exports, sensitivities
 from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
-from storage.database import check_schema, create_database_engine, create_session_factory
+from storage.database import (
+    check_schema,
+    create_database_engine,
+    create_session_factory,
+)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

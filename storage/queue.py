@@ -7,7 +7,13 @@ from datetime import timedelta
 from sqlalchemy import and_, or_, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation, utcnow
+from storage.models import (
+    AcceptedPoint,
+    Calibration,
+    CalibrationStatus,
+    Evaluation,
+    utcnow,
+)
 
 
 def _claimable(now):

@@ -5,7 +5,11 @@ from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings
 from service.main import create_app
-from storage.database import create_database_engine, create_session_factory, upgrade_database
+from storage.database import (
+    create_database_engine,
+    create_session_factory,
+    upgrade_database,
+)
 from storage.keys import create_key
 from tests.fakes import analytic_curves
 from worker.simulator import YadeSimulator

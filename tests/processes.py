@@ -11,7 +11,7 @@ from pathlib import Path
 
 import httpx
 
-from storage.database import upgrade_database, create_database_engine
+from storage.database import create_database_engine, upgrade_database
 
 
 def service_environment(tmp_path: Path, packing_cache: Path, **overrides: str) -> dict[str, str]:

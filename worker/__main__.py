@@ -17,7 +17,12 @@ import threading
 
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
-from storage.database import SchemaOutdated, check_schema, create_database_engine, create_session_factory
+from storage.database import (
+    SchemaOutdated,
+    check_schema,
+    create_database_engine,
+    create_session_factory,
+)
 from storage.queue import claim_next
 from worker.runner import run_job
 from worker.simulator import YadeSimulator

@@ -11,6 +11,7 @@ from typing import Callable
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from demcal import sensitivity
 from demcal.annealing import AcceptedPoint as AcceptedPointRecord
 from demcal.annealing import AnnealingSettings
 from demcal.calibration import (
@@ -22,11 +23,16 @@ from demcal.calibration import (
     StoredEvaluation,
     calibrate,
 )
-from demcal import sensitivity
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.presets import SampleGeometry
 from storage import queue
-from storage.models import AcceptedPoint, Calibration, CalibrationStatus, Evaluation, JobKind
+from storage.models import (
+    AcceptedPoint,
+    Calibration,
+    CalibrationStatus,
+    Evaluation,
+    JobKind,
+)
 
 log = logging.getLogger("demcal.worker")
 

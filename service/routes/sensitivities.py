@@ -10,8 +10,14 @@ from sqlalchemy import select
 from service import jobs, views
 from service.deps import SessionDep, TeamDep
 from service.routes.calibrations import CalibrationId
-from service.schemas import CalibrationCreated, CalibrationPage, CalibrationSummary, EvaluationPage, \
-    SensitivityOut, SensitivityRequest
+from service.schemas import (
+    CalibrationCreated,
+    CalibrationPage,
+    CalibrationSummary,
+    EvaluationPage,
+    SensitivityOut,
+    SensitivityRequest,
+)
 from storage.models import Calibration, Evaluation, JobKind
 
 router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])

@@ -1,7 +1,12 @@
 import pytest
 
 from demcal.annealing import AnnealingSettings
-from demcal.calibration import FAILED_EVALUATION_OBJECTIVE, CalibrationProblem, StoredEvaluation, calibrate
+from demcal.calibration import (
+    FAILED_EVALUATION_OBJECTIVE,
+    CalibrationProblem,
+    StoredEvaluation,
+    calibrate,
+)
 from demcal.parameters import complete_microparameters, to_simulator_microparameters
 from tests.fakes import FakeSimulator, lab_tests
 

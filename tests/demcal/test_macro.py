@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from demcal.curves import LabTest, TriaxialCurves
-from demcal.macro import macro_properties, mohr_coulomb, properties_of_test, relative_difference
+from demcal.macro import (
+    macro_properties,
+    mohr_coulomb,
+    properties_of_test,
+    relative_difference,
+)
 
 E_MPA, NU = 24_700.0, 0.25
 PHI_DEG, UCS_MPA = 50.0, 60.0

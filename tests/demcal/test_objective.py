@@ -2,7 +2,13 @@ import numpy as np
 import pytest
 
 from demcal.curves import LabTest, TriaxialCurves
-from demcal.objective import CurvesDoNotOverlap, objective_value, r2_curve, score_test, score_tests
+from demcal.objective import (
+    CurvesDoNotOverlap,
+    objective_value,
+    r2_curve,
+    score_test,
+    score_tests,
+)
 
 
 def test_identical_curves_score_zero():

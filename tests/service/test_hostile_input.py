@@ -15,7 +15,6 @@ from storage.models import Calibration
 from tests.conftest import lab_test_json
 from tests.processes import free_port, service_environment, start, wait_until_healthy
 
-
 GOOD_TEST = lab_test_json(5.0)
 GOOD_REQUEST = {
     "tests": [GOOD_TEST],
