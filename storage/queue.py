@@ -135,10 +135,11 @@ def store_accepted_point(sessions: sessionmaker[Session], point: AcceptedPoint) 
         session.add(point)
 
 
-def add_warning(sessions: sessionmaker[Session], calibration_id: int, warning: str) -> None:
+def add_warning(sessions: sessionmaker[Session], calibration_id: int, warning: str, key: str) -> None:
+    """Add the warning unless one starting with `key` is there already (the first occurrence stays)."""
     with sessions.begin() as session:
         calibration = session.get(Calibration, calibration_id)
-        if warning not in calibration.warnings:
+        if not any(existing.startswith(key) for existing in calibration.warnings):
             calibration.warnings = [*calibration.warnings, warning]
 
 

@@ -17,16 +17,17 @@ def analytic_curves(microparameters, confining_pressure_mpa):
 
 
 class FakeSimulator:
-    def __init__(self, fail_when=lambda microparameters: None):
+    def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100):
         self.calls = []
         self.fail_when = fail_when
+        self.bonds_intact = bonds_intact
 
     def __call__(self, microparameters, pressures):
         self.calls.append(dict(microparameters))
         failure = self.fail_when(microparameters)
         return [
             SimulationOutcome(p, None if failure else analytic_curves(microparameters, p),
-                              {"bonds_created": 100, "bonds_at_loading_start": 100}, failure, "log" if failure else "")
+                              {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}, failure, "log" if failure else "")
             for p in pressures
         ]
 

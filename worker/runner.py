@@ -136,17 +136,17 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> E
     )
 
 
-def bond_warnings(record: EvaluationRecord, index: int) -> list[str]:
-    warnings = []
+def bond_warnings(record: EvaluationRecord, index: int) -> dict[str, str]:
+    """For each σ3 whose sample lost most bonds before loading: a key that is the same at every
+    evaluation (the calibration keeps the first warning per key), and the warning."""
+    warnings = {}
     for outcome in record.outcomes:
         created = outcome.diagnostics.get("bonds_created")
         intact = outcome.diagnostics.get("bonds_at_loading_start")
         if created and intact is not None and intact / created < BOND_SURVIVAL_WARNING:
-            warnings.append(
-                f"σ3 = {outcome.confining_pressure_mpa:g} MPa: samples lose most bonds before loading "
-                f"(evaluation {index}: {intact} of {created} intact); the fit may describe a granular "
-                "packing, not a bonded rock"
-            )
+            key = f"σ3 = {outcome.confining_pressure_mpa:g} MPa: samples lose most bonds before loading"
+            warnings[key] = (f"{key} (evaluation {index}: {intact} of {created} intact); the fit may describe "
+                             "a granular packing, not a bonded rock")
     return warnings
 
 
@@ -200,8 +200,8 @@ def run_calibration(
                 raise _Abandon()  # its simulations were killed: not a result to keep
             with writes:
                 index = queue.store_evaluation(sessions, evaluation_row(calibration_id, run, record))
-                for warning in bond_warnings(record, index):
-                    queue.add_warning(sessions, calibration_id, warning)
+                for key, warning in bond_warnings(record, index).items():
+                    queue.add_warning(sessions, calibration_id, warning, key)
             log.info("calibration %s: evaluation %d (run %d #%d) R2=%s (%.1f s)%s", calibration_id, index, run,
                      record.index, record.objective, record.duration_s,
                      f" failed: {record.failure}" if record.failure else "")
@@ -304,8 +304,8 @@ def run_sensitivity_job(
         if shutdown.is_set():
             raise _Abandon()
         index = queue.store_evaluation(sessions, evaluation_row(job_id, 0, record))
-        for warning in bond_warnings(record, index):
-            queue.add_warning(sessions, job_id, warning)
+        for key, warning in bond_warnings(record, index).items():
+            queue.add_warning(sessions, job_id, warning, key)
         log.info("sensitivity %s: point %d/%d %s R2=%s", job_id, record.index + 1, len(points), record.parameters,
                  record.objective)
 

@@ -207,3 +207,12 @@ def test_a_slow_but_alive_worker_keeps_its_calibration(client, sessions, valid_r
     claimed = claim_next(sessions, "w1", 0.3)
     assert run_job(sessions, claimed, "w1", lambda sample: simulator, 0.3, threading.Event()) == "succeeded"
     assert stolen == [None] * len(simulator.calls) and calibration_id == claimed
+
+
+def test_samples_that_lose_most_bonds_before_loading_flag_the_calibration(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 2
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator(bonds_intact=30))
+    warnings = client.get(f"/calibrations/{calibration_id}").json()["warnings"]
+    assert len(warnings) == 2  # one per σ3, not one per evaluation
+    assert "σ3 = 1 MPa: samples lose most bonds before loading (evaluation 0: 30 of 100 intact)" in warnings[0]
