@@ -136,6 +136,19 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> E
     )
 
 
+def run_totals(evaluations: list[Evaluation]) -> dict:
+    """A run's running totals from its stored evaluations (none for a new run)."""
+    scored = [e for e in evaluations if e.objective is not None]
+    best = min(scored, key=lambda e: e.objective) if scored else None
+    return {
+        "evaluations_done": len(evaluations),
+        "failed_evaluations": len(evaluations) - len(scored),
+        "best_r2": best.objective if best else None,
+        "best_parameters": best.parameters if best else None,
+        "best_evaluation_index": best.index if best else None,
+    }
+
+
 def bond_warnings(record: EvaluationRecord, index: int) -> dict[str, str]:
     """For each σ3 whose sample lost most bonds before loading: a key that is the same at every
     evaluation (the calibration keeps the first warning per key), and the warning."""
@@ -171,8 +184,7 @@ def run_calibration(
                      for e in stored if e.run == run] for run in range(job.independent_runs)}
     queue.start_runs(sessions, calibration_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run))),
-         "evaluations_done": 0, "failed_evaluations": 0, "best_r2": None, "best_parameters": None,
-         "best_evaluation_index": None, "stop_reason": None}
+         **run_totals([e for e in stored if e.run == run]), "stop_reason": None}
         for run in range(job.independent_runs)
     ])
     if stored:
