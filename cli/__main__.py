@@ -77,9 +77,15 @@ def _check(response: httpx.Response) -> dict:
     return response.json()
 
 
+def progress_bar(done: int, total: int, width: int = 30) -> str:
+    filled = round(width * min(done / total, 1.0)) if total else 0
+    return "[" + "#" * filled + "-" * (width - filled) + "]"
+
+
 def progress_line(calibration: dict) -> str:
     best = calibration["best_r2"]
-    parts = [f"#{calibration['id']} {calibration['status']}",
+    parts = [f"#{calibration['id']} {calibration['status']} "
+             f"{progress_bar(calibration['evaluations_done'], calibration['max_evaluations'])}",
              f"{calibration['evaluations_done']}/{calibration['max_evaluations']} evaluations",
              f"best R2 {best:.3g}" if best is not None else "no successful evaluation yet"]
     if calibration["estimated_time_left_s"]:
@@ -144,10 +150,14 @@ def main(argv: list[str] | None = None) -> None:
         elif args.command == "status":
             print(json.dumps(_check(client.get(f"/calibrations/{args.id}")), indent=2))
         else:
+            # On a terminal the bar redraws in place; piped, each state is a line.
+            end = "\r" if sys.stdout.isatty() else "\n"
             while True:
                 calibration = _check(client.get(f"/calibrations/{args.id}"))
-                print(progress_line(calibration), flush=True)
+                print(progress_line(calibration), end=end, flush=True)
                 if calibration["status"] in _FINISHED:
+                    if end == "\r":
+                        print()
                     break
                 time.sleep(5.0)
 

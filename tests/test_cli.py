@@ -25,7 +25,7 @@ def test_submit_watch_and_download_results(cli, sessions, valid_request, tmp_pat
     assert "calibration 1 queued" in capsys.readouterr().out
     run_next(sessions, FakeSimulator())
     cli(["watch", "1"])
-    assert "#1 succeeded, 4/4 evaluations, best R2" in capsys.readouterr().out
+    assert "#1 succeeded [" + "#" * 30 + "], 4/4 evaluations, best R2" in capsys.readouterr().out
     cli(["results", "1", "--out", str(tmp_path / "report")])
     files = sorted(p.name for p in (tmp_path / "report").iterdir())
     assert files == sorted(["calibration.json", "evaluations.csv", "accepted.csv", "best_curves.csv",
