@@ -25,6 +25,7 @@ produced NaN/inf or the sample exploded.  OUTPUT.json is written (atomically)
 only on success.
 """
 
+import fcntl
 import hashlib
 import json
 import math
@@ -244,18 +245,19 @@ def get_packing(sample, cache_dir):
     key = hashlib.sha256(json.dumps(geometry, sort_keys=True).encode()).hexdigest()[:20]
     path = os.path.join(cache_dir, "packing-%s.json" % key)
     start = time.time()
-    if os.path.exists(path):
-        with open(path) as f:
-            cached = json.load(f)
-        spheres = [(tuple(s[:3]), s[3]) for s in cached["spheres"]]
-        return spheres, True, time.time() - start
-
-    spheres = generate_packing(sample)
     os.makedirs(cache_dir, exist_ok=True)
-    # several processes may generate the same packing at once: each writes its
-    # own temporary file and renames it; the contents are identical anyway.
-    write_json_atomically(path, {"geometry": geometry,
-                                 "spheres": [list(c) + [r] for c, r in spheres]})
+    # One process builds a missing packing while the others wait for it on
+    # this lock, instead of all building the same one (minutes at large sizes).
+    with open(path + ".lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if os.path.exists(path):
+            with open(path) as f:
+                cached = json.load(f)
+            spheres = [(tuple(s[:3]), s[3]) for s in cached["spheres"]]
+            return spheres, True, time.time() - start
+        spheres = generate_packing(sample)
+        write_json_atomically(path, {"geometry": geometry,
+                                     "spheres": [list(c) + [r] for c, r in spheres]})
     return spheres, False, time.time() - start
 
 

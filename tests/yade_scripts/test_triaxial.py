@@ -59,3 +59,10 @@ def test_single_threaded_runs_are_deterministic(simulator, table32_runs):
     assert again.diagnostics["packing_cache_hit"]
     for name, values in first.curves.to_lists().items():
         assert getattr(again.curves, name).tolist() == values
+
+
+def test_parallel_runs_build_a_missing_packing_once(tmp_path):
+    fresh = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings")
+    outcomes = fresh(TABLE_3_2, [1.0, 2.0])
+    assert sorted(o.diagnostics["packing_cache_hit"] for o in outcomes) == [False, True]
+    assert outcomes[0].diagnostics["spheres"] == outcomes[1].diagnostics["spheres"]
