@@ -32,15 +32,13 @@ from storage.database import create_database_engine, create_session_factory  # n
 from storage.models import Calibration  # noqa: E402
 from tests.polling import poll  # noqa: E402
 from tests.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
-from worker.synthetic import CSV_COLUMNS  # noqa: E402
+from worker.synthetic import read_curves_csv  # noqa: E402
 
 
 def lab_test(environment: dict, directory: Path) -> dict:
     subprocess.run([sys.executable, "-m", "worker.synthetic", "--preset", "tiny", "--sigma3", "1",
                     "--out", str(directory)], env=environment, check=True, cwd=ROOT)
-    rows = (directory / "synthetic_tiny_1MPa.csv").read_text().split()[1:]
-    columns = list(zip(*(map(float, row.split(",")) for row in rows)))
-    return {"confining_pressure_mpa": 1.0, **{name: list(col) for name, col in zip(CSV_COLUMNS, columns)}}
+    return read_curves_csv(directory / "synthetic_tiny_1MPa.csv", 1.0)
 
 
 def wrk_percentiles(output: str) -> dict:

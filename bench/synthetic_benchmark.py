@@ -38,6 +38,8 @@ from storage.database import (  # noqa: E402
     upgrade_database,
 )
 from storage.keys import create_key  # noqa: E402
+from tests.processes import start, wait_until_healthy  # noqa: E402
+from worker.synthetic import read_curves_csv  # noqa: E402
 
 TRUTH = complete_microparameters({})
 FREE = {"phi_b_deg": (10.0, 50.0, 31.4), "t_mpa": (1.0, 15.0, 9.0), "em_gpa": (5.0, 120.0, 38.9)}
@@ -49,13 +51,7 @@ def lab_tests(preset: str, directory: Path, environment: dict) -> list[dict]:
     if not all((csv_dir / f"synthetic_{preset}_{p:g}MPa.csv").exists() for p in PRESSURES):
         subprocess.run([sys.executable, "-m", "worker.synthetic", "--preset", preset, "--sigma3",
                         *map(str, PRESSURES), "--out", str(csv_dir)], env=environment, check=True, cwd=ROOT)
-    tests = []
-    for pressure in PRESSURES:
-        lines = (csv_dir / f"synthetic_{preset}_{pressure:g}MPa.csv").read_text().split()
-        columns = list(zip(*(map(float, line.split(",")) for line in lines[1:])))
-        tests.append({"confining_pressure_mpa": pressure, "axial_strain": list(columns[0]),
-                      "deviatoric_stress_mpa": list(columns[1]), "volumetric_strain": list(columns[2])})
-    return tests
+    return [read_curves_csv(csv_dir / f"synthetic_{preset}_{p:g}MPa.csv", p) for p in PRESSURES]
 
 
 def row(client: httpx.Client, calibration: dict) -> dict:
@@ -99,8 +95,8 @@ def main() -> None:
     database_url = f"sqlite:///{directory / 'demcal.db'}"
     create_database_engine(database_url).dispose()
     upgrade_database(database_url)
-    environment = {**os.environ, "DEMCAL_DATABASE_URL": database_url,
-                   "DEMCAL_WORK_DIR": str(directory / "work"), "DEMCAL_LEASE_S": "20"}
+    environment = {**os.environ, "DEMCAL_DATABASE_URL": database_url, "DEMCAL_WORK_DIR": str(directory / "work"),
+                   "DEMCAL_PACKING_CACHE_DIR": str(ROOT / "var" / "packings"), "DEMCAL_LEASE_S": "20"}
     key_file = directory / "api-key"
     if not key_file.exists():
         with create_session_factory(create_database_engine(database_url)).begin() as session:
@@ -108,18 +104,10 @@ def main() -> None:
     tests = lab_tests(args.preset, directory, environment)
 
     url = f"http://127.0.0.1:{args.port}"
-    with open(directory / "api.log", "ab") as api_log, open(directory / "worker.log", "ab") as worker_log:
-        api = subprocess.Popen([sys.executable, "-m", "service", "--port", str(args.port)], env=environment,
-                               stdout=api_log, stderr=subprocess.STDOUT, cwd=ROOT)
-        worker = subprocess.Popen([sys.executable, "-m", "worker"], env=environment,
-                                  stdout=worker_log, stderr=subprocess.STDOUT, cwd=ROOT)
+    api = start("service", environment, directory / "api.log", "--port", str(args.port))
+    worker = start("worker", environment, directory / "worker.log")
     try:
-        for _ in range(200):
-            try:
-                httpx.get(f"{url}/health").raise_for_status()
-                break
-            except httpx.HTTPError:
-                time.sleep(0.1)
+        wait_until_healthy(url)
         with httpx.Client(base_url=url, headers={"X-API-Key": key_file.read_text()}, timeout=60.0) as client:
             existing = {c["name"]: c["id"] for c in client.get("/calibrations", params={"page_size": 100}).json()["items"]}
             ids = []

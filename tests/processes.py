@@ -29,6 +29,12 @@ def service_environment(tmp_path: Path, packing_cache: Path, **overrides: str) -
     }
 
 
+def create_api_key(environment: dict[str, str], team: str) -> str:
+    """A key made by the real admin command."""
+    return subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", team], env=environment,
+                          check=True, capture_output=True, text=True).stdout.strip()
+
+
 def start(module: str, environment: dict[str, str], log_path: Path, *arguments: str) -> subprocess.Popen:
     with open(log_path, "ab") as log:
         return subprocess.Popen([sys.executable, "-m", module, *arguments], env=environment,

@@ -5,13 +5,18 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.processes import free_port, service_environment, start, wait_until_healthy
+from tests.processes import (
+    create_api_key,
+    free_port,
+    service_environment,
+    start,
+    wait_until_healthy,
+)
 from worker.synthetic import write_curves_csv
 
 pytestmark = pytest.mark.yade
@@ -26,8 +31,7 @@ def test_upload_submit_watch_and_see_the_plots(tmp_path, packing_cache, syntheti
     csv_file = tmp_path / "sandstone_1MPa.csv"
     write_curves_csv(csv_file, lab)
     environment = service_environment(tmp_path, packing_cache)
-    key = subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", "browser"], env=environment,
-                         check=True, capture_output=True, text=True).stdout.strip()
+    key = create_api_key(environment, "browser")
     port = free_port()
     api = start("service", environment, tmp_path / "api.log", "--port", str(port))
     worker = start("worker", environment, tmp_path / "worker.log")

@@ -7,14 +7,18 @@ microparameters, Em and φb free, a handful of evaluations.
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 import time
 
 import httpx
 import pytest
 
-from tests.processes import free_port, service_environment, start, wait_until_healthy
+from tests.processes import (
+    create_api_key,
+    free_port,
+    service_environment,
+    start,
+    wait_until_healthy,
+)
 
 pytestmark = pytest.mark.yade
 EVALUATIONS = 4
@@ -23,8 +27,7 @@ EVALUATIONS = 4
 @pytest.fixture
 def running_service(tmp_path, packing_cache):
     environment = service_environment(tmp_path, packing_cache)
-    api_key = subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", "e2e"], env=environment,
-                             check=True, capture_output=True, text=True).stdout.strip()
+    api_key = create_api_key(environment, "e2e")
     port = free_port()
     api = start("service", environment, tmp_path / "api.log", "--port", str(port))
     worker = start("worker", environment, tmp_path / "worker.log")

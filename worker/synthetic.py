@@ -29,6 +29,14 @@ def write_curves_csv(path: Path, curves: dict[str, list[float]]) -> None:
         writer.writerows(zip(*(curves[column] for column in CSV_COLUMNS)))
 
 
+def read_curves_csv(path: Path, confining_pressure_mpa: float) -> dict:
+    """A lab test as the JSON submission holds it, from a CSV that `write_curves_csv` wrote."""
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return {"confining_pressure_mpa": confining_pressure_mpa,
+            **{column: [float(row[column]) for row in rows] for column in CSV_COLUMNS}}
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m worker.synthetic", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import subprocess
-import sys
 
 import httpx
 import pytest
@@ -12,7 +10,13 @@ import pytest
 from storage.database import create_database_engine, create_session_factory
 from storage.models import Calibration
 from tests.polling import poll
-from tests.processes import free_port, service_environment, start, wait_until_healthy
+from tests.processes import (
+    create_api_key,
+    free_port,
+    service_environment,
+    start,
+    wait_until_healthy,
+)
 
 pytestmark = pytest.mark.yade
 CLIENTS, SECONDS, INTERVAL_S = 100, 20.0, 1.0
@@ -20,8 +24,7 @@ CLIENTS, SECONDS, INTERVAL_S = 100, 20.0, 1.0
 
 def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing_cache, synthetic_lab_tests):
     environment = service_environment(tmp_path, packing_cache, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
-    key = subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", "load"], env=environment,
-                         check=True, capture_output=True, text=True).stdout.strip()
+    key = create_api_key(environment, "load")
     port = free_port()
     api = start("service", environment, tmp_path / "api.log", "--port", str(port))
     worker = start("worker", environment, tmp_path / "worker.log")
