@@ -54,11 +54,7 @@ def main() -> None:
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="small")
     args = parser.parse_args()
     settings = get_settings()
-    simulator = YadeSimulator(
-        SAMPLE_PRESETS[args.preset], yade_python=settings.yade_python, work_dir=settings.work_dir,
-        packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
-        timeout_s=settings.simulation_timeout_s,
-    )
+    simulator = YadeSimulator.from_settings(SAMPLE_PRESETS[args.preset], settings)
     microparameters = complete_microparameters({})
     started = time.monotonic()
     outcomes = simulator(microparameters, PRESSURES_MPA)

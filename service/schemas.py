@@ -161,6 +161,10 @@ class SampleIn(StrictModel):
                 )
         return self
 
+    def resolved(self) -> dict:
+        """The preset's name (or None) and the sizes it stands for, as the worker reads them."""
+        return {"preset": self.preset, **self.geometry().to_dict()}
+
     def geometry(self) -> SampleGeometry:
         if self.preset is not None:
             preset = SAMPLE_PRESETS[self.preset]
@@ -207,7 +211,7 @@ class CalibrationRequest(StrictModel):
     def to_stored(self) -> dict:
         """The request as the worker reads it: the sample's sizes and the evaluation limit made explicit."""
         stored = self.model_dump(mode="json")
-        stored["sample"] = {"preset": self.sample.preset, **self.sample.geometry().to_dict()}
+        stored["sample"] = self.sample.resolved()
         stored["optimizer"]["max_evaluations"] = self.max_evaluations()
         return stored
 
@@ -260,7 +264,7 @@ class SensitivityRequest(StrictModel):
 
     def to_stored(self) -> dict:
         stored = self.model_dump(mode="json")
-        stored["sample"] = {"preset": self.sample.preset, **self.sample.geometry().to_dict()}
+        stored["sample"] = self.sample.resolved()
         return stored
 
 

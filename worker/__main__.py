@@ -15,7 +15,7 @@ import socket
 import sys
 import threading
 
-from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.presets import SampleGeometry
 from demcal.settings import get_settings
 from storage.database import (
     SchemaOutdated,
@@ -47,15 +47,7 @@ def main(argv: list[str] | None = None) -> None:
     simulators: list[YadeSimulator] = []
 
     def make_simulator(sample: SampleGeometry) -> YadeSimulator:
-        simulator = YadeSimulator(
-            sample,
-            LoadingProtocol(),
-            yade_python=settings.yade_python,
-            work_dir=settings.work_dir,
-            packing_cache_dir=settings.packing_cache_dir,
-            max_parallel=settings.max_parallel_simulations,
-            timeout_s=settings.simulation_timeout_s,
-        )
+        simulator = YadeSimulator.from_settings(sample, settings)
         simulators[:] = [simulator]
         return simulator
 

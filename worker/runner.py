@@ -307,9 +307,8 @@ def run_sensitivity_job(
     lab_tests = lab_tests_from_request(request)
     simulator = make_simulator(sample_from_request(request))
     points = sensitivity.plan(request["base"], request["sweeps"], request["repeats"])
-    queue.start_runs(sessions, job_id, [{"run": 0, "seed": 0, "start": {}, "evaluations_done": 0,
-                                         "failed_evaluations": 0, "best_r2": None, "best_parameters": None,
-                                         "best_evaluation_index": None, "stop_reason": None}])
+    # A sweep is one "run" to the storage's running totals; a resumed job keeps the totals it has.
+    queue.start_runs(sessions, job_id, [{"run": 0, "seed": 0, "start": {}, **run_totals([]), "stop_reason": None}])
     lease = _LeaseKeeper(sessions, job_id, worker_id, lease_s)
 
     def on_evaluation(record: EvaluationRecord) -> None:

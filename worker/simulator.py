@@ -21,6 +21,7 @@ from demcal.calibration import SimulationOutcome
 from demcal.curves import TriaxialCurves
 from demcal.parameters import to_simulator_microparameters
 from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.settings import Settings
 
 TRIAXIAL_SCRIPT = Path(__file__).resolve().parent.parent / "yade_scripts" / "triaxial.py"
 LOG_TAIL_CHARS = 4000
@@ -100,6 +101,13 @@ class YadeSimulator:
         self._running: set[subprocess.Popen] = set()
         self._terminated = False
         self._lock = threading.Lock()
+
+    @classmethod
+    def from_settings(cls, sample: SampleGeometry, settings: Settings) -> "YadeSimulator":
+        """The simulator the worker's settings describe (interpreter, folders, process budget, timeout)."""
+        return cls(sample, LoadingProtocol(), yade_python=settings.yade_python, work_dir=settings.work_dir,
+                   packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
+                   timeout_s=settings.simulation_timeout_s)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float]) -> list[SimulationOutcome]:
         self.work_dir.mkdir(parents=True, exist_ok=True)

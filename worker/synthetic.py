@@ -52,15 +52,7 @@ def main(argv: list[str] | None = None) -> None:
         if name not in MICROPARAMETERS:
             parser.error(f"unknown microparameter {name!r}")
         overrides[name] = float(value)
-    settings = get_settings()
-    simulator = YadeSimulator(
-        SAMPLE_PRESETS[args.preset],
-        yade_python=settings.yade_python,
-        work_dir=settings.work_dir,
-        packing_cache_dir=settings.packing_cache_dir,
-        max_parallel=settings.max_parallel_simulations,
-        timeout_s=settings.simulation_timeout_s,
-    )
+    simulator = YadeSimulator.from_settings(SAMPLE_PRESETS[args.preset], get_settings())
     microparameters = complete_microparameters(overrides, overrides)
     args.out.mkdir(parents=True, exist_ok=True)
     report = {"preset": args.preset, "microparameters": microparameters, "tests": []}
