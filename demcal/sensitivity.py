@@ -3,6 +3,14 @@
 The plan: the base point first, then each swept microparameter through its
 values with the others at the base, then `repeats` more runs of the base
 point. Each point is an ordinary evaluation; the table groups them back.
+
+Single-threaded Yade runs are bit-for-bit repeatable, so exact repeats always
+show a spread of 0. The thesis's repeats were multithreaded and so differed by
+round-off, and a DEM run is chaotic: a perturbation that small can grow into a
+different fracture. `repeat_nudge_relative` stands in for that round-off. It
+scales the base point by (1 + k·nudge) on repeat k, and the spread of R2 then
+measures the objective's noise floor: the R2 below which two parameter sets
+cannot be told apart.
 """
 
 from __future__ import annotations
@@ -23,14 +31,19 @@ class SensitivityPoint:
     """The swept microparameter and its value; empty for the base point and its repeats."""
 
 
-def plan(base: Mapping[str, float], sweeps: Mapping[str, Sequence[float]], repeats: int) -> list[SensitivityPoint]:
+def plan(
+    base: Mapping[str, float], sweeps: Mapping[str, Sequence[float]], repeats: int, repeat_nudge_relative: float = 0.0
+) -> list[SensitivityPoint]:
     """`base` holds the values given for the base point; Table 3.2 completes it, φc following φb if not given."""
-    base_point = SensitivityPoint(complete_microparameters({}, base), {})
-    points = [base_point]
+    base_microparameters = complete_microparameters({}, base)
+    points = [SensitivityPoint(base_microparameters, {})]
     for name, values in sweeps.items():
         for value in values:
             points.append(SensitivityPoint(complete_microparameters({name: value}, base), {name: value}))
-    return points + [base_point] * repeats
+    for k in range(1, repeats + 1):
+        factor = 1.0 + k * repeat_nudge_relative
+        points.append(SensitivityPoint({name: value * factor for name, value in base_microparameters.items()}, {}))
+    return points
 
 
 def run_sensitivity(
@@ -51,14 +64,20 @@ def run_sensitivity(
     return "completed"
 
 
-def determinism(base_r2_values: Sequence[float | None]) -> dict:
-    """Spread of R2 over identical runs of the base point: zero when the simulation is deterministic."""
+def determinism(base_r2_values: Sequence[float | None], repeat_nudge_relative: float = 0.0) -> dict:
+    """Spread of R2 over the runs of the base point.
+
+    Exact repeats: zero when the simulation is deterministic. Nudged repeats:
+    the noise floor, and `deterministic` stays None (the runs differ on purpose).
+    """
     values = [v for v in base_r2_values if v is not None]
     spread = max(values) - min(values) if values else None
+    exact_and_enough = repeat_nudge_relative == 0.0 and len(values) > 1
     return {
         "runs": len(base_r2_values),
+        "repeat_nudge_relative": repeat_nudge_relative,
         "r2_values": list(base_r2_values),
         "spread": spread,
         "standard_deviation": statistics.stdev(values) if len(values) > 1 else None,
-        "deterministic": spread == 0.0 if len(values) > 1 else None,
+        "deterministic": spread == 0.0 if exact_and_enough else None,
     }

@@ -218,6 +218,7 @@ class CalibrationRequest(StrictModel):
 
 MAX_SWEEP_VALUES = 50
 MAX_REPEATS = 50
+MAX_REPEAT_NUDGE = 1e-2
 
 
 class SensitivityRequest(StrictModel):
@@ -234,6 +235,11 @@ class SensitivityRequest(StrictModel):
     )
     repeats: int = Field(0, ge=0, le=MAX_REPEATS, description="extra runs of the base point: the spread of their "
                          "R2 says whether the simulation is deterministic")
+    repeat_nudge_relative: float = Field(
+        0.0, ge=0.0, le=MAX_REPEAT_NUDGE, description="0 repeats the base point exactly; a small value such as "
+        "1e-6 scales every base microparameter by (1 + k·nudge) on repeat k, as round-off would, and the spread "
+        "of R2 is then the objective's noise floor"
+    )
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
 
     @field_validator("base")
@@ -257,6 +263,8 @@ class SensitivityRequest(StrictModel):
         _check_distinct_pressures(self.tests)
         if not self.sweeps and not self.repeats:
             raise ValueError("give at least one sweep or repeats > 0")
+        if self.repeat_nudge_relative and not self.repeats:
+            raise ValueError("repeat_nudge_relative needs repeats > 0")
         return self
 
     def points(self) -> int:
@@ -426,12 +434,14 @@ class SensitivityRowOut(BaseModel):
 
 class DeterminismOut(BaseModel):
     runs: int
+    repeat_nudge_relative: float
+    """0 for exact repeats; otherwise repeat k ran the base point scaled by (1 + k·nudge)."""
     r2_values: list[float | None]
     spread: float | None
     """max − min of R2 over identical runs of the base point."""
     standard_deviation: float | None
     deterministic: bool | None
-    """True when the spread is exactly 0; None with fewer than two successful runs."""
+    """Exact repeats: True when the spread is exactly 0. None with fewer than two successful runs or nudged repeats."""
 
 
 class SensitivityOut(BaseModel):

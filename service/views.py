@@ -173,5 +173,5 @@ def sensitivity(job: Calibration, evaluations: list[Evaluation]) -> SensitivityO
         base_microparameters=base,
         base_r2=base_runs[0].objective if base_runs else None,
         table=rows,
-        determinism=determinism([e.objective for e in base_runs]),
+        determinism=determinism([e.objective for e in base_runs], job.request.get("repeat_nudge_relative", 0.0)),
     )

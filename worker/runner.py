@@ -306,7 +306,8 @@ def run_sensitivity_job(
         request, done = job.request, job.evaluations_done
     lab_tests = lab_tests_from_request(request)
     simulator = make_simulator(sample_from_request(request))
-    points = sensitivity.plan(request["base"], request["sweeps"], request["repeats"])
+    points = sensitivity.plan(request["base"], request["sweeps"], request["repeats"],
+                              request.get("repeat_nudge_relative", 0.0))
     # A sweep is one "run" to the storage's running totals; a resumed job keeps the totals it has.
     queue.start_runs(sessions, job_id, [{"run": 0, "seed": 0, "start": {}, **run_totals([]), "stop_reason": None}])
     lease = _LeaseKeeper(sessions, job_id, worker_id, lease_s)

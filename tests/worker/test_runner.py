@@ -182,8 +182,24 @@ def test_a_sensitivity_job_sweeps_one_at_a_time_and_checks_determinism(client, s
     em_r2 = [row["r2"] for row in result["table"][:4]]
     assert em_r2[0] > em_r2[1] > 0 and em_r2[3] > em_r2[2] > 0  # worse the further from 50 GPa
     assert simulator.calls[5]["phi_c_deg"] == 10.0  # φc follows the swept φb
-    assert result["determinism"] == {"runs": 3, "r2_values": [0.0, 0.0, 0.0], "spread": 0.0,
-                                     "standard_deviation": 0.0, "deterministic": True}
+    assert result["determinism"] == {"runs": 3, "repeat_nudge_relative": 0.0, "r2_values": [0.0, 0.0, 0.0],
+                                     "spread": 0.0, "standard_deviation": 0.0, "deterministic": True}
+
+
+def test_nudged_repeats_measure_the_noise_floor(client, sessions, valid_request):
+    response = client.post("/sensitivities", json={
+        "tests": valid_request["tests"], "repeats": 2, "repeat_nudge_relative": 1e-3, "sample": {"preset": "tiny"},
+    })
+    assert response.status_code == 202, response.text
+    simulator = FakeSimulator()
+    assert run_next(sessions, simulator)[1] == "succeeded"
+    base = simulator.calls[0]
+    assert simulator.calls[2] == {name: value * (1 + 2e-3) for name, value in base.items()}
+    determinism = client.get(f"/sensitivities/{response.json()['id']}").json()["determinism"]
+    assert determinism["repeat_nudge_relative"] == 1e-3 and determinism["runs"] == 3
+    first, *nudged = determinism["r2_values"]
+    assert first == 0.0 and 0.0 < nudged[0] < nudged[1]  # the fake is smooth: R2 grows with the nudge
+    assert determinism["spread"] == nudged[1] and determinism["deterministic"] is None
 
 
 def test_sensitivity_requests_are_validated(client, valid_request):
@@ -191,6 +207,12 @@ def test_sensitivity_requests_are_validated(client, valid_request):
     assert response.status_code == 422 and "admissible range" in response.text
     response = client.post("/sensitivities", json={"tests": valid_request["tests"]})
     assert response.status_code == 422 and "at least one sweep" in response.text
+    response = client.post("/sensitivities", json={"tests": valid_request["tests"], "sweeps": {"em_gpa": [28.0]},
+                                                   "repeat_nudge_relative": 1e-6})
+    assert response.status_code == 422 and "repeat_nudge_relative needs repeats > 0" in response.text
+    response = client.post("/sensitivities", json={"tests": valid_request["tests"], "repeats": 1,
+                                                   "repeat_nudge_relative": 0.5})
+    assert response.status_code == 422 and "repeat_nudge_relative" in response.text
 
 
 def test_a_slow_but_alive_worker_keeps_its_calibration(client, sessions, valid_request):
