@@ -1,13 +1,17 @@
 """How sharp is R2's minimum? One-at-a-time relative perturbations of (φb, t, Em) around Table 3.2.
 
     .venv/bin/python bench/landscape.py --preset tiny --offsets-percent -5 -2 -1 -0.3 0.3 1 2 5
+    .venv/bin/python bench/landscape.py --preset tiny --parameters --repeats 4 --repeat-nudge-relative 1e-6
 
 The "experimental" curves are Table 3.2's own simulation (so R2 is exactly 0 at
 the truth); each other point moves one microparameter by the given percentage.
 The table shows R2 and its two halves (σd–εa and εv–εa, averaged over σ3), which
 is what the synthetic benchmark's stop threshold (R2 ≤ 2e-4) must be read
 against: if a 1 % error already costs 1e-2, the threshold asks for the exact
-truth. Results go to docs/data/landscape_<preset>.json.
+truth. `--repeats` adds runs of the whole truth scaled by (1 + k·nudge), as a
+sensitivity job's nudged repeats do: a nudge at round-off level shows whether
+the floor is chaos rather than sensitivity. Results go to
+docs/data/landscape_<preset>[_nudge<nudge>].json.
 """
 
 from __future__ import annotations
@@ -35,7 +39,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
     parser.add_argument("--offsets-percent", type=float, nargs="+", default=[-5, -2, -1, -0.3, 0.3, 1, 2, 5])
-    parser.add_argument("--parameters", nargs="+", choices=SWEPT, default=list(SWEPT))
+    parser.add_argument("--parameters", nargs="*", choices=SWEPT, default=list(SWEPT))
+    parser.add_argument("--repeats", type=int, default=0)
+    parser.add_argument("--repeat-nudge-relative", type=float, default=1e-6)
     args = parser.parse_args()
     simulator = YadeSimulator.from_settings(SAMPLE_PRESETS[args.preset], get_settings())
     truth = complete_microparameters({})
@@ -49,8 +55,11 @@ def main() -> None:
     rows = []
 
     def record(evaluation) -> None:
-        (name, value), = evaluation.parameters.items()
-        offset = 100 * (value / truth[name] - 1)
+        if evaluation.parameters:
+            (name, value), = evaluation.parameters.items()
+        else:  # a nudged repeat: every microparameter scaled alike
+            name, value = "all", evaluation.microparameters["em_gpa"] / truth["em_gpa"]
+        offset = 100 * (value - 1 if name == "all" else value / truth[name] - 1)
         row = {"parameter": name, "value": value, "offset_percent": offset, "r2": evaluation.objective,
                "failure": evaluation.failure, "duration_s": evaluation.duration_s}
         if evaluation.scores:
@@ -58,22 +67,23 @@ def main() -> None:
             row["r2_volumetric_strain"] = statistics.fmean(s.r2_volumetric_strain for s in evaluation.scores)
             row["r2_per_sigma3"] = {f"{s.confining_pressure_mpa:g}": s.r2 for s in evaluation.scores}
         rows.append(row)
-        print(f"{name:10s} {offset:+6.2f} %  R2 {row['r2'] if row['r2'] is not None else row['failure']}", flush=True)
+        print(f"{name:10s} {offset:+.2e} %  R2 {row['r2'] if row['r2'] is not None else row['failure']}", flush=True)
 
-    points = plan(truth, sweeps, repeats=0)[1:]  # the base point is the reference run itself
+    points = plan(truth, sweeps, args.repeats, args.repeat_nudge_relative)[1:]  # the base point is the reference run itself
     for index, point in enumerate(points):
         record(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index))
 
     DOCS.joinpath("data").mkdir(parents=True, exist_ok=True)
-    DOCS.joinpath("data", f"landscape_{args.preset}.json").write_text(json.dumps(
+    suffix = f"_nudge{args.repeat_nudge_relative:g}" if args.repeats and not sweeps else ""
+    DOCS.joinpath("data", f"landscape_{args.preset}{suffix}.json").write_text(json.dumps(
         {"preset": args.preset, "sample": SAMPLE_PRESETS[args.preset].to_dict(), "truth": truth,
          "wall_s": time.monotonic() - started, "rows": rows}, indent=1))
     print("\n| parameter | offset % | R2 | σd–εa half | εv–εa half |\n|---|---|---|---|---|")
     for row in rows:
         if row["r2"] is None:
-            print(f"| {row['parameter']} | {row['offset_percent']:+.1f} | failed: {row['failure']} | | |")
+            print(f"| {row['parameter']} | {row['offset_percent']:+.1g} | failed: {row['failure']} | | |")
         else:
-            print(f"| {row['parameter']} | {row['offset_percent']:+.1f} | {row['r2']:.2e} | "
+            print(f"| {row['parameter']} | {row['offset_percent']:+.1g} | {row['r2']:.2e} | "
                   f"{row['r2_deviatoric_stress']:.2e} | {row['r2_volumetric_strain']:.2e} |")
 
 
