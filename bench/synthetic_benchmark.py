@@ -10,7 +10,8 @@
 3. Rows for docs/benchmarks.md: evaluations until R2 ≤ 2e-4 and ≤ 1e-3, wall and
    Yade CPU time, recovered parameters and their relative errors.
 
-Resumable: everything lives in that SQLite file. Run the same command again
+`--report` prints the rows as they stand, from the same arguments, without
+running anything. Resumable: everything lives in that SQLite file. Run the same command again
 after an interruption; calibrations already submitted are not submitted again,
 and the worker resumes an interrupted one by replaying its stored evaluations.
 """
@@ -75,6 +76,7 @@ def row(client: httpx.Client, calibration: dict) -> dict:
         "evaluations": len(evaluations),
         "evaluations_to_2e-4": first_at_or_below(2e-4),
         "evaluations_to_1e-3": first_at_or_below(1e-3),
+        "evaluations_to_1e-2": first_at_or_below(1e-2),  # the noise floor of these samples (bench/landscape.py)
         "wall_seconds": calibration["elapsed_s"],
         "yade_cpu_seconds": sum(t["diagnostics"].get("cpu_seconds", 0.0) for e in evaluations for t in e["tests"]),
         "best_r2": calibration["best_r2"],
@@ -89,6 +91,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[419303, 1, 2])
     parser.add_argument("--max-evaluations", type=int, default=120)
     parser.add_argument("--port", type=int, default=8765)
+    parser.add_argument("--report", action="store_true",
+                        help="print the rows of the calibrations already submitted, starting no worker")
     args = parser.parse_args()
     directory = ROOT / "var" / f"bench-{args.preset}"
     directory.mkdir(parents=True, exist_ok=True)
@@ -105,7 +109,7 @@ def main() -> None:
 
     url = f"http://127.0.0.1:{args.port}"
     api = start("service", environment, directory / "api.log", "--port", str(args.port))
-    worker = start("worker", environment, directory / "worker.log")
+    worker = None if args.report else start("worker", environment, directory / "worker.log")
     try:
         wait_until_healthy(url)
         with httpx.Client(base_url=url, headers={"X-API-Key": key_file.read_text()}, timeout=60.0) as client:
@@ -113,6 +117,8 @@ def main() -> None:
             ids = []
             for seed in args.seeds:
                 name = f"bench {args.preset} seed {seed} max {args.max_evaluations}"
+                if name not in existing and args.report:
+                    raise SystemExit(f"no calibration named {name!r} in {database_url}")
                 if name not in existing:
                     existing[name] = client.post("/calibrations", json={
                         "name": name, "tests": tests,
@@ -127,14 +133,13 @@ def main() -> None:
                 (directory / "results.json").write_text(json.dumps(rows, indent=2))
                 print(" | ".join(f"#{c['id']} {c['status']} {c['evaluations_done']} best {c['best_r2']}"
                                  for c in calibrations), flush=True)
-                if all(c["status"] in ("succeeded", "failed", "cancelled") for c in calibrations):
+                if args.report or all(c["status"] in ("succeeded", "failed", "cancelled") for c in calibrations):
                     break
                 time.sleep(30)
     finally:
-        worker.send_signal(signal.SIGTERM)
-        api.send_signal(signal.SIGTERM)
-        worker.wait(timeout=60)
-        api.wait(timeout=60)
+        for process in filter(None, (worker, api)):
+            process.send_signal(signal.SIGTERM)
+            process.wait(timeout=60)
     print(markdown(rows))
 
 
@@ -142,12 +147,13 @@ def markdown(rows: list[dict]) -> str:
     def number(value, pattern):
         return "—" if value is None else format(value, pattern)
 
-    lines = ["| seed | status | evaluations | to R2 ≤ 1e-3 | to R2 ≤ 2e-4 | best R2·1e5 | φb ° (err) | t MPa (err) "
-             "| Em GPa (err) | wall h | Yade CPU h |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| seed | status | evaluations | to R2 ≤ 1e-2 | to R2 ≤ 1e-3 | to R2 ≤ 2e-4 | best R2·1e5 | φb ° (err) "
+             "| t MPa (err) | Em GPa (err) | wall h | Yade CPU h |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         p, e = r["best_parameters"], r["relative_errors"]
         cells = [f"{p[n]:.2f} ({100 * e[n]:.1f} %)" if n in p else "—" for n in ("phi_b_deg", "t_mpa", "em_gpa")]
-        lines.append(f"| {r['seed']} | {r['status']} | {r['evaluations']} | {number(r['evaluations_to_1e-3'], 'd')} "
+        lines.append(f"| {r['seed']} | {r['status_reason'] or r['status']} | {r['evaluations']} | {number(r['evaluations_to_1e-2'], 'd')} "
+                     f"| {number(r['evaluations_to_1e-3'], 'd')} "
                      f"| {number(r['evaluations_to_2e-4'], 'd')} | {number(r['best_r2'] and r['best_r2'] * 1e5, '.2f')} "
                      f"| {' | '.join(cells)} | {number(r['wall_seconds'] and r['wall_seconds'] / 3600, '.2f')} "
                      f"| {r['yade_cpu_seconds'] / 3600:.2f} |")
