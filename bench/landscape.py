@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/landscape.py --preset tiny --offsets-percent -5 -2 -1 -0.3 0.3 1 2 5
     .venv/bin/python bench/landscape.py --preset tiny --parameters --repeats 4 --repeat-nudge-relative 1e-6
+    .venv/bin/python bench/landscape.py --preset tiny --parameters --repeats 3 --sigma3 5 --platen-velocity-m-s 0.028
 
 The "experimental" curves are Table 3.2's own simulation (so R2 is exactly 0 at
 the truth); each other point moves one microparameter by the given percentage.
@@ -25,7 +26,7 @@ from pathlib import Path
 from demcal.calibration import evaluate_microparameters
 from demcal.curves import LabTest
 from demcal.parameters import complete_microparameters
-from demcal.presets import SAMPLE_PRESETS
+from demcal.presets import SAMPLE_PRESETS, LoadingProtocol
 from demcal.sensitivity import plan
 from demcal.settings import get_settings
 from worker.simulator import YadeSimulator
@@ -42,12 +43,16 @@ def main() -> None:
     parser.add_argument("--parameters", nargs="*", choices=SWEPT, default=list(SWEPT))
     parser.add_argument("--repeats", type=int, default=0)
     parser.add_argument("--repeat-nudge-relative", type=float, default=1e-6)
+    parser.add_argument("--sigma3", type=float, nargs="+", default=list(PRESSURES_MPA), help="MPa")
+    parser.add_argument("--platen-velocity-m-s", type=float, default=LoadingProtocol.platen_velocity_m_s,
+                        help="slower than the thesis's 0.125 m/s: is the floor a strain-rate artefact?")
     args = parser.parse_args()
-    simulator = YadeSimulator.from_settings(SAMPLE_PRESETS[args.preset], get_settings())
+    simulator = YadeSimulator.from_settings(SAMPLE_PRESETS[args.preset], get_settings(),
+                                            LoadingProtocol(platen_velocity_m_s=args.platen_velocity_m_s))
     truth = complete_microparameters({})
 
     started = time.monotonic()
-    reference = simulator(truth, PRESSURES_MPA)
+    reference = simulator(truth, args.sigma3)
     if any(outcome.failure for outcome in reference):
         raise SystemExit("; ".join(f"σ3 {o.confining_pressure_mpa:g}: {o.failure}" for o in reference if o.failure))
     lab_tests = [LabTest(o.confining_pressure_mpa, o.curves) for o in reference]
@@ -75,8 +80,11 @@ def main() -> None:
 
     DOCS.joinpath("data").mkdir(parents=True, exist_ok=True)
     suffix = f"_nudge{args.repeat_nudge_relative:g}" if args.repeats and not sweeps else ""
+    if args.platen_velocity_m_s != LoadingProtocol.platen_velocity_m_s:
+        suffix += f"_v{args.platen_velocity_m_s:g}"
     DOCS.joinpath("data", f"landscape_{args.preset}{suffix}.json").write_text(json.dumps(
         {"preset": args.preset, "sample": SAMPLE_PRESETS[args.preset].to_dict(), "truth": truth,
+         "sigma3_mpa": args.sigma3, "platen_velocity_m_s": args.platen_velocity_m_s,
          "wall_s": time.monotonic() - started, "rows": rows}, indent=1))
     print("\n| parameter | offset % | R2 | σd–εa half | εv–εa half |\n|---|---|---|---|---|")
     for row in rows:

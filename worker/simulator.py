@@ -103,9 +103,11 @@ class YadeSimulator:
         self._lock = threading.Lock()
 
     @classmethod
-    def from_settings(cls, sample: SampleGeometry, settings: Settings) -> "YadeSimulator":
+    def from_settings(
+        cls, sample: SampleGeometry, settings: Settings, protocol: LoadingProtocol = LoadingProtocol()
+    ) -> "YadeSimulator":
         """The simulator the worker's settings describe (interpreter, folders, process budget, timeout)."""
-        return cls(sample, LoadingProtocol(), yade_python=settings.yade_python, work_dir=settings.work_dir,
+        return cls(sample, protocol, yade_python=settings.yade_python, work_dir=settings.work_dir,
                    packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
                    timeout_s=settings.simulation_timeout_s)
 
