@@ -4,9 +4,13 @@
   demcal status 3
   demcal watch 3
   demcal results 3 --out report/
+  demcal noise-floor 3 --wait
 
 Parameter names may drop their unit suffix (em = em_gpa, phi_b = phi_b_deg).
 σ3 comes from the file names (`..._5MPa.csv`) unless --sigma3 gives it.
+`noise-floor` runs the best point again, nudged by (1 + k·1e-6) on repeat k, as
+a sensitivity job: the spread of R2 it reports is the floor under which two
+fits cannot be told apart.
 """
 
 from __future__ import annotations
@@ -95,6 +99,22 @@ def progress_line(calibration: dict) -> str:
     return ", ".join(parts)
 
 
+def noise_floor_request(calibration: dict, best: dict, repeats: int, nudge: float) -> dict:
+    """A sensitivity job of nudged repeats at a calibration's best point, on the same lab tests and sample."""
+    sample = calibration["sample"]
+    if sample["preset"]:
+        sample = {"preset": sample["preset"], "packing_seed": sample["packing_seed"]}
+    return {
+        "name": f"noise floor of calibration {calibration['id']}",
+        "tests": [{"confining_pressure_mpa": test["confining_pressure_mpa"], **test["experimental"]}
+                  for test in best["tests"]],
+        "base": best["microparameters"],
+        "repeats": repeats,
+        "repeat_nudge_relative": nudge,
+        "sample": sample,
+    }
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="demcal", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -118,6 +138,11 @@ def main(argv: list[str] | None = None) -> None:
     results = commands.add_parser("results", help="download curves, plots and tables of a calibration")
     results.add_argument("id", type=int)
     results.add_argument("--out", type=Path, required=True)
+    floor = commands.add_parser("noise-floor", help="measure R2's noise floor at a calibration's best point")
+    floor.add_argument("id", type=int)
+    floor.add_argument("--repeats", type=int, default=4)
+    floor.add_argument("--nudge", type=float, default=1e-6, help="relative nudge per repeat (default 1e-6)")
+    floor.add_argument("--wait", action="store_true", help="wait for the job and print its R2 values")
     args = parser.parse_args(argv)
 
     if not args.api_key:
@@ -147,6 +172,20 @@ def main(argv: list[str] | None = None) -> None:
                     _check(response)
                 (args.out / local).write_bytes(response.content)
                 print(args.out / local)
+        elif args.command == "noise-floor":
+            calibration = _check(client.get(f"/calibrations/{args.id}"))
+            best = _check(client.get(f"/calibrations/{args.id}/best"))
+            created = _check(client.post("/sensitivities", json=noise_floor_request(
+                calibration, best, args.repeats, args.nudge)))
+            print(f"sensitivity {created['id']} queued: {args.url}{created['url']}", flush=True)
+            while args.wait:
+                result = _check(client.get(created["url"]))
+                if result["job"]["status"] in _FINISHED:
+                    floor = result["determinism"]
+                    print(f"{result['job']['status']}: R2 at the best point {result['base_r2']}, "
+                          f"nudged repeats {floor['r2_values'][1:]}, spread {floor['spread']}")
+                    break
+                time.sleep(5.0)
         elif args.command == "status":
             print(json.dumps(_check(client.get(f"/calibrations/{args.id}")), indent=2))
         else:

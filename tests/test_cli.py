@@ -37,3 +37,25 @@ def test_bad_input_is_reported_by_field(cli, tmp_path, valid_request):
     with pytest.raises(SystemExit) as exit_info:
         cli(["submit", str(tmp_path / "lab_5MPa.csv"), "--free", "em:120:5"])
     assert "must be below upper" in str(exit_info.value)
+
+
+def test_noise_floor_reruns_the_best_point_nudged(cli, client, sessions, valid_request, tmp_path, capsys,
+                                                   monkeypatch):
+    write_curves_csv(tmp_path / "lab_5MPa.csv", valid_request["tests"][1])
+    cli(["submit", str(tmp_path / "lab_5MPa.csv"), "--free", "em:5:120:38.9", "--preset", "tiny",
+         "--max-evaluations", "3"])
+    run_next(sessions, FakeSimulator())
+    capsys.readouterr()
+    simulator = FakeSimulator()
+    # The command polls with time.sleep; the worker runs the job in that pause.
+    monkeypatch.setattr("cli.__main__.time.sleep", lambda seconds: run_next(sessions, simulator))
+    cli(["noise-floor", "1", "--repeats", "2", "--wait"])
+    output = capsys.readouterr().out
+    assert "sensitivity 2 queued" in output and "succeeded: R2 at the best point" in output
+    best = client.get("/calibrations/1/best").json()
+    assert simulator.calls[0] == best["microparameters"]
+    assert simulator.calls[2] == {name: value * (1 + 2e-6) for name, value in best["microparameters"].items()}
+    job = client.get("/sensitivities/2").json()
+    assert job["base_r2"] == best["r2"]
+    assert job["determinism"]["repeat_nudge_relative"] == 1e-6 and job["determinism"]["runs"] == 3
+    assert job["job"]["sample"]["preset"] == "tiny"
