@@ -438,7 +438,8 @@ class DeterminismOut(BaseModel):
     """0 for exact repeats; otherwise repeat k ran the base point scaled by (1 + k·nudge)."""
     r2_values: list[float | None]
     spread: float | None
-    """max − min of R2 over identical runs of the base point."""
+    """max − min of R2 over the runs of the base point: 0 when exact repeats are deterministic, the noise
+    floor when they are nudged."""
     standard_deviation: float | None
     deterministic: bool | None
     """Exact repeats: True when the spread is exactly 0. None with fewer than two successful runs or nudged repeats."""
