@@ -99,22 +99,6 @@ def progress_line(calibration: dict) -> str:
     return ", ".join(parts)
 
 
-def noise_floor_request(calibration: dict, best: dict, repeats: int, nudge: float) -> dict:
-    """A sensitivity job of nudged repeats at a calibration's best point, on the same lab tests and sample."""
-    sample = calibration["sample"]
-    if sample["preset"]:
-        sample = {"preset": sample["preset"], "packing_seed": sample["packing_seed"]}
-    return {
-        "name": f"noise floor of calibration {calibration['id']}",
-        "tests": [{"confining_pressure_mpa": test["confining_pressure_mpa"], **test["experimental"]}
-                  for test in best["tests"]],
-        "base": best["microparameters"],
-        "repeats": repeats,
-        "repeat_nudge_relative": nudge,
-        "sample": sample,
-    }
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="demcal", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -173,10 +157,8 @@ def main(argv: list[str] | None = None) -> None:
                 (args.out / local).write_bytes(response.content)
                 print(args.out / local)
         elif args.command == "noise-floor":
-            calibration = _check(client.get(f"/calibrations/{args.id}"))
-            best = _check(client.get(f"/calibrations/{args.id}/best"))
-            created = _check(client.post("/sensitivities", json=noise_floor_request(
-                calibration, best, args.repeats, args.nudge)))
+            created = _check(client.post(f"/calibrations/{args.id}/noise-floor",
+                                         json={"repeats": args.repeats, "repeat_nudge_relative": args.nudge}))
             print(f"sensitivity {created['id']} queued: {args.url}{created['url']}", flush=True)
             while args.wait:
                 result = _check(client.get(created["url"]))

@@ -1,4 +1,4 @@
-"""What the calibration and sensitivity routes share: validation, lookup, paging, cancel."""
+"""What the calibration and sensitivity routes share: validation, lookup, paging, cancel, noise floors."""
 
 from __future__ import annotations
 
@@ -11,7 +11,14 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, undefer
 
 from service import views
-from service.schemas import CalibrationPage, CalibrationSummary, EvaluationPage
+from service.schemas import (
+    CalibrationPage,
+    CalibrationSummary,
+    EvaluationPage,
+    NoiseFloorRequest,
+    SampleIn,
+    SensitivityRequest,
+)
 from service.uploads import UploadError, read_multipart
 from storage.models import (
     AcceptedPoint,
@@ -95,6 +102,19 @@ def best_evaluation(session: Session, calibration: Calibration) -> Evaluation:
         select(Evaluation).options(undefer(Evaluation.simulated_curves))
         .where(Evaluation.calibration_id == calibration.id, Evaluation.index == calibration.best_evaluation_index)
     ).one()
+
+
+def noise_floor_analysis(session: Session, calibration: Calibration, options: NoiseFloorRequest) -> SensitivityRequest:
+    """The sensitivity job that reruns a calibration's best point nudged, against the same lab tests."""
+    best = best_evaluation(session, calibration)
+    return SensitivityRequest(
+        name=f"noise floor of calibration {calibration.id}",
+        tests=calibration.request["tests"],
+        base=best.microparameters,
+        repeats=options.repeats,
+        repeat_nudge_relative=options.repeat_nudge_relative,
+        sample=SampleIn.from_resolved(calibration.request["sample"]),
+    )
 
 
 def accepted_points(session: Session, calibration_id: int) -> list[AcceptedPoint]:

@@ -165,6 +165,13 @@ class SampleIn(StrictModel):
         """The preset's name (or None) and the sizes it stands for, as the worker reads them."""
         return {"preset": self.preset, **self.geometry().to_dict()}
 
+    @classmethod
+    def from_resolved(cls, stored: dict) -> "SampleIn":
+        """Back from `resolved()`: the same preset, or the same explicit prism."""
+        if stored["preset"] is not None:
+            return cls(preset=stored["preset"], packing_seed=stored["packing_seed"])
+        return cls(**{k: v for k, v in stored.items() if k != "preset"})
+
     def geometry(self) -> SampleGeometry:
         if self.preset is not None:
             preset = SAMPLE_PRESETS[self.preset]
@@ -219,6 +226,14 @@ class CalibrationRequest(StrictModel):
 MAX_SWEEP_VALUES = 50
 MAX_REPEATS = 50
 MAX_REPEAT_NUDGE = 1e-2
+
+
+class NoiseFloorRequest(StrictModel):
+    """Nudged repeats of a calibration's best point, on its lab tests and sample."""
+
+    repeats: int = Field(4, ge=1, le=MAX_REPEATS)
+    repeat_nudge_relative: float = Field(1e-6, gt=0.0, le=MAX_REPEAT_NUDGE, description="repeat k runs the best "
+                                         "point scaled by (1 + k·nudge)")
 
 
 class SensitivityRequest(StrictModel):

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCREENSHOT = ROOT / "docs" / "calibration_page.png"
 
 
-def test_upload_submit_watch_and_see_the_plots(tmp_path, packing_cache, synthetic_lab_tests):
+def test_upload_submit_watch_see_the_plots_and_measure_the_noise_floor(tmp_path, packing_cache, synthetic_lab_tests):
     assert shutil.which("node") and Path("/usr/bin/chromium").exists(), "scripts/install.sh installs node and chromium"
     assert (ROOT / "node_modules" / "playwright-core").exists(), "scripts/install.sh runs npm ci"
     lab = synthetic_lab_tests[1.0]

@@ -1,4 +1,4 @@
-"""/calibrations: submit, list, follow, cancel."""
+"""/calibrations: submit, list, follow, cancel, measure the noise floor."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from service.schemas import (
     CalibrationRequest,
     CalibrationSummary,
     EvaluationPage,
+    NoiseFloorRequest,
 )
 from storage.models import Calibration, JobKind
 
@@ -112,6 +113,24 @@ def list_accepted(calibration_id: CalibrationId, session: SessionDep, team: Team
 def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> BestOut:
     calibration = _get_calibration(session, team, calibration_id)
     return views.best(calibration, jobs.best_evaluation(session, calibration))
+
+
+@router.post(
+    "/{calibration_id}/noise-floor",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=CalibrationCreated,
+    summary="Queue a sensitivity job of nudged repeats of the best point: the spread of R2 is the noise floor",
+)
+def measure_noise_floor(
+    calibration_id: CalibrationId, response: Response, session: SessionDep, team: TeamDep,
+    options: NoiseFloorRequest | None = None,
+) -> CalibrationCreated:
+    calibration = _get_calibration(session, team, calibration_id)
+    analysis = jobs.noise_floor_analysis(session, calibration, options or NoiseFloorRequest())
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points())
+    url = f"/sensitivities/{job.id}"
+    response.headers["Location"] = url
+    return CalibrationCreated(id=job.id, status=job.status, url=url)
 
 
 @router.post(

@@ -192,6 +192,8 @@ async function calibrationView(id) {
     line.textContent = `${summary.status}${summary.status_reason ? ` (${summary.status_reason})` : ""}: ${summary.evaluations_done} / ${summary.max_evaluations} evaluations, best R2 ${fmt(summary.best_r2)}${left}` +
       (summary.warnings.length ? ` — ${summary.warnings.join("; ")}` : "");
     view.querySelector("#cancel").disabled = FINISHED.includes(summary.status);
+    if (FINISHED.includes(summary.status) && summary.best_r2 !== null && !view.querySelector("#noise-floor-result").textContent)
+      view.querySelector("#noise-floor").disabled = false;
     if (summary.best_evaluation_index !== null && summary.best_evaluation_index !== bestShownFor) {
       bestShownFor = summary.best_evaluation_index;
       const best = await api(`/calibrations/${id}/best`);
@@ -208,6 +210,25 @@ async function calibrationView(id) {
       for (const [name, value, difference] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, difference ? `rel. diff ${difference}` : ""); }
     }
   };
+
+  const noiseFloorButton = view.querySelector("#noise-floor");
+  noiseFloorButton.addEventListener("click", async () => {
+    noiseFloorButton.disabled = true;
+    const result = view.querySelector("#noise-floor-result");
+    try {
+      const created = await api(`/calibrations/${id}/noise-floor`, { method: "POST" });
+      for (;;) {
+        const analysis = await api(created.url);
+        const floor = analysis.determinism;
+        result.textContent = `sensitivity ${created.id} ${analysis.job.status}: R2 at the best point ${fmt(analysis.base_r2)}, ` +
+          `nudged repeats ${floor.r2_values.slice(1).map(fmt).join(", ") || "…"}` +
+          (FINISHED.includes(analysis.job.status) ? `; spread ${fmt(floor.spread)}` : "");
+        if (FINISHED.includes(analysis.job.status)) break;
+        await new Promise(resolve => setTimeout(resolve, 2000));
+      }
+      result.dataset.finished = "true";
+    } catch (error) { result.textContent = error.message; noiseFloorButton.disabled = false; }
+  });
 
   currentEvents = new EventSource(`/calibrations/${id}/events`);
   currentEvents.addEventListener("evaluation", message => { addEvaluation(JSON.parse(message.data)); drawHistory(); });

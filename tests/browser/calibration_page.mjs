@@ -1,5 +1,5 @@
 // Drives the web page in Debian's Chromium: upload a CSV, see its curves, submit,
-// watch a tiny calibration finish live, check the plots, save a screenshot.
+// watch a tiny calibration finish live, check the plots, measure the noise floor, save a screenshot.
 // usage: node tests/browser/calibration_page.mjs URL API_KEY CSV_FILE SCREENSHOT_PNG
 import { chromium } from "playwright-core";
 
@@ -41,6 +41,10 @@ try {
   const curvePaths = await page.locator("#stress-chart svg path").count();
   if (r2Paths < 1 || curvePaths < 2) await fail(`plots not drawn: ${r2Paths} R2 paths, ${curvePaths} curve paths`);
   if (!(await page.textContent("#best")).includes("E (GPa)")) await fail("macro properties missing");
+  await page.click("#noise-floor");
+  await page.waitForSelector("#noise-floor-result[data-finished=true]", { timeout: 300_000 });
+  const floor = await page.textContent("#noise-floor-result");
+  if (!/succeeded: R2 at the best point .*nudged repeats .*, .*, .*, .*; spread /.test(floor)) await fail(`noise floor: ${floor}`);
   await page.screenshot({ path: screenshot, fullPage: true });
   console.log(`ok: ${status}`);
 } catch (error) {

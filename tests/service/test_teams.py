@@ -14,6 +14,7 @@ ROUTES = [
     ("get", "/calibrations/{id}/accepted"),
     ("get", "/calibrations/{id}/best"),
     ("post", "/calibrations/{id}/cancel"),
+    ("post", "/calibrations/{id}/noise-floor"),
     ("get", "/calibrations/{id}/plots/r2.png"),
     ("get", "/calibrations/{id}/plots/curves.svg"),
     ("get", "/calibrations/{id}/evaluations.csv"),

@@ -238,3 +238,25 @@ def test_samples_that_lose_most_bonds_before_loading_flag_the_calibration(client
     warnings = client.get(f"/calibrations/{calibration_id}").json()["warnings"]
     assert len(warnings) == 2  # one per σ3, not one per evaluation
     assert "σ3 = 1 MPa: samples lose most bonds before loading (evaluation 0: 30 of 100 intact)" in warnings[0]
+
+
+def test_the_noise_floor_of_a_calibration_reruns_its_best_point(client, sessions, valid_request):
+    calibration_id = submit(client, valid_request)
+    assert client.post(f"/calibrations/{calibration_id}/noise-floor").status_code == 404  # no best yet
+    run_next(sessions, FakeSimulator())
+    response = client.post(f"/calibrations/{calibration_id}/noise-floor", json={"repeats": 2})
+    assert response.status_code == 202, response.text
+    assert response.headers["location"] == response.json()["url"]
+    simulator = FakeSimulator()
+    assert run_next(sessions, simulator)[1] == "succeeded"
+    best = client.get(f"/calibrations/{calibration_id}/best").json()
+    assert simulator.calls == [best["microparameters"]] + [
+        {name: value * (1 + k * 1e-6) for name, value in best["microparameters"].items()} for k in (1, 2)]
+    job = client.get(response.json()["url"]).json()
+    assert job["base_r2"] == best["r2"] and job["determinism"]["repeat_nudge_relative"] == 1e-6
+    assert job["job"]["sample"] == client.get(f"/calibrations/{calibration_id}").json()["sample"]
+    assert job["job"]["confining_pressures_mpa"] == [t["confining_pressure_mpa"] for t in valid_request["tests"]]
+    for body, problem in (({"repeats": 0}, "repeats"), ({"repeat_nudge_relative": 0}, "repeat_nudge_relative"),
+                          ({"nudge": 1e-6}, "nudge")):
+        response = client.post(f"/calibrations/{calibration_id}/noise-floor", json=body)
+        assert response.status_code == 422 and problem in response.text, response.text
