@@ -3,6 +3,7 @@
     .venv/bin/python bench/landscape.py --preset tiny --offsets-percent -5 -2 -1 -0.3 0.3 1 2 5
     .venv/bin/python bench/landscape.py --preset tiny --parameters --repeats 4 --repeat-nudge-relative 1e-6
     .venv/bin/python bench/landscape.py --preset tiny --parameters --repeats 3 --sigma3 5 --platen-velocity-m-s 0.028
+    .venv/bin/python bench/landscape.py --preset tiny --parameters --repeats 4 --pre-peak-fraction 0.8
 
 The "experimental" curves are Table 3.2's own simulation (so R2 is exactly 0 at
 the truth); each other point moves one microparameter by the given percentage.
@@ -25,6 +26,7 @@ from pathlib import Path
 
 from demcal.calibration import evaluate_microparameters
 from demcal.curves import LabTest
+from demcal.objective import ObjectiveSettings
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol
 from demcal.sensitivity import plan
@@ -44,6 +46,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=0)
     parser.add_argument("--repeat-nudge-relative", type=float, default=1e-6)
     parser.add_argument("--sigma3", type=float, nargs="+", default=list(PRESSURES_MPA), help="MPa")
+    parser.add_argument("--pre-peak-fraction", type=float, help="score with the pre-peak variant of R2")
     parser.add_argument("--platen-velocity-m-s", type=float, default=LoadingProtocol.platen_velocity_m_s,
                         help="slower than the thesis's 0.125 m/s: is the floor a strain-rate artefact?")
     args = parser.parse_args()
@@ -74,17 +77,22 @@ def main() -> None:
         rows.append(row)
         print(f"{name:10s} {offset:+.2e} %  R2 {row['r2'] if row['r2'] is not None else row['failure']}", flush=True)
 
+    objective = ObjectiveSettings(pre_peak_fraction=args.pre_peak_fraction)
     points = plan(truth, sweeps, args.repeats, args.repeat_nudge_relative)[1:]  # the base point is the reference run itself
     for index, point in enumerate(points):
-        record(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index))
+        record(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index,
+                                        objective=objective))
 
     DOCS.joinpath("data").mkdir(parents=True, exist_ok=True)
     suffix = f"_nudge{args.repeat_nudge_relative:g}" if args.repeats and not sweeps else ""
+    if args.pre_peak_fraction is not None:
+        suffix += f"_prepeak{args.pre_peak_fraction:g}"
     if args.platen_velocity_m_s != LoadingProtocol.platen_velocity_m_s:
         suffix += f"_v{args.platen_velocity_m_s:g}"
     DOCS.joinpath("data", f"landscape_{args.preset}{suffix}.json").write_text(json.dumps(
         {"preset": args.preset, "sample": SAMPLE_PRESETS[args.preset].to_dict(), "truth": truth,
          "sigma3_mpa": args.sigma3, "platen_velocity_m_s": args.platen_velocity_m_s,
+         "pre_peak_fraction": args.pre_peak_fraction,
          "wall_s": time.monotonic() - started, "rows": rows}, indent=1))
     print("\n| parameter | offset % | R2 | σd–εa half | εv–εa half |\n|---|---|---|---|---|")
     for row in rows:

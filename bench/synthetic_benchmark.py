@@ -10,7 +10,9 @@
 3. Rows for docs/benchmarks.md: evaluations until R2 ≤ 2e-4 and ≤ 1e-3, wall and
    Yade CPU time, recovered parameters and their relative errors.
 
-`--report` prints the rows as they stand, from the same arguments, without
+`--pre-peak-fraction 0.8` runs the same calibrations scored with demcal's
+pre-peak variant of R2 (curves up to 80 % of the lab's peak strain, plus the
+peak stress). `--report` prints the rows as they stand, from the same arguments, without
 running anything. Resumable: everything lives in that SQLite file. Run the same command again
 after an interruption; calibrations already submitted are not submitted again,
 and the worker resumes an interrupted one by replaying its stored evaluations.
@@ -90,6 +92,8 @@ def main() -> None:
     parser.add_argument("--preset", default="tiny")
     parser.add_argument("--seeds", type=int, nargs="+", default=[419303, 1, 2])
     parser.add_argument("--max-evaluations", type=int, default=120)
+    parser.add_argument("--pre-peak-fraction", type=float,
+                        help="score with demcal's pre-peak variant of R2 (objective.pre_peak_fraction)")
     parser.add_argument("--port", type=int, default=8765)
     parser.add_argument("--report", action="store_true",
                         help="print the rows of the calibrations already submitted, starting no worker")
@@ -117,6 +121,8 @@ def main() -> None:
             ids = []
             for seed in args.seeds:
                 name = f"bench {args.preset} seed {seed} max {args.max_evaluations}"
+                if args.pre_peak_fraction is not None:
+                    name += f" pre-peak {args.pre_peak_fraction:g}"
                 if name not in existing and args.report:
                     raise SystemExit(f"no calibration named {name!r} in {database_url}")
                 if name not in existing:
@@ -124,6 +130,7 @@ def main() -> None:
                         "name": name, "tests": tests,
                         "parameters": {n: {"lower": lo, "upper": hi, "start": x0} for n, (lo, hi, x0) in FREE.items()},
                         "optimizer": {"seed": seed, "max_evaluations": args.max_evaluations},
+                        "objective": {"pre_peak_fraction": args.pre_peak_fraction},
                         "sample": {"preset": args.preset},
                     }).raise_for_status().json()["id"]
                 ids.append(existing[name])

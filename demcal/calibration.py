@@ -21,7 +21,7 @@ from demcal.annealing import (
     anneal,
 )
 from demcal.curves import LabTest, TriaxialCurves
-from demcal.objective import CurvesDoNotOverlap, TestScore, objective_value, score_test
+from demcal.objective import CurvesDoNotOverlap, ObjectiveSettings, TestScore, objective_value, score_test
 from demcal.parameters import complete_microparameters
 
 # What the annealer is told about an evaluation whose simulation failed. Any
@@ -75,6 +75,7 @@ class CalibrationProblem:
     start: dict[str, float] = field(default_factory=dict)
     fixed: dict[str, float] = field(default_factory=dict)
     max_consecutive_failures: int = 5
+    objective: ObjectiveSettings = ObjectiveSettings()
 
     @property
     def names(self) -> list[str]:
@@ -105,6 +106,7 @@ def evaluate_microparameters(
     index: int,
     chain: int = 0,
     temperature: float = 0.0,
+    objective: ObjectiveSettings = ObjectiveSettings(),
 ) -> EvaluationRecord:
     """Simulate every lab test with these microparameters and score it against the lab."""
     started = time.monotonic()
@@ -117,7 +119,7 @@ def evaluate_microparameters(
             failures.append(f"σ3 = {test.confining_pressure_mpa:g} MPa: {reason}")
             continue
         try:
-            scores.append(score_test(test.curves, outcome.curves, test.confining_pressure_mpa))
+            scores.append(score_test(test.curves, outcome.curves, test.confining_pressure_mpa, objective))
         except CurvesDoNotOverlap as error:
             failures.append(f"σ3 = {test.confining_pressure_mpa:g} MPa: {error}")
     failure = "; ".join(failures) or None
@@ -140,7 +142,7 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     parameters = dict(zip(problem.names, proposal.x))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
-        proposal.evaluation_index, proposal.chain, proposal.temperature,
+        proposal.evaluation_index, proposal.chain, proposal.temperature, problem.objective,
     )
 
 

@@ -4,6 +4,16 @@ For a curve pair (experimental Ie, calculated Ic) over axial strain x:
 common range, resampled on 2·max(len) evenly spaced points by linear
 interpolation, R = ∫(Ie − Ic)² dx / ∫Ie² dx by the trapezoid rule. A test
 scores 0.5·R(σd–εa) + 0.5·R(εv–εa); the objective is the mean over tests.
+
+`ObjectiveSettings(pre_peak_fraction=f)` is demcal's variant for samples
+small enough to be chaotic. Nudging the microparameters by one part in a
+million costs R2 ≈ 1e-2 (docs/benchmarks.md). The part that moves is the curves
+from the onset of dilatancy on, where εv stops compacting and cracks grow
+unstably (the crack-damage threshold), and the last stretch before the peak.
+The curves before that, and the peak stress itself, barely move. So the
+variant scores the curves up to the lab's onset of dilatancy (its maximum of
+εv), and at most up to f × the lab's strain at peak σd. It then adds the
+squared relative error of the peak σd, so that strength is still fitted.
 """
 
 from __future__ import annotations
@@ -20,14 +30,31 @@ class CurvesDoNotOverlap(ValueError):
     """The simulated and experimental strain ranges share no interval."""
 
 
+@dataclass(frozen=True)
+class ObjectiveSettings:
+    pre_peak_fraction: float | None = None
+    """None: the thesis's R2 over the whole common range. Otherwise the curves count only up to the lab's onset
+    of dilatancy and at most this fraction of its strain at peak σd; the squared relative error of the peak σd
+    is added."""
+
+
+def pre_peak_end(experimental: TriaxialCurves, pre_peak_fraction: float) -> float:
+    """Where the variant stops comparing curves: the lab's onset of dilatancy, at most f × its peak strain."""
+    end = pre_peak_fraction * experimental.axial_strain[int(np.argmax(experimental.deviatoric_stress_mpa))]
+    onset_index = int(np.argmax(experimental.volumetric_strain))
+    # A lab curve that dilates from its first point has no compaction stage to stop at.
+    return min(end, experimental.axial_strain[onset_index]) if onset_index > 0 else end
+
+
 def r2_curve(
     experimental_x: np.ndarray,
     experimental_y: np.ndarray,
     calculated_x: np.ndarray,
     calculated_y: np.ndarray,
+    end_at: float = np.inf,
 ) -> float:
     start = max(experimental_x[0], calculated_x[0])
-    end = min(experimental_x[-1], calculated_x[-1])
+    end = min(experimental_x[-1], calculated_x[-1], end_at)
     if not end > start:
         raise CurvesDoNotOverlap(
             f"strain ranges [{experimental_x[0]:.3g}, {experimental_x[-1]:.3g}] and "
@@ -48,26 +75,41 @@ class TestScore:
     r2: float
     r2_deviatoric_stress: float
     r2_volumetric_strain: float
+    peak_stress_term: float | None = None
+    """((peak σd simulated − lab) / lab)², with `pre_peak_fraction` only."""
 
 
-def score_test(experimental: TriaxialCurves, simulated: TriaxialCurves, confining_pressure_mpa: float) -> TestScore:
+def score_test(
+    experimental: TriaxialCurves,
+    simulated: TriaxialCurves,
+    confining_pressure_mpa: float,
+    settings: ObjectiveSettings = ObjectiveSettings(),
+) -> TestScore:
+    end_at = np.inf if settings.pre_peak_fraction is None else pre_peak_end(experimental, settings.pre_peak_fraction)
     r_stress = r2_curve(
         experimental.axial_strain, experimental.deviatoric_stress_mpa,
-        simulated.axial_strain, simulated.deviatoric_stress_mpa,
+        simulated.axial_strain, simulated.deviatoric_stress_mpa, end_at,
     )
     r_volume = r2_curve(
         experimental.axial_strain, experimental.volumetric_strain,
-        simulated.axial_strain, simulated.volumetric_strain,
+        simulated.axial_strain, simulated.volumetric_strain, end_at,
     )
-    return TestScore(confining_pressure_mpa, 0.5 * r_stress + 0.5 * r_volume, r_stress, r_volume)
+    r2 = 0.5 * r_stress + 0.5 * r_volume
+    if settings.pre_peak_fraction is None:
+        return TestScore(confining_pressure_mpa, r2, r_stress, r_volume)
+    lab_peak = float(np.max(experimental.deviatoric_stress_mpa))
+    peak_term = ((float(np.max(simulated.deviatoric_stress_mpa)) - lab_peak) / lab_peak) ** 2
+    return TestScore(confining_pressure_mpa, r2 + peak_term, r_stress, r_volume, peak_term)
 
 
 def objective_value(scores: Sequence[TestScore]) -> float:
     return float(np.mean([score.r2 for score in scores]))
 
 
-def score_tests(lab_tests: Sequence[LabTest], simulated: Sequence[TriaxialCurves]) -> list[TestScore]:
+def score_tests(
+    lab_tests: Sequence[LabTest], simulated: Sequence[TriaxialCurves], settings: ObjectiveSettings = ObjectiveSettings()
+) -> list[TestScore]:
     return [
-        score_test(test.curves, curves, test.confining_pressure_mpa)
+        score_test(test.curves, curves, test.confining_pressure_mpa, settings)
         for test, curves in zip(lab_tests, simulated, strict=True)
     ]

@@ -21,6 +21,7 @@ from typing import Callable, Mapping, Sequence
 
 from demcal.calibration import EvaluationRecord, Simulator, evaluate_microparameters
 from demcal.curves import LabTest
+from demcal.objective import ObjectiveSettings
 from demcal.parameters import complete_microparameters
 
 
@@ -53,6 +54,7 @@ def run_sensitivity(
     on_evaluation: Callable[[EvaluationRecord], None],
     should_stop: Callable[[], str | None] = lambda: None,
     done: int = 0,
+    objective: ObjectiveSettings = ObjectiveSettings(),
 ) -> str:
     """Evaluate the points from `done` on; returns 'completed' or the stop reason."""
     for index in range(done, len(points)):
@@ -60,7 +62,8 @@ def run_sensitivity(
         if reason:
             return reason
         point = points[index]
-        on_evaluation(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index))
+        on_evaluation(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index,
+                                               objective=objective))
     return "completed"
 
 

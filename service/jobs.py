@@ -113,6 +113,7 @@ def noise_floor_analysis(session: Session, calibration: Calibration, options: No
         base=best.microparameters,
         repeats=options.repeats,
         repeat_nudge_relative=options.repeat_nudge_relative,
+        objective=calibration.request.get("objective", {}),
         sample=SampleIn.from_resolved(calibration.request["sample"]),
     )
 

@@ -110,6 +110,17 @@ class ParameterBoundsIn(StrictModel):
         return self
 
 
+class ObjectiveIn(StrictModel):
+    """How a simulated test is scored against the lab's."""
+
+    pre_peak_fraction: float | None = Field(
+        None, ge=0.3, le=1.0, description="null: the thesis's R2 over the whole curves. A fraction such as 0.8: "
+        "R2 of the curves only up to that fraction of the lab's strain at peak σd, plus the squared relative "
+        "error of the peak σd. Small samples are chaotic near and after the peak (a 1e-6 nudge costs R2 ≈ 1e-2); "
+        "this variant leaves out what chaos decides"
+    )
+
+
 class OptimizerIn(StrictModel):
     """GSA settings; the defaults are the thesis's (section 4.1)."""
 
@@ -192,6 +203,7 @@ class CalibrationRequest(StrictModel):
         "φc follows φb unless given",
     )
     optimizer: OptimizerIn = Field(default_factory=OptimizerIn)
+    objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
 
     @field_validator("parameters", "fixed")
@@ -255,6 +267,7 @@ class SensitivityRequest(StrictModel):
         "1e-6 scales every base microparameter by (1 + k·nudge) on repeat k, as round-off would, and the spread "
         "of R2 is then the objective's noise floor"
     )
+    objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
 
     @field_validator("base")
@@ -363,6 +376,8 @@ class TestResultOut(BaseModel):
     r2: float | None
     r2_deviatoric_stress: float | None
     r2_volumetric_strain: float | None
+    peak_stress_term: float | None = None
+    """((peak σd simulated − lab) / lab)², when the objective has a pre_peak_fraction."""
     status: Literal["succeeded", "failed"]
     failure_reason: str | None
     duration_s: float

@@ -24,6 +24,7 @@ from demcal.calibration import (
     calibrate,
 )
 from demcal.curves import LabTest, TriaxialCurves
+from demcal.objective import ObjectiveSettings
 from demcal.presets import SampleGeometry
 from storage import queue
 from storage.models import (
@@ -75,6 +76,11 @@ def lab_tests_from_request(request: dict) -> list[LabTest]:
     ]
 
 
+def objective_from_request(request: dict) -> ObjectiveSettings:
+    # Jobs stored before the objective was a choice have none: the thesis's R2.
+    return ObjectiveSettings(**request.get("objective", {}))
+
+
 def sample_from_request(request: dict) -> SampleGeometry:
     sample = request["sample"]
     return SampleGeometry(
@@ -89,6 +95,7 @@ def job_from_request(request: dict) -> Job:
         bounds={name: (b["lower"], b["upper"]) for name, b in parameters.items()},
         start={name: b["start"] for name, b in parameters.items() if b.get("start") is not None},
         fixed=request.get("fixed", {}),
+        objective=objective_from_request(request),
     )
     optimizer = request["optimizer"]
     settings = AnnealingSettings(
@@ -113,6 +120,7 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> E
             "r2": score.r2 if score else None,
             "r2_deviatoric_stress": score.r2_deviatoric_stress if score else None,
             "r2_volumetric_strain": score.r2_volumetric_strain if score else None,
+            "peak_stress_term": score.peak_stress_term if score else None,
             "status": "succeeded" if score else "failed",
             "failure_reason": outcome.failure,
             "duration_s": outcome.duration_s,
@@ -328,7 +336,8 @@ def run_sensitivity_job(
 
     lease.start()
     try:
-        reason = sensitivity.run_sensitivity(lab_tests, simulator, points, on_evaluation, should_stop, done)
+        reason = sensitivity.run_sensitivity(lab_tests, simulator, points, on_evaluation, should_stop, done,
+                                             objective_from_request(request))
     except _Abandon:
         reason = SHUTDOWN
     except Exception as error:

@@ -142,7 +142,8 @@ async function newView() {
     event.preventDefault();
     const form = new FormData(event.target);
     const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
-    const job = { parameters: {}, fixed: {}, optimizer: {}, sample: { preset: form.get("preset") } };
+    const job = { parameters: {}, fixed: {}, optimizer: {}, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
+                  sample: { preset: form.get("preset") } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
       else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);

@@ -4,6 +4,7 @@ import pytest
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.objective import (
     CurvesDoNotOverlap,
+    ObjectiveSettings,
     objective_value,
     r2_curve,
     score_test,
@@ -49,3 +50,23 @@ def test_test_score_is_half_of_each_curve_and_objective_is_the_mean():
     assert score.r2 == pytest.approx(0.125)
     scores = score_tests([LabTest(5.0, experimental), LabTest(10.0, experimental)], [simulated, experimental])
     assert objective_value(scores) == pytest.approx(0.0625)
+
+
+def test_pre_peak_variant_scores_the_curves_up_to_a_fraction_of_the_peak_strain_plus_the_peak():
+    # Lab: σd rises linearly to 100 MPa at εa = 0.004, then drops; εv constant.
+    x = np.linspace(0.0, 0.006, 601)
+    lab_stress = np.where(x <= 0.004, 25_000.0 * x, 100.0 - 40_000.0 * (x - 0.004))
+    lab = TriaxialCurves(x, lab_stress, np.full(601, 0.001))
+    # Simulated: the same up to εa = 0.0035, then a different failure with a peak of 90 MPa.
+    sim_stress = np.where(x <= 0.0035, 25_000.0 * x, np.minimum(25_000.0 * x, 90.0) - 60_000.0 * np.maximum(x - 0.0045, 0))
+    simulated = TriaxialCurves(x, sim_stress, np.where(x <= 0.0035, 0.001, 0.002))
+    whole = score_test(lab, simulated, 5.0)
+    assert whole.r2 > 0.05 and whole.peak_stress_term is None
+    variant = score_test(lab, simulated, 5.0, ObjectiveSettings(pre_peak_fraction=0.8))
+    # Up to 0.8 × 0.004 = 0.0032 the curves agree: only the peak term is left, (90 − 100)² / 100².
+    assert variant.r2_deviatoric_stress == pytest.approx(0.0, abs=1e-12)
+    assert variant.r2_volumetric_strain == pytest.approx(0.0, abs=1e-12)
+    assert variant.peak_stress_term == pytest.approx(0.01)
+    assert variant.r2 == pytest.approx(0.01)
+    # A fraction that reaches into the difference scores it.
+    assert score_test(lab, simulated, 5.0, ObjectiveSettings(pre_peak_fraction=1.0)).r2_volumetric_strain > 0.0

@@ -260,3 +260,21 @@ def test_the_noise_floor_of_a_calibration_reruns_its_best_point(client, sessions
                           ({"nudge": 1e-6}, "nudge")):
         response = client.post(f"/calibrations/{calibration_id}/noise-floor", json=body)
         assert response.status_code == 422 and problem in response.text, response.text
+
+
+def test_the_pre_peak_objective_reaches_the_evaluations_and_the_noise_floor_job(client, sessions, valid_request):
+    valid_request["objective"] = {"pre_peak_fraction": 0.8}
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    evaluations = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
+    for evaluation in evaluations:
+        for test in evaluation["tests"]:
+            assert test["r2"] == pytest.approx(
+                0.5 * test["r2_deviatoric_stress"] + 0.5 * test["r2_volumetric_strain"] + test["peak_stress_term"])
+    job_url = client.post(f"/calibrations/{calibration_id}/noise-floor").json()["url"]
+    run_next(sessions, FakeSimulator())
+    base_run = client.get(f"{job_url}/evaluations").json()["items"][0]
+    assert all(test["peak_stress_term"] is not None for test in base_run["tests"])
+    valid_request["objective"] = {"pre_peak_fraction": 0.1}
+    response = client.post("/calibrations", json=valid_request)
+    assert response.status_code == 422 and "pre_peak_fraction" in response.text
