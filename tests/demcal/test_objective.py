@@ -6,6 +6,7 @@ from demcal.objective import (
     CurvesDoNotOverlap,
     ObjectiveSettings,
     objective_value,
+    pre_peak_end,
     r2_curve,
     score_test,
     score_tests,
@@ -70,3 +71,16 @@ def test_pre_peak_variant_scores_the_curves_up_to_a_fraction_of_the_peak_strain_
     assert variant.r2 == pytest.approx(0.01)
     # A fraction that reaches into the difference scores it.
     assert score_test(lab, simulated, 5.0, ObjectiveSettings(pre_peak_fraction=1.0)).r2_volumetric_strain > 0.0
+
+
+def test_pre_peak_variant_stops_at_the_labs_onset_of_dilatancy():
+    # εv compacts up to εa = 0.002 (the onset of dilatancy), then dilates; σd peaks at 0.004.
+    x = np.linspace(0.0, 0.005, 501)
+    lab = TriaxialCurves(x, np.where(x <= 0.004, 25_000.0 * x, 100.0), np.where(x <= 0.002, 0.5 * x, 0.002 - 0.5 * x))
+    # The simulation dilates later: its curves differ only after the lab's onset.
+    simulated = TriaxialCurves(x, lab.deviatoric_stress_mpa, np.where(x <= 0.003, 0.5 * x, 0.003 - 0.5 * x))
+    assert pre_peak_end(lab, 0.8) == pytest.approx(0.002)
+    assert pre_peak_end(lab, 0.4) == pytest.approx(0.0016)
+    score = score_test(lab, simulated, 5.0, ObjectiveSettings(pre_peak_fraction=0.8))
+    assert score.r2 == pytest.approx(0.0, abs=1e-12)
+    assert score_test(lab, simulated, 5.0).r2_volumetric_strain > 0.1
