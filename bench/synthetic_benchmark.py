@@ -57,7 +57,8 @@ def lab_tests(preset: str, directory: Path, environment: dict) -> list[dict]:
     return [read_curves_csv(csv_dir / f"synthetic_{preset}_{p:g}MPa.csv", p) for p in PRESSURES]
 
 
-def row(client: httpx.Client, calibration: dict) -> dict:
+def row(client: httpx.Client, calibration: dict, first_evaluations: int | None = None) -> dict:
+    """The benchmark's row for a calibration; with `first_evaluations`, as if it had stopped after that many."""
     evaluations, after = [], -1
     while True:
         page = client.get(f"/calibrations/{calibration['id']}/evaluations", params={"after": after, "limit": 500}).json()
@@ -65,23 +66,27 @@ def row(client: httpx.Client, calibration: dict) -> dict:
         if page["next_after"] is None:
             break
         after = page["next_after"]
+    truncated = first_evaluations is not None and len(evaluations) > first_evaluations
+    evaluations = evaluations[:first_evaluations]
+    scored = [e for e in evaluations if e["r2"] is not None]
+    best_evaluation = min(scored, key=lambda e: e["r2"]) if scored else None
 
     def first_at_or_below(threshold):
         hits = [e["index"] + 1 for e in evaluations if e["r2"] is not None and e["r2"] <= threshold]
         return hits[0] if hits else None
 
-    best = calibration["best_parameters"] or {}
+    best = best_evaluation["parameters"] if best_evaluation else {}
     return {
         "calibration_id": calibration["id"],
         "status": calibration["status"],
-        "status_reason": calibration["status_reason"],
+        "status_reason": f"first {first_evaluations} evaluations" if truncated else calibration["status_reason"],
         "evaluations": len(evaluations),
         "evaluations_to_2e-4": first_at_or_below(2e-4),
         "evaluations_to_1e-3": first_at_or_below(1e-3),
         "evaluations_to_1e-2": first_at_or_below(1e-2),  # the noise floor of these samples (bench/landscape.py)
-        "wall_seconds": calibration["elapsed_s"],
+        "wall_seconds": None if truncated else calibration["elapsed_s"],
         "yade_cpu_seconds": sum(t["diagnostics"].get("cpu_seconds", 0.0) for e in evaluations for t in e["tests"]),
-        "best_r2": calibration["best_r2"],
+        "best_r2": best_evaluation["r2"] if best_evaluation else None,
         "best_parameters": best,
         "relative_errors": {name: abs(best[name] - TRUTH[name]) / TRUTH[name] for name in best},
     }
@@ -97,6 +102,8 @@ def main() -> None:
     parser.add_argument("--port", type=int, default=8765)
     parser.add_argument("--report", action="store_true",
                         help="print the rows of the calibrations already submitted, starting no worker")
+    parser.add_argument("--first-evaluations", type=int,
+                        help="with --report: rows as if each calibration had stopped after this many evaluations")
     args = parser.parse_args()
     directory = ROOT / "var" / f"bench-{args.preset}"
     directory.mkdir(parents=True, exist_ok=True)
@@ -136,8 +143,9 @@ def main() -> None:
                 ids.append(existing[name])
             while True:
                 calibrations = [client.get(f"/calibrations/{i}").json() for i in ids]
-                rows = [row(client, c) | {"seed": seed} for c, seed in zip(calibrations, args.seeds)]
-                (directory / "results.json").write_text(json.dumps(rows, indent=2))
+                rows = [row(client, c, args.first_evaluations) | {"seed": seed} for c, seed in zip(calibrations, args.seeds)]
+                if not args.report:
+                    (directory / "results.json").write_text(json.dumps(rows, indent=2))
                 print(" | ".join(f"#{c['id']} {c['status']} {c['evaluations_done']} best {c['best_r2']}"
                                  for c in calibrations), flush=True)
                 if args.report or all(c["status"] in ("succeeded", "failed", "cancelled") for c in calibrations):
