@@ -20,6 +20,8 @@ from tests.processes import (
 
 pytestmark = pytest.mark.yade
 CLIENTS, SECONDS, INTERVAL_S = 100, 20.0, 1.0
+# On a loaded machine one tiny evaluation can outlast a round: poll more rounds until the worker has committed.
+MAX_ROUNDS = 6
 
 
 def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing_cache, synthetic_lab_tests):
@@ -38,19 +40,28 @@ def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing
         }).raise_for_status().json()
         paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted", "/calibrations"]
         engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
-        with create_session_factory(engine)() as session:
-            before = session.get(Calibration, created["id"]).evaluations_done
-        report = asyncio.run(poll(url, {"X-API-Key": key}, paths, CLIENTS, SECONDS, INTERVAL_S))
-        with create_session_factory(engine)() as session:
-            after = session.get(Calibration, created["id"]).evaluations_done
+
+        def evaluations_done() -> int:
+            with create_session_factory(engine)() as session:
+                return session.get(Calibration, created["id"]).evaluations_done
+
+        before = evaluations_done()
+        reports = []
+        while len(reports) < MAX_ROUNDS:
+            reports.append(asyncio.run(poll(url, {"X-API-Key": key}, paths, CLIENTS, SECONDS, INTERVAL_S)))
+            after = evaluations_done()
+            if after > before:
+                break
         engine.dispose()
     finally:
         worker.terminate()
         api.terminate()
         worker.wait(timeout=30)
         api.wait(timeout=30)
-    assert report["failures"] == [], (len(report["failures"]), report["failures"][:5], report)
-    assert report["requests"] > CLIENTS
-    assert after > before, "the worker committed nothing while the clients polled"
-    print(f"{CLIENTS} clients, {SECONDS:g} s: {report['requests']} requests, p50 {report['p50_ms']:.0f} ms, "
-          f"p99 {report['p99_ms']:.0f} ms, {after - before} evaluations committed meanwhile")
+    for report in reports:
+        assert report["failures"] == [], (len(report["failures"]), report["failures"][:5], report)
+        assert report["requests"] > CLIENTS
+    assert after > before, f"the worker committed nothing in {len(reports)} rounds of {SECONDS:g} s of polling"
+    first = reports[0]
+    print(f"{CLIENTS} clients, {len(reports)} × {SECONDS:g} s: {first['requests']} requests in the first, "
+          f"p50 {first['p50_ms']:.0f} ms, p99 {first['p99_ms']:.0f} ms, {after - before} evaluations committed")
