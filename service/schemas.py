@@ -115,9 +115,9 @@ class ObjectiveIn(StrictModel):
 
     pre_peak_fraction: float | None = Field(
         None, ge=0.3, le=1.0, description="null: the thesis's R2 over the whole curves. A fraction such as 0.8: "
-        "R2 of the curves only up to that fraction of the lab's strain at peak σd, plus the squared relative "
-        "error of the peak σd. Small samples are chaotic near and after the peak (a 1e-6 nudge costs R2 ≈ 1e-2); "
-        "this variant leaves out what chaos decides"
+        "R2 of the curves only up to the lab's onset of dilatancy (its maximum of εv) and at most that fraction "
+        "of its strain at peak σd, plus the squared relative error of the peak σd. Small samples are chaotic from "
+        "the onset of dilatancy on (a 1e-6 nudge costs R2 ≈ 1e-2); this variant leaves that stretch out"
     )
 
 
