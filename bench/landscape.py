@@ -13,7 +13,7 @@ against: if a 1 % error already costs 1e-2, the threshold asks for the exact
 truth. `--repeats` adds runs of the whole truth scaled by (1 + k·nudge), as a
 sensitivity job's nudged repeats do: a nudge at round-off level shows whether
 the floor is chaos rather than sensitivity. Results go to
-docs/data/landscape_<preset>[_nudge<nudge>].json.
+docs/data/landscape_<preset>[_nudge<nudge>][_prepeak<f>][_v<velocity>].json.
 """
 
 from __future__ import annotations
