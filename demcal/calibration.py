@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -20,9 +21,10 @@ from demcal.annealing import (
     Proposal,
     anneal,
 )
-from demcal.curves import LabTest, TriaxialCurves
+from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.objective import CurvesDoNotOverlap, ObjectiveSettings, TestScore, objective_value, score_test
 from demcal.parameters import complete_microparameters
+from demcal.uncertainty import EvaluatedPoint, lab_dispersion, noise_floor
 
 # What the annealer is told about an evaluation whose simulation failed. Any
 # curve worth keeping scores far below it (R2 ≈ 1 already means the simulated
@@ -41,9 +43,13 @@ class SimulationOutcome:
     failure: str | None = None
     log_tail: str = ""
     duration_s: float = 0.0
+    replicate: int = 0
+    """Which of the model's packings: replicate r runs on the sample's packing seed + r."""
 
 
-Simulator = Callable[[Mapping[str, float], Sequence[float]], list[SimulationOutcome]]
+Simulator = Callable[[Mapping[str, float], Sequence[float], int], list[SimulationOutcome]]
+"""(microparameters, distinct confining pressures, replicates M) → one outcome per σ3 and replicate, σ3 by σ3:
+[σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …]. Replicate r runs on the sample's packing seed + r."""
 
 
 @dataclass(frozen=True)
@@ -57,10 +63,26 @@ class EvaluationRecord:
     """All seven, as simulated."""
     objective: float | None
     """R2, or None when the evaluation failed."""
-    scores: list[TestScore]
+    scores: list[TestScore | None]
+    """Per lab test, in order; None where its simulations failed."""
     outcomes: list[SimulationOutcome]
     failure: str | None
     duration_s: float
+    replicates: int = 1
+
+    @property
+    def replicate_dispersion(self) -> float | None:
+        """What packing differences alone cost one replicate, in objective units: None with M = 1.
+
+        For squared-area scores on a common grid, the mean over replicates of
+        each one's score is exactly the mean curve's score plus the mean
+        squared distance of the replicates from their mean; scaled by M/(M − 1)
+        that distance estimates the R2 between one packing's response and the
+        expected one. It is this evaluation's noise estimate."""
+        if self.replicates < 2 or self.objective is None:
+            return None
+        per_replicate = float(np.mean([np.mean(score.replicate_r2) for score in self.scores]))
+        return max(per_replicate - self.objective, 0.0) * self.replicates / (self.replicates - 1)
 
     @property
     def value_for_optimizer(self) -> float:
@@ -76,6 +98,15 @@ class CalibrationProblem:
     fixed: dict[str, float] = field(default_factory=dict)
     max_consecutive_failures: int = 5
     objective: ObjectiveSettings = ObjectiveSettings()
+    replicates: int = 1
+    """M: every lab test is simulated on M packings and scored against their mean curve."""
+    stop_within_noise_chains: int | None = None
+    """Stop once the best objective has improved by no more than the expected floor (demcal.uncertainty) over
+    this many Markov chains; None never stops for it."""
+
+    @cached_property
+    def lab_noise(self) -> float | None:
+        return lab_dispersion(self.lab_tests, self.objective)
 
     @property
     def names(self) -> list[str]:
@@ -107,22 +138,37 @@ def evaluate_microparameters(
     chain: int = 0,
     temperature: float = 0.0,
     objective: ObjectiveSettings = ObjectiveSettings(),
+    replicates: int = 1,
 ) -> EvaluationRecord:
-    """Simulate every lab test with these microparameters and score it against the lab."""
+    """Simulate every distinct σ3 on M packings and score each lab test against the mean of its σ3's replicates.
+
+    Several lab specimens at one σ3 share its simulations and are each a test
+    of the objective's mean."""
     started = time.monotonic()
-    outcomes = simulator(microparameters, [test.confining_pressure_mpa for test in lab_tests])
-    failures = []
-    scores: list[TestScore] = []
-    for test, outcome in zip(lab_tests, outcomes, strict=True):
+    pressures = list(dict.fromkeys(test.confining_pressure_mpa for test in lab_tests))
+    outcomes = simulator(microparameters, pressures, replicates)
+    failures = {}
+    for outcome in outcomes:
         reason = outcome.failure or (outcome.curves is None and "no curves") or unscorable_reason(outcome.curves)
-        if reason:
-            failures.append(f"σ3 = {test.confining_pressure_mpa:g} MPa: {reason}")
+        if reason and outcome.confining_pressure_mpa not in failures:
+            where = f", replicate {outcome.replicate}" if replicates > 1 else ""
+            failures[outcome.confining_pressure_mpa] = f"σ3 = {outcome.confining_pressure_mpa:g} MPa{where}: {reason}"
+    scores: list[TestScore | None] = []
+    for test in lab_tests:
+        pressure = test.confining_pressure_mpa
+        runs = [o.curves for o in outcomes if o.confining_pressure_mpa == pressure]
+        if pressure in failures:
+            scores.append(None)
             continue
         try:
-            scores.append(score_test(test.curves, outcome.curves, test.confining_pressure_mpa, objective))
+            score = score_test(test.curves, mean_curves(runs), pressure, objective)
+            per_replicate = [score_test(test.curves, c, pressure, objective).r2 for c in runs] if replicates > 1 \
+                else [score.r2]
+            scores.append(replace(score, replicate_r2=tuple(per_replicate)))
         except CurvesDoNotOverlap as error:
-            failures.append(f"σ3 = {test.confining_pressure_mpa:g} MPa: {error}")
-    failure = "; ".join(failures) or None
+            failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
+            scores.append(None)
+    failure = "; ".join(failures.values()) or None
     return EvaluationRecord(
         index=index,
         chain=chain,
@@ -134,6 +180,7 @@ def evaluate_microparameters(
         outcomes=outcomes,
         failure=failure,
         duration_s=time.monotonic() - started,
+        replicates=replicates,
     )
 
 
@@ -142,7 +189,7 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     parameters = dict(zip(problem.names, proposal.x))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
-        proposal.evaluation_index, proposal.chain, proposal.temperature, problem.objective,
+        proposal.evaluation_index, proposal.chain, proposal.temperature, problem.objective, problem.replicates,
     )
 
 
@@ -155,6 +202,10 @@ class StoredEvaluation:
     x: tuple[float, ...]
     objective: float | None
     """None for a failed evaluation."""
+    replicate_dispersion: float | None = None
+
+
+WITHIN_NOISE = "within_noise"
 
 
 def calibrate(
@@ -177,6 +228,8 @@ def calibrate(
     gets their stored values without simulating; new simulations start after.
     """
     consecutive_failures = 0
+    history: list[tuple[int, EvaluatedPoint]] = []
+    """(chain, point) of every evaluation so far, replayed ones included, for the stop within the noise."""
 
     def objective(proposal: Proposal) -> float:
         nonlocal consecutive_failures
@@ -188,17 +241,32 @@ def calibrate(
                 )
             failed = stored.objective is None
             value = FAILED_EVALUATION_OBJECTIVE if failed else stored.objective
+            point = EvaluatedPoint(proposal.evaluation_index, {}, stored.objective, stored.replicate_dispersion)
         else:
             record = evaluate(problem, simulator, proposal)
             on_evaluation(record)
             failed, value = record.failure is not None, record.value_for_optimizer
+            point = EvaluatedPoint(record.index, {}, record.objective, record.replicate_dispersion)
+        history.append((proposal.chain, point))
         consecutive_failures = consecutive_failures + 1 if failed else 0
         return value
+
+    def within_noise() -> bool:
+        chains = problem.stop_within_noise_chains
+        if not chains or not history:
+            return False
+        latest_chain = history[-1][0]
+        earlier = [p.objective for c, p in history if c <= latest_chain - chains and p.objective is not None]
+        floor = noise_floor([p for _, p in history], problem.replicates, problem.lab_noise)[3]
+        if not earlier or floor is None:
+            return False
+        best_now = min(p.objective for _, p in history if p.objective is not None)
+        return min(earlier) - best_now <= floor
 
     def stop_requested() -> str | None:
         if consecutive_failures >= problem.max_consecutive_failures:
             return f"{consecutive_failures} evaluations failed in a row"
-        return should_stop()
+        return should_stop() or (WITHIN_NOISE if within_noise() else None)
 
     return anneal(
         objective,

@@ -39,3 +39,21 @@ class TriaxialCurves:
 class LabTest:
     confining_pressure_mpa: float
     curves: TriaxialCurves
+
+
+def mean_curves(replicates: "list[TriaxialCurves]") -> TriaxialCurves:
+    """The pointwise mean of replicate simulations (other packings, same microparameters).
+
+    Over the strain range every replicate reaches (each stops at its own
+    post-peak drop), on as many evenly spaced points as the longest has.
+    """
+    if len(replicates) == 1:
+        return replicates[0]
+    start = max(float(c.axial_strain[0]) for c in replicates)
+    end = min(float(c.axial_strain[-1]) for c in replicates)
+    strain = np.linspace(start, end, max(len(c.axial_strain) for c in replicates))
+    return TriaxialCurves(
+        strain,
+        np.mean([np.interp(strain, c.axial_strain, c.deviatoric_stress_mpa) for c in replicates], axis=0),
+        np.mean([np.interp(strain, c.axial_strain, c.volumetric_strain) for c in replicates], axis=0),
+    )

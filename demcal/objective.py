@@ -77,6 +77,8 @@ class TestScore:
     r2_volumetric_strain: float
     peak_stress_term: float | None = None
     """((peak σd simulated − lab) / lab)², with `pre_peak_fraction` only."""
+    replicate_r2: tuple[float, ...] = ()
+    """With replicates: this test's R2 against each replicate alone (the score itself is against their mean)."""
 
 
 def score_test(

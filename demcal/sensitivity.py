@@ -55,6 +55,7 @@ def run_sensitivity(
     should_stop: Callable[[], str | None] = lambda: None,
     done: int = 0,
     objective: ObjectiveSettings = ObjectiveSettings(),
+    replicates: int = 1,
 ) -> str:
     """Evaluate the points from `done` on; returns 'completed' or the stop reason."""
     for index in range(done, len(points)):
@@ -63,7 +64,7 @@ def run_sensitivity(
             return reason
         point = points[index]
         on_evaluation(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index,
-                                               objective=objective))
+                                               objective=objective, replicates=replicates))
     return "completed"
 
 

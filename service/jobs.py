@@ -75,9 +75,21 @@ def validated(model: type[BaseModel], payload: dict):
         ) from None
 
 
-def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int) -> Calibration:
+def process_budget_warnings(simulations_per_evaluation: int, independent_runs: int, budget: int) -> list[str]:
+    """A job whose evaluation needs more Yade processes than the worker may run at once still runs, in rounds."""
+    at_once = simulations_per_evaluation * independent_runs
+    if at_once <= budget:
+        return []
+    runs = f" × {independent_runs} independent runs" if independent_runs > 1 else ""
+    return [f"each evaluation runs {simulations_per_evaluation} simulations (distinct σ3 × sample.replicates){runs}, "
+            f"but a worker runs at most {budget} at once (DEMCAL_MAX_PARALLEL_SIMULATIONS): they run in "
+            f"{-(-at_once // budget)} rounds, so evaluations take that many times one simulation"]
+
+
+def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int,
+              warnings: list[str] = ()) -> Calibration:
     job = Calibration(team_id=team.id, kind=kind, status=CalibrationStatus.QUEUED, request=stored_request,
-                      max_evaluations=max_evaluations, warnings=[], runs=[])
+                      max_evaluations=max_evaluations, warnings=list(warnings), runs=[])
     session.add(job)
     session.commit()
     return job

@@ -17,6 +17,7 @@ MAX_POINTS_PER_TEST = 20_000
 MAX_TESTS = 12
 MAX_SPHERES = 200_000
 MAX_DEVIATORIC_STRESS_MPA = 10_000.0
+MAX_REPLICATES = 16
 _DEFAULTS = AnnealingSettings()
 
 # Physically admissible values, whatever the search bounds.
@@ -44,11 +45,16 @@ def check_parameter_values(name: str, values: list[float]) -> None:
             raise ValueError(f"{name} = {value:g} is outside its admissible range [{low:g}, {high:g}]")
 
 
-def _check_distinct_pressures(tests: list["LabTestIn"]) -> None:
-    pressures = [test.confining_pressure_mpa for test in tests]
-    duplicates = sorted({p for p in pressures if pressures.count(p) > 1})
-    if duplicates:
-        raise ValueError(f"tests: duplicate confining_pressure_mpa {', '.join(f'{p:g}' for p in duplicates)}")
+def _check_distinct_specimens(tests: list["LabTestIn"]) -> None:
+    """Several specimens may share a σ3; the same specimen twice would count its accidents twice."""
+    seen: dict[tuple, int] = {}
+    for index, test in enumerate(tests):
+        key = (test.confining_pressure_mpa, tuple(test.axial_strain), tuple(test.deviatoric_stress_mpa),
+               tuple(test.volumetric_strain))
+        if key in seen:
+            raise ValueError(f"tests {seen[key]} and {index} are the same specimen (identical curves at σ3 = "
+                             f"{test.confining_pressure_mpa:g} MPa): give each specimen once")
+        seen[key] = index
 
 
 class StrictModel(BaseModel):
@@ -140,6 +146,11 @@ class OptimizerIn(StrictModel):
     random_starts: bool = Field(
         False, description="start each run at a random point of the bounds (drawn from its seed) instead of `start`"
     )
+    stop_within_noise_chains: int | None = Field(
+        None, ge=1, le=10_000, description="stop a run once its best R2 has improved by no more than the expected "
+        "floor (the noise: needs sample.replicates ≥ 2 or two specimens at one σ3) over this many Markov chains; "
+        "null never stops for it",
+    )
 
 
 class SampleIn(StrictModel):
@@ -153,6 +164,11 @@ class SampleIn(StrictModel):
     mean_radius_mm: float | None = Field(None, gt=0, le=100)
     radius_fuzz: float = Field(1.0 / 3.0, ge=0.0, lt=1.0, description="radii uniform in mean·(1 ± fuzz)")
     packing_seed: int = Field(1, ge=0, le=2**31 - 1)
+    replicates: int = Field(
+        1, ge=1, le=MAX_REPLICATES, description="M: every lab test is simulated on M packings (packing_seed, "
+        "packing_seed + 1, …) and scored against their mean curve; M ≥ 2 measures each evaluation's noise and "
+        "gives the calibration its intervals",
+    )
 
     @model_validator(mode="after")
     def _one_way(self) -> "SampleIn":
@@ -173,15 +189,16 @@ class SampleIn(StrictModel):
         return self
 
     def resolved(self) -> dict:
-        """The preset's name (or None) and the sizes it stands for, as the worker reads them."""
-        return {"preset": self.preset, **self.geometry().to_dict()}
+        """The preset's name (or None), the sizes it stands for and the replicates, as the worker reads them."""
+        return {"preset": self.preset, **self.geometry().to_dict(), "replicates": self.replicates}
 
     @classmethod
     def from_resolved(cls, stored: dict) -> "SampleIn":
-        """Back from `resolved()`: the same preset, or the same explicit prism."""
+        """Back from `resolved()`: the same preset, or the same explicit prism, on as many packings."""
+        replicates = stored.get("replicates", 1)
         if stored["preset"] is not None:
-            return cls(preset=stored["preset"], packing_seed=stored["packing_seed"])
-        return cls(**{k: v for k, v in stored.items() if k != "preset"})
+            return cls(preset=stored["preset"], packing_seed=stored["packing_seed"], replicates=replicates)
+        return cls(**{k: v for k, v in stored.items() if k not in ("preset", "replicates")}, replicates=replicates)
 
     def geometry(self) -> SampleGeometry:
         if self.preset is not None:
@@ -217,11 +234,14 @@ class CalibrationRequest(StrictModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> "CalibrationRequest":
-        _check_distinct_pressures(self.tests)
+        _check_distinct_specimens(self.tests)
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
         return self
+
+    def simulations_per_evaluation(self) -> int:
+        return len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
 
     def max_evaluations(self) -> int:
         """Per run."""
@@ -288,7 +308,7 @@ class SensitivityRequest(StrictModel):
 
     @model_validator(mode="after")
     def _something_to_do(self) -> "SensitivityRequest":
-        _check_distinct_pressures(self.tests)
+        _check_distinct_specimens(self.tests)
         if not self.sweeps and not self.repeats:
             raise ValueError("give at least one sweep or repeats > 0")
         if self.repeat_nudge_relative and not self.repeats:
@@ -337,6 +357,37 @@ class ParameterStatistics(BaseModel):
     runs: int
 
 
+class ParameterIntervalOut(BaseModel):
+    best: float
+    lower: float
+    upper: float
+    share_of_bounds: float
+    """(upper − lower) / the width of the parameter's search bounds."""
+
+
+class UncertaintyOut(BaseModel):
+    """How far a finished calibration can be trusted (demcal.uncertainty; docs/benchmarks.md for its coverage)."""
+
+    method: str
+    floor_multiple: float
+    """z: points with R2 ≤ best + z × expected_floor cannot be told from the best."""
+    replicates: int
+    model_noise: float | None
+    """R2 that packing differences alone cost one replicate (median over the best evaluations)."""
+    lab_noise: float | None
+    lab_noise_source: str
+    expected_floor: float | None
+    """R2 the truth itself is expected to score against these lab curves: lab_noise + model_noise / replicates."""
+    best_objective: float | None
+    threshold: float | None
+    indistinguishable: list[int]
+    """Evaluation indices within the threshold."""
+    intervals: dict[str, ParameterIntervalOut]
+    warnings: list[str]
+    reason: str | None
+    """Why there is no interval, when there is none."""
+
+
 class CalibrationSummary(BaseModel):
     id: int
     kind: Literal["calibration", "sensitivity"]
@@ -362,6 +413,8 @@ class CalibrationSummary(BaseModel):
     """Evaluations left at the rate so far; an upper bound, since convergence may come first."""
     runs: list[RunSummary]
     parameter_statistics: dict[str, ParameterStatistics]
+    uncertainty: UncertaintyOut | None = None
+    """Once the calibration has finished: an interval per free parameter."""
 
 
 class CalibrationPage(BaseModel):
@@ -369,6 +422,17 @@ class CalibrationPage(BaseModel):
     total: int
     page: int
     page_size: int
+
+
+class ReplicateResultOut(BaseModel):
+    """One of the model's packings for this test's σ3."""
+
+    replicate: int
+    r2: float | None
+    """This test against this replicate alone."""
+    failure_reason: str | None
+    duration_s: float
+    diagnostics: dict
 
 
 class TestResultOut(BaseModel):
@@ -382,7 +446,10 @@ class TestResultOut(BaseModel):
     failure_reason: str | None
     duration_s: float
     diagnostics: dict
+    """Of replicate 0; every replicate's are in `replicates`."""
     log_tail: str | None
+    replicates: list[ReplicateResultOut] = []
+    """With sample.replicates ≥ 2; the test's r2 is against the replicates' mean curve."""
 
 
 class EvaluationOut(BaseModel):
@@ -397,6 +464,8 @@ class EvaluationOut(BaseModel):
     parameters: dict[str, float]
     microparameters: dict[str, float]
     r2: float | None
+    replicate_dispersion: float | None = None
+    """With replicates: the R2 that packing differences alone cost one replicate, this evaluation's noise."""
     status: Literal["succeeded", "failed"]
     failure_reason: str | None
     duration_s: float
@@ -431,6 +500,9 @@ class BestTestOut(BaseModel):
     r2: float | None
     experimental: CurvesOut
     simulated: CurvesOut
+    """What the test was scored against: with replicates, their mean."""
+    replicates: list[CurvesOut] = []
+    """With replicates: each packing's curves, for the spread around the mean."""
     diagnostics: dict
 
 
@@ -451,6 +523,7 @@ class BestOut(BaseModel):
     microparameters: dict[str, float]
     tests: list[BestTestOut]
     macro_properties: MacroComparisonOut
+    uncertainty: UncertaintyOut | None = None
 
 
 class SensitivityRowOut(BaseModel):

@@ -60,6 +60,7 @@ def summary(calibration: Calibration) -> CalibrationSummary:
         estimated_time_left_s=time_left_s,
         runs=calibration.runs,
         parameter_statistics=parameter_statistics(calibration.runs),
+        uncertainty=calibration.uncertainty,
     )
 
 
@@ -87,6 +88,7 @@ def evaluation(row: Evaluation) -> EvaluationOut:
         parameters=row.parameters,
         microparameters=row.microparameters,
         r2=row.objective,
+        replicate_dispersion=row.replicate_dispersion,
         status=row.status,
         failure_reason=row.failure_reason,
         duration_s=row.duration_s,
@@ -128,7 +130,9 @@ def macro_comparison(experimental: list[LabTest], simulated: list[LabTest]) -> M
 
 def best(calibration: Calibration, row: Evaluation) -> BestOut:
     tests = []
-    for lab_test, result, simulated in zip(calibration.request["tests"], row.tests, row.simulated_curves, strict=True):
+    replicate_curves = row.replicate_curves or [[] for _ in row.tests]
+    for lab_test, result, simulated, replicates in zip(calibration.request["tests"], row.tests, row.simulated_curves,
+                                                        replicate_curves, strict=True):
         tests.append(
             BestTestOut(
                 confining_pressure_mpa=lab_test["confining_pressure_mpa"],
@@ -139,6 +143,7 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
                     volumetric_strain=lab_test["volumetric_strain"],
                 ),
                 simulated=CurvesOut(**simulated),
+                replicates=[CurvesOut(**curves) for curves in replicates if curves is not None],
                 diagnostics=result["diagnostics"],
             )
         )
@@ -154,6 +159,7 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
         microparameters=row.microparameters,
         tests=tests,
         macro_properties=macro_comparison(experimental, simulated),
+        uncertainty=calibration.uncertainty,
     )
 
 

@@ -85,6 +85,8 @@ class Calibration(Base):
     warnings: Mapped[list] = mapped_column(JSON, default=list)
     runs: Mapped[list] = mapped_column(JSON, default=list)
     """Per independent annealing run: seed, start, evaluations, best R2 and parameters, how it ended."""
+    uncertainty: Mapped[dict | None] = mapped_column(JSON)
+    """A finished calibration's intervals per free parameter and how they were found (demcal.uncertainty)."""
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     worker_id: Mapped[str | None] = mapped_column(String(128))
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)
@@ -113,12 +115,17 @@ class Evaluation(Base):
     microparameters: Mapped[dict] = mapped_column(JSON)
     objective: Mapped[float | None] = mapped_column(Float)
     """R2; NULL when the evaluation failed."""
+    replicate_dispersion: Mapped[float | None] = mapped_column(Float)
+    """With replicates: the R2 that packing differences alone cost one replicate (this evaluation's noise)."""
     status: Mapped[str] = mapped_column(String(16))
     failure_reason: Mapped[str | None] = mapped_column(Text)
     tests: Mapped[list] = mapped_column(JSON)
     """Per lab test: σ3, R2 per curve, simulation diagnostics, duration, log tail on failure."""
     simulated_curves: Mapped[list] = deferred(mapped_column(JSON))
-    """Per lab test: the simulated curves, or null where the simulation failed."""
+    """Per lab test: the simulated curves it was scored against (the replicates' mean), or null where a
+    simulation failed."""
+    replicate_curves: Mapped[list | None] = deferred(mapped_column(JSON))
+    """With replicates: per lab test, each replicate's curves (null where it failed); NULL with one packing."""
     duration_s: Mapped[float] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)
 

@@ -148,13 +148,25 @@ def cancel_requested(sessions: sessionmaker[Session], calibration_id: int) -> bo
         return bool(session.scalar(select(Calibration.cancel_requested).where(Calibration.id == calibration_id)))
 
 
-def finish(sessions: sessionmaker[Session], calibration_id: int, status: str, reason: str | None) -> None:
+def finish(sessions: sessionmaker[Session], calibration_id: int, status: str, reason: str | None,
+           uncertainty: dict | None = None) -> None:
+    """The job's end; a calibration's end also carries its uncertainty (demcal.uncertainty)."""
     with sessions.begin() as session:
         session.execute(
             update(Calibration)
             .where(Calibration.id == calibration_id)
-            .values(status=status, status_reason=reason, finished_at=utcnow(), lease_expires_at=None)
+            .values(status=status, status_reason=reason, finished_at=utcnow(), lease_expires_at=None,
+                    uncertainty=uncertainty)
         )
+
+
+def evaluated_points(sessions: sessionmaker[Session], calibration_id: int) -> list[tuple[int, dict, float | None,
+                                                                                          float | None]]:
+    """(index, parameters, objective, replicate dispersion) of every evaluation, in order."""
+    with sessions() as session:
+        return [tuple(row) for row in session.execute(
+            select(Evaluation.index, Evaluation.parameters, Evaluation.objective, Evaluation.replicate_dispersion)
+            .where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index))]
 
 
 def request_cancel(session: Session, calibration_id: int) -> None:

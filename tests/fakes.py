@@ -8,8 +8,9 @@ from demcal.curves import LabTest, TriaxialCurves
 STRAIN = np.linspace(0.0, 0.006, 60)
 
 
-def analytic_curves(microparameters, confining_pressure_mpa):
-    modulus_mpa = 500.0 * microparameters["em_gpa"]
+def analytic_curves(microparameters, confining_pressure_mpa, replicate=0):
+    # Each replicate packing is a little stiffer: a known spread for the replicate statistics.
+    modulus_mpa = 500.0 * microparameters["em_gpa"] * (1.0 + 0.01 * replicate)
     peak_strain = 0.001 + 0.0001 * microparameters["phi_b_deg"] + 0.00005 * confining_pressure_mpa
     stress = modulus_mpa * STRAIN * np.exp(-STRAIN / peak_strain)
     volumetric = 0.3 * STRAIN - 40.0 * STRAIN**2 * (1.0 + microparameters["t_mpa"] / 10.0)
@@ -22,13 +23,14 @@ class FakeSimulator:
         self.fail_when = fail_when
         self.bonds_intact = bonds_intact
 
-    def __call__(self, microparameters, pressures):
+    def __call__(self, microparameters, pressures, replicates=1):
         self.calls.append(dict(microparameters))
         failure = self.fail_when(microparameters)
         return [
-            SimulationOutcome(p, None if failure else analytic_curves(microparameters, p),
-                              {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}, failure, "log" if failure else "")
-            for p in pressures
+            SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r),
+                              {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}, failure,
+                              "log" if failure else "", replicate=r)
+            for p in pressures for r in range(replicates)
         ]
 
 

@@ -20,12 +20,14 @@ from demcal.calibration import (
     EvaluationRecord,
     ReplayDiverged,
     Simulator,
+    WITHIN_NOISE,
     StoredEvaluation,
     calibrate,
 )
-from demcal.curves import LabTest, TriaxialCurves
+from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.objective import ObjectiveSettings
 from demcal.presets import SampleGeometry
+from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
 from storage import queue
 from storage.models import (
     AcceptedPoint,
@@ -48,6 +50,8 @@ _SUCCESS_REASONS = {
     "converged": "converged: best R2 at or below the target",
     "max_evaluations": "evaluation limit reached",
     "max_chains": "all Markov chains done",
+    WITHIN_NOISE: "stopped within the noise: the best R2 improved by no more than the expected floor over the "
+                  "last optimizer.stop_within_noise_chains chains",
 }
 
 
@@ -81,6 +85,11 @@ def objective_from_request(request: dict) -> ObjectiveSettings:
     return ObjectiveSettings(**request.get("objective", {}))
 
 
+def replicates_from_request(request: dict) -> int:
+    # Jobs stored before replicates existed ran on one packing.
+    return request["sample"].get("replicates", 1)
+
+
 def sample_from_request(request: dict) -> SampleGeometry:
     sample = request["sample"]
     return SampleGeometry(
@@ -96,6 +105,8 @@ def job_from_request(request: dict) -> Job:
         start={name: b["start"] for name, b in parameters.items() if b.get("start") is not None},
         fixed=request.get("fixed", {}),
         objective=objective_from_request(request),
+        replicates=replicates_from_request(request),
+        stop_within_noise_chains=request["optimizer"].get("stop_within_noise_chains"),
     )
     optimizer = request["optimizer"]
     settings = AnnealingSettings(
@@ -110,23 +121,29 @@ def job_from_request(request: dict) -> Job:
     return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1), optimizer.get("random_starts", False))
 
 
-def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> Evaluation:
-    scores = {score.confining_pressure_mpa: score for score in record.scores}
-    tests = []
-    for outcome in record.outcomes:
-        score = scores.get(outcome.confining_pressure_mpa)
+def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_tests: list[LabTest]) -> Evaluation:
+    """Per lab test: its scores, and the diagnostics of every replicate simulation of its σ3."""
+    tests, scored_curves, replicate_curves = [], [], []
+    for test, score in zip(lab_tests, record.scores, strict=True):
+        runs = [o for o in record.outcomes if o.confining_pressure_mpa == test.confining_pressure_mpa]
+        failed = next((o for o in runs if o.failure or o.curves is None), None)
         tests.append({
-            "confining_pressure_mpa": outcome.confining_pressure_mpa,
+            "confining_pressure_mpa": test.confining_pressure_mpa,
             "r2": score.r2 if score else None,
             "r2_deviatoric_stress": score.r2_deviatoric_stress if score else None,
             "r2_volumetric_strain": score.r2_volumetric_strain if score else None,
             "peak_stress_term": score.peak_stress_term if score else None,
             "status": "succeeded" if score else "failed",
-            "failure_reason": outcome.failure,
-            "duration_s": outcome.duration_s,
-            "diagnostics": outcome.diagnostics,
-            "log_tail": outcome.log_tail or None,
+            "failure_reason": failed.failure if failed else None,
+            "duration_s": max(o.duration_s for o in runs),
+            "diagnostics": runs[0].diagnostics,
+            "log_tail": (failed.log_tail or None) if failed else None,
+            "replicates": [{"replicate": o.replicate, "r2": score.replicate_r2[i] if score else None,
+                            "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
+                           for i, o in enumerate(runs)] if record.replicates > 1 else [],
         })
+        scored_curves.append(None if failed else mean_curves([o.curves for o in runs]).to_lists())
+        replicate_curves.append([o.curves.to_lists() if o.curves is not None else None for o in runs])
     return Evaluation(
         calibration_id=calibration_id,
         run=run,
@@ -136,10 +153,12 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord) -> E
         parameters=record.parameters,
         microparameters=record.microparameters,
         objective=record.objective,
+        replicate_dispersion=record.replicate_dispersion,
         status="failed" if record.failure else "succeeded",
         failure_reason=record.failure,
         tests=tests,
-        simulated_curves=[o.curves.to_lists() if o.curves is not None else None for o in record.outcomes],
+        simulated_curves=scored_curves,
+        replicate_curves=replicate_curves if record.replicates > 1 else None,
         duration_s=record.duration_s,
     )
 
@@ -188,7 +207,7 @@ def run_calibration(
                                         .where(AcceptedPoint.calibration_id == calibration_id)).all()
     job = job_from_request(request)
     names = job.problem.names
-    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective)
+    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_dispersion)
                      for e in stored if e.run == run] for run in range(job.independent_runs)}
     queue.start_runs(sessions, calibration_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run))),
@@ -219,7 +238,7 @@ def run_calibration(
             if shutdown.is_set():
                 raise _Abandon()  # its simulations were killed: not a result to keep
             with writes:
-                index = queue.store_evaluation(sessions, evaluation_row(calibration_id, run, record))
+                index = queue.store_evaluation(sessions, evaluation_row(calibration_id, run, record, job.problem.lab_tests))
                 for key, warning in bond_warnings(record, index).items():
                     queue.add_warning(sessions, calibration_id, warning, key)
             log.info("calibration %s: evaluation %d (run %d #%d) R2=%s (%.1f s)%s", calibration_id, index, run,
@@ -281,9 +300,17 @@ def run_calibration(
         reason = "; ".join(sorted({_SUCCESS_REASONS.get(r, r) for r in reasons}))
     else:
         status, reason = CalibrationStatus.FAILED, "; ".join(sorted(set(reasons)))
-    queue.finish(sessions, calibration_id, status, reason)
+    uncertainty = calibration_uncertainty(sessions, calibration_id, job)
+    queue.finish(sessions, calibration_id, status, reason, uncertainty.to_dict())
     log.info("calibration %s %s: %s", calibration_id, status, reason)
     return status
+
+
+def calibration_uncertainty(sessions: sessionmaker[Session], calibration_id: int, job: Job) -> Uncertainty:
+    """From every evaluation of every run: the runs explore the same problem."""
+    points = [EvaluatedPoint(index, parameters, objective, dispersion)
+              for index, parameters, objective, dispersion in queue.evaluated_points(sessions, calibration_id)]
+    return estimate_uncertainty(points, job.problem.bounds, job.problem.replicates, job.problem.lab_noise)
 
 
 def run_job(
@@ -323,7 +350,7 @@ def run_sensitivity_job(
     def on_evaluation(record: EvaluationRecord) -> None:
         if shutdown.is_set():
             raise _Abandon()
-        index = queue.store_evaluation(sessions, evaluation_row(job_id, 0, record))
+        index = queue.store_evaluation(sessions, evaluation_row(job_id, 0, record, lab_tests))
         for key, warning in bond_warnings(record, index).items():
             queue.add_warning(sessions, job_id, warning, key)
         log.info("sensitivity %s: point %d/%d %s R2=%s", job_id, record.index + 1, len(points), record.parameters,
@@ -337,7 +364,7 @@ def run_sensitivity_job(
     lease.start()
     try:
         reason = sensitivity.run_sensitivity(lab_tests, simulator, points, on_evaluation, should_stop, done,
-                                             objective_from_request(request))
+                                             objective_from_request(request), replicates_from_request(request))
     except _Abandon:
         reason = SHUTDOWN
     except Exception as error:

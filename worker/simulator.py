@@ -111,11 +111,11 @@ class YadeSimulator:
                    packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
                    timeout_s=settings.simulation_timeout_s)
 
-    def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float]) -> list[SimulationOutcome]:
-        self.work_dir.mkdir(parents=True, exist_ok=True)
-        self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
-        with ThreadPoolExecutor(max_workers=len(confining_pressures_mpa)) as pool:
-            return list(pool.map(lambda p: self.run_test(microparameters, p), confining_pressures_mpa))
+    def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
+                 replicates: int = 1) -> list[SimulationOutcome]:
+        runs = [(pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
+        with ThreadPoolExecutor(max_workers=len(runs)) as pool:
+            return list(pool.map(lambda run: self.run_test(microparameters, *run), runs))
 
     def terminate_all(self) -> None:
         """Kill every Yade run in flight (worker shutdown)."""
@@ -124,13 +124,18 @@ class YadeSimulator:
             for process in self._running:
                 _kill_group(process)
 
-    def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float) -> SimulationOutcome:
+    def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float,
+                 replicate: int = 0) -> SimulationOutcome:
+        """One test on replicate packing `replicate`: the sample's packing seed + replicate."""
         started = time.monotonic()
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
         run_dir = Path(tempfile.mkdtemp(prefix=f"sigma3-{confining_pressure_mpa:g}MPa-", dir=self.work_dir))
         try:
             input_path, output_path, log_path = run_dir / "input.json", run_dir / "output.json", run_dir / "yade.log"
             input_path.write_text(json.dumps(simulation_input(
-                microparameters, confining_pressure_mpa, self.sample, self.protocol, self.packing_cache_dir
+                microparameters, confining_pressure_mpa, replace(self.sample, packing_seed=self.sample.packing_seed + replicate),
+                self.protocol, self.packing_cache_dir
             )))
             with self._slots:
                 failure = self._run_process(input_path, output_path, log_path)
@@ -141,7 +146,7 @@ class YadeSimulator:
                 last_lines = [line for line in log_tail.splitlines() if line.strip()][-1:]
                 outcome = SimulationOutcome(confining_pressure_mpa, None, failure=": ".join([failure, *last_lines]))
             log_tail = log_tail if outcome.failure else ""
-            return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started)
+            return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started, replicate=replicate)
         finally:
             shutil.rmtree(run_dir, ignore_errors=True)
 

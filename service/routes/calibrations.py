@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Request, Response, status
 
 from service import jobs, views
-from service.deps import SessionDep, TeamDep
+from service.deps import SessionDep, SettingsDep, TeamDep
 from service.schemas import (
     AcceptedPointOut,
     BestOut,
@@ -62,11 +62,15 @@ _SUBMISSION_BODY = {
     openapi_extra=_SUBMISSION_BODY,
     summary="Queue a calibration (JSON, or multipart with one CSV per test)",
 )
-async def submit_calibration(request: Request, response: Response, session: SessionDep, team: TeamDep) -> CalibrationCreated:
+async def submit_calibration(
+    request: Request, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep
+) -> CalibrationCreated:
     payload = await jobs.read_submission(request)
     job = jobs.validated(CalibrationRequest, payload)
+    warnings = jobs.process_budget_warnings(job.simulations_per_evaluation(), job.optimizer.independent_runs,
+                                            settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
-                                 job.max_evaluations() * job.optimizer.independent_runs)
+                                 job.max_evaluations() * job.optimizer.independent_runs, warnings)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
     return CalibrationCreated(id=calibration.id, status=calibration.status, url=url)

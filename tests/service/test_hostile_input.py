@@ -127,7 +127,7 @@ for name in ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain"):
 for short in range(0, 10):
     FIELD_CASES.append((("tests", 0), {**{k: v[:short] for k, v in GOOD_TEST.items() if k != "confining_pressure_mpa"},
                                        "confining_pressure_mpa": 5.0}, f"at least 10 points, got {short}"))
-FIELD_CASES.append((("tests",), [GOOD_TEST, GOOD_TEST], "duplicate confining_pressure_mpa 5"))
+FIELD_CASES.append((("tests",), [GOOD_TEST, GOOD_TEST], "tests 0 and 1 are the same specimen"))
 
 
 def csv_cases():

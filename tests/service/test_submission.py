@@ -50,7 +50,9 @@ INVALID = [
     ("start outside", ("parameters", "em_gpa", "start"), 200.0, "must lie within"),
     ("unknown parameter", ("parameters", "young"), {"lower": 1, "upper": 2}, "unknown parameter 'young'"),
     ("negative sigma3", ("tests", 0, "confining_pressure_mpa"), -1.0, "greater than 0"),
-    ("duplicate sigma3", ("tests", 1, "confining_pressure_mpa"), 1.0, "duplicate confining_pressure_mpa 1"),
+    ("no replicate", ("sample", "replicates"), 0, "greater than or equal to 1"),
+    ("too many replicates", ("sample", "replicates"), 17, "less than or equal to 16"),
+    ("noise stop of 0 chains", ("optimizer", "stop_within_noise_chains"), 0, "greater than or equal to 1"),
     ("unknown field", ("tests", 0, "color"), "red", "Extra inputs are not permitted"),
     ("no parameters", ("parameters",), {}, "at least 1 item"),
     ("fixed and free", ("fixed",), {"em_gpa": 40.0}, "both calibrated and fixed"),
@@ -145,3 +147,28 @@ def test_multipart_with_one_series_file_holding_a_sigma3_column(client, valid_re
     assert response.status_code == 202, response.text
     calibration_id = response.json()["id"]
     assert client.get(f"/calibrations/{calibration_id}").json()["confining_pressures_mpa"] == [1.0, 5.0]
+
+
+def test_several_specimens_at_one_sigma3_are_accepted_and_one_specimen_twice_is_not(client, valid_request, sessions):
+    second_specimen = copy.deepcopy(valid_request["tests"][1])
+    second_specimen["deviatoric_stress_mpa"] = [1.02 * v for v in second_specimen["deviatoric_stress_mpa"]]
+    valid_request["tests"].append(second_specimen)
+    response = client.post("/calibrations", json=valid_request)
+    assert response.status_code == 202, response.text
+    assert client.get(response.headers["location"]).json()["confining_pressures_mpa"] == [1.0, 5.0, 5.0]
+
+    valid_request["tests"].append(copy.deepcopy(valid_request["tests"][0]))
+    response = client.post("/calibrations", json=valid_request)
+    assert response.status_code == 422
+    assert "tests 0 and 3 are the same specimen" in response.json()["detail"][0]["msg"]
+    assert queued_count(sessions) == 1
+
+
+def test_replicates_beyond_the_process_budget_are_queued_with_a_warning(client, valid_request):
+    valid_request["sample"]["replicates"] = 3  # 2 distinct σ3 × 3 packings = 6 simulations, budget 2
+    calibration = client.get(client.post("/calibrations", json=valid_request).headers["location"]).json()
+    assert calibration["sample"]["replicates"] == 3
+    (warning,) = calibration["warnings"]
+    assert "6 simulations" in warning and "at most 2 at once" in warning and "3 rounds" in warning
+    valid_request["sample"]["replicates"] = 1
+    assert client.get(client.post("/calibrations", json=valid_request).headers["location"]).json()["warnings"] == []
