@@ -4,7 +4,7 @@ A real specimen is never the model's packing, so a benchmark that makes its lab
 curves on the model's own packing scores the truth exactly 0 and measures
 nothing a lab team meets. Here the model's packings are seeds 1, 2, … and the
 lab specimens are seeds 101, 102, …; every truth lies within the thesis's
-bounds and none is Table 3.2 only.
+bounds; the benchmark is never tuned to one of them.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ MODEL_FIRST_PACKING_SEED = 1
 TRUTHS: dict[str, dict[str, float]] = {
     "table32": {"phi_b_deg": 18.0, "t_mpa": 4.5, "em_gpa": 50.0},
     "stiff": {"phi_b_deg": 25.0, "t_mpa": 3.0, "em_gpa": 80.0},
-    "soft": {"phi_b_deg": 32.0, "t_mpa": 8.0, "em_gpa": 30.0},
+    # Far from the thesis's start point (31.4°, 9.0 MPa, 38.9 GPa) on all three, as the other two are.
+    "frictional": {"phi_b_deg": 40.0, "t_mpa": 10.0, "em_gpa": 20.0},
 }
 
 

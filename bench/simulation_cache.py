@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -32,16 +33,21 @@ class CachedSimulations:
         self.settings = settings or get_settings()
         self.parallel = parallel or self.settings.max_parallel_simulations
         self._simulators: dict[int, YadeSimulator] = {}
+        # One budget for every caller: benchmarks run several calibrations side by side.
+        self._slots = threading.BoundedSemaphore(self.parallel)
+        self._lock = threading.Lock()
+        self._in_flight: dict[Path, threading.Lock] = {}
 
     def _simulator(self, packing_seed: int) -> YadeSimulator:
-        if packing_seed not in self._simulators:
-            # The pool in `run_many` is the process budget; each simulator may use it all.
-            self._simulators[packing_seed] = YadeSimulator(
-                replace(self.sample, packing_seed=packing_seed), self.protocol,
-                yade_python=self.settings.yade_python, work_dir=self.settings.work_dir,
-                packing_cache_dir=self.settings.packing_cache_dir, max_parallel=self.parallel,
-                timeout_s=self.settings.simulation_timeout_s)
-        return self._simulators[packing_seed]
+        with self._lock:
+            if packing_seed not in self._simulators:
+                # `_slots` is the process budget; each simulator may use all of it.
+                self._simulators[packing_seed] = YadeSimulator(
+                    replace(self.sample, packing_seed=packing_seed), self.protocol,
+                    yade_python=self.settings.yade_python, work_dir=self.settings.work_dir,
+                    packing_cache_dir=self.settings.packing_cache_dir, max_parallel=self.parallel,
+                    timeout_s=self.settings.simulation_timeout_s)
+            return self._simulators[packing_seed]
 
     def path(self, microparameters: Mapping[str, float], confining_pressure_mpa: float, packing_seed: int) -> Path:
         document = simulation_input(microparameters, confining_pressure_mpa,
@@ -53,30 +59,34 @@ class CachedSimulations:
     def run(self, microparameters: Mapping[str, float], confining_pressure_mpa: float, packing_seed: int,
             replicate: int = 0) -> SimulationOutcome:
         path = self.path(microparameters, confining_pressure_mpa, packing_seed)
-        if path.exists():
-            stored = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
-        else:
-            outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
-            stored = {"curves": outcome.curves.to_lists() if outcome.curves is not None else None,
-                      "diagnostics": outcome.diagnostics, "failure": outcome.failure,
-                      "duration_s": outcome.duration_s, "packing_seed": packing_seed}
-            temporary = path.with_suffix(".tmp")
-            temporary.write_text(json.dumps(stored))
-            temporary.replace(path)
+        # Calibrations side by side often ask for the same run at once (their searches start alike): one simulates it.
+        with self._lock:
+            in_flight = self._in_flight.setdefault(path, threading.Lock())
+        with in_flight:
+            if not path.exists():
+                with self._slots:
+                    outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
+                stored = {"curves": outcome.curves.to_lists() if outcome.curves is not None else None,
+                          "diagnostics": outcome.diagnostics, "failure": outcome.failure,
+                          "duration_s": outcome.duration_s, "packing_seed": packing_seed}
+                temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
+                temporary.write_text(json.dumps(stored))
+                temporary.replace(path)
+        stored = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
         curves = TriaxialCurves.from_lists(**stored["curves"]) if stored["curves"] else None
         return SimulationOutcome(confining_pressure_mpa, curves, stored["diagnostics"], stored["failure"],
                                  duration_s=stored["duration_s"], replicate=replicate)
 
     def run_many(self, runs: Sequence[tuple[Mapping[str, float], float, int]]) -> list[SimulationOutcome]:
         """(microparameters, σ3, packing seed) each, within the process budget."""
-        with ThreadPoolExecutor(max_workers=self.parallel) as pool:
+        with ThreadPoolExecutor(max_workers=max(len(runs), 1)) as pool:
             return list(pool.map(lambda run: self.run(*run), runs))
 
     def simulator(self, first_packing_seed: int):
         """A `demcal.calibration.Simulator` whose replicate r runs on packing seed first_packing_seed + r."""
         def simulate(microparameters, confining_pressures_mpa, replicates=1):
             runs = [(p, r) for p in confining_pressures_mpa for r in range(replicates)]
-            with ThreadPoolExecutor(max_workers=self.parallel) as pool:
+            with ThreadPoolExecutor(max_workers=len(runs)) as pool:
                 return list(pool.map(lambda run: self.run(microparameters, run[0], first_packing_seed + run[1],
                                                           run[1]), runs))
         return simulate

@@ -3,7 +3,8 @@
   demcal submit lab/*_5MPa.csv --free em:5:120:38.9 --free phi_b:10:50 --preset tiny
   demcal status 3
   demcal watch 3
-  demcal results 3 --out report/
+  demcal submit lab/*.csv --free em:5:120 --free phi_b:10:50 --preset tiny --replicates 2
+  demcal results 3 --out report/     # also prints each parameter's interval
   demcal noise-floor 3 --wait
 
 Parameter names may drop their unit suffix (em = em_gpa, phi_b = phi_b_deg).
@@ -34,11 +35,29 @@ RESULT_FILES = [
     ("evaluations.csv", "evaluations.csv"),
     ("accepted.csv", "accepted.csv"),
     ("best/curves.csv", "best_curves.csv"),
+    ("intervals.csv", "intervals.csv"),
     ("plots/r2.png", "r2_history.png"),
     ("plots/r2.svg", "r2_history.svg"),
     ("plots/curves.png", "curves.png"),
     ("plots/curves.svg", "curves.svg"),
+    ("plots/pairs.png", "parameter_pairs.png"),
+    ("plots/pairs.svg", "parameter_pairs.svg"),
 ]
+
+
+def interval_lines(calibration: dict) -> list[str]:
+    """The best value and interval of each free parameter, or why there is none."""
+    uncertainty = calibration.get("uncertainty")
+    if not uncertainty:
+        return ["no interval yet: the calibration has not finished"]
+    if uncertainty["reason"]:
+        return [f"no interval: {uncertainty['reason']}"]
+    lines = [f"{name} = {i['best']:.4g} {MICROPARAMETERS[name].unit}, interval {i['lower']:.4g} – {i['upper']:.4g} "
+             f"({100 * i['share_of_bounds']:.0f} % of its bounds)" for name, i in uncertainty["intervals"].items()]
+    lines.append(f"{uncertainty['method']}: {len(uncertainty['indistinguishable'])} evaluations with R2 ≤ "
+                 f"{uncertainty['threshold']:.3g} (best {uncertainty['best_objective']:.3g} + "
+                 f"{uncertainty['floor_multiple']:g} × expected floor {uncertainty['expected_floor']:.3g})")
+    return lines + [f"warning: {w}" for w in uncertainty["warnings"]]
 
 
 def parameter_name(text: str) -> str:
@@ -113,6 +132,8 @@ def main(argv: list[str] | None = None) -> None:
     submit.add_argument("--fixed", type=fixed_parameter, action="append", default=[], metavar="NAME=VALUE")
     submit.add_argument("--sigma3", help="confining pressures in MPa, in file order: 1,5,10")
     submit.add_argument("--preset", choices=["tiny", "small", "paper"], default="small")
+    submit.add_argument("--replicates", type=int, default=1,
+                        help="simulate every test on this many packings (≥ 2 gives intervals)")
     submit.add_argument("--max-evaluations", type=int)
     submit.add_argument("--seed", type=int)
     submit.add_argument("--name")
@@ -135,7 +156,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.command == "submit":
             optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed)) if v}
             job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,
-                   "sample": {"preset": args.preset}}
+                   "sample": {"preset": args.preset, "replicates": args.replicates}}
             if args.name:
                 job["name"] = args.name
             form = {"job": json.dumps(job)}
@@ -156,6 +177,7 @@ def main(argv: list[str] | None = None) -> None:
                     _check(response)
                 (args.out / local).write_bytes(response.content)
                 print(args.out / local)
+            print("\n".join(interval_lines(_check(client.get(base)))))
         elif args.command == "noise-floor":
             created = _check(client.post(f"/calibrations/{args.id}/noise-floor",
                                          json={"repeats": args.repeats, "repeat_nudge_relative": args.nudge}))

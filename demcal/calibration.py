@@ -22,9 +22,16 @@ from demcal.annealing import (
     anneal,
 )
 from demcal.curves import LabTest, TriaxialCurves, mean_curves
-from demcal.objective import CurvesDoNotOverlap, ObjectiveSettings, TestScore, objective_value, score_test
+from demcal.objective import (
+    CurvesDoNotOverlap,
+    ObjectiveSettings,
+    TestScore,
+    objective_value,
+    pairwise_r2,
+    score_test,
+)
 from demcal.parameters import complete_microparameters
-from demcal.uncertainty import EvaluatedPoint, lab_dispersion, noise_floor
+from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, noise_floor
 
 # What the annealer is told about an evaluation whose simulation failed. Any
 # curve worth keeping scores far below it (R2 ≈ 1 already means the simulated
@@ -69,20 +76,10 @@ class EvaluationRecord:
     failure: str | None
     duration_s: float
     replicates: int = 1
-
-    @property
-    def replicate_dispersion(self) -> float | None:
-        """What packing differences alone cost one replicate, in objective units: None with M = 1.
-
-        For squared-area scores on a common grid, the mean over replicates of
-        each one's score is exactly the mean curve's score plus the mean
-        squared distance of the replicates from their mean; scaled by M/(M − 1)
-        that distance estimates the R2 between one packing's response and the
-        expected one. It is this evaluation's noise estimate."""
-        if self.replicates < 2 or self.objective is None:
-            return None
-        per_replicate = float(np.mean([np.mean(score.replicate_r2) for score in self.scores]))
-        return max(per_replicate - self.objective, 0.0) * self.replicates / (self.replicates - 1)
+    replicate_noise: float | None = None
+    """With M ≥ 2: the objective one replicate scores against another, as if one were the lab specimen and the
+    other the model (mean over ordered pairs and lab tests). What packing differences alone cost: this
+    evaluation's noise estimate."""
 
     @property
     def value_for_optimizer(self) -> float:
@@ -106,7 +103,7 @@ class CalibrationProblem:
 
     @cached_property
     def lab_noise(self) -> float | None:
-        return lab_dispersion(self.lab_tests, self.objective)
+        return lab_specimen_noise(self.lab_tests, self.objective)
 
     @property
     def names(self) -> list[str]:
@@ -169,6 +166,13 @@ def evaluate_microparameters(
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
     failure = "; ".join(failures.values()) or None
+    replicate_noise = None
+    if replicates > 1 and not failure:
+        replicate_noise = float(np.mean([
+            pairwise_r2([o.curves for o in outcomes if o.confining_pressure_mpa == test.confining_pressure_mpa],
+                        test.confining_pressure_mpa, objective)
+            for test in lab_tests
+        ]))
     return EvaluationRecord(
         index=index,
         chain=chain,
@@ -181,6 +185,7 @@ def evaluate_microparameters(
         failure=failure,
         duration_s=time.monotonic() - started,
         replicates=replicates,
+        replicate_noise=replicate_noise,
     )
 
 
@@ -202,7 +207,7 @@ class StoredEvaluation:
     x: tuple[float, ...]
     objective: float | None
     """None for a failed evaluation."""
-    replicate_dispersion: float | None = None
+    replicate_noise: float | None = None
 
 
 WITHIN_NOISE = "within_noise"
@@ -241,12 +246,12 @@ def calibrate(
                 )
             failed = stored.objective is None
             value = FAILED_EVALUATION_OBJECTIVE if failed else stored.objective
-            point = EvaluatedPoint(proposal.evaluation_index, {}, stored.objective, stored.replicate_dispersion)
+            point = EvaluatedPoint(proposal.evaluation_index, {}, stored.objective, stored.replicate_noise)
         else:
             record = evaluate(problem, simulator, proposal)
             on_evaluation(record)
             failed, value = record.failure is not None, record.value_for_optimizer
-            point = EvaluatedPoint(record.index, {}, record.objective, record.replicate_dispersion)
+            point = EvaluatedPoint(record.index, {}, record.objective, record.replicate_noise)
         history.append((proposal.chain, point))
         consecutive_failures = consecutive_failures + 1 if failed else 0
         return value
@@ -257,7 +262,7 @@ def calibrate(
             return False
         latest_chain = history[-1][0]
         earlier = [p.objective for c, p in history if c <= latest_chain - chains and p.objective is not None]
-        floor = noise_floor([p for _, p in history], problem.replicates, problem.lab_noise)[3]
+        floor = noise_floor([p for _, p in history], problem.lab_noise)[1]
         if not earlier or floor is None:
             return False
         best_now = min(p.objective for _, p in history if p.objective is not None)

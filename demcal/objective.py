@@ -115,3 +115,13 @@ def score_tests(
         score_test(test.curves, curves, test.confining_pressure_mpa, settings)
         for test, curves in zip(lab_tests, simulated, strict=True)
     ]
+
+
+def pairwise_r2(curves: Sequence[TriaxialCurves], confining_pressure_mpa: float,
+                settings: ObjectiveSettings = ObjectiveSettings()) -> float:
+    """Mean R2 of each curve scored against each other one, as if one were the lab's and the other the model's.
+
+    For replicate simulations it is what the truth would score against a specimen made on another packing;
+    for several lab specimens at one σ3, how far the specimens themselves scatter."""
+    return float(np.mean([score_test(a, b, confining_pressure_mpa, settings).r2
+                          for i, a in enumerate(curves) for j, b in enumerate(curves) if i != j]))

@@ -2,17 +2,19 @@
 
 The method, `indistinguishable set`:
 
-1. **The noise, model side.** An evaluation on M ≥ 2 replicate packings has a
-   replicate dispersion d: the R2 that packing differences alone cost one
-   replicate against the expected response (`EvaluationRecord.replicate_dispersion`).
-   The calibration's d is the median over its best evaluations.
-2. **The noise, lab side.** Several lab specimens at one σ3 give the R2 of one
-   specimen against the specimens' mean, scaled by k/(k − 1) in the same way.
-   Without them, the specimen is taken to scatter as the model's packings do:
-   it is one more packing of the same rock, if the model is right.
-3. **The floor**: what the truth itself is expected to score against the lab
-   curves, lab noise + d/M. R2 is a squared distance, so independent parts add;
-   the model's part shrinks with M because it is scored as the replicates' mean.
+1. **The noise, model side.** An evaluation on M ≥ 2 replicate packings scores
+   each replicate against each other one, as if one were the lab specimen:
+   the mean is what the truth itself scores against a specimen made on another
+   packing (`EvaluationRecord.replicate_noise`). The calibration's model noise is
+   the median over its best evaluations.
+2. **The noise, lab side.** Several lab specimens at one σ3 are scored against
+   each other in the same way.
+3. **The floor**, what the truth itself is expected to score against the lab
+   curves, is the larger of the two. It is not divided by M, although the
+   objective scores the replicates' mean curve: on the held-out benchmark the
+   truth's own score fell only by a factor 0.66 (pre-peak variant) to 0.91
+   (the thesis's R2) from M = 1 to M = 8 (docs/benchmarks.md), because the
+   specimen's own accidents, which no M averages away, dominate.
 4. **Indistinguishable** are the evaluated points whose objective is at most
    best + z·floor. The best point fits the specimen's accidents as well as the
    rock and can score below the truth, by up to about the floor: a point is
@@ -32,10 +34,15 @@ import statistics
 from dataclasses import asdict, dataclass, field
 from typing import Sequence
 
-from demcal.curves import LabTest, mean_curves
-from demcal.objective import ObjectiveSettings, score_test
+import numpy as np
 
-METHOD = "indistinguishable set"
+from demcal.curves import LabTest
+from demcal.objective import ObjectiveSettings, pairwise_r2
+
+INDISTINGUISHABLE_SET = "indistinguishable set"
+NOISE_LIKELIHOOD = "noise likelihood"
+METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
+DEFAULT_METHOD = INDISTINGUISHABLE_SET
 DEFAULT_FLOOR_MULTIPLE = 1.0
 # The model-side noise is the median over this many of the best evaluations:
 # chaos varies over the parameter space, and the interval is about the best's neighbourhood.
@@ -50,7 +57,7 @@ class EvaluatedPoint:
     parameters: dict[str, float]
     objective: float | None
     """None for a failed evaluation."""
-    replicate_dispersion: float | None = None
+    replicate_noise: float | None = None
 
 
 @dataclass(frozen=True)
@@ -68,16 +75,18 @@ class Uncertainty:
     floor_multiple: float
     replicates: int
     model_noise: float | None
-    """Median replicate dispersion over the best evaluations (R2 units)."""
+    """R2 of one replicate packing against another, median over the best evaluations."""
     lab_noise: float | None
-    lab_noise_source: str
+    """R2 of one lab specimen against another at one σ3."""
     expected_floor: float | None
-    """What the truth itself is expected to score: lab noise + model noise / M."""
+    """What the truth itself is expected to score: the larger of the two."""
     best_objective: float | None
     threshold: float | None
     """Objectives at or below it cannot be told from the best."""
     indistinguishable: list[int] = field(default_factory=list)
     """Evaluation indices of the points within the threshold (the best among them)."""
+    effective_points: float | None = None
+    """How many evaluated points the likelihood's weights amount to, (Σw)²/Σw²."""
     intervals: dict[str, ParameterInterval] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     reason: str | None = None
@@ -87,36 +96,26 @@ class Uncertainty:
         return asdict(self)
 
 
-def lab_dispersion(lab_tests: Sequence[LabTest], objective: ObjectiveSettings = ObjectiveSettings()) -> float | None:
-    """The lab side of the noise: mean over the σ3 with ≥ 2 specimens of k/(k − 1) × the mean R2 of one specimen
-    against the specimens' mean; None when no σ3 has two specimens."""
+def lab_specimen_noise(lab_tests: Sequence[LabTest], objective: ObjectiveSettings = ObjectiveSettings()) -> float | None:
+    """The lab side of the noise: R2 of one specimen against another at the same σ3, mean over the σ3 that have
+    two or more; None when none has."""
     groups: dict[float, list[LabTest]] = {}
     for test in lab_tests:
         groups.setdefault(test.confining_pressure_mpa, []).append(test)
-    values = []
-    for pressure, specimens in groups.items():
-        if len(specimens) < 2:
-            continue
-        mean = mean_curves([s.curves for s in specimens])
-        spread = statistics.fmean(score_test(s.curves, mean, pressure, objective).r2 for s in specimens)
-        values.append(spread * len(specimens) / (len(specimens) - 1))
+    values = [pairwise_r2([s.curves for s in specimens], pressure, objective)
+              for pressure, specimens in groups.items() if len(specimens) > 1]
     return statistics.fmean(values) if values else None
 
 
 def noise_floor(
-    points: Sequence[EvaluatedPoint], replicates: int, lab_noise: float | None = None
-) -> tuple[float | None, float | None, str, float | None]:
-    """(model noise, lab noise, where the lab noise came from, expected floor) from the evaluations so far."""
+    points: Sequence[EvaluatedPoint], lab_noise: float | None = None
+) -> tuple[float | None, float | None]:
+    """(model noise, expected floor) from the evaluations so far and the lab's own scatter."""
     scored = sorted((p for p in points if p.objective is not None), key=lambda p: p.objective)
-    dispersions = [p.replicate_dispersion for p in scored if p.replicate_dispersion is not None]
-    model_noise = statistics.median(dispersions[:NOISE_FROM_BEST_EVALUATIONS]) if dispersions else None
-    source = "lab specimens at one σ3" if lab_noise is not None else "assumed equal to the model's packings"
-    if lab_noise is None:
-        lab_noise = model_noise
-    elif model_noise is None:
-        model_noise = lab_noise  # the mirror assumption: the model's packings scatter as the specimens do
-    floor = None if model_noise is None else lab_noise + model_noise / replicates
-    return model_noise, lab_noise, source, floor
+    noises = [p.replicate_noise for p in scored if p.replicate_noise is not None]
+    model_noise = statistics.median(noises[:NOISE_FROM_BEST_EVALUATIONS]) if noises else None
+    known = [n for n in (model_noise, lab_noise) if n is not None]
+    return model_noise, max(known) if known else None
 
 
 def estimate_uncertainty(
@@ -125,33 +124,44 @@ def estimate_uncertainty(
     replicates: int,
     lab_noise: float | None = None,
     floor_multiple: float = DEFAULT_FLOOR_MULTIPLE,
+    method: str = DEFAULT_METHOD,
 ) -> Uncertainty:
+    if method not in METHODS:
+        raise ValueError(f"unknown interval method {method!r}; known: {', '.join(METHODS)}")
     scored = sorted((p for p in points if p.objective is not None), key=lambda p: p.objective)
-    model_noise, lab_noise, source, floor = noise_floor(scored, replicates, lab_noise)
-    empty = Uncertainty(METHOD, floor_multiple, replicates, model_noise, lab_noise, source, None,
+    model_noise, floor = noise_floor(scored, lab_noise)
+    empty = Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor,
                         scored[0].objective if scored else None, None)
     if not scored:
         return _without_interval(empty, "no evaluation succeeded")
-    if model_noise is None:
+    if floor is None:
         return _without_interval(empty, "the noise is unknown: run on sample.replicates ≥ 2 packings, or give "
                                         "two or more specimens at one σ3")
     best = scored[0]
     threshold = best.objective + floor_multiple * floor
     within = [p for p in scored if p.objective <= threshold]
+    # exp(−Δf / (z·floor)): a point one (z·)floor worse than the best weighs 1/e of it.
+    weights = np.exp(-np.array([p.objective - best.objective for p in scored]) / (floor_multiple * floor))
+    effective_points = float(weights.sum() ** 2 / (weights**2).sum())
     intervals, warnings = {}, []
     for name, (low, high) in bounds.items():
-        values = [p.parameters[name] for p in within]
-        interval = ParameterInterval(best.parameters[name], min(values), max(values),
-                                     (max(values) - min(values)) / (high - low))
+        if method == INDISTINGUISHABLE_SET:
+            lower, upper = min(p.parameters[name] for p in within), max(p.parameters[name] for p in within)
+        else:
+            values = np.array([p.parameters[name] for p in scored])
+            mean = float(np.average(values, weights=weights))
+            spread = float(np.sqrt(np.average((values - mean) ** 2, weights=weights)))
+            lower, upper = max(low, mean - 2.0 * spread), min(high, mean + 2.0 * spread)
+        interval = ParameterInterval(best.parameters[name], lower, upper, (upper - lower) / (high - low))
         intervals[name] = interval
         if interval.share_of_bounds > WIDE_INTERVAL_SHARE:
             warnings.append(f"{name}: the interval spans {100 * interval.share_of_bounds:.0f} % of its bounds; "
                             "these lab tests barely constrain it")
     if len(within) == 1:
         warnings.append("only the best point lies within the noise: the search has not explored its "
-                        "neighbourhood, so the interval is a point and says nothing")
-    return Uncertainty(METHOD, floor_multiple, replicates, model_noise, lab_noise, source, floor, best.objective,
-                       threshold, [p.index for p in within], intervals, warnings)
+                        "neighbourhood, so the interval says little")
+    return Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor, best.objective,
+                       threshold, [p.index for p in within], effective_points, intervals, warnings)
 
 
 def _without_interval(uncertainty: Uncertainty, reason: str) -> Uncertainty:

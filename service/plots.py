@@ -1,4 +1,5 @@
-"""Figures for reports: the R2 history (thesis Fig. 4.1) and the curve comparisons (Figs. 4.2–4.3)."""
+"""Figures for reports: the R2 history (thesis Fig. 4.1), the curve comparisons (Figs. 4.2–4.3) with the
+replicates' spread, and the evaluated points pair by pair with the set that cannot be told from the best."""
 
 from __future__ import annotations
 
@@ -48,6 +49,11 @@ def curve_comparison(tests: list[dict], title: str, image_format: str) -> bytes:
             stress_axis.plot(strain, curves["deviatoric_stress_mpa"], style, color=f"C{colour}", label=f"{label}, {kind}")
             volume_axis.plot(strain, 100 * np.asarray(curves["volumetric_strain"]), style, color=f"C{colour}",
                              label=f"{label}, {kind}")
+        if test.get("replicates"):
+            strain, stress_band, volume_band = replicate_band(test["simulated"]["axial_strain"], test["replicates"])
+            stress_axis.fill_between(100 * strain, *stress_band, color=f"C{colour}", alpha=0.2, linewidth=0,
+                                     label=f"{label}, {len(test['replicates'])} DEM packings (range)")
+            volume_axis.fill_between(100 * strain, *(100 * volume_band), color=f"C{colour}", alpha=0.2, linewidth=0)
     stress_axis.set(xlabel="axial strain εa (%)", ylabel="deviatoric stress σ1 − σ3 (MPa)")
     volume_axis.set(xlabel="axial strain εa (%)", ylabel="volumetric strain εv (%, compaction +)")
     for axis in (stress_axis, volume_axis):
@@ -55,3 +61,44 @@ def curve_comparison(tests: list[dict], title: str, image_format: str) -> bytes:
         axis.legend(fontsize=7)
     figure.suptitle(title)
     return _render(figure, image_format)
+
+
+def replicate_band(axial_strain: list[float], replicates: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(strain, [min, max] of σd, [min, max] of εv) over the replicates, on the mean curve's strains."""
+    strain = np.asarray(axial_strain)
+    stress = [np.interp(strain, r["axial_strain"], r["deviatoric_stress_mpa"]) for r in replicates]
+    volume = [np.interp(strain, r["axial_strain"], r["volumetric_strain"]) for r in replicates]
+    return (strain, np.array([np.min(stress, axis=0), np.max(stress, axis=0)]),
+            np.array([np.min(volume, axis=0), np.max(volume, axis=0)]))
+
+
+def parameter_pairs(points: list[tuple[dict[str, float], float]], names: list[str], units: dict[str, str],
+                    indistinguishable: list[int], best: int | None, title: str, image_format: str) -> bytes:
+    """Every pair of free parameters: evaluated points coloured by log R2, the indistinguishable set ringed."""
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]] or [(names[0], names[0])]
+    columns = min(len(pairs), 3)
+    rows = -(-len(pairs) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.8 * rows), squeeze=False)
+    values = np.array([max(r2, 1e-12) for _, r2 in points]) if points else np.array([1.0])
+    for axis, (x_name, y_name) in zip(axes.flat, pairs):
+        if points:
+            x = [p[x_name] for p, _ in points]
+            y = [p[y_name] for p, _ in points]
+            scatter = axis.scatter(x, y, c=np.log10(values), cmap="viridis_r", s=18)
+            ringed = [i for i in indistinguishable if i < len(points)]
+            axis.scatter([x[i] for i in ringed], [y[i] for i in ringed], facecolors="none", edgecolors="red",
+                         s=60, linewidths=1.2, label="indistinguishable from the best")
+            if best is not None and best < len(points):
+                axis.scatter([x[best]], [y[best]], marker="*", color="red", s=140, label="best")
+        axis.set(xlabel=f"{x_name} ({units[x_name]})", ylabel=f"{y_name} ({units[y_name]})")
+        axis.grid(alpha=0.3)
+    for axis in list(axes.flat)[len(pairs):]:
+        axis.axis("off")
+    if points:
+        figure.colorbar(scatter, ax=axes.ravel().tolist(), label="log10 R2")
+        axes.flat[0].legend(fontsize=7)
+    figure.suptitle(title)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format=image_format, dpi=110)
+    plt.close(figure)
+    return buffer.getvalue()

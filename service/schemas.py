@@ -373,15 +373,17 @@ class UncertaintyOut(BaseModel):
     """z: points with R2 ≤ best + z × expected_floor cannot be told from the best."""
     replicates: int
     model_noise: float | None
-    """R2 that packing differences alone cost one replicate (median over the best evaluations)."""
+    """R2 of one replicate packing against another, median over the best evaluations."""
     lab_noise: float | None
-    lab_noise_source: str
+    """R2 of one lab specimen against another at the same σ3; null without two specimens at one σ3."""
     expected_floor: float | None
-    """R2 the truth itself is expected to score against these lab curves: lab_noise + model_noise / replicates."""
+    """R2 the truth itself is expected to score against these lab curves: the larger of the two noises."""
     best_objective: float | None
     threshold: float | None
     indistinguishable: list[int]
     """Evaluation indices within the threshold."""
+    effective_points: float | None = None
+    """How many evaluated points the likelihood weights exp(−ΔR2 / (z × floor)) amount to."""
     intervals: dict[str, ParameterIntervalOut]
     warnings: list[str]
     reason: str | None
@@ -464,8 +466,9 @@ class EvaluationOut(BaseModel):
     parameters: dict[str, float]
     microparameters: dict[str, float]
     r2: float | None
-    replicate_dispersion: float | None = None
-    """With replicates: the R2 that packing differences alone cost one replicate, this evaluation's noise."""
+    replicate_noise: float | None = None
+    """With replicates: the R2 one replicate scores against another (mean over pairs), this evaluation's noise:
+    what the truth itself would score against a specimen made on another packing."""
     status: Literal["succeeded", "failed"]
     failure_reason: str | None
     duration_s: float

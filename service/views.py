@@ -88,7 +88,7 @@ def evaluation(row: Evaluation) -> EvaluationOut:
         parameters=row.parameters,
         microparameters=row.microparameters,
         r2=row.objective,
-        replicate_dispersion=row.replicate_dispersion,
+        replicate_noise=row.replicate_noise,
         status=row.status,
         failure_reason=row.failure_reason,
         duration_s=row.duration_s,

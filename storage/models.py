@@ -115,8 +115,8 @@ class Evaluation(Base):
     microparameters: Mapped[dict] = mapped_column(JSON)
     objective: Mapped[float | None] = mapped_column(Float)
     """R2; NULL when the evaluation failed."""
-    replicate_dispersion: Mapped[float | None] = mapped_column(Float)
-    """With replicates: the R2 that packing differences alone cost one replicate (this evaluation's noise)."""
+    replicate_noise: Mapped[float | None] = mapped_column(Float)
+    """With replicates: R2 of one replicate against another (mean over pairs), this evaluation's noise."""
     status: Mapped[str] = mapped_column(String(16))
     failure_reason: Mapped[str | None] = mapped_column(Text)
     tests: Mapped[list] = mapped_column(JSON)

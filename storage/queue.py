@@ -165,7 +165,7 @@ def evaluated_points(sessions: sessionmaker[Session], calibration_id: int) -> li
     """(index, parameters, objective, replicate dispersion) of every evaluation, in order."""
     with sessions() as session:
         return [tuple(row) for row in session.execute(
-            select(Evaluation.index, Evaluation.parameters, Evaluation.objective, Evaluation.replicate_dispersion)
+            select(Evaluation.index, Evaluation.parameters, Evaluation.objective, Evaluation.replicate_noise)
             .where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index))]
 
 

@@ -9,8 +9,8 @@ STRAIN = np.linspace(0.0, 0.006, 60)
 
 
 def analytic_curves(microparameters, confining_pressure_mpa, replicate=0):
-    # Each replicate packing is a little stiffer: a known spread for the replicate statistics.
-    modulus_mpa = 500.0 * microparameters["em_gpa"] * (1.0 + 0.01 * replicate)
+    # Replicate packings scatter around the expected stiffness (0, −1, +1, −2, … %): a known spread.
+    modulus_mpa = 500.0 * microparameters["em_gpa"] * (1.0 + 0.01 * (-1) ** replicate * ((replicate + 1) // 2))
     peak_strain = 0.001 + 0.0001 * microparameters["phi_b_deg"] + 0.00005 * confining_pressure_mpa
     stress = modulus_mpa * STRAIN * np.exp(-STRAIN / peak_strain)
     volumetric = 0.3 * STRAIN - 40.0 * STRAIN**2 * (1.0 + microparameters["t_mpa"] / 10.0)
@@ -20,11 +20,14 @@ def analytic_curves(microparameters, confining_pressure_mpa, replicate=0):
 class FakeSimulator:
     def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100):
         self.calls = []
+        self.pressures = []
+        """The σ3 each call simulated."""
         self.fail_when = fail_when
         self.bonds_intact = bonds_intact
 
     def __call__(self, microparameters, pressures, replicates=1):
         self.calls.append(dict(microparameters))
+        self.pressures.append(list(pressures))
         failure = self.fail_when(microparameters)
         return [
             SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r),

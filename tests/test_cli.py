@@ -21,15 +21,20 @@ def test_submit_watch_and_download_results(cli, sessions, valid_request, tmp_pat
     for test in valid_request["tests"]:
         write_curves_csv(tmp_path / f"lab_{test['confining_pressure_mpa']:g}MPa.csv", test)
     cli(["submit", str(tmp_path / "lab_1MPa.csv"), str(tmp_path / "lab_5MPa.csv"), "--free", "em:5:120:38.9",
-         "--free", "phi_b:10:50", "--fixed", "c=40", "--preset", "tiny", "--max-evaluations", "4"])
+         "--free", "phi_b:10:50", "--fixed", "c=40", "--preset", "tiny", "--max-evaluations", "4",
+         "--replicates", "2"])
     assert "calibration 1 queued" in capsys.readouterr().out
     run_next(sessions, FakeSimulator())
     cli(["watch", "1"])
     assert "#1 succeeded [" + "#" * 30 + "], 4/4 evaluations, best R2" in capsys.readouterr().out
     cli(["results", "1", "--out", str(tmp_path / "report")])
     files = sorted(p.name for p in (tmp_path / "report").iterdir())
-    assert files == sorted(["calibration.json", "evaluations.csv", "accepted.csv", "best_curves.csv",
-                            "r2_history.png", "r2_history.svg", "curves.png", "curves.svg"])
+    assert files == sorted(["calibration.json", "evaluations.csv", "accepted.csv", "best_curves.csv", "intervals.csv",
+                            "r2_history.png", "r2_history.svg", "curves.png", "curves.svg",
+                            "parameter_pairs.png", "parameter_pairs.svg"])
+    printed = capsys.readouterr().out
+    assert "em_gpa = " in printed and " GPa, interval " in printed and "% of its bounds" in printed
+    assert "indistinguishable set: " in printed
 
 
 def test_bad_input_is_reported_by_field(cli, tmp_path, valid_request):

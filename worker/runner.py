@@ -153,7 +153,7 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
         parameters=record.parameters,
         microparameters=record.microparameters,
         objective=record.objective,
-        replicate_dispersion=record.replicate_dispersion,
+        replicate_noise=record.replicate_noise,
         status="failed" if record.failure else "succeeded",
         failure_reason=record.failure,
         tests=tests,
@@ -207,7 +207,7 @@ def run_calibration(
                                         .where(AcceptedPoint.calibration_id == calibration_id)).all()
     job = job_from_request(request)
     names = job.problem.names
-    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_dispersion)
+    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_noise)
                      for e in stored if e.run == run] for run in range(job.independent_runs)}
     queue.start_runs(sessions, calibration_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run))),

@@ -15,7 +15,7 @@ depends_on = None
 def upgrade() -> None:
     # Rows from before this revision ran on one packing: no dispersion, no replicate curves.
     with op.batch_alter_table('evaluations', schema=None) as batch_op:
-        batch_op.add_column(sa.Column('replicate_dispersion', sa.Float(), nullable=True))
+        batch_op.add_column(sa.Column('replicate_noise', sa.Float(), nullable=True))
         batch_op.add_column(sa.Column('replicate_curves', sa.JSON(), nullable=True))
     with op.batch_alter_table('calibrations', schema=None) as batch_op:
         batch_op.add_column(sa.Column('uncertainty', sa.JSON(), nullable=True))
@@ -26,4 +26,4 @@ def downgrade() -> None:
         batch_op.drop_column('uncertainty')
     with op.batch_alter_table('evaluations', schema=None) as batch_op:
         batch_op.drop_column('replicate_curves')
-        batch_op.drop_column('replicate_dispersion')
+        batch_op.drop_column('replicate_noise')

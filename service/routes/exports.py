@@ -9,6 +9,7 @@ from typing import Literal
 from fastapi import APIRouter, Response
 from fastapi.concurrency import run_in_threadpool
 
+from demcal.parameters import MICROPARAMETERS
 from service import jobs, plots, views
 from service.deps import SessionDep, TeamDep
 from service.routes.calibrations import CalibrationId
@@ -46,6 +47,36 @@ async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, 
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])
 
 
+@router.get("/{calibration_id}/plots/pairs.{image_format}",
+            summary="Evaluated points pair by pair, coloured by R2, with the set indistinguishable from the best",
+            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}})
+async def plot_pairs(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    names = list(calibration.request["parameters"])
+    evaluations = [e for e in jobs.all_evaluations(session, calibration_id) if e.objective is not None]
+    position = {e.index: i for i, e in enumerate(evaluations)}
+    marked = (calibration.uncertainty or {}).get("indistinguishable", [])
+    image = await run_in_threadpool(
+        plots.parameter_pairs, [(e.parameters, e.objective) for e in evaluations], names,
+        {n: MICROPARAMETERS[n].unit for n in names}, [position[i] for i in marked if i in position],
+        position.get(calibration.best_evaluation_index), f"calibration {calibration.id}: evaluated points",
+        image_format)
+    return Response(image, media_type=plots.MEDIA_TYPES[image_format])
+
+
+@router.get("/{calibration_id}/intervals.csv", summary="The interval per free parameter, as CSV",
+            response_class=Response)
+def intervals_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    uncertainty = calibration.uncertainty or {}
+    rows = [[name, i["best"], i["lower"], i["upper"], i["share_of_bounds"], uncertainty["method"],
+             uncertainty["floor_multiple"], uncertainty["expected_floor"], uncertainty["threshold"]]
+            for name, i in uncertainty.get("intervals", {}).items()]
+    return _csv(f"calibration-{calibration_id}-intervals.csv",
+                ["parameter", "best", "lower", "upper", "share_of_bounds", "method", "floor_multiple",
+                 "expected_floor_r2", "threshold_r2"], rows)
+
+
 @router.get("/{calibration_id}/evaluations.csv", summary="Every evaluation as CSV", response_class=Response)
 def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
     calibration = jobs.get_calibration(session, team, calibration_id)
@@ -54,11 +85,23 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
     for e in jobs.all_evaluations(session, calibration_id):
         per_test = [t["r2"] for t in e.tests]
         rows.append([e.index, e.run, e.run_index, e.chain, e.temperature, *(e.parameters[n] for n in names),
-                     e.objective, *per_test, e.status, e.failure_reason or "", round(e.duration_s, 3)])
-    pressures = [f"r2_sigma3_{t['confining_pressure_mpa']:g}mpa" for t in calibration.request["tests"]]
+                     e.objective, e.replicate_noise, *per_test, e.status, e.failure_reason or "",
+                     round(e.duration_s, 3)])
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
-                ["index", "run", "run_index", "markov_chain", "temperature", *names, "r2", *pressures, "status",
-                 "failure_reason", "duration_s"], rows)
+                ["index", "run", "run_index", "markov_chain", "temperature", *names, "r2", "replicate_noise_r2",
+                 *test_columns(calibration.request["tests"]), "status", "failure_reason", "duration_s"], rows)
+
+
+def test_columns(tests: list[dict]) -> list[str]:
+    """r2_sigma3_5mpa per test; several specimens at one σ3 are told apart by their order."""
+    pressures = [t["confining_pressure_mpa"] for t in tests]
+    names = []
+    for i, pressure in enumerate(pressures):
+        name = f"r2_sigma3_{pressure:g}mpa"
+        if pressures.count(pressure) > 1:
+            name += f"_specimen{pressures[:i].count(pressure) + 1}"
+        names.append(name)
+    return names
 
 
 @router.get("/{calibration_id}/accepted.csv", summary="Accepted points as CSV", response_class=Response)

@@ -27,7 +27,8 @@ function describeError(body) {
 // ---------------------------------------------------------------- SVG charts
 function lineChart(container, series, { xlabel, ylabel, logY = false, width = 420, height = 300 }) {
   const margin = { left: 62, right: 12, top: 12, bottom: 44 };
-  const points = series.flatMap(s => s.x.map((x, i) => [x, s.y[i]])).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0));
+  // A band series ({band: true, x, lo, hi}) is drawn as a filled range under the lines.
+  const points = series.flatMap(s => (s.band ? s.x.flatMap((x, i) => [[x, s.lo[i]], [x, s.hi[i]]]) : s.x.map((x, i) => [x, s.y[i]]))).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0));
   const svg = [`<svg xmlns="http://www.w3.org/2000/svg" width="${width}" height="${height}" role="img" aria-label="${ylabel} against ${xlabel}">`];
   if (points.length) {
     const ty = v => (logY ? Math.log10(v) : v);
@@ -43,7 +44,12 @@ function lineChart(container, series, { xlabel, ylabel, logY = false, width = 42
       svg.push(`<text x="${sx(xv)}" y="${height - margin.bottom + 14}" font-size="10" text-anchor="middle">${xv.toPrecision(3)}</text>`);
       svg.push(`<text x="${margin.left - 4}" y="${sy(logY ? 10 ** yv : yv) + 3}" font-size="10" text-anchor="end">${ylab}</text>`);
     }
-    series.forEach((s, n) => {
+    series.filter(s => s.band).forEach(s => {
+      const upper = s.x.map((x, i) => `${i ? "L" : "M"}${sx(x).toFixed(1)},${sy(s.hi[i]).toFixed(1)}`).join("");
+      const lower = s.x.map((x, i) => `L${sx(x).toFixed(1)},${sy(s.lo[i]).toFixed(1)}`).reverse().join("");
+      svg.push(`<path class="band" d="${upper}${lower}Z" fill="${s.colour}" fill-opacity="0.18" stroke="none"/>`);
+    });
+    series.filter(s => !s.band).forEach((s, n) => {
       const path = s.x.map((x, i) => [x, s.y[i]]).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0))
         .map(([x, y], i) => `${i ? "L" : "M"}${sx(x).toFixed(1)},${sy(y).toFixed(1)}`).join("");
       const colour = s.colour || COLOURS[n % COLOURS.length];
@@ -55,10 +61,22 @@ function lineChart(container, series, { xlabel, ylabel, logY = false, width = 42
   svg.push(`<text transform="translate(14,${(height - margin.bottom) / 2}) rotate(-90)" font-size="11" text-anchor="middle">${ylabel}</text>`);
   container.innerHTML = svg.join("") + "</svg>";
 }
+function replicateBand(mean, replicates, pick, scale) {
+  // The range of the replicate packings' curves, on the mean curve's strains.
+  const at = (curve, x) => {
+    const xs = curve.axial_strain, ys = curve[pick];
+    if (x <= xs[0]) return ys[0];
+    for (let i = 1; i < xs.length; i++) if (x <= xs[i]) return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - xs[i - 1]) / (xs[i] - xs[i - 1]);
+    return ys[ys.length - 1];
+  };
+  const values = mean.axial_strain.map(x => replicates.map(r => scale * at(r, x)));
+  return { x: mean.axial_strain.map(v => 100 * v), lo: values.map(v => Math.min(...v)), hi: values.map(v => Math.max(...v)) };
+}
 function curveCharts(stressEl, volumeEl, tests) {
-  const series = (pick, scale) => tests.flatMap((t, n) => t.curves.map(c => ({
-    x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v),
-    label: `σ3 ${t.sigma3} MPa ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" })));
+  const series = (pick, scale) => tests.flatMap((t, n) => t.curves.flatMap(c => [
+    ...(c.replicates && c.replicates.length ? [{ band: true, colour: COLOURS[n % COLOURS.length], ...replicateBand(c.data, c.replicates, pick, scale) }] : []),
+    { x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v),
+      label: `σ3 ${t.sigma3} MPa ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" }]));
   lineChart(stressEl, series("deviatoric_stress_mpa", 1), { xlabel: "axial strain εa (%)", ylabel: "σ1 − σ3 (MPa)" });
   lineChart(volumeEl, series("volumetric_strain", 100), { xlabel: "axial strain εa (%)", ylabel: "εv (%, compaction +)" });
 }
@@ -143,12 +161,12 @@ async function newView() {
     const form = new FormData(event.target);
     const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
     const job = { parameters: {}, fixed: {}, optimizer: {}, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
-                  sample: { preset: form.get("preset") } };
+                  sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
       else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);
     }
-    for (const name of ["visiting_q", "acceptance_q", "initial_temperature", "max_chains", "target_r2", "max_evaluations", "seed", "independent_runs"])
+    for (const name of ["visiting_q", "acceptance_q", "initial_temperature", "max_chains", "target_r2", "max_evaluations", "seed", "independent_runs", "stop_within_noise_chains"])
       if (number(name) !== undefined) job.optimizer[name] = number(name);
     if (form.get("name")) job.name = form.get("name");
     const body = new FormData();
@@ -199,17 +217,37 @@ async function calibrationView(id) {
       bestShownFor = summary.best_evaluation_index;
       const best = await api(`/calibrations/${id}/best`);
       curveCharts(view.querySelector("#stress-chart"), view.querySelector("#volume-chart"), best.tests.map(t => ({
-        sigma3: t.confining_pressure_mpa, curves: [{ kind: "lab", data: t.experimental }, { kind: "DEM", data: t.simulated }] })));
+        sigma3: t.confining_pressure_mpa, curves: [{ kind: "lab", data: t.experimental },
+          { kind: t.replicates.length ? `DEM mean of ${t.replicates.length}` : "DEM", data: t.simulated, replicates: t.replicates }] })));
       const body = view.querySelector("#best tbody");
       body.replaceChildren();
       const macro = best.macro_properties;
-      const rows = [["best R2", fmt(best.r2), ""], ...Object.entries(best.parameters).map(([k, v]) => [k, fmt(v), ""]),
+      const intervals = (best.uncertainty && best.uncertainty.intervals) || {};
+      const rows = [["best R2", fmt(best.r2), ""], ...Object.entries(best.parameters).map(([k, v]) => [k, fmt(v),
+          intervals[k] ? `interval ${fmt(intervals[k].lower)} – ${fmt(intervals[k].upper)}` : ""]),
         ["E (GPa): lab / DEM", `${fmt(macro.experimental.youngs_modulus_gpa)} / ${fmt(macro.simulated.youngs_modulus_gpa)}`, fmt(macro.relative_difference.youngs_modulus)],
         ["ν: lab / DEM", `${fmt(macro.experimental.poissons_ratio)} / ${fmt(macro.simulated.poissons_ratio)}`, fmt(macro.relative_difference.poissons_ratio)],
         ...macro.experimental.tests.map((t, i) => [`peak σd at σ3 ${t.confining_pressure_mpa} MPa: lab / DEM`,
           `${fmt(t.peak_deviatoric_stress_mpa)} / ${fmt(macro.simulated.tests[i].peak_deviatoric_stress_mpa)}`, ""])];
-      for (const [name, value, difference] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, difference ? `rel. diff ${difference}` : ""); }
+      for (const [name, value, note] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, note && !String(note).startsWith("interval") ? `rel. diff ${note}` : note); }
     }
+    if (summary.uncertainty && !view.querySelector("#uncertainty").dataset.shown) showUncertainty(summary.uncertainty);
+  };
+  const showUncertainty = uncertainty => {
+    const section = view.querySelector("#uncertainty");
+    section.dataset.shown = "true";
+    const body = section.querySelector("tbody");
+    body.replaceChildren();
+    for (const [name, i] of Object.entries(uncertainty.intervals)) {
+      const r = body.insertRow();
+      cell(r, name); cell(r, fmt(i.best)); cell(r, `${fmt(i.lower)} – ${fmt(i.upper)}`); cell(r, `${(100 * i.share_of_bounds).toFixed(0)} %`);
+    }
+    section.querySelector("#uncertainty-method").textContent = uncertainty.reason ? `No interval: ${uncertainty.reason}.` :
+      `${uncertainty.method}: the ${uncertainty.indistinguishable.length} evaluations with R2 ≤ ${fmt(uncertainty.threshold)} ` +
+      `(best ${fmt(uncertainty.best_objective)} + ${uncertainty.floor_multiple} × the expected floor ${fmt(uncertainty.expected_floor)}, ` +
+      `what the truth itself scores against a specimen from another packing) cannot be told from the best.` +
+      (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "");
+    section.querySelector("#pairs").src = `/calibrations/${id}/plots/pairs.svg`;
   };
 
   const noiseFloorButton = view.querySelector("#noise-floor");

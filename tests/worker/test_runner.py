@@ -278,3 +278,58 @@ def test_the_pre_peak_objective_reaches_the_evaluations_and_the_noise_floor_job(
     valid_request["objective"] = {"pre_peak_fraction": 0.1}
     response = client.post("/calibrations", json=valid_request)
     assert response.status_code == 422 and "pre_peak_fraction" in response.text
+
+
+def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_intervals(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 16
+    valid_request["sample"]["replicates"] = 2
+    calibration_id = submit(client, valid_request)
+    simulator = FakeSimulator()
+    _, status = run_next(sessions, simulator)
+    assert status == "succeeded"
+    base = f"/calibrations/{calibration_id}"
+    first = client.get(f"{base}/evaluations").json()["items"][0]
+    assert first["replicate_noise"] > 0
+    for test in first["tests"]:
+        assert [r["replicate"] for r in test["replicates"]] == [0, 1]
+        assert all(r["r2"] > 0 and r["diagnostics"]["bonds_created"] == 100 for r in test["replicates"])
+    best = client.get(f"{base}/best").json()
+    for test in best["tests"]:
+        assert len(test["replicates"]) == 2
+        stiffer, softer = (max(r["deviatoric_stress_mpa"]) for r in test["replicates"])
+        assert softer < max(test["simulated"]["deviatoric_stress_mpa"]) < stiffer  # the mean lies between
+    summary = client.get(base).json()
+    uncertainty = summary["uncertainty"]
+    assert uncertainty == best["uncertainty"] and uncertainty["reason"] is None
+    assert uncertainty["method"] == "indistinguishable set" and summary["best_evaluation_index"] in \
+        uncertainty["indistinguishable"]
+    for name, interval in uncertainty["intervals"].items():
+        assert interval["lower"] <= summary["best_parameters"][name] == interval["best"] <= interval["upper"]
+    rows = client.get(f"{base}/intervals.csv").text.splitlines()
+    assert rows[0].startswith("parameter,best,lower,upper") and {r.split(",")[0] for r in rows[1:]} == \
+        {"em_gpa", "phi_b_deg"}
+    evaluations_csv = client.get(f"{base}/evaluations.csv").text.splitlines()
+    assert "replicate_noise_r2" in evaluations_csv[0].split(",")
+    for image_format in ("png", "svg"):
+        assert client.get(f"{base}/plots/pairs.{image_format}").status_code == 200
+        assert client.get(f"{base}/plots/curves.{image_format}").status_code == 200
+    assert "DEM packings (range)" in client.get(f"{base}/plots/curves.svg").text
+
+
+def test_one_packing_gives_no_interval_and_says_why(client, sessions, valid_request):
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
+    assert uncertainty["intervals"] == {} and "sample.replicates ≥ 2" in uncertainty["reason"]
+    assert client.get(f"/calibrations/{calibration_id}/intervals.csv").text.strip() == \
+        "parameter,best,lower,upper,share_of_bounds,method,floor_multiple,expected_floor_r2,threshold_r2"
+
+
+def test_a_calibration_may_stop_within_the_noise_and_says_so(client, sessions, valid_request):
+    valid_request["optimizer"].update(max_evaluations=300, stop_within_noise_chains=2, target_r2=0.0)
+    valid_request["sample"]["replicates"] = 2
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert summary["status"] == "succeeded" and summary["evaluations_done"] < 300
+    assert summary["status_reason"].startswith("stopped within the noise")
