@@ -10,6 +10,7 @@ import signal
 import time
 
 import httpx
+import numpy as np
 import pytest
 
 from tests.processes import (
@@ -121,3 +122,47 @@ def test_independent_runs_and_a_sensitivity_job_end_to_end(running_service, synt
         assert [(row["parameter"], row["value"]) for row in result["table"]] == [("em_gpa", 28.0), ("em_gpa", 74.0)]
         assert all(row["r2"] > 0 for row in result["table"])
         assert result["determinism"]["runs"] == 2 and result["determinism"]["deterministic"] is True
+
+
+def test_a_calibration_on_two_replicate_packings_against_a_held_out_specimen(running_service, synthetic_lab_tests):
+    """The lab curve comes from packing 1; the model runs on packings 2 and 3, as a real specimen is never the
+    model's packing."""
+    url, api_key, tmp_path = running_service
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
+        location = client.post("/calibrations", json={
+            "tests": [synthetic_lab_tests[5.0]],
+            "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
+                           "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
+            "optimizer": {"max_evaluations": 3},
+            "sample": {"preset": "tiny", "packing_seed": 2, "replicates": 2},
+        }).raise_for_status().headers["location"]
+        deadline = time.monotonic() + 600
+        while (calibration := client.get(location).json())["status"] in ("queued", "running"):
+            assert time.monotonic() < deadline
+            time.sleep(1.0)
+        assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
+
+        for evaluation in client.get(f"{location}/evaluations").json()["items"]:
+            (test,) = evaluation["tests"]
+            assert [r["replicate"] for r in test["replicates"]] == [0, 1]
+            for replicate in test["replicates"]:
+                diagnostics = replicate["diagnostics"]
+                assert 0 < diagnostics["bonds_at_loading_start"] <= diagnostics["bonds_created"]
+                assert diagnostics["time_step_s"] > 0 and diagnostics["loading_iterations"] > 1000
+            # Two packings, two samples: their bonds and their R2 differ.
+            assert test["replicates"][0]["diagnostics"]["bonds_created"] != \
+                test["replicates"][1]["diagnostics"]["bonds_created"]
+            assert evaluation["replicate_noise"] > 0 and evaluation["r2"] > 0
+
+        best = client.get(f"{location}/best").json()
+        (best_test,) = best["tests"]
+        mean = best_test["simulated"]
+        replicates = [np.interp(mean["axial_strain"], r["axial_strain"], r["deviatoric_stress_mpa"])
+                      for r in best_test["replicates"]]
+        assert np.all(np.min(replicates, axis=0) - 1e-9 <= mean["deviatoric_stress_mpa"])
+        assert np.all(mean["deviatoric_stress_mpa"] <= np.max(replicates, axis=0) + 1e-9)
+        assert not np.allclose(replicates[0], replicates[1])
+        uncertainty = calibration["uncertainty"]
+        assert uncertainty["reason"] is None and uncertainty["expected_floor"] > 0
+        assert set(uncertainty["intervals"]) == {"em_gpa", "phi_b_deg"}
+        assert calibration["best_evaluation_index"] in uncertainty["indistinguishable"]

@@ -1,5 +1,6 @@
 // Drives the web page in Debian's Chromium: upload a CSV, see its curves, submit,
-// watch a tiny calibration finish live, check the plots, measure the noise floor, save a screenshot.
+// watch a tiny calibration on two packings finish live, check the plots and intervals, measure the noise floor,
+// save a screenshot.
 // usage: node tests/browser/calibration_page.mjs URL API_KEY CSV_FILE SCREENSHOT_PNG
 import { chromium } from "playwright-core";
 
@@ -27,6 +28,7 @@ try {
   await page.uncheck("input[name=free-t_mpa]");
   await page.fill("input[name=max_evaluations]", "3");
   await page.selectOption("select[name=preset]", "tiny");
+  await page.fill("input[name=replicates]", "2");
   await page.fill("input[name=name]", "browser test");
   await page.click("#submit-button");
   await page.waitForURL(/#\/calibrations\/\d+$/);
@@ -41,6 +43,14 @@ try {
   const curvePaths = await page.locator("#stress-chart svg path").count();
   if (r2Paths < 1 || curvePaths < 2) await fail(`plots not drawn: ${r2Paths} R2 paths, ${curvePaths} curve paths`);
   if (!(await page.textContent("#best")).includes("E (GPa)")) await fail("macro properties missing");
+  const bands = await page.locator("#stress-chart svg path.band").count();
+  if (bands !== 1) await fail(`${bands} replicate bands on the stress chart, expected 1`);
+  await page.waitForSelector("#uncertainty[data-shown=true]");
+  const intervals = await page.locator("#uncertainty tbody tr").count();
+  if (intervals !== 2) await fail(`${intervals} interval rows, expected 2 (em_gpa, phi_b_deg)`);
+  const method = await page.textContent("#uncertainty-method");
+  if (!method.startsWith("indistinguishable set: the ")) await fail(`interval method: ${method}`);
+  await page.waitForFunction(() => document.querySelector("#pairs").naturalWidth > 0, null, { timeout: 30_000 });
   await page.click("#noise-floor");
   await page.waitForSelector("#noise-floor-result[data-finished=true]", { timeout: 300_000 });
   const floor = await page.textContent("#noise-floor-result");
