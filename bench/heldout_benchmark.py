@@ -42,7 +42,7 @@ from bench.heldout import (  # noqa: E402
     truth_microparameters,
 )
 from bench.simulation_cache import CachedSimulations  # noqa: E402
-from demcal.annealing import AnnealingSettings  # noqa: E402
+from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import LabTest  # noqa: E402
 from demcal.objective import ObjectiveSettings  # noqa: E402
@@ -50,6 +50,7 @@ from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.uncertainty import (  # noqa: E402
     DEFAULT_FLOOR_MULTIPLE,
     DEFAULT_METHOD,
+    DEFAULT_RESIDUAL_FLOOR,
     METHODS,
     EvaluatedPoint,
     estimate_uncertainty,
@@ -68,7 +69,7 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     problem = CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), objective=objective,
                                  replicates=args.replicates)
     records = []
-    result = calibrate(problem, simulator, AnnealingSettings(seed=args.seed, max_evaluations=args.max_evaluations),
+    result = calibrate(problem, simulator, OptimizerSettings(seed=args.seed, max_evaluations=args.max_evaluations),
                        records.append)
     best = min((r for r in records if r.objective is not None), key=lambda r: r.objective)
     truth_free = {name: truth_values[name] for name in FREE_BOUNDS}
@@ -88,11 +89,11 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     }
 
 
-def coverage(row: dict, method: str, floor_multiple: float) -> dict:
+def coverage(row: dict, method: str, floor_multiple: float, residual_floor: bool) -> dict:
     """The interval demcal reports for this row's evaluations, and whether it covers the truth."""
     points = [EvaluatedPoint(p["index"], p["parameters"], p["objective"], p["replicate_noise"]) for p in row["points"]]
     uncertainty = estimate_uncertainty(points, dict(FREE_BOUNDS), row["replicates"], row["lab_noise"],
-                                       floor_multiple, method)
+                                       floor_multiple, method, residual_floor)
     truth = row["truth_parameters"]
     return {
         "expected_floor": uncertainty.expected_floor, "indistinguishable": len(uncertainty.indistinguishable),
@@ -132,7 +133,7 @@ def main() -> None:
 def markdown(report: dict) -> str:
     names = list(FREE_BOUNDS)
     for row in report["rows"]:
-        row["coverage"] = coverage(row, DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE)
+        row["coverage"] = coverage(row, DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
     lines = ["| truth | lab packing | M | truth's own objective | evaluations | best objective | "
              + " | ".join(f"{n} best (err)" for n in names) + " | " + " | ".join(f"{n} interval" for n in names)
              + " |", "|---" * (6 + 2 * len(names)) + "|"]
@@ -144,14 +145,16 @@ def markdown(report: dict) -> str:
         lines.append(f"| {r['truth']} ({', '.join(f'{v:g}' for v in r['truth_parameters'].values())}) "
                      f"| {r['lab_packing_seed']} | {r['replicates']} | {r['truth_objective']:.4f} | {r['evaluations']} "
                      f"| {r['best_objective']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
-    lines += ["", "| method | z | " + " | ".join(f"{n}: covered, median width (share of bounds)" for n in names)
-              + " |", "|---" * (2 + len(names)) + "|"]
+    lines += ["", "| method | floor | z | " + " | ".join(f"{n}: covered, median width (share of bounds)"
+                                                       for n in names) + " |", "|---" * (3 + len(names)) + "|"]
     for method in METHODS:
-        for z in FLOOR_MULTIPLES:
-            results = [coverage(r, method, z) for r in report["rows"]]
-            cells = [f"{sum(c['covers'][n] for c in results)}/{len(results)}, "
-                     f"{100 * statistics.median(c['share_of_bounds'][n] for c in results):.0f} %" for n in names]
-            lines.append(f"| {method} | {z:g} | {' | '.join(cells)} |")
+        for residual_floor in (False, True):
+            for z in FLOOR_MULTIPLES:
+                results = [coverage(r, method, z, residual_floor) for r in report["rows"]]
+                cells = [f"{sum(c['covers'][n] for c in results)}/{len(results)}, "
+                         f"{100 * statistics.median(c['share_of_bounds'][n] for c in results):.0f} %" for n in names]
+                floor = "replicates or best fit" if residual_floor else "replicates"
+                lines.append(f"| {method} | {floor} | {z:g} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 

@@ -1,173 +1,170 @@
 """Generalized Simulated Annealing (Tsallis & Stariolo 1996), no local search.
 
 This is the annealing half of scipy's `dual_annealing` with
-`no_local_search=True`, written out so that the calibration can see what
-scipy keeps to itself: every accepted point, the Markov chain and the
-temperature of each evaluation, and a stop between any two evaluations.
+`no_local_search=True`, behind the ask-and-tell protocol of `demcal.optimizer`,
+so that the calibration sees what scipy keeps to itself: every accepted point,
+the Markov chain and the temperature of each evaluation, a stop between any two
+evaluations, and the objective above which a pending proposal is certainly
+rejected. Tests compare it with scipy's own pieces (tests/demcal/test_annealing.py).
 
 - Visiting temperature T(t) = T0·(2^(qv−1) − 1)/((1+t)^(qv−1) − 1), t = 1, 2, …
 - A Markov chain has 2·D steps: the first D move every coordinate, the next D
-  one coordinate each. Steps come from the one-dimensional Tsallis visiting
-  distribution, which is a Student t with ν = (3 − qv)/(qv − 1) degrees of
-  freedom scaled by T^(1/(3−qv))/√(3 − qv); a step leaving the bounds wraps
-  around, as in scipy.
+  one coordinate each. Steps come from Tsallis's visiting distribution, drawn
+  as scipy draws it (a ratio of two normal deviates); a step leaving the
+  bounds wraps around, as in scipy. Calibrations stored before demcal 0.4
+  drew a Student t instead (`visiting_distribution="student_t_legacy"`), which
+  is 1.23 times narrower at qv = 2.2 and of another shape at qv = 2.62: they
+  keep it, so that they resume by replay.
 - Acceptance: always downhill; uphill with probability
   [1 − (1 − qa)·Δf/T_A]^(1/(1−qa)) (0 when the bracket is negative),
   T_A = T/t.
-- Below `restart_temperature_ratio`·T0 the search restarts from a random point.
+- Below `restart_temperature_ratio`·T0 the search restarts from a random point
+  and the schedule starts again at T0, as scipy's does.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, Sequence
+import math
+from typing import Generator, Sequence
 
 import numpy as np
 
-# A visiting step is clipped here, as scipy does, to keep the wrap finite.
+from demcal.optimizer import AcceptedPoint, OptimizerResult, OptimizerSettings, Proposal, SequentialOptimizer, minimize
+
+# A visiting step beyond this is replaced by a random fraction of it, as in scipy, to keep the wrap finite.
 _VISITING_TAIL_LIMIT = 1.0e8
+# A visit that lands on a lower bound is nudged inside it, as in scipy.
+_MIN_VISIT_BOUND = 1.0e-10
+
+__all__ = ["AcceptedPoint", "GeneralizedSimulatedAnnealing", "OptimizerResult", "Proposal", "anneal",
+           "schedule_temperature", "acceptance_probability", "TsallisVisiting"]
 
 
-@dataclass(frozen=True)
-class AnnealingSettings:
-    visiting_q: float = 2.2
-    acceptance_q: float = -5.0
-    initial_temperature: float = 10.0
-    max_chains: int = 120
-    seed: int = 419303
-    target_objective: float = 2.0e-4
-    max_evaluations: int = 1000
-    restart_temperature_ratio: float = 2.0e-5
+def schedule_temperature(initial_temperature: float, visiting_q: float, step: int) -> float:
+    """T(t) = T0·(2^(qv−1) − 1)/((1+t)^(qv−1) − 1), t = 1, 2, … since the start or the last restart."""
+    return initial_temperature * (2.0 ** (visiting_q - 1.0) - 1.0) / ((1.0 + step) ** (visiting_q - 1.0) - 1.0)
 
 
-@dataclass(frozen=True)
-class Proposal:
-    """A point the annealer asks to evaluate, and where in the search it is."""
-
-    evaluation_index: int
-    x: tuple[float, ...]
-    chain: int
-    temperature: float
+def acceptance_probability(delta: float, acceptance_temperature: float, acceptance_q: float) -> float:
+    """Of an uphill move by Δf ≥ 0: [1 − (1 − qa)·Δf/T_A]^(1/(1−qa)), 0 when the bracket is not positive."""
+    bracket = 1.0 - (1.0 - acceptance_q) * delta / acceptance_temperature
+    return bracket ** (1.0 / (1.0 - acceptance_q)) if bracket > 0.0 else 0.0
 
 
-@dataclass(frozen=True)
-class AcceptedPoint:
-    evaluation_index: int
-    x: tuple[float, ...]
-    objective: float
-    chain: int
-    temperature: float
+class TsallisVisiting:
+    """Steps of the visiting distribution g_qv(Δx; T), one coordinate each (Tsallis & Stariolo 1996)."""
+
+    def __init__(self, visiting_q: float, rng: np.random.Generator, legacy_student_t: bool = False):
+        qv = self.visiting_q = visiting_q
+        self.rng = rng
+        self.legacy_student_t = legacy_student_t
+        factor2 = math.exp((4.0 - qv) * math.log(qv - 1.0))
+        factor3 = math.exp((2.0 - qv) * math.log(2.0) / (qv - 1.0))
+        self._factor4 = math.sqrt(math.pi) * factor2 / (factor3 * (3.0 - qv))
+        factor5 = 1.0 / (qv - 1.0) - 0.5
+        self._factor6 = (math.pi * (1.0 - factor5) / math.sin(math.pi * (1.0 - factor5))
+                         / math.exp(math.lgamma(2.0 - factor5)))
+
+    def steps(self, temperature: float, size: int) -> np.ndarray:
+        qv = self.visiting_q
+        if self.legacy_student_t:
+            return temperature ** (1.0 / (3.0 - qv)) / math.sqrt(3.0 - qv) * \
+                self.rng.standard_t((3.0 - qv) / (qv - 1.0), size=size)
+        numerator, denominator = self.rng.normal(size=(size, 2)).T
+        width = self._factor4 * math.exp(math.log(temperature) / (qv - 1.0))
+        numerator *= math.exp(-(qv - 1.0) * math.log(self._factor6 / width) / (3.0 - qv))
+        return numerator / np.exp((qv - 1.0) * np.log(np.fabs(denominator)) / (3.0 - qv))
 
 
-@dataclass(frozen=True)
-class AnnealingResult:
-    best_x: tuple[float, ...]
-    best_objective: float
-    evaluations: int
-    chains: int
-    stop_reason: str
-    """'converged', 'max_evaluations', 'max_chains' or the reason `should_stop` gave."""
+class GeneralizedSimulatedAnnealing(SequentialOptimizer):
+    """GSA as an `Optimizer`: proposals carry their chain and visiting temperature."""
 
+    _natural_end = "max_chains"
 
-Objective = Callable[[Proposal], float]
+    def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings,
+                 start: Sequence[float] | None = None):
+        self.rng = np.random.default_rng(settings.seed)
+        self.visiting = TsallisVisiting(settings.visiting_q, self.rng,
+                                        settings.visiting_distribution == "student_t_legacy")
+        self.start = None if start is None else np.asarray(start, dtype=float)
+        self._current_value = math.inf
+        self._acceptance_temperature: float | None = None
+        super().__init__(bounds, settings)
 
+    def rejection_bound(self, proposal: Proposal) -> float | None:
+        # Start and restart points are accepted whatever they score; qa = 1 accepts any finite Δf.
+        if self._acceptance_temperature is None or self.settings.acceptance_q >= 1.0:
+            return None
+        return self._current_value + self._acceptance_temperature / (1.0 - self.settings.acceptance_q)
 
-class _Stop(Exception):
-    def __init__(self, reason: str):
-        self.reason = reason
-
-
-def anneal(
-    objective: Objective,
-    bounds: Sequence[tuple[float, float]],
-    settings: AnnealingSettings,
-    start: Sequence[float] | None = None,
-    on_accept: Callable[[AcceptedPoint], None] = lambda point: None,
-    should_stop: Callable[[], str | None] = lambda: None,
-) -> AnnealingResult:
-    """Minimise `objective` over the box `bounds`.
-
-    `should_stop` is asked before every evaluation; a string it returns ends
-    the search with that reason.
-    """
-    lower = np.array([b[0] for b in bounds], dtype=float)
-    upper = np.array([b[1] for b in bounds], dtype=float)
-    if np.any(lower >= upper):
-        raise ValueError("every lower bound must be below its upper bound")
-    span = upper - lower
-    dim = len(bounds)
-    qv, qa = settings.visiting_q, settings.acceptance_q
-    rng = np.random.default_rng(settings.seed)
-    student_dof = (3.0 - qv) / (qv - 1.0)
-    schedule_numerator = 2.0 ** (qv - 1.0) - 1.0
-
-    evaluations = 0
-    best_x: np.ndarray | None = None
-    best_objective = np.inf
-
-    def evaluate(x: np.ndarray, chain: int, temperature: float) -> float:
-        nonlocal evaluations, best_x, best_objective
-        reason = should_stop()
-        if reason:
-            raise _Stop(reason)
-        if evaluations >= settings.max_evaluations:
-            raise _Stop("max_evaluations")
-        value = float(objective(Proposal(evaluations, tuple(float(v) for v in x), chain, temperature)))
-        evaluations += 1
-        if value < best_objective:
-            best_objective, best_x = value, x.copy()
-        if best_objective <= settings.target_objective:
-            raise _Stop("converged")
-        return value
-
-    def accept(x: np.ndarray, value: float, chain: int, temperature: float) -> None:
-        on_accept(AcceptedPoint(evaluations - 1, tuple(float(v) for v in x), value, chain, temperature))
-
-    def visit(current: np.ndarray, step: int, temperature: float) -> np.ndarray:
-        scale = temperature ** (1.0 / (3.0 - qv)) / np.sqrt(3.0 - qv)
+    def _visit(self, current: np.ndarray, step: int, temperature: float) -> np.ndarray:
+        dim, span = len(current), self.upper - self.lower
+        if self.visiting.legacy_student_t:
+            return self._legacy_visit(current, step, temperature)
         if step < dim:
-            moved = current + np.clip(scale * rng.standard_t(student_dof, size=dim),
-                                      -_VISITING_TAIL_LIMIT, _VISITING_TAIL_LIMIT)
+            steps = self.visiting.steps(temperature, dim)
+            upper_sample, lower_sample = self.rng.uniform(size=2)
+            steps[steps > _VISITING_TAIL_LIMIT] = _VISITING_TAIL_LIMIT * upper_sample
+            steps[steps < -_VISITING_TAIL_LIMIT] = -_VISITING_TAIL_LIMIT * lower_sample
+            moved = current + steps
         else:
             moved = current.copy()
-            moved[step - dim] += np.clip(scale * rng.standard_t(student_dof),
-                                         -_VISITING_TAIL_LIMIT, _VISITING_TAIL_LIMIT)
-        return lower + np.mod(moved - lower, span)
+            visit = float(self.visiting.steps(temperature, 1)[0])
+            if abs(visit) > _VISITING_TAIL_LIMIT:
+                visit = math.copysign(_VISITING_TAIL_LIMIT * self.rng.uniform(), visit)
+            moved[step - dim] += visit
+        moved = self.lower + np.mod(moved - self.lower, span)
+        moved[np.fabs(moved - self.lower) < _MIN_VISIT_BOUND] += _MIN_VISIT_BOUND
+        return moved
 
-    def random_point() -> np.ndarray:
-        return lower + rng.uniform(size=dim) * span
+    def _legacy_visit(self, current: np.ndarray, step: int, temperature: float) -> np.ndarray:
+        """Exactly as demcal ≤ 0.3 visited (clipped tails, no nudge), so that its stored calibrations replay."""
+        dim = len(current)
+        if step < dim:
+            moved = current + np.clip(self.visiting.steps(temperature, dim), -_VISITING_TAIL_LIMIT,
+                                      _VISITING_TAIL_LIMIT)
+        else:
+            moved = current.copy()
+            moved[step - dim] += np.clip(self.visiting.steps(temperature, 1)[0], -_VISITING_TAIL_LIMIT,
+                                         _VISITING_TAIL_LIMIT)
+        return self.lower + np.mod(moved - self.lower, self.upper - self.lower)
 
-    chain = 0
-    try:
-        current = np.asarray(start, dtype=float) if start is not None else random_point()
-        current_value = evaluate(current, chain, settings.initial_temperature)
-        accept(current, current_value, chain, settings.initial_temperature)
+    def _search(self) -> Generator[tuple[np.ndarray, dict], float, None]:
+        settings, dim = self.settings, len(self.lower)
+        t0 = settings.initial_temperature
+
+        def random_point() -> np.ndarray:
+            return self.lower + self.rng.uniform(size=dim) * (self.upper - self.lower)
+
+        current = self.start if self.start is not None else random_point()
+        self._current_value = yield current, {"chain": 0, "temperature": t0}
+        self._accepted = True
+        step = 0
         for chain in range(1, settings.max_chains + 1):
-            temperature = settings.initial_temperature * schedule_numerator / ((1.0 + chain) ** (qv - 1.0) - 1.0)
-            if temperature < settings.restart_temperature_ratio * settings.initial_temperature:
+            step += 1
+            temperature = schedule_temperature(t0, settings.visiting_q, step)
+            if temperature < settings.restart_temperature_ratio * t0:
+                step, temperature = 1, t0
+                self._acceptance_temperature = None
                 current = random_point()
-                current_value = evaluate(current, chain, temperature)
-                accept(current, current_value, chain, temperature)
-            acceptance_temperature = temperature / chain
-            for step in range(2 * dim):
-                candidate = visit(current, step, temperature)
-                value = evaluate(candidate, chain, temperature)
-                if value < current_value:
+                self._current_value = yield current, {"chain": chain, "temperature": temperature}
+                self._accepted = True
+            self._acceptance_temperature = temperature / step
+            for move in range(2 * dim):
+                candidate = self._visit(current, move, temperature)
+                value = yield candidate, {"chain": chain, "temperature": temperature}
+                if value < self._current_value:
                     accepted = True
                 else:
-                    bracket = 1.0 - (1.0 - qa) * (value - current_value) / acceptance_temperature
-                    probability = bracket ** (1.0 / (1.0 - qa)) if bracket > 0.0 else 0.0
-                    accepted = rng.uniform() <= probability
+                    probability = acceptance_probability(value - self._current_value,
+                                                         self._acceptance_temperature, settings.acceptance_q)
+                    accepted = self.rng.uniform() <= probability
                 if accepted:
-                    current, current_value = candidate, value
-                    accept(current, current_value, chain, temperature)
-        stop_reason = "max_chains"
-    except _Stop as stop:
-        stop_reason = stop.reason
-    return AnnealingResult(
-        best_x=tuple(float(v) for v in best_x) if best_x is not None else tuple(float(v) for v in lower * np.nan),
-        best_objective=float(best_objective),
-        evaluations=evaluations,
-        chains=chain,
-        stop_reason=stop_reason,
-    )
+                    current, self._current_value = candidate, value
+                    self._accepted = True
+
+
+def anneal(objective, bounds, settings: OptimizerSettings, start=None, on_accept=lambda point: None,
+           should_stop=lambda: None) -> OptimizerResult:
+    """Minimise `objective` (of a Proposal) over the box `bounds` with GSA; for callers without a loop of their own."""
+    return minimize(GeneralizedSimulatedAnnealing(bounds, settings, start), objective, on_accept, should_stop)

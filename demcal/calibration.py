@@ -1,7 +1,9 @@
-"""The calibration loop: annealing over microparameters, scored by R2.
+"""The calibration loop: an optimizer over microparameters, scored by R2.
 
 It knows a simulator only as a callable from microparameters and confining
-pressures to one outcome per test, so it runs the same against Yade or a fake.
+pressures to one outcome per test and replicate, so it runs the same against
+Yade or a fake, and a search method only through the ask-and-tell protocol of
+`demcal.optimizer`.
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from demcal.annealing import (
+from demcal.optimizer import (
     AcceptedPoint,
-    AnnealingResult,
-    AnnealingSettings,
+    EvaluationStatus,
+    OptimizerResult,
+    OptimizerSettings,
     Proposal,
-    anneal,
 )
+from demcal.optimizers import create_optimizer
 from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.objective import (
     CurvesDoNotOverlap,
@@ -62,8 +65,8 @@ Simulator = Callable[[Mapping[str, float], Sequence[float], int], list[Simulatio
 @dataclass(frozen=True)
 class EvaluationRecord:
     index: int
-    chain: int
-    temperature: float
+    optimizer_fields: dict[str, float]
+    """The optimizer's own bookkeeping for this proposal (GSA: chain, temperature)."""
     parameters: dict[str, float]
     """The free microparameters, in their API units."""
     microparameters: dict[str, float]
@@ -80,10 +83,6 @@ class EvaluationRecord:
     """With M ≥ 2: the objective one replicate scores against another, as if one were the lab specimen and the
     other the model (mean over ordered pairs and lab tests). What packing differences alone cost: this
     evaluation's noise estimate."""
-
-    @property
-    def value_for_optimizer(self) -> float:
-        return FAILED_EVALUATION_OBJECTIVE if self.objective is None else self.objective
 
 
 @dataclass(frozen=True)
@@ -132,8 +131,7 @@ def evaluate_microparameters(
     microparameters: dict[str, float],
     parameters: dict[str, float],
     index: int,
-    chain: int = 0,
-    temperature: float = 0.0,
+    optimizer_fields: dict[str, float] | None = None,
     objective: ObjectiveSettings = ObjectiveSettings(),
     replicates: int = 1,
 ) -> EvaluationRecord:
@@ -175,8 +173,7 @@ def evaluate_microparameters(
         ]))
     return EvaluationRecord(
         index=index,
-        chain=chain,
-        temperature=temperature,
+        optimizer_fields=dict(optimizer_fields or {}),
         parameters=parameters,
         microparameters=microparameters,
         objective=None if failure else objective_value(scores),
@@ -190,11 +187,11 @@ def evaluate_microparameters(
 
 
 def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal) -> EvaluationRecord:
-    """One annealing proposal: its free parameters completed with the fixed ones."""
+    """One proposal: its free parameters completed with the fixed ones."""
     parameters = dict(zip(problem.names, proposal.x))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
-        proposal.evaluation_index, proposal.chain, proposal.temperature, problem.objective, problem.replicates,
+        proposal.evaluation_index, proposal.fields, problem.objective, problem.replicates,
     )
 
 
@@ -216,68 +213,60 @@ WITHIN_NOISE = "within_noise"
 def calibrate(
     problem: CalibrationProblem,
     simulator: Simulator,
-    settings: AnnealingSettings,
+    settings: OptimizerSettings,
     on_evaluation: Callable[[EvaluationRecord], None] = lambda record: None,
     on_accept: Callable[[AcceptedPoint], None] = lambda point: None,
     should_stop: Callable[[], str | None] = lambda: None,
     replay: Sequence[StoredEvaluation] = (),
     start: Sequence[float] | None = None,
-) -> AnnealingResult:
-    """Run GSA until convergence, the evaluation limit, a stop request or too many failures.
+) -> OptimizerResult:
+    """Run the optimizer `settings.method` until convergence, its limits, a stop request or too many failures.
 
-    `on_evaluation` sees each evaluation before the annealer gets its value,
+    `on_evaluation` sees each evaluation before the optimizer gets its value,
     so a caller that stores it there never loses a simulated point.
 
-    `replay` resumes an interrupted calibration: the search is deterministic
-    for a seed, so it proposes the stored evaluations again, in order, and
-    gets their stored values without simulating; new simulations start after.
+    `replay` resumes an interrupted calibration: the optimizer is deterministic
+    for a seed, so it proposes the stored evaluations again, in order, and is
+    told their stored values without simulating; new simulations start after.
     """
+    optimizer = create_optimizer(settings, list(problem.bounds.values()),
+                                 problem.start_point() if start is None else start)
     consecutive_failures = 0
-    history: list[tuple[int, EvaluatedPoint]] = []
-    """(chain, point) of every evaluation so far, replayed ones included, for the stop within the noise."""
+    history: list[EvaluatedPoint] = []
+    """Every evaluation so far, replayed ones included, for the stop within the noise."""
 
-    def objective(proposal: Proposal) -> float:
-        nonlocal consecutive_failures
+    def within_noise() -> bool:
+        # A GSA chain is 2·D evaluations; other methods are held to the same window.
+        window = (problem.stop_within_noise_chains or 0) * 2 * len(problem.bounds)
+        if not window or len(history) <= window:
+            return False
+        earlier = [p.objective for p in history[:-window] if p.objective is not None]
+        scored = [p.objective for p in history if p.objective is not None]
+        floor = noise_floor(history, problem.lab_noise)[1]
+        return bool(earlier) and floor is not None and min(earlier) - min(scored) <= floor
+
+    while True:
+        if consecutive_failures >= problem.max_consecutive_failures:
+            optimizer.stop(f"{consecutive_failures} evaluations failed in a row")
+        reason = should_stop() or (WITHIN_NOISE if within_noise() else None)
+        if reason:
+            optimizer.stop(reason)
+        proposal = optimizer.ask()
+        if proposal is None:
+            return optimizer.result()
         if proposal.evaluation_index < len(replay):
             stored = replay[proposal.evaluation_index]
             if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) for a, b in zip(stored.x, proposal.x)):
-                raise ReplayDiverged(
-                    f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}"
-                )
-            failed = stored.objective is None
-            value = FAILED_EVALUATION_OBJECTIVE if failed else stored.objective
-            point = EvaluatedPoint(proposal.evaluation_index, {}, stored.objective, stored.replicate_noise)
+                raise ReplayDiverged(f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
+            objective, replicate_noise = stored.objective, stored.replicate_noise
         else:
             record = evaluate(problem, simulator, proposal)
             on_evaluation(record)
-            failed, value = record.failure is not None, record.value_for_optimizer
-            point = EvaluatedPoint(record.index, {}, record.objective, record.replicate_noise)
-        history.append((proposal.chain, point))
+            objective, replicate_noise = record.objective, record.replicate_noise
+        history.append(EvaluatedPoint(proposal.evaluation_index, {}, objective, replicate_noise))
+        failed = objective is None
         consecutive_failures = consecutive_failures + 1 if failed else 0
-        return value
-
-    def within_noise() -> bool:
-        chains = problem.stop_within_noise_chains
-        if not chains or not history:
-            return False
-        latest_chain = history[-1][0]
-        earlier = [p.objective for c, p in history if c <= latest_chain - chains and p.objective is not None]
-        floor = noise_floor([p for _, p in history], problem.lab_noise)[1]
-        if not earlier or floor is None:
-            return False
-        best_now = min(p.objective for _, p in history if p.objective is not None)
-        return min(earlier) - best_now <= floor
-
-    def stop_requested() -> str | None:
-        if consecutive_failures >= problem.max_consecutive_failures:
-            return f"{consecutive_failures} evaluations failed in a row"
-        return should_stop() or (WITHIN_NOISE if within_noise() else None)
-
-    return anneal(
-        objective,
-        bounds=list(problem.bounds.values()),
-        settings=settings,
-        start=problem.start_point() if start is None else start,
-        on_accept=on_accept,
-        should_stop=stop_requested,
-    )
+        accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE if failed else objective,
+                                  EvaluationStatus.FAILED if failed else EvaluationStatus.SUCCEEDED)
+        if accepted is not None:
+            on_accept(accepted)

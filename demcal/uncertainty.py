@@ -44,6 +44,7 @@ NOISE_LIKELIHOOD = "noise likelihood"
 METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
 DEFAULT_METHOD = INDISTINGUISHABLE_SET
 DEFAULT_FLOOR_MULTIPLE = 1.0
+DEFAULT_RESIDUAL_FLOOR = False
 # The model-side noise is the median over this many of the best evaluations:
 # chaos varies over the parameter space, and the interval is about the best's neighbourhood.
 NOISE_FROM_BEST_EVALUATIONS = 10
@@ -108,13 +109,16 @@ def lab_specimen_noise(lab_tests: Sequence[LabTest], objective: ObjectiveSetting
 
 
 def noise_floor(
-    points: Sequence[EvaluatedPoint], lab_noise: float | None = None
+    points: Sequence[EvaluatedPoint], lab_noise: float | None = None, residual_floor: bool = DEFAULT_RESIDUAL_FLOOR
 ) -> tuple[float | None, float | None]:
-    """(model noise, expected floor) from the evaluations so far and the lab's own scatter."""
+    """(model noise, expected floor) from the evaluations so far and the lab's own scatter; with
+    `residual_floor`, the floor is at least the best fit's own objective."""
     scored = sorted((p for p in points if p.objective is not None), key=lambda p: p.objective)
     noises = [p.replicate_noise for p in scored if p.replicate_noise is not None]
     model_noise = statistics.median(noises[:NOISE_FROM_BEST_EVALUATIONS]) if noises else None
     known = [n for n in (model_noise, lab_noise) if n is not None]
+    if residual_floor and scored:
+        known.append(scored[0].objective)
     return model_noise, max(known) if known else None
 
 
@@ -125,11 +129,12 @@ def estimate_uncertainty(
     lab_noise: float | None = None,
     floor_multiple: float = DEFAULT_FLOOR_MULTIPLE,
     method: str = DEFAULT_METHOD,
+    residual_floor: bool = DEFAULT_RESIDUAL_FLOOR,
 ) -> Uncertainty:
     if method not in METHODS:
         raise ValueError(f"unknown interval method {method!r}; known: {', '.join(METHODS)}")
     scored = sorted((p for p in points if p.objective is not None), key=lambda p: p.objective)
-    model_noise, floor = noise_floor(scored, lab_noise)
+    model_noise, floor = noise_floor(scored, lab_noise, residual_floor)
     empty = Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor,
                         scored[0].objective if scored else None, None)
     if not scored:

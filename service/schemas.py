@@ -8,8 +8,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from demcal.annealing import AnnealingSettings
+from demcal.optimizer import OptimizerSettings
 from demcal.calibration import MIN_CURVE_POINTS
+from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import SAMPLE_PRESETS, SampleGeometry
 
@@ -18,7 +19,7 @@ MAX_TESTS = 12
 MAX_SPHERES = 200_000
 MAX_DEVIATORIC_STRESS_MPA = 10_000.0
 MAX_REPLICATES = 16
-_DEFAULTS = AnnealingSettings()
+_DEFAULTS = OptimizerSettings()
 
 # Physically admissible values, whatever the search bounds.
 PARAMETER_LIMITS: dict[str, tuple[float, float]] = {
@@ -128,7 +129,13 @@ class ObjectiveIn(StrictModel):
 
 
 class OptimizerIn(StrictModel):
-    """GSA settings; the defaults are the thesis's (section 4.1)."""
+    """The search method and its settings; the defaults are the thesis's GSA (section 4.1)."""
+
+    method: Literal[tuple(OPTIMIZERS)] = Field(
+        "gsa", description="gsa: Generalized Simulated Annealing (the thesis's, scipy's dual_annealing without local "
+        "search); tpe: Optuna's tree-structured Parzen estimator, which ranks values instead of comparing them and so "
+        "is less led astray by a noisy one. Settings a method does not use are ignored",
+    )
 
     visiting_q: float = Field(_DEFAULTS.visiting_q, gt=1.0, lt=3.0, description="qv")
     acceptance_q: float = Field(_DEFAULTS.acceptance_q, gt=-10_000.0, le=1.0, description="qa")
@@ -248,10 +255,12 @@ class CalibrationRequest(StrictModel):
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
 
     def to_stored(self) -> dict:
-        """The request as the worker reads it: the sample's sizes and the evaluation limit made explicit."""
+        """The request as the worker reads it: the sample's sizes, the evaluation limit and GSA's sampler made
+        explicit."""
         stored = self.model_dump(mode="json")
         stored["sample"] = self.sample.resolved()
         stored["optimizer"]["max_evaluations"] = self.max_evaluations()
+        stored["optimizer"]["visiting_distribution"] = _DEFAULTS.visiting_distribution
         return stored
 
 
@@ -460,9 +469,9 @@ class EvaluationOut(BaseModel):
     run: int
     run_index: int
     """Order within its run."""
-    chain: int
-    """Markov chain (temperature step) of the annealing; 0 is the start point."""
-    temperature: float
+    optimizer_fields: dict[str, float]
+    """The optimizer's own bookkeeping: GSA's Markov chain (0 is the start point) and visiting temperature;
+    TPE's trial number."""
     parameters: dict[str, float]
     microparameters: dict[str, float]
     r2: float | None
@@ -486,8 +495,7 @@ class AcceptedPointOut(BaseModel):
     index: int
     run: int
     evaluation_index: int
-    chain: int
-    temperature: float
+    optimizer_fields: dict[str, float]
     r2: float
     parameters: dict[str, float]
 

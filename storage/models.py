@@ -109,8 +109,8 @@ class Evaluation(Base):
     run: Mapped[int] = mapped_column(Integer, default=0)
     run_index: Mapped[int] = mapped_column(Integer)
     """Order within its run: what a resumed search replays."""
-    chain: Mapped[int] = mapped_column(Integer)
-    temperature: Mapped[float] = mapped_column(Float)
+    optimizer_fields: Mapped[dict] = mapped_column(JSON, default=dict)
+    """The optimizer's own bookkeeping for this proposal: GSA's chain and temperature, TPE's trial."""
     parameters: Mapped[dict] = mapped_column(JSON)
     microparameters: Mapped[dict] = mapped_column(JSON)
     objective: Mapped[float | None] = mapped_column(Float)
@@ -140,8 +140,7 @@ class AcceptedPoint(Base):
     run: Mapped[int] = mapped_column(Integer, default=0)
     evaluation_index: Mapped[int] = mapped_column(Integer)
     """The evaluation's `index` (calibration-wide)."""
-    chain: Mapped[int] = mapped_column(Integer)
-    temperature: Mapped[float] = mapped_column(Float)
+    optimizer_fields: Mapped[dict] = mapped_column(JSON, default=dict)
     objective: Mapped[float] = mapped_column(Float)
     parameters: Mapped[dict] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)

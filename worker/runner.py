@@ -12,8 +12,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from demcal import sensitivity
-from demcal.annealing import AcceptedPoint as AcceptedPointRecord
-from demcal.annealing import AnnealingSettings
+from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
+from demcal.optimizer import OptimizerSettings
 from demcal.calibration import (
     FAILED_EVALUATION_OBJECTIVE,
     CalibrationProblem,
@@ -58,12 +58,12 @@ _SUCCESS_REASONS = {
 @dataclass(frozen=True)
 class Job:
     problem: CalibrationProblem
-    settings: AnnealingSettings
+    settings: OptimizerSettings
     sample: SampleGeometry
     independent_runs: int
     random_starts: bool
 
-    def run_settings(self, run: int) -> AnnealingSettings:
+    def run_settings(self, run: int) -> OptimizerSettings:
         return replace(self.settings, seed=self.settings.seed + run)
 
     def run_start(self, run: int) -> list[float]:
@@ -109,7 +109,10 @@ def job_from_request(request: dict) -> Job:
         stop_within_noise_chains=request["optimizer"].get("stop_within_noise_chains"),
     )
     optimizer = request["optimizer"]
-    settings = AnnealingSettings(
+    settings = OptimizerSettings(
+        method=optimizer.get("method", "gsa"),
+        # Requests stored before demcal sampled GSA's visits as scipy does keep their sampler, to replay.
+        visiting_distribution=optimizer.get("visiting_distribution", "student_t_legacy"),
         visiting_q=optimizer["visiting_q"],
         acceptance_q=optimizer["acceptance_q"],
         initial_temperature=optimizer["initial_temperature"],
@@ -148,8 +151,7 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
         calibration_id=calibration_id,
         run=run,
         run_index=record.index,
-        chain=record.chain,
-        temperature=record.temperature,
+        optimizer_fields=record.optimizer_fields,
         parameters=record.parameters,
         microparameters=record.microparameters,
         objective=record.objective,
@@ -257,7 +259,7 @@ def run_calibration(
                         Evaluation.run_index == point.evaluation_index))
                 queue.store_accepted_point(sessions, AcceptedPoint(
                     calibration_id=calibration_id, run=run, evaluation_index=evaluation_index,
-                    chain=point.chain, temperature=point.temperature, objective=point.objective,
+                    optimizer_fields=point.fields, objective=point.objective,
                     parameters=dict(zip(names, point.x)),
                 ))
 

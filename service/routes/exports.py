@@ -81,14 +81,17 @@ def intervals_csv(calibration_id: CalibrationId, session: SessionDep, team: Team
 def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])
+    evaluations = jobs.all_evaluations(session, calibration_id)
+    fields = optimizer_field_names(e.optimizer_fields for e in evaluations)
     rows = []
-    for e in jobs.all_evaluations(session, calibration_id):
+    for e in evaluations:
         per_test = [t["r2"] for t in e.tests]
-        rows.append([e.index, e.run, e.run_index, e.chain, e.temperature, *(e.parameters[n] for n in names),
+        rows.append([e.index, e.run, e.run_index, *(e.optimizer_fields.get(f) for f in fields),
+                     *(e.parameters[n] for n in names),
                      e.objective, e.replicate_noise, *per_test, e.status, e.failure_reason or "",
                      round(e.duration_s, 3)])
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
-                ["index", "run", "run_index", "markov_chain", "temperature", *names, "r2", "replicate_noise_r2",
+                ["index", "run", "run_index", *fields, *names, "r2", "replicate_noise_r2",
                  *test_columns(calibration.request["tests"]), "status", "failure_reason", "duration_s"], rows)
 
 
@@ -108,10 +111,17 @@ def test_columns(tests: list[dict]) -> list[str]:
 def accepted_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])
-    rows = [[p.index, p.run, p.evaluation_index, p.chain, p.temperature, *(p.parameters[n] for n in names), p.objective]
-            for p in jobs.accepted_points(session, calibration_id)]
+    points = jobs.accepted_points(session, calibration_id)
+    fields = optimizer_field_names(p.optimizer_fields for p in points)
+    rows = [[p.index, p.run, p.evaluation_index, *(p.optimizer_fields.get(f) for f in fields),
+             *(p.parameters[n] for n in names), p.objective] for p in points]
     return _csv(f"calibration-{calibration_id}-accepted.csv",
-                ["index", "run", "evaluation_index", "markov_chain", "temperature", *names, "r2"], rows)
+                ["index", "run", "evaluation_index", *fields, *names, "r2"], rows)
+
+
+def optimizer_field_names(all_fields) -> list[str]:
+    """The optimizer's own columns (GSA: chain, temperature), in the order first met."""
+    return list(dict.fromkeys(name for fields in all_fields for name in fields))
 
 
 @router.get("/{calibration_id}/best/curves.csv", summary="Lab and best simulated curves as CSV",

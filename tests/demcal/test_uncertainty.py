@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from demcal.annealing import AnnealingSettings
+from demcal.optimizer import OptimizerSettings
 from demcal.calibration import WITHIN_NOISE, CalibrationProblem, calibrate
 from demcal.curves import LabTest
 from demcal.objective import pairwise_r2
@@ -94,7 +94,7 @@ def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
     lab = [LabTest(p, analytic_curves(truth, p, 2)) for p in (1.0, 5.0)]
     problem = CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2)
     records = []
-    calibrate(problem, FakeSimulator(), AnnealingSettings(max_evaluations=120, target_objective=0.0), records.append)
+    calibrate(problem, FakeSimulator(), OptimizerSettings(max_evaluations=120, target_objective=0.0), records.append)
     points = [EvaluatedPoint(r.index, r.parameters, r.objective, r.replicate_noise) for r in records]
     for method in METHODS:
         widths = []
@@ -115,7 +115,7 @@ def test_a_calibration_may_stop_once_its_best_stays_within_the_noise():
     lab = [LabTest(p, analytic_curves(truth, p, 3)) for p in (1.0, 5.0)]
     problem = CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2,
                                  stop_within_noise_chains=3)
-    settings = AnnealingSettings(max_evaluations=400, target_objective=0.0)
+    settings = OptimizerSettings(max_evaluations=400, target_objective=0.0)
     result = calibrate(problem, FakeSimulator(), settings)
     assert result.stop_reason == WITHIN_NOISE and result.evaluations < 400
     never = calibrate(CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2),

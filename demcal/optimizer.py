@@ -1,0 +1,185 @@
+"""The seam between the calibration loop and a search method: ask for a point, tell its objective.
+
+In the style of Optuna's ask-and-tell interface. The loop (`demcal.calibration`)
+knows a search method only through `Optimizer`; GSA (`demcal.annealing`) and
+TPE (`demcal.tpe`) implement it. Both are deterministic for a seed, so an
+interrupted calibration rebuilds its optimizer by replay: told the stored
+values in order, it asks the same points again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Callable, Generator, Protocol, Sequence
+
+import numpy as np
+
+
+class EvaluationStatus(StrEnum):
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    """The simulation failed: the optimizer is told a penalty value."""
+    STOPPED_EARLY = "stopped_early"
+    """The simulations were stopped once the value was known to be no better than the bound it is told."""
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """One set of settings for every method; each method reads the fields it knows.
+
+    The defaults are the thesis's GSA (section 4.1)."""
+
+    method: str = "gsa"
+    seed: int = 419303
+    target_objective: float = 2.0e-4
+    max_evaluations: int = 1000
+    # GSA
+    visiting_q: float = 2.2
+    acceptance_q: float = -5.0
+    initial_temperature: float = 10.0
+    max_chains: int = 120
+    restart_temperature_ratio: float = 2.0e-5
+    visiting_distribution: str = "tsallis"
+    """"tsallis" (scipy's); "student_t_legacy" replays calibrations stored before demcal sampled as scipy does."""
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A point the optimizer asks to evaluate, and where in its own search it is."""
+
+    evaluation_index: int
+    x: tuple[float, ...]
+    fields: dict[str, float] = field(default_factory=dict)
+    """The optimizer's own bookkeeping, stored with the evaluation: GSA's chain and temperature."""
+
+
+@dataclass(frozen=True)
+class AcceptedPoint:
+    """A point the optimizer moved to: GSA's accepted moves; for other methods, each new best."""
+
+    evaluation_index: int
+    x: tuple[float, ...]
+    objective: float
+    fields: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class OptimizerResult:
+    best_x: tuple[float, ...]
+    best_objective: float
+    evaluations: int
+    stop_reason: str
+    """'converged', 'max_evaluations', the method's own end ('max_chains') or the reason the loop stopped it."""
+
+
+class Optimizer(Protocol):
+    def ask(self) -> Proposal | None:
+        """The next point to evaluate; None once the search has ended (`result().stop_reason` says why)."""
+
+    def tell(self, proposal: Proposal, objective: float,
+             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> AcceptedPoint | None:
+        """The objective of the point last asked (for STOPPED_EARLY, a lower bound of it); the accepted point,
+        if the optimizer moved there."""
+
+    def rejection_bound(self, proposal: Proposal) -> float | None:
+        """An objective at or above which the pending proposal is certainly neither accepted nor a new best, so
+        that its simulations may stop once a lower bound reaches it; None when every value informs the search."""
+
+    def stop(self, reason: str) -> None:
+        """End the search from outside (cancel, shutdown, too many failures)."""
+
+    def result(self) -> OptimizerResult: ...
+
+
+class SequentialOptimizer:
+    """What every method shares: one proposal at a time, the best so far, the target and the evaluation limit.
+
+    A method writes `_search`, a generator that yields (x, fields) and is sent each value."""
+
+    def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings):
+        self.lower = np.array([b[0] for b in bounds], dtype=float)
+        self.upper = np.array([b[1] for b in bounds], dtype=float)
+        if np.any(self.lower >= self.upper):
+            raise ValueError("every lower bound must be below its upper bound")
+        self.settings = settings
+        self.evaluations = 0
+        self.best_x: tuple[float, ...] | None = None
+        self.best_objective = math.inf
+        self._stop_reason: str | None = None
+        self._pending: Proposal | None = None
+        self._accepted = False
+        self._steps = self._search()
+        self._next = self._advance(None)
+
+    def _search(self) -> Generator[tuple[np.ndarray, dict], float, None]:
+        raise NotImplementedError
+
+    def _advance(self, value: float | None):
+        try:
+            return next(self._steps) if value is None else self._steps.send(value)
+        except StopIteration:
+            return None
+
+    def ask(self) -> Proposal | None:
+        if self._pending is not None:
+            raise RuntimeError(f"evaluation {self._pending.evaluation_index} was asked and not told")
+        if self._stop_reason is None and self.evaluations >= self.settings.max_evaluations:
+            self._stop_reason = "max_evaluations"
+        if self._stop_reason is None and self._next is None:
+            self._stop_reason = self._natural_end
+        if self._stop_reason is not None:
+            return None
+        x, fields = self._next
+        self._pending = Proposal(self.evaluations, tuple(float(v) for v in x), dict(fields))
+        return self._pending
+
+    def tell(self, proposal: Proposal, objective: float,
+             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> AcceptedPoint | None:
+        if self._pending is None or proposal.evaluation_index != self._pending.evaluation_index:
+            raise RuntimeError(f"evaluation {proposal.evaluation_index} was not the one asked")
+        self._pending = None
+        self.evaluations += 1
+        if objective < self.best_objective:
+            self.best_objective, self.best_x = float(objective), proposal.x
+        if self.best_objective <= self.settings.target_objective:
+            self._stop_reason = "converged"
+            return None
+        self._accepted = False
+        self._next = self._advance(float(objective))
+        if not self._accepted:
+            return None
+        return AcceptedPoint(proposal.evaluation_index, proposal.x, float(objective), proposal.fields)
+
+    def rejection_bound(self, proposal: Proposal) -> float | None:
+        return None
+
+    def stop(self, reason: str) -> None:
+        self._stop_reason = self._stop_reason or reason
+
+    _natural_end = "search ended"
+
+    def result(self) -> OptimizerResult:
+        best_x = self.best_x if self.best_x is not None else tuple(float(v) for v in self.lower * np.nan)
+        return OptimizerResult(best_x, float(self.best_objective), self.evaluations,
+                               self._stop_reason or "not finished")
+
+
+def minimize(
+    optimizer: Optimizer,
+    objective: Callable[[Proposal], float],
+    on_accept: Callable[[AcceptedPoint], None] = lambda point: None,
+    should_stop: Callable[[], str | None] = lambda: None,
+) -> OptimizerResult:
+    """Ask, evaluate, tell, until the optimizer ends or `should_stop` (asked before every evaluation) says why."""
+    while True:
+        reason = should_stop()
+        if reason:
+            optimizer.stop(reason)
+        proposal = None if reason else optimizer.ask()
+        if proposal is None:
+            return optimizer.result()
+        accepted = optimizer.tell(proposal, objective(proposal))
+        if accepted is not None:
+            on_accept(accepted)
