@@ -136,6 +136,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="simulate every test on this many packings (≥ 2 gives intervals)")
     submit.add_argument("--max-evaluations", type=int)
     submit.add_argument("--seed", type=int)
+    submit.add_argument("--method", choices=["gsa", "tpe"], default="gsa",
+                        help="the optimizer: GSA (the thesis's) or TPE (Optuna's)")
     submit.add_argument("--name")
     for name in ("status", "watch"):
         command = commands.add_parser(name, help="show a calibration" if name == "status" else "follow it to its end")
@@ -155,6 +157,7 @@ def main(argv: list[str] | None = None) -> None:
     with httpx.Client(base_url=args.url, timeout=60.0, headers={"X-API-Key": args.api_key}) as client:
         if args.command == "submit":
             optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed)) if v}
+            optimizer["method"] = args.method
             job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,
                    "sample": {"preset": args.preset, "replicates": args.replicates}}
             if args.name:

@@ -17,14 +17,15 @@ def cli(client, monkeypatch, api_keys):
     return main
 
 
-def test_submit_watch_and_download_results(cli, sessions, valid_request, tmp_path, capsys):
+def test_submit_watch_and_download_results(cli, client, sessions, valid_request, tmp_path, capsys):
     for test in valid_request["tests"]:
         write_curves_csv(tmp_path / f"lab_{test['confining_pressure_mpa']:g}MPa.csv", test)
     cli(["submit", str(tmp_path / "lab_1MPa.csv"), str(tmp_path / "lab_5MPa.csv"), "--free", "em:5:120:38.9",
          "--free", "phi_b:10:50", "--fixed", "c=40", "--preset", "tiny", "--max-evaluations", "4",
-         "--replicates", "2"])
+         "--replicates", "2", "--method", "tpe"])
     assert "calibration 1 queued" in capsys.readouterr().out
     run_next(sessions, FakeSimulator())
+    assert "trial" in client.get("/calibrations/1/evaluations").json()["items"][0]["optimizer_fields"]  # TPE ran
     cli(["watch", "1"])
     assert "#1 succeeded [" + "#" * 30 + "], 4/4 evaluations, best R2" in capsys.readouterr().out
     cli(["results", "1", "--out", str(tmp_path / "report")])

@@ -166,3 +166,25 @@ def test_a_calibration_on_two_replicate_packings_against_a_held_out_specimen(run
         assert uncertainty["reason"] is None and uncertainty["expected_floor"] > 0
         assert set(uncertainty["intervals"]) == {"em_gpa", "phi_b_deg"}
         assert calibration["best_evaluation_index"] in uncertainty["indistinguishable"]
+
+
+def test_a_tpe_calibration_end_to_end(running_service, synthetic_lab_tests):
+    url, api_key, tmp_path = running_service
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
+        location = client.post("/calibrations", json={
+            "tests": [synthetic_lab_tests[5.0]],
+            "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
+                           "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
+            "optimizer": {"method": "tpe", "max_evaluations": 3},
+            "sample": {"preset": "tiny"},
+        }).raise_for_status().headers["location"]
+        deadline = time.monotonic() + 600
+        while (calibration := client.get(location).json())["status"] in ("queued", "running"):
+            assert time.monotonic() < deadline
+            time.sleep(1.0)
+        assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
+        evaluations = client.get(f"{location}/evaluations").json()["items"]
+        assert [e["optimizer_fields"]["trial"] for e in evaluations] == [0, 1, 2]
+        assert evaluations[0]["parameters"] == {"em_gpa": 38.9, "phi_b_deg": 31.4}
+        assert all(e["r2"] > 0 and e["tests"][0]["diagnostics"]["bonds_at_loading_start"] > 0 for e in evaluations)
+        assert client.get(f"{location}/best").json()["r2"] == min(e["r2"] for e in evaluations)

@@ -160,7 +160,7 @@ async function newView() {
     event.preventDefault();
     const form = new FormData(event.target);
     const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
-    const job = { parameters: {}, fixed: {}, optimizer: {}, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
+    const job = { parameters: {}, fixed: {}, optimizer: { method: form.get("method") || "gsa" }, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
                   sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };

@@ -333,3 +333,19 @@ def test_a_calibration_may_stop_within_the_noise_and_says_so(client, sessions, v
     summary = client.get(f"/calibrations/{calibration_id}").json()
     assert summary["status"] == "succeeded" and summary["evaluations_done"] < 300
     assert summary["status_reason"].startswith("stopped within the noise")
+
+
+def test_tpe_runs_k_independent_runs_and_the_page_data_reads_its_fields(client, sessions, valid_request):
+    valid_request["optimizer"].update(method="tpe", max_evaluations=8, independent_runs=2, random_starts=True)
+    calibration_id = submit(client, valid_request)
+    _, status = run_next(sessions, FakeSimulator())
+    assert status == "succeeded"
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert [r["evaluations_done"] for r in summary["runs"]] == [8, 8]
+    assert summary["runs"][0]["start"] != summary["runs"][1]["start"]
+    evaluations = client.get(f"/calibrations/{calibration_id}/evaluations", params={"limit": 500}).json()["items"]
+    assert sorted(e["optimizer_fields"]["trial"] for e in evaluations if e["run"] == 1) == list(range(8))
+    accepted = client.get(f"/calibrations/{calibration_id}/accepted").json()
+    assert accepted and all("trial" in a["optimizer_fields"] for a in accepted)
+    header = client.get(f"/calibrations/{calibration_id}/evaluations.csv").text.splitlines()[0].split(",")
+    assert header[:4] == ["index", "run", "run_index", "trial"]

@@ -1,0 +1,93 @@
+"""Every optimizer behind the protocol, on the analytic fake: bounds, start, seeds, limits, resume by replay."""
+
+import pytest
+
+from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
+from demcal.optimizer import EvaluationStatus, OptimizerSettings
+from demcal.optimizers import OPTIMIZERS, create_optimizer
+from demcal.parameters import complete_microparameters
+from tests.fakes import FakeSimulator, lab_tests
+
+TRUTH = complete_microparameters({})
+BOUNDS = {"em_gpa": (5.0, 120.0), "phi_b_deg": (10.0, 50.0), "t_mpa": (1.0, 15.0)}
+START = {"em_gpa": 38.9, "phi_b_deg": 31.4, "t_mpa": 9.0}
+
+
+def problem():
+    return CalibrationProblem(lab_tests(TRUTH), BOUNDS, START)
+
+
+@pytest.mark.parametrize("method", sorted(OPTIMIZERS))
+def test_starts_where_told_stays_in_bounds_and_stops_at_the_limit(method):
+    records = []
+    result = calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=30,
+                                                                     target_objective=0.0), records.append)
+    assert (result.stop_reason, result.evaluations, len(records)) == ("max_evaluations", 30, 30)
+    assert records[0].parameters == START
+    for record in records:
+        for name, (low, high) in BOUNDS.items():
+            assert low <= record.parameters[name] <= high
+    assert result.best_objective == min(r.objective for r in records)
+
+
+@pytest.mark.parametrize("method", sorted(OPTIMIZERS))
+def test_the_same_seed_gives_the_same_search_and_another_seed_another(method):
+    def visits(seed):
+        records = []
+        calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, seed=seed, max_evaluations=25,
+                                                                target_objective=0.0), records.append)
+        return [tuple(r.parameters.values()) for r in records]
+
+    assert visits(4) == visits(4) != visits(5)
+
+
+@pytest.mark.parametrize("method", sorted(OPTIMIZERS))
+def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(method):
+    settings = OptimizerSettings(method=method, max_evaluations=36, target_objective=0.0)
+    full, accepted_full = [], []
+    uninterrupted = calibrate(problem(), FakeSimulator(), settings, full.append, accepted_full.append)
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective) for r in full[:20]]
+    simulator, resumed_records, accepted_resumed = FakeSimulator(), [], []
+    resumed = calibrate(problem(), simulator, settings, resumed_records.append, accepted_resumed.append,
+                        replay=stored)
+    assert len(simulator.calls) == 16
+    assert [r.parameters for r in resumed_records] == [r.parameters for r in full[20:]]
+    assert resumed == uninterrupted and accepted_resumed == accepted_full
+
+
+@pytest.mark.parametrize("method", sorted(OPTIMIZERS))
+def test_finds_its_way_down_on_the_fake(method):
+    records = []
+    calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=80, target_objective=0.0),
+              records.append)
+    assert min(r.objective for r in records) < records[0].objective / 10
+
+
+def test_tpe_reports_each_new_best_as_its_accepted_point_and_its_trial_number():
+    optimizer = create_optimizer(OptimizerSettings(method="tpe", target_objective=-1.0), list(BOUNDS.values()))
+    best, accepted = float("inf"), []
+    for value in (5.0, 7.0, 3.0, 3.5, 1.0):
+        proposal = optimizer.ask()
+        assert proposal.fields == {"trial": proposal.evaluation_index}
+        point = optimizer.tell(proposal, value)
+        if value < best:
+            best = value
+            assert point is not None and point.objective == value
+        else:
+            assert point is None
+    assert optimizer.rejection_bound(optimizer.ask()) is None  # every value informs TPE
+
+
+def test_an_unknown_method_names_the_known_ones():
+    with pytest.raises(ValueError, match="known: gsa, tpe"):
+        create_optimizer(OptimizerSettings(method="random"), list(BOUNDS.values()))
+
+
+def test_an_optimizer_must_be_told_the_point_it_asked():
+    optimizer = create_optimizer(OptimizerSettings(), list(BOUNDS.values()))
+    proposal = optimizer.ask()
+    with pytest.raises(RuntimeError, match="was asked and not told"):
+        optimizer.ask()
+    optimizer.tell(proposal, 1.0, EvaluationStatus.FAILED)
+    with pytest.raises(RuntimeError, match="not the one asked"):
+        optimizer.tell(proposal, 1.0)
