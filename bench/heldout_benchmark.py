@@ -42,10 +42,10 @@ from bench.heldout import (  # noqa: E402
     truth_microparameters,
 )
 from bench.simulation_cache import CachedSimulations  # noqa: E402
-from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import LabTest  # noqa: E402
 from demcal.objective import ObjectiveSettings  # noqa: E402
+from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.uncertainty import (  # noqa: E402
     DEFAULT_FLOOR_MULTIPLE,

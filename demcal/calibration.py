@@ -16,14 +16,6 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from demcal.optimizer import (
-    AcceptedPoint,
-    EvaluationStatus,
-    OptimizerResult,
-    OptimizerSettings,
-    Proposal,
-)
-from demcal.optimizers import create_optimizer
 from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.objective import (
     CurvesDoNotOverlap,
@@ -33,6 +25,14 @@ from demcal.objective import (
     pairwise_r2,
     score_test,
 )
+from demcal.optimizer import (
+    AcceptedPoint,
+    EvaluationStatus,
+    OptimizerResult,
+    OptimizerSettings,
+    Proposal,
+)
+from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
 from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, noise_floor
 

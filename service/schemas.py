@@ -8,8 +8,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from demcal.optimizer import OptimizerSettings
 from demcal.calibration import MIN_CURVE_POINTS
+from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import SAMPLE_PRESETS, SampleGeometry

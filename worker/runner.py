@@ -12,20 +12,20 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from demcal import sensitivity
-from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
-from demcal.optimizer import OptimizerSettings
 from demcal.calibration import (
     FAILED_EVALUATION_OBJECTIVE,
+    WITHIN_NOISE,
     CalibrationProblem,
     EvaluationRecord,
     ReplayDiverged,
     Simulator,
-    WITHIN_NOISE,
     StoredEvaluation,
     calibrate,
 )
 from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.objective import ObjectiveSettings
+from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
+from demcal.optimizer import OptimizerSettings
 from demcal.presets import SampleGeometry
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
 from storage import queue

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from scipy.optimize._dual_annealing import EnergyState, ObjectiveFunWrapper, StrategyChain, VisitingDistribution
+from scipy.optimize._dual_annealing import EnergyState, StrategyChain, VisitingDistribution
 from scipy.stats import ks_2samp
 
 from demcal.annealing import (

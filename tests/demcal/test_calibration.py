@@ -1,12 +1,12 @@
 import pytest
 
-from demcal.optimizer import OptimizerSettings
 from demcal.calibration import (
     FAILED_EVALUATION_OBJECTIVE,
     CalibrationProblem,
     StoredEvaluation,
     calibrate,
 )
+from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters, to_simulator_microparameters
 from tests.fakes import FakeSimulator, lab_tests
 

@@ -65,7 +65,7 @@ def test_finds_its_way_down_on_the_fake(method):
 
 def test_tpe_reports_each_new_best_as_its_accepted_point_and_its_trial_number():
     optimizer = create_optimizer(OptimizerSettings(method="tpe", target_objective=-1.0), list(BOUNDS.values()))
-    best, accepted = float("inf"), []
+    best = float("inf")
     for value in (5.0, 7.0, 3.0, 3.5, 1.0):
         proposal = optimizer.ask()
         assert proposal.fields == {"trial": proposal.evaluation_index}

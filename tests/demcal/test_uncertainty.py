@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from demcal.optimizer import OptimizerSettings
 from demcal.calibration import WITHIN_NOISE, CalibrationProblem, calibrate
 from demcal.curves import LabTest
 from demcal.objective import pairwise_r2
+from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
 from demcal.uncertainty import (
     METHODS,
