@@ -136,6 +136,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="simulate every test on this many packings (≥ 2 gives intervals)")
     submit.add_argument("--max-evaluations", type=int)
     submit.add_argument("--seed", type=int)
+    submit.add_argument("--local-evaluations", type=int, default=0,
+                        help="after the search, evaluate this many points around its best, for the intervals")
     submit.add_argument("--method", choices=["gsa", "tpe"], default="gsa",
                         help="the optimizer: GSA (the thesis's) or TPE (Optuna's)")
     submit.add_argument("--name")
@@ -159,7 +161,8 @@ def main(argv: list[str] | None = None) -> None:
             optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed)) if v}
             optimizer["method"] = args.method
             job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,
-                   "sample": {"preset": args.preset, "replicates": args.replicates}}
+                   "sample": {"preset": args.preset, "replicates": args.replicates},
+                   "uncertainty": {"local_evaluations": args.local_evaluations}}
             if args.name:
                 job["name"] = args.name
             form = {"job": json.dumps(job)}

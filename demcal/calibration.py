@@ -34,7 +34,7 @@ from demcal.optimizer import (
 )
 from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
-from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, noise_floor
+from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design, noise_floor
 
 # What the annealer is told about an evaluation whose simulation failed. Any
 # curve worth keeping scores far below it (R2 ≈ 1 already means the simulated
@@ -99,6 +99,9 @@ class CalibrationProblem:
     stop_within_noise_chains: int | None = None
     """Stop once the best objective has improved by no more than the expected floor (demcal.uncertainty) over
     this many Markov chains; None never stops for it."""
+    local_evaluations: int = 0
+    """After the search: this many evaluations around its best (`demcal.uncertainty.local_design`), so that the
+    interval rests on the best's neighbourhood; 0 evaluates none."""
 
     @cached_property
     def lab_noise(self) -> float | None:
@@ -245,15 +248,7 @@ def calibrate(
         floor = noise_floor(history, problem.lab_noise)[1]
         return bool(earlier) and floor is not None and min(earlier) - min(scored) <= floor
 
-    while True:
-        if consecutive_failures >= problem.max_consecutive_failures:
-            optimizer.stop(f"{consecutive_failures} evaluations failed in a row")
-        reason = should_stop() or (WITHIN_NOISE if within_noise() else None)
-        if reason:
-            optimizer.stop(reason)
-        proposal = optimizer.ask()
-        if proposal is None:
-            return optimizer.result()
+    def simulate_or_replay(proposal: Proposal) -> float | None:
         if proposal.evaluation_index < len(replay):
             stored = replay[proposal.evaluation_index]
             if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) for a, b in zip(stored.x, proposal.x)):
@@ -264,9 +259,36 @@ def calibrate(
             on_evaluation(record)
             objective, replicate_noise = record.objective, record.replicate_noise
         history.append(EvaluatedPoint(proposal.evaluation_index, {}, objective, replicate_noise))
+        return objective
+
+    while True:
+        if consecutive_failures >= problem.max_consecutive_failures:
+            optimizer.stop(f"{consecutive_failures} evaluations failed in a row")
+        reason = should_stop() or (WITHIN_NOISE if within_noise() else None)
+        if reason:
+            optimizer.stop(reason)
+        proposal = optimizer.ask()
+        if proposal is None:
+            break
+        objective = simulate_or_replay(proposal)
         failed = objective is None
         consecutive_failures = consecutive_failures + 1 if failed else 0
         accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE if failed else objective,
                                   EvaluationStatus.FAILED if failed else EvaluationStatus.SUCCEEDED)
         if accepted is not None:
             on_accept(accepted)
+    result = optimizer.result()
+    if not problem.local_evaluations or result.stop_reason not in SEARCH_ENDS or result.best_objective >= \
+            FAILED_EVALUATION_OBJECTIVE:
+        return result
+    design = local_design(result.best_x, list(problem.bounds.values()), problem.local_evaluations, settings.seed)
+    for k, x in enumerate(design):
+        reason = should_stop()
+        if reason:
+            return replace(result, stop_reason=reason)
+        simulate_or_replay(Proposal(result.evaluations + k, x, {"local": k}))
+    return result
+
+
+SEARCH_ENDS = ("converged", "max_evaluations", "max_chains", WITHIN_NOISE)
+"""How a search may end and still be followed by its local exploration (a stop request is not one)."""

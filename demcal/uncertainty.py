@@ -48,6 +48,8 @@ DEFAULT_RESIDUAL_FLOOR = False
 # The model-side noise is the median over this many of the best evaluations:
 # chaos varies over the parameter space, and the interval is about the best's neighbourhood.
 NOISE_FROM_BEST_EVALUATIONS = 10
+# The local exploration samples best ± this share of each bound's width.
+LOCAL_BOX_FRACTION = 0.15
 # An interval wider than this share of its bounds says the data do not pin the parameter.
 WIDE_INTERVAL_SHARE = 0.5
 
@@ -95,6 +97,21 @@ class Uncertainty:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def local_design(best: Sequence[float], bounds: Sequence[tuple[float, float]], evaluations: int, seed: int,
+                 box_fraction: float = LOCAL_BOX_FRACTION) -> list[tuple[float, ...]]:
+    """A Latin hypercube of `evaluations` points in best ± box_fraction × each bound's width (clipped to the
+    bounds), drawn from the seed: the best's neighbourhood, which a global search visits too sparsely for the
+    indistinguishable set to mean much (measured: after 15 GSA evaluations the set was the best alone)."""
+    rng = np.random.default_rng([seed, 7])
+    points = np.empty((evaluations, len(bounds)))
+    for j, (centre, (low, high)) in enumerate(zip(best, bounds, strict=True)):
+        half = box_fraction * (high - low)
+        lower, upper = max(low, centre - half), min(high, centre + half)
+        strata = (rng.permutation(evaluations) + rng.uniform(size=evaluations)) / evaluations
+        points[:, j] = lower + strata * (upper - lower)
+    return [tuple(float(v) for v in row) for row in points]
 
 
 def lab_specimen_noise(lab_tests: Sequence[LabTest], objective: ObjectiveSettings = ObjectiveSettings()) -> float | None:

@@ -13,12 +13,16 @@ from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import SAMPLE_PRESETS, SampleGeometry
+from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
+from demcal.uncertainty import DEFAULT_METHOD as DEFAULT_UNCERTAINTY_METHOD
+from demcal.uncertainty import METHODS as UNCERTAINTY_METHODS
 
 MAX_POINTS_PER_TEST = 20_000
 MAX_TESTS = 12
 MAX_SPHERES = 200_000
 MAX_DEVIATORIC_STRESS_MPA = 10_000.0
 MAX_REPLICATES = 16
+MAX_LOCAL_EVALUATIONS = 200
 _DEFAULTS = OptimizerSettings()
 
 # Physically admissible values, whatever the search bounds.
@@ -160,6 +164,23 @@ class OptimizerIn(StrictModel):
     )
 
 
+class UncertaintyIn(StrictModel):
+    """How the finished calibration's interval per parameter is found (demcal.uncertainty; its coverage of the
+    truth is measured in docs/benchmarks.md)."""
+
+    method: Literal[tuple(UNCERTAINTY_METHODS)] = Field(
+        DEFAULT_UNCERTAINTY_METHOD, description="indistinguishable set: the range of the evaluated points whose R2 is "
+        "within floor_multiple × the expected floor of the best; noise likelihood: mean ± 2 sd of all evaluated "
+        "points weighted by exp(−ΔR2 / (floor_multiple × floor))",
+    )
+    floor_multiple: float = Field(DEFAULT_FLOOR_MULTIPLE, gt=0.0, le=100.0)
+    local_evaluations: int = Field(
+        0, ge=0, le=MAX_LOCAL_EVALUATIONS, description="after the search, this many evaluations in a Latin "
+        "hypercube around its best (± 15 % of each bound's width), so that the interval rests on the best's "
+        "neighbourhood, which a global search visits sparsely",
+    )
+
+
 class SampleIn(StrictModel):
     """A named preset, or an explicit prism (all three sizes, in mm)."""
 
@@ -228,6 +249,7 @@ class CalibrationRequest(StrictModel):
     )
     optimizer: OptimizerIn = Field(default_factory=OptimizerIn)
     objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
+    uncertainty: UncertaintyIn = Field(default_factory=UncertaintyIn)
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
 
     @field_validator("parameters", "fixed")
@@ -251,7 +273,7 @@ class CalibrationRequest(StrictModel):
         return len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
 
     def max_evaluations(self) -> int:
-        """Per run."""
+        """Per run, the local exploration after the search not included."""
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
 
     def to_stored(self) -> dict:

@@ -62,6 +62,8 @@ class Job:
     sample: SampleGeometry
     independent_runs: int
     random_starts: bool
+    uncertainty: dict
+    """How the interval is found: the request's `uncertainty` (method, floor_multiple)."""
 
     def run_settings(self, run: int) -> OptimizerSettings:
         return replace(self.settings, seed=self.settings.seed + run)
@@ -83,6 +85,11 @@ def lab_tests_from_request(request: dict) -> list[LabTest]:
 def objective_from_request(request: dict) -> ObjectiveSettings:
     # Jobs stored before the objective was a choice have none: the thesis's R2.
     return ObjectiveSettings(**request.get("objective", {}))
+
+
+def uncertainty_from_request(request: dict) -> dict:
+    # Jobs stored before the interval was a choice have none: the defaults.
+    return request.get("uncertainty", {})
 
 
 def replicates_from_request(request: dict) -> int:
@@ -107,6 +114,7 @@ def job_from_request(request: dict) -> Job:
         objective=objective_from_request(request),
         replicates=replicates_from_request(request),
         stop_within_noise_chains=request["optimizer"].get("stop_within_noise_chains"),
+        local_evaluations=uncertainty_from_request(request).get("local_evaluations", 0),
     )
     optimizer = request["optimizer"]
     settings = OptimizerSettings(
@@ -121,7 +129,8 @@ def job_from_request(request: dict) -> Job:
         target_objective=optimizer["target_r2"],
         max_evaluations=optimizer["max_evaluations"],
     )
-    return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1), optimizer.get("random_starts", False))
+    return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1),
+               optimizer.get("random_starts", False), uncertainty_from_request(request))
 
 
 def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_tests: list[LabTest]) -> Evaluation:
@@ -312,7 +321,8 @@ def calibration_uncertainty(sessions: sessionmaker[Session], calibration_id: int
     """From every evaluation of every run: the runs explore the same problem."""
     points = [EvaluatedPoint(index, parameters, objective, dispersion)
               for index, parameters, objective, dispersion in queue.evaluated_points(sessions, calibration_id)]
-    return estimate_uncertainty(points, job.problem.bounds, job.problem.replicates, job.problem.lab_noise)
+    return estimate_uncertainty(points, job.problem.bounds, job.problem.replicates, job.problem.lab_noise,
+                                **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
 
 
 def run_job(

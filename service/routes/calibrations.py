@@ -70,7 +70,8 @@ async def submit_calibration(
     warnings = jobs.process_budget_warnings(job.simulations_per_evaluation(), job.optimizer.independent_runs,
                                             settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
-                                 job.max_evaluations() * job.optimizer.independent_runs, warnings)
+                                 (job.max_evaluations() + job.uncertainty.local_evaluations)
+                                 * job.optimizer.independent_runs, warnings)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
     return CalibrationCreated(id=calibration.id, status=calibration.status, url=url)

@@ -161,7 +161,8 @@ async function newView() {
     const form = new FormData(event.target);
     const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
     const job = { parameters: {}, fixed: {}, optimizer: { method: form.get("method") || "gsa" }, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
-                  sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 } };
+                  sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 },
+                  uncertainty: { method: form.get("uncertainty_method") || "indistinguishable set", local_evaluations: number("local_evaluations") ?? 0 } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
       else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from demcal.calibration import WITHIN_NOISE, CalibrationProblem, calibrate
+from demcal.calibration import WITHIN_NOISE, CalibrationProblem, StoredEvaluation, calibrate
 from demcal.curves import LabTest
 from demcal.objective import pairwise_r2
 from demcal.optimizer import OptimizerSettings
@@ -14,6 +14,7 @@ from demcal.uncertainty import (
     EvaluatedPoint,
     estimate_uncertainty,
     lab_specimen_noise,
+    local_design,
 )
 from tests.fakes import FakeSimulator, analytic_curves, lab_tests
 
@@ -121,3 +122,39 @@ def test_a_calibration_may_stop_once_its_best_stays_within_the_noise():
     never = calibrate(CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2),
                       FakeSimulator(), settings)
     assert never.stop_reason == "max_evaluations"
+
+
+def test_the_local_design_is_a_latin_hypercube_around_the_best_within_the_bounds():
+    design = local_design((50.0, 12.0), [(5.0, 120.0), (10.0, 50.0)], 10, seed=3)
+    assert design == local_design((50.0, 12.0), [(5.0, 120.0), (10.0, 50.0)], 10, seed=3) != \
+        local_design((50.0, 12.0), [(5.0, 120.0), (10.0, 50.0)], 10, seed=4)
+    em, phi = np.array(design).T
+    assert np.all((em >= 50.0 - 17.25) & (em <= 50.0 + 17.25))
+    assert np.all((phi >= 10.0) & (phi <= 12.0 + 6.0))  # clipped at the lower bound
+    # One point in each tenth of each range.
+    assert sorted(np.floor((em - 32.75) / 3.45).astype(int)) == list(range(10))
+    assert sorted(np.floor((phi - 10.0) / 0.8).astype(int)) == list(range(10))
+
+
+def test_the_local_exploration_follows_the_search_and_replays():
+    truth = complete_microparameters({})
+    lab = [LabTest(p, analytic_curves(truth, p, 2)) for p in (1.0, 5.0)]
+    problem = CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2,
+                                 local_evaluations=6)
+    settings = OptimizerSettings(max_evaluations=20, target_objective=0.0)
+    records = []
+    result = calibrate(problem, FakeSimulator(), settings, records.append)
+    assert result.evaluations == 20 and len(records) == 26
+    assert [r.optimizer_fields for r in records[20:]] == [{"local": k} for k in range(6)]
+    best = min(records[:20], key=lambda r: r.objective)
+    for record in records[20:]:
+        for name, (low, high) in BOUNDS.items():
+            assert abs(record.parameters[name] - best.parameters[name]) <= 0.15 * (high - low) + 1e-9
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective, r.replicate_noise) for r in records[:23]]
+    simulator, resumed = FakeSimulator(), []
+    calibrate(problem, simulator, settings, resumed.append, replay=stored)
+    assert len(simulator.calls) == 3 and [r.parameters for r in resumed] == [r.parameters for r in records[23:]]
+    stopped = []
+    result = calibrate(problem, FakeSimulator(), settings, stopped.append,
+                       should_stop=lambda: "cancelled" if len(stopped) >= 22 else None)
+    assert result.stop_reason == "cancelled" and len(stopped) == 22

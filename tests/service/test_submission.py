@@ -52,6 +52,7 @@ INVALID = [
     ("negative sigma3", ("tests", 0, "confining_pressure_mpa"), -1.0, "greater than 0"),
     ("no replicate", ("sample", "replicates"), 0, "greater than or equal to 1"),
     ("unknown optimizer", ("optimizer", "method"), "random", "'gsa' or 'tpe'"),
+    ("unknown interval method", ("uncertainty",), {"method": "bootstrap"}, "'indistinguishable set' or 'noise likelihood'"),
     ("too many replicates", ("sample", "replicates"), 17, "less than or equal to 16"),
     ("noise stop of 0 chains", ("optimizer", "stop_within_noise_chains"), 0, "greater than or equal to 1"),
     ("unknown field", ("tests", 0, "color"), "red", "Extra inputs are not permitted"),

@@ -349,3 +349,18 @@ def test_tpe_runs_k_independent_runs_and_the_page_data_reads_its_fields(client, 
     assert accepted and all("trial" in a["optimizer_fields"] for a in accepted)
     header = client.get(f"/calibrations/{calibration_id}/evaluations.csv").text.splitlines()[0].split(",")
     assert header[:4] == ["index", "run", "run_index", "trial"]
+
+
+def test_the_interval_method_and_the_local_exploration_come_from_the_request(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 10
+    valid_request["sample"]["replicates"] = 2
+    valid_request["uncertainty"] = {"method": "noise likelihood", "floor_multiple": 2.0, "local_evaluations": 4}
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert summary["max_evaluations"] == summary["evaluations_done"] == 14
+    uncertainty = summary["uncertainty"]
+    assert (uncertainty["method"], uncertainty["floor_multiple"]) == ("noise likelihood", 2.0)
+    assert uncertainty["effective_points"] >= 1.0
+    evaluations = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
+    assert [e["optimizer_fields"] for e in evaluations[10:]] == [{"local": k} for k in range(4)]
