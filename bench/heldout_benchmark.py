@@ -1,7 +1,8 @@
 """Held-out-specimen calibrations: does the reported interval cover the truth?
 
-    .venv/bin/python bench/heldout_benchmark.py --preset tiny --replicates 2 --max-evaluations 36
-    .venv/bin/python bench/heldout_benchmark.py --report          # the tables from what is stored
+    .venv/bin/python bench/heldout_benchmark.py --preset tiny --replicates 2 --max-evaluations 36 \
+        --local-evaluations 12 --visiting-distribution student_t_legacy
+    (the same arguments and --report: the tables from what is stored, simulating nothing)
 
 For each truth of bench/heldout.py and each lab packing (seeds 101, 102: never
 the model's), the "lab" curves are the truth simulated on that packing at
@@ -13,10 +14,12 @@ Every row states the truth's own objective on the model's packings (the floor
 an honest calibration can reach), the best point and its errors, and for each
 floor multiple z whether the interval covers the truth and how wide it is.
 
-The calibrations run side by side within the process budget. Every simulation
+The calibrations run side by side within the process budget. `--local-evaluations N` adds
+the local exploration after the search (`uncertainty.local_evaluations`). Every simulation
 is cached on disk by content (bench/simulation_cache.py) and the search is
 deterministic for its seed, so an interrupted run resumes where it stopped when
-the same command is run again. Results: docs/data/heldout_benchmark_<preset>.json.
+the same command is run again. Results:
+docs/data/heldout_benchmark_<preset>_<method>_m<M>_local<N>.json.
 """
 
 from __future__ import annotations
@@ -67,10 +70,11 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     truth_on_model = evaluate_microparameters(lab_tests, simulator, truth_values, {}, 0, objective=objective,
                                               replicates=args.replicates)
     problem = CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), objective=objective,
-                                 replicates=args.replicates)
+                                 replicates=args.replicates, local_evaluations=args.local_evaluations)
     records = []
-    result = calibrate(problem, simulator, OptimizerSettings(seed=args.seed, max_evaluations=args.max_evaluations),
-                       records.append)
+    settings = OptimizerSettings(method=args.method, seed=args.seed, max_evaluations=args.max_evaluations,
+                                 visiting_distribution=args.visiting_distribution)
+    result = calibrate(problem, simulator, settings, records.append)
     best = min((r for r in records if r.objective is not None), key=lambda r: r.objective)
     truth_free = {name: truth_values[name] for name in FREE_BOUNDS}
     with lock:
@@ -78,7 +82,8 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
               f"truth {truth_on_model.objective:.4g}", flush=True)
     return {
         "truth": truth, "truth_parameters": truth_free, "lab_packing_seed": lab_seed,
-        "replicates": args.replicates, "evaluations": len(records), "stop_reason": result.stop_reason,
+        "replicates": args.replicates, "evaluations": result.evaluations,
+        "local_evaluations": len(records) - result.evaluations, "stop_reason": result.stop_reason,
         "truth_objective": truth_on_model.objective, "truth_replicate_noise": truth_on_model.replicate_noise,
         "best_objective": best.objective, "best_evaluation": best.index, "best_parameters": best.parameters,
         "relative_errors": {n: abs(best.parameters[n] - v) / v for n, v in truth_free.items()},
@@ -109,6 +114,11 @@ def main() -> None:
     parser.add_argument("--replicates", type=int, default=2)
     parser.add_argument("--max-evaluations", type=int, default=36)
     parser.add_argument("--seed", type=int, default=419303)
+    parser.add_argument("--method", default="gsa", help="the optimizer (demcal.optimizers)")
+    parser.add_argument("--visiting-distribution", default="tsallis", choices=["tsallis", "student_t_legacy"],
+                        help="GSA's sampler; student_t_legacy replays runs made before it followed scipy's")
+    parser.add_argument("--local-evaluations", type=int, default=0,
+                        help="evaluations around the best after the search (uncertainty.local_evaluations)")
     parser.add_argument("--pre-peak-fraction", type=float, default=0.8,
                         help="the objective's variant (0 for the thesis's R2)")
     parser.add_argument("--truths", nargs="+", choices=sorted(TRUTHS), default=list(TRUTHS))
@@ -116,7 +126,8 @@ def main() -> None:
     parser.add_argument("--report", action="store_true", help="print the tables of the stored results")
     args = parser.parse_args()
     args.pre_peak_fraction = args.pre_peak_fraction or None
-    out = ROOT / "docs" / "data" / f"heldout_benchmark_{args.preset}.json"
+    name = f"heldout_benchmark_{args.preset}_{args.method}_m{args.replicates}_local{args.local_evaluations}.json"
+    out = ROOT / "docs" / "data" / name
     if not args.report:
         cache = CachedSimulations(ROOT / "var" / "bench-heldout" / "simulations", SAMPLE_PRESETS[args.preset])
         lock = threading.Lock()
@@ -125,8 +136,10 @@ def main() -> None:
         with ThreadPoolExecutor(max_workers=len(problems)) as pool:
             rows = list(pool.map(lambda problem: run_problem(cache, *problem, args, lock), problems))
         out.write_text(json.dumps({"preset": args.preset, "max_evaluations": args.max_evaluations,
-                                   "seed": args.seed, "pre_peak_fraction": args.pre_peak_fraction,
-                                   "rows": rows}, indent=2))
+                                   "seed": args.seed, "method": args.method,
+                                   "visiting_distribution": args.visiting_distribution,
+                                   "local_evaluations": args.local_evaluations,
+                                   "pre_peak_fraction": args.pre_peak_fraction, "rows": rows}, indent=2))
     print(markdown(json.loads(out.read_text())))
 
 
@@ -134,7 +147,7 @@ def markdown(report: dict) -> str:
     names = list(FREE_BOUNDS)
     for row in report["rows"]:
         row["coverage"] = coverage(row, DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
-    lines = ["| truth | lab packing | M | truth's own objective | evaluations | best objective | "
+    lines = ["| truth | lab packing | M | truth's own objective | evaluations (+ local) | best objective | "
              + " | ".join(f"{n} best (err)" for n in names) + " | " + " | ".join(f"{n} interval" for n in names)
              + " |", "|---" * (6 + 2 * len(names)) + "|"]
     for r in report["rows"]:
@@ -143,7 +156,8 @@ def markdown(report: dict) -> str:
         intervals = [f"{lo:.3g} – {hi:.3g} {'✓' if cov['covers'][n] else '✗'}" for n, (lo, hi) in
                      ((n, cov["intervals"][n]) for n in names)]
         lines.append(f"| {r['truth']} ({', '.join(f'{v:g}' for v in r['truth_parameters'].values())}) "
-                     f"| {r['lab_packing_seed']} | {r['replicates']} | {r['truth_objective']:.4f} | {r['evaluations']} "
+                     f"| {r['lab_packing_seed']} | {r['replicates']} | {r['truth_objective']:.4f} "
+                     f"| {r['evaluations']} (+ {r.get('local_evaluations', 0)}) "
                      f"| {r['best_objective']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
     lines += ["", "| method | floor | z | " + " | ".join(f"{n}: covered, median width (share of bounds)"
                                                        for n in names) + " |", "|---" * (3 + len(names)) + "|"]

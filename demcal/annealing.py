@@ -11,7 +11,7 @@ rejected. Tests compare it with scipy's own pieces (tests/demcal/test_annealing.
 - A Markov chain has 2·D steps: the first D move every coordinate, the next D
   one coordinate each. Steps come from Tsallis's visiting distribution, drawn
   as scipy draws it (a ratio of two normal deviates); a step leaving the
-  bounds wraps around, as in scipy. Calibrations stored before demcal 0.4
+  bounds wraps around, as in scipy. Calibrations stored before migration 0005
   drew a Student t instead (`visiting_distribution="student_t_legacy"`), which
   is 1.23 times narrower at qv = 2.2 and of another shape at qv = 2.62: they
   keep it, so that they resume by replay.
@@ -118,7 +118,7 @@ class GeneralizedSimulatedAnnealing(SequentialOptimizer):
         return moved
 
     def _legacy_visit(self, current: np.ndarray, step: int, temperature: float) -> np.ndarray:
-        """Exactly as demcal ≤ 0.3 visited (clipped tails, no nudge), so that its stored calibrations replay."""
+        """Exactly as demcal visited before migration 0005 (clipped tails, no nudge): its calibrations replay."""
         dim = len(current)
         if step < dim:
             moved = current + np.clip(self.visiting.steps(temperature, dim), -_VISITING_TAIL_LIMIT,

@@ -252,7 +252,8 @@ def calibrate(
         if proposal.evaluation_index < len(replay):
             stored = replay[proposal.evaluation_index]
             if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) for a, b in zip(stored.x, proposal.x)):
-                raise ReplayDiverged(f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
+                raise ReplayDiverged(
+                    f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
             objective, replicate_noise = stored.objective, stored.replicate_noise
         else:
             record = evaluate(problem, simulator, proposal)

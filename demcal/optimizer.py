@@ -42,7 +42,8 @@ class OptimizerSettings:
     max_chains: int = 120
     restart_temperature_ratio: float = 2.0e-5
     visiting_distribution: str = "tsallis"
-    """"tsallis" (scipy's); "student_t_legacy" replays calibrations stored before demcal sampled as scipy does."""
+    """"tsallis" (scipy's); "student_t_legacy" replays calibrations stored before migration 0005, when demcal
+    drew a Student t."""
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,10 @@ from demcal.annealing import GeneralizedSimulatedAnnealing
 from demcal.optimizer import Optimizer, OptimizerSettings
 from demcal.tpe import TreeParzenEstimator
 
-OPTIMIZERS: dict[str, Callable[[Sequence[tuple[float, float]], OptimizerSettings, Sequence[float] | None], Optimizer]] = {
+OptimizerFactory = Callable[[Sequence[tuple[float, float]], OptimizerSettings, Sequence[float] | None], Optimizer]
+"""(bounds, settings, start) → an optimizer."""
+
+OPTIMIZERS: dict[str, OptimizerFactory] = {
     "gsa": GeneralizedSimulatedAnnealing,
     "tpe": TreeParzenEstimator,
 }

@@ -114,7 +114,8 @@ def local_design(best: Sequence[float], bounds: Sequence[tuple[float, float]], e
     return [tuple(float(v) for v in row) for row in points]
 
 
-def lab_specimen_noise(lab_tests: Sequence[LabTest], objective: ObjectiveSettings = ObjectiveSettings()) -> float | None:
+def lab_specimen_noise(lab_tests: Sequence[LabTest],
+                       objective: ObjectiveSettings = ObjectiveSettings()) -> float | None:
     """The lab side of the noise: R2 of one specimen against another at the same σ3, mean over the σ3 that have
     two or more; None when none has."""
     groups: dict[float, list[LabTest]] = {}

@@ -134,8 +134,9 @@ class YadeSimulator:
         try:
             input_path, output_path, log_path = run_dir / "input.json", run_dir / "output.json", run_dir / "yade.log"
             input_path.write_text(json.dumps(simulation_input(
-                microparameters, confining_pressure_mpa, replace(self.sample, packing_seed=self.sample.packing_seed + replicate),
-                self.protocol, self.packing_cache_dir
+                microparameters, confining_pressure_mpa,
+                replace(self.sample, packing_seed=self.sample.packing_seed + replicate), self.protocol,
+                self.packing_cache_dir
             )))
             with self._slots:
                 failure = self._run_process(input_path, output_path, log_path)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from demcal.calibration import evaluate_microparameters
+from demcal.calibration import SimulationOutcome, evaluate_microparameters
 from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.objective import pairwise_r2, score_test
 from demcal.parameters import complete_microparameters
@@ -51,8 +51,7 @@ def test_one_failed_replicate_fails_the_evaluation_and_says_which():
     class OneReplicateFails(FakeSimulator):
         def __call__(self, microparameters, pressures, replicates=1):
             outcomes = super().__call__(microparameters, pressures, replicates)
-            outcomes[1] = outcomes[1].__class__(outcomes[1].confining_pressure_mpa, None, failure="Yade exited with code 3",
-                                                replicate=1)
+            outcomes[1] = SimulationOutcome(1.0, None, failure="Yade exited with code 3", replicate=1)
             return outcomes
 
     record = evaluate_microparameters(lab_tests(TRUTH), OneReplicateFails(), NEAR, {}, 0, replicates=2)
