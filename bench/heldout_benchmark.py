@@ -147,9 +147,9 @@ def markdown(report: dict) -> str:
     names = list(FREE_BOUNDS)
     for row in report["rows"]:
         row["coverage"] = coverage(row, DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
-    lines = ["| truth | lab packing | M | truth's own objective | evaluations (+ local) | best objective | "
-             + " | ".join(f"{n} best (err)" for n in names) + " | " + " | ".join(f"{n} interval" for n in names)
-             + " |", "|---" * (6 + 2 * len(names)) + "|"]
+    lines = ["| truth | lab packing | M | truth's own objective | expected floor | evaluations (+ local) "
+             "| best objective | " + " | ".join(f"{n} best (err)" for n in names) + " | "
+             + " | ".join(f"{n} interval" for n in names) + " |", "|---" * (7 + 2 * len(names)) + "|"]
     for r in report["rows"]:
         cov = r["coverage"]
         best = [f"{r['best_parameters'][n]:.3g} ({100 * r['relative_errors'][n]:.0f} %)" for n in names]
@@ -157,7 +157,7 @@ def markdown(report: dict) -> str:
                      ((n, cov["intervals"][n]) for n in names)]
         lines.append(f"| {r['truth']} ({', '.join(f'{v:g}' for v in r['truth_parameters'].values())}) "
                      f"| {r['lab_packing_seed']} | {r['replicates']} | {r['truth_objective']:.4f} "
-                     f"| {r['evaluations']} (+ {r.get('local_evaluations', 0)}) "
+                     f"| {cov['expected_floor']:.4f} | {r['evaluations']} (+ {r.get('local_evaluations', 0)}) "
                      f"| {r['best_objective']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
     lines += ["", "| method | floor | z | " + " | ".join(f"{n}: covered, median width (share of bounds)"
                                                        for n in names) + " |", "|---" * (3 + len(names)) + "|"]
@@ -167,7 +167,7 @@ def markdown(report: dict) -> str:
                 results = [coverage(r, method, z, residual_floor) for r in report["rows"]]
                 cells = [f"{sum(c['covers'][n] for c in results)}/{len(results)}, "
                          f"{100 * statistics.median(c['share_of_bounds'][n] for c in results):.0f} %" for n in names]
-                floor = "replicates or best fit" if residual_floor else "replicates"
+                floor = "replicates or the best fit's own" if residual_floor else "replicates"
                 lines.append(f"| {method} | {floor} | {z:g} | {' | '.join(cells)} |")
     return "\n".join(lines)
 

@@ -83,7 +83,16 @@ def main() -> None:
                                      "truth_objective_median": statistics.median(values),
                                      "truth_objective_min": min(values), "truth_objective_max": max(values),
                                      "single_replicate_std": statistics.stdev(singles) if len(singles) > 1 else None})
-    report = {"preset": args.preset, "model_packing_seeds": model_seeds,
+    # What replicates alone can measure: one model packing scored against another, as if it were the specimen.
+    pairwise = []
+    for truth in args.truths:
+        model = {(p, s): curves[(truth, p, s)].curves for p in PRESSURES_MPA for s in model_seeds}
+        for name, settings in OBJECTIVES.items():
+            values = [statistics.fmean(score_test(model[(p, a)], model[(p, b)], p, settings).r2 for p in PRESSURES_MPA)
+                      for a in model_seeds for b in model_seeds if a != b]
+            pairwise.append({"truth": truth, "objective": name, "model_pairs_median": statistics.median(values),
+                             "model_pairs_min": min(values), "model_pairs_max": max(values)})
+    report = {"preset": args.preset, "model_packing_pairs": pairwise, "model_packing_seeds": model_seeds,
               "lab_packing_seeds": args.lab_packing_seeds, "pressures_mpa": list(PRESSURES_MPA),
               "yade_cpu_s_per_test": cpu_per_test,
               "yade_cpu_s_per_evaluation": {m: cpu_per_test * len(PRESSURES_MPA) * m for m in replicate_counts},
@@ -108,6 +117,14 @@ def markdown(report: dict) -> str:
             report["yade_cpu_s_per_evaluation"][str(m)]
         lines.append(f"| {objective_name} | {scoring} | {m} | {statistics.median(selected):.4f} "
                      f"({min(lows):.4f} – {max(highs):.4f}) | {cost:.0f} |")
+    lines += ["", "| truth | objective | one model packing against another: median (range) | the truth against "
+              "the lab specimens at M = 1: median |", "|---|---|---|---|"]
+    for pair in report.get("model_packing_pairs", []):
+        held_out = [r["truth_objective_median"] for r in report["rows"] if r["truth"] == pair["truth"]
+                    and r["objective"] == pair["objective"] and r["replicates"] == 1 and r["scoring"] == "mean_curve"]
+        lines.append(f"| {pair['truth']} | {pair['objective']} | {pair['model_pairs_median']:.4f} "
+                     f"({pair['model_pairs_min']:.4f} – {pair['model_pairs_max']:.4f}) "
+                     f"| {statistics.median(held_out):.4f} |")
     return "\n".join(lines)
 
 

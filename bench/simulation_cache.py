@@ -24,6 +24,9 @@ from demcal.settings import Settings, get_settings
 from worker.simulator import YadeSimulator, simulation_input
 
 
+NOT_THE_SIMULATIONS_OWN = ("Yade was killed", "simulation timed out", "not started")
+
+
 class CachedSimulations:
     def __init__(self, directory: Path, sample: SampleGeometry, protocol: LoadingProtocol = LoadingProtocol(),
                  settings: Settings | None = None, parallel: int | None = None):
@@ -69,6 +72,10 @@ class CachedSimulations:
                 stored = {"curves": outcome.curves.to_lists() if outcome.curves is not None else None,
                           "diagnostics": outcome.diagnostics, "failure": outcome.failure,
                           "duration_s": outcome.duration_s, "packing_seed": packing_seed}
+                if outcome.failure and outcome.failure.startswith(NOT_THE_SIMULATIONS_OWN):
+                    # Killed from outside or out of time: another run may succeed, so it is not kept.
+                    return SimulationOutcome(confining_pressure_mpa, None, outcome.diagnostics, outcome.failure,
+                                             duration_s=outcome.duration_s, replicate=replicate)
                 temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
                 temporary.write_text(json.dumps(stored))
                 temporary.replace(path)
