@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import json
 import math
 import os
@@ -25,13 +24,14 @@ from demcal.settings import Settings
 
 TRIAXIAL_SCRIPT = Path(__file__).resolve().parent.parent / "yade_scripts" / "triaxial.py"
 LOG_TAIL_CHARS = 4000
-_PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:
-    # A Yade run must not outlive the worker thread that waits for it, even
-    # when the worker is killed with SIGKILL.
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+# The launch prefix of every Yade run, so that nothing runs in the child between fork and exec (Python's
+# `preexec_fn` is unsafe in a threaded program): `nice` lowers its CPU priority below the API's and the
+# worker's, `setpriv --pdeathsig KILL` (util-linux) has the kernel kill it when the worker thread that
+# started it dies, even by SIGKILL.
+SIMULATION_NICENESS = 10
+LAUNCHER = ("nice", "-n", str(SIMULATION_NICENESS), "setpriv", "--pdeathsig", "KILL", "--")
 
 
 def simulation_input(
@@ -160,9 +160,9 @@ class YadeSimulator:
             if self._terminated:
                 return "not started: the worker is shutting down"
             process = subprocess.Popen(
-                [self.yade_python, str(self.script), str(input_path), str(output_path)],
+                [*LAUNCHER, self.yade_python, str(self.script), str(input_path), str(output_path)],
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=environment, start_new_session=True, preexec_fn=_die_with_parent,
+                env=environment, start_new_session=True,
             )
             self._running.add(process)
         try:

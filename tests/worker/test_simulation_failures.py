@@ -38,7 +38,7 @@ def test_a_simulation_past_its_time_limit_is_killed_with_its_process_group(tmp_p
     assert not yade_processes_under(tmp_path) and not list((tmp_path / "work").iterdir())
 
 
-def test_a_crashed_yade_is_reported_by_its_signal(tmp_path, packing_cache):
+def test_a_crashed_yade_is_reported_by_its_signal_and_yade_runs_below_the_apis_priority(tmp_path, packing_cache):
     outcomes = []
     run = threading.Thread(target=lambda: outcomes.extend(simulator(tmp_path, packing_cache)(TABLE_3_2, [5.0])))
     run.start()
@@ -47,6 +47,7 @@ def test_a_crashed_yade_is_reported_by_its_signal(tmp_path, packing_cache):
         assert time.monotonic() < deadline
         time.sleep(0.05)
     time.sleep(1.0)  # let it get into the simulation
+    assert os.getpriority(os.PRIO_PROCESS, pids[0]) == min(os.getpriority(os.PRIO_PROCESS, 0) + 10, 19)
     os.kill(pids[0], signal.SIGSEGV)
     run.join()
     (outcome,) = outcomes
