@@ -33,12 +33,13 @@ from storage.queue import request_cancel
 MAX_BODY_BYTES = 32 * 1024 * 1024
 
 
-def _invalid(location: tuple, message: str) -> RequestValidationError:
+def invalid(location: tuple, message: str) -> RequestValidationError:
     return RequestValidationError([{"loc": location, "msg": message, "type": "value_error"}])
 
 
-async def read_submission(request: Request) -> dict:
-    """The submitted JSON object, from a JSON body or a multipart form (see service.uploads)."""
+async def read_submission(request: Request) -> tuple[dict, list[dict]]:
+    """The submitted JSON object, from a JSON body or a multipart form (see service.uploads), and for a form, per
+    lab file what was read and converted."""
     declared_size = request.headers.get("content-length")
     if declared_size and declared_size.isdigit() and int(declared_size) > MAX_BODY_BYTES:
         raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
@@ -48,7 +49,7 @@ async def read_submission(request: Request) -> dict:
             async with request.form(max_files=50, max_fields=50) as form:
                 return await read_multipart(form)
         except UploadError as error:
-            raise _invalid(error.location, str(error)) from None
+            raise invalid(error.location, str(error)) from None
     if content_type and not content_type.startswith("application/json"):
         raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
                             f"send application/json or multipart/form-data, not {content_type.split(';')[0]}")
@@ -58,12 +59,12 @@ async def read_submission(request: Request) -> dict:
     try:
         payload = json.loads(body.decode("utf-8"))
     except UnicodeDecodeError:
-        raise _invalid(("body",), "not UTF-8 text (JSON must be UTF-8)") from None
+        raise invalid(("body",), "not UTF-8 text (JSON must be UTF-8)") from None
     except (json.JSONDecodeError, RecursionError) as error:
-        raise _invalid(("body",), f"not valid JSON: {error}") from None
+        raise invalid(("body",), f"not valid JSON: {error}") from None
     if not isinstance(payload, dict):
-        raise _invalid(("body",), "must be a JSON object")
-    return payload
+        raise invalid(("body",), "must be a JSON object")
+    return payload, []
 
 
 def validated(model: type[BaseModel], payload: dict):
@@ -87,7 +88,10 @@ def process_budget_warnings(simulations_per_evaluation: int, independent_runs: i
 
 
 def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int,
-              warnings: list[str] = ()) -> Calibration:
+              warnings: list[str] = (), lab_files: list[dict] = ()) -> Calibration:
+    """Queued with the request as the worker reads it and, for uploaded files, what was read from each."""
+    if lab_files:
+        stored_request = {**stored_request, "lab_files": list(lab_files)}
     job = Calibration(team_id=team.id, kind=kind, status=CalibrationStatus.QUEUED, request=stored_request,
                       max_evaluations=max_evaluations, warnings=list(warnings), runs=[])
     session.add(job)

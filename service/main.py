@@ -14,7 +14,7 @@ from pydantic.json_schema import models_json_schema
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings, get_settings
-from service.routes import calibrations, events, exports, sensitivities
+from service.routes import calibrations, events, exports, lab_files, sensitivities
 from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -48,6 +48,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(exports.router)
     app.include_router(events.router)
     app.include_router(sensitivities.router)
+    app.include_router(lab_files.router)
 
     def openapi() -> dict:
         # The submission route reads its body itself (JSON or multipart), so

@@ -358,10 +358,25 @@ class SensitivityRequest(StrictModel):
 Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
+class LabFileReport(BaseModel):
+    """What was read from one uploaded lab file, and every conversion made on the way."""
+
+    file: str
+    conversions: list[str]
+    metadata: dict[str, str | float]
+
+
+class LabFilePreview(LabFileReport):
+    tests: list[dict]
+    """The curves read, per test; confining_pressure_mpa is null when neither the file nor its metadata gives it."""
+
+
 class CalibrationCreated(BaseModel):
     id: int
     status: Status
     url: str
+    lab_files: list[LabFileReport] = []
+    """For a multipart submission: per file, what was read and converted."""
 
 
 class RunSummary(BaseModel):

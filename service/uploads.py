@@ -1,12 +1,13 @@
 """The multipart form of a submission: one CSV file per lab test plus a JSON part.
 
 - `job`: a JSON object with every field of the JSON submission except `tests`.
-- `tests`: one CSV file per lab test, a header row naming the columns
-  `axial_strain`, `deviatoric_stress_mpa`, `volumetric_strain` (any order,
-  other columns ignored), comma, semicolon or tab separated, UTF-8.
+- `tests`: one lab file per test, as rigs and spreadsheets export them
+  (`demcal.labfiles`: encodings, delimiters, decimal commas, units in the
+  headers, metadata lines, sign conventions); every conversion is reported.
 - σ3 of each file: the form field `confining_pressures_mpa` ("1,5,10", in the
-  order of the files), or else a number followed by "MPa" in the file name
-  (`sandstone_5MPa.csv`, `s3-10.5mpa.csv`).
+  order of the files), or else a metadata line of the file ("Cell pressure: 5000
+  kPa"), or else a number followed by "MPa" or "kPa" in the file name
+  (`sandstone_5MPa.csv`, `t_0,5MPa.csv`, `s3-500kPa.csv`).
 - Or a single CSV holding the whole series with a fourth column
   `confining_pressure_mpa`: its rows are split into one test per σ3 value, in
   order of first appearance (such a file needs no σ3 from the form or its name).
@@ -14,17 +15,20 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import json
-import re
 
 from starlette.datastructures import UploadFile
 
-CURVE_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
-PRESSURE_COLUMN = "confining_pressure_mpa"
+from demcal.labfiles import (
+    CURVE_COLUMNS,
+    PRESSURE_COLUMN,
+    LabFile,
+    LabFileError,
+    pressure_from_name,
+    read_lab_file,
+)
+
 MAX_FILE_BYTES = 5 * 1024 * 1024
-_PRESSURE_IN_NAME = re.compile(r"(\d+(?:\.\d+)?)\s*mpa", re.IGNORECASE)
 
 
 class UploadError(ValueError):
@@ -33,34 +37,11 @@ class UploadError(ValueError):
         self.location = location
 
 
-def parse_curves_csv(text: str, file_name: str) -> dict[str, list[float]]:
-    location = ("body", "tests", file_name)
+def parse_curves_csv(content: bytes, file_name: str) -> LabFile:
     try:
-        dialect = csv.Sniffer().sniff(text.splitlines()[0] if text.strip() else "", delimiters=",;\t")
-        delimiter = dialect.delimiter
-    except csv.Error:
-        delimiter = ","
-    rows = list(csv.reader(io.StringIO(text), delimiter=delimiter))
-    rows = [row for row in rows if any(cell.strip() for cell in row)]
-    if not rows:
-        raise UploadError(location, "the file is empty")
-    header = [cell.strip().lstrip("\ufeff") for cell in rows[0]]
-    missing = [column for column in CURVE_COLUMNS if column not in header]
-    if missing:
-        raise UploadError(location, f"header row lacks column(s) {', '.join(missing)}; found {header}")
-    wanted = CURVE_COLUMNS + ((PRESSURE_COLUMN,) if PRESSURE_COLUMN in header else ())
-    positions = {column: header.index(column) for column in wanted}
-    columns: dict[str, list[float]] = {column: [] for column in wanted}
-    for line_number, row in enumerate(rows[1:], start=2):
-        for column, position in positions.items():
-            try:
-                columns[column].append(float(row[position]))
-            except (IndexError, ValueError):
-                cell = row[position] if position < len(row) else ""
-                raise UploadError(location, f"line {line_number}, column {column}: {cell!r} is not a number") from None
-    if not columns["axial_strain"]:
-        raise UploadError(location, "the file has a header but no data rows")
-    return columns
+        return read_lab_file(content, file_name)
+    except LabFileError as error:
+        raise UploadError(("body", "tests", file_name), str(error)) from None
 
 
 def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
@@ -73,22 +54,23 @@ def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
     return [{PRESSURE_COLUMN: pressure, **curves} for pressure, curves in tests.items()]
 
 
-def pressures_from_names(names: list[str]) -> list[float]:
-    pressures = []
-    for name in names:
-        match = _PRESSURE_IN_NAME.search(name)
-        if not match:
-            raise UploadError(
-                ("body", "confining_pressures_mpa"),
-                f"no confining pressure for {name!r}: give the form field confining_pressures_mpa "
-                "or put it in the file name, e.g. test_5MPa.csv",
-            )
-        pressures.append(float(match.group(1)))
-    return pressures
+def pressure_for(file_name: str, lab_file: LabFile) -> float:
+    """σ3 of a one-test file without the form field: from its metadata lines, else from its name."""
+    pressure = lab_file.metadata.get(PRESSURE_COLUMN, pressure_from_name(file_name))
+    if pressure is None:
+        raise UploadError(
+            ("body", "confining_pressures_mpa"),
+            f"no confining pressure for {file_name!r}: give the form field confining_pressures_mpa, a metadata line "
+            "such as 'Confining pressure: 5 MPa' above the column names, or put it in the file name, e.g. "
+            "test_5MPa.csv",
+        )
+    if PRESSURE_COLUMN not in lab_file.metadata:
+        lab_file.conversions.append(f"σ3 = {pressure:g} MPa from the file name {file_name!r}")
+    return pressure
 
 
-async def read_multipart(form) -> dict:
-    """The JSON submission that the multipart form stands for."""
+async def read_multipart(form) -> tuple[dict, list[dict]]:
+    """The JSON submission that the multipart form stands for, and per file what was read and converted."""
     job_text = form.get("job")
     if job_text is None:
         raise UploadError(("body", "job"), "the multipart form needs a 'job' part with the JSON settings")
@@ -111,12 +93,8 @@ async def read_multipart(form) -> dict:
         content = await upload.read(MAX_FILE_BYTES + 1)
         if len(content) > MAX_FILE_BYTES:
             raise UploadError(("body", "tests", name), f"file larger than {MAX_FILE_BYTES // 1024 // 1024} MiB")
-        try:
-            text = content.decode("utf-8-sig")
-        except UnicodeDecodeError:
-            raise UploadError(("body", "tests", name), "not UTF-8 text") from None
-        parsed.append((name, parse_curves_csv(text, name)))
-    single = [(name, columns) for name, columns in parsed if PRESSURE_COLUMN not in columns]
+        parsed.append((name, parse_curves_csv(content, name)))
+    single = [(name, lab_file) for name, lab_file in parsed if PRESSURE_COLUMN not in lab_file.columns]
     pressure_field = form.get("confining_pressures_mpa")
     if pressure_field:
         try:
@@ -128,12 +106,13 @@ async def read_multipart(form) -> dict:
                 ("body", "confining_pressures_mpa"), f"{len(pressures)} pressures for {len(single)} files"
             )
     else:
-        pressures = pressures_from_names([name for name, _ in single])
+        pressures = [pressure_for(name, lab_file) for name, lab_file in single]
     given = iter(pressures)
-    tests = []
-    for _, columns in parsed:
-        if PRESSURE_COLUMN in columns:
-            tests += split_by_pressure(columns)
+    tests, reports = [], []
+    for name, lab_file in parsed:
+        if PRESSURE_COLUMN in lab_file.columns:
+            tests += split_by_pressure(lab_file.columns)
         else:
-            tests.append({PRESSURE_COLUMN: next(given), **columns})
-    return {**job, "tests": tests}
+            tests.append({PRESSURE_COLUMN: next(given), **lab_file.columns})
+        reports.append({"file": name, "conversions": lab_file.conversions, "metadata": lab_file.metadata})
+    return {**job, "tests": tests}, reports

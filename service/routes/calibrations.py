@@ -65,16 +65,16 @@ _SUBMISSION_BODY = {
 async def submit_calibration(
     request: Request, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep
 ) -> CalibrationCreated:
-    payload = await jobs.read_submission(request)
+    payload, lab_files = await jobs.read_submission(request)
     job = jobs.validated(CalibrationRequest, payload)
     warnings = jobs.process_budget_warnings(job.simulations_per_evaluation(), job.optimizer.independent_runs,
                                             settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
                                  (job.max_evaluations() + job.uncertainty.local_evaluations)
-                                 * job.optimizer.independent_runs, warnings)
+                                 * job.optimizer.independent_runs, warnings, lab_files)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
-    return CalibrationCreated(id=calibration.id, status=calibration.status, url=url)
+    return CalibrationCreated(id=calibration.id, status=calibration.status, url=url, lab_files=lab_files)
 
 
 @router.get("", response_model=CalibrationPage, summary="List calibrations, newest first")

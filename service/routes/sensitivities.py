@@ -32,11 +32,13 @@ router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
     summary="Queue a sensitivity analysis (JSON, or multipart with one CSV per test as for calibrations)",
 )
 async def submit_sensitivity(request: Request, response: Response, session: SessionDep, team: TeamDep):
-    analysis = jobs.validated(SensitivityRequest, await jobs.read_submission(request))
-    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points())
+    payload, lab_files = await jobs.read_submission(request)
+    analysis = jobs.validated(SensitivityRequest, payload)
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points(),
+                         lab_files=lab_files)
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url
-    return CalibrationCreated(id=job.id, status=job.status, url=url)
+    return CalibrationCreated(id=job.id, status=job.status, url=url, lab_files=lab_files)
 
 
 @router.get("", response_model=CalibrationPage, summary="List sensitivity analyses, newest first")

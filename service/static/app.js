@@ -104,15 +104,6 @@ async function listView() {
   } catch (error) { body.insertRow().insertCell().textContent = error.message; }
 }
 
-function parseCsv(text) {
-  const lines = text.trim().split(/\r?\n/);
-  const delimiter = [",", ";", "\t"].find(d => lines[0].includes(d)) || ",";
-  const header = lines[0].split(delimiter).map(h => h.trim());
-  const columns = Object.fromEntries(header.map(h => [h, []]));
-  for (const line of lines.slice(1)) line.split(delimiter).forEach((v, i) => columns[header[i]]?.push(Number(v)));
-  return columns;
-}
-
 async function newView() {
   const view = show("tpl-new");
   const meta = await fetch("/parameters").then(r => r.json());
@@ -127,32 +118,27 @@ async function newView() {
   }
   const uploaded = [];
   view.querySelector("#csv-files").addEventListener("change", async event => {
+    // The server reads the files as the submission will, and says what it converted.
     uploaded.length = 0;
     const body = view.querySelector("#uploaded tbody");
     body.replaceChildren();
+    const errors = view.querySelector("#submit-errors");
+    errors.textContent = "";
+    const form = new FormData();
+    for (const file of event.target.files) { form.append("tests", file, file.name); uploaded.push({ file }); }
+    let read = [];
+    try { read = await api("/lab-files/preview", { method: "POST", body: form }); }
+    catch (error) { errors.textContent = error.message; return; }
     const previews = [];
-    for (const file of event.target.files) {
-      const columns = parseCsv(await file.text());
-      uploaded.push({ file, columns });
+    for (const lab of read) {
       const row = body.insertRow();
-      cell(row, file.name);
-      if (columns.confining_pressure_mpa) {
-        // A series file: one test per σ3 value of its column.
-        cell(row, "from its confining_pressure_mpa column");
-        for (const sigma3 of new Set(columns.confining_pressure_mpa)) {
-          const rows = columns.confining_pressure_mpa.map((p, i) => (p === sigma3 ? i : -1)).filter(i => i >= 0);
-          const pick = name => rows.map(i => columns[name][i]);
-          previews.push({ sigma3, curves: [{ kind: "lab", data: { axial_strain: pick("axial_strain"),
-            deviatoric_stress_mpa: pick("deviatoric_stress_mpa"), volumetric_strain: pick("volumetric_strain") } }] });
-        }
-      } else {
-        const match = file.name.match(/(\d+(?:\.\d+)?)\s*mpa/i);
-        row.insertCell().innerHTML = `<input type="number" step="any" class="sigma3" value="${match ? match[1] : ""}">`;
-        if (columns.axial_strain && columns.deviatoric_stress_mpa && columns.volumetric_strain)
-          previews.push({ sigma3: match ? match[1] : file.name, curves: [{ kind: "lab", data: columns }] });
-      }
-      cell(row, (columns.axial_strain || []).length);
-      cell(row, columns.deviatoric_stress_mpa ? Math.max(...columns.deviatoric_stress_mpa).toFixed(1) : "missing column");
+      cell(row, lab.file);
+      if (lab.tests.length > 1) cell(row, "from its confining_pressure_mpa column");
+      else row.insertCell().innerHTML = `<input type="number" step="any" class="sigma3" value="${lab.tests[0].confining_pressure_mpa ?? ""}">`;
+      cell(row, lab.tests.reduce((n, t) => n + t.axial_strain.length, 0));
+      cell(row, Math.max(...lab.tests.flatMap(t => t.deviatoric_stress_mpa)).toFixed(1));
+      cell(row, lab.conversions.join("; ") || "read as it is").className = "conversions";
+      for (const t of lab.tests) previews.push({ sigma3: t.confining_pressure_mpa ?? lab.file, curves: [{ kind: "lab", data: t }] });
     }
     curveCharts(view.querySelector("#preview-stress"), view.querySelector("#preview-volume"), previews);
   });

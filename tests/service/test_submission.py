@@ -175,3 +175,25 @@ def test_replicates_beyond_the_process_budget_are_queued_with_a_warning(client, 
     assert "6 simulations" in warning and "at most 2 at once" in warning and "3 rounds" in warning
     valid_request["sample"]["replicates"] = 1
     assert client.get(client.post("/calibrations", json=valid_request).headers["location"]).json()["warnings"] == []
+
+
+GDS_EXPORT = ("Specimen:,FB-3\nCell pressure (kPa):,5000\n\nAxial Strain (%),Deviator Stress (kPa),Volumetric Strain (%)\n"
+              + "\n".join(f"{0.025 * i},{2500.0 * i - 40.0 * i * i},{0.01 * i - 0.0008 * i * i}" for i in range(20)))
+
+
+def test_a_lab_export_is_previewed_then_queued_with_what_was_read_from_it(client, valid_request):
+    files = [("tests", ("FB3.csv", GDS_EXPORT.encode("latin-1"), "text/csv"))]
+    (preview,) = client.post("/lab-files/preview", files=files).json()
+    assert preview["metadata"] == {"specimen": "FB-3", "confining_pressure_mpa": 5.0}
+    assert any("read 'Axial Strain (%)' as axial strain in %" in c for c in preview["conversions"])
+    assert preview["tests"][0]["confining_pressure_mpa"] == 5.0
+    assert preview["tests"][0]["deviatoric_stress_mpa"][1] == pytest.approx(2.46)
+    valid_request.pop("tests")
+    response = client.post("/calibrations", data={"job": json.dumps(valid_request)}, files=files)
+    assert response.status_code == 202, response.text
+    assert response.json()["lab_files"][0]["conversions"] == preview["conversions"]
+    stored = client.get(f"{response.headers['location']}/export").json()["request"]
+    assert stored["tests"][0]["confining_pressure_mpa"] == 5.0 and stored["lab_files"][0]["file"] == "FB3.csv"
+    broken = [("tests", ("b.csv", b"axial_strain,deviatoric_stress_mpa,volumetric_strain\n2,3,4\n", "text/csv"))]
+    detail = client.post("/lab-files/preview", files=broken).json()["detail"][0]
+    assert detail["loc"] == ["body", "tests", "b.csv"] and "name the unit in the header" in detail["msg"]
