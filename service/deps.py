@@ -34,10 +34,16 @@ SessionDep = Annotated[Session, Depends(get_session)]
 
 
 def get_team(
+    request: Request,
     session: SessionDep,
     key: Annotated[str | None, Security(_api_key)],
     cookie_key: Annotated[str | None, Security(_api_key_cookie)],
 ) -> Team:
+    # A cookie travels with requests another site makes the browser send: it opens only what cannot change
+    # anything (cross-site request forgery). Changes need the header, which only the page's own script sets.
+    if key is None and cookie_key is not None and request.method not in ("GET", "HEAD"):
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"the key cookie opens GET requests only: send the key in "
+                            f"the {API_KEY_HEADER} header", headers={"WWW-Authenticate": API_KEY_HEADER})
     key = key or cookie_key
     team = team_for_key(session, key) if key else None
     if team is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from fastapi import HTTPException, Request, status
+from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 from sqlalchemy import func, select
@@ -57,14 +58,23 @@ async def read_submission(request: Request) -> tuple[dict, list[dict]]:
     if len(body) > MAX_BODY_BYTES:
         raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
     try:
-        payload = json.loads(body.decode("utf-8"))
+        # Off the event loop: a big body must not stall /health and every other request.
+        payload = await run_in_threadpool(json.loads, body.decode("utf-8"))
     except UnicodeDecodeError:
         raise invalid(("body",), "not UTF-8 text (JSON must be UTF-8)") from None
-    except (json.JSONDecodeError, RecursionError) as error:
-        raise invalid(("body",), f"not valid JSON: {error}") from None
+    except (ValueError, RecursionError) as error:  # ValueError: also an integer of more than 4,300 digits
+        raise invalid(("body",), f"not valid JSON: {json_error(error)}") from None
     if not isinstance(payload, dict):
         raise invalid(("body",), "must be a JSON object")
     return payload, []
+
+
+def json_error(error: Exception) -> str:
+    return "nested too deeply" if isinstance(error, RecursionError) else str(error)
+
+
+async def validated_off_the_loop(model: type[BaseModel], payload: dict):
+    return await run_in_threadpool(validated, model, payload)
 
 
 def validated(model: type[BaseModel], payload: dict):

@@ -18,6 +18,14 @@ from service.routes import calibrations, events, exports, lab_files, sensitiviti
 from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
+# The page loads only its own script and style and talks only to this API; no other site may frame it.
+SECURITY_HEADERS = {
+    "Content-Security-Policy": "default-src 'self'; img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'; "
+                               "frame-ancestors 'none'; base-uri 'none'; form-action 'self'",
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Referrer-Policy": "no-referrer",
+}
 from storage.database import (
     check_schema,
     create_database_engine,
@@ -44,6 +52,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         lifespan=lifespan,
     )
+    @app.middleware("http")
+    async def security_headers(request, call_next):
+        response = await call_next(request)
+        response.headers.update(SECURITY_HEADERS)
+        return response
+
     app.include_router(calibrations.router)
     app.include_router(exports.router)
     app.include_router(events.router)

@@ -78,8 +78,9 @@ async def read_multipart(form) -> tuple[dict, list[dict]]:
         job_text = (await job_text.read()).decode("utf-8", errors="replace")
     try:
         job = json.loads(job_text)
-    except json.JSONDecodeError as error:
-        raise UploadError(("body", "job"), f"not valid JSON: {error}") from None
+    except (ValueError, RecursionError) as error:  # ValueError: also an integer of more than 4,300 digits
+        reason = "nested too deeply" if isinstance(error, RecursionError) else str(error)
+        raise UploadError(("body", "job"), f"not valid JSON: {reason}") from None
     if not isinstance(job, dict):
         raise UploadError(("body", "job"), "must be a JSON object")
     if "tests" in job:

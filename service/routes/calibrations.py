@@ -66,7 +66,7 @@ async def submit_calibration(
     request: Request, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep
 ) -> CalibrationCreated:
     payload, lab_files = await jobs.read_submission(request)
-    job = jobs.validated(CalibrationRequest, payload)
+    job = await jobs.validated_off_the_loop(CalibrationRequest, payload)
     warnings = jobs.process_budget_warnings(job.simulations_per_evaluation(), job.optimizer.independent_runs,
                                             settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),

@@ -38,10 +38,11 @@ async def calibration_events(
     request: Request,
     session: SessionDep,
     team: TeamDep,
-    last_event_id: Annotated[str | None, Header(description="resume after this evaluation index")] = None,
+    last_event_id: Annotated[str | None, Header(
+        description="resume after this evaluation index", pattern=r"^(-1|[0-9]{1,10})$")] = None,
 ) -> StreamingResponse:
     jobs.get_calibration(session, team, calibration_id)
-    after = int(last_event_id) if last_event_id and last_event_id.lstrip("-").isdigit() else -1
+    after = int(last_event_id) if last_event_id else -1
     sessions = request.app.state.sessions
 
     async def stream():

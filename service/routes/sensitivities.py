@@ -33,7 +33,7 @@ router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
 )
 async def submit_sensitivity(request: Request, response: Response, session: SessionDep, team: TeamDep):
     payload, lab_files = await jobs.read_submission(request)
-    analysis = jobs.validated(SensitivityRequest, payload)
+    analysis = await jobs.validated_off_the_loop(SensitivityRequest, payload)
     job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points(),
                          lab_files=lab_files)
     url = f"/sensitivities/{job.id}"

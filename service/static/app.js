@@ -25,6 +25,9 @@ function describeError(body) {
 }
 
 // ---------------------------------------------------------------- SVG charts
+function escapeXml(text) {
+  return String(text).replace(/[&<>"']/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
+}
 function lineChart(container, series, { xlabel, ylabel, logY = false, width = 420, height = 300 }) {
   const margin = { left: 62, right: 12, top: 12, bottom: 44 };
   // A band series ({band: true, x, lo, hi}) is drawn as a filled range under the lines.
@@ -54,7 +57,7 @@ function lineChart(container, series, { xlabel, ylabel, logY = false, width = 42
         .map(([x, y], i) => `${i ? "L" : "M"}${sx(x).toFixed(1)},${sy(y).toFixed(1)}`).join("");
       const colour = s.colour || COLOURS[n % COLOURS.length];
       svg.push(`<path d="${path}" fill="none" stroke="${colour}" stroke-width="1.6"${s.dashed ? ' stroke-dasharray="5,3"' : ""}/>`);
-      svg.push(`<text x="${width - margin.right - 4}" y="${margin.top + 12 + 12 * n}" font-size="10" text-anchor="end" fill="${colour}">${s.label}</text>`);
+      svg.push(`<text x="${width - margin.right - 4}" y="${margin.top + 12 + 12 * n}" font-size="10" text-anchor="end" fill="${colour}">${escapeXml(s.label)}</text>`);
     });
   }
   svg.push(`<text x="${(width + margin.left) / 2}" y="${height - 8}" font-size="11" text-anchor="middle">${xlabel}</text>`);

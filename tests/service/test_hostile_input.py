@@ -51,6 +51,8 @@ def json_cases():
     yield "deeply nested arrays", b"[" * 100_000 + b"]" * 100_000
     yield "deeply nested objects", b'{"a":' * 50_000 + b"1" + b"}" * 50_000
     yield "nested JSON inside a field", json.dumps(mutated(("name",), {"a": [[[[[]]]]]})).encode()
+    yield "a 5000-digit integer", body.replace('"max_evaluations": 3', '"max_evaluations": ' + "9" * 5000).encode()
+    yield "a 5000-digit integer as the whole body", b"9" * 5000
 
 
 FIELD_CASES = [
@@ -249,7 +251,34 @@ MULTIPART_CASES = [
     ("pressure not a number", form(JOB, "five", [("a.csv", good_csv().encode())]), "numbers separated by commas"),
     ("no pressure anywhere", form(JOB, files=[("a.csv", good_csv().encode())]), "no confining pressure"),
     ("thousands of files", form(JOB, files=[(f"t_{i}MPa.csv", b"x") for i in range(2000)]), "Too many files"),
+    ("a 5000-digit integer in the job", form('{"optimizer": {"seed": ' + "9" * 5000 + "}}", files=ONE_FILE),
+     "not valid JSON"),
+    ("100,000 brackets as the job", form("[" * 100_000, files=ONE_FILE), "nested too deeply"),
 ]
+
+
+@pytest.mark.parametrize("value", ["9" * 5000, "²".encode(), "1" * 20, "-5", "1e3", "4.0"])
+def test_a_bad_last_event_id_is_4xx_and_the_api_stays_up(client, value):
+    response = client.get("/calibrations/1/events", headers={"Last-Event-ID": value})
+    assert response.status_code == 422 and response.json()["detail"][0]["loc"] == ["header", "last-event-id"]
+    assert client.get("/health").status_code == 200
+
+
+def test_the_key_cookie_opens_no_post_from_another_site(client, sessions):
+    key = client.headers["X-API-Key"]
+    before = count_calibrations(sessions)
+    response = httpx.post(f"{client.base_url}/calibrations", json=GOOD_REQUEST, cookies={"demcal_api_key": key},
+                          headers={"Origin": "https://evil.example"})
+    assert response.status_code == 401 and "GET requests only" in response.json()["detail"]
+    assert count_calibrations(sessions) == before
+    assert httpx.get(f"{client.base_url}/calibrations", cookies={"demcal_api_key": key}).status_code == 200
+
+
+def test_the_page_is_served_with_security_headers(client):
+    headers = client.get("/").headers
+    assert "default-src 'self'" in headers["content-security-policy"] and "frame-ancestors 'none'" in \
+        headers["content-security-policy"]
+    assert headers["x-content-type-options"] == "nosniff" and headers["x-frame-options"] == "DENY"
 
 
 @pytest.mark.parametrize("case, parts, message", MULTIPART_CASES, ids=[c[0] for c in MULTIPART_CASES])
@@ -275,7 +304,7 @@ def test_a_body_over_the_size_limit_is_413(client, sessions):
 
 
 def test_the_corpus_has_at_least_200_cases():
-    size = len(JSON_CASES) + len(FIELD_CASES) + len(CSV_CASES) + len(MULTIPART_CASES) + 3 + 1
+    size = len(JSON_CASES) + len(FIELD_CASES) + len(CSV_CASES) + len(MULTIPART_CASES) + 3 + 1 + 6 + 1
     assert size >= 200, size
 
 
