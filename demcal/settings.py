@@ -25,6 +25,13 @@ class Settings(BaseSettings):
     yade_python: str = "/usr/bin/python3"
     """Debian's interpreter, which imports Yade as a module (no open ports)."""
     poll_interval_s: float = 1.0
+
+    # Quotas, per team
+    max_active_jobs_per_team: int = 20
+    """Queued and running jobs a team may have at once; one more is answered 429."""
+    max_job_sphere_simulations: float = 5e8
+    """A job's cost cap: evaluations × independent runs × simulations per evaluation × spheres. The thesis's
+    calibration (721 evaluations × 3 tests × 42,000 spheres, paper preset) is 9e7."""
     lease_s: float = 60.0
     """A running calibration whose worker stops renewing this lease is taken over."""
 

@@ -29,7 +29,7 @@ from storage.models import (
     JobKind,
     Team,
 )
-from storage.queue import request_cancel
+from storage.queue import active_jobs, request_cancel
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
 
@@ -84,6 +84,20 @@ def validated(model: type[BaseModel], payload: dict):
         raise RequestValidationError(
             [{"loc": ("body", *e["loc"]), "msg": e["msg"], "type": e["type"]} for e in error.errors()]
         ) from None
+
+
+def check_quota(session: Session, team: Team, settings, sphere_simulations: float) -> None:
+    """A team's queued and running jobs, and one job's cost, are capped (settings `max_active_jobs_per_team`,
+    `max_job_sphere_simulations`)."""
+    if active_jobs(session, team.id) >= settings.max_active_jobs_per_team:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            f"team {team.name!r} has {settings.max_active_jobs_per_team} jobs queued or running, its "
+                            "limit (DEMCAL_MAX_ACTIVE_JOBS_PER_TEAM): wait for one to finish or cancel one")
+    if sphere_simulations > settings.max_job_sphere_simulations:
+        raise invalid(("body",), f"this job would simulate up to {sphere_simulations:.3g} sphere-simulations "
+                      "(evaluations × runs × simulations per evaluation × spheres), above the limit of "
+                      f"{settings.max_job_sphere_simulations:.3g} (DEMCAL_MAX_JOB_SPHERE_SIMULATIONS): ask for fewer "
+                      "evaluations, runs or replicates, or a smaller sample")
 
 
 def process_budget_warnings(simulations_per_evaluation: int, independent_runs: int, budget: int) -> list[str]:

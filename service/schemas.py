@@ -272,6 +272,11 @@ class CalibrationRequest(StrictModel):
     def simulations_per_evaluation(self) -> int:
         return len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
 
+    def sphere_simulations(self) -> float:
+        """What the job costs at most: evaluations × runs × simulations per evaluation × spheres."""
+        return float((self.max_evaluations() + self.uncertainty.local_evaluations) * self.optimizer.independent_runs
+                     * self.simulations_per_evaluation() * self.sample.geometry().estimated_spheres())
+
     def max_evaluations(self) -> int:
         """Per run, the local exploration after the search not included."""
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
@@ -348,6 +353,11 @@ class SensitivityRequest(StrictModel):
 
     def points(self) -> int:
         return 1 + sum(len(v) for v in self.sweeps.values()) + self.repeats
+
+    def sphere_simulations(self) -> float:
+        """What the job costs: points × simulations per point × spheres."""
+        return float(self.points() * len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
+                     * self.sample.geometry().estimated_spheres())
 
     def to_stored(self) -> dict:
         stored = self.model_dump(mode="json")

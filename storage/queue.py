@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from datetime import timedelta
 
-from sqlalchemy import and_, or_, select, update
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from storage.models import (
     AcceptedPoint,
@@ -25,13 +25,22 @@ def _claimable(now):
 
 
 def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) -> int | None:
-    """Take the oldest claimable calibration for `worker_id`, atomically.
+    """Take a claimable calibration for `worker_id`, atomically: teams in turn, each team's oldest first.
 
-    One UPDATE with the choice as a subquery, so two workers can never both
-    win: the loser's statement finds the row no longer claimable.
+    The team with the fewest jobs running goes first, so that one team's backlog does not starve the others.
+    One UPDATE with the choice as a subquery, so two workers can never both win: the loser's statement finds
+    the row no longer claimable.
     """
     now = utcnow()
-    oldest = select(Calibration.id).where(_claimable(now)).order_by(Calibration.id).limit(1).scalar_subquery()
+    other = aliased(Calibration)
+    running_for_team = (
+        select(func.count(other.id))
+        .where(other.team_id == Calibration.team_id, other.status == CalibrationStatus.RUNNING,
+               other.lease_expires_at >= now)
+        .correlate(Calibration).scalar_subquery()
+    )
+    oldest = (select(Calibration.id).where(_claimable(now)).order_by(running_for_team, Calibration.id).limit(1)
+              .scalar_subquery())
     with sessions.begin() as session:
         claimed = session.execute(
             update(Calibration)
@@ -167,6 +176,13 @@ def evaluated_points(sessions: sessionmaker[Session], calibration_id: int) -> li
         return [tuple(row) for row in session.execute(
             select(Evaluation.index, Evaluation.parameters, Evaluation.objective, Evaluation.replicate_noise)
             .where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index))]
+
+
+def active_jobs(session: Session, team_id: int) -> int:
+    """The team's queued and running jobs."""
+    return session.scalar(select(func.count(Calibration.id)).where(
+        Calibration.team_id == team_id,
+        Calibration.status.in_((CalibrationStatus.QUEUED, CalibrationStatus.RUNNING))))
 
 
 def request_cancel(session: Session, calibration_id: int) -> None:

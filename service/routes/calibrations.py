@@ -67,6 +67,7 @@ async def submit_calibration(
 ) -> CalibrationCreated:
     payload, lab_files = await jobs.read_submission(request)
     job = await jobs.validated_off_the_loop(CalibrationRequest, payload)
+    jobs.check_quota(session, team, settings, job.sphere_simulations())
     warnings = jobs.process_budget_warnings(job.simulations_per_evaluation(), job.optimizer.independent_runs,
                                             settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
@@ -127,11 +128,12 @@ def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) 
     summary="Queue a sensitivity job of nudged repeats of the best point: the spread of R2 is the noise floor",
 )
 def measure_noise_floor(
-    calibration_id: CalibrationId, response: Response, session: SessionDep, team: TeamDep,
+    calibration_id: CalibrationId, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep,
     options: NoiseFloorRequest | None = None,
 ) -> CalibrationCreated:
     calibration = _get_calibration(session, team, calibration_id)
     analysis = jobs.noise_floor_analysis(session, calibration, options or NoiseFloorRequest())
+    jobs.check_quota(session, team, settings, analysis.sphere_simulations())
     job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points())
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request, Response, status
 from sqlalchemy import select
 
 from service import jobs, views
-from service.deps import SessionDep, TeamDep
+from service.deps import SessionDep, SettingsDep, TeamDep
 from service.routes.calibrations import CalibrationId
 from service.schemas import (
     CalibrationCreated,
@@ -31,9 +31,11 @@ router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
         "application/json": {"schema": {"$ref": "#/components/schemas/SensitivityRequest"}}}}},
     summary="Queue a sensitivity analysis (JSON, or multipart with one CSV per test as for calibrations)",
 )
-async def submit_sensitivity(request: Request, response: Response, session: SessionDep, team: TeamDep):
+async def submit_sensitivity(request: Request, response: Response, session: SessionDep, team: TeamDep,
+                             settings: SettingsDep):
     payload, lab_files = await jobs.read_submission(request)
     analysis = await jobs.validated_off_the_loop(SensitivityRequest, payload)
+    jobs.check_quota(session, team, settings, analysis.sphere_simulations())
     job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points(),
                          lab_files=lab_files)
     url = f"/sensitivities/{job.id}"

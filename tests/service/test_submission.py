@@ -197,3 +197,23 @@ def test_a_lab_export_is_previewed_then_queued_with_what_was_read_from_it(client
     broken = [("tests", ("b.csv", b"axial_strain,deviatoric_stress_mpa,volumetric_strain\n2,3,4\n", "text/csv"))]
     detail = client.post("/lab-files/preview", files=broken).json()["detail"][0]
     assert detail["loc"] == ["body", "tests", "b.csv"] and "name the unit in the header" in detail["msg"]
+
+
+def test_a_team_may_have_so_many_jobs_queued_and_no_job_may_cost_too_much(client, valid_request, sessions):
+    client.app.state.settings.max_active_jobs_per_team = 2
+    assert [client.post("/calibrations", json=valid_request).status_code for _ in range(3)] == [202, 202, 429]
+    response = client.post("/calibrations", json=valid_request)
+    assert "has 2 jobs queued or running" in response.json()["detail"] and "DEMCAL_MAX_ACTIVE_JOBS_PER_TEAM" in \
+        response.json()["detail"]
+    first = client.get("/calibrations").json()["items"][-1]["id"]
+    client.post(f"/calibrations/{first}/cancel")
+    assert client.post("/calibrations", json=valid_request).status_code == 202
+    assert queued_count(sessions) == 3
+
+    client.app.state.settings.max_active_jobs_per_team = 100
+    valid_request["optimizer"].update(max_evaluations=100_000, independent_runs=16)
+    response = client.post("/calibrations", json=valid_request)
+    assert response.status_code == 422
+    message = response.json()["detail"][0]["msg"]
+    assert "1.53e+09 sphere-simulations" in message and "DEMCAL_MAX_JOB_SPHERE_SIMULATIONS" in message
+    assert queued_count(sessions) == 3

@@ -3,7 +3,7 @@ from datetime import timedelta
 
 from sqlalchemy import select, update
 
-from storage.models import Calibration, CalibrationStatus, utcnow
+from storage.models import Calibration, CalibrationStatus, Team, utcnow
 from storage.queue import claim_next, release_lease, renew_lease
 
 
@@ -54,3 +54,16 @@ def test_released_lease_is_claimable_at_once(sessions):
     assert claim_next(sessions, "a", 600) == 1
     release_lease(sessions, 1, "a")
     assert claim_next(sessions, "b", 600) == 1
+
+
+def test_teams_are_served_in_turn_not_oldest_first(sessions):
+    with sessions.begin() as session:
+        team_a, team_b = Team(name="a"), Team(name="b")
+        session.add_all([team_a, team_b])
+        session.flush()
+        for team in (team_a, team_a, team_a, team_b):
+            session.add(Calibration(team_id=team.id, status="queued", request={}, max_evaluations=1,
+                                    warnings=[], runs=[]))
+    assert claim_next(sessions, "w1", 60) == 1  # team a's oldest
+    assert claim_next(sessions, "w2", 60) == 4  # team b has nothing running: its job goes before a's backlog
+    assert claim_next(sessions, "w3", 60) == 2
