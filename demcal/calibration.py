@@ -245,7 +245,8 @@ def calibrate(
             return False
         earlier = [p.objective for p in history[:-window] if p.objective is not None]
         scored = [p.objective for p in history if p.objective is not None]
-        floor = noise_floor(history, problem.lab_noise)[1]
+        # The measured noise only: the best fit's residual would stop a search that is still improving.
+        floor = noise_floor(history, problem.lab_noise, residual_floor=False)[1]
         return bool(earlier) and floor is not None and min(earlier) - min(scored) <= floor
 
     def simulate_or_replay(proposal: Proposal) -> float | None:

@@ -1,6 +1,6 @@
 """How far a calibration's answer can be trusted: an interval per free parameter.
 
-The method, `indistinguishable set`:
+How:
 
 1. **The noise, model side.** An evaluation on M ≥ 2 replicate packings scores
    each replicate against each other one, as if one were the lab specimen:
@@ -10,22 +10,31 @@ The method, `indistinguishable set`:
 2. **The noise, lab side.** Several lab specimens at one σ3 are scored against
    each other in the same way.
 3. **The floor**, what the truth itself is expected to score against the lab
-   curves, is the larger of the two. It is not divided by M, although the
-   objective scores the replicates' mean curve: on the held-out benchmark the
-   truth's own score fell only by a factor 0.66 (pre-peak variant) to 0.91
-   (the thesis's R2) from M = 1 to M = 8 (docs/benchmarks.md), because the
-   specimen's own accidents, which no M averages away, dominate.
-4. **Indistinguishable** are the evaluated points whose objective is at most
-   best + z·floor. The best point fits the specimen's accidents as well as the
-   rock and can score below the truth, by up to about the floor: a point is
-   told apart from the best only when its misfit exceeds the best's by more
-   than the noise explains. z (`floor_multiple`) was chosen from the held-out
-   benchmark over several truths (docs/benchmarks.md), not assumed.
-5. **The interval** of each parameter is its range over that set.
+   curves, is the largest of the two and of the best fit's own objective
+   (`residual_floor`). It is not divided by M, although the objective scores
+   the replicates' mean curve: on the held-out benchmark the truth's own score
+   fell only by a factor 0.66 (pre-peak variant) to 0.91 (the thesis's R2) from
+   M = 1 to M = 8, because the specimen's own accidents, which no M averages
+   away, dominate. And replicates alone under-estimate it: the truth scored
+   1–20 × the replicate noise against held-out specimens, since a specimen
+   differs from the model's packings more than they differ from each other.
+   The best fit's residual is the regression estimate of that noise.
+4. **The interval**, by one of two methods:
+   - `noise likelihood` (the default): every evaluated point weighs
+     exp(−(R2 − best)/(z·floor)), and the interval is the weighted mean ± 2
+     weighted standard deviations, within the bounds, as Bayesian calibration
+     tools weigh their samples;
+   - `indistinguishable set`: the range of the evaluated points whose objective
+     is at most best + z·floor, the points the noise cannot tell from the best.
+   z (`floor_multiple`, default 3) and the default method were chosen from the
+   held-out benchmark over 3 truths × 2 specimens (docs/benchmarks.md), not
+   assumed; measured on the same problems, so their coverage is optimistic.
 
-Its limits: the interval only spans points the optimizer evaluated, so a search
-that never went near the truth cannot cover it; and it is a range, not a
-probability statement. The benchmark measures how often it covers the truth.
+Its limits: the interval rests on the points the optimizer evaluated, so a
+search that never went near the truth cannot cover it (the local exploration,
+`local_design`, samples the best's neighbourhood for it); a parameter the lab
+tests leave loose (φb against t on triaxials alone) gets an interval as wide as
+the evidence, which is warned about; it is a range, not a probability statement.
 """
 
 from __future__ import annotations
@@ -42,9 +51,11 @@ from demcal.objective import ObjectiveSettings, pairwise_r2
 INDISTINGUISHABLE_SET = "indistinguishable set"
 NOISE_LIKELIHOOD = "noise likelihood"
 METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
-DEFAULT_METHOD = INDISTINGUISHABLE_SET
-DEFAULT_FLOOR_MULTIPLE = 1.0
-DEFAULT_RESIDUAL_FLOOR = False
+# Chosen on the held-out benchmark (docs/benchmarks.md: 3 truths × 2 specimens, tiny, M = 2, 30 GSA + 12 local
+# evaluations): the only setting that covered the truth on t and Em in 6 of 6 problems; φb in 4 of 6.
+DEFAULT_METHOD = NOISE_LIKELIHOOD
+DEFAULT_FLOOR_MULTIPLE = 3.0
+DEFAULT_RESIDUAL_FLOOR = True
 # The model-side noise is the median over this many of the best evaluations:
 # chaos varies over the parameter space, and the interval is about the best's neighbourhood.
 NOISE_FROM_BEST_EVALUATIONS = 10
@@ -183,6 +194,9 @@ def estimate_uncertainty(
     if len(within) == 1:
         warnings.append("only the best point lies within the noise: the search has not explored its "
                         "neighbourhood, so the interval says little")
+    if model_noise is None and lab_noise is None:
+        warnings.append("the noise is only the best fit's own R2: run on sample.replicates ≥ 2 packings or give "
+                        "two specimens at one σ3 to measure it")
     return Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor, best.objective,
                        threshold, [p.index for p in within], effective_points, intervals, warnings)
 

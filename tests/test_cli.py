@@ -35,7 +35,7 @@ def test_submit_watch_and_download_results(cli, client, sessions, valid_request,
                             "parameter_pairs.png", "parameter_pairs.svg"])
     printed = capsys.readouterr().out
     assert "em_gpa = " in printed and " GPa, interval " in printed and "% of its bounds" in printed
-    assert "indistinguishable set: " in printed
+    assert "noise likelihood (docs/benchmarks.md), expected floor R2 " in printed
 
 
 def test_bad_input_is_reported_by_field(cli, tmp_path, valid_request):

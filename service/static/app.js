@@ -151,7 +151,7 @@ async function newView() {
     const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
     const job = { parameters: {}, fixed: {}, optimizer: { method: form.get("method") || "gsa" }, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
                   sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 },
-                  uncertainty: { method: form.get("uncertainty_method") || "indistinguishable set", local_evaluations: number("local_evaluations") ?? 0 } };
+                  uncertainty: { method: form.get("uncertainty_method") || "noise likelihood", local_evaluations: number("local_evaluations") ?? 0 } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
       else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);
@@ -232,10 +232,12 @@ async function calibrationView(id) {
       const r = body.insertRow();
       cell(r, name); cell(r, fmt(i.best)); cell(r, `${fmt(i.lower)} – ${fmt(i.upper)}`); cell(r, `${(100 * i.share_of_bounds).toFixed(0)} %`);
     }
+    const how = uncertainty.method === "noise likelihood"
+      ? `every evaluated point weighs exp(−ΔR2 / (${uncertainty.floor_multiple} × ${fmt(uncertainty.expected_floor)})), the interval is the weighted mean ± 2 sd`
+      : `the interval spans the evaluated points with R2 ≤ ${fmt(uncertainty.threshold)}`;
     section.querySelector("#uncertainty-method").textContent = uncertainty.reason ? `No interval: ${uncertainty.reason}.` :
-      `${uncertainty.method}: the ${uncertainty.indistinguishable.length} evaluations with R2 ≤ ${fmt(uncertainty.threshold)} ` +
-      `(best ${fmt(uncertainty.best_objective)} + ${uncertainty.floor_multiple} × the expected floor ${fmt(uncertainty.expected_floor)}, ` +
-      `what the truth itself scores against a specimen from another packing) cannot be told from the best.` +
+      `${uncertainty.method}: the expected floor, what the truth itself scores against a specimen, is R2 ${fmt(uncertainty.expected_floor)}; ` +
+      `${how}; ${uncertainty.indistinguishable.length} evaluations lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_objective)}.` +
       (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "");
     section.querySelector("#pairs").src = `/calibrations/${id}/plots/pairs.svg`;
   };

@@ -49,7 +49,7 @@ try {
   const intervals = await page.locator("#uncertainty tbody tr").count();
   if (intervals !== 2) await fail(`${intervals} interval rows, expected 2 (em_gpa, phi_b_deg)`);
   const method = await page.textContent("#uncertainty-method");
-  if (!method.startsWith("indistinguishable set: the ")) await fail(`interval method: ${method}`);
+  if (!method.startsWith("noise likelihood: the expected floor")) await fail(`interval method: ${method}`);
   await page.waitForFunction(() => document.querySelector("#pairs").naturalWidth > 0, null, { timeout: 30_000 });
   await page.click("#noise-floor");
   await page.waitForSelector("#noise-floor-result[data-finished=true]", { timeout: 300_000 });

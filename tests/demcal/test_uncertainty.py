@@ -9,6 +9,7 @@ from demcal.objective import pairwise_r2
 from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
 from demcal.uncertainty import (
+    INDISTINGUISHABLE_SET,
     METHODS,
     NOISE_LIKELIHOOD,
     EvaluatedPoint,
@@ -21,6 +22,10 @@ from tests.fakes import FakeSimulator, analytic_curves, lab_tests
 BOUNDS = {"em_gpa": (5.0, 120.0), "phi_b_deg": (10.0, 50.0)}
 
 
+# The indistinguishable set, z = 1, the replicates' noise only: the simplest reading, checked by hand.
+SET_BY_REPLICATES = {"method": INDISTINGUISHABLE_SET, "floor_multiple": 1.0, "residual_floor": False}
+
+
 def point(index, em, phi, objective, noise=0.01):
     return EvaluatedPoint(index, {"em_gpa": em, "phi_b_deg": phi}, objective, noise)
 
@@ -28,7 +33,7 @@ def point(index, em, phi, objective, noise=0.01):
 def test_the_interval_spans_the_points_within_the_floor_of_the_best():
     points = [point(0, 40.0, 30.0, 0.050), point(1, 48.0, 20.0, 0.012), point(2, 55.0, 16.0, 0.020),
               point(3, 52.0, 25.0, 0.021), point(4, 90.0, 40.0, 0.300), point(5, 60.0, 12.0, None, None)]
-    uncertainty = estimate_uncertainty(points, BOUNDS, replicates=2)
+    uncertainty = estimate_uncertainty(points, BOUNDS, replicates=2, **SET_BY_REPLICATES)
     assert uncertainty.model_noise == 0.01 and uncertainty.expected_floor == 0.01
     assert uncertainty.threshold == pytest.approx(0.022)
     assert uncertainty.indistinguishable == [1, 2, 3]
@@ -36,7 +41,7 @@ def test_the_interval_spans_the_points_within_the_floor_of_the_best():
     assert uncertainty.intervals["phi_b_deg"].best == 20.0
     assert (uncertainty.intervals["phi_b_deg"].lower, uncertainty.intervals["phi_b_deg"].upper) == (16.0, 25.0)
     assert uncertainty.intervals["phi_b_deg"].share_of_bounds == pytest.approx(9.0 / 40.0)
-    wider = estimate_uncertainty(points, BOUNDS, replicates=2, floor_multiple=4.0)
+    wider = estimate_uncertainty(points, BOUNDS, replicates=2, **{**SET_BY_REPLICATES, "floor_multiple": 4.0})
     assert wider.indistinguishable == [1, 2, 3, 0] and wider.intervals["phi_b_deg"].upper == 30.0
 
 
@@ -45,18 +50,28 @@ def test_the_model_noise_is_the_median_over_the_best_evaluations():
     assert estimate_uncertainty(points, BOUNDS, replicates=2).model_noise == pytest.approx(0.0055)
 
 
-def test_no_noise_means_no_interval_and_says_how_to_get_one():
+def test_the_floor_is_at_least_the_best_fits_own_r2_by_default():
+    points = [point(0, 40.0, 30.0, 0.050, 0.002), point(1, 48.0, 20.0, 0.012, 0.002)]
+    assert estimate_uncertainty(points, BOUNDS, 2).expected_floor == 0.012
+    assert estimate_uncertainty(points, BOUNDS, 2, residual_floor=False).expected_floor == 0.002
+
+
+def test_without_measured_noise_the_interval_rests_on_the_residual_and_says_so():
     points = [point(0, 40.0, 30.0, 0.05, None), point(1, 48.0, 20.0, 0.01, None)]
     uncertainty = estimate_uncertainty(points, BOUNDS, replicates=1)
-    assert uncertainty.intervals == {} and "sample.replicates ≥ 2" in uncertainty.reason
+    assert uncertainty.expected_floor == 0.01 and set(uncertainty.intervals) == set(BOUNDS)
+    assert any("only the best fit's own R2" in w and "sample.replicates ≥ 2" in w for w in uncertainty.warnings)
+    measured_only = estimate_uncertainty(points, BOUNDS, replicates=1, residual_floor=False)
+    assert measured_only.intervals == {} and "sample.replicates ≥ 2" in measured_only.reason
     assert "no evaluation succeeded" in estimate_uncertainty([], BOUNDS, 2).reason
 
 
 def test_a_wide_interval_and_an_unexplored_best_are_warned_about():
     points = [point(0, 6.0, 30.0, 0.011), point(1, 115.0, 20.0, 0.010), point(2, 50.0, 20.0, 0.5)]
-    warnings = estimate_uncertainty(points, BOUNDS, 2).warnings
+    warnings = estimate_uncertainty(points, BOUNDS, 2, **SET_BY_REPLICATES).warnings
     assert any(w.startswith("em_gpa: the interval spans 95 % of its bounds") for w in warnings)
-    lonely = estimate_uncertainty([point(0, 50.0, 20.0, 0.01, 0.001), point(1, 90.0, 40.0, 0.5)], BOUNDS, 2)
+    lonely = estimate_uncertainty([point(0, 50.0, 20.0, 0.01, 0.001), point(1, 90.0, 40.0, 0.5)], BOUNDS, 2,
+                                  **SET_BY_REPLICATES)
     assert any("only the best point" in w for w in lonely.warnings)
 
 
@@ -68,12 +83,13 @@ def test_lab_specimens_at_one_sigma3_give_the_lab_side_of_the_noise():
     assert lab_specimen_noise(lab_tests(truth)) is None
     # Lab specimens alone give an interval even on one packing.
     points = [point(0, 40.0, 30.0, 0.05, None), point(1, 48.0, 20.0, 0.01, None)]
-    assert estimate_uncertainty(points, BOUNDS, 1, lab_noise=0.1).indistinguishable == [1, 0]
+    assert estimate_uncertainty(points, BOUNDS, 1, lab_noise=0.1, **SET_BY_REPLICATES).indistinguishable == [1, 0]
 
 
 def test_the_likelihood_method_weighs_each_point_by_its_misfit_in_floors():
     points = [point(0, 40.0, 30.0, 0.010), point(1, 50.0, 20.0, 0.020), point(2, 60.0, 16.0, 0.040)]
-    uncertainty = estimate_uncertainty(points, BOUNDS, replicates=2, method=NOISE_LIKELIHOOD)
+    uncertainty = estimate_uncertainty(points, BOUNDS, replicates=2, method=NOISE_LIKELIHOOD, floor_multiple=1.0,
+                                       residual_floor=False)
     weights = np.exp(-np.array([0.0, 1.0, 3.0]))  # ΔR2 of 0, 1 and 3 floors (0.01)
     em = np.array([40.0, 50.0, 60.0])
     mean = np.average(em, weights=weights)
@@ -100,7 +116,8 @@ def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
     for method in METHODS:
         widths = []
         for z in (1.0, 3.0, 10.0):
-            uncertainty = estimate_uncertainty(points, problem.bounds, 2, problem.lab_noise, z, method)
+            uncertainty = estimate_uncertainty(points, problem.bounds, 2, problem.lab_noise, z, method,
+                                               residual_floor=False)
             within = [r for r in records if r.objective is not None and r.objective <= uncertainty.threshold]
             assert sorted(uncertainty.indistinguishable) == [r.index for r in within]
             best_ten = sorted((r for r in records if r.objective is not None), key=lambda r: r.objective)[:10]

@@ -301,8 +301,9 @@ def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_interva
     summary = client.get(base).json()
     uncertainty = summary["uncertainty"]
     assert uncertainty == best["uncertainty"] and uncertainty["reason"] is None
-    assert uncertainty["method"] == "indistinguishable set" and summary["best_evaluation_index"] in \
+    assert uncertainty["method"] == "noise likelihood" and summary["best_evaluation_index"] in \
         uncertainty["indistinguishable"]
+    assert uncertainty["expected_floor"] >= max(uncertainty["model_noise"], uncertainty["best_objective"])
     for name, interval in uncertainty["intervals"].items():
         assert interval["lower"] <= summary["best_parameters"][name] == interval["best"] <= interval["upper"]
     rows = client.get(f"{base}/intervals.csv").text.splitlines()
@@ -316,12 +317,14 @@ def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_interva
     assert "DEM packings (range)" in client.get(f"{base}/plots/curves.svg").text
 
 
-def test_one_packing_gives_no_interval_and_says_why(client, sessions, valid_request):
+def test_on_one_packing_the_interval_rests_on_the_residual_and_says_so(client, sessions, valid_request):
     calibration_id = submit(client, valid_request)
     run_next(sessions, FakeSimulator())
     uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
-    assert uncertainty["intervals"] == {} and "sample.replicates ≥ 2" in uncertainty["reason"]
-    assert client.get(f"/calibrations/{calibration_id}/intervals.csv").text.strip() == \
+    assert uncertainty["model_noise"] is None and uncertainty["expected_floor"] == uncertainty["best_objective"]
+    assert set(uncertainty["intervals"]) == {"em_gpa", "phi_b_deg"}
+    assert any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
+    assert client.get(f"/calibrations/{calibration_id}/intervals.csv").text.splitlines()[0] == \
         "parameter,best,lower,upper,share_of_bounds,method,floor_multiple,expected_floor_r2,threshold_r2"
 
 
