@@ -19,7 +19,7 @@ the local exploration after the search (`uncertainty.local_evaluations`). Every 
 is cached on disk by content (bench/simulation_cache.py) and the search is
 deterministic for its seed, so an interrupted run resumes where it stopped when
 the same command is run again. Results:
-docs/data/heldout_benchmark_<preset>_<method>_m<M>_local<N>.json.
+docs/data/heldout_benchmark_<preset>_<method>_m<M>_local<N>_<sampler>_lab<seeds>.json.
 """
 
 from __future__ import annotations
@@ -126,7 +126,8 @@ def main() -> None:
     parser.add_argument("--report", action="store_true", help="print the tables of the stored results")
     args = parser.parse_args()
     args.pre_peak_fraction = args.pre_peak_fraction or None
-    name = f"heldout_benchmark_{args.preset}_{args.method}_m{args.replicates}_local{args.local_evaluations}.json"
+    name = (f"heldout_benchmark_{args.preset}_{args.method}_m{args.replicates}_local{args.local_evaluations}"
+            f"_{args.visiting_distribution}_lab{'-'.join(map(str, args.lab_packing_seeds))}.json")
     out = ROOT / "docs" / "data" / name
     if not args.report:
         cache = CachedSimulations(ROOT / "var" / "bench-heldout" / "simulations", SAMPLE_PRESETS[args.preset])
