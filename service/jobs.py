@@ -45,18 +45,16 @@ async def read_submission(request: Request) -> tuple[dict, list[dict]]:
     if declared_size and declared_size.isdigit() and int(declared_size) > MAX_BODY_BYTES:
         raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
     content_type = request.headers.get("content-type", "")
+    if content_type and not content_type.startswith(("application/json", "multipart/form-data")):
+        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+                            f"send application/json or multipart/form-data, not {content_type.split(';')[0]}")
+    body = await read_body(request)
     if content_type.startswith("multipart/form-data"):
         try:
             async with request.form(max_files=50, max_fields=50) as form:
                 return await read_multipart(form)
         except UploadError as error:
             raise invalid(error.location, str(error)) from None
-    if content_type and not content_type.startswith("application/json"):
-        raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
-                            f"send application/json or multipart/form-data, not {content_type.split(';')[0]}")
-    body = await request.body()
-    if len(body) > MAX_BODY_BYTES:
-        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
     try:
         # Off the event loop: a big body must not stall /health and every other request.
         payload = await run_in_threadpool(json.loads, body.decode("utf-8"))
@@ -67,6 +65,21 @@ async def read_submission(request: Request) -> tuple[dict, list[dict]]:
     if not isinstance(payload, dict):
         raise invalid(("body",), "must be a JSON object")
     return payload, []
+
+
+async def read_body(request: Request) -> bytes:
+    """The body, read chunk by chunk and refused as soon as it passes the limit, declared length or not (a
+    chunked upload declares none)."""
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_BODY_BYTES:
+            raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
+        chunks.append(chunk)
+    body = b"".join(chunks)
+    # Starlette's form parser reads the body it has cached; the stream is spent.
+    request._body = body
+    return body
 
 
 def json_error(error: Exception) -> str:

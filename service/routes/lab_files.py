@@ -23,6 +23,7 @@ router = APIRouter(prefix="/lab-files", tags=["lab files"])
              summary="Read lab files (multipart, one or more 'tests' parts) and say what was read and converted")
 async def preview(request: Request, team: TeamDep) -> list[LabFilePreview]:
     previews = []
+    await jobs.read_body(request)
     try:
         async with request.form(max_files=50, max_fields=50) as form:
             files = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]

@@ -179,7 +179,7 @@ def live(tmp_path_factory):
     url = f"http://127.0.0.1:{port}"
     wait_until_healthy(url)
     with httpx.Client(base_url=url, headers={"X-API-Key": key}, timeout=60.0) as client:
-        yield client, sessions
+        yield client, sessions, api.pid
     api.terminate()
     api.wait(timeout=30)
     engine.dispose()
@@ -193,6 +193,10 @@ def client(live):
 @pytest.fixture
 def sessions(live):
     return live[1]
+
+
+def peak_memory_kib(pid: int) -> int:
+    return next(int(line.split()[1]) for line in open(f"/proc/{pid}/status") if line.startswith("VmHWM"))
 
 
 def count_calibrations(sessions) -> int:
@@ -300,6 +304,24 @@ def test_a_body_over_the_size_limit_is_413(client, sessions):
     response = client.post("/calibrations", content=b" " * (33 * 1024 * 1024),
                            headers={"content-type": "application/json"})
     assert response.status_code == 413
+    assert count_calibrations(sessions) == 0
+
+
+@pytest.mark.parametrize("path", ["/calibrations", "/lab-files/preview"])
+def test_a_chunked_body_over_the_size_limit_is_413_and_not_read_whole(live, path):
+    client, sessions, api_pid = live
+
+    def two_hundred_mebibytes():  # a generator: httpx sends it chunked, with no Content-Length
+        for _ in range(200):
+            yield b" " * (1024 * 1024)
+
+    before = peak_memory_kib(api_pid)
+    content_type = "application/json" if path == "/calibrations" else "multipart/form-data; boundary=x"
+    response = client.post(path, content=two_hundred_mebibytes(), headers={"content-type": content_type})
+    assert response.status_code == 413 and "larger than" in response.json()["detail"]
+    # Read whole, 200 MiB would have raised the API's peak memory by at least as much.
+    assert peak_memory_kib(api_pid) - before < 100 * 1024
+    assert client.get("/health").status_code == 200
     assert count_calibrations(sessions) == 0
 
 
