@@ -52,7 +52,8 @@ INDISTINGUISHABLE_SET = "indistinguishable set"
 NOISE_LIKELIHOOD = "noise likelihood"
 METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
 # Chosen on the held-out benchmark (docs/benchmarks.md: 3 truths × 2 specimens, tiny, M = 2, 30 GSA + 12 local
-# evaluations): the only setting that covered the truth on t and Em in 6 of 6 problems; φb in 4 of 6.
+# evaluations): the only setting that covered the truth on t and Em in 6 of 6 problems; φb in 4 of 6. On a
+# specimen it was not chosen on (seed 103) it covered all three parameters of the three truths.
 DEFAULT_METHOD = NOISE_LIKELIHOOD
 DEFAULT_FLOOR_MULTIPLE = 3.0
 DEFAULT_RESIDUAL_FLOOR = True
