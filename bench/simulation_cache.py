@@ -23,7 +23,6 @@ from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import Settings, get_settings
 from worker.simulator import YadeSimulator, simulation_input
 
-
 NOT_THE_SIMULATIONS_OWN = ("Yade was killed", "simulation timed out", "not started")
 
 
@@ -66,7 +65,9 @@ class CachedSimulations:
         with self._lock:
             in_flight = self._in_flight.setdefault(path, threading.Lock())
         with in_flight:
-            if not path.exists():
+            if path.exists():
+                stored = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
+            else:
                 with self._slots:
                     outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
                 stored = {"curves": outcome.curves.to_lists() if outcome.curves is not None else None,
@@ -79,7 +80,6 @@ class CachedSimulations:
                 temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
                 temporary.write_text(json.dumps(stored))
                 temporary.replace(path)
-        stored = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
         curves = TriaxialCurves.from_lists(**stored["curves"]) if stored["curves"] else None
         return SimulationOutcome(confining_pressure_mpa, curves, stored["diagnostics"], stored["failure"],
                                  duration_s=stored["duration_s"], replicate=replicate)

@@ -94,7 +94,8 @@ class Uncertainty:
     lab_noise: float | None
     """R2 of one lab specimen against another at one σ3."""
     expected_floor: float | None
-    """What the truth itself is expected to score: the larger of the two."""
+    """What the truth itself is expected to score: the largest of the two noises and, with the residual floor,
+    the best fit's own objective."""
     best_objective: float | None
     threshold: float | None
     """Objectives at or below it cannot be told from the best."""

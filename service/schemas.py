@@ -433,7 +433,8 @@ class UncertaintyOut(BaseModel):
     lab_noise: float | None
     """R2 of one lab specimen against another at the same σ3; null without two specimens at one σ3."""
     expected_floor: float | None
-    """R2 the truth itself is expected to score against these lab curves: the larger of the two noises."""
+    """R2 the truth itself is expected to score against these lab curves: the largest of the two noises and the
+    best fit's own R2."""
     best_objective: float | None
     threshold: float | None
     indistinguishable: list[int]

@@ -54,9 +54,14 @@ def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
     return [{PRESSURE_COLUMN: pressure, **curves} for pressure, curves in tests.items()]
 
 
+def known_pressure(file_name: str, lab_file: LabFile) -> float | None:
+    """σ3 of a one-test file as the file tells it: from its metadata lines, else from its name; None if neither."""
+    return lab_file.metadata.get(PRESSURE_COLUMN, pressure_from_name(file_name))
+
+
 def pressure_for(file_name: str, lab_file: LabFile) -> float:
-    """σ3 of a one-test file without the form field: from its metadata lines, else from its name."""
-    pressure = lab_file.metadata.get(PRESSURE_COLUMN, pressure_from_name(file_name))
+    """σ3 of a one-test file without the form field, or an error that says where to give it."""
+    pressure = known_pressure(file_name, lab_file)
     if pressure is None:
         raise UploadError(
             ("body", "confining_pressures_mpa"),
@@ -67,6 +72,21 @@ def pressure_for(file_name: str, lab_file: LabFile) -> float:
     if PRESSURE_COLUMN not in lab_file.metadata:
         lab_file.conversions.append(f"σ3 = {pressure:g} MPa from the file name {file_name!r}")
     return pressure
+
+
+async def read_lab_files(form) -> list[tuple[str, LabFile]]:
+    """(file name, what was read) for each 'tests' part of the form, in order."""
+    files = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
+    if not files:
+        raise UploadError(("body", "tests"), "attach at least one CSV file as 'tests'")
+    parsed = []
+    for i, upload in enumerate(files):
+        name = upload.filename or f"file {i + 1}"
+        content = await upload.read(MAX_FILE_BYTES + 1)
+        if len(content) > MAX_FILE_BYTES:
+            raise UploadError(("body", "tests", name), f"file larger than {MAX_FILE_BYTES // 1024 // 1024} MiB")
+        parsed.append((name, parse_curves_csv(content, name)))
+    return parsed
 
 
 async def read_multipart(form) -> tuple[dict, list[dict]]:
@@ -85,16 +105,7 @@ async def read_multipart(form) -> tuple[dict, list[dict]]:
         raise UploadError(("body", "job"), "must be a JSON object")
     if "tests" in job:
         raise UploadError(("body", "job", "tests"), "tests come as CSV files in a multipart submission")
-    files = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
-    if not files:
-        raise UploadError(("body", "tests"), "attach at least one CSV file as 'tests'")
-    parsed = []
-    for i, upload in enumerate(files):
-        name = upload.filename or f"file {i + 1}"
-        content = await upload.read(MAX_FILE_BYTES + 1)
-        if len(content) > MAX_FILE_BYTES:
-            raise UploadError(("body", "tests", name), f"file larger than {MAX_FILE_BYTES // 1024 // 1024} MiB")
-        parsed.append((name, parse_curves_csv(content, name)))
+    parsed = await read_lab_files(form)
     single = [(name, lab_file) for name, lab_file in parsed if PRESSURE_COLUMN not in lab_file.columns]
     pressure_field = form.get("confining_pressures_mpa")
     if pressure_field:

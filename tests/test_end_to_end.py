@@ -42,6 +42,15 @@ def running_service(tmp_path, packing_cache):
     assert worker.wait(timeout=30) == 0
 
 
+def wait_until_finished(client: httpx.Client, location: str, limit_s: float = 600.0) -> dict:
+    """The calibration once it is no longer queued or running, within `limit_s`."""
+    deadline = time.monotonic() + limit_s
+    while (calibration := client.get(location).json())["status"] in ("queued", "running"):
+        assert time.monotonic() < deadline, calibration
+        time.sleep(1.0)
+    return calibration
+
+
 def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_lab_tests):
     url, api_key, tmp_path = running_service
     lab_test = synthetic_lab_tests[5.0]
@@ -58,9 +67,7 @@ def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_lab_
         })
         assert response.status_code == 202, response.text
         location = response.headers["location"]
-        while (calibration := client.get(location).json())["status"] in ("queued", "running"):
-            assert time.monotonic() - started < 600, calibration
-            time.sleep(1.0)
+        calibration = wait_until_finished(client, location)
         worker_log = (tmp_path / "worker.log").read_text()
         assert calibration["status"] == "succeeded", (calibration, worker_log[-3000:])
         assert calibration["evaluations_done"] == EVALUATIONS and calibration["failed_evaluations"] == 0
@@ -136,10 +143,7 @@ def test_a_calibration_on_two_replicate_packings_against_a_held_out_specimen(run
             "optimizer": {"max_evaluations": 3},
             "sample": {"preset": "tiny", "packing_seed": 2, "replicates": 2},
         }).raise_for_status().headers["location"]
-        deadline = time.monotonic() + 600
-        while (calibration := client.get(location).json())["status"] in ("queued", "running"):
-            assert time.monotonic() < deadline
-            time.sleep(1.0)
+        calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
 
         for evaluation in client.get(f"{location}/evaluations").json()["items"]:
@@ -178,10 +182,7 @@ def test_a_tpe_calibration_end_to_end(running_service, synthetic_lab_tests):
             "optimizer": {"method": "tpe", "max_evaluations": 3},
             "sample": {"preset": "tiny"},
         }).raise_for_status().headers["location"]
-        deadline = time.monotonic() + 600
-        while (calibration := client.get(location).json())["status"] in ("queued", "running"):
-            assert time.monotonic() < deadline
-            time.sleep(1.0)
+        calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
         evaluations = client.get(f"{location}/evaluations").json()["items"]
         assert [e["optimizer_fields"]["trial"] for e in evaluations] == [0, 1, 2]

@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from demcal.calibration import WITHIN_NOISE, CalibrationProblem, StoredEvaluation, calibrate
+from demcal.calibration import (
+    WITHIN_NOISE,
+    CalibrationProblem,
+    StoredEvaluation,
+    calibrate,
+)
 from demcal.curves import LabTest
 from demcal.objective import pairwise_r2
 from demcal.optimizer import OptimizerSettings
@@ -24,6 +29,13 @@ BOUNDS = {"em_gpa": (5.0, 120.0), "phi_b_deg": (10.0, 50.0)}
 
 # The indistinguishable set, z = 1, the replicates' noise only: the simplest reading, checked by hand.
 SET_BY_REPLICATES = {"method": INDISTINGUISHABLE_SET, "floor_multiple": 1.0, "residual_floor": False}
+
+
+def held_out_problem(lab_replicate: int, **options) -> CalibrationProblem:
+    """Table 3.2 on the fake, its lab specimen another packing (replicate) than the model's 0 and 1."""
+    truth = complete_microparameters({})
+    lab = [LabTest(p, analytic_curves(truth, p, lab_replicate)) for p in (1.0, 5.0)]
+    return CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2, **options)
 
 
 def point(index, em, phi, objective, noise=0.01):
@@ -106,10 +118,7 @@ def test_the_likelihood_method_weighs_each_point_by_its_misfit_in_floors():
 
 
 def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
-    truth = complete_microparameters({})
-    # The lab specimen is replicate 2 of the fake: another packing than the model's 0 and 1.
-    lab = [LabTest(p, analytic_curves(truth, p, 2)) for p in (1.0, 5.0)]
-    problem = CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2)
+    problem = held_out_problem(lab_replicate=2)
     records = []
     calibrate(problem, FakeSimulator(), OptimizerSettings(max_evaluations=120, target_objective=0.0), records.append)
     points = [EvaluatedPoint(r.index, r.parameters, r.objective, r.replicate_noise) for r in records]
@@ -129,15 +138,10 @@ def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
 
 
 def test_a_calibration_may_stop_once_its_best_stays_within_the_noise():
-    truth = complete_microparameters({})
-    lab = [LabTest(p, analytic_curves(truth, p, 3)) for p in (1.0, 5.0)]
-    problem = CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2,
-                                 stop_within_noise_chains=3)
     settings = OptimizerSettings(max_evaluations=400, target_objective=0.0)
-    result = calibrate(problem, FakeSimulator(), settings)
+    result = calibrate(held_out_problem(lab_replicate=3, stop_within_noise_chains=3), FakeSimulator(), settings)
     assert result.stop_reason == WITHIN_NOISE and result.evaluations < 400
-    never = calibrate(CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2),
-                      FakeSimulator(), settings)
+    never = calibrate(held_out_problem(lab_replicate=3), FakeSimulator(), settings)
     assert never.stop_reason == "max_evaluations"
 
 
@@ -154,10 +158,7 @@ def test_the_local_design_is_a_latin_hypercube_around_the_best_within_the_bounds
 
 
 def test_the_local_exploration_follows_the_search_and_replays():
-    truth = complete_microparameters({})
-    lab = [LabTest(p, analytic_curves(truth, p, 2)) for p in (1.0, 5.0)]
-    problem = CalibrationProblem(lab, BOUNDS, {"em_gpa": 38.9, "phi_b_deg": 31.4}, replicates=2,
-                                 local_evaluations=6)
+    problem = held_out_problem(lab_replicate=2, local_evaluations=6)
     settings = OptimizerSettings(max_evaluations=20, target_objective=0.0)
     records = []
     result = calibrate(problem, FakeSimulator(), settings, records.append)
