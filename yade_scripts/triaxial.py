@@ -113,6 +113,9 @@ LOW_CONFINEMENT_PA = 0.5e6       # sigma3 <= this uses the low-confinement ratio
 # A sphere whose centre leaves the walls' box by more than this many maximum
 # radii means the sample exploded.
 ESCAPE_DISTANCE_IN_RADII = 2.0
+# Unconfined compression: the side walls are moved this many maximum radii
+# away from the sample, out of reach of its lateral expansion.
+SIDE_WALL_PARKING_IN_RADII = 20.0
 PROGRESS_EVERY_ITERATIONS = 5000  # stdout progress line (and explosion check) period
 
 # TriaxialStressController.stress(i) takes the controller's boundary number,
@@ -156,8 +159,8 @@ def load_input(path):
         for key in keys:
             if key not in cfg[section]:
                 raise BadInput("missing key: %s.%s" % (section, key))
-    if not cfg["confining_pressure_pa"] > 0:
-        raise BadInput("confining_pressure_pa must be > 0 (the stability rule is relative to it)")
+    if not cfg["confining_pressure_pa"] >= 0:
+        raise BadInput("confining_pressure_pa must be >= 0 (0 is unconfined compression)")
     if cfg["loading"]["record_every_iterations"] < 1:
         raise BadInput("loading.record_every_iterations must be >= 1")
     if cfg["sample"]["interaction_range"] < 1:
@@ -331,6 +334,47 @@ def axis_stress(triax, axis):
     return -(triax.stress(a)[k] + triax.stress(b)[k]) / 2.0
 
 
+def free_the_sides(triax, r_max):
+    """Unconfined compression: move the four side walls away and return a gauge of the lateral strains.
+
+    Side walls held at zero stress by the controller run away from the sample
+    (measured: an apparent dilation of 1 % at 0.05 % axial strain), so they
+    are parked out of reach and the lateral strains are read, as a lab's
+    gauges do, from the spheres on the side faces: (e_x, e_z), compression
+    positive, from the mean displacement of each face's spheres.
+    """
+    triax.stressMask = 0b000
+    triax.goal1 = triax.goal3 = 0.0  # strain-controlled at zero rate: the parked walls stay put
+    spheres = [b for b in O.bodies if b.dynamic]
+    faces = {}
+    for axis in "xz":
+        k = AXIS_COMPONENT[axis]
+        low = min(b.state.pos[k] - b.shape.radius for b in spheres)
+        high = max(b.state.pos[k] + b.shape.radius for b in spheres)
+        faces[axis] = ([b for b in spheres if b.state.pos[k] - b.shape.radius < low + r_max],
+                       [b for b in spheres if b.state.pos[k] + b.shape.radius > high - r_max], high - low)
+    park = SIDE_WALL_PARKING_IN_RADII * r_max
+    for wall_id, k, away in ((triax.wall_left_id, 0, -park), (triax.wall_right_id, 0, park),
+                             (triax.wall_back_id, 2, -park), (triax.wall_front_id, 2, park)):
+        position = O.bodies[wall_id].state.pos  # a copy: assign it back
+        position[k] += away
+        O.bodies[wall_id].state.pos = position
+    start = {b.id: [b.state.pos[k] for k in range(3)] for b in spheres}
+
+    def face_mean(bodies, k):
+        return sum(b.state.pos[k] - start[b.id][k] for b in bodies) / len(bodies)
+
+    def measure():
+        return tuple(-(face_mean(high, AXIS_COMPONENT[axis]) - face_mean(low, AXIS_COMPONENT[axis])) / size
+                     for axis, (low, high, size) in ((a, faces[a]) for a in "xz"))
+    return measure
+
+
+def platen_force(triax):
+    """Mean compressive force of the two y platens [N]."""
+    return (O.forces.f(triax.wall_top_id)[1] - O.forces.f(triax.wall_bottom_id)[1]) / 2.0
+
+
 def check_sample_intact(triax, r_max):
     """Raise SimulationFailed on non-finite state or spheres flying out of the box."""
     values = [triax.width, triax.height, triax.depth] + [axis_stress(triax, a) for a in "xyz"]
@@ -386,12 +430,13 @@ def run_test(cfg):
     progress("bonds created: %d (bonded coordination %.2f)"
              % (bonds_created, 2.0 * bonds_created / n_spheres))
 
-    # --- isotropic confinement by the six walls
+    # --- isotropic confinement by the six walls.  An unconfined (UCS) test has
+    # nothing to confine: the bonds are stress-free and the sample at rest.
     triax.stressMask = 0b111
     triax.goal1 = triax.goal2 = triax.goal3 = -sigma3
     iter0 = O.iter
-    converged = False
-    while O.iter - iter0 < MAX_CONFINEMENT_ITERATIONS:
+    converged = sigma3 == 0.0
+    while not converged and O.iter - iter0 < MAX_CONFINEMENT_ITERATIONS:
         advance(CONFINEMENT_CHUNK_ITERATIONS)
         unbalanced = utils.unbalancedForce()  # NaN while every force is zero
         stress_error = abs(triax.meanStress + sigma3) / sigma3
@@ -399,10 +444,8 @@ def run_test(cfg):
             check_sample_intact(triax, r_max)
             progress("confinement it %d: unbalanced %.4g, mean stress %.4f MPa"
                      % (O.iter - iter0, unbalanced, -triax.meanStress / 1e6))
-        if math.isfinite(unbalanced) and unbalanced < STABILITY_TOLERANCE \
-                and stress_error < STABILITY_TOLERANCE:
-            converged = True
-            break
+        converged = math.isfinite(unbalanced) and unbalanced < STABILITY_TOLERANCE \
+            and stress_error < STABILITY_TOLERANCE
     confinement_iterations = O.iter - iter0
     check_sample_intact(triax, r_max)
     bonds_at_loading_start = count_bonds()
@@ -413,14 +456,19 @@ def run_test(cfg):
                 axis_stress(triax, "z") / 1e6, bonds_at_loading_start,
                 100.0 * bonds_at_loading_start / max(bonds_created, 1)))
 
-    # --- axial loading: y strain-controlled, x and z held at sigma3.
+    # --- axial loading: y strain-controlled, x and z held at sigma3 (at zero
+    # stress in a UCS test: they follow the sample's lateral expansion without
+    # pushing on it, and so still measure its lateral strain).
     # The controller's strain-controlled goal is a strain *rate*: each y wall
     # moves at 0.5*goal2*height, so the platens close at goal2*height.  With
     # goal2 = -v/H0 the sample shortens at v (thesis: rate = v/H).
     h0, w0, d0 = triax.height, triax.width, triax.depth
     strain_rate = loading["platen_velocity_m_s"] / h0
-    triax.stressMask = 0b101
-    triax.goal1 = triax.goal3 = -sigma3
+    if sigma3 == 0.0:
+        measure_sides = free_the_sides(triax, r_max)
+    else:
+        triax.stressMask = 0b101
+        triax.goal1 = triax.goal3 = -sigma3
     triax.goal2 = -strain_rate
 
     record_every = int(loading["record_every_iterations"])
@@ -432,9 +480,13 @@ def run_test(cfg):
 
     def record():
         e_a = (h0 - triax.height) / h0
-        e_x = (w0 - triax.width) / w0
-        e_z = (d0 - triax.depth) / d0
-        sigma_d = (axis_stress(triax, "y") - sigma3) / 1e6
+        if sigma3 == 0.0:
+            e_x, e_z = measure_sides()
+            sigma_d = platen_force(triax) / (w0 * d0) / 1e6
+        else:
+            e_x = (w0 - triax.width) / w0
+            e_z = (d0 - triax.depth) / d0
+            sigma_d = (axis_stress(triax, "y") - sigma3) / 1e6
         point = (e_a, sigma_d, e_a + e_x + e_z, (e_x + e_z) / 2.0)
         if not all(math.isfinite(v) for v in point):
             raise SimulationFailed("non-finite record at loading iteration %d: %r"

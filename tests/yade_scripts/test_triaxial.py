@@ -66,3 +66,24 @@ def test_parallel_runs_build_a_missing_packing_once(tmp_path):
     outcomes = fresh(TABLE_3_2, [1.0, 2.0])
     assert sorted(o.diagnostics["packing_cache_hit"] for o in outcomes) == [False, True]
     assert outcomes[0].diagnostics["spheres"] == outcomes[1].diagnostics["spheres"]
+
+
+@pytest.fixture(scope="module")
+def unconfined_run(simulator):
+    (outcome,) = simulator(TABLE_3_2, [0.0])
+    assert outcome.failure is None, outcome.log_tail
+    return outcome
+
+
+def test_unconfined_compression_peaks_softens_and_dilates(unconfined_run, table32_runs):
+    curves, diagnostics = unconfined_run.curves, unconfined_run.diagnostics
+    assert diagnostics["confinement_iterations"] == 0 and diagnostics["stop_reason"] == "post_peak_drop"
+    peak = int(np.argmax(curves.deviatoric_stress_mpa))
+    assert 0 < peak < len(curves.axial_strain) - 1
+    assert curves.deviatoric_stress_mpa[-1] < 0.6 * curves.deviatoric_stress_mpa[peak]  # brittle: the 50 % rule
+    most_compacted = int(np.argmax(curves.volumetric_strain))
+    assert curves.volumetric_strain[most_compacted] > 0.0
+    assert curves.volumetric_strain[-1] < 0.0  # the free sides let a UCS sample dilate past its start volume
+    assert diagnostics["peak_deviatoric_stress_mpa"] < table32_runs[0].diagnostics["peak_deviatoric_stress_mpa"]
+    assert diagnostics["bonds_at_loading_start"] == diagnostics["bonds_created"]
+    assert diagnostics["bonds_at_end"] < 0.8 * diagnostics["bonds_created"]
