@@ -1,9 +1,9 @@
 """Benchmark simulations kept on disk, addressed by their content.
 
 A benchmark that is interrupted and run again simulates only what is missing:
-each Yade run is stored under the SHA-256 of its input (microparameters, σ3,
-sample with its packing seed, loading protocol), so the same run is never
-made twice, across sessions and across benchmarks.
+each Yade run is stored under the SHA-256 of its input (microparameters, σ3
+or the Brazilian disc, sample with its packing seed, loading protocol), so the
+same run is never made twice, across sessions and across benchmarks.
 """
 
 from __future__ import annotations
@@ -18,20 +18,23 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from demcal.calibration import SimulationOutcome
-from demcal.curves import TriaxialCurves
-from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.curves import BrazilianTest, TriaxialCurves
+from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import Settings, get_settings
-from worker.simulator import YadeSimulator, simulation_input
+from worker.simulator import YadeSimulator, brazilian_input, simulation_input
 
 NOT_THE_SIMULATIONS_OWN = ("Yade was killed", "simulation timed out", "not started")
 
 
 class CachedSimulations:
+    """Runs are (microparameters, σ3, packing seed); σ3 None is the Brazilian disc."""
+
     def __init__(self, directory: Path, sample: SampleGeometry, protocol: LoadingProtocol = LoadingProtocol(),
-                 settings: Settings | None = None, parallel: int | None = None):
+                 settings: Settings | None = None, parallel: int | None = None,
+                 brazilian_protocol: BrazilianProtocol = BrazilianProtocol()):
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
-        self.sample, self.protocol = sample, protocol
+        self.sample, self.protocol, self.brazilian_protocol = sample, protocol, brazilian_protocol
         self.settings = settings or get_settings()
         self.parallel = parallel or self.settings.max_parallel_simulations
         self._simulators: dict[int, YadeSimulator] = {}
@@ -46,21 +49,28 @@ class CachedSimulations:
                 # `_slots` is the process budget; each simulator may use all of it.
                 self._simulators[packing_seed] = YadeSimulator(
                     replace(self.sample, packing_seed=packing_seed), self.protocol,
-                    yade_python=self.settings.yade_python, work_dir=self.settings.work_dir,
+                    brazilian_protocol=self.brazilian_protocol, yade_python=self.settings.yade_python, work_dir=self.settings.work_dir,
                     packing_cache_dir=self.settings.packing_cache_dir, max_parallel=self.parallel,
                     timeout_s=self.settings.simulation_timeout_s)
             return self._simulators[packing_seed]
 
-    def path(self, microparameters: Mapping[str, float], confining_pressure_mpa: float, packing_seed: int) -> Path:
-        document = simulation_input(microparameters, confining_pressure_mpa,
-                                    replace(self.sample, packing_seed=packing_seed), self.protocol, Path("."))
+    def path(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,
+             packing_seed: int) -> Path:
+        sample = replace(self.sample, packing_seed=packing_seed)
+        if confining_pressure_mpa is None:
+            document = brazilian_input(microparameters, sample, self.protocol, self.brazilian_protocol, Path("."))
+            document["test"] = "brazilian"
+        else:
+            document = simulation_input(microparameters, confining_pressure_mpa, sample, self.protocol, Path("."))
         del document["packing_cache_dir"]
         key = hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()[:32]
         return self.directory / f"{key}.json"
 
-    def run(self, microparameters: Mapping[str, float], confining_pressure_mpa: float, packing_seed: int,
+    def run(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None, packing_seed: int,
             replicate: int = 0) -> SimulationOutcome:
         path = self.path(microparameters, confining_pressure_mpa, packing_seed)
+        brazilian = confining_pressure_mpa is None
+        pressure = 0.0 if brazilian else confining_pressure_mpa
         # Calibrations side by side often ask for the same run at once (their searches start alike): one simulates it.
         with self._lock:
             in_flight = self._in_flight.setdefault(path, threading.Lock())
@@ -70,29 +80,31 @@ class CachedSimulations:
             else:
                 with self._slots:
                     outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
-                stored = {"curves": outcome.curves.to_lists() if outcome.curves is not None else None,
+                stored = {"curves": None if outcome.curves is None else
+                          outcome.curves.to_dict() if brazilian else outcome.curves.to_lists(),
                           "diagnostics": outcome.diagnostics, "failure": outcome.failure,
                           "duration_s": outcome.duration_s, "packing_seed": packing_seed}
                 if outcome.failure and outcome.failure.startswith(NOT_THE_SIMULATIONS_OWN):
                     # Killed from outside or out of time: another run may succeed, so it is not kept.
-                    return SimulationOutcome(confining_pressure_mpa, None, outcome.diagnostics, outcome.failure,
-                                             duration_s=outcome.duration_s, replicate=replicate)
+                    return replace(outcome, replicate=replicate)
                 temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
                 temporary.write_text(json.dumps(stored))
                 temporary.replace(path)
-        curves = TriaxialCurves.from_lists(**stored["curves"]) if stored["curves"] else None
-        return SimulationOutcome(confining_pressure_mpa, curves, stored["diagnostics"], stored["failure"],
-                                 duration_s=stored["duration_s"], replicate=replicate)
+        curves = None if not stored["curves"] else \
+            BrazilianTest.from_dict(stored["curves"]) if brazilian else TriaxialCurves.from_lists(**stored["curves"])
+        return SimulationOutcome(pressure, curves, stored["diagnostics"], stored["failure"],
+                                 duration_s=stored["duration_s"], replicate=replicate, brazilian=brazilian)
 
-    def run_many(self, runs: Sequence[tuple[Mapping[str, float], float, int]]) -> list[SimulationOutcome]:
-        """(microparameters, σ3, packing seed) each, within the process budget."""
+    def run_many(self, runs: Sequence[tuple[Mapping[str, float], float | None, int]]) -> list[SimulationOutcome]:
+        """(microparameters, σ3 or None for the Brazilian disc, packing seed) each, within the process budget."""
         with ThreadPoolExecutor(max_workers=max(len(runs), 1)) as pool:
             return list(pool.map(lambda run: self.run(*run), runs))
 
     def simulator(self, first_packing_seed: int):
         """A `demcal.calibration.Simulator` whose replicate r runs on packing seed first_packing_seed + r."""
-        def simulate(microparameters, confining_pressures_mpa, replicates=1):
-            runs = [(p, r) for p in confining_pressures_mpa for r in range(replicates)]
+        def simulate(microparameters, confining_pressures_mpa, replicates=1, brazilian=False):
+            runs = [(p, r) for p in [*confining_pressures_mpa, *([None] if brazilian else [])]
+                    for r in range(replicates)]
             with ThreadPoolExecutor(max_workers=len(runs)) as pool:
                 return list(pool.map(lambda run: self.run(microparameters, run[0], first_packing_seed + run[1],
                                                           run[1]), runs))

@@ -16,13 +16,16 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from demcal.curves import LabTest, TriaxialCurves, mean_curves
+from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.objective import (
+    BrazilianScore,
     CurvesDoNotOverlap,
     ObjectiveSettings,
     TestScore,
     objective_value,
     pairwise_r2,
+    pairwise_strength_term,
+    score_brazilian,
     score_test,
 )
 from demcal.optimizer import (
@@ -48,18 +51,23 @@ MIN_CURVE_POINTS = 10
 @dataclass(frozen=True)
 class SimulationOutcome:
     confining_pressure_mpa: float
-    curves: TriaxialCurves | None
+    """0 for an unconfined test and for a Brazilian test."""
+    curves: TriaxialCurves | BrazilianTest | None
     diagnostics: dict = field(default_factory=dict)
     failure: str | None = None
     log_tail: str = ""
     duration_s: float = 0.0
     replicate: int = 0
     """Which of the model's packings: replicate r runs on the sample's packing seed + r."""
+    brazilian: bool = False
+    """A Brazilian disc test (its curves a `BrazilianTest`), not a triaxial one."""
 
 
-Simulator = Callable[[Mapping[str, float], Sequence[float], int], list[SimulationOutcome]]
-"""(microparameters, distinct confining pressures, replicates M) → one outcome per σ3 and replicate, σ3 by σ3:
-[σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …]. Replicate r runs on the sample's packing seed + r."""
+Simulator = Callable[..., list[SimulationOutcome]]
+"""(microparameters, distinct confining pressures, replicates M[, brazilian=True]) → one outcome per σ3 and
+replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then with `brazilian` one Brazilian disc outcome per
+replicate. Replicate r runs on the sample's packing seed + r. `brazilian` is passed only when the problem has
+Brazilian tests, so a simulator of triaxials alone may ignore it."""
 
 
 @dataclass(frozen=True)
@@ -81,13 +89,16 @@ class EvaluationRecord:
     replicates: int = 1
     replicate_noise: float | None = None
     """With M ≥ 2: the objective one replicate scores against another, as if one were the lab specimen and the
-    other the model (mean over ordered pairs and lab tests). What packing differences alone cost: this
-    evaluation's noise estimate."""
+    other the model (mean over ordered pairs, weighted mean over lab tests). What packing differences alone cost:
+    this evaluation's noise estimate."""
+    brazilian_scores: list[BrazilianScore | None] = field(default_factory=list)
+    """Per Brazilian lab test, in order; None where its simulations failed."""
 
 
 @dataclass(frozen=True)
 class CalibrationProblem:
     lab_tests: list[LabTest]
+    """Triaxial and unconfined (σ3 = 0) tests."""
     bounds: dict[str, tuple[float, float]]
     """Free microparameters and their (lower, upper) bounds, API units."""
     start: dict[str, float] = field(default_factory=dict)
@@ -102,10 +113,11 @@ class CalibrationProblem:
     local_evaluations: int = 0
     """After the search: this many evaluations around its best (`demcal.uncertainty.local_design`), so that the
     interval rests on the best's neighbourhood; 0 evaluates none."""
+    brazilian_tests: list[BrazilianTest] = field(default_factory=list)
 
     @cached_property
     def lab_noise(self) -> float | None:
-        return lab_specimen_noise(self.lab_tests, self.objective)
+        return lab_specimen_noise(self.lab_tests, self.objective, self.brazilian_tests)
 
     @property
     def names(self) -> list[str]:
@@ -128,6 +140,12 @@ def unscorable_reason(curves: TriaxialCurves) -> str | None:
     return None
 
 
+def _failure_reason(outcome: SimulationOutcome) -> str | None:
+    if outcome.failure or outcome.curves is None:
+        return outcome.failure or "no curves"
+    return None if outcome.brazilian else unscorable_reason(outcome.curves)
+
+
 def evaluate_microparameters(
     lab_tests: Sequence[LabTest],
     simulator: Simulator,
@@ -137,24 +155,31 @@ def evaluate_microparameters(
     optimizer_fields: dict[str, float] | None = None,
     objective: ObjectiveSettings = ObjectiveSettings(),
     replicates: int = 1,
+    brazilian_tests: Sequence[BrazilianTest] = (),
 ) -> EvaluationRecord:
-    """Simulate every distinct σ3 on M packings and score each lab test against the mean of its σ3's replicates.
+    """Simulate every distinct σ3 (and the Brazilian disc, when there are Brazilian tests) on M packings and score
+    each lab test against the mean of its replicates.
 
-    Several lab specimens at one σ3 share its simulations and are each a test
-    of the objective's mean."""
+    Several lab specimens at one σ3, or several Brazilian specimens, share its
+    simulations and are each a test of the objective's mean."""
     started = time.monotonic()
     pressures = list(dict.fromkeys(test.confining_pressure_mpa for test in lab_tests))
-    outcomes = simulator(microparameters, pressures, replicates)
-    failures = {}
+    outcomes = simulator(microparameters, pressures, replicates, brazilian=True) if brazilian_tests \
+        else simulator(microparameters, pressures, replicates)
+    triaxial = {p: [o for o in outcomes if not o.brazilian and o.confining_pressure_mpa == p] for p in pressures}
+    discs = [o for o in outcomes if o.brazilian]
+    failures: dict[float | str, str] = {}
     for outcome in outcomes:
-        reason = outcome.failure or (outcome.curves is None and "no curves") or unscorable_reason(outcome.curves)
-        if reason and outcome.confining_pressure_mpa not in failures:
+        reason = _failure_reason(outcome)
+        key = "brazilian" if outcome.brazilian else outcome.confining_pressure_mpa
+        if reason and key not in failures:
             where = f", replicate {outcome.replicate}" if replicates > 1 else ""
-            failures[outcome.confining_pressure_mpa] = f"σ3 = {outcome.confining_pressure_mpa:g} MPa{where}: {reason}"
+            test = "Brazilian test" if outcome.brazilian else f"σ3 = {outcome.confining_pressure_mpa:g} MPa"
+            failures[key] = f"{test}{where}: {reason}"
     scores: list[TestScore | None] = []
     for test in lab_tests:
         pressure = test.confining_pressure_mpa
-        runs = [o.curves for o in outcomes if o.confining_pressure_mpa == pressure]
+        runs = [o.curves for o in triaxial[pressure]]
         if pressure in failures:
             scores.append(None)
             continue
@@ -166,26 +191,31 @@ def evaluate_microparameters(
         except CurvesDoNotOverlap as error:
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
+    brazilian_scores = [None if "brazilian" in failures else score_brazilian(test, [o.curves for o in discs])
+                        for test in brazilian_tests]
     failure = "; ".join(failures.values()) or None
     replicate_noise = None
     if replicates > 1 and not failure:
-        replicate_noise = float(np.mean([
-            pairwise_r2([o.curves for o in outcomes if o.confining_pressure_mpa == test.confining_pressure_mpa],
-                        test.confining_pressure_mpa, objective)
-            for test in lab_tests
-        ]))
+        terms = [pairwise_r2([o.curves for o in triaxial[test.confining_pressure_mpa]],
+                             test.confining_pressure_mpa, objective) for test in lab_tests]
+        if brazilian_tests:
+            terms += [pairwise_strength_term([o.curves.tensile_strength_mpa for o in discs])] * len(brazilian_tests)
+        weights = [objective.test_weights.of(test.test_type) for test in lab_tests] + \
+            [objective.test_weights.brazilian] * len(brazilian_tests)
+        replicate_noise = float(np.average(terms, weights=weights))
     return EvaluationRecord(
         index=index,
         optimizer_fields=dict(optimizer_fields or {}),
         parameters=parameters,
         microparameters=microparameters,
-        objective=None if failure else objective_value(scores),
+        objective=None if failure else objective_value([*scores, *brazilian_scores], objective.test_weights),
         scores=scores,
         outcomes=outcomes,
         failure=failure,
         duration_s=time.monotonic() - started,
         replicates=replicates,
         replicate_noise=replicate_noise,
+        brazilian_scores=brazilian_scores,
     )
 
 
@@ -194,7 +224,7 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     parameters = dict(zip(problem.names, proposal.x))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
-        proposal.evaluation_index, proposal.fields, problem.objective, problem.replicates,
+        proposal.evaluation_index, proposal.fields, problem.objective, problem.replicates, problem.brazilian_tests,
     )
 
 

@@ -1,10 +1,22 @@
-"""Triaxial test curves: what the lab measures and what Yade returns."""
+"""Lab tests and their curves: what the lab measures and what Yade returns.
+
+Three types of test: triaxial compression, unconfined compression (UCS: a
+triaxial at σ3 = 0, scored like one) and the Brazilian (indirect tensile)
+test, whose result is a tensile strength.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
+
+
+class LabTestType(StrEnum):
+    TRIAXIAL = "triaxial"
+    UCS = "ucs"
+    BRAZILIAN = "brazilian"
 
 
 @dataclass(frozen=True)
@@ -37,8 +49,38 @@ class TriaxialCurves:
 
 @dataclass(frozen=True)
 class LabTest:
+    """A triaxial compression test; at σ3 = 0, an unconfined one."""
+
     confining_pressure_mpa: float
     curves: TriaxialCurves
+
+    @property
+    def test_type(self) -> LabTestType:
+        return LabTestType.UCS if self.confining_pressure_mpa == 0 else LabTestType.TRIAXIAL
+
+
+@dataclass(frozen=True)
+class BrazilianTest:
+    """A Brazilian test, lab or simulated: σt = 2P/(πDt) from the peak load P of a disc of diameter D and thickness
+    t, and optionally its load curve."""
+
+    tensile_strength_mpa: float
+    platen_displacement_mm: np.ndarray | None = None
+    force_kn: np.ndarray | None = None
+
+    def curve_lists(self) -> dict[str, list[float]] | None:
+        if self.platen_displacement_mm is None or self.force_kn is None:
+            return None
+        return {"platen_displacement_mm": self.platen_displacement_mm.tolist(), "force_kn": self.force_kn.tolist()}
+
+    def to_dict(self) -> dict:
+        return {"tensile_strength_mpa": self.tensile_strength_mpa, **(self.curve_lists() or {})}
+
+    @classmethod
+    def from_dict(cls, document: dict) -> "BrazilianTest":
+        curve = [document.get(name) for name in ("platen_displacement_mm", "force_kn")]
+        return cls(float(document["tensile_strength_mpa"]),
+                   *(None if values is None else np.asarray(values, dtype=float) for values in curve))
 
 
 def mean_curves(replicates: "list[TriaxialCurves]") -> TriaxialCurves:

@@ -5,6 +5,15 @@ common range, resampled on 2·max(len) evenly spaced points by linear
 interpolation, R = ∫(Ie − Ic)² dx / ∫Ie² dx by the trapezoid rule. A test
 scores 0.5·R(σd–εa) + 0.5·R(εv–εa); the objective is the mean over tests.
 
+Unconfined (UCS) tests score the same way. A Brazilian test scores the
+squared relative error of its tensile strength, ((σt,sim − σt,lab)/σt,lab)²:
+R of one curve pair is a relative squared error too (the squared misfit over
+the curve's own square), so the two are on one scale. With tests of several
+types the objective is the weighted mean of the tests' scores, with a weight
+per type (`LabTestWeights`). By default a triaxial or UCS test weighs 1 (its two
+curve pairs 0.5 each) and a Brazilian strength 0.5: every curve pair and every
+strength counts the same, and triaxial-only objectives are the thesis's mean.
+
 `ObjectiveSettings(pre_peak_fraction=f)` is demcal's variant for samples
 small enough to be chaotic. Nudging the microparameters by one part in a
 million costs R2 ≈ 1e-2 (docs/benchmarks.md). The part that moves is the curves
@@ -23,11 +32,24 @@ from typing import Sequence
 
 import numpy as np
 
-from demcal.curves import LabTest, TriaxialCurves
+from demcal.curves import BrazilianTest, LabTest, LabTestType, TriaxialCurves
 
 
 class CurvesDoNotOverlap(ValueError):
     """The simulated and experimental strain ranges share no interval."""
+
+
+@dataclass(frozen=True)
+class LabTestWeights:
+    """The weight of each test type in the objective's mean."""
+
+    triaxial: float = 1.0
+    ucs: float = 1.0
+    brazilian: float = 0.5
+    """One strength value weighs what one curve pair of a triaxial test does."""
+
+    def of(self, test_type: LabTestType) -> float:
+        return getattr(self, test_type.value)
 
 
 @dataclass(frozen=True)
@@ -36,6 +58,7 @@ class ObjectiveSettings:
     """None: the thesis's R2 over the whole common range. Otherwise the curves count only up to the lab's onset
     of dilatancy and at most this fraction of its strain at peak σd; the squared relative error of the peak σd
     is added."""
+    test_weights: LabTestWeights = LabTestWeights()
 
 
 def pre_peak_end(experimental: TriaxialCurves, pre_peak_fraction: float) -> float:
@@ -80,6 +103,35 @@ class TestScore:
     replicate_r2: tuple[float, ...] = ()
     """With replicates: this test's R2 against each replicate alone (the score itself is against their mean)."""
 
+    @property
+    def test_type(self) -> LabTestType:
+        return LabTestType.UCS if self.confining_pressure_mpa == 0 else LabTestType.TRIAXIAL
+
+
+@dataclass(frozen=True)
+class BrazilianScore:
+    lab_tensile_strength_mpa: float
+    simulated_tensile_strength_mpa: float
+    """With replicates: their mean."""
+    r2: float
+    """((simulated − lab) / lab)², the test's term in the objective."""
+    replicate_r2: tuple[float, ...] = ()
+    test_type = LabTestType.BRAZILIAN
+
+
+def strength_term(lab_mpa: float, simulated_mpa: float) -> float:
+    return ((simulated_mpa - lab_mpa) / lab_mpa) ** 2
+
+
+def score_brazilian(lab: BrazilianTest, simulated: Sequence[BrazilianTest]) -> BrazilianScore:
+    """The lab strength against the mean of the replicates' strengths (one replicate without replicates)."""
+    strengths = [s.tensile_strength_mpa for s in simulated]
+    mean = float(np.mean(strengths))
+    per_replicate = tuple(strength_term(lab.tensile_strength_mpa, s) for s in strengths) if len(strengths) > 1 \
+        else ()
+    return BrazilianScore(lab.tensile_strength_mpa, mean, strength_term(lab.tensile_strength_mpa, mean),
+                          per_replicate)
+
 
 def score_test(
     experimental: TriaxialCurves,
@@ -104,8 +156,10 @@ def score_test(
     return TestScore(confining_pressure_mpa, r2 + peak_term, r_stress, r_volume, peak_term)
 
 
-def objective_value(scores: Sequence[TestScore]) -> float:
-    return float(np.mean([score.r2 for score in scores]))
+def objective_value(scores: Sequence[TestScore | BrazilianScore], weights: LabTestWeights = LabTestWeights()) -> float:
+    """The weighted mean of the tests' scores, a weight per test type."""
+    test_weights = [weights.of(score.test_type) for score in scores]
+    return float(np.average([score.r2 for score in scores], weights=test_weights))
 
 
 def score_tests(
@@ -125,3 +179,9 @@ def pairwise_r2(curves: Sequence[TriaxialCurves], confining_pressure_mpa: float,
     for several lab specimens at one σ3, how far the specimens themselves scatter."""
     return float(np.mean([score_test(a, b, confining_pressure_mpa, settings).r2
                           for i, a in enumerate(curves) for j, b in enumerate(curves) if i != j]))
+
+
+def pairwise_strength_term(strengths: Sequence[float]) -> float:
+    """`pairwise_r2` for Brazilian strengths: the mean strength term of each one against each other one."""
+    return float(np.mean([strength_term(a, b) for i, a in enumerate(strengths) for j, b in enumerate(strengths)
+                          if i != j]))

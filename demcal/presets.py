@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,11 @@ class SampleGeometry:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    def brazilian_disc(self, thickness_to_diameter: float) -> "SampleGeometry":
+        """The Brazilian test's disc cut from this sample's material: diameter D = the width, thickness t = D ×
+        thickness_to_diameter (as a box D × t × D, the disc's axis along its height)."""
+        return replace(self, height_mm=self.width_mm * thickness_to_diameter)
+
 
 SAMPLE_PRESETS: dict[str, SampleGeometry] = {
     # For tests: about 480 spheres, 5–20 s per triaxial test on one core.
@@ -47,3 +52,16 @@ class LoadingProtocol:
     max_iterations: int = 2_000_000
     density_kg_m3: float = 2700.0
     interaction_range: float = 1.5
+
+
+@dataclass(frozen=True)
+class BrazilianProtocol:
+    """The Brazilian (indirect tensile) test: a disc loaded across a diameter between two flat platens."""
+
+    thickness_to_diameter: float = 0.5
+    """ISRM's suggested method: t/D ≈ 0.5."""
+    platen_velocity_m_s: float = 0.05
+    max_diametral_strain: float = 0.01
+    """Platen closing over D at which the test stops if the disc has not split."""
+    record_every_iterations: int = 10
+    max_iterations: int = 2_000_000

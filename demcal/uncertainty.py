@@ -45,8 +45,8 @@ from typing import Sequence
 
 import numpy as np
 
-from demcal.curves import LabTest
-from demcal.objective import ObjectiveSettings, pairwise_r2
+from demcal.curves import BrazilianTest, LabTest
+from demcal.objective import ObjectiveSettings, pairwise_r2, pairwise_strength_term
 
 INDISTINGUISHABLE_SET = "indistinguishable set"
 NOISE_LIKELIHOOD = "noise likelihood"
@@ -127,15 +127,18 @@ def local_design(best: Sequence[float], bounds: Sequence[tuple[float, float]], e
     return [tuple(float(v) for v in row) for row in points]
 
 
-def lab_specimen_noise(lab_tests: Sequence[LabTest],
-                       objective: ObjectiveSettings = ObjectiveSettings()) -> float | None:
-    """The lab side of the noise: R2 of one specimen against another at the same σ3, mean over the σ3 that have
-    two or more; None when none has."""
+def lab_specimen_noise(lab_tests: Sequence[LabTest], objective: ObjectiveSettings = ObjectiveSettings(),
+                       brazilian_tests: Sequence[BrazilianTest] = ()) -> float | None:
+    """The lab side of the noise: R2 of one specimen against another at the same σ3 (or the strength term of one
+    Brazilian specimen against another), mean over the σ3 (and the Brazilian tests) that have two or more; None
+    when none has."""
     groups: dict[float, list[LabTest]] = {}
     for test in lab_tests:
         groups.setdefault(test.confining_pressure_mpa, []).append(test)
     values = [pairwise_r2([s.curves for s in specimens], pressure, objective)
               for pressure, specimens in groups.items() if len(specimens) > 1]
+    if len(brazilian_tests) > 1:
+        values.append(pairwise_strength_term([test.tensile_strength_mpa for test in brazilian_tests]))
     return statistics.fmean(values) if values else None
 
 

@@ -121,6 +121,9 @@ class Evaluation(Base):
     failure_reason: Mapped[str | None] = mapped_column(Text)
     tests: Mapped[list] = mapped_column(JSON)
     """Per lab test: σ3, R2 per curve, simulation diagnostics, duration, log tail on failure."""
+    brazilian_tests: Mapped[list] = mapped_column(JSON, default=list)
+    """Per Brazilian lab test: the lab and simulated tensile strengths, its term, each replicate's strength,
+    load curve and diagnostics."""
     simulated_curves: Mapped[list] = deferred(mapped_column(JSON))
     """Per lab test: the simulated curves it was scored against (the replicates' mean), or null where a
     simulation failed."""

@@ -3,7 +3,7 @@
 import numpy as np
 
 from demcal.calibration import SimulationOutcome
-from demcal.curves import LabTest, TriaxialCurves
+from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
 
 STRAIN = np.linspace(0.0, 0.006, 60)
 
@@ -17,6 +17,11 @@ def analytic_curves(microparameters, confining_pressure_mpa, replicate=0):
     return TriaxialCurves(STRAIN.copy(), stress, volumetric)
 
 
+def analytic_tensile_strength(microparameters, replicate=0):
+    """The disc's strength follows the bond tensile strength, with a replicate scatter of ±2 %."""
+    return 0.6 * microparameters["t_mpa"] * (1.0 + 0.02 * (-1) ** replicate * ((replicate + 1) // 2))
+
+
 class FakeSimulator:
     def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100):
         self.calls = []
@@ -25,15 +30,19 @@ class FakeSimulator:
         self.fail_when = fail_when
         self.bonds_intact = bonds_intact
 
-    def __call__(self, microparameters, pressures, replicates=1):
+    def __call__(self, microparameters, pressures, replicates=1, brazilian=False):
         self.calls.append(dict(microparameters))
         self.pressures.append(list(pressures))
         failure = self.fail_when(microparameters)
+        diagnostics = {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}
         return [
-            SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r),
-                              {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}, failure,
+            SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r), diagnostics, failure,
                               "log" if failure else "", replicate=r)
             for p in pressures for r in range(replicates)
+        ] + [
+            SimulationOutcome(0.0, None if failure else BrazilianTest(analytic_tensile_strength(microparameters, r)),
+                              diagnostics, failure, "log" if failure else "", replicate=r, brazilian=True)
+            for r in range(replicates if brazilian else 0)
         ]
 
 

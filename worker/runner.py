@@ -22,8 +22,8 @@ from demcal.calibration import (
     StoredEvaluation,
     calibrate,
 )
-from demcal.curves import LabTest, TriaxialCurves, mean_curves
-from demcal.objective import ObjectiveSettings
+from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
+from demcal.objective import ObjectiveSettings, LabTestWeights
 from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
 from demcal.optimizer import OptimizerSettings
 from demcal.presets import SampleGeometry
@@ -82,9 +82,16 @@ def lab_tests_from_request(request: dict) -> list[LabTest]:
     ]
 
 
+def brazilian_tests_from_request(request: dict) -> list[BrazilianTest]:
+    # Jobs stored before Brazilian tests existed have none.
+    return [BrazilianTest.from_dict(test) for test in request.get("brazilian_tests", [])]
+
+
 def objective_from_request(request: dict) -> ObjectiveSettings:
-    # Jobs stored before the objective was a choice have none: the thesis's R2.
-    return ObjectiveSettings(**request.get("objective", {}))
+    # Jobs stored before the objective was a choice have none: the thesis's R2 (and before test weights, the
+    # triaxial tests' plain mean, which the default weights give).
+    stored = dict(request.get("objective", {}))
+    return ObjectiveSettings(**stored, test_weights=LabTestWeights(**stored.pop("test_weights", {})))
 
 
 def uncertainty_from_request(request: dict) -> dict:
@@ -108,6 +115,7 @@ def job_from_request(request: dict) -> Job:
     parameters = request["parameters"]
     problem = CalibrationProblem(
         lab_tests=lab_tests_from_request(request),
+        brazilian_tests=brazilian_tests_from_request(request),
         bounds={name: (b["lower"], b["upper"]) for name, b in parameters.items()},
         start={name: b["start"] for name, b in parameters.items() if b.get("start") is not None},
         fixed=request.get("fixed", {}),
@@ -133,11 +141,32 @@ def job_from_request(request: dict) -> Job:
                optimizer.get("random_starts", False), uncertainty_from_request(request))
 
 
+def brazilian_rows(record: EvaluationRecord) -> list[dict]:
+    """Per Brazilian lab test: its score, and every replicate disc's strength, load curve and diagnostics."""
+    discs = [o for o in record.outcomes if o.brazilian]
+    failed = next((o for o in discs if o.failure or o.curves is None), None)
+    return [{
+        "lab_tensile_strength_mpa": score.lab_tensile_strength_mpa if score else None,
+        "simulated_tensile_strength_mpa": score.simulated_tensile_strength_mpa if score else None,
+        "r2": score.r2 if score else None,
+        "status": "succeeded" if score else "failed",
+        "failure_reason": failed.failure if failed else None,
+        "duration_s": max(o.duration_s for o in discs),
+        "diagnostics": discs[0].diagnostics,
+        "log_tail": (failed.log_tail or None) if failed else None,
+        "replicates": [{"replicate": o.replicate,
+                        "tensile_strength_mpa": o.curves.tensile_strength_mpa if o.curves is not None else None,
+                        "curve": o.curves.curve_lists() if o.curves is not None else None,
+                        "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
+                       for o in discs],
+    } for score in record.brazilian_scores]
+
+
 def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_tests: list[LabTest]) -> Evaluation:
     """Per lab test: its scores, and the diagnostics of every replicate simulation of its σ3."""
     tests, scored_curves, replicate_curves = [], [], []
     for test, score in zip(lab_tests, record.scores, strict=True):
-        runs = [o for o in record.outcomes if o.confining_pressure_mpa == test.confining_pressure_mpa]
+        runs = [o for o in record.outcomes if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
         failed = next((o for o in runs if o.failure or o.curves is None), None)
         tests.append({
             "confining_pressure_mpa": test.confining_pressure_mpa,
@@ -168,6 +197,7 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
         status="failed" if record.failure else "succeeded",
         failure_reason=record.failure,
         tests=tests,
+        brazilian_tests=brazilian_rows(record),
         simulated_curves=scored_curves,
         replicate_curves=replicate_curves if record.replicates > 1 else None,
         duration_s=record.duration_s,
@@ -195,7 +225,8 @@ def bond_warnings(record: EvaluationRecord, index: int) -> dict[str, str]:
         created = outcome.diagnostics.get("bonds_created")
         intact = outcome.diagnostics.get("bonds_at_loading_start")
         if created and intact is not None and intact / created < BOND_SURVIVAL_WARNING:
-            key = f"σ3 = {outcome.confining_pressure_mpa:g} MPa: samples lose most bonds before loading"
+            test = "Brazilian discs" if outcome.brazilian else f"σ3 = {outcome.confining_pressure_mpa:g} MPa: samples"
+            key = f"{test} lose most bonds before loading"
             warnings[key] = (f"{key} (evaluation {index}: {intact} of {created} intact); the fit may describe "
                              "a granular packing, not a bonded rock")
     return warnings

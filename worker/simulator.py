@@ -17,12 +17,14 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from demcal.calibration import SimulationOutcome
-from demcal.curves import TriaxialCurves
+from demcal.curves import BrazilianTest, TriaxialCurves
 from demcal.parameters import to_simulator_microparameters
-from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import Settings
 
-TRIAXIAL_SCRIPT = Path(__file__).resolve().parent.parent / "yade_scripts" / "triaxial.py"
+YADE_SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
+TRIAXIAL_SCRIPT = YADE_SCRIPTS / "triaxial.py"
+BRAZILIAN_SCRIPT = YADE_SCRIPTS / "brazilian.py"
 LOG_TAIL_CHARS = 4000
 
 
@@ -32,6 +34,39 @@ LOG_TAIL_CHARS = 4000
 # started it dies, even by SIGKILL.
 SIMULATION_NICENESS = 10
 LAUNCHER = ("nice", "-n", str(SIMULATION_NICENESS), "setpriv", "--pdeathsig", "KILL", "--")
+
+
+def _sample_input(sample: SampleGeometry, protocol: LoadingProtocol) -> dict:
+    return {
+        "width_m": sample.width_mm * 1e-3,
+        "height_m": sample.height_mm * 1e-3,
+        "mean_radius_m": sample.mean_radius_mm * 1e-3,
+        "radius_fuzz": sample.radius_fuzz,
+        "density_kg_m3": protocol.density_kg_m3,
+        "interaction_range": protocol.interaction_range,
+        "packing_seed": sample.packing_seed,
+    }
+
+
+def brazilian_input(
+    microparameters: Mapping[str, float],
+    sample: SampleGeometry,
+    protocol: LoadingProtocol,
+    brazilian: BrazilianProtocol,
+    packing_cache_dir: Path,
+) -> dict:
+    """The JSON document `yade_scripts/brazilian.py` reads, in SI units: the disc of `sample`'s material."""
+    return {
+        "microparameters": to_simulator_microparameters(microparameters),
+        "sample": _sample_input(sample.brazilian_disc(brazilian.thickness_to_diameter), protocol),
+        "loading": {
+            "platen_velocity_m_s": brazilian.platen_velocity_m_s,
+            "max_diametral_strain": brazilian.max_diametral_strain,
+            "record_every_iterations": brazilian.record_every_iterations,
+            "max_iterations": brazilian.max_iterations,
+        },
+        "packing_cache_dir": str(packing_cache_dir),
+    }
 
 
 def simulation_input(
@@ -45,15 +80,7 @@ def simulation_input(
     return {
         "confining_pressure_pa": confining_pressure_mpa * 1e6,
         "microparameters": to_simulator_microparameters(microparameters),
-        "sample": {
-            "width_m": sample.width_mm * 1e-3,
-            "height_m": sample.height_mm * 1e-3,
-            "mean_radius_m": sample.mean_radius_mm * 1e-3,
-            "radius_fuzz": sample.radius_fuzz,
-            "density_kg_m3": protocol.density_kg_m3,
-            "interaction_range": protocol.interaction_range,
-            "packing_seed": sample.packing_seed,
-        },
+        "sample": _sample_input(sample, protocol),
         "loading": {
             "platen_velocity_m_s": protocol.platen_velocity_m_s,
             "max_axial_strain": protocol.max_axial_strain,
@@ -73,8 +100,9 @@ def _exit_description(returncode: int) -> str:
 class YadeSimulator:
     """A `demcal.calibration.Simulator` running real Yade, with no listening socket.
 
-    Each test runs `yade_scripts/triaxial.py` in Debian's Python, which
-    imports Yade as a module (the `yade` launcher would open two servers).
+    Each test runs `yade_scripts/triaxial.py` (or `brazilian.py`) in Debian's
+    Python, which imports Yade as a module (the `yade` launcher would open two
+    servers).
     """
 
     def __init__(
@@ -82,15 +110,19 @@ class YadeSimulator:
         sample: SampleGeometry,
         protocol: LoadingProtocol = LoadingProtocol(),
         *,
+        brazilian_protocol: BrazilianProtocol = BrazilianProtocol(),
         yade_python: str = "/usr/bin/python3",
         work_dir: Path = Path("var/work"),
         packing_cache_dir: Path = Path("var/packings"),
         max_parallel: int = 2,
         timeout_s: float = 3600.0,
         script: Path = TRIAXIAL_SCRIPT,
+        brazilian_script: Path = BRAZILIAN_SCRIPT,
     ):
         self.sample = sample
         self.protocol = protocol
+        self.brazilian_protocol = brazilian_protocol
+        self.brazilian_script = brazilian_script
         self.yade_python = yade_python
         self.work_dir = Path(work_dir).resolve()
         self.packing_cache_dir = Path(packing_cache_dir).resolve()
@@ -112,8 +144,9 @@ class YadeSimulator:
                    timeout_s=settings.simulation_timeout_s)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1) -> list[SimulationOutcome]:
+                 replicates: int = 1, brazilian: bool = False) -> list[SimulationOutcome]:
         runs = [(pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
+        runs += [(None, replicate) for replicate in range(replicates) if brazilian]
         with ThreadPoolExecutor(max_workers=len(runs)) as pool:
             return list(pool.map(lambda run: self.run_test(microparameters, *run), runs))
 
@@ -124,34 +157,40 @@ class YadeSimulator:
             for process in self._running:
                 _kill_group(process)
 
-    def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float,
+    def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,
                  replicate: int = 0) -> SimulationOutcome:
-        """One test on replicate packing `replicate`: the sample's packing seed + replicate."""
+        """One test on replicate packing `replicate` (the sample's packing seed + replicate): a triaxial one at
+        σ3, or the Brazilian disc for σ3 None."""
         started = time.monotonic()
+        brazilian = confining_pressure_mpa is None
+        pressure = 0.0 if brazilian else confining_pressure_mpa
+        sample = replace(self.sample, packing_seed=self.sample.packing_seed + replicate)
         self.work_dir.mkdir(parents=True, exist_ok=True)
         self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
-        run_dir = Path(tempfile.mkdtemp(prefix=f"sigma3-{confining_pressure_mpa:g}MPa-", dir=self.work_dir))
+        prefix = "brazilian-" if brazilian else f"sigma3-{pressure:g}MPa-"
+        run_dir = Path(tempfile.mkdtemp(prefix=prefix, dir=self.work_dir))
         try:
             input_path, output_path, log_path = run_dir / "input.json", run_dir / "output.json", run_dir / "yade.log"
-            input_path.write_text(json.dumps(simulation_input(
-                microparameters, confining_pressure_mpa,
-                replace(self.sample, packing_seed=self.sample.packing_seed + replicate), self.protocol,
-                self.packing_cache_dir
-            )))
+            document = brazilian_input(microparameters, sample, self.protocol, self.brazilian_protocol,
+                                       self.packing_cache_dir) if brazilian else \
+                simulation_input(microparameters, pressure, sample, self.protocol, self.packing_cache_dir)
+            input_path.write_text(json.dumps(document))
             with self._slots:
-                failure = self._run_process(input_path, output_path, log_path)
+                failure = self._run_process(self.brazilian_script if brazilian else self.script,
+                                            input_path, output_path, log_path)
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
             if failure is None:
-                outcome = _read_output(output_path, confining_pressure_mpa)
+                outcome = _read_output(output_path, pressure, brazilian)
             else:
                 last_lines = [line for line in log_tail.splitlines() if line.strip()][-1:]
-                outcome = SimulationOutcome(confining_pressure_mpa, None, failure=": ".join([failure, *last_lines]))
+                outcome = SimulationOutcome(pressure, None, failure=": ".join([failure, *last_lines]),
+                                            brazilian=brazilian)
             log_tail = log_tail if outcome.failure else ""
             return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started, replicate=replicate)
         finally:
             shutil.rmtree(run_dir, ignore_errors=True)
 
-    def _run_process(self, input_path: Path, output_path: Path, log_path: Path) -> str | None:
+    def _run_process(self, script: Path, input_path: Path, output_path: Path, log_path: Path) -> str | None:
         environment = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
         # Debian's interpreter must not pick up the service's virtual environment.
         for name in ("VIRTUAL_ENV", "PYTHONHOME", "PYTHONPATH"):
@@ -160,7 +199,7 @@ class YadeSimulator:
             if self._terminated:
                 return "not started: the worker is shutting down"
             process = subprocess.Popen(
-                [*LAUNCHER, self.yade_python, str(self.script), str(input_path), str(output_path)],
+                [*LAUNCHER, self.yade_python, str(script), str(input_path), str(output_path)],
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 env=environment, start_new_session=True,
             )
@@ -188,14 +227,19 @@ def _kill_group(process: subprocess.Popen) -> None:
         pass
 
 
-def _read_output(path: Path, confining_pressure_mpa: float) -> SimulationOutcome:
+def _read_output(path: Path, confining_pressure_mpa: float, brazilian: bool = False) -> SimulationOutcome:
     try:
         document = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
-        curves = TriaxialCurves.from_lists(
-            document["axial_strain"], document["deviatoric_stress_mpa"], document["volumetric_strain"]
-        )
+        if brazilian:
+            curves = BrazilianTest.from_dict(document)
+            if not math.isfinite(curves.tensile_strength_mpa):
+                raise ValueError(f"tensile strength is {curves.tensile_strength_mpa}")
+        else:
+            curves = TriaxialCurves.from_lists(
+                document["axial_strain"], document["deviatoric_stress_mpa"], document["volumetric_strain"]
+            )
         diagnostics = document.get("diagnostics", {})
     except (ValueError, KeyError, TypeError) as error:
-        return SimulationOutcome(confining_pressure_mpa, None, failure=f"unreadable simulation output: {error}")
-    return SimulationOutcome(confining_pressure_mpa, curves, diagnostics)
-
+        return SimulationOutcome(confining_pressure_mpa, None, failure=f"unreadable simulation output: {error}",
+                                 brazilian=brazilian)
+    return SimulationOutcome(confining_pressure_mpa, curves, diagnostics, brazilian=brazilian)
