@@ -4,11 +4,14 @@
   demcal status 3
   demcal watch 3
   demcal submit lab/*.csv --free em:5:120 --free phi_b:10:50 --preset tiny --replicates 2
-  demcal results 3 --out report/     # also prints each parameter's interval
+  demcal submit lab/*.csv --brazilian 4.4 --brazilian 4.9 --free t:1:13 --free em:5:120 --preset tiny
+  demcal results 3 --out report/     # also prints each test's term and each parameter's interval
   demcal noise-floor 3 --wait
 
 Parameter names may drop their unit suffix (em = em_gpa, phi_b = phi_b_deg).
-σ3 comes from the file names (`..._5MPa.csv`) unless --sigma3 gives it.
+σ3 comes from the file names (`..._5MPa.csv`) unless --sigma3 gives it; a
+σ3 of 0 is an unconfined (UCS) test. --brazilian gives one Brazilian test's
+tensile strength in MPa (repeat it per specimen).
 `noise-floor` runs the best point again, nudged by (1 + k·1e-6) on repeat k, as
 a sensitivity job: the spread of R2 it reports is the floor under which two
 fits cannot be told apart.
@@ -58,6 +61,30 @@ def interval_lines(calibration: dict) -> list[str]:
                  f"z = {uncertainty['floor_multiple']:g}: {len(uncertainty['indistinguishable'])} evaluations within "
                  f"R2 ≤ {uncertainty['threshold']:.3g} of the best {uncertainty['best_objective']:.3g}")
     return lines + [f"warning: {w}" for w in uncertainty["warnings"]]
+
+
+def test_lines(best: dict) -> list[str]:
+    """Each test's term in the best fit's objective, with the strengths a rock mechanic checks."""
+    lines = [f"{'UCS' if t['test_type'] == 'ucs' else 'σ3 = %g MPa' % t['confining_pressure_mpa']}: R2 {t['r2']:.3g}"
+             for t in best["tests"]]
+    lines += [f"Brazilian {i + 1}: σt lab {t['lab_tensile_strength_mpa']:.3g} MPa, DEM "
+              f"{t['simulated_tensile_strength_mpa']:.3g} MPa, term {t['r2']:.3g}"
+              for i, t in enumerate(best["brazilian_tests"])]
+    simulated = best["macro_properties"]["simulated"]
+    strengths = [f"{label} {simulated[key]:.3g}{unit}" for key, label, unit in (
+        ("ucs_mpa", "UCS", " MPa"), ("tensile_strength_mpa", "σt", " MPa"), ("ucs_to_tensile_ratio", "UCS/σt", ""))
+        if simulated.get(key) is not None]
+    return lines + ([f"DEM strengths: {', '.join(strengths)}"] if strengths else [])
+
+
+def test_weight(text: str) -> tuple[str, float]:
+    test_type, _, value = text.partition("=")
+    if test_type not in ("triaxial", "ucs", "brazilian"):
+        raise argparse.ArgumentTypeError(f"{text!r}: the test type is triaxial, ucs or brazilian")
+    try:
+        return test_type, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected TYPE=WEIGHT") from None
 
 
 def parameter_name(text: str) -> str:
@@ -140,6 +167,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="after the search, evaluate this many points around its best, for the intervals")
     submit.add_argument("--method", choices=["gsa", "tpe"], default="gsa",
                         help="the optimizer: GSA (the thesis's) or TPE (Optuna's)")
+    submit.add_argument("--brazilian", type=float, action="append", default=[], metavar="MPA",
+                        help="a Brazilian test's tensile strength; repeat per specimen")
+    submit.add_argument("--weight", type=test_weight, action="append", default=[], metavar="TYPE=WEIGHT",
+                        help="a test type's weight in the objective (default triaxial=1, ucs=1, brazilian=0.5)")
     submit.add_argument("--name")
     for name in ("status", "watch"):
         command = commands.add_parser(name, help="show a calibration" if name == "status" else "follow it to its end")
@@ -162,7 +193,9 @@ def main(argv: list[str] | None = None) -> None:
             optimizer["method"] = args.method
             job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,
                    "sample": {"preset": args.preset, "replicates": args.replicates},
-                   "uncertainty": {"local_evaluations": args.local_evaluations}}
+                   "uncertainty": {"local_evaluations": args.local_evaluations},
+                   "brazilian_tests": [{"tensile_strength_mpa": strength} for strength in args.brazilian],
+                   "objective": {"test_weights": dict(args.weight)}}
             if args.name:
                 job["name"] = args.name
             form = {"job": json.dumps(job)}
@@ -183,7 +216,10 @@ def main(argv: list[str] | None = None) -> None:
                     _check(response)
                 (args.out / local).write_bytes(response.content)
                 print(args.out / local)
-            print("\n".join(interval_lines(_check(client.get(base)))))
+            calibration = _check(client.get(base))
+            if calibration["best_evaluation_index"] is not None:
+                print("\n".join(test_lines(_check(client.get(f"{base}/best")))))
+            print("\n".join(interval_lines(calibration)))
         elif args.command == "noise-floor":
             created = _check(client.post(f"/calibrations/{args.id}/noise-floor",
                                          json={"repeats": args.repeats, "repeat_nudge_relative": args.nudge}))

@@ -19,6 +19,11 @@ class LabTestType(StrEnum):
     BRAZILIAN = "brazilian"
 
 
+def compression_test_type(confining_pressure_mpa: float) -> LabTestType:
+    """A compression test at σ3 = 0 is unconfined (UCS); any other is triaxial."""
+    return LabTestType.UCS if confining_pressure_mpa == 0 else LabTestType.TRIAXIAL
+
+
 @dataclass(frozen=True)
 class TriaxialCurves:
     """One triaxial compression test, compression positive.
@@ -56,7 +61,7 @@ class LabTest:
 
     @property
     def test_type(self) -> LabTestType:
-        return LabTestType.UCS if self.confining_pressure_mpa == 0 else LabTestType.TRIAXIAL
+        return compression_test_type(self.confining_pressure_mpa)
 
 
 @dataclass(frozen=True)

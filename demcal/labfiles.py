@@ -58,6 +58,7 @@ _QUANTITIES = {
 _SUFFIX_UNITS = {"_mpa": "mpa", "_kpa": "kpa", "_pa": "pa", "_psi": "psi", "_percent": "%", "_pct": "%"}
 _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
 _PRESSURE_IN_NAME = re.compile(r"(\d+(?:[.,]\d+)?)\s*(mpa|kpa)", re.IGNORECASE)
+_UNCONFINED_IN_NAME = re.compile(r"(?<![a-z])(ucs|unconfined)(?![a-z])", re.IGNORECASE)
 _METADATA_KEYS = {
     "confining_pressure": _QUANTITIES["confining_pressure"] + ("sigma 3", "σ3 (confining)"),
     "specimen": ("specimen", "sample", "specimen name", "sample name", "specimen id", "sample id", "name", "probe",
@@ -267,8 +268,9 @@ def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
 
 
 def pressure_from_name(file_name: str) -> float | None:
-    """σ3 written in a file name: `sandstone_5MPa.csv`, `t_0,5MPa.csv` (decimal comma), `s3-500kPa.csv`."""
+    """σ3 written in a file name: `sandstone_5MPa.csv`, `t_0,5MPa.csv` (decimal comma), `s3-500kPa.csv`; 0 for an
+    unconfined test, `sandstone_UCS.csv`."""
     match = _PRESSURE_IN_NAME.search(file_name)
     if not match:
-        return None
+        return 0.0 if _UNCONFINED_IN_NAME.search(file_name) else None
     return float(match.group(1).replace(",", ".")) * STRESS_UNITS[match.group(2).lower()]

@@ -7,7 +7,12 @@
 - the peak σd of each test;
 - the Mohr–Coulomb envelope through the peaks, σ1 = C0 + k·σ3 by least
   squares: φ = asin((k − 1)/(k + 1)), cohesion c = C0·(1 − sin φ)/(2 cos φ),
-  with R² of the fit (three tests or more).
+  with R² of the fit (three tests or more);
+- from an unconfined (σ3 = 0) test, the UCS (its peak σ1); from Brazilian
+  tests, the tensile strength σt; and UCS/σt, which rocks have at about
+  10–20 and bonded-particle models with contact-range bonds at about 3–5
+  (Potyondy & Cundall 2004); JCFpm's interaction range γint > 1 is meant to
+  raise it (Scholtès & Donzé 2013), so its users watch it.
 """
 
 from __future__ import annotations
@@ -50,6 +55,11 @@ class MacroProperties:
     """Mean over tests."""
     poissons_ratio: float | None
     mohr_coulomb: MohrCoulomb | None
+    ucs_mpa: float | None = None
+    """Mean peak σ1 of the unconfined tests (the envelope's C0 is `mohr_coulomb.ucs_mpa`)."""
+    tensile_strength_mpa: float | None = None
+    """Mean of the Brazilian tests."""
+    ucs_to_tensile_ratio: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -92,14 +102,19 @@ def _mean(values: list[float | None]) -> float | None:
     return float(np.mean(known)) if known else None
 
 
-def macro_properties(tests: Sequence[LabTest]) -> MacroProperties:
+def macro_properties(tests: Sequence[LabTest], tensile_strengths_mpa: Sequence[float] = ()) -> MacroProperties:
     per_test = [properties_of_test(t.confining_pressure_mpa, t.curves) for t in tests]
+    ucs = _mean([t.peak_deviatoric_stress_mpa for t in per_test if t.confining_pressure_mpa == 0])
+    tensile = _mean(list(tensile_strengths_mpa))
     return MacroProperties(
         tests=per_test,
         youngs_modulus_gpa=_mean([t.youngs_modulus_gpa for t in per_test]),
         poissons_ratio=_mean([t.poissons_ratio for t in per_test]),
         mohr_coulomb=mohr_coulomb([t.confining_pressure_mpa for t in per_test],
                                   [t.peak_deviatoric_stress_mpa for t in per_test]),
+        ucs_mpa=ucs,
+        tensile_strength_mpa=tensile,
+        ucs_to_tensile_ratio=ucs / tensile if ucs is not None and tensile else None,
     )
 
 

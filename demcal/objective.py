@@ -32,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from demcal.curves import BrazilianTest, LabTest, LabTestType, TriaxialCurves
+from demcal.curves import BrazilianTest, LabTest, LabTestType, TriaxialCurves, compression_test_type
 
 
 class CurvesDoNotOverlap(ValueError):
@@ -105,7 +105,7 @@ class TestScore:
 
     @property
     def test_type(self) -> LabTestType:
-        return LabTestType.UCS if self.confining_pressure_mpa == 0 else LabTestType.TRIAXIAL
+        return compression_test_type(self.confining_pressure_mpa)
 
 
 @dataclass(frozen=True)

@@ -37,11 +37,13 @@ def r2_history(evaluations: list[tuple[int, float | None]], title: str, image_fo
     return _render(figure, image_format)
 
 
-def curve_comparison(tests: list[dict], title: str, image_format: str) -> bytes:
-    """Measured against best simulated σd–εa and εv–εa, one colour per σ3."""
-    figure, (stress_axis, volume_axis) = plt.subplots(1, 2, figsize=(11, 4.2))
+def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian_tests: list[dict] = ()) -> bytes:
+    """Measured against best simulated σd–εa and εv–εa, one colour per σ3; with Brazilian tests, a third panel of
+    the discs' load curves."""
+    figure, axes = plt.subplots(1, 3 if brazilian_tests else 2, figsize=(16 if brazilian_tests else 11, 4.2))
+    stress_axis, volume_axis = axes[:2]
     for colour, test in enumerate(tests):
-        label = f"σ3 = {test['confining_pressure_mpa']:g} MPa"
+        label = "UCS" if test["confining_pressure_mpa"] == 0 else f"σ3 = {test['confining_pressure_mpa']:g} MPa"
         for curves, style, kind in ((test["experimental"], "-", "lab"), (test["simulated"], "--", "DEM")):
             if curves is None:
                 continue
@@ -56,11 +58,29 @@ def curve_comparison(tests: list[dict], title: str, image_format: str) -> bytes:
             volume_axis.fill_between(100 * strain, *(100 * volume_band), color=f"C{colour}", alpha=0.2, linewidth=0)
     stress_axis.set(xlabel="axial strain εa (%)", ylabel="deviatoric stress σ1 − σ3 (MPa)")
     volume_axis.set(xlabel="axial strain εa (%)", ylabel="volumetric strain εv (%, compaction +)")
-    for axis in (stress_axis, volume_axis):
+    if brazilian_tests:
+        brazilian_panel(axes[2], brazilian_tests)
+    for axis in axes:
         axis.grid(alpha=0.3)
         axis.legend(fontsize=7)
     figure.suptitle(title)
     return _render(figure, image_format)
+
+
+def brazilian_panel(axis, brazilian_tests: list[dict]) -> None:
+    """The simulated discs' load curves (one disc per replicate, shared by every Brazilian specimen) and the lab's
+    where given, with the strengths in the legend."""
+    simulated = brazilian_tests[0]
+    for replicate, curve in enumerate(simulated["replicates"]):
+        axis.plot(curve["platen_displacement_mm"], curve["force_kn"], "--", color="0.3", alpha=0.8,
+                  label=f"DEM disc (σt = {simulated['simulated_tensile_strength_mpa']:.3g} MPa)" if not replicate else None)
+    for colour, test in enumerate(brazilian_tests):
+        if test["experimental"] is not None:
+            axis.plot(test["experimental"]["platen_displacement_mm"], test["experimental"]["force_kn"], "-",
+                      color=f"C{colour}", label=f"lab {colour + 1} (σt = {test['lab_tensile_strength_mpa']:.3g} MPa)")
+        else:
+            axis.plot([], [], " ", label=f"lab {colour + 1}: σt = {test['lab_tensile_strength_mpa']:.3g} MPa")
+    axis.set(xlabel="platen displacement (mm)", ylabel="load (kN)", title="Brazilian test")
 
 
 def replicate_band(axial_strain: list[float], replicates: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -67,9 +67,11 @@ class StrictModel(BaseModel):
 
 
 class LabTestIn(StrictModel):
-    """One triaxial test. Compression is positive for stress and strain."""
+    """One triaxial test; at σ3 = 0, an unconfined compression (UCS) test. Compression is positive for stress and
+    strain."""
 
-    confining_pressure_mpa: float = Field(gt=0, le=1000, description="σ3 = σ2, MPa")
+    confining_pressure_mpa: float = Field(ge=0, le=1000, description="σ3 = σ2, MPa; 0 for an unconfined "
+                                          "compression (UCS) test, whose deviatoric stress is σ1")
     axial_strain: list[float] = Field(description="axial engineering strain, fraction (0.005 = 0.5 %), increasing")
     deviatoric_stress_mpa: list[float] = Field(description="σ1 − σ3, MPa")
     volumetric_strain: list[float] = Field(description="volumetric strain, fraction, compaction positive")
@@ -107,6 +109,36 @@ class LabTestIn(StrictModel):
         return self
 
 
+MAX_TENSILE_STRENGTH_MPA = 500.0
+
+
+class BrazilianTestIn(StrictModel):
+    """One Brazilian (indirect tensile) test: its tensile strength σt = 2P/(πDt) from the peak load P of a disc of
+    diameter D and thickness t, and optionally its load curve. The strength is scored; the curve is kept and
+    plotted beside the simulated one."""
+
+    tensile_strength_mpa: float = Field(gt=0, le=MAX_TENSILE_STRENGTH_MPA, description="σt, MPa")
+    platen_displacement_mm: list[float] | None = Field(
+        None, description="platen closing displacement, mm, increasing; with force_kn")
+    force_kn: list[float] | None = Field(None, description="platen load, kN; with platen_displacement_mm")
+
+    @model_validator(mode="after")
+    def _curve_is_whole(self) -> "BrazilianTestIn":
+        displacement, force = self.platen_displacement_mm, self.force_kn
+        if (displacement is None) != (force is None):
+            raise ValueError("give platen_displacement_mm and force_kn together, or neither")
+        if displacement is not None:
+            if len(displacement) != len(force):
+                raise ValueError(f"platen_displacement_mm and force_kn must have equal lengths, got "
+                                 f"{len(displacement)} and {len(force)}")
+            if not 2 <= len(displacement) <= MAX_POINTS_PER_TEST:
+                raise ValueError(f"a Brazilian load curve needs 2 to {MAX_POINTS_PER_TEST} points, got "
+                                 f"{len(displacement)}")
+            if any(b <= a for a, b in zip(displacement, displacement[1:])):
+                raise ValueError("platen_displacement_mm must be strictly increasing")
+        return self
+
+
 class ParameterBoundsIn(StrictModel):
     lower: float
     upper: float
@@ -121,8 +153,18 @@ class ParameterBoundsIn(StrictModel):
         return self
 
 
+class LabTestWeightsIn(StrictModel):
+    """The weight of each test type in the objective's weighted mean (docs/objective.md)."""
+
+    triaxial: float = Field(1.0, ge=0.0, le=1000.0)
+    ucs: float = Field(1.0, ge=0.0, le=1000.0)
+    brazilian: float = Field(0.5, ge=0.0, le=1000.0, description="a strength weighs like one curve pair by default")
+
+
 class ObjectiveIn(StrictModel):
     """How a simulated test is scored against the lab's."""
+
+    test_weights: LabTestWeightsIn = Field(default_factory=LabTestWeightsIn)
 
     pre_peak_fraction: float | None = Field(
         None, ge=0.3, le=1.0, description="null: the thesis's R2 over the whole curves. A fraction such as 0.8: "
@@ -236,9 +278,23 @@ class SampleIn(StrictModel):
         return SampleGeometry(self.width_mm, self.height_mm, self.mean_radius_mm, self.radius_fuzz, self.packing_seed)
 
 
+def _check_test_weights(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn],
+                        objective: ObjectiveIn) -> None:
+    weights = objective.test_weights
+    present = {"triaxial": any(t.confining_pressure_mpa > 0 for t in tests),
+               "ucs": any(t.confining_pressure_mpa == 0 for t in tests), "brazilian": bool(brazilian_tests)}
+    if not any(getattr(weights, name) > 0 for name, there in present.items() if there):
+        raise ValueError("objective.test_weights: every test present has weight 0; give one of "
+                         f"{', '.join(name for name, there in present.items() if there)} a positive weight")
+
+
 class CalibrationRequest(StrictModel):
     name: str | None = Field(None, max_length=200)
-    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS)
+    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS,
+                                   description="triaxial tests, and unconfined ones at σ3 = 0")
+    brazilian_tests: list[BrazilianTestIn] = Field(
+        default_factory=list, max_length=MAX_TESTS, description="Brazilian tests of the same rock: each scores the "
+        "squared relative error of its tensile strength; they share one simulated disc per replicate")
     parameters: dict[str, ParameterBoundsIn] = Field(
         min_length=1, description=f"the microparameters to calibrate, with bounds in their units. {_PARAMETER_DOC}"
     )
@@ -264,13 +320,16 @@ class CalibrationRequest(StrictModel):
     @model_validator(mode="after")
     def _consistent(self) -> "CalibrationRequest":
         _check_distinct_specimens(self.tests)
+        _check_test_weights(self.tests, self.brazilian_tests, self.objective)
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
         return self
 
     def simulations_per_evaluation(self) -> int:
-        return len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
+        """One per distinct σ3 and replicate, and one disc per replicate with Brazilian tests."""
+        return (len({t.confining_pressure_mpa for t in self.tests}) + bool(self.brazilian_tests)) \
+            * self.sample.replicates
 
     def sphere_simulations(self) -> float:
         """What the job costs at most: evaluations × runs × simulations per evaluation × spheres."""
@@ -495,6 +554,8 @@ class ReplicateResultOut(BaseModel):
 
 
 class TestResultOut(BaseModel):
+    test_type: Literal["triaxial", "ucs"]
+    """ucs at σ3 = 0."""
     confining_pressure_mpa: float
     r2: float | None
     r2_deviatoric_stress: float | None
@@ -509,6 +570,33 @@ class TestResultOut(BaseModel):
     log_tail: str | None
     replicates: list[ReplicateResultOut] = []
     """With sample.replicates ≥ 2; the test's r2 is against the replicates' mean curve."""
+
+
+class BrazilianReplicateOut(BaseModel):
+    replicate: int
+    tensile_strength_mpa: float | None
+    failure_reason: str | None
+    duration_s: float
+    diagnostics: dict
+
+
+class BrazilianResultOut(BaseModel):
+    """One Brazilian lab test against the simulated discs (one per replicate packing)."""
+
+    test_type: Literal["brazilian"] = "brazilian"
+    lab_tensile_strength_mpa: float | None
+    simulated_tensile_strength_mpa: float | None
+    """With replicates: their mean."""
+    r2: float | None
+    """((simulated − lab) / lab)², this test's term in the objective."""
+    status: Literal["succeeded", "failed"]
+    failure_reason: str | None
+    duration_s: float
+    diagnostics: dict
+    """Of replicate 0 (bonds, time step, iterations, the splitting measure); every replicate's are in
+    `replicates`."""
+    log_tail: str | None
+    replicates: list[BrazilianReplicateOut] = []
 
 
 class EvaluationOut(BaseModel):
@@ -531,6 +619,7 @@ class EvaluationOut(BaseModel):
     duration_s: float
     created_at: datetime
     tests: list[TestResultOut]
+    brazilian_tests: list[BrazilianResultOut] = []
 
 
 class EvaluationPage(BaseModel):
@@ -554,7 +643,24 @@ class CurvesOut(BaseModel):
     volumetric_strain: list[float]
 
 
+class BrazilianCurveOut(BaseModel):
+    platen_displacement_mm: list[float]
+    force_kn: list[float]
+
+
+class BestBrazilianOut(BaseModel):
+    lab_tensile_strength_mpa: float
+    simulated_tensile_strength_mpa: float
+    r2: float
+    experimental: BrazilianCurveOut | None
+    """The lab's load curve, when it was given."""
+    replicates: list[BrazilianCurveOut]
+    """Each simulated disc's load curve."""
+    diagnostics: dict
+
+
 class BestTestOut(BaseModel):
+    test_type: Literal["triaxial", "ucs"]
     confining_pressure_mpa: float
     r2: float | None
     experimental: CurvesOut
@@ -571,7 +677,8 @@ class MacroComparisonOut(BaseModel):
     experimental: dict
     simulated: dict
     relative_difference: dict[str, float | None]
-    """(simulated − experimental)/|experimental| for E, ν, φ, C0 and each test's peak σd."""
+    """(simulated − experimental)/|experimental| for E, ν, φ, C0, each test's peak σd and, with the tests that give
+    them, the UCS, the tensile strength and their ratio."""
 
 
 class BestOut(BaseModel):
@@ -581,6 +688,7 @@ class BestOut(BaseModel):
     parameters: dict[str, float]
     microparameters: dict[str, float]
     tests: list[BestTestOut]
+    brazilian_tests: list[BestBrazilianOut] = []
     macro_properties: MacroComparisonOut
     uncertainty: UncertaintyOut | None = None
 

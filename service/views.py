@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import statistics
+from typing import Sequence
 
-from demcal.curves import LabTest, TriaxialCurves
+from demcal.curves import LabTest, TriaxialCurves, compression_test_type
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
 from demcal.sensitivity import determinism
 from service.schemas import (
     AcceptedPointOut,
+    BestBrazilianOut,
     BestOut,
     BestTestOut,
+    BrazilianCurveOut,
+    BrazilianResultOut,
     CalibrationSummary,
     CurvesOut,
     EvaluationOut,
@@ -92,7 +96,9 @@ def evaluation(row: Evaluation) -> EvaluationOut:
         failure_reason=row.failure_reason,
         duration_s=row.duration_s,
         created_at=row.created_at,
-        tests=[TestResultOut(**test) for test in row.tests],
+        tests=[TestResultOut(**test, test_type=compression_test_type(test["confining_pressure_mpa"]))
+               for test in row.tests],
+        brazilian_tests=[BrazilianResultOut(**test) for test in row.brazilian_tests],
     )
 
 
@@ -107,8 +113,9 @@ def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
     )
 
 
-def macro_comparison(experimental: list[LabTest], simulated: list[LabTest]) -> MacroComparisonOut:
-    lab, model = macro_properties(experimental), macro_properties(simulated)
+def macro_comparison(experimental: list[LabTest], simulated: list[LabTest], lab_tensile_mpa: Sequence[float] = (),
+                     model_tensile_mpa: Sequence[float] = ()) -> MacroComparisonOut:
+    lab, model = macro_properties(experimental, lab_tensile_mpa), macro_properties(simulated, model_tensile_mpa)
 
     def envelope(properties: MacroProperties, field: str) -> float | None:
         return getattr(properties.mohr_coulomb, field) if properties.mohr_coulomb else None
@@ -119,6 +126,11 @@ def macro_comparison(experimental: list[LabTest], simulated: list[LabTest]) -> M
         "friction_angle": relative_difference(envelope(model, "friction_angle_deg"), envelope(lab, "friction_angle_deg")),
         "ucs": relative_difference(envelope(model, "ucs_mpa"), envelope(lab, "ucs_mpa")),
     }
+    # "ucs" is the envelope's intercept C0; "ucs_test" the unconfined tests' own peak.
+    for key, name in (("ucs_test", "ucs_mpa"), ("tensile_strength", "tensile_strength_mpa"),
+                      ("ucs_to_tensile_ratio", "ucs_to_tensile_ratio")):
+        if getattr(lab, name) is not None:
+            differences[key] = relative_difference(getattr(model, name), getattr(lab, name))
     for lab_test, model_test in zip(lab.tests, model.tests):
         differences[f"peak_deviatoric_stress_{lab_test.confining_pressure_mpa:g}mpa"] = relative_difference(
             model_test.peak_deviatoric_stress_mpa, lab_test.peak_deviatoric_stress_mpa
@@ -133,6 +145,7 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
                                                         replicate_curves, strict=True):
         tests.append(
             BestTestOut(
+                test_type=compression_test_type(lab_test["confining_pressure_mpa"]),
                 confining_pressure_mpa=lab_test["confining_pressure_mpa"],
                 r2=result["r2"],
                 experimental=CurvesOut(
@@ -149,6 +162,20 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
                     for t in tests]
     simulated = [LabTest(t.confining_pressure_mpa, TriaxialCurves.from_lists(**t.simulated.model_dump()))
                  for t in tests]
+    brazilian = [
+        BestBrazilianOut(
+            lab_tensile_strength_mpa=result["lab_tensile_strength_mpa"],
+            simulated_tensile_strength_mpa=result["simulated_tensile_strength_mpa"],
+            r2=result["r2"],
+            experimental=BrazilianCurveOut(platen_displacement_mm=lab_test["platen_displacement_mm"],
+                                           force_kn=lab_test["force_kn"])
+            if lab_test.get("platen_displacement_mm") is not None else None,
+            replicates=[BrazilianCurveOut(**replicate["curve"]) for replicate in result["replicates"]
+                        if replicate["curve"] is not None],
+            diagnostics=result["diagnostics"],
+        )
+        for lab_test, result in zip(calibration.request.get("brazilian_tests", []), row.brazilian_tests, strict=True)
+    ]
     return BestOut(
         calibration_id=calibration.id,
         evaluation_index=row.index,
@@ -156,7 +183,10 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
         parameters=row.parameters,
         microparameters=row.microparameters,
         tests=tests,
-        macro_properties=macro_comparison(experimental, simulated),
+        brazilian_tests=brazilian,
+        macro_properties=macro_comparison(experimental, simulated,
+                                          [t.lab_tensile_strength_mpa for t in brazilian],
+                                          [t.simulated_tensile_strength_mpa for t in brazilian]),
         uncertainty=calibration.uncertainty,
     )
 

@@ -91,7 +91,8 @@ def objective_from_request(request: dict) -> ObjectiveSettings:
     # Jobs stored before the objective was a choice have none: the thesis's R2 (and before test weights, the
     # triaxial tests' plain mean, which the default weights give).
     stored = dict(request.get("objective", {}))
-    return ObjectiveSettings(**stored, test_weights=LabTestWeights(**stored.pop("test_weights", {})))
+    weights = LabTestWeights(**stored.pop("test_weights", {}))
+    return ObjectiveSettings(**stored, test_weights=weights)
 
 
 def uncertainty_from_request(request: dict) -> dict:

@@ -43,7 +43,8 @@ async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, 
     calibration = jobs.get_calibration(session, team, calibration_id)
     best = views.best(calibration, jobs.best_evaluation(session, calibration))
     title = f"calibration {calibration.id}: best R2 = {best.r2:.3g} (evaluation {best.evaluation_index})"
-    image = await run_in_threadpool(plots.curve_comparison, [t.model_dump() for t in best.tests], title, image_format)
+    image = await run_in_threadpool(plots.curve_comparison, [t.model_dump() for t in best.tests], title, image_format,
+                                    [t.model_dump() for t in best.brazilian_tests])
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])
 
 
@@ -85,22 +86,31 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
     fields = optimizer_field_names(e.optimizer_fields for e in evaluations)
     rows = []
     for e in evaluations:
-        per_test = [t["r2"] for t in e.tests]
+        per_test = [t["r2"] for t in e.tests] + [t["r2"] for t in e.brazilian_tests]
+        if e.brazilian_tests:
+            per_test.append(e.brazilian_tests[0]["simulated_tensile_strength_mpa"])
         rows.append([e.index, e.run, e.run_index, *(e.optimizer_fields.get(f) for f in fields),
                      *(e.parameters[n] for n in names),
                      e.objective, e.replicate_noise, *per_test, e.status, e.failure_reason or "",
                      round(e.duration_s, 3)])
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
                 ["index", "run", "run_index", *fields, *names, "r2", "replicate_noise_r2",
-                 *test_columns(calibration.request["tests"]), "status", "failure_reason", "duration_s"], rows)
+                 *test_columns(calibration.request["tests"], len(calibration.request.get("brazilian_tests", []))),
+                 "status", "failure_reason", "duration_s"], rows)
 
 
-def test_columns(tests: list[dict]) -> list[str]:
-    """r2_sigma3_5mpa per test; several specimens at one σ3 are told apart by their order."""
+def test_columns(tests: list[dict], brazilian_tests: int = 0) -> list[str]:
+    """r2_sigma3_5mpa per test (r2_ucs at σ3 = 0); several specimens at one σ3 are told apart by their order.
+    With Brazilian tests, r2_brazilian_specimenN each and the simulated tensile strength."""
     pressures = [t["confining_pressure_mpa"] for t in tests]
+    brazilian = [f"r2_brazilian_specimen{i + 1}" for i in range(brazilian_tests)]
+    return _compression_columns(pressures) + (brazilian + ["dem_tensile_strength_mpa"] if brazilian else [])
+
+
+def _compression_columns(pressures: list[float]) -> list[str]:
     names = []
     for i, pressure in enumerate(pressures):
-        name = f"r2_sigma3_{pressure:g}mpa"
+        name = "r2_ucs" if pressure == 0 else f"r2_sigma3_{pressure:g}mpa"
         if pressures.count(pressure) > 1:
             name += f"_specimen{pressures[:i].count(pressure) + 1}"
         names.append(name)

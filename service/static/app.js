@@ -79,7 +79,7 @@ function curveCharts(stressEl, volumeEl, tests) {
   const series = (pick, scale) => tests.flatMap((t, n) => t.curves.flatMap(c => [
     ...(c.replicates && c.replicates.length ? [{ band: true, colour: COLOURS[n % COLOURS.length], ...replicateBand(c.data, c.replicates, pick, scale) }] : []),
     { x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v),
-      label: `σ3 ${t.sigma3} MPa ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" }]));
+      label: `${t.sigma3 === 0 ? "UCS" : `σ3 ${t.sigma3} MPa`} ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" }]));
   lineChart(stressEl, series("deviatoric_stress_mpa", 1), { xlabel: "axial strain εa (%)", ylabel: "σ1 − σ3 (MPa)" });
   lineChart(volumeEl, series("volumetric_strain", 100), { xlabel: "axial strain εa (%)", ylabel: "εv (%, compaction +)" });
 }
@@ -149,7 +149,12 @@ async function newView() {
     event.preventDefault();
     const form = new FormData(event.target);
     const number = name => (form.get(name) === "" || form.get(name) === null ? undefined : Number(form.get(name)));
-    const job = { parameters: {}, fixed: {}, optimizer: { method: form.get("method") || "gsa" }, objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null },
+    // Values apart by spaces or semicolons, so that a decimal comma (4,4) reads as one value.
+    const brazilian = (form.get("brazilian") || "").split(/[;\s]+/).filter(v => v !== "").map(v => Number(v.replace(",", ".")));
+    const job = { parameters: {}, fixed: {}, optimizer: { method: form.get("method") || "gsa" },
+                  objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null,
+                               test_weights: { triaxial: number("weight_triaxial") ?? 1, ucs: number("weight_ucs") ?? 1, brazilian: number("weight_brazilian") ?? 0.5 } },
+                  brazilian_tests: brazilian.map(strength => ({ tensile_strength_mpa: strength })),
                   sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 },
                   uncertainty: { method: form.get("uncertainty_method") || "noise likelihood", local_evaluations: number("local_evaluations") ?? 0 } };
     for (const p of meta.parameters) {
@@ -217,9 +222,11 @@ async function calibrationView(id) {
           intervals[k] ? `interval ${fmt(intervals[k].lower)} – ${fmt(intervals[k].upper)}` : ""]),
         ["E (GPa): lab / DEM", `${fmt(macro.experimental.youngs_modulus_gpa)} / ${fmt(macro.simulated.youngs_modulus_gpa)}`, fmt(macro.relative_difference.youngs_modulus)],
         ["ν: lab / DEM", `${fmt(macro.experimental.poissons_ratio)} / ${fmt(macro.simulated.poissons_ratio)}`, fmt(macro.relative_difference.poissons_ratio)],
-        ...macro.experimental.tests.map((t, i) => [`peak σd at σ3 ${t.confining_pressure_mpa} MPa: lab / DEM`,
-          `${fmt(t.peak_deviatoric_stress_mpa)} / ${fmt(macro.simulated.tests[i].peak_deviatoric_stress_mpa)}`, ""])];
-      for (const [name, value, note] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, note && !String(note).startsWith("interval") ? `rel. diff ${note}` : note); }
+        ...macro.experimental.tests.map((t, i) => [`peak σd ${t.confining_pressure_mpa === 0 ? "in UCS" : `at σ3 ${t.confining_pressure_mpa} MPa`}: lab / DEM`,
+          `${fmt(t.peak_deviatoric_stress_mpa)} / ${fmt(macro.simulated.tests[i].peak_deviatoric_stress_mpa)}`, `R2 ${fmt(best.tests[i].r2)}`]),
+        ...best.brazilian_tests.map((t, i) => [`Brazilian ${i + 1}: σt lab / DEM (MPa)`, `${fmt(t.lab_tensile_strength_mpa)} / ${fmt(t.simulated_tensile_strength_mpa)}`, `term ${fmt(t.r2)}`]),
+        ...(macro.simulated.ucs_to_tensile_ratio !== null ? [["UCS/σt: lab / DEM", `${fmt(macro.experimental.ucs_to_tensile_ratio)} / ${fmt(macro.simulated.ucs_to_tensile_ratio)}`, ""]] : [])];
+      for (const [name, value, note] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, note && !/^(interval|R2|term)/.test(String(note)) ? `rel. diff ${note}` : note); }
     }
     if (summary.uncertainty && !view.querySelector("#uncertainty").dataset.shown) showUncertainty(summary.uncertainty);
   };

@@ -126,6 +126,8 @@ def test_sigma3_in_file_names():
     assert pressure_from_name("t_0,5MPa.csv") == 0.5  # was read as 5 MPa
     assert pressure_from_name("s3-10.5mpa.csv") == 10.5
     assert pressure_from_name("s3_500kPa.csv") == 0.5
+    assert pressure_from_name("sandstone_UCS.csv") == pressure_from_name("unconfined-2.csv") == 0.0
+    assert pressure_from_name("focus_test.csv") is None  # "ucs" inside a word is not a test type
     assert pressure_from_name("no_pressure.csv") is None
 
 

@@ -49,7 +49,7 @@ INVALID = [
     ("lower >= upper", ("parameters", "em_gpa"), {"lower": 50, "upper": 50}, "must be below upper"),
     ("start outside", ("parameters", "em_gpa", "start"), 200.0, "must lie within"),
     ("unknown parameter", ("parameters", "young"), {"lower": 1, "upper": 2}, "unknown parameter 'young'"),
-    ("negative sigma3", ("tests", 0, "confining_pressure_mpa"), -1.0, "greater than 0"),
+    ("negative sigma3", ("tests", 0, "confining_pressure_mpa"), -1.0, "greater than or equal to 0"),
     ("no replicate", ("sample", "replicates"), 0, "greater than or equal to 1"),
     ("unknown optimizer", ("optimizer", "method"), "random", "'gsa' or 'tpe'"),
     ("unknown interval method", ("uncertainty",), {"method": "bootstrap"},
