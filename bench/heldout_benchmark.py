@@ -46,7 +46,7 @@ from bench.heldout import (  # noqa: E402
 )
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters  # noqa: E402
-from demcal.curves import LabTest  # noqa: E402
+from demcal.curves import BrazilianTest, LabTest, LabTestType, compression_test_type  # noqa: E402
 from demcal.objective import ObjectiveSettings  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
@@ -60,17 +60,36 @@ from demcal.uncertainty import (  # noqa: E402
 )
 
 FLOOR_MULTIPLES = (0.5, 1.0, 2.0, 3.0)
+UCS_PRESSURE_MPA = 0.0
 
 
-def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock: threading.Lock) -> dict:
+def yade_cpu_by_test_type(records) -> dict[str, float]:
+    """Yade CPU seconds of the evaluations, per test type."""
+    totals = {str(t): 0.0 for t in LabTestType}
+    for record in records:
+        for o in record.outcomes:
+            kind = LabTestType.BRAZILIAN if o.brazilian else compression_test_type(o.confining_pressure_mpa)
+            totals[kind] += o.diagnostics.get("cpu_seconds", 0.0)
+    return totals
+
+
+def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock: threading.Lock,
+                with_ucs_and_brazilian: bool = False) -> dict:
+    """One held-out calibration: triaxial lab tests at PRESSURES_MPA, and with `with_ucs_and_brazilian` an
+    unconfined test and a Brazilian strength made on the same lab packing."""
     objective = ObjectiveSettings(pre_peak_fraction=args.pre_peak_fraction)
     truth_values = truth_microparameters(truth)
-    lab_tests = [LabTest(p, cache.run(truth_values, p, lab_seed).curves) for p in PRESSURES_MPA]
+    pressures = ((UCS_PRESSURE_MPA,) if with_ucs_and_brazilian else ()) + PRESSURES_MPA
+    lab_runs = cache.run_many([(truth_values, p, lab_seed) for p in pressures]
+                              + ([(truth_values, None, lab_seed)] if with_ucs_and_brazilian else []))
+    lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, lab_runs)]
+    brazilian_tests = [BrazilianTest(lab_runs[-1].curves.tensile_strength_mpa)] if with_ucs_and_brazilian else []
     simulator = cache.simulator(MODEL_FIRST_PACKING_SEED)
     truth_on_model = evaluate_microparameters(lab_tests, simulator, truth_values, {}, 0, objective=objective,
-                                              replicates=args.replicates)
+                                              replicates=args.replicates, brazilian_tests=brazilian_tests)
     problem = CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), objective=objective,
-                                 replicates=args.replicates, local_evaluations=args.local_evaluations)
+                                 replicates=args.replicates, local_evaluations=args.local_evaluations,
+                                 brazilian_tests=brazilian_tests)
     records = []
     settings = OptimizerSettings(method=args.method, seed=args.seed, max_evaluations=args.max_evaluations,
                                  visiting_distribution=args.visiting_distribution)
@@ -78,16 +97,20 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     best = min((r for r in records if r.objective is not None), key=lambda r: r.objective)
     truth_free = {name: truth_values[name] for name in FREE_BOUNDS}
     with lock:
-        print(f"{truth} lab {lab_seed}: {len(records)} evaluations, best {best.objective:.4g}, "
-              f"truth {truth_on_model.objective:.4g}", flush=True)
+        print(f"{truth} lab {lab_seed}{' + UCS + Brazilian' if with_ucs_and_brazilian else ''}: {len(records)} "
+              f"evaluations, best {best.objective:.4g}, truth {truth_on_model.objective:.4g}", flush=True)
     return {
         "truth": truth, "truth_parameters": truth_free, "lab_packing_seed": lab_seed,
+        "lab_tests": [str(t.test_type) for t in lab_tests] + ["brazilian"] * len(brazilian_tests),
+        "lab_ucs_mpa": float(lab_tests[0].curves.deviatoric_stress_mpa.max()) if with_ucs_and_brazilian else None,
+        "lab_tensile_strength_mpa": brazilian_tests[0].tensile_strength_mpa if brazilian_tests else None,
         "replicates": args.replicates, "evaluations": result.evaluations,
         "local_evaluations": len(records) - result.evaluations, "stop_reason": result.stop_reason,
         "truth_objective": truth_on_model.objective, "truth_replicate_noise": truth_on_model.replicate_noise,
         "best_objective": best.objective, "best_evaluation": best.index, "best_parameters": best.parameters,
         "relative_errors": {n: abs(best.parameters[n] - v) / v for n, v in truth_free.items()},
         "yade_cpu_s": sum(o.diagnostics.get("cpu_seconds", 0.0) for r in records for o in r.outcomes),
+        "yade_cpu_s_by_test_type": yade_cpu_by_test_type(records),
         "lab_noise": problem.lab_noise,
         "points": [{"index": r.index, "parameters": r.parameters, "objective": r.objective,
                     "replicate_noise": r.replicate_noise} for r in records],

@@ -26,10 +26,11 @@ class SampleGeometry:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def brazilian_disc(self, thickness_to_diameter: float) -> "SampleGeometry":
-        """The Brazilian test's disc cut from this sample's material: diameter D = the width, thickness t = D ×
-        thickness_to_diameter (as a box D × t × D, the disc's axis along its height)."""
-        return replace(self, height_mm=self.width_mm * thickness_to_diameter)
+    def brazilian_disc(self, protocol: "BrazilianProtocol") -> "SampleGeometry":
+        """The Brazilian test's disc of this sample's spheres, as the box D × t × D it is cut from (its axis along
+        the height): D the sample's width, or the protocol's smallest disc where that is wider."""
+        diameter = max(self.width_mm, protocol.min_diameter_in_mean_diameters * 2 * self.mean_radius_mm)
+        return replace(self, width_mm=diameter, height_mm=diameter * protocol.thickness_to_diameter)
 
 
 SAMPLE_PRESETS: dict[str, SampleGeometry] = {
@@ -60,8 +61,14 @@ class BrazilianProtocol:
 
     thickness_to_diameter: float = 0.5
     """ISRM's suggested method: t/D ≈ 0.5."""
-    platen_velocity_m_s: float = 0.05
+    min_diameter_in_mean_diameters: float = 15.0 / 1.6
+    """The 15 mm disc of 0.8 mm spheres (about 290 of them, 3 s): measured to split along the loaded diameter.
+    The tiny sample's 10 mm disc (6 spheres across, 75 in all) crushes under a platen and tilts instead, at
+    σt 2.0 MPa on one packing against 5.1–5.3 on two others."""
+    platen_velocity_m_s: float = 0.125
+    """As the triaxial test's. Measured on the 15 mm disc (three packings, t = 4.5 MPa): halving it moves σt by
+    −7, +6 and −4 %, within the packings' own ±6 % scatter; 0.25 m/s gives 8 % more."""
     max_diametral_strain: float = 0.01
-    """Platen closing over D at which the test stops if the disc has not split."""
+    """Platen closing over D at which the test stops if the disc has not split (it peaks at 0.0015–0.003)."""
     record_every_iterations: int = 10
     max_iterations: int = 2_000_000

@@ -58,7 +58,7 @@ def brazilian_input(
     """The JSON document `yade_scripts/brazilian.py` reads, in SI units: the disc of `sample`'s material."""
     return {
         "microparameters": to_simulator_microparameters(microparameters),
-        "sample": _sample_input(sample.brazilian_disc(brazilian.thickness_to_diameter), protocol),
+        "sample": _sample_input(sample.brazilian_disc(brazilian), protocol),
         "loading": {
             "platen_velocity_m_s": brazilian.platen_velocity_m_s,
             "max_diametral_strain": brazilian.max_diametral_strain,
