@@ -74,12 +74,12 @@ def yade_cpu_by_test_type(records) -> dict[str, float]:
 
 
 def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock: threading.Lock,
-                with_ucs_and_brazilian: bool = False) -> dict:
-    """One held-out calibration: triaxial lab tests at PRESSURES_MPA, and with `with_ucs_and_brazilian` an
-    unconfined test and a Brazilian strength made on the same lab packing."""
+                with_ucs_and_brazilian: bool = False, triaxial_pressures_mpa: tuple[float, ...] = PRESSURES_MPA) -> dict:
+    """One held-out calibration: triaxial lab tests at `triaxial_pressures_mpa`, and with `with_ucs_and_brazilian`
+    an unconfined test and a Brazilian strength made on the same lab packing."""
     objective = ObjectiveSettings(pre_peak_fraction=args.pre_peak_fraction)
     truth_values = truth_microparameters(truth)
-    pressures = ((UCS_PRESSURE_MPA,) if with_ucs_and_brazilian else ()) + PRESSURES_MPA
+    pressures = ((UCS_PRESSURE_MPA,) if with_ucs_and_brazilian else ()) + tuple(triaxial_pressures_mpa)
     lab_runs = cache.run_many([(truth_values, p, lab_seed) for p in pressures]
                               + ([(truth_values, None, lab_seed)] if with_ucs_and_brazilian else []))
     lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, lab_runs)]
@@ -113,7 +113,9 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
         "yade_cpu_s_by_test_type": yade_cpu_by_test_type(records),
         "lab_noise": problem.lab_noise,
         "points": [{"index": r.index, "parameters": r.parameters, "objective": r.objective,
-                    "replicate_noise": r.replicate_noise} for r in records],
+                    "replicate_noise": r.replicate_noise,
+                    "terms": None if r.objective is None else
+                    [[str(s.test_type), s.r2] for s in [*r.scores, *r.brazilian_scores]]} for r in records],
     }
 
 

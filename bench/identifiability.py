@@ -1,15 +1,15 @@
 """What unconfined and Brazilian tests add: the same truths calibrated from triaxials alone and from triaxials +
 UCS + Brazilian, on lab data made on a packing the model never uses.
 
-    .venv/bin/python bench/identifiability.py --preset tiny --replicates 1 --max-evaluations 30 \
-        --local-evaluations 12
+    .venv/bin/python bench/identifiability.py --preset tiny --replicates 1 --max-evaluations 18 \
+        --local-evaluations 8 --pressures 1 10
     (the same arguments and --report: the table from what is stored, simulating nothing)
 
 For each truth of bench/heldout.py and each lab packing (seed 101 by default),
-the lab makes triaxial tests at σ3 = 1, 5, 10 MPa, an unconfined test and a
-Brazilian test, all on its own packing. Two calibrations of (φb, t, Em) run
-side by side with the same optimizer, seed and budget: one sees the triaxials
-alone, the other all five tests. Each row gives the best point's errors and
+the lab makes triaxial tests (σ3 = 1 and 10 MPa by default), an unconfined
+test and a Brazilian test, all on its own packing. Two calibrations of (φb, t,
+Em) run side by side with the same optimizer, seed and budget: one sees the
+triaxials alone, the other every test. Each row gives the best point's errors and
 demcal's default interval (`demcal.uncertainty`) per parameter, its width as a
 share of the bounds, and whether it covers the truth. Simulations are cached
 on disk by content (bench/simulation_cache.py), so an interrupted run resumes.
@@ -43,31 +43,45 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
     parser.add_argument("--replicates", type=int, default=1)
-    parser.add_argument("--max-evaluations", type=int, default=30)
-    parser.add_argument("--local-evaluations", type=int, default=12)
+    parser.add_argument("--max-evaluations", type=int, default=18)
+    parser.add_argument("--local-evaluations", type=int, default=8)
     parser.add_argument("--seed", type=int, default=419303)
     parser.add_argument("--method", default="gsa")
     parser.add_argument("--pre-peak-fraction", type=float, default=0.8,
                         help="the objective's variant (0 for the thesis's R2)")
+    parser.add_argument("--pressures", type=float, nargs="+", default=[1.0, 10.0],
+                        help="the triaxial tests' σ3 (MPa); many labs have two or three")
     parser.add_argument("--truths", nargs="+", choices=sorted(TRUTHS), default=list(TRUTHS))
     parser.add_argument("--lab-packing-seeds", type=int, nargs="+", default=[101])
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
     args.pre_peak_fraction = args.pre_peak_fraction or None
     args.visiting_distribution = "tsallis"
-    out = ROOT / "docs" / "data" / (f"identifiability_{args.preset}_{args.method}_m{args.replicates}_local"
-                                    f"{args.local_evaluations}_lab{'-'.join(map(str, args.lab_packing_seeds))}.json")
+    out = ROOT / "docs" / "data" / (
+        f"identifiability_{args.preset}_{args.method}_m{args.replicates}_evals{args.max_evaluations}_local"
+        f"{args.local_evaluations}_sigma3-{'-'.join(f'{p:g}' for p in args.pressures)}"
+        f"_lab{'-'.join(map(str, args.lab_packing_seeds))}.json")
     if not args.report:
         cache = CachedSimulations(ROOT / "var" / "bench-heldout" / "simulations", SAMPLE_PRESETS[args.preset])
         lock = threading.Lock()
+        header = {"preset": args.preset, "max_evaluations": args.max_evaluations,
+                  "local_evaluations": args.local_evaluations, "seed": args.seed, "method": args.method,
+                  "replicates": args.replicates, "triaxial_pressures_mpa": args.pressures,
+                  "pre_peak_fraction": args.pre_peak_fraction, "rows": []}
+
+        def run(problem):
+            truth, seed, arm = problem
+            row = {"arm": arm, **run_problem(cache, truth, seed, args, lock, ARMS[arm], tuple(args.pressures))}
+            with lock:  # every finished calibration is kept at once: a stopped run still reports it
+                header["rows"].append(row)
+                out.write_text(json.dumps(header, indent=2))
+
         problems = [(t, s, arm) for t in args.truths for s in args.lab_packing_seeds for arm in ARMS]
         with ThreadPoolExecutor(max_workers=len(problems)) as pool:
-            rows = list(pool.map(lambda p: {"arm": p[2], **run_problem(cache, p[0], p[1], args, lock, ARMS[p[2]])},
-                                 problems))
-        out.write_text(json.dumps({"preset": args.preset, "max_evaluations": args.max_evaluations,
-                                   "local_evaluations": args.local_evaluations, "seed": args.seed,
-                                   "method": args.method, "replicates": args.replicates,
-                                   "pre_peak_fraction": args.pre_peak_fraction, "rows": rows}, indent=2))
+            list(pool.map(run, problems))
+        header["rows"].sort(key=lambda r: (args.truths.index(r["truth"]), r["lab_packing_seed"],
+                                           list(ARMS).index(r["arm"])))
+        out.write_text(json.dumps(header, indent=2))
     print(markdown(json.loads(out.read_text())))
 
 

@@ -68,10 +68,10 @@ def packing_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def synthetic_lab_tests(packing_cache):
-    """Real Yade curves at the tiny preset with Table 3.2's microparameters, by σ3 (MPa)."""
+    """Real Yade curves at the tiny preset with Table 3.2's microparameters, by σ3 (MPa; 0 is unconfined)."""
     simulator = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
     tests = {}
-    for outcome in simulator(complete_microparameters({}), [1.0, 5.0]):
+    for outcome in simulator(complete_microparameters({}), [0.0, 1.0, 5.0]):
         assert outcome.failure is None, outcome.log_tail
         tests[outcome.confining_pressure_mpa] = {
             "confining_pressure_mpa": outcome.confining_pressure_mpa, **outcome.curves.to_lists()

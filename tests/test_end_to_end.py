@@ -189,3 +189,38 @@ def test_a_tpe_calibration_end_to_end(running_service, synthetic_lab_tests):
         assert evaluations[0]["parameters"] == {"em_gpa": 38.9, "phi_b_deg": 31.4}
         assert all(e["r2"] > 0 and e["tests"][0]["diagnostics"]["bonds_at_loading_start"] > 0 for e in evaluations)
         assert client.get(f"{location}/best").json()["r2"] == min(e["r2"] for e in evaluations)
+
+
+def test_a_calibration_over_unconfined_triaxial_and_brazilian_tests_end_to_end(running_service, synthetic_lab_tests):
+    url, api_key, tmp_path = running_service
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
+        location = client.post("/calibrations", json={
+            "tests": [synthetic_lab_tests[0.0], synthetic_lab_tests[5.0]],
+            "brazilian_tests": [{"tensile_strength_mpa": 5.8}],
+            "parameters": {"t_mpa": {"lower": 1, "upper": 13, "start": 9.0},
+                           "em_gpa": {"lower": 5, "upper": 120, "start": 38.9}},
+            "optimizer": {"max_evaluations": 2},
+            "sample": {"preset": "tiny"},
+        }).raise_for_status().headers["location"]
+        calibration = wait_until_finished(client, location)
+        assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
+        evaluations = client.get(f"{location}/evaluations").json()["items"]
+        for evaluation in evaluations:
+            ucs, triaxial = evaluation["tests"]
+            (brazilian,) = evaluation["brazilian_tests"]
+            assert (ucs["test_type"], triaxial["test_type"]) == ("ucs", "triaxial")
+            assert ucs["diagnostics"]["confinement_iterations"] == 0
+            disc = brazilian["diagnostics"]
+            assert disc["stop_reason"] == "post_peak_drop" and 0 < disc["bonds_at_end"] < disc["bonds_created"]
+            simulated = brazilian["simulated_tensile_strength_mpa"]
+            assert brazilian["r2"] == pytest.approx(((simulated - 5.8) / 5.8) ** 2)
+            assert evaluation["r2"] == pytest.approx((ucs["r2"] + triaxial["r2"] + 0.5 * brazilian["r2"]) / 2.5)
+        # t moved from 9 MPa: the disc's strength follows it.
+        first, second = (e["brazilian_tests"][0]["simulated_tensile_strength_mpa"] for e in evaluations)
+        t_first, t_second = (e["parameters"]["t_mpa"] for e in evaluations)
+        assert (second - first) * (t_second - t_first) > 0
+        best = client.get(f"{location}/best").json()
+        simulated_macro = best["macro_properties"]["simulated"]
+        assert simulated_macro["ucs_mpa"] > 0 and simulated_macro["tensile_strength_mpa"] > 0
+        assert simulated_macro["ucs_to_tensile_ratio"] == pytest.approx(
+            simulated_macro["ucs_mpa"] / simulated_macro["tensile_strength_mpa"])
