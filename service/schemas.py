@@ -154,7 +154,7 @@ class ParameterBoundsIn(StrictModel):
 
 
 class LabTestWeightsIn(StrictModel):
-    """The weight of each test type in the objective's weighted mean (docs/objective.md)."""
+    """The weight of each test type in the objective's weighted mean (docs/lab_tests.md)."""
 
     triaxial: float = Field(1.0, ge=0.0, le=1000.0)
     ucs: float = Field(1.0, ge=0.0, le=1000.0)
