@@ -32,6 +32,13 @@ class Settings(BaseSettings):
     max_job_sphere_simulations: float = 5e8
     """A job's cost cap: evaluations × independent runs × simulations per evaluation × spheres. The thesis's
     calibration (721 evaluations × 3 tests × 42,000 spheres, paper preset) is 9e7."""
+    rate_limit_submissions_per_minute: int = 30
+    """Per API key and API process: job submissions (calibrations, sensitivities, noise floors, lab-file
+    previews); one more is answered 429 with Retry-After."""
+    rate_limit_plots_per_minute: int = 120
+    """Per key: rendered plots (each costs the API a matplotlib figure)."""
+    rate_limit_event_streams_per_minute: int = 30
+    """Per key: event streams opened (each holds a connection)."""
     lease_s: float = 60.0
     """A running calibration whose worker stops renewing this lease is taken over."""
 

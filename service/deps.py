@@ -9,6 +9,7 @@ from fastapi.security import APIKeyCookie, APIKeyHeader
 from sqlalchemy.orm import Session
 
 from demcal.settings import Settings
+from service.ratelimit import retry_after_header
 from storage.keys import team_for_key
 from storage.models import Team
 
@@ -49,7 +50,25 @@ def get_team(
     if team is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing, unknown or revoked API key (header {API_KEY_HEADER})",
                             headers={"WWW-Authenticate": API_KEY_HEADER})
+    request.state.api_key = key
     return team
 
 
 TeamDep = Annotated[Team, Depends(get_team)]
+
+RATE_LIMITED_KINDS = {"submissions": "submissions", "plots": "plots", "event_streams": "event streams"}
+
+
+def rate_limit(kind: str):
+    """A route dependency: at most settings.rate_limit_<kind>_per_minute such requests per key, else 429."""
+    setting = f"rate_limit_{kind}_per_minute"
+
+    def check(request: Request, team: TeamDep, settings: SettingsDep) -> None:
+        per_minute = getattr(settings, setting)
+        wait = request.app.state.rate_limiter.retry_after(request.state.api_key, kind, per_minute)
+        if wait is not None:
+            raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                                f"more than {per_minute} {RATE_LIMITED_KINDS[kind]} per minute with this key "
+                                f"(DEMCAL_{setting.upper()}): retry in {wait:.0f} s", headers=retry_after_header(wait))
+
+    return Depends(check)

@@ -14,6 +14,7 @@ from pydantic.json_schema import models_json_schema
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings, get_settings
+from service.ratelimit import RateLimiter
 from service.routes import calibrations, events, exports, lab_files, sensitivities
 from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
 
@@ -41,6 +42,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine = create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
         check_schema(engine)
         app.state.settings = settings
+        app.state.rate_limiter = RateLimiter()
         app.state.sessions = create_session_factory(engine)
         yield
         engine.dispose()

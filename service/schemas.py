@@ -12,7 +12,7 @@ from demcal.calibration import MIN_CURVE_POINTS
 from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
-from demcal.presets import SAMPLE_PRESETS, SampleGeometry
+from demcal.presets import SAMPLE_PRESETS, LoadingProtocol, SampleGeometry
 from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
 from demcal.uncertainty import DEFAULT_METHOD as DEFAULT_UNCERTAINTY_METHOD
 from demcal.uncertainty import METHODS as UNCERTAINTY_METHODS
@@ -278,6 +278,31 @@ class SampleIn(StrictModel):
         return SampleGeometry(self.width_mm, self.height_mm, self.mean_radius_mm, self.radius_fuzz, self.packing_seed)
 
 
+PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA = 1000.0
+"""Above what rocks reach even at high confinement; a value there is most likely kPa in an MPa column."""
+
+
+def lab_value_warnings(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn]) -> list[str]:
+    protocol = LoadingProtocol()
+    warnings = []
+    for index, test in enumerate(tests):
+        where = f"tests[{index}] (σ3 = {test.confining_pressure_mpa:g} MPa)"
+        if test.axial_strain[-1] > protocol.max_axial_strain:
+            warnings.append(
+                f"{where}: the lab curve reaches {100 * test.axial_strain[-1]:.3g} % axial strain, the simulation "
+                f"stops at {100 * protocol.max_axial_strain:g} % (or earlier, after its peak): R2 compares the "
+                "curves over their common range only")
+        if max(test.deviatoric_stress_mpa) > PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:
+            warnings.append(f"{where}: peak deviatoric stress {max(test.deviatoric_stress_mpa):.4g} MPa is above "
+                            f"what rocks reach ({PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:g} MPa): is it in kPa?")
+    unconfined = [max(t.deviatoric_stress_mpa) for t in tests if t.confining_pressure_mpa == 0]
+    for index, test in enumerate(brazilian_tests):
+        if unconfined and test.tensile_strength_mpa > min(unconfined):
+            warnings.append(f"brazilian_tests[{index}]: tensile strength {test.tensile_strength_mpa:g} MPa is above "
+                            f"the UCS ({min(unconfined):.4g} MPa); rocks have UCS/σt of about 10–20: check the units")
+    return warnings
+
+
 def _check_test_weights(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn],
                         objective: ObjectiveIn) -> None:
     weights = objective.test_weights
@@ -325,6 +350,10 @@ class CalibrationRequest(StrictModel):
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
         return self
+
+    def warnings(self) -> list[str]:
+        """What is plausible enough to queue but likely a mistake, said with the job."""
+        return lab_value_warnings(self.tests, self.brazilian_tests)
 
     def simulations_per_evaluation(self) -> int:
         """One per distinct σ3 and replicate, and one disc per replicate with Brazilian tests."""

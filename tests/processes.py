@@ -14,6 +14,10 @@ import httpx
 from storage.database import create_database_engine, upgrade_database
 
 
+UNLIMITED_RATES = {f"DEMCAL_RATE_LIMIT_{kind}_PER_MINUTE": "1000000"
+                   for kind in ("SUBMISSIONS", "PLOTS", "EVENT_STREAMS")}
+
+
 def service_environment(tmp_path: Path, packing_cache: Path, **overrides: str) -> dict[str, str]:
     """Settings for processes sharing one migrated SQLite file under tmp_path."""
     database_url = f"sqlite:///{tmp_path / 'demcal.db'}"

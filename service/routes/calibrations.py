@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Request, Response, status
 
 from service import jobs, views
-from service.deps import SessionDep, SettingsDep, TeamDep
+from service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
 from service.schemas import (
     AcceptedPointOut,
     BestOut,
@@ -61,6 +61,7 @@ _SUBMISSION_BODY = {
     response_model=CalibrationCreated,
     openapi_extra=_SUBMISSION_BODY,
     summary="Queue a calibration (JSON, or multipart with one CSV per test)",
+    dependencies=[rate_limit("submissions")],
 )
 async def submit_calibration(
     request: Request, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep
@@ -68,8 +69,8 @@ async def submit_calibration(
     payload, lab_files = await jobs.read_submission(request)
     job = await jobs.validated_off_the_loop(CalibrationRequest, payload)
     jobs.check_quota(session, team, settings, job.sphere_simulations())
-    warnings = jobs.process_budget_warnings(job.simulations_per_evaluation(), job.optimizer.independent_runs,
-                                            settings.max_parallel_simulations)
+    warnings = job.warnings() + jobs.process_budget_warnings(
+        job.simulations_per_evaluation(), job.optimizer.independent_runs, settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
                                  (job.max_evaluations() + job.uncertainty.local_evaluations)
                                  * job.optimizer.independent_runs, warnings, lab_files)
@@ -126,6 +127,7 @@ def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) 
     status_code=status.HTTP_202_ACCEPTED,
     response_model=CalibrationCreated,
     summary="Queue a sensitivity job of nudged repeats of the best point: the spread of R2 is the noise floor",
+    dependencies=[rate_limit("submissions")],
 )
 def measure_noise_floor(
     calibration_id: CalibrationId, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep,

@@ -11,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 
 from service import jobs, views
-from service.deps import SessionDep, TeamDep
+from service.deps import SessionDep, TeamDep, rate_limit
 from service.routes.calibrations import CalibrationId
 from storage.models import Calibration, CalibrationStatus
 
@@ -32,6 +32,7 @@ def _read(sessions, calibration_id: int, after: int) -> tuple[list[dict], dict]:
     summary="Live progress: `evaluation` events (id = evaluation index), `progress` events, an `end` event",
     response_class=StreamingResponse,
     responses={200: {"content": {"text/event-stream": {}}}},
+    dependencies=[rate_limit("event_streams")],
 )
 async def calibration_events(
     calibration_id: CalibrationId,

@@ -11,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from demcal.parameters import MICROPARAMETERS
 from service import jobs, plots, views
-from service.deps import SessionDep, TeamDep
+from service.deps import SessionDep, TeamDep, rate_limit
 from service.routes.calibrations import CalibrationId
 
 router = APIRouter(prefix="/calibrations", tags=["downloads"])
@@ -28,7 +28,8 @@ def _csv(filename: str, header: list[str], rows: list[list]) -> Response:
 
 
 @router.get("/{calibration_id}/plots/r2.{image_format}", summary="R2 and best R2 against evaluation number",
-            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}})
+            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}},
+            dependencies=[rate_limit("plots")])
 async def plot_r2(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
     history = [(e.index, e.objective) for e in jobs.all_evaluations(session, calibration_id)]
@@ -38,7 +39,8 @@ async def plot_r2(calibration_id: CalibrationId, image_format: ImageFormat, sess
 
 
 @router.get("/{calibration_id}/plots/curves.{image_format}", summary="Lab against best simulated curves",
-            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}})
+            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}},
+            dependencies=[rate_limit("plots")])
 async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
     best = views.best(calibration, jobs.best_evaluation(session, calibration))
@@ -50,7 +52,8 @@ async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, 
 
 @router.get("/{calibration_id}/plots/pairs.{image_format}",
             summary="Evaluated points pair by pair, coloured by R2, with the set indistinguishable from the best",
-            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}})
+            response_class=Response, responses={200: {"content": {"image/png": {}, "image/svg+xml": {}}}},
+            dependencies=[rate_limit("plots")])
 async def plot_pairs(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 
 from service import jobs
-from service.deps import TeamDep
+from service.deps import TeamDep, rate_limit
 from service.schemas import LabFilePreview
 from service.uploads import (
     PRESSURE_COLUMN,
@@ -19,7 +19,8 @@ router = APIRouter(prefix="/lab-files", tags=["lab files"])
 
 
 @router.post("/preview", response_model=list[LabFilePreview],
-             summary="Read lab files (multipart, one or more 'tests' parts) and say what was read and converted")
+             summary="Read lab files (multipart, one or more 'tests' parts) and say what was read and converted",
+             dependencies=[rate_limit("submissions")])
 async def preview(request: Request, team: TeamDep) -> list[LabFilePreview]:
     await jobs.read_body(request)
     try:

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request, Response, status
 from sqlalchemy import select
 
 from service import jobs, views
-from service.deps import SessionDep, SettingsDep, TeamDep
+from service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
 from service.routes.calibrations import CalibrationId
 from service.schemas import (
     CalibrationCreated,
@@ -30,6 +30,7 @@ router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
     openapi_extra={"requestBody": {"required": True, "content": {
         "application/json": {"schema": {"$ref": "#/components/schemas/SensitivityRequest"}}}}},
     summary="Queue a sensitivity analysis (JSON, or multipart with one CSV per test as for calibrations)",
+    dependencies=[rate_limit("submissions")],
 )
 async def submit_sensitivity(request: Request, response: Response, session: SessionDep, team: TeamDep,
                              settings: SettingsDep):

@@ -13,7 +13,7 @@ from storage.database import create_database_engine, create_session_factory
 from storage.keys import create_key
 from storage.models import Calibration
 from tests.conftest import lab_test_json
-from tests.processes import free_port, service_environment, start, wait_until_healthy
+from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
 GOOD_TEST = lab_test_json(5.0)
 GOOD_REQUEST = {
@@ -179,7 +179,8 @@ def csv_cases():
 def live(tmp_path_factory):
     """One real API process for the whole corpus, so the last test sees what the corpus left."""
     directory = tmp_path_factory.mktemp("hostile")
-    environment = service_environment(directory, directory / "packings")
+    # The corpus sends hundreds of submissions with one key: the rate limits have their own test.
+    environment = service_environment(directory, directory / "packings", **UNLIMITED_RATES)
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
     with sessions.begin() as session:

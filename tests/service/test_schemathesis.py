@@ -9,7 +9,7 @@ from schemathesis.checks import not_a_server_error
 
 from storage.database import create_database_engine, create_session_factory
 from storage.keys import create_key
-from tests.processes import free_port, service_environment, start, wait_until_healthy
+from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
 MAX_EXAMPLES = 60
 
@@ -17,7 +17,8 @@ MAX_EXAMPLES = 60
 @pytest.fixture(scope="module")
 def live_api(tmp_path_factory):
     directory = tmp_path_factory.mktemp("schemathesis")
-    environment = service_environment(directory, directory / "packings")
+    # Hundreds of generated requests with one key: the rate limits have their own test.
+    environment = service_environment(directory, directory / "packings", **UNLIMITED_RATES)
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     with create_session_factory(engine).begin() as session:
         key = create_key(session, "lab-a")
