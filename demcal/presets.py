@@ -49,10 +49,24 @@ class LoadingProtocol:
 
     platen_velocity_m_s: float = 0.125
     max_axial_strain: float = 0.007
+    """The thesis's fixed limit; a calibration's follows its lab curves (`for_lab_strain`)."""
     record_every_iterations: int = 20
     max_iterations: int = 2_000_000
     density_kg_m3: float = 2700.0
     interaction_range: float = 1.5
+
+    @classmethod
+    def for_lab_strain(cls, longest_lab_axial_strain: float) -> "LoadingProtocol":
+        """The strain limit a little beyond the lab's longest curve: R2 compares the common range only, so a
+        simulation that stops short of the lab's end leaves part of the lab curve unscored, and one that runs past
+        it simulates what nothing scores."""
+        return cls(max_axial_strain=LAB_STRAIN_MARGIN * longest_lab_axial_strain)
+
+
+LAB_STRAIN_MARGIN = 1.05
+"""The simulation's strain limit over the lab's last axial strain."""
+POST_PEAK_RATIO, POST_PEAK_RATIO_LOW_CONFINEMENT, LOW_CONFINEMENT_MPA = 0.9, 0.5, 0.5
+"""yade_scripts/triaxial.py's stop rule: σd below this fraction of its peak (the second at σ3 ≤ 0.5 MPa)."""
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,14 @@ from demcal.calibration import MIN_CURVE_POINTS
 from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
-from demcal.presets import SAMPLE_PRESETS, LoadingProtocol, SampleGeometry
+from demcal.presets import (
+    LOW_CONFINEMENT_MPA,
+    POST_PEAK_RATIO,
+    POST_PEAK_RATIO_LOW_CONFINEMENT,
+    SAMPLE_PRESETS,
+    LoadingProtocol,
+    SampleGeometry,
+)
 from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
 from demcal.uncertainty import DEFAULT_METHOD as DEFAULT_UNCERTAINTY_METHOD
 from demcal.uncertainty import METHODS as UNCERTAINTY_METHODS
@@ -283,24 +290,32 @@ PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA = 1000.0
 
 
 def lab_value_warnings(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn]) -> list[str]:
-    protocol = LoadingProtocol()
     warnings = []
     for index, test in enumerate(tests):
         where = f"tests[{index}] (σ3 = {test.confining_pressure_mpa:g} MPa)"
-        if test.axial_strain[-1] > protocol.max_axial_strain:
+        peak = max(test.deviatoric_stress_mpa)
+        ratio = POST_PEAK_RATIO_LOW_CONFINEMENT if test.confining_pressure_mpa <= LOW_CONFINEMENT_MPA \
+            else POST_PEAK_RATIO
+        if test.deviatoric_stress_mpa[-1] < ratio * peak:
             warnings.append(
-                f"{where}: the lab curve reaches {100 * test.axial_strain[-1]:.3g} % axial strain, the simulation "
-                f"stops at {100 * protocol.max_axial_strain:g} % (or earlier, after its peak): R2 compares the "
-                "curves over their common range only")
-        if max(test.deviatoric_stress_mpa) > PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:
-            warnings.append(f"{where}: peak deviatoric stress {max(test.deviatoric_stress_mpa):.4g} MPa is above "
-                            f"what rocks reach ({PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:g} MPa): is it in kPa?")
+                f"{where}: the lab curve goes on past its peak down to {100 * test.deviatoric_stress_mpa[-1] / peak:.0f} "
+                f"% of it; the simulation stops below {100 * ratio:.0f} % of its own peak, so R2 compares the curves "
+                "up to there only")
+        if peak > PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:
+            warnings.append(f"{where}: peak deviatoric stress {peak:.4g} MPa is above what rocks reach "
+                            f"({PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:g} MPa): is it in kPa?")
     unconfined = [max(t.deviatoric_stress_mpa) for t in tests if t.confining_pressure_mpa == 0]
     for index, test in enumerate(brazilian_tests):
         if unconfined and test.tensile_strength_mpa > min(unconfined):
             warnings.append(f"brazilian_tests[{index}]: tensile strength {test.tensile_strength_mpa:g} MPa is above "
                             f"the UCS ({min(unconfined):.4g} MPa); rocks have UCS/σt of about 10–20: check the units")
     return warnings
+
+
+def stored_loading(tests: list[LabTestIn]) -> dict:
+    """The simulation's loading as the worker reads it: the strain limit follows the lab's longest curve."""
+    return {"max_axial_strain": LoadingProtocol.for_lab_strain(max(t.axial_strain[-1] for t in tests))
+            .max_axial_strain}
 
 
 def _check_test_weights(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn],
@@ -376,6 +391,7 @@ class CalibrationRequest(StrictModel):
         stored["sample"] = self.sample.resolved()
         stored["optimizer"]["max_evaluations"] = self.max_evaluations()
         stored["optimizer"]["visiting_distribution"] = _DEFAULTS.visiting_distribution
+        stored["loading"] = stored_loading(self.tests)
         return stored
 
 
@@ -450,6 +466,7 @@ class SensitivityRequest(StrictModel):
     def to_stored(self) -> dict:
         stored = self.model_dump(mode="json")
         stored["sample"] = self.sample.resolved()
+        stored["loading"] = stored_loading(self.tests)
         return stored
 
 

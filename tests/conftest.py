@@ -46,8 +46,13 @@ def client(database_url, tmp_path, api_keys):
 
 
 def lab_test_json(confining_pressure_mpa=5.0):
-    curves = analytic_curves(complete_microparameters({}), confining_pressure_mpa)
-    return {"confining_pressure_mpa": confining_pressure_mpa, **curves.to_lists()}
+    """The fake's curves at Table 3.2, ending where Yade's stop rule would (below 90 % of the peak after it), so
+    that a plain submission draws no warning."""
+    curves = analytic_curves(complete_microparameters({}), confining_pressure_mpa).to_lists()
+    stress = curves["deviatoric_stress_mpa"]
+    peak = stress.index(max(stress))
+    end = next((i for i in range(peak, len(stress)) if stress[i] < 0.9 * stress[peak]), len(stress))
+    return {"confining_pressure_mpa": confining_pressure_mpa, **{k: v[:end] for k, v in curves.items()}}
 
 
 @pytest.fixture

@@ -15,7 +15,7 @@ import socket
 import sys
 import threading
 
-from demcal.presets import SampleGeometry
+from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from storage.database import (
     SchemaOutdated,
@@ -46,8 +46,8 @@ def main(argv: list[str] | None = None) -> None:
     shutdown = threading.Event()
     simulators: list[YadeSimulator] = []
 
-    def make_simulator(sample: SampleGeometry) -> YadeSimulator:
-        simulator = YadeSimulator.from_settings(sample, settings)
+    def make_simulator(sample: SampleGeometry, loading: LoadingProtocol) -> YadeSimulator:
+        simulator = YadeSimulator.from_settings(sample, settings, loading)
         simulators[:] = [simulator]
         return simulator
 

@@ -26,7 +26,7 @@ from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.objective import ObjectiveSettings, LabTestWeights
 from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
 from demcal.optimizer import OptimizerSettings
-from demcal.presets import SampleGeometry
+from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
 from storage import queue
 from storage.models import (
@@ -64,6 +64,7 @@ class Job:
     random_starts: bool
     uncertainty: dict
     """How the interval is found: the request's `uncertainty` (method, floor_multiple)."""
+    loading: LoadingProtocol = LoadingProtocol()
 
     def run_settings(self, run: int) -> OptimizerSettings:
         return replace(self.settings, seed=self.settings.seed + run)
@@ -105,6 +106,11 @@ def replicates_from_request(request: dict) -> int:
     return request["sample"].get("replicates", 1)
 
 
+def loading_from_request(request: dict) -> LoadingProtocol:
+    # Jobs stored before the strain limit followed the lab ran to the thesis's fixed 0.7 %.
+    return LoadingProtocol(**request.get("loading", {}))
+
+
 def sample_from_request(request: dict) -> SampleGeometry:
     sample = request["sample"]
     return SampleGeometry(
@@ -139,7 +145,7 @@ def job_from_request(request: dict) -> Job:
         max_evaluations=optimizer["max_evaluations"],
     )
     return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1),
-               optimizer.get("random_starts", False), uncertainty_from_request(request))
+               optimizer.get("random_starts", False), uncertainty_from_request(request), loading_from_request(request))
 
 
 def brazilian_rows(record: EvaluationRecord) -> list[dict]:
@@ -237,7 +243,7 @@ def run_calibration(
     sessions: sessionmaker[Session],
     calibration_id: int,
     worker_id: str,
-    make_simulator: Callable[[SampleGeometry], Simulator],
+    make_simulator: Callable[[SampleGeometry, LoadingProtocol], Simulator],
     lease_s: float,
     shutdown: threading.Event,
 ) -> str:
@@ -259,7 +265,7 @@ def run_calibration(
     ])
     if stored:
         log.info("calibration %s: resuming after %d stored evaluations", calibration_id, len(stored))
-    simulator = make_simulator(job.sample)
+    simulator = make_simulator(job.sample, job.loading)
     lease = _LeaseKeeper(sessions, calibration_id, worker_id, lease_s)
     # One lock for this calibration's writes: its runs update the same row.
     writes = threading.Lock()
@@ -361,7 +367,7 @@ def run_job(
     sessions: sessionmaker[Session],
     job_id: int,
     worker_id: str,
-    make_simulator: Callable[[SampleGeometry], Simulator],
+    make_simulator: Callable[[SampleGeometry, LoadingProtocol], Simulator],
     lease_s: float,
     shutdown: threading.Event,
 ) -> str:
@@ -375,7 +381,7 @@ def run_sensitivity_job(
     sessions: sessionmaker[Session],
     job_id: int,
     worker_id: str,
-    make_simulator: Callable[[SampleGeometry], Simulator],
+    make_simulator: Callable[[SampleGeometry, LoadingProtocol], Simulator],
     lease_s: float,
     shutdown: threading.Event,
 ) -> str:
@@ -384,7 +390,7 @@ def run_sensitivity_job(
         job = session.get(Calibration, job_id)
         request, done = job.request, job.evaluations_done
     lab_tests = lab_tests_from_request(request)
-    simulator = make_simulator(sample_from_request(request))
+    simulator = make_simulator(sample_from_request(request), loading_from_request(request))
     points = sensitivity.plan(request["base"], request["sweeps"], request["repeats"],
                               request.get("repeat_nudge_relative", 0.0))
     # A sweep is one "run" to the storage's running totals; a resumed job keeps the totals it has.

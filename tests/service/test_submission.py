@@ -220,21 +220,29 @@ def test_a_team_may_have_so_many_jobs_queued_and_no_job_may_cost_too_much(client
 
 
 def test_plausible_but_suspect_lab_values_are_queued_with_a_warning(client, valid_request):
-    long_test = copy.deepcopy(valid_request["tests"][1])
-    long_test["axial_strain"] = [2.5 * v for v in long_test["axial_strain"]]  # up to 1.5 %
+    softening = copy.deepcopy(valid_request["tests"][1])
+    softening["deviatoric_stress_mpa"][-1] = 0.5 * max(softening["deviatoric_stress_mpa"])
     kpa_test = copy.deepcopy(valid_request["tests"][0])
     # A 2.6 MPa peak written in kPa into the MPa column (the 26 MPa curve as 2,621 "MPa").
     kpa_test["deviatoric_stress_mpa"] = [100 * v for v in kpa_test["deviatoric_stress_mpa"]]
     unconfined = {**copy.deepcopy(valid_request["tests"][0]), "confining_pressure_mpa": 0.0}
-    valid_request["tests"] = [long_test, kpa_test, unconfined]
+    valid_request["tests"] = [softening, kpa_test, unconfined]
     valid_request["brazilian_tests"] = [{"tensile_strength_mpa": 400.0}]
     created = client.post("/calibrations", json=valid_request)
     assert created.status_code == 202, created.text
     warnings = client.get(created.json()["url"]).json()["warnings"]
-    assert any(w.startswith("tests[0] (σ3 = 5 MPa): the lab curve reaches 1.5 % axial strain") and "0.7 %" in w
-               for w in warnings), warnings
+    assert any(w.startswith("tests[0] (σ3 = 5 MPa): the lab curve goes on past its peak down to 50 %") and
+               "below 90 %" in w for w in warnings), warnings
     assert any(w.startswith("tests[1] (σ3 = 1 MPa)") and "is it in kPa?" in w for w in warnings), warnings
     assert any(w.startswith("brazilian_tests[0]") and "above the UCS" in w for w in warnings), warnings
+
+
+def test_the_strain_limit_follows_the_longest_lab_curve(client, valid_request):
+    valid_request["tests"][1]["axial_strain"] = [2.5 * v for v in valid_request["tests"][1]["axial_strain"]]
+    created = client.post("/calibrations", json=valid_request).json()
+    stored = client.get(f"{created['url']}/export").json()["request"]
+    longest = valid_request["tests"][1]["axial_strain"][-1]
+    assert stored["loading"]["max_axial_strain"] == pytest.approx(1.05 * longest) and longest > 0.007
 
 
 def test_a_plain_submission_has_no_warning(client, valid_request):

@@ -18,7 +18,7 @@ def submit(client, request):
 
 def run_next(sessions, simulator, worker_id="w1", shutdown=None):
     calibration_id = claim_next(sessions, worker_id, 60)
-    status = run_job(sessions, calibration_id, worker_id, lambda sample: simulator, 60,
+    status = run_job(sessions, calibration_id, worker_id, lambda sample, loading: simulator, 60,
                              shutdown or threading.Event())
     return calibration_id, status
 
@@ -227,7 +227,7 @@ def test_a_slow_but_alive_worker_keeps_its_calibration(client, sessions, valid_r
 
     simulator = FakeSimulator(slow)
     claimed = claim_next(sessions, "w1", 0.3)
-    assert run_job(sessions, claimed, "w1", lambda sample: simulator, 0.3, threading.Event()) == "succeeded"
+    assert run_job(sessions, claimed, "w1", lambda sample, loading: simulator, 0.3, threading.Event()) == "succeeded"
     assert stolen == [None] * len(simulator.calls) and calibration_id == claimed
 
 
@@ -367,3 +367,18 @@ def test_the_interval_method_and_the_local_exploration_come_from_the_request(cli
     assert uncertainty["effective_points"] >= 1.0
     evaluations = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
     assert [e["optimizer_fields"] for e in evaluations[10:]] == [{"local": k} for k in range(4)]
+
+
+def test_the_simulator_gets_the_jobs_strain_limit_and_old_jobs_keep_the_thesis_one(client, sessions, valid_request):
+    from demcal.presets import LoadingProtocol
+    from worker.runner import job_from_request, loading_from_request
+
+    calibration_id = submit(client, valid_request)
+    claimed = claim_next(sessions, "w1", 60)
+    asked = []
+    run_job(sessions, claimed, "w1", lambda sample, loading: asked.append(loading) or FakeSimulator(), 60,
+            threading.Event())
+    longest = max(t["axial_strain"][-1] for t in valid_request["tests"])
+    assert calibration_id == claimed and asked[0].max_axial_strain == pytest.approx(1.05 * longest)
+    assert loading_from_request({}) == LoadingProtocol() and LoadingProtocol().max_axial_strain == 0.007
+    assert job_from_request(client.get(f"/calibrations/{claimed}/export").json()["request"]).loading == asked[0]
