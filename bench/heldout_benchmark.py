@@ -74,7 +74,8 @@ def yade_cpu_by_test_type(records) -> dict[str, float]:
 
 
 def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock: threading.Lock,
-                with_ucs_and_brazilian: bool = False, triaxial_pressures_mpa: tuple[float, ...] = PRESSURES_MPA) -> dict:
+                with_ucs_and_brazilian: bool = False,
+                triaxial_pressures_mpa: tuple[float, ...] = PRESSURES_MPA) -> dict:
     """One held-out calibration: triaxial lab tests at `triaxial_pressures_mpa`, and with `with_ucs_and_brazilian`
     an unconfined test and a Brazilian strength made on the same lab packing."""
     objective = ObjectiveSettings(pre_peak_fraction=args.pre_peak_fraction)
@@ -82,7 +83,7 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     pressures = ((UCS_PRESSURE_MPA,) if with_ucs_and_brazilian else ()) + tuple(triaxial_pressures_mpa)
     lab_runs = cache.run_many([(truth_values, p, lab_seed) for p in pressures]
                               + ([(truth_values, None, lab_seed)] if with_ucs_and_brazilian else []))
-    lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, lab_runs)]
+    lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, lab_runs, strict=True)]
     brazilian_tests = [BrazilianTest(lab_runs[-1].curves.tensile_strength_mpa)] if with_ucs_and_brazilian else []
     simulator = cache.simulator(MODEL_FIRST_PACKING_SEED)
     truth_on_model = evaluate_microparameters(lab_tests, simulator, truth_values, {}, 0, objective=objective,

@@ -61,10 +61,10 @@ def main() -> None:
     keys = [(t, p, s) for t in args.truths for s in [*args.lab_packing_seeds, *model_seeds] for p in PRESSURES_MPA]
     started = time.monotonic()
     outcomes = cache.run_many([(truth_microparameters(t), p, s) for t, p, s in keys])
-    failed = [f"{t} σ3 {p:g} seed {s}: {o.failure}" for (t, p, s), o in zip(keys, outcomes) if o.failure]
+    failed = [f"{t} σ3 {p:g} seed {s}: {o.failure}" for (t, p, s), o in zip(keys, outcomes, strict=True) if o.failure]
     if failed:
         raise SystemExit("; ".join(failed))
-    curves = dict(zip(keys, outcomes))
+    curves = dict(zip(keys, outcomes, strict=True))
     cpu_per_test = statistics.fmean(o.diagnostics["cpu_seconds"] for o in outcomes)
     replicate_counts = [m for m in (1, 2, 4, 8) if m <= args.model_packings]
     rows = []

@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.heldout import FREE_BOUNDS, TRUTHS  # noqa: E402
+from bench.heldout import TRUTHS  # noqa: E402
 from bench.heldout_benchmark import coverage, run_problem  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402

@@ -78,7 +78,8 @@ def main() -> None:
         print(f"{name:10s} {offset:+.2e} %  R2 {row['r2'] if row['r2'] is not None else row['failure']}", flush=True)
 
     objective = ObjectiveSettings(pre_peak_fraction=args.pre_peak_fraction)
-    points = plan(truth, sweeps, args.repeats, args.repeat_nudge_relative)[1:]  # the base point is the reference run itself
+    # The base point is the reference run itself.
+    points = plan(truth, sweeps, args.repeats, args.repeat_nudge_relative)[1:]
     for index, point in enumerate(points):
         record(evaluate_microparameters(lab_tests, simulator, point.microparameters, point.varied, index,
                                         objective=objective))

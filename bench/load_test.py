@@ -96,7 +96,8 @@ def main() -> None:
         locked = sum("database is locked" in f for f in report["failures"])
         results.append((f"{args.clients} pollers, 1 request/s each, 4 routes", f"{report['p50_ms']:.0f}ms",
                         f"{report['p90_ms']:.0f}ms", f"{report['p99_ms']:.0f}ms", report["requests"],
-                        f"{len(report['failures'])} errors ({locked} 'database is locked'), max {report['max_ms']:.0f}ms",
+                        f"{len(report['failures'])} errors ({locked} 'database is locked'), "
+                        f"max {report['max_ms']:.0f}ms",
                         evaluations_done(created["id"]) - before))
     finally:
         worker.terminate()

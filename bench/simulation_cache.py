@@ -49,7 +49,8 @@ class CachedSimulations:
                 # `_slots` is the process budget; each simulator may use all of it.
                 self._simulators[packing_seed] = YadeSimulator(
                     replace(self.sample, packing_seed=packing_seed), self.protocol,
-                    brazilian_protocol=self.brazilian_protocol, yade_python=self.settings.yade_python, work_dir=self.settings.work_dir,
+                    brazilian_protocol=self.brazilian_protocol, yade_python=self.settings.yade_python,
+                    work_dir=self.settings.work_dir,
                     packing_cache_dir=self.settings.packing_cache_dir, max_parallel=self.parallel,
                     timeout_s=self.settings.simulation_timeout_s)
             return self._simulators[packing_seed]

@@ -61,7 +61,8 @@ def row(client: httpx.Client, calibration: dict, first_evaluations: int | None =
     """The benchmark's row for a calibration; with `first_evaluations`, as if it had stopped after that many."""
     evaluations, after = [], -1
     while True:
-        page = client.get(f"/calibrations/{calibration['id']}/evaluations", params={"after": after, "limit": 500}).json()
+        page = client.get(f"/calibrations/{calibration['id']}/evaluations",
+                          params={"after": after, "limit": 500}).json()
         evaluations += page["items"]
         if page["next_after"] is None:
             break
@@ -124,7 +125,8 @@ def main() -> None:
     try:
         wait_until_healthy(url)
         with httpx.Client(base_url=url, headers={"X-API-Key": key_file.read_text()}, timeout=60.0) as client:
-            existing = {c["name"]: c["id"] for c in client.get("/calibrations", params={"page_size": 100}).json()["items"]}
+            listed = client.get("/calibrations", params={"page_size": 100}).json()["items"]
+            existing = {c["name"]: c["id"] for c in listed}
             ids = []
             for seed in args.seeds:
                 name = f"bench {args.preset} seed {seed} max {args.max_evaluations}"
@@ -143,7 +145,8 @@ def main() -> None:
                 ids.append(existing[name])
             while True:
                 calibrations = [client.get(f"/calibrations/{i}").json() for i in ids]
-                rows = [row(client, c, args.first_evaluations) | {"seed": seed} for c, seed in zip(calibrations, args.seeds)]
+                rows = [row(client, c, args.first_evaluations) | {"seed": seed}
+                        for c, seed in zip(calibrations, args.seeds, strict=True)]
                 if not args.report:
                     (directory / "results.json").write_text(json.dumps(rows, indent=2))
                 print(" | ".join(f"#{c['id']} {c['status']} {c['evaluations_done']} best {c['best_r2']}"
@@ -163,13 +166,15 @@ def markdown(rows: list[dict]) -> str:
         return "—" if value is None else format(value, pattern)
 
     lines = ["| seed | status | evaluations | to R2 ≤ 1e-2 | to R2 ≤ 1e-3 | to R2 ≤ 2e-4 | best R2·1e5 | φb ° (err) "
-             "| t MPa (err) | Em GPa (err) | wall h | Yade CPU h |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| t MPa (err) | Em GPa (err) | wall h | Yade CPU h |", "|---" * 12 + "|"]
     for r in rows:
         p, e = r["best_parameters"], r["relative_errors"]
         cells = [f"{p[n]:.2f} ({100 * e[n]:.1f} %)" if n in p else "—" for n in ("phi_b_deg", "t_mpa", "em_gpa")]
-        lines.append(f"| {r['seed']} | {r['status_reason'] or r['status']} | {r['evaluations']} | {number(r['evaluations_to_1e-2'], 'd')} "
+        lines.append(f"| {r['seed']} | {r['status_reason'] or r['status']} | {r['evaluations']} "
+                     f"| {number(r['evaluations_to_1e-2'], 'd')} "
                      f"| {number(r['evaluations_to_1e-3'], 'd')} "
-                     f"| {number(r['evaluations_to_2e-4'], 'd')} | {number(r['best_r2'] and r['best_r2'] * 1e5, '.2f')} "
+                     f"| {number(r['evaluations_to_2e-4'], 'd')} "
+                     f"| {number(r['best_r2'] and r['best_r2'] * 1e5, '.2f')} "
                      f"| {' | '.join(cells)} | {number(r['wall_seconds'] and r['wall_seconds'] / 3600, '.2f')} "
                      f"| {r['yade_cpu_seconds'] / 3600:.2f} |")
     return "\n".join(lines)

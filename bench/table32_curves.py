@@ -43,7 +43,7 @@ def physics_checks(tests: list[dict]) -> dict[str, bool]:
         top = int(np.argmax(volumetric))
         dilation.append(volumetric[top] > 0 and volumetric[-1] < volumetric[top])
     return {
-        "peak rises with σ3": all(a < b for a, b in zip(peaks, peaks[1:])),
+        "peak rises with σ3": all(a < b for a, b in zip(peaks, peaks[1:], strict=False)),
         "softening after the peak": softening,
         "compaction then dilation": all(dilation),
     }
@@ -99,7 +99,8 @@ def main() -> None:
         d = test["diagnostics"]
         print(f"| {test['confining_pressure_mpa']:g} | {d['peak_deviatoric_stress_mpa']:.1f} | "
               f"{100 * d['axial_strain_at_peak']:.3f} | {d['stop_reason']} | {d['bonds_created']} | "
-              f"{d['bonds_at_loading_start'] / d['bonds_created']:.1%} | {d['bonds_at_end'] / d['bonds_created']:.1%} | "
+              f"{d['bonds_at_loading_start'] / d['bonds_created']:.1%} | "
+              f"{d['bonds_at_end'] / d['bonds_created']:.1%} | "
               f"{d['time_step_s']:.3g} | {d['confinement_iterations']} | {d['loading_iterations']} | "
               f"{test['duration_s']:.1f} |")
     for check, passed in checks.items():

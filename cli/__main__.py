@@ -57,7 +57,8 @@ def interval_lines(calibration: dict) -> list[str]:
         return [f"no interval: {uncertainty['reason']}"]
     lines = [f"{name} = {i['best']:.4g} {MICROPARAMETERS[name].unit}, interval {i['lower']:.4g} – {i['upper']:.4g} "
              f"({100 * i['share_of_bounds']:.0f} % of its bounds)" for name, i in uncertainty["intervals"].items()]
-    lines.append(f"{uncertainty['method']} (docs/benchmarks.md), expected floor R2 {uncertainty['expected_floor']:.3g}, "
+    lines.append(f"{uncertainty['method']} (docs/benchmarks.md), "
+                 f"expected floor R2 {uncertainty['expected_floor']:.3g}, "
                  f"z = {uncertainty['floor_multiple']:g}: {len(uncertainty['indistinguishable'])} evaluations within "
                  f"R2 ≤ {uncertainty['threshold']:.3g} of the best {uncertainty['best_objective']:.3g}")
     return lines + [f"warning: {w}" for w in uncertainty["warnings"]]

@@ -12,7 +12,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -221,7 +221,7 @@ def evaluate_microparameters(
 
 def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal) -> EvaluationRecord:
     """One proposal: its free parameters completed with the fixed ones."""
-    parameters = dict(zip(problem.names, proposal.x))
+    parameters = dict(zip(problem.names, proposal.x, strict=True))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
         proposal.evaluation_index, proposal.fields, problem.objective, problem.replicates, problem.brazilian_tests,
@@ -282,7 +282,8 @@ def calibrate(
     def simulate_or_replay(proposal: Proposal) -> float | None:
         if proposal.evaluation_index < len(replay):
             stored = replay[proposal.evaluation_index]
-            if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) for a, b in zip(stored.x, proposal.x)):
+            if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+                       for a, b in zip(stored.x, proposal.x, strict=True)):
                 raise ReplayDiverged(
                     f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
             objective, replicate_noise = stored.objective, stored.replicate_noise

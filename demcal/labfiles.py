@@ -23,7 +23,6 @@ with no unit (MPa or kPa?).
 from __future__ import annotations
 
 import csv
-import io
 import re
 from dataclasses import dataclass, field
 

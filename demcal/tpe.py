@@ -38,7 +38,7 @@ class TreeParzenEstimator(SequentialOptimizer):
                  start: Sequence[float] | None = None):
         self.names = [f"x{i}" for i in range(len(bounds))]
         self.distributions = {name: optuna.distributions.FloatDistribution(low, high)
-                              for name, (low, high) in zip(self.names, bounds)}
+                              for name, (low, high) in zip(self.names, bounds, strict=True)}
         with warnings.catch_warnings():
             # multivariate TPE is marked experimental; it models the parameters' interplay (φb against t, say).
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
@@ -46,7 +46,7 @@ class TreeParzenEstimator(SequentialOptimizer):
                                                  n_startup_trials=TPE_STARTUP_TRIALS)
         self.study = optuna.create_study(direction="minimize", sampler=sampler)
         if start is not None:
-            self.study.enqueue_trial(dict(zip(self.names, (float(v) for v in start))))
+            self.study.enqueue_trial(dict(zip(self.names, (float(v) for v in start), strict=True)))
         super().__init__(bounds, settings)
 
     def _search(self) -> Generator[tuple[np.ndarray, dict], float, None]:

@@ -48,7 +48,8 @@ def get_team(
     key = key or cookie_key
     team = team_for_key(session, key) if key else None
     if team is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing, unknown or revoked API key (header {API_KEY_HEADER})",
+        raise HTTPException(status.HTTP_401_UNAUTHORIZED,
+                            f"missing, unknown or revoked API key (header {API_KEY_HEADER})",
                             headers={"WWW-Authenticate": API_KEY_HEADER})
     request.state.api_key = key
     return team

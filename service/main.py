@@ -17,6 +17,11 @@ from demcal.settings import Settings, get_settings
 from service.ratelimit import RateLimiter
 from service.routes import calibrations, events, exports, lab_files, sensitivities
 from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
+from storage.database import (
+    check_schema,
+    create_database_engine,
+    create_session_factory,
+)
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 # The page loads only its own script and style and talks only to this API; no other site may frame it.
@@ -27,11 +32,6 @@ SECURITY_HEADERS = {
     "X-Frame-Options": "DENY",
     "Referrer-Policy": "no-referrer",
 }
-from storage.database import (
-    check_schema,
-    create_database_engine,
-    create_session_factory,
-)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -72,7 +72,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if app.openapi_schema is None:
             schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
             _, definitions = models_json_schema(
-                [(CalibrationRequest, "validation"), (SensitivityRequest, "validation")], ref_template="#/components/schemas/{model}"
+                [(CalibrationRequest, "validation"), (SensitivityRequest, "validation")],
+                ref_template="#/components/schemas/{model}"
             )
             schema.setdefault("components", {}).setdefault("schemas", {}).update(definitions["$defs"])
             app.openapi_schema = schema

@@ -27,7 +27,7 @@ def r2_history(evaluations: list[tuple[int, float | None]], title: str, image_fo
     figure, axis = plt.subplots(figsize=(7, 4))
     scored = [(i + 1, r2) for i, r2 in evaluations if r2 is not None and r2 > 0]
     if scored:
-        numbers, values = zip(*scored)
+        numbers, values = zip(*scored, strict=True)
         axis.plot(numbers, values, ".", color="0.6", label="evaluation")
         axis.step(numbers, np.minimum.accumulate(values), where="post", color="C0", label="best so far")
         axis.set_yscale("log")
@@ -48,7 +48,8 @@ def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian
             if curves is None:
                 continue
             strain = 100 * np.asarray(curves["axial_strain"])
-            stress_axis.plot(strain, curves["deviatoric_stress_mpa"], style, color=f"C{colour}", label=f"{label}, {kind}")
+            stress_axis.plot(strain, curves["deviatoric_stress_mpa"], style, color=f"C{colour}",
+                             label=f"{label}, {kind}")
             volume_axis.plot(strain, 100 * np.asarray(curves["volumetric_strain"]), style, color=f"C{colour}",
                              label=f"{label}, {kind}")
         if test.get("replicates"):
@@ -73,7 +74,8 @@ def brazilian_panel(axis, brazilian_tests: list[dict]) -> None:
     simulated = brazilian_tests[0]
     for replicate, curve in enumerate(simulated["replicates"]):
         axis.plot(curve["platen_displacement_mm"], curve["force_kn"], "--", color="0.3", alpha=0.8,
-                  label=f"DEM disc (σt = {simulated['simulated_tensile_strength_mpa']:.3g} MPa)" if not replicate else None)
+                  label=None if replicate else
+                  f"DEM disc (σt = {simulated['simulated_tensile_strength_mpa']:.3g} MPa)")
     for colour, test in enumerate(brazilian_tests):
         if test["experimental"] is not None:
             axis.plot(test["experimental"]["platen_displacement_mm"], test["experimental"]["force_kn"], "-",
@@ -100,7 +102,7 @@ def parameter_pairs(points: list[tuple[dict[str, float], float]], names: list[st
     rows = -(-len(pairs) // columns)
     figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.8 * rows), squeeze=False)
     values = np.array([max(r2, 1e-12) for _, r2 in points]) if points else np.array([1.0])
-    for axis, (x_name, y_name) in zip(axes.flat, pairs):
+    for axis, (x_name, y_name) in zip(axes.flat, pairs, strict=False):
         if points:
             x = [p[x_name] for p, _ in points]
             y = [p[y_name] for p, _ in points]

@@ -141,7 +141,7 @@ class BrazilianTestIn(StrictModel):
             if not 2 <= len(displacement) <= MAX_POINTS_PER_TEST:
                 raise ValueError(f"a Brazilian load curve needs 2 to {MAX_POINTS_PER_TEST} points, got "
                                  f"{len(displacement)}")
-            if any(b <= a for a, b in zip(displacement, displacement[1:])):
+            if any(b <= a for a, b in zip(displacement, displacement[1:], strict=False)):
                 raise ValueError("platen_displacement_mm must be strictly increasing")
         return self
 
@@ -149,7 +149,8 @@ class BrazilianTestIn(StrictModel):
 class ParameterBoundsIn(StrictModel):
     lower: float
     upper: float
-    start: float | None = Field(default=None, description="first point of the search; the middle of the bounds if absent")
+    start: float | None = Field(default=None,
+                                description="first point of the search; the middle of the bounds if absent")
 
     @model_validator(mode="after")
     def _ordered(self) -> "ParameterBoundsIn":
@@ -298,7 +299,8 @@ def lab_value_warnings(tests: list[LabTestIn], brazilian_tests: list[BrazilianTe
             else POST_PEAK_RATIO
         if test.deviatoric_stress_mpa[-1] < ratio * peak:
             warnings.append(
-                f"{where}: the lab curve goes on past its peak down to {100 * test.deviatoric_stress_mpa[-1] / peak:.0f} "
+                f"{where}: the lab curve goes on past its peak down to "
+                f"{100 * test.deviatoric_stress_mpa[-1] / peak:.0f} "
                 f"% of it; the simulation stops below {100 * ratio:.0f} % of its own peak, so R2 compares the curves "
                 "up to there only")
         if peak > PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:

@@ -123,7 +123,8 @@ def macro_comparison(experimental: list[LabTest], simulated: list[LabTest], lab_
     differences = {
         "youngs_modulus": relative_difference(model.youngs_modulus_gpa, lab.youngs_modulus_gpa),
         "poissons_ratio": relative_difference(model.poissons_ratio, lab.poissons_ratio),
-        "friction_angle": relative_difference(envelope(model, "friction_angle_deg"), envelope(lab, "friction_angle_deg")),
+        "friction_angle": relative_difference(envelope(model, "friction_angle_deg"),
+                                              envelope(lab, "friction_angle_deg")),
         "ucs": relative_difference(envelope(model, "ucs_mpa"), envelope(lab, "ucs_mpa")),
     }
     # "ucs" is the envelope's intercept C0; "ucs_test" the unconfined tests' own peak.
@@ -131,7 +132,7 @@ def macro_comparison(experimental: list[LabTest], simulated: list[LabTest], lab_
                       ("ucs_to_tensile_ratio", "ucs_to_tensile_ratio")):
         if getattr(lab, name) is not None:
             differences[key] = relative_difference(getattr(model, name), getattr(lab, name))
-    for lab_test, model_test in zip(lab.tests, model.tests):
+    for lab_test, model_test in zip(lab.tests, model.tests, strict=True):
         differences[f"peak_deviatoric_stress_{lab_test.confining_pressure_mpa:g}mpa"] = relative_difference(
             model_test.peak_deviatoric_stress_mpa, lab_test.peak_deviatoric_stress_mpa
         )

@@ -68,7 +68,8 @@ class Calibration(Base):
     __tablename__ = "calibrations"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    team_id: Mapped[int | None] = mapped_column(ForeignKey("teams.id", name="fk_calibrations_team_id_teams"), index=True)
+    team_id: Mapped[int | None] = mapped_column(ForeignKey("teams.id", name="fk_calibrations_team_id_teams"),
+                                                index=True)
     """NULL only for calibrations submitted before teams existed (migration 0002): no key sees them."""
     kind: Mapped[str] = mapped_column(String(16), default=JobKind.CALIBRATION)
     status: Mapped[str] = mapped_column(String(16), index=True, default=CalibrationStatus.QUEUED)

@@ -13,7 +13,6 @@ import httpx
 
 from storage.database import create_database_engine, upgrade_database
 
-
 UNLIMITED_RATES = {f"DEMCAL_RATE_LIMIT_{kind}_PER_MINUTE": "1000000"
                    for kind in ("SUBMISSIONS", "PLOTS", "EVENT_STREAMS")}
 

@@ -23,7 +23,7 @@ from demcal.calibration import (
     calibrate,
 )
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
-from demcal.objective import ObjectiveSettings, LabTestWeights
+from demcal.objective import LabTestWeights, ObjectiveSettings
 from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
 from demcal.optimizer import OptimizerSettings
 from demcal.presets import LoadingProtocol, SampleGeometry
@@ -173,7 +173,8 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
     """Per lab test: its scores, and the diagnostics of every replicate simulation of its σ3."""
     tests, scored_curves, replicate_curves = [], [], []
     for test, score in zip(lab_tests, record.scores, strict=True):
-        runs = [o for o in record.outcomes if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
+        runs = [o for o in record.outcomes
+                if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
         failed = next((o for o in runs if o.failure or o.curves is None), None)
         tests.append({
             "confining_pressure_mpa": test.confining_pressure_mpa,
@@ -259,7 +260,7 @@ def run_calibration(
     replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_noise)
                      for e in stored if e.run == run] for run in range(job.independent_runs)}
     queue.start_runs(sessions, calibration_id, [
-        {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run))),
+        {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run), strict=True)),
          **run_totals([e for e in stored if e.run == run]), "stop_reason": None}
         for run in range(job.independent_runs)
     ])
@@ -287,7 +288,8 @@ def run_calibration(
             if shutdown.is_set():
                 raise _Abandon()  # its simulations were killed: not a result to keep
             with writes:
-                index = queue.store_evaluation(sessions, evaluation_row(calibration_id, run, record, job.problem.lab_tests))
+                index = queue.store_evaluation(
+                    sessions, evaluation_row(calibration_id, run, record, job.problem.lab_tests))
                 for key, warning in bond_warnings(record, index).items():
                     queue.add_warning(sessions, calibration_id, warning, key)
             log.info("calibration %s: evaluation %d (run %d #%d) R2=%s (%.1f s)%s", calibration_id, index, run,
@@ -307,7 +309,7 @@ def run_calibration(
                 queue.store_accepted_point(sessions, AcceptedPoint(
                     calibration_id=calibration_id, run=run, evaluation_index=evaluation_index,
                     optimizer_fields=point.fields, objective=point.objective,
-                    parameters=dict(zip(names, point.x)),
+                    parameters=dict(zip(names, point.x, strict=True)),
                 ))
 
         try:
@@ -333,7 +335,8 @@ def run_calibration(
         if job.independent_runs == 1:
             reasons = [one_run(0)]
         else:
-            with ThreadPoolExecutor(max_workers=job.independent_runs, thread_name_prefix=f"cal{calibration_id}") as pool:
+            with ThreadPoolExecutor(max_workers=job.independent_runs,
+                                    thread_name_prefix=f"cal{calibration_id}") as pool:
                 reasons = list(pool.map(one_run, range(job.independent_runs)))
     finally:
         lease.stop()

@@ -26,7 +26,7 @@ def write_curves_csv(path: Path, curves: dict[str, list[float]]) -> None:
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(CSV_COLUMNS)
-        writer.writerows(zip(*(curves[column] for column in CSV_COLUMNS)))
+        writer.writerows(zip(*(curves[column] for column in CSV_COLUMNS), strict=True))
 
 
 def read_curves_csv(path: Path, confining_pressure_mpa: float) -> dict:

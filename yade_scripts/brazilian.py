@@ -55,16 +55,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import triaxial  # noqa: E402
-from triaxial import (  # noqa: E402
+from triaxial import (  # noqa: E402  # noqa: E402
     BadInput,
+    O,
     SimulationFailed,
     advance,
     count_bonds,
     get_packing,
     progress,
     write_json_atomically,
+    yade,
 )
-from triaxial import O, yade  # noqa: E402
 from yade.wrapper import JCFpmPhys, TriaxialStressController  # noqa: E402
 
 # ---------------------------------------------------------------- constants
@@ -122,7 +123,7 @@ def load_input(path):
         with open(path) as f:
             cfg = json.load(f)
     except (OSError, ValueError) as exc:
-        raise BadInput("cannot read %s: %s" % (path, exc))
+        raise BadInput("cannot read %s: %s" % (path, exc)) from exc
     if not isinstance(cfg, dict):
         raise BadInput("the input must be a JSON object")
     for key in ("packing_cache_dir", *REQUIRED_KEYS):

@@ -151,7 +151,7 @@ def load_input(path):
         with open(path) as f:
             cfg = json.load(f)
     except (OSError, ValueError) as exc:
-        raise BadInput("cannot read %s: %s" % (path, exc))
+        raise BadInput("cannot read %s: %s" % (path, exc)) from exc
     for key in ("confining_pressure_pa", "packing_cache_dir", *REQUIRED_KEYS):
         if key not in cfg:
             raise BadInput("missing key: %s" % key)
@@ -491,7 +491,7 @@ def run_test(cfg):
         if not all(math.isfinite(v) for v in point):
             raise SimulationFailed("non-finite record at loading iteration %d: %r"
                                    % (O.iter - iter_load0, point))
-        for name, v in zip(curves, point):
+        for name, v in zip(curves, point, strict=True):
             curves[name].append(v)
         return e_a, sigma_d
 

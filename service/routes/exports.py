@@ -146,9 +146,10 @@ def best_curves_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
     for test in best.tests:
         for source, curves in (("lab", test.experimental), ("dem", test.simulated)):
             rows += [[test.confining_pressure_mpa, source, a, s, v] for a, s, v in
-                     zip(curves.axial_strain, curves.deviatoric_stress_mpa, curves.volumetric_strain)]
+                     zip(curves.axial_strain, curves.deviatoric_stress_mpa, curves.volumetric_strain, strict=True)]
     return _csv(f"calibration-{calibration_id}-best-curves.csv",
-                ["confining_pressure_mpa", "source", "axial_strain", "deviatoric_stress_mpa", "volumetric_strain"], rows)
+                ["confining_pressure_mpa", "source", "axial_strain", "deviatoric_stress_mpa", "volumetric_strain"],
+                rows)
 
 
 @router.get("/{calibration_id}/export", summary="The whole calibration as one JSON document")
@@ -159,7 +160,9 @@ def export(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) ->
     return {
         "calibration": views.summary(calibration).model_dump(mode="json"),
         "request": calibration.request,
-        "evaluations": [views.evaluation(e).model_dump(mode="json") for e in jobs.all_evaluations(session, calibration_id)],
-        "accepted": [views.accepted_point(p).model_dump(mode="json") for p in jobs.accepted_points(session, calibration_id)],
+        "evaluations": [views.evaluation(e).model_dump(mode="json")
+                        for e in jobs.all_evaluations(session, calibration_id)],
+        "accepted": [views.accepted_point(p).model_dump(mode="json")
+                     for p in jobs.accepted_points(session, calibration_id)],
         "best": best,
     }

@@ -31,7 +31,8 @@ def test_same_seed_same_search_and_every_visit_within_bounds():
     visits_by_run = []
     for _ in range(2):
         visits = []
-        anneal(lambda p: visits.append(p.x) or sphere(p), BOUNDS, OptimizerSettings(max_evaluations=200, seed=3))
+        anneal(lambda p, visits=visits: visits.append(p.x) or sphere(p), BOUNDS,
+               OptimizerSettings(max_evaluations=200, seed=3))
         visits_by_run.append(visits)
     assert visits_by_run[0] == visits_by_run[1]
     points = np.array(visits_by_run[0])

@@ -17,7 +17,7 @@ VOLUMETRIC = AXIAL + 2.0 * LATERAL
 
 def table(header, columns, delimiter=",", decimal=".", fmt="{:.10g}"):
     lines = [delimiter.join(header)]
-    for row in zip(*columns):
+    for row in zip(*columns, strict=True):
         lines.append(delimiter.join(fmt.format(v).replace(".", decimal) for v in row))
     return "\n".join(lines) + "\n"
 

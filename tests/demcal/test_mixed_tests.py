@@ -6,8 +6,8 @@ import pytest
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters
 from demcal.curves import BrazilianTest, LabTest, LabTestType, TriaxialCurves
 from demcal.objective import (
-    ObjectiveSettings,
     LabTestWeights,
+    ObjectiveSettings,
     objective_value,
     score_brazilian,
     score_test,

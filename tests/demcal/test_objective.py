@@ -59,7 +59,8 @@ def test_pre_peak_variant_scores_the_curves_up_to_a_fraction_of_the_peak_strain_
     lab_stress = np.where(x <= 0.004, 25_000.0 * x, 100.0 - 40_000.0 * (x - 0.004))
     lab = TriaxialCurves(x, lab_stress, np.full(601, 0.001))
     # Simulated: the same up to εa = 0.0035, then a different failure with a peak of 90 MPa.
-    sim_stress = np.where(x <= 0.0035, 25_000.0 * x, np.minimum(25_000.0 * x, 90.0) - 60_000.0 * np.maximum(x - 0.0045, 0))
+    sim_stress = np.where(x <= 0.0035, 25_000.0 * x,
+                          np.minimum(25_000.0 * x, 90.0) - 60_000.0 * np.maximum(x - 0.0045, 0))
     simulated = TriaxialCurves(x, sim_stress, np.where(x <= 0.0035, 0.001, 0.002))
     whole = score_test(lab, simulated, 5.0)
     assert whole.r2 > 0.05 and whole.peak_stress_term is None

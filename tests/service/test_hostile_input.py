@@ -26,7 +26,8 @@ HEADER = "axial_strain,deviatoric_stress_mpa,volumetric_strain"
 
 
 def good_csv(delimiter=",") -> str:
-    rows = zip(GOOD_TEST["axial_strain"], GOOD_TEST["deviatoric_stress_mpa"], GOOD_TEST["volumetric_strain"])
+    rows = zip(GOOD_TEST["axial_strain"], GOOD_TEST["deviatoric_stress_mpa"], GOOD_TEST["volumetric_strain"],
+               strict=True)
     return "\n".join([HEADER.replace(",", delimiter)] + [delimiter.join(map(repr, row)) for row in rows]) + "\n"
 
 
@@ -159,7 +160,8 @@ def csv_cases():
     yield "no volumetric strain", text.replace("volumetric_strain", "temperature").encode(), "no volumetric strain"
     yield "truncated row", "\n".join(lines[:20] + ["0.0021,3"]).encode(), "not a number"
     yield "text in a number", "\n".join(lines[:5] + ["0.0005,abc,0.0001"] + lines[6:]).encode(), "not a number"
-    yield "comma decimal with commas", "\n".join([lines[0]] + [line.replace(".", ",") for line in lines[1:]]).encode(), \
+    commas = [line.replace(".", ",") for line in lines[1:]]
+    yield "comma decimal with commas", "\n".join([lines[0]] + commas).encode(), \
         "decimal commas in a comma-separated file"
     yield "nan in file", "\n".join(lines[:5] + ["0.0005,nan,0.0001"] + lines[6:]).encode(), "'nan' is not a number"
     yield "inf in file", "\n".join(lines[:5] + ["0.0005,inf,0.0001"] + lines[6:]).encode(), "'inf' is not a number"

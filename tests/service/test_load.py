@@ -38,7 +38,8 @@ def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing
             "parameters": {"em_gpa": {"lower": 5, "upper": 120}},
             "optimizer": {"max_evaluations": 100}, "sample": {"preset": "tiny"},
         }).raise_for_status().json()
-        paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted", "/calibrations"]
+        paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
+                 "/calibrations"]
         engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
 
         def evaluations_done() -> int:

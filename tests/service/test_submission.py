@@ -65,7 +65,8 @@ INVALID = [
 
 
 @pytest.mark.parametrize("case, path, value, message", INVALID, ids=[case[0] for case in INVALID])
-def test_invalid_submission_names_the_problem_and_queues_nothing(client, valid_request, sessions, case, path, value, message):
+def test_invalid_submission_names_the_problem_and_queues_nothing(client, valid_request, sessions, case, path, value,
+                                                                  message):
     request = copy.deepcopy(valid_request)
     _mutate(request, path, value)
     response = client.post("/calibrations", content=json.dumps(request), headers={"content-type": "application/json"})
@@ -89,7 +90,8 @@ def test_malformed_json_is_422(client):
 
 def csv_file(test):
     rows = ["axial_strain,deviatoric_stress_mpa,volumetric_strain"]
-    rows += [f"{a},{s},{v}" for a, s, v in zip(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"])]
+    rows += [f"{a},{s},{v}" for a, s, v in
+             zip(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"], strict=True)]
     return io.BytesIO("\n".join(rows).encode())
 
 
@@ -126,7 +128,8 @@ def test_list_is_paginated_newest_first(client, valid_request):
     ids = [client.post("/calibrations", json=valid_request).json()["id"] for _ in range(3)]
     page = client.get("/calibrations", params={"page": 1, "page_size": 2}).json()
     assert [c["id"] for c in page["items"]] == ids[::-1][:2] and page["total"] == 3
-    assert [c["id"] for c in client.get("/calibrations", params={"page": 2, "page_size": 2}).json()["items"]] == [ids[0]]
+    second_page = client.get("/calibrations", params={"page": 2, "page_size": 2}).json()["items"]
+    assert [c["id"] for c in second_page] == [ids[0]]
 
 
 def test_cancel_a_queued_calibration_and_it_never_starts(client, valid_request, sessions):
@@ -144,7 +147,7 @@ def test_multipart_with_one_series_file_holding_a_sigma3_column(client, valid_re
     rows = ["confining_pressure_mpa,axial_strain,deviatoric_stress_mpa,volumetric_strain"]
     for test in tests:
         rows += [f"{test['confining_pressure_mpa']},{a},{s},{v}" for a, s, v in
-                 zip(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"])]
+                 zip(test["axial_strain"], test["deviatoric_stress_mpa"], test["volumetric_strain"], strict=True)]
     files = [("tests", ("series.csv", io.BytesIO("\n".join(rows).encode()), "text/csv"))]
     response = client.post("/calibrations", data={"job": json.dumps(valid_request)}, files=files)
     assert response.status_code == 202, response.text
@@ -177,7 +180,8 @@ def test_replicates_beyond_the_process_budget_are_queued_with_a_warning(client, 
     assert client.get(client.post("/calibrations", json=valid_request).headers["location"]).json()["warnings"] == []
 
 
-GDS_EXPORT = ("Specimen:,FB-3\nCell pressure (kPa):,5000\n\nAxial Strain (%),Deviator Stress (kPa),Volumetric Strain (%)\n"
+GDS_EXPORT = ("Specimen:,FB-3\nCell pressure (kPa):,5000\n\n"
+              "Axial Strain (%),Deviator Stress (kPa),Volumetric Strain (%)\n"
               + "\n".join(f"{0.025 * i},{2500.0 * i - 40.0 * i * i},{0.01 * i - 0.0008 * i * i}" for i in range(20)))
 
 
