@@ -4,9 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-# Yade for the simulations; Chromium, Node.js and npm for the browser test.
+# Yade for the simulations; Chromium for the browser test (Python's Playwright drives it).
 PACKAGES="yade python3-venv python3-pip chromium"
-command -v npm >/dev/null 2>&1 || PACKAGES="$PACKAGES nodejs npm"
 MISSING=""
 for package in $PACKAGES; do dpkg -s "$package" >/dev/null 2>&1 || MISSING="$MISSING $package"; done
 if [ -n "$MISSING" ]; then
@@ -16,8 +15,6 @@ fi
 if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e '.[test]'
-# playwright-core drives Debian's Chromium (it downloads no browser of its own).
-npm ci --no-audit --no-fund --silent
 # Yade runs in Debian's interpreter (it imports Yade as a module, opening no port).
 /usr/bin/python3 -c "import sys; sys.path.insert(0, '/usr/lib/x86_64-linux-gnu/yade-double/py'); import yade" \
   >/dev/null
