@@ -65,3 +65,11 @@ def test_noise_floor_reruns_the_best_point_nudged(cli, client, sessions, valid_r
     assert job["base_r2"] == best["r2"]
     assert job["determinism"]["repeat_nudge_relative"] == 1e-6 and job["determinism"]["runs"] == 3
     assert job["job"]["sample"]["preset"] == "tiny"
+
+
+def test_synthetic_curves_written_as_csv_read_back_as_the_api_reads_lab_files(tmp_path, valid_request):
+    from worker.synthetic import read_curves_csv
+
+    test = valid_request["tests"][1]
+    write_curves_csv(tmp_path / "lab_5MPa.csv", test)
+    assert read_curves_csv(tmp_path / "lab_5MPa.csv", 5.0) == test

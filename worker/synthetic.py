@@ -14,6 +14,7 @@ import json
 import sys
 from pathlib import Path
 
+from demcal.labfiles import read_lab_file
 from demcal.parameters import MICROPARAMETERS, complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import get_settings
@@ -30,11 +31,10 @@ def write_curves_csv(path: Path, curves: dict[str, list[float]]) -> None:
 
 
 def read_curves_csv(path: Path, confining_pressure_mpa: float) -> dict:
-    """A lab test as the JSON submission holds it, from a CSV that `write_curves_csv` wrote."""
-    with open(path, newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    return {"confining_pressure_mpa": confining_pressure_mpa,
-            **{column: [float(row[column]) for row in rows] for column in CSV_COLUMNS}}
+    """A lab test as the JSON submission holds it, from a CSV that `write_curves_csv` wrote (read as the API reads
+    lab files)."""
+    columns = read_lab_file(path.read_bytes(), path.name).columns
+    return {"confining_pressure_mpa": confining_pressure_mpa, **{column: columns[column] for column in CSV_COLUMNS}}
 
 
 def main(argv: list[str] | None = None) -> None:
