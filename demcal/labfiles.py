@@ -44,6 +44,9 @@ _QUANTITIES = {
     "deviatoric_stress": ("deviatoric stress", "deviator stress", "deviatoric_stress", "deviator_stress", "q",
                           "σ1-σ3", "sigma1-sigma3", "s1-s3", "differential stress", "deviator", "deviatorspannung",
                           "differenzspannung", "contrainte déviatorique", "déviateur", "deviateur"),
+    # σ1, as an unconfined test reports it; σd = σ1 − σ3 needs σ3 (metadata, file name or 0 for a UCS file).
+    "axial_stress": ("axial stress", "axial_stress", "σ1", "sigma1", "s1", "major principal stress",
+                     "uniaxial stress", "compressive stress", "axialspannung", "contrainte axiale"),
     "volumetric_strain": ("volumetric strain", "volumetric_strain", "ev", "εv", "eps_v", "epsilon_v", "vol strain",
                           "volume strain", "e_v", "volumendehnung", "volumetrische dehnung",
                           "déformation volumique", "deformation volumique"),
@@ -164,6 +167,20 @@ def _metadata(lines: list[str], conversions: list[str]) -> dict:
     return found
 
 
+def deviatoric_from_axial_stress(axial_stress: list[float], label: str, metadata: dict, file_name: str,
+                                 conversions: list[str]) -> list[float]:
+    """σ1 − σ3 from a σ1 column, with σ3 from the metadata or the file name (a UCS file: 0)."""
+    pressure = metadata.get(PRESSURE_COLUMN, pressure_from_name(file_name))
+    if pressure is None:
+        raise LabFileError(f"column {label!r} is the axial stress σ1; σ1 − σ3 needs σ3: add a metadata line such as "
+                           "'Confining pressure: 5 MPa' above the column names, put it in the file name (e.g. "
+                           "'_5MPa', or 'UCS' for an unconfined test), or give a deviator stress column")
+    # Compression-negative files keep their sign here; the sign check below flips the whole file.
+    sign = -1.0 if sum(v < 0 for v in axial_stress) > len(axial_stress) / 2 else 1.0
+    conversions.append(f"deviatoric stress computed as σ1 − σ3 from {label!r} with σ3 = {pressure:g} MPa")
+    return [v - sign * pressure for v in axial_stress]
+
+
 def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
     conversions: list[str] = []
     text = _decode(content, conversions)
@@ -233,14 +250,16 @@ def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
         return [v * STRESS_UNITS[key] for v in column(quantity)]
 
     for needed in ("axial_strain", "deviatoric_stress"):
-        if needed not in positions:
+        if needed not in positions and not (needed == "deviatoric_stress" and "axial_stress" in positions):
             found = [label for _, label, _ in positions.values()]
             raise LabFileError(f"no {needed.replace('_', ' ')} column; recognised {found or 'none'} in {header}")
     if "volumetric_strain" not in positions and "lateral_strain" not in positions:
         raise LabFileError("no volumetric strain column, and no lateral (radial) strain to compute it from")
 
     axial = strain("axial_strain")
-    deviatoric = stress("deviatoric_stress")
+    deviatoric = stress("deviatoric_stress") if "deviatoric_stress" in positions else \
+        deviatoric_from_axial_stress(stress("axial_stress"), positions["axial_stress"][1], metadata, file_name,
+                                     conversions)
     if "volumetric_strain" in positions:
         volumetric = strain("volumetric_strain")
         lateral = None

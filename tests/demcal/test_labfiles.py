@@ -70,6 +70,13 @@ READABLE = [
         [VOLUMETRIC, AXIAL * 1e4, STRESS, AXIAL]).encode(), "a_5MPa.csv", None, {}),
     ("σ3 with a decimal comma in the name", canonical().encode(), "t_5,0MPa.csv", "σ3 = 5 MPa from the file name", {}),
     ("σ3 in kPa in the name", canonical().encode(), "s3-5000kPa.csv", "σ3 = 5 MPa from the file name", {}),
+    ("axial stress σ1, σ3 from the metadata", ("Confining pressure: 5 MPa\n" + table(
+        ["Axial strain (%)", "Axial stress (MPa)", "Volumetric strain (%)"],
+        [AXIAL * 100, STRESS + 5.0, VOLUMETRIC * 100])).encode(), "specimen.csv",
+     "deviatoric stress computed as σ1 − σ3 from 'Axial stress (MPa)' with σ3 = 5 MPa", {}),
+    ("axial stress σ1 in kPa, compression negative, σ3 from the name", table(
+        ["axial strain", "sigma1 [kPa]", "volumetric strain"],
+        [-AXIAL, -(STRESS + 5.0) * 1000, -VOLUMETRIC]).encode(), "s_5MPa.csv", "signs of stresses and strains", {}),
 ]
 
 BROKEN = [
@@ -119,6 +126,19 @@ def test_an_ambiguous_or_broken_file_is_refused_with_the_way_out(case, content, 
     with pytest.raises(LabFileError) as error:
         read_lab_file(content, "lab_5MPa.csv")
     assert message in str(error.value)
+
+
+def test_an_unconfined_test_as_its_rig_exports_it():
+    from service.uploads import pressure_for
+
+    ucs = table(["Axial Strain (%)", "Axial Stress (MPa)", "Radial Strain (%)"],
+                [AXIAL * 100, STRESS, LATERAL * 100]).encode("latin-1")
+    lab_file = read_lab_file(ucs, "sandstone_UCS.csv")
+    np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], STRESS, rtol=1e-6)
+    np.testing.assert_allclose(lab_file.columns["volumetric_strain"], VOLUMETRIC, rtol=1e-6, atol=1e-12)
+    assert pressure_for("sandstone_UCS.csv", lab_file) == 0.0
+    with pytest.raises(LabFileError, match="σ1 − σ3 needs σ3: add a metadata line"):
+        read_lab_file(ucs, "sandstone.csv")
 
 
 def test_sigma3_in_file_names():
