@@ -62,6 +62,20 @@ class SimulationOutcome:
     brazilian: bool = False
     """A Brazilian disc test (its curves a `BrazilianTest`), not a triaxial one."""
 
+    @property
+    def triaxial(self) -> TriaxialCurves:
+        """The curves of a triaxial run that gave some."""
+        if not isinstance(self.curves, TriaxialCurves):
+            raise TypeError(f"not the curves of a triaxial run: {self.curves!r}")
+        return self.curves
+
+    @property
+    def disc(self) -> BrazilianTest:
+        """The result of a Brazilian run that gave one."""
+        if not isinstance(self.curves, BrazilianTest):
+            raise TypeError(f"not the result of a Brazilian run: {self.curves!r}")
+        return self.curves
+
 
 Simulator = Callable[..., list[SimulationOutcome]]
 """(microparameters, distinct confining pressures, replicates M[, brazilian=True]) → one outcome per σ3 and
@@ -143,7 +157,7 @@ def unscorable_reason(curves: TriaxialCurves) -> str | None:
 def _failure_reason(outcome: SimulationOutcome) -> str | None:
     if outcome.failure or outcome.curves is None:
         return outcome.failure or "no curves"
-    return None if outcome.brazilian else unscorable_reason(outcome.curves)
+    return None if outcome.brazilian else unscorable_reason(outcome.triaxial)
 
 
 def evaluate_microparameters(
@@ -174,15 +188,15 @@ def evaluate_microparameters(
         key = "brazilian" if outcome.brazilian else outcome.confining_pressure_mpa
         if reason and key not in failures:
             where = f", replicate {outcome.replicate}" if replicates > 1 else ""
-            test = "Brazilian test" if outcome.brazilian else f"σ3 = {outcome.confining_pressure_mpa:g} MPa"
-            failures[key] = f"{test}{where}: {reason}"
+            which = "Brazilian test" if outcome.brazilian else f"σ3 = {outcome.confining_pressure_mpa:g} MPa"
+            failures[key] = f"{which}{where}: {reason}"
     scores: list[TestScore | None] = []
     for test in lab_tests:
         pressure = test.confining_pressure_mpa
-        runs = [o.curves for o in triaxial[pressure]]
         if pressure in failures:
             scores.append(None)
             continue
+        runs = [o.triaxial for o in triaxial[pressure]]
         try:
             score = score_test(test.curves, mean_curves(runs), pressure, objective)
             per_replicate = [score_test(test.curves, c, pressure, objective).r2 for c in runs] if replicates > 1 \
@@ -191,15 +205,15 @@ def evaluate_microparameters(
         except CurvesDoNotOverlap as error:
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
-    brazilian_scores = [None if "brazilian" in failures else score_brazilian(test, [o.curves for o in discs])
-                        for test in brazilian_tests]
+    brazilian_scores = [None if "brazilian" in failures else score_brazilian(lab, [o.disc for o in discs])
+                        for lab in brazilian_tests]
     failure = "; ".join(failures.values()) or None
     replicate_noise = None
     if replicates > 1 and not failure:
-        terms = [pairwise_r2([o.curves for o in triaxial[test.confining_pressure_mpa]],
+        terms = [pairwise_r2([o.triaxial for o in triaxial[test.confining_pressure_mpa]],
                              test.confining_pressure_mpa, objective) for test in lab_tests]
         if brazilian_tests:
-            terms += [pairwise_strength_term([o.curves.tensile_strength_mpa for o in discs])] * len(brazilian_tests)
+            terms += [pairwise_strength_term([o.disc.tensile_strength_mpa for o in discs])] * len(brazilian_tests)
         weights = [objective.test_weights.of(test.test_type) for test in lab_tests] + \
             [objective.test_weights.brazilian] * len(brazilian_tests)
         replicate_noise = float(np.average(terms, weights=weights))
@@ -208,7 +222,8 @@ def evaluate_microparameters(
         optimizer_fields=dict(optimizer_fields or {}),
         parameters=parameters,
         microparameters=microparameters,
-        objective=None if failure else objective_value([*scores, *brazilian_scores], objective.test_weights),
+        objective=None if failure else objective_value(
+            [s for s in (*scores, *brazilian_scores) if s is not None], objective.test_weights),
         scores=scores,
         outcomes=outcomes,
         failure=failure,
@@ -304,10 +319,11 @@ def calibrate(
         if proposal is None:
             break
         objective = simulate_or_replay(proposal)
-        failed = objective is None
-        consecutive_failures = consecutive_failures + 1 if failed else 0
-        accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE if failed else objective,
-                                  EvaluationStatus.FAILED if failed else EvaluationStatus.SUCCEEDED)
+        consecutive_failures = consecutive_failures + 1 if objective is None else 0
+        if objective is None:
+            accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE, EvaluationStatus.FAILED)
+        else:
+            accepted = optimizer.tell(proposal, objective, EvaluationStatus.SUCCEEDED)
         if accepted is not None:
             on_accept(accepted)
     result = optimizer.result()

@@ -274,6 +274,7 @@ def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
         volumetric = None if volumetric is None else [-v for v in volumetric]
         lateral = None if lateral is None else [-v for v in lateral]
     if volumetric is None:
+        assert lateral is not None  # one of the two columns was found above
         # Compression positive: a specimen that bulges has negative lateral strain, whatever sign the file used.
         lateral_sign = -1.0 if sum(v > 0 for v in lateral) > len(lateral) / 2 else 1.0
         volumetric = [a + 2.0 * lateral_sign * r for a, r in zip(axial, lateral, strict=True)]

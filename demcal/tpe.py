@@ -37,8 +37,9 @@ class TreeParzenEstimator(SequentialOptimizer):
     def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings,
                  start: Sequence[float] | None = None):
         self.names = [f"x{i}" for i in range(len(bounds))]
-        self.distributions = {name: optuna.distributions.FloatDistribution(low, high)
-                              for name, (low, high) in zip(self.names, bounds, strict=True)}
+        self.distributions: dict[str, optuna.distributions.BaseDistribution] = {
+            name: optuna.distributions.FloatDistribution(low, high)
+            for name, (low, high) in zip(self.names, bounds, strict=True)}
         with warnings.catch_warnings():
             # multivariate TPE is marked experimental; it models the parameters' interplay (φb against t, say).
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)

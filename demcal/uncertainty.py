@@ -41,20 +41,20 @@ from __future__ import annotations
 
 import statistics
 from dataclasses import asdict, dataclass, field
-from typing import Sequence
+from typing import Final, Sequence
 
 import numpy as np
 
 from demcal.curves import BrazilianTest, LabTest
 from demcal.objective import ObjectiveSettings, pairwise_r2, pairwise_strength_term
 
-INDISTINGUISHABLE_SET = "indistinguishable set"
-NOISE_LIKELIHOOD = "noise likelihood"
+INDISTINGUISHABLE_SET: Final = "indistinguishable set"
+NOISE_LIKELIHOOD: Final = "noise likelihood"
 METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
 # Chosen on the held-out benchmark (docs/benchmarks.md: 3 truths × 2 specimens, tiny, M = 2, 30 GSA + 12 local
 # evaluations): the only setting that covered the truth on t and Em in 6 of 6 problems; φb in 4 of 6. On a
 # specimen it was not chosen on (seed 103) it covered all three parameters of the three truths.
-DEFAULT_METHOD = NOISE_LIKELIHOOD
+DEFAULT_METHOD: Final = NOISE_LIKELIHOOD
 DEFAULT_FLOOR_MULTIPLE = 3.0
 DEFAULT_RESIDUAL_FLOOR = True
 # The model-side noise is the median over this many of the best evaluations:
@@ -147,12 +147,12 @@ def noise_floor(
 ) -> tuple[float | None, float | None]:
     """(model noise, expected floor) from the evaluations so far and the lab's own scatter; with
     `residual_floor`, the floor is at least the best fit's own objective."""
-    scored = sorted((p for p in points if p.objective is not None), key=lambda p: p.objective)
-    noises = [p.replicate_noise for p in scored if p.replicate_noise is not None]
+    scored = _scored(points)
+    noises = [p.replicate_noise for p, _ in scored if p.replicate_noise is not None]
     model_noise = statistics.median(noises[:NOISE_FROM_BEST_EVALUATIONS]) if noises else None
     known = [n for n in (model_noise, lab_noise) if n is not None]
     if residual_floor and scored:
-        known.append(scored[0].objective)
+        known.append(scored[0][1])
     return model_noise, max(known) if known else None
 
 
@@ -167,27 +167,27 @@ def estimate_uncertainty(
 ) -> Uncertainty:
     if method not in METHODS:
         raise ValueError(f"unknown interval method {method!r}; known: {', '.join(METHODS)}")
-    scored = sorted((p for p in points if p.objective is not None), key=lambda p: p.objective)
-    model_noise, floor = noise_floor(scored, lab_noise, residual_floor)
+    scored = _scored(points)
+    model_noise, floor = noise_floor(points, lab_noise, residual_floor)
     empty = Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor,
-                        scored[0].objective if scored else None, None)
+                        scored[0][1] if scored else None, None)
     if not scored:
         return _without_interval(empty, "no evaluation succeeded")
     if floor is None:
         return _without_interval(empty, "the noise is unknown: run on sample.replicates ≥ 2 packings, or give "
                                         "two or more specimens at one σ3")
-    best = scored[0]
-    threshold = best.objective + floor_multiple * floor
-    within = [p for p in scored if p.objective <= threshold]
+    best, best_objective = scored[0]
+    threshold = best_objective + floor_multiple * floor
+    within = [p for p, objective in scored if objective <= threshold]
     # exp(−Δf / (z·floor)): a point one (z·)floor worse than the best weighs 1/e of it.
-    weights = np.exp(-np.array([p.objective - best.objective for p in scored]) / (floor_multiple * floor))
+    weights = np.exp(-np.array([objective - best_objective for _, objective in scored]) / (floor_multiple * floor))
     effective_points = float(weights.sum() ** 2 / (weights**2).sum())
     intervals, warnings = {}, []
     for name, (low, high) in bounds.items():
         if method == INDISTINGUISHABLE_SET:
             lower, upper = min(p.parameters[name] for p in within), max(p.parameters[name] for p in within)
         else:
-            values = np.array([p.parameters[name] for p in scored])
+            values = np.array([p.parameters[name] for p, _ in scored])
             mean = float(np.average(values, weights=weights))
             spread = float(np.sqrt(np.average((values - mean) ** 2, weights=weights)))
             lower, upper = max(low, mean - 2.0 * spread), min(high, mean + 2.0 * spread)
@@ -202,8 +202,13 @@ def estimate_uncertainty(
     if model_noise is None and lab_noise is None:
         warnings.append("the noise is only the best fit's own R2: run on sample.replicates ≥ 2 packings or give "
                         "two specimens at one σ3 to measure it")
-    return Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor, best.objective,
+    return Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor, best_objective,
                        threshold, [p.index for p in within], effective_points, intervals, warnings)
+
+
+def _scored(points: Sequence[EvaluatedPoint]) -> list[tuple[EvaluatedPoint, float]]:
+    """The points that have an objective, with it, best first."""
+    return sorted(((p, p.objective) for p in points if p.objective is not None), key=lambda pair: pair[1])
 
 
 def _without_interval(uncertainty: Uncertainty, reason: str) -> Uncertainty:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from typing import Sequence
 
 from fastapi import HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
@@ -125,7 +126,7 @@ def process_budget_warnings(simulations_per_evaluation: int, independent_runs: i
 
 
 def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int,
-              warnings: list[str] = (), lab_files: list[dict] = ()) -> Calibration:
+              warnings: Sequence[str] = (), lab_files: Sequence[dict] = ()) -> Calibration:
     """Queued with the request as the worker reads it and, for uploaded files, what was read from each."""
     if lab_files:
         stored_request = {**stored_request, "lab_files": list(lab_files)}

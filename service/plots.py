@@ -4,6 +4,7 @@ replicates' spread, and the evaluated points pair by pair with the set that cann
 from __future__ import annotations
 
 import io
+from typing import Sequence
 
 import matplotlib
 
@@ -37,7 +38,7 @@ def r2_history(evaluations: list[tuple[int, float | None]], title: str, image_fo
     return _render(figure, image_format)
 
 
-def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian_tests: list[dict] = ()) -> bytes:
+def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian_tests: Sequence[dict] = ()) -> bytes:
     """Measured against best simulated σd–εa and εv–εa, one colour per σ3; with Brazilian tests, a third panel of
     the discs' load curves."""
     figure, axes = plt.subplots(1, 3 if brazilian_tests else 2, figsize=(16 if brazilian_tests else 11, 4.2))
@@ -68,7 +69,7 @@ def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian
     return _render(figure, image_format)
 
 
-def brazilian_panel(axis, brazilian_tests: list[dict]) -> None:
+def brazilian_panel(axis, brazilian_tests: Sequence[dict]) -> None:
     """The simulated discs' load curves (one disc per replicate, shared by every Brazilian specimen) and the lab's
     where given, with the strengths in the legend."""
     simulated = brazilian_tests[0]

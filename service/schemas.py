@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -67,6 +67,13 @@ def _check_distinct_specimens(tests: list["LabTestIn"]) -> None:
             raise ValueError(f"tests {seen[key]} and {index} are the same specimen (identical curves at σ3 = "
                              f"{test.confining_pressure_mpa:g} MPa): give each specimen once")
         seen[key] = index
+
+
+# Spelt out for the type checker; checked against the core's registries at import.
+OptimizerMethod = Literal["gsa", "tpe"]
+UncertaintyMethod = Literal["indistinguishable set", "noise likelihood"]
+assert set(get_args(OptimizerMethod)) == set(OPTIMIZERS), "OptimizerMethod must list OPTIMIZERS"
+assert set(get_args(UncertaintyMethod)) == set(UNCERTAINTY_METHODS), "UncertaintyMethod must list the methods"
 
 
 class StrictModel(BaseModel):
@@ -134,7 +141,7 @@ class BrazilianTestIn(StrictModel):
         displacement, force = self.platen_displacement_mm, self.force_kn
         if (displacement is None) != (force is None):
             raise ValueError("give platen_displacement_mm and force_kn together, or neither")
-        if displacement is not None:
+        if displacement is not None and force is not None:
             if len(displacement) != len(force):
                 raise ValueError(f"platen_displacement_mm and force_kn must have equal lengths, got "
                                  f"{len(displacement)} and {len(force)}")
@@ -185,7 +192,7 @@ class ObjectiveIn(StrictModel):
 class OptimizerIn(StrictModel):
     """The search method and its settings; the defaults are the thesis's GSA (section 4.1)."""
 
-    method: Literal[tuple(OPTIMIZERS)] = Field(
+    method: OptimizerMethod = Field(
         "gsa", description="gsa: Generalized Simulated Annealing (the thesis's, scipy's dual_annealing without local "
         "search); tpe: Optuna's tree-structured Parzen estimator, which ranks values instead of comparing them and so "
         "is less led astray by a noisy one. Settings a method does not use are ignored",
@@ -218,7 +225,7 @@ class UncertaintyIn(StrictModel):
     """How the finished calibration's interval per parameter is found (demcal.uncertainty; its coverage of the
     truth is measured in docs/benchmarks.md)."""
 
-    method: Literal[tuple(UNCERTAINTY_METHODS)] = Field(
+    method: UncertaintyMethod = Field(
         DEFAULT_UNCERTAINTY_METHOD, description="indistinguishable set: the range of the evaluated points whose R2 is "
         "within floor_multiple × the expected floor of the best; noise likelihood: mean ± 2 sd of all evaluated "
         "points weighted by exp(−ΔR2 / (floor_multiple × floor))",
@@ -254,7 +261,7 @@ class SampleIn(StrictModel):
         if self.preset is not None and any(v is not None for v in sizes):
             raise ValueError("give either preset or width_mm, height_mm and mean_radius_mm, not both")
         if self.preset is None:
-            if any(v is None for v in sizes):
+            if self.width_mm is None or self.height_mm is None or self.mean_radius_mm is None:
                 raise ValueError("without a preset, width_mm, height_mm and mean_radius_mm are all required")
             geometry = self.geometry()
             if self.width_mm < 4 * self.mean_radius_mm * (1 + self.radius_fuzz):
@@ -283,6 +290,8 @@ class SampleIn(StrictModel):
             preset = SAMPLE_PRESETS[self.preset]
             return SampleGeometry(preset.width_mm, preset.height_mm, preset.mean_radius_mm, preset.radius_fuzz,
                                   self.packing_seed)
+        if self.width_mm is None or self.height_mm is None or self.mean_radius_mm is None:
+            raise ValueError("without a preset, width_mm, height_mm and mean_radius_mm are all required")
         return SampleGeometry(self.width_mm, self.height_mm, self.mean_radius_mm, self.radius_fuzz, self.packing_seed)
 
 
@@ -307,10 +316,11 @@ def lab_value_warnings(tests: list[LabTestIn], brazilian_tests: list[BrazilianTe
             warnings.append(f"{where}: peak deviatoric stress {peak:.4g} MPa is above what rocks reach "
                             f"({PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:g} MPa): is it in kPa?")
     unconfined = [max(t.deviatoric_stress_mpa) for t in tests if t.confining_pressure_mpa == 0]
-    for index, test in enumerate(brazilian_tests):
-        if unconfined and test.tensile_strength_mpa > min(unconfined):
-            warnings.append(f"brazilian_tests[{index}]: tensile strength {test.tensile_strength_mpa:g} MPa is above "
-                            f"the UCS ({min(unconfined):.4g} MPa); rocks have UCS/σt of about 10–20: check the units")
+    for index, brazilian in enumerate(brazilian_tests):
+        if unconfined and brazilian.tensile_strength_mpa > min(unconfined):
+            warnings.append(f"brazilian_tests[{index}]: tensile strength {brazilian.tensile_strength_mpa:g} MPa is "
+                            f"above the UCS ({min(unconfined):.4g} MPa); rocks have UCS/σt of about 10–20: "
+                            "check the units")
     return warnings
 
 

@@ -56,7 +56,8 @@ def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
 
 def known_pressure(file_name: str, lab_file: LabFile) -> float | None:
     """σ3 of a one-test file as the file tells it: from its metadata lines, else from its name; None if neither."""
-    return lab_file.metadata.get(PRESSURE_COLUMN, pressure_from_name(file_name))
+    stated = lab_file.metadata.get(PRESSURE_COLUMN)
+    return float(stated) if stated is not None else pressure_from_name(file_name)
 
 
 def pressure_for(file_name: str, lab_file: LabFile) -> float:

@@ -62,7 +62,10 @@ def upgrade_database(database_url: str) -> None:
 
 
 def head_revision() -> str:
-    return ScriptDirectory.from_config(_alembic_config("sqlite://")).get_current_head()
+    head = ScriptDirectory.from_config(_alembic_config("sqlite://")).get_current_head()
+    if head is None:
+        raise RuntimeError("the migrations folder holds no revision")
+    return head
 
 
 def check_schema(engine: Engine) -> None:

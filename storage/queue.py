@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from datetime import timedelta
+from typing import cast
 
-from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy import CursorResult, and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from storage.models import (
@@ -73,7 +74,7 @@ def renew_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id:
             )
             .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
         )
-        return result.rowcount == 1
+        return cast(CursorResult, result).rowcount == 1
 
 
 def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id: str) -> None:
@@ -90,7 +91,7 @@ def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_i
 def start_runs(sessions: sessionmaker[Session], calibration_id: int, runs: list[dict]) -> None:
     """Record the independent runs once; a resumed calibration keeps its record."""
     with sessions.begin() as session:
-        calibration = session.get(Calibration, calibration_id)
+        calibration = session.get_one(Calibration, calibration_id)
         if not calibration.runs:
             calibration.runs = runs
 
@@ -106,7 +107,7 @@ def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) ->
         ).scalar_one()
         evaluation.index = done - 1
         session.add(evaluation)
-        calibration = session.get(Calibration, evaluation.calibration_id)
+        calibration = session.get_one(Calibration, evaluation.calibration_id)
         session.refresh(calibration)
         runs = [dict(run) for run in calibration.runs]
         run = runs[evaluation.run]
@@ -128,7 +129,7 @@ def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) ->
 
 def finish_run(sessions: sessionmaker[Session], calibration_id: int, run: int, stop_reason: str) -> None:
     with sessions.begin() as session:
-        calibration = session.get(Calibration, calibration_id)
+        calibration = session.get_one(Calibration, calibration_id)
         runs = [dict(r) for r in calibration.runs]
         runs[run]["stop_reason"] = stop_reason
         calibration.runs = runs
@@ -147,7 +148,7 @@ def store_accepted_point(sessions: sessionmaker[Session], point: AcceptedPoint) 
 def add_warning(sessions: sessionmaker[Session], calibration_id: int, warning: str, key: str) -> None:
     """Add the warning unless one starting with `key` is there already (the first occurrence stays)."""
     with sessions.begin() as session:
-        calibration = session.get(Calibration, calibration_id)
+        calibration = session.get_one(Calibration, calibration_id)
         if not any(existing.startswith(key) for existing in calibration.warnings):
             calibration.warnings = [*calibration.warnings, warning]
 
@@ -182,7 +183,7 @@ def active_jobs(session: Session, team_id: int) -> int:
     """The team's queued and running jobs."""
     return session.scalar(select(func.count(Calibration.id)).where(
         Calibration.team_id == team_id,
-        Calibration.status.in_((CalibrationStatus.QUEUED, CalibrationStatus.RUNNING))))
+        Calibration.status.in_((CalibrationStatus.QUEUED, CalibrationStatus.RUNNING)))) or 0
 
 
 def request_cancel(session: Session, calibration_id: int) -> None:

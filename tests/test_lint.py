@@ -1,13 +1,19 @@
-"""The code passes the linter configured in pyproject.toml ([tool.ruff])."""
+"""The code passes the linter and the type checker configured in pyproject.toml ([tool.ruff], [tool.mypy])."""
 
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
 
 
 def test_ruff_finds_nothing():
-    ruff = Path(sys.executable).with_name("ruff")
-    result = subprocess.run([str(ruff), "check", "--no-cache", str(ROOT)], capture_output=True, text=True)
+    result = subprocess.run([str(BIN / "ruff"), "check", "--no-cache", str(ROOT)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
+
+
+def test_mypy_finds_nothing():
+    # The files come from [tool.mypy]: the packages that get installed.
+    result = subprocess.run([str(BIN / "mypy"), "--no-incremental"], capture_output=True, text=True, cwd=ROOT)
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]

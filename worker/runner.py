@@ -162,8 +162,8 @@ def brazilian_rows(record: EvaluationRecord) -> list[dict]:
         "diagnostics": discs[0].diagnostics,
         "log_tail": (failed.log_tail or None) if failed else None,
         "replicates": [{"replicate": o.replicate,
-                        "tensile_strength_mpa": o.curves.tensile_strength_mpa if o.curves is not None else None,
-                        "curve": o.curves.curve_lists() if o.curves is not None else None,
+                        "tensile_strength_mpa": o.disc.tensile_strength_mpa if o.curves is not None else None,
+                        "curve": o.disc.curve_lists() if o.curves is not None else None,
                         "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
                        for o in discs],
     } for score in record.brazilian_scores]
@@ -191,8 +191,8 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
                             "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
                            for i, o in enumerate(runs)] if record.replicates > 1 else [],
         })
-        scored_curves.append(None if failed else mean_curves([o.curves for o in runs]).to_lists())
-        replicate_curves.append([o.curves.to_lists() if o.curves is not None else None for o in runs])
+        scored_curves.append(None if failed else mean_curves([o.triaxial for o in runs]).to_lists())
+        replicate_curves.append([o.triaxial.to_lists() if o.curves is not None else None for o in runs])
     return Evaluation(
         calibration_id=calibration_id,
         run=run,
@@ -214,8 +214,8 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
 
 def run_totals(evaluations: list[Evaluation]) -> dict:
     """A run's running totals from its stored evaluations (none for a new run)."""
-    scored = [e for e in evaluations if e.objective is not None]
-    best = min(scored, key=lambda e: e.objective) if scored else None
+    scored = [(e, e.objective) for e in evaluations if e.objective is not None]
+    best = min(scored, key=lambda pair: pair[1])[0] if scored else None
     return {
         "evaluations_done": len(evaluations),
         "failed_evaluations": len(evaluations) - len(scored),
@@ -250,7 +250,7 @@ def run_calibration(
 ) -> str:
     """Run a claimed calibration's independent runs to their end; returns the status it was left in."""
     with sessions() as session:
-        request = session.get(Calibration, calibration_id).request
+        request = session.get_one(Calibration, calibration_id).request
         stored = session.scalars(select(Evaluation).where(Evaluation.calibration_id == calibration_id)
                                  .order_by(Evaluation.run, Evaluation.run_index)).all()
         accepted_runs = session.scalars(select(AcceptedPoint.run)
@@ -375,7 +375,7 @@ def run_job(
     shutdown: threading.Event,
 ) -> str:
     with sessions() as session:
-        kind = session.get(Calibration, job_id).kind
+        kind = session.get_one(Calibration, job_id).kind
     run = run_sensitivity_job if kind == JobKind.SENSITIVITY else run_calibration
     return run(sessions, job_id, worker_id, make_simulator, lease_s, shutdown)
 
@@ -390,7 +390,7 @@ def run_sensitivity_job(
 ) -> str:
     """Evaluate the sweep plan in order; a resumed job starts after its last stored point."""
     with sessions() as session:
-        job = session.get(Calibration, job_id)
+        job = session.get_one(Calibration, job_id)
         request, done = job.request, job.evaluations_done
     lab_tests = lab_tests_from_request(request)
     simulator = make_simulator(sample_from_request(request), loading_from_request(request))

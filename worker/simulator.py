@@ -145,7 +145,8 @@ class YadeSimulator:
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
                  replicates: int = 1, brazilian: bool = False) -> list[SimulationOutcome]:
-        runs = [(pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
+        runs: list[tuple[float | None, int]] = [
+            (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
         runs += [(None, replicate) for replicate in range(replicates) if brazilian]
         with ThreadPoolExecutor(max_workers=len(runs)) as pool:
             return list(pool.map(lambda run: self.run_test(microparameters, *run), runs))
@@ -163,7 +164,7 @@ class YadeSimulator:
         σ3, or the Brazilian disc for σ3 None."""
         started = time.monotonic()
         brazilian = confining_pressure_mpa is None
-        pressure = 0.0 if brazilian else confining_pressure_mpa
+        pressure = 0.0 if confining_pressure_mpa is None else confining_pressure_mpa
         sample = replace(self.sample, packing_seed=self.sample.packing_seed + replicate)
         self.work_dir.mkdir(parents=True, exist_ok=True)
         self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
@@ -230,6 +231,7 @@ def _kill_group(process: subprocess.Popen) -> None:
 def _read_output(path: Path, confining_pressure_mpa: float, brazilian: bool = False) -> SimulationOutcome:
     try:
         document = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
+        curves: TriaxialCurves | BrazilianTest
         if brazilian:
             curves = BrazilianTest.from_dict(document)
             if not math.isfinite(curves.tensile_strength_mpa):

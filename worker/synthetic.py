@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> None:
             failed = True
             continue
         path = args.out / f"synthetic_{args.preset}_{outcome.confining_pressure_mpa:g}MPa.csv"
-        write_curves_csv(path, outcome.curves.to_lists())
+        write_curves_csv(path, outcome.triaxial.to_lists())
         report["tests"].append({"confining_pressure_mpa": outcome.confining_pressure_mpa, "csv": path.name,
                                 "duration_s": outcome.duration_s, "diagnostics": outcome.diagnostics})
         print(f"{path}: peak {outcome.diagnostics.get('peak_deviatoric_stress_mpa', float('nan')):.1f} MPa, "

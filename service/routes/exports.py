@@ -60,10 +60,11 @@ async def plot_pairs(calibration_id: CalibrationId, image_format: ImageFormat, s
     evaluations = [e for e in jobs.all_evaluations(session, calibration_id) if e.objective is not None]
     position = {e.index: i for i, e in enumerate(evaluations)}
     marked = (calibration.uncertainty or {}).get("indistinguishable", [])
+    best = calibration.best_evaluation_index
     image = await run_in_threadpool(
-        plots.parameter_pairs, [(e.parameters, e.objective) for e in evaluations], names,
+        plots.parameter_pairs, [(e.parameters, e.objective) for e in evaluations if e.objective is not None], names,
         {n: MICROPARAMETERS[n].unit for n in names}, [position[i] for i in marked if i in position],
-        position.get(calibration.best_evaluation_index), f"calibration {calibration.id}: evaluated points",
+        None if best is None else position.get(best), f"calibration {calibration.id}: evaluated points",
         image_format)
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])
 

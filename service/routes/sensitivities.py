@@ -61,8 +61,8 @@ def _get(session, team, job_id: int) -> Calibration:
 @router.get("/{job_id}", response_model=SensitivityOut, summary="Progress, the R2 table and the determinism check")
 def get_sensitivity(job_id: CalibrationId, session: SessionDep, team: TeamDep) -> SensitivityOut:
     job = _get(session, team, job_id)
-    evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == job_id)
-                                  .order_by(Evaluation.run_index)).all()
+    evaluations = list(session.scalars(select(Evaluation).where(Evaluation.calibration_id == job_id)
+                                       .order_by(Evaluation.run_index)))
     return views.sensitivity(job, evaluations)
 
 
