@@ -16,6 +16,7 @@ from tests.conftest import lab_test_json
 from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
 GOOD_TEST = lab_test_json(5.0)
+N = len(GOOD_TEST["axial_strain"])
 GOOD_REQUEST = {
     "tests": [GOOD_TEST],
     "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9}, "phi_b_deg": {"lower": 10, "upper": 50}},
@@ -78,18 +79,18 @@ FIELD_CASES = [
     (("objective",), {"test_weights": {"triaxial": 0}}, "every test present has weight 0"),
     (("objective",), {"test_weights": {"brazilian": -1}}, "greater than or equal to 0"),
     (("tests", 0, "axial_strain"), "0,0.001", "valid list"),
-    (("tests", 0, "axial_strain"), [0.0] * 60, "strictly increasing"),
+    (("tests", 0, "axial_strain"), [0.0] * N, "strictly increasing"),
     (("tests", 0, "axial_strain"), list(reversed(GOOD_TEST["axial_strain"])), "strictly increasing"),
-    (("tests", 0, "axial_strain"), [i * 0.5 for i in range(60)], "magnitude above 1"),
-    (("tests", 0, "axial_strain"), [i * 1e-5 for i in range(59)] + [None], "valid number"),
+    (("tests", 0, "axial_strain"), [i * 0.5 for i in range(N)], "magnitude above 1"),
+    (("tests", 0, "axial_strain"), [i * 1e-5 for i in range(N - 1)] + [None], "valid number"),
     (("tests", 0, "axial_strain"), [i * 1e-5 for i in range(30_000)], "equal lengths"),
-    (("tests", 0, "deviatoric_stress_mpa"), [1e12] * 60, "at most 10000 MPa"),
-    (("tests", 0, "deviatoric_stress_mpa"), [0.0] * 60, "zero everywhere"),
-    (("tests", 0, "deviatoric_stress_mpa"), ["1"] * 59 + ["x"], "valid number"),
-    (("tests", 0, "volumetric_strain"), [0.0] * 60, "zero everywhere"),
-    (("tests", 0, "volumetric_strain"), [3.0] * 60, "magnitude above 1"),
+    (("tests", 0, "deviatoric_stress_mpa"), [1e12] * N, "at most 10000 MPa"),
+    (("tests", 0, "deviatoric_stress_mpa"), [0.0] * N, "zero everywhere"),
+    (("tests", 0, "deviatoric_stress_mpa"), ["1"] * (N - 1) + ["x"], "valid number"),
+    (("tests", 0, "volumetric_strain"), [0.0] * N, "zero everywhere"),
+    (("tests", 0, "volumetric_strain"), [3.0] * N, "magnitude above 1"),
     (("tests", 0, "volumetric_strain"), {"a": 1}, "valid list"),
-    (("tests", 0, "volumetric_strain"), [[0.1]] * 60, "valid number"),
+    (("tests", 0, "volumetric_strain"), [[0.1]] * N, "valid number"),
     (("parameters",), [], "valid dictionary"),
     (("parameters",), {"em_gpa": [5, 120]}, "valid dictionary"),
     (("parameters",), {"em_gpa": {"lower": 5}}, "Field required"),
@@ -132,7 +133,7 @@ FIELD_CASES = [
 ]
 for name in ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain"):
     for bad in (float("nan"), float("inf"), float("-inf")):
-        for position in (0, 30, 59):
+        for position in (0, N // 2, N - 1):
             values = list(GOOD_TEST[name])
             values[position] = bad
             FIELD_CASES.append((("tests", 0, name), values, "finite number"))
