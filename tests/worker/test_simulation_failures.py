@@ -62,9 +62,9 @@ def test_a_curve_too_short_to_score_is_a_failure(tmp_path, packing_cache):
 
 
 def test_bad_input_is_refused_by_the_script(tmp_path, packing_cache):
-    (outcome,) = simulator(tmp_path, packing_cache)(TABLE_3_2, [0.0])
+    (outcome,) = simulator(tmp_path, packing_cache)(TABLE_3_2, [-1.0])
     assert outcome.failure.startswith("Yade exited with code 2")
-    assert "confining_pressure_pa must be > 0" in outcome.failure
+    assert "confining_pressure_pa must be >= 0 (0 is unconfined compression)" in outcome.failure
 
 
 def test_nan_in_a_simulated_curve_makes_it_unscorable():
