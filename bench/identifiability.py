@@ -37,6 +37,21 @@ from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE, DEFAULT_METHOD, DEFAULT_R
 
 ARMS = {"triaxials alone": False, "triaxials + UCS + Brazilian": True}
 PARAMETERS = ("t_mpa", "phi_b_deg", "em_gpa")
+BRAZILIAN_WEIGHTS = (0.5, 2.0, 5.0)
+"""Weights of the Brazilian term under which the mixed calibrations' evaluations are scored again (the search
+itself ran with the default, 0.5)."""
+
+
+def reweighted(row: dict, brazilian_weight: float) -> dict:
+    """The row with each evaluation's objective recomputed from its stored per-test terms."""
+    weights = {"triaxial": 1.0, "ucs": 1.0, "brazilian": brazilian_weight}
+
+    def objective(point):
+        if point["objective"] is None:
+            return None
+        return sum(weights[kind] * term for kind, term in point["terms"]) / \
+            sum(weights[kind] for kind, _ in point["terms"])
+    return {**row, "points": [{**p, "objective": objective(p)} for p in row["points"]]}
 
 
 def main() -> None:
@@ -113,6 +128,16 @@ def markdown(report: dict) -> str:
         cpu = [sum(r["yade_cpu_s_by_test_type"][kind] for r in rows) / evaluations
                for kind in ("triaxial", "ucs", "brazilian")]
         lines.append(f"| {arm} | {' | '.join(cells)} | {' / '.join(f'{c:.1f}' for c in cpu)} |")
+    mixed = [r for r in report["rows"] if ARMS[r["arm"]]]
+    lines += ["", "The mixed calibrations' evaluations scored again with other weights of the Brazilian term:", "",
+              "| Brazilian weight | " + " | ".join(f"{n}: covered, median width" for n in PARAMETERS) + " |",
+              "|---" * (1 + len(PARAMETERS)) + "|"]
+    for weight in BRAZILIAN_WEIGHTS:
+        results = [coverage(reweighted(r, weight), DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
+                   for r in mixed]
+        cells = [f"{sum(c['covers'][n] for c in results)}/{len(results)}, "
+                 f"{100 * statistics.median(c['share_of_bounds'][n] for c in results):.0f} %" for n in PARAMETERS]
+        lines.append(f"| {weight:g} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 

@@ -4,7 +4,8 @@
 
 A triaxial test at σ3 = 5 MPa, an unconfined test and a Brazilian disc, each
 once (cached on disk as the other benchmarks' runs, so a second call
-simulates nothing). Prints the table of docs/benchmarks.md and writes
+simulates nothing). A run that had to build its packing first reports no CPU:
+delete its cache file and run again. Prints the table of docs/benchmarks.md and writes
 docs/data/test_type_costs.json.
 """
 
@@ -43,16 +44,17 @@ def main() -> None:
                          "bonds_at_end": d["bonds_at_end"], "loading_iterations": d["loading_iterations"],
                          "confinement_iterations": d.get("confinement_iterations", 0),
                          "stop_reason": d["stop_reason"], "strength_mpa": strength,
-                         # A packing built in the run (first use of a seed) is not the test's own cost.
-                         "cpu_seconds": d["cpu_seconds"] - (0.0 if d["packing_cache_hit"] else d["packing_seconds"]),
+                         # A run that built its packing (first use of a seed) did more than the test: not reported.
+                         "cpu_seconds": d["cpu_seconds"] if d["packing_cache_hit"] else None,
                          "packing_seconds": d["packing_seconds"]})
     (ROOT / "docs" / "data" / "test_type_costs.json").write_text(json.dumps(rows, indent=2))
     print("| preset | test | spheres | bonds created → left | iterations (confinement + loading) | stop | "
-          "peak σd or σt (MPa) | Yade CPU without packing (s) |\n|---|---|---|---|---|---|---|---|")
+          "peak σd or σt (MPa) | Yade CPU (s) |\n|---|---|---|---|---|---|---|---|")
     for r in rows:
+        cpu = "—" if r["cpu_seconds"] is None else f"{r['cpu_seconds']:.1f}"
         print(f"| {r['preset']} | {r['test']} | {r['spheres']} | {r['bonds_created']} → {r['bonds_at_end']} | "
               f"{r['confinement_iterations']} + {r['loading_iterations']} | {r['stop_reason']} | "
-              f"{r['strength_mpa']:.3g} | {r['cpu_seconds']:.1f} |")
+              f"{r['strength_mpa']:.3g} | {cpu} |")
 
 
 if __name__ == "__main__":
