@@ -18,6 +18,7 @@ from demcal.calibration import (
     CalibrationProblem,
     EvaluationRecord,
     ReplayDiverged,
+    SimulationOutcome,
     Simulator,
     StoredEvaluation,
     calibrate,
@@ -148,19 +149,31 @@ def job_from_request(request: dict) -> Job:
                optimizer.get("random_starts", False), uncertainty_from_request(request), loading_from_request(request))
 
 
+def _first_failed(runs: list[SimulationOutcome]) -> SimulationOutcome | None:
+    return next((o for o in runs if o.failure or o.curves is None), None)
+
+
+def _runs_summary(runs: list[SimulationOutcome], scored: bool) -> dict:
+    """What a test's row says of its simulations: status, the first failure, the slowest run, replicate 0's
+    diagnostics."""
+    failed = _first_failed(runs)
+    return {
+        "status": "succeeded" if scored else "failed",
+        "failure_reason": failed.failure if failed else None,
+        "duration_s": max(o.duration_s for o in runs),
+        "diagnostics": runs[0].diagnostics,
+        "log_tail": (failed.log_tail or None) if failed else None,
+    }
+
+
 def brazilian_rows(record: EvaluationRecord) -> list[dict]:
     """Per Brazilian lab test: its score, and every replicate disc's strength, load curve and diagnostics."""
     discs = [o for o in record.outcomes if o.brazilian]
-    failed = next((o for o in discs if o.failure or o.curves is None), None)
     return [{
         "lab_tensile_strength_mpa": score.lab_tensile_strength_mpa if score else None,
         "simulated_tensile_strength_mpa": score.simulated_tensile_strength_mpa if score else None,
         "r2": score.r2 if score else None,
-        "status": "succeeded" if score else "failed",
-        "failure_reason": failed.failure if failed else None,
-        "duration_s": max(o.duration_s for o in discs),
-        "diagnostics": discs[0].diagnostics,
-        "log_tail": (failed.log_tail or None) if failed else None,
+        **_runs_summary(discs, score is not None),
         "replicates": [{"replicate": o.replicate,
                         "tensile_strength_mpa": o.disc.tensile_strength_mpa if o.curves is not None else None,
                         "curve": o.disc.curve_lists() if o.curves is not None else None,
@@ -175,23 +188,18 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
     for test, score in zip(lab_tests, record.scores, strict=True):
         runs = [o for o in record.outcomes
                 if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
-        failed = next((o for o in runs if o.failure or o.curves is None), None)
         tests.append({
             "confining_pressure_mpa": test.confining_pressure_mpa,
             "r2": score.r2 if score else None,
             "r2_deviatoric_stress": score.r2_deviatoric_stress if score else None,
             "r2_volumetric_strain": score.r2_volumetric_strain if score else None,
             "peak_stress_term": score.peak_stress_term if score else None,
-            "status": "succeeded" if score else "failed",
-            "failure_reason": failed.failure if failed else None,
-            "duration_s": max(o.duration_s for o in runs),
-            "diagnostics": runs[0].diagnostics,
-            "log_tail": (failed.log_tail or None) if failed else None,
+            **_runs_summary(runs, score is not None),
             "replicates": [{"replicate": o.replicate, "r2": score.replicate_r2[i] if score else None,
                             "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
                            for i, o in enumerate(runs)] if record.replicates > 1 else [],
         })
-        scored_curves.append(None if failed else mean_curves([o.triaxial for o in runs]).to_lists())
+        scored_curves.append(None if _first_failed(runs) else mean_curves([o.triaxial for o in runs]).to_lists())
         replicate_curves.append([o.triaxial.to_lists() if o.curves is not None else None for o in runs])
     return Evaluation(
         calibration_id=calibration_id,

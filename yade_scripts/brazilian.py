@@ -42,12 +42,10 @@ produced NaN/inf or the sample exploded.  OUTPUT.json is written (atomically)
 only on success.
 """
 
-import json
 import math
 import os
 import sys
 import time
-import traceback
 
 # Before triaxial (and with it Yade's libgomp) is loaded: one thread keeps
 # the results bit-for-bit reproducible.
@@ -55,15 +53,14 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import triaxial  # noqa: E402
-from triaxial import (  # noqa: E402  # noqa: E402
+from triaxial import (  # noqa: E402
     BadInput,
     O,
     SimulationFailed,
     advance,
-    count_bonds,
+    bond,
     get_packing,
     progress,
-    write_json_atomically,
     yade,
 )
 from yade.wrapper import JCFpmPhys, TriaxialStressController  # noqa: E402
@@ -119,34 +116,7 @@ POSITIVE_KEYS = [("sample", "width_m"), ("sample", "height_m"), ("sample", "mean
 
 # ------------------------------------------------------------------- input
 def load_input(path):
-    try:
-        with open(path) as f:
-            cfg = json.load(f)
-    except (OSError, ValueError) as exc:
-        raise BadInput("cannot read %s: %s" % (path, exc)) from exc
-    if not isinstance(cfg, dict):
-        raise BadInput("the input must be a JSON object")
-    for key in ("packing_cache_dir", *REQUIRED_KEYS):
-        if key not in cfg:
-            raise BadInput("missing key: %s" % key)
-    for section, keys in REQUIRED_KEYS.items():
-        if not isinstance(cfg[section], dict):
-            raise BadInput("%s must be an object" % section)
-        for key in keys:
-            if key not in cfg[section]:
-                raise BadInput("missing key: %s.%s" % (section, key))
-            value = cfg[section][key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value):
-                raise BadInput("%s.%s must be a finite number" % (section, key))
-    for section, key in POSITIVE_KEYS:
-        if not cfg[section][key] > 0:
-            raise BadInput("%s.%s must be > 0" % (section, key))
-    if cfg["loading"]["record_every_iterations"] < 1:
-        raise BadInput("loading.record_every_iterations must be >= 1")
-    if cfg["sample"]["interaction_range"] < 1:
-        raise BadInput("sample.interaction_range must be >= 1")
-    return cfg
+    return triaxial.read_input(path, REQUIRED_KEYS, ("packing_cache_dir",), POSITIVE_KEYS)
 
 
 # ------------------------------------------------------------------- model
@@ -240,13 +210,7 @@ def run_test(cfg):
              % (n_spheres, len(spheres), sum(r for _, r in disc) / n_spheres,
                 "hit" if cache_hit else "miss", packing_seconds, diameter, thickness, O.dt))
 
-    # --- bonding: one step with the enlarged range, then back to contact range
-    advance(1)
-    sphere_aabb.aabbEnlargeFactor = 1.0
-    sphere_geom.interactionDetectionFactor = 1.0
-    bonds_created = count_bonds()
-    progress("bonds created: %d (bonded coordination %.2f)"
-             % (bonds_created, 2.0 * bonds_created / n_spheres))
+    bonds_created = bond(sphere_aabb, sphere_geom, n_spheres)
 
     # --- diametral loading: each platen moves at v/2 towards the centre
     velocity = float(loading["platen_velocity_m_s"])
@@ -349,29 +313,5 @@ def run_test(cfg):
     }
 
 
-def main(argv):
-    if len(argv) != 3:
-        print("usage: %s INPUT.json OUTPUT.json" % argv[0], file=sys.stderr)
-        return triaxial.EXIT_BAD_INPUT
-    try:
-        cfg = load_input(argv[1])
-    except BadInput as exc:
-        print("bad input: %s" % exc, file=sys.stderr)
-        return triaxial.EXIT_BAD_INPUT
-    try:
-        write_json_atomically(argv[2], run_test(cfg))
-    except BadInput as exc:
-        print("bad input: %s" % exc, file=sys.stderr)
-        return triaxial.EXIT_BAD_INPUT
-    except SimulationFailed as exc:
-        print("simulation failed: %s" % exc, file=sys.stderr)
-        return triaxial.EXIT_SIMULATION_FAILED
-    except Exception as exc:  # any other failure: report it, no output file
-        traceback.print_exc()
-        print("error: %s: %s" % (type(exc).__name__, exc), file=sys.stderr)
-        return triaxial.EXIT_ERROR
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main(sys.argv))
+    sys.exit(triaxial.main(sys.argv, load_input, run_test))

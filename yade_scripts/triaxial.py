@@ -146,25 +146,43 @@ class SimulationFailed(Exception):
 
 
 # ------------------------------------------------------------------- input
-def load_input(path):
+def read_input(path, required_keys, top_level_keys, positive_keys=()):
+    """The input document with every required key present and numeric: sections of finite numbers, the
+    `positive_keys` above 0, a recording period of at least one step and an interaction range of at least 1."""
     try:
         with open(path) as f:
             cfg = json.load(f)
     except (OSError, ValueError) as exc:
         raise BadInput("cannot read %s: %s" % (path, exc)) from exc
-    for key in ("confining_pressure_pa", "packing_cache_dir", *REQUIRED_KEYS):
+    if not isinstance(cfg, dict):
+        raise BadInput("the input must be a JSON object")
+    for key in (*top_level_keys, *required_keys):
         if key not in cfg:
             raise BadInput("missing key: %s" % key)
-    for section, keys in REQUIRED_KEYS.items():
+    for section, keys in required_keys.items():
+        if not isinstance(cfg[section], dict):
+            raise BadInput("%s must be an object" % section)
         for key in keys:
             if key not in cfg[section]:
                 raise BadInput("missing key: %s.%s" % (section, key))
-    if not cfg["confining_pressure_pa"] >= 0:
-        raise BadInput("confining_pressure_pa must be >= 0 (0 is unconfined compression)")
+            value = cfg[section][key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise BadInput("%s.%s must be a finite number" % (section, key))
+    for section, key in positive_keys:
+        if not cfg[section][key] > 0:
+            raise BadInput("%s.%s must be > 0" % (section, key))
     if cfg["loading"]["record_every_iterations"] < 1:
         raise BadInput("loading.record_every_iterations must be >= 1")
     if cfg["sample"]["interaction_range"] < 1:
         raise BadInput("sample.interaction_range must be >= 1")
+    return cfg
+
+
+def load_input(path):
+    cfg = read_input(path, REQUIRED_KEYS, ("confining_pressure_pa", "packing_cache_dir"))
+    if not cfg["confining_pressure_pa"] >= 0:
+        raise BadInput("confining_pressure_pa must be >= 0 (0 is unconfined compression)")
     return cfg
 
 
@@ -322,6 +340,18 @@ def build_scene(cfg, spheres):
     return triax, sphere_aabb, sphere_geom, max(radii)
 
 
+def bond(sphere_aabb, sphere_geom, n_spheres):
+    """One step with the enlarged interaction range creates the bonds, then detection goes back to contact
+    range. Returns how many bonds were created."""
+    advance(1)
+    sphere_aabb.aabbEnlargeFactor = 1.0
+    sphere_geom.interactionDetectionFactor = 1.0
+    bonds_created = count_bonds()
+    progress("bonds created: %d (bonded coordination %.2f)"
+             % (bonds_created, 2.0 * bonds_created / n_spheres))
+    return bonds_created
+
+
 def count_bonds():
     return sum(1 for i in O.interactions
                if i.isReal and isinstance(i.phys, JCFpmPhys) and i.phys.isCohesive)
@@ -422,13 +452,7 @@ def run_test(cfg):
              % (n_spheres, sum(r for _, r in spheres) / n_spheres,
                 "hit" if cache_hit else "miss", packing_seconds, O.dt))
 
-    # --- bonding: one step with the enlarged range, then back to contact range
-    advance(1)
-    sphere_aabb.aabbEnlargeFactor = 1.0
-    sphere_geom.interactionDetectionFactor = 1.0
-    bonds_created = count_bonds()
-    progress("bonds created: %d (bonded coordination %.2f)"
-             % (bonds_created, 2.0 * bonds_created / n_spheres))
+    bonds_created = bond(sphere_aabb, sphere_geom, n_spheres)
 
     # --- isotropic confinement by the six walls.  An unconfined (UCS) test has
     # nothing to confine: the bonds are stress-free and the sample at rest.
@@ -546,17 +570,23 @@ def run_test(cfg):
     return curves
 
 
-def main(argv):
+def main(argv, load=None, run=None):
+    """INPUT.json to OUTPUT.json through `load` and `run` (this script's own by default) with the exit codes of
+    the module docstring."""
+    load, run = load or load_input, run or run_test
     if len(argv) != 3:
         print("usage: %s INPUT.json OUTPUT.json" % argv[0], file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        cfg = load_input(argv[1])
+        cfg = load(argv[1])
     except BadInput as exc:
         print("bad input: %s" % exc, file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        write_json_atomically(argv[2], run_test(cfg))
+        write_json_atomically(argv[2], run(cfg))
+    except BadInput as exc:  # found only once the packing is at hand
+        print("bad input: %s" % exc, file=sys.stderr)
+        return EXIT_BAD_INPUT
     except SimulationFailed as exc:
         print("simulation failed: %s" % exc, file=sys.stderr)
         return EXIT_SIMULATION_FAILED
