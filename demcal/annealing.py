@@ -95,7 +95,14 @@ class GeneralizedSimulatedAnnealing(SequentialOptimizer):
         # Start and restart points are accepted whatever they score; qa = 1 accepts any finite Δf.
         if self._acceptance_temperature is None or self.settings.acceptance_q >= 1.0:
             return None
-        return self._current_value + self._acceptance_temperature / (1.0 - self.settings.acceptance_q)
+        current, temperature, q = self._current_value, self._acceptance_temperature, self.settings.acceptance_q
+        bound = current + temperature / (1.0 - q)
+        # Up to the first float whose acceptance probability is exactly 0: the bracket is monotone in the value
+        # in floating point too, so every value at or above the bound is rejected, as its final value would be.
+        # (A bracket of 1e-16 left by rounding would still accept with probability 1e-16^(1/6) ≈ 2e-3.)
+        while acceptance_probability(bound - current, temperature, q) > 0.0:
+            bound = math.nextafter(bound, math.inf)
+        return max(bound, self.best_objective)
 
     def _visit(self, current: np.ndarray, step: int, temperature: float) -> np.ndarray:
         dim, span = len(current), self.upper - self.lower

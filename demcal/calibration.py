@@ -35,6 +35,7 @@ from demcal.optimizer import (
     OptimizerSettings,
     Proposal,
 )
+from demcal.early_stopping import objective_lower_bound
 from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
 from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design, noise_floor
@@ -61,6 +62,11 @@ class SimulationOutcome:
     """Which of the model's packings: replicate r runs on the sample's packing seed + r."""
     brazilian: bool = False
     """A Brazilian disc test (its curves a `BrazilianTest`), not a triaxial one."""
+    stopped_early: bool = False
+    """Stopped before its end (or never started) because the evaluation could no longer matter: its curves, if
+    any, are those recorded until then."""
+    cpu_seconds: float | None = None
+    """The simulation process's CPU time (user + system), where the simulator measures it."""
 
     @property
     def triaxial(self) -> TriaxialCurves:
@@ -78,10 +84,17 @@ class SimulationOutcome:
 
 
 Simulator = Callable[..., list[SimulationOutcome]]
-"""(microparameters, distinct confining pressures, replicates M[, brazilian=True]) → one outcome per σ3 and
-replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then with `brazilian` one Brazilian disc outcome per
-replicate. Replicate r runs on the sample's packing seed + r. `brazilian` is passed only when the problem has
-Brazilian tests, so a simulator of triaxials alone may ignore it."""
+"""(microparameters, distinct confining pressures, replicates M[, brazilian=True][, stop_early=…]) → one outcome
+per σ3 and replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then with `brazilian` one Brazilian disc outcome
+per replicate. Replicate r runs on the sample's packing seed + r. `brazilian` is passed only when the problem has
+Brazilian tests, so a simulator of triaxials alone may ignore it.
+
+`stop_early` is passed only when the calibration may stop an evaluation early: a simulator that streams its
+curves calls it with the outcomes so far (running ones as `stopped_early` outcomes holding their partial
+curves, finished ones as they are) and, once it returns True, stops every run of the call and returns the
+partial outcomes, marked `stopped_early`. A simulator may ignore it."""
+
+StopEarly = Callable[[list[SimulationOutcome]], bool]
 
 
 @dataclass(frozen=True)
@@ -107,6 +120,18 @@ class EvaluationRecord:
     this evaluation's noise estimate."""
     brazilian_scores: list[BrazilianScore | None] = field(default_factory=list)
     """Per Brazilian lab test, in order; None where its simulations failed."""
+    objective_lower_bound: float | None = None
+    """Set when the evaluation was stopped early: what its objective certainly is at least (objective None)."""
+
+    @property
+    def stopped_early(self) -> bool:
+        return self.objective_lower_bound is not None
+
+    @property
+    def cpu_seconds(self) -> float | None:
+        """The simulations' CPU time, where the simulator measured it."""
+        measured = [o.cpu_seconds for o in self.outcomes if o.cpu_seconds is not None]
+        return float(sum(measured)) if measured else None
 
 
 @dataclass(frozen=True)
@@ -170,21 +195,39 @@ def evaluate_microparameters(
     objective: ObjectiveSettings = ObjectiveSettings(),
     replicates: int = 1,
     brazilian_tests: Sequence[BrazilianTest] = (),
+    stop_at: float | None = None,
 ) -> EvaluationRecord:
     """Simulate every distinct σ3 (and the Brazilian disc, when there are Brazilian tests) on M packings and score
     each lab test against the mean of its replicates.
 
     Several lab specimens at one σ3, or several Brazilian specimens, share its
-    simulations and are each a test of the objective's mean."""
+    simulations and are each a test of the objective's mean.
+
+    With `stop_at` (one packing only), the simulations stop as soon as their curves so far prove the objective
+    to be at least `stop_at` (`demcal.early_stopping`); the record then holds that bound and no objective."""
     started = time.monotonic()
     pressures = list(dict.fromkeys(test.confining_pressure_mpa for test in lab_tests))
-    outcomes = simulator(microparameters, pressures, replicates, brazilian=True) if brazilian_tests \
-        else simulator(microparameters, pressures, replicates)
+    options: dict = {"brazilian": True} if brazilian_tests else {}
+    if stop_at is not None and replicates == 1:
+        threshold = stop_at
+
+        def stop_early(so_far: list[SimulationOutcome]) -> bool:
+            return objective_lower_bound(lab_tests, brazilian_tests, so_far, objective) >= threshold
+
+        options["stop_early"] = stop_early
+    outcomes = simulator(microparameters, pressures, replicates, **options)
+    if any(o.stopped_early for o in outcomes) and not any(o.failure for o in outcomes):
+        return EvaluationRecord(
+            index=index, optimizer_fields=dict(optimizer_fields or {}), parameters=parameters,
+            microparameters=microparameters, objective=None, scores=[None] * len(lab_tests), outcomes=outcomes,
+            failure=None, duration_s=time.monotonic() - started, replicates=replicates,
+            brazilian_scores=[None] * len(brazilian_tests),
+            objective_lower_bound=objective_lower_bound(lab_tests, brazilian_tests, outcomes, objective))
     triaxial = {p: [o for o in outcomes if not o.brazilian and o.confining_pressure_mpa == p] for p in pressures}
     discs = [o for o in outcomes if o.brazilian]
     failures: dict[float | str, str] = {}
     for outcome in outcomes:
-        reason = _failure_reason(outcome)
+        reason = None if outcome.stopped_early else _failure_reason(outcome)
         key = "brazilian" if outcome.brazilian else outcome.confining_pressure_mpa
         if reason and key not in failures:
             where = f", replicate {outcome.replicate}" if replicates > 1 else ""
@@ -193,7 +236,7 @@ def evaluate_microparameters(
     scores: list[TestScore | None] = []
     for test in lab_tests:
         pressure = test.confining_pressure_mpa
-        if pressure in failures:
+        if pressure in failures or any(o.stopped_early for o in triaxial[pressure]):
             scores.append(None)
             continue
         runs = [o.triaxial for o in triaxial[pressure]]
@@ -205,7 +248,7 @@ def evaluate_microparameters(
         except CurvesDoNotOverlap as error:
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
-    brazilian_scores = [None if "brazilian" in failures else score_brazilian(lab, [o.disc for o in discs])
+    brazilian_scores = [None if "brazilian" in failures or any(o.stopped_early for o in discs) else score_brazilian(lab, [o.disc for o in discs])
                         for lab in brazilian_tests]
     failure = "; ".join(failures.values()) or None
     replicate_noise = None
@@ -234,12 +277,14 @@ def evaluate_microparameters(
     )
 
 
-def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal) -> EvaluationRecord:
+def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal,
+             stop_at: float | None = None) -> EvaluationRecord:
     """One proposal: its free parameters completed with the fixed ones."""
     parameters = dict(zip(problem.names, proposal.x, strict=True))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
         proposal.evaluation_index, proposal.fields, problem.objective, problem.replicates, problem.brazilian_tests,
+        stop_at,
     )
 
 
@@ -251,8 +296,10 @@ class ReplayDiverged(RuntimeError):
 class StoredEvaluation:
     x: tuple[float, ...]
     objective: float | None
-    """None for a failed evaluation."""
+    """None for a failed evaluation, and for one stopped early."""
     replicate_noise: float | None = None
+    objective_lower_bound: float | None = None
+    """For an evaluation stopped early: the bound its optimizer was told."""
 
 
 WITHIN_NOISE = "within_noise"
@@ -276,6 +323,12 @@ def calibrate(
     `replay` resumes an interrupted calibration: the optimizer is deterministic
     for a seed, so it proposes the stored evaluations again, in order, and is
     told their stored values without simulating; new simulations start after.
+
+    With `settings.early_stopping` and one packing, an evaluation whose curves so
+    far prove that the optimizer will reject it and that it cannot be a new best
+    (`Optimizer.rejection_bound`) is stopped, and the optimizer is told the
+    bound: it decides exactly as it would have with the final value, so the
+    proposals, accepted points and best are those of a run without it.
     """
     optimizer = create_optimizer(settings, list(problem.bounds.values()),
                                  problem.start_point() if start is None else start)
@@ -294,20 +347,25 @@ def calibrate(
         floor = noise_floor(history, problem.lab_noise, residual_floor=False)[1]
         return bool(earlier) and floor is not None and min(earlier) - min(scored) <= floor
 
-    def simulate_or_replay(proposal: Proposal) -> float | None:
+    def simulate_or_replay(proposal: Proposal, stop_at: float | None = None) -> tuple[float | None, float | None]:
+        """(objective, lower bound): the objective, None for a failure; or None and the bound of one stopped
+        early."""
         if proposal.evaluation_index < len(replay):
             stored = replay[proposal.evaluation_index]
             if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
                        for a, b in zip(stored.x, proposal.x, strict=True)):
                 raise ReplayDiverged(
                     f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
-            objective, replicate_noise = stored.objective, stored.replicate_noise
+            objective, replicate_noise, bound = stored.objective, stored.replicate_noise, stored.objective_lower_bound
         else:
-            record = evaluate(problem, simulator, proposal)
+            record = evaluate(problem, simulator, proposal, stop_at)
             on_evaluation(record)
-            objective, replicate_noise = record.objective, record.replicate_noise
-        history.append(EvaluatedPoint(proposal.evaluation_index, {}, objective, replicate_noise))
-        return objective
+            objective, replicate_noise, bound = record.objective, record.replicate_noise, record.objective_lower_bound
+        # A stopped evaluation enters the history at its bound: it is no better than the best, which is all the
+        # stop within the noise asks of it (with one packing there is no replicate noise to miss).
+        history.append(EvaluatedPoint(proposal.evaluation_index, {}, objective if bound is None else bound,
+                                      replicate_noise))
+        return objective, bound
 
     while True:
         if consecutive_failures >= problem.max_consecutive_failures:
@@ -318,11 +376,16 @@ def calibrate(
         proposal = optimizer.ask()
         if proposal is None:
             break
-        objective = simulate_or_replay(proposal)
-        consecutive_failures = consecutive_failures + 1 if objective is None else 0
-        if objective is None:
+        stop_at = optimizer.rejection_bound(proposal) if settings.early_stopping else None
+        objective, bound = simulate_or_replay(proposal, stop_at)
+        if bound is not None:
+            consecutive_failures = 0
+            accepted = optimizer.tell(proposal, bound, EvaluationStatus.STOPPED_EARLY)
+        elif objective is None:
+            consecutive_failures += 1
             accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE, EvaluationStatus.FAILED)
         else:
+            consecutive_failures = 0
             accepted = optimizer.tell(proposal, objective, EvaluationStatus.SUCCEEDED)
         if accepted is not None:
             on_accept(accepted)

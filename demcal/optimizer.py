@@ -35,6 +35,9 @@ class OptimizerSettings:
     seed: int = 419303
     target_objective: float = 2.0e-4
     max_evaluations: int = 1000
+    early_stopping: bool = True
+    """Stop an evaluation's simulations once their curves prove that the method will certainly reject it and that
+    it cannot be a new best (for methods that can say so: GSA); nothing but the cost changes."""
     # GSA
     visiting_q: float = 2.2
     acceptance_q: float = -5.0

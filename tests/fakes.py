@@ -1,5 +1,7 @@
 """An analytic stand-in for Yade, for unit tests of the loop and the queue only."""
 
+from dataclasses import replace
+
 import numpy as np
 
 from demcal.calibration import SimulationOutcome
@@ -29,21 +31,39 @@ class FakeSimulator:
         """The σ3 each call simulated."""
         self.fail_when = fail_when
         self.bonds_intact = bonds_intact
+        self.streamed_to_the_end = 0
 
-    def __call__(self, microparameters, pressures, replicates=1, brazilian=False):
+    def __call__(self, microparameters, pressures, replicates=1, brazilian=False, stop_early=None):
         self.calls.append(dict(microparameters))
         self.pressures.append(list(pressures))
         failure = self.fail_when(microparameters)
         diagnostics = {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}
-        return [
+        # One CPU second per recorded point, one per disc: what early stopping saves is countable.
+        outcomes = [
             SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r), diagnostics, failure,
-                              "log" if failure else "", replicate=r)
+                              "log" if failure else "", replicate=r, cpu_seconds=float(len(STRAIN)))
             for p in pressures for r in range(replicates)
         ] + [
             SimulationOutcome(0.0, None if failure else BrazilianTest(analytic_tensile_strength(microparameters, r)),
-                              diagnostics, failure, "log" if failure else "", replicate=r, brazilian=True)
+                              diagnostics, failure, "log" if failure else "", replicate=r, brazilian=True,
+                              cpu_seconds=1.0)
             for r in range(replicates if brazilian else 0)
         ]
+        if stop_early is None or failure:
+            return outcomes
+        # Streams every compression run point by point in step, the discs finishing last, as Yade would.
+        for points in range(1, len(STRAIN)):
+            partial = [replace(o, curves=None if o.brazilian else _first_points(o.curves, points), stopped_early=True,
+                               cpu_seconds=0.0 if o.brazilian else float(points)) for o in outcomes]
+            if stop_early(partial):
+                return partial
+        self.streamed_to_the_end += 1
+        return outcomes
+
+
+def _first_points(curves, count):
+    return TriaxialCurves(curves.axial_strain[:count], curves.deviatoric_stress_mpa[:count],
+                          curves.volumetric_strain[:count])
 
 
 def lab_tests(microparameters, pressures=(1.0, 5.0)):

@@ -14,9 +14,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
-from demcal.calibration import SimulationOutcome
+from demcal.calibration import SimulationOutcome, StopEarly
 from demcal.curves import BrazilianTest, TriaxialCurves
 from demcal.parameters import to_simulator_microparameters
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
@@ -26,6 +26,8 @@ YADE_SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
 TRIAXIAL_SCRIPT = YADE_SCRIPTS / "triaxial.py"
 BRAZILIAN_SCRIPT = YADE_SCRIPTS / "brazilian.py"
 LOG_TAIL_CHARS = 4000
+# yade_scripts/triaxial.py prints each recorded point on a stdout line that starts with this.
+STREAM_PREFIX = "demcal-point "
 
 
 # The launch prefix of every Yade run, so that nothing runs in the child between fork and exec (Python's
@@ -144,12 +146,15 @@ class YadeSimulator:
                    timeout_s=settings.simulation_timeout_s)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, brazilian: bool = False) -> list[SimulationOutcome]:
+                 replicates: int = 1, brazilian: bool = False,
+                 stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
         runs: list[tuple[float | None, int]] = [
             (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
         runs += [(None, replicate) for replicate in range(replicates) if brazilian]
+        watch = _CallWatch(runs, stop_early) if stop_early is not None else None
         with ThreadPoolExecutor(max_workers=len(runs)) as pool:
-            return list(pool.map(lambda run: self.run_test(microparameters, *run), runs))
+            return list(pool.map(lambda i: self.run_test(microparameters, *runs[i], watch=watch, run=i),
+                                 range(len(runs))))
 
     def terminate_all(self) -> None:
         """Kill every Yade run in flight (worker shutdown)."""
@@ -159,9 +164,16 @@ class YadeSimulator:
                 _kill_group(process)
 
     def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,
-                 replicate: int = 0) -> SimulationOutcome:
+                 replicate: int = 0, watch: "_CallWatch | None" = None, run: int = 0) -> SimulationOutcome:
         """One test on replicate packing `replicate` (the sample's packing seed + replicate): a triaxial one at
-        σ3, or the Brazilian disc for σ3 None."""
+        σ3, or the Brazilian disc for σ3 None. With `watch`, it is run `run` of a call that may stop early."""
+        outcome = self._run_test(microparameters, confining_pressure_mpa, replicate, watch, run)
+        if watch is not None:
+            watch.finished(run, outcome)
+        return outcome
+
+    def _run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,
+                  replicate: int, watch: "_CallWatch | None", run: int) -> SimulationOutcome:
         started = time.monotonic()
         brazilian = confining_pressure_mpa is None
         pressure = 0.0 if confining_pressure_mpa is None else confining_pressure_mpa
@@ -177,9 +189,18 @@ class YadeSimulator:
                 simulation_input(microparameters, pressure, sample, self.protocol, self.packing_cache_dir)
             input_path.write_text(json.dumps(document))
             with self._slots:
-                failure = self._run_process(self.brazilian_script if brazilian else self.script,
-                                            input_path, output_path, log_path)
+                if watch is not None and watch.stopped.is_set():
+                    return SimulationOutcome(pressure, None, brazilian=brazilian, replicate=replicate,
+                                             stopped_early=True, cpu_seconds=0.0)
+                failure, cpu_seconds = self._run_process(
+                    self.brazilian_script if brazilian else self.script, input_path, output_path, log_path,
+                    on_point=None if watch is None else lambda point: watch.point(run, point),
+                    on_start=None if watch is None else lambda process: watch.started(run, process))
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
+            if watch is not None and watch.stopped.is_set() and failure is not None:
+                return SimulationOutcome(pressure, watch.partial_curves(run), brazilian=brazilian,
+                                         replicate=replicate, stopped_early=True, cpu_seconds=cpu_seconds,
+                                         duration_s=time.monotonic() - started)
             if failure is None:
                 outcome = _read_output(output_path, pressure, brazilian)
             else:
@@ -187,41 +208,121 @@ class YadeSimulator:
                 outcome = SimulationOutcome(pressure, None, failure=": ".join([failure, *last_lines]),
                                             brazilian=brazilian)
             log_tail = log_tail if outcome.failure else ""
-            return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started, replicate=replicate)
+            return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started, replicate=replicate,
+                           cpu_seconds=cpu_seconds)
         finally:
             shutil.rmtree(run_dir, ignore_errors=True)
 
-    def _run_process(self, script: Path, input_path: Path, output_path: Path, log_path: Path) -> str | None:
+    def _run_process(self, script: Path, input_path: Path, output_path: Path, log_path: Path,
+                     on_point: Callable[[list[float]], None] | None = None,
+                     on_start: Callable[[subprocess.Popen], None] | None = None) -> tuple[str | None, float | None]:
+        """(failure or None, the process's CPU seconds). Its stdout is read line by line: streamed points go to
+        `on_point`, the rest to the log with its stderr."""
         environment = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
         # Debian's interpreter must not pick up the service's virtual environment.
         for name in ("VIRTUAL_ENV", "PYTHONHOME", "PYTHONPATH"):
             environment.pop(name, None)
-        with self._lock, open(log_path, "wb") as log:
-            if self._terminated:
-                return "not started: the worker is shutting down"
-            process = subprocess.Popen(
-                [*LAUNCHER, self.yade_python, str(script), str(input_path), str(output_path)],
-                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=environment, start_new_session=True,
-            )
-            self._running.add(process)
-        try:
-            process.wait(timeout=self.timeout_s)
-        except subprocess.TimeoutExpired:
-            _kill_group(process)
-            process.wait()
-            return f"simulation timed out after {self.timeout_s:g} s"
-        finally:
+        with open(log_path, "ab", buffering=0) as log:
             with self._lock:
-                self._running.discard(process)
+                if self._terminated:
+                    return "not started: the worker is shutting down", None
+                process = subprocess.Popen(
+                    [*LAUNCHER, self.yade_python, str(script), str(input_path), str(output_path)],
+                    stdout=subprocess.PIPE, stderr=log, stdin=subprocess.DEVNULL,
+                    env=environment, start_new_session=True,
+                )
+                self._running.add(process)
+            if on_start is not None:
+                on_start(process)
+            timed_out = threading.Event()
+
+            def time_out() -> None:
+                timed_out.set()
+                _kill_group(process)
+
+            timer = threading.Timer(self.timeout_s, time_out)
+            timer.start()
+            assert process.stdout is not None
+            try:
+                for line in process.stdout:
+                    if line.startswith(STREAM_PREFIX.encode()):
+                        if on_point is not None:
+                            on_point(json.loads(line[len(STREAM_PREFIX):]))
+                    else:
+                        log.write(line)
+            except BaseException:
+                _kill_group(process)  # Yade must not outlive its reader
+                raise
+            finally:
+                process.stdout.close()
+                # wait4, not Popen.wait: the child's CPU time comes with its exit status.
+                _, status, usage = os.wait4(process.pid, 0)
+                process.returncode = os.waitstatus_to_exitcode(status)
+                timer.cancel()
+                with self._lock:
+                    self._running.discard(process)
+        cpu_seconds = usage.ru_utime + usage.ru_stime
+        if timed_out.is_set():
+            return f"simulation timed out after {self.timeout_s:g} s", cpu_seconds
         if process.returncode != 0:
-            return _exit_description(process.returncode)
+            return _exit_description(process.returncode), cpu_seconds
         if not output_path.exists():
-            return "Yade exited without writing its output"
-        return None
+            return "Yade exited without writing its output", cpu_seconds
+        return None, cpu_seconds
+
+
+class _CallWatch:
+    """One simulator call that may stop early: its runs' curves so far, and the stop once `stop_early` says so."""
+
+    def __init__(self, runs: list[tuple[float | None, int]], stop_early: StopEarly):
+        self.runs = runs
+        self.stop_early = stop_early
+        self.stopped = threading.Event()
+        self._points: dict[int, list[list[float]]] = {i: [] for i in range(len(runs))}
+        self._finished: dict[int, SimulationOutcome] = {}
+        self._processes: dict[int, subprocess.Popen] = {}
+        self._lock = threading.Lock()
+
+    def started(self, run: int, process: subprocess.Popen) -> None:
+        with self._lock:
+            self._processes[run] = process
+            if self.stopped.is_set():
+                _kill_group(process)
+
+    def point(self, run: int, point: list[float]) -> None:
+        with self._lock:
+            self._points[run].append(point)
+            self._check()
+
+    def finished(self, run: int, outcome: SimulationOutcome) -> None:
+        with self._lock:
+            self._finished[run] = outcome
+            self._check()
+
+    def partial_curves(self, run: int) -> TriaxialCurves | None:
+        points = self._points[run]
+        if not points:
+            return None
+        axial, deviatoric, volumetric, _ = zip(*points, strict=True)
+        return TriaxialCurves.from_lists(axial, deviatoric, volumetric)
+
+    def _check(self) -> None:
+        if self.stopped.is_set():
+            return
+        so_far = [self._finished.get(i) or SimulationOutcome(
+            0.0 if pressure is None else pressure, None if pressure is None else self.partial_curves(i),
+            replicate=replicate, brazilian=pressure is None, stopped_early=True)
+            for i, (pressure, replicate) in enumerate(self.runs)]
+        if self.stop_early(so_far):
+            self.stopped.set()
+            for run, process in self._processes.items():
+                if run not in self._finished:
+                    _kill_group(process)
 
 
 def _kill_group(process: subprocess.Popen) -> None:
+    if process.returncode is not None:
+        return  # reaped: its process group id may belong to another process by now
     try:
         os.killpg(process.pid, signal.SIGKILL)
     except ProcessLookupError:

@@ -14,7 +14,8 @@ Protocol (thesis section 3.2 / appendix B, corrected so that bonds survive):
 3. isotropic confinement to sigma3 by stress-controlled walls;
 4. axial (y) strain-controlled loading, lateral (x, z) walls held at sigma3,
    recorded every ``record_every_iterations`` steps until the post-peak drop,
-   the strain limit or the iteration limit.
+   the strain limit or the iteration limit; each point is streamed on stdout
+   as it is recorded (``STREAM_PREFIX``).
 
 Sign convention inside Yade: tension positive.  Everything written to
 OUTPUT.json is compression positive (strains and stresses); volumetric strain
@@ -117,6 +118,11 @@ ESCAPE_DISTANCE_IN_RADII = 2.0
 # away from the sample, out of reach of its lateral expansion.
 SIDE_WALL_PARKING_IN_RADII = 20.0
 PROGRESS_EVERY_ITERATIONS = 5000  # stdout progress line (and explosion check) period
+# Every recorded point is also printed on stdout, as it is recorded, on a line of
+# its own: this prefix, then the JSON list [axial strain, sigma_d MPa, volumetric
+# strain, lateral strain] (compression positive). The worker reads the stream to
+# stop an evaluation early (worker/simulator.py reads the same prefix).
+STREAM_PREFIX = "demcal-point "
 
 # TriaxialStressController.stress(i) takes the controller's boundary number,
 # not a body id; measured: 0, 1 are the x walls, 2, 3 the y walls, 4, 5 the z walls
@@ -517,6 +523,7 @@ def run_test(cfg):
                                    % (O.iter - iter_load0, point))
         for name, v in zip(curves, point, strict=True):
             curves[name].append(v)
+        print(STREAM_PREFIX + json.dumps(point), flush=True)
         return e_a, sigma_d
 
     iter_load0 = O.iter

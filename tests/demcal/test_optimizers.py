@@ -27,7 +27,7 @@ def test_starts_where_told_stays_in_bounds_and_stops_at_the_limit(method):
     for record in records:
         for name, (low, high) in BOUNDS.items():
             assert low <= record.parameters[name] <= high
-    assert result.best_objective == min(r.objective for r in records)
+    assert result.best_objective == min(r.objective for r in records if r.objective is not None)
 
 
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
@@ -46,7 +46,8 @@ def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(metho
     settings = OptimizerSettings(method=method, max_evaluations=36, target_objective=0.0)
     full, accepted_full = [], []
     uninterrupted = calibrate(problem(), FakeSimulator(), settings, full.append, accepted_full.append)
-    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective) for r in full[:20]]
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective, None, r.objective_lower_bound)
+              for r in full[:20]]
     simulator, resumed_records, accepted_resumed = FakeSimulator(), [], []
     resumed = calibrate(problem(), simulator, settings, resumed_records.append, accepted_resumed.append,
                         replay=stored)
@@ -60,7 +61,7 @@ def test_finds_its_way_down_on_the_fake(method):
     records = []
     calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=80, target_objective=0.0),
               records.append)
-    assert min(r.objective for r in records) < records[0].objective / 10
+    assert min(r.objective for r in records if r.objective is not None) < records[0].objective / 10
 
 
 def test_tpe_reports_each_new_best_as_its_accepted_point_and_its_trial_number():

@@ -1,0 +1,177 @@
+"""A certain lower bound of an evaluation's objective from its simulations' partial curves.
+
+Why it is a bound. Take one curve pair (lab curve Ie, simulated curve Ic, both
+piecewise linear in the axial strain x, as `np.interp` makes them). The
+objective scores it (`demcal.objective.r2_curve`) as
+
+    R = T[(Ie − Ic)²] / T[Ie²]
+
+where T is the trapezoid rule on N evenly spaced points over the common range
+[s, e], N = 2·max(lab points, simulated points). The simulation has streamed
+its curve up to x_k; how it goes on, and where it ends, is unknown. What is
+known:
+
+- e ∈ [min(x_k, E), E], E = min(lab's last strain, the variant's end): the
+  simulated curve reaches at least x_k, and never extends the range past E.
+  The simulated points up to x_k are final, so Ic is final on [0, x_k].
+- N ≥ N_min = 2·max(lab points, k + 1), so the grid step h = (e − s)/(N − 1)
+  is at most h_max = (E − s)/(N_min − 1).
+- Trapezoid error (Peano kernel): for f continuous, with f'' ≥ 0 on the
+  pieces between the curves' points and derivative jumps J_j at them,
+  T[f] − ∫f = ∫K·f'' + Σ K(c_j)·J_j with 0 ≤ K ≤ h²/8. For f = (Ie − Ic)² on
+  its pieces f'' = 2(Ie' − Ic')² ≥ 0, so T[f] ≥ ∫f − (h²/8)·Σ max(0, −J_j).
+  For f = Ie², T[f] ≤ ∫f + (h²/8)·∫2·Ie'² + (h²/8)·Σ max(0, J_j).
+
+The numerator's terms are all ≥ 0, so T over [s, e] is at least T over the
+grid intervals that lie in [s, min(x_k, e)], which cover [s, x_k − h] (all of
+[s, e] once x_k ≥ E). The denominator grows with e, so it is at most its
+value over [s, E]. Hence, with the integrals computed exactly (both curves are
+linear between their merged points):
+
+    R ≥ (∫_s^{x_k − h_max} (Ie − Ic)² − h_max²/8·ΣJ⁻) / (∫_s^E Ie² + h_max²/4·∫_s^E Ie'² + h_max²/8·ΣJ⁺)
+
+clipped at 0. A test's score is 0.5·R(σd) + 0.5·R(εv), plus with the pre-peak
+variant ((max σd − lab peak)/lab peak)², bounded by the partial maximum when it
+already exceeds the lab's peak (the final maximum can only be larger), and by 0
+otherwise. The objective is a weighted mean with fixed non-negative weights, so
+the weighted mean of the tests' bounds bounds it; a test not started, and a
+Brazilian disc not finished, count 0. Note that R itself is not monotone in
+the curve's length (the normalisation grows with the range too): the bound
+takes the largest normalisation the range can reach, not the current one.
+
+It holds for one packing (M = 1). With replicates the score is of their mean
+curve, resampled on a grid that depends on where every replicate ends; that
+resampling is not bounded here, so evaluations on M ≥ 2 packings always run to
+their end.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.objective import (
+    ObjectiveSettings,
+    pre_peak_end,
+    score_brazilian,
+    score_test,
+)
+
+
+def _strictly_increasing(x: np.ndarray) -> bool:
+    return bool(np.all(np.diff(x) > 0.0))
+
+
+def _piecewise(knots: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Segment lengths and slopes of the linear interpolant through (knots, values)."""
+    lengths = np.diff(knots)
+    return lengths, np.diff(values) / lengths
+
+
+def _square_integral(lengths: np.ndarray, left: np.ndarray, right: np.ndarray) -> float:
+    """∫ of the square of a function linear on each segment, exactly."""
+    return float(np.sum(lengths / 3.0 * (left**2 + left * right + right**2)))
+
+
+def _square_kinks(knots: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    """(Σ positive, Σ negative magnitudes) of the derivative jumps of f² at the interior knots of the linear
+    interpolant f: 2·f(c)·(slope right − slope left)."""
+    if len(knots) < 3:
+        return 0.0, 0.0
+    _, slopes = _piecewise(knots, values)
+    jumps = 2.0 * values[1:-1] * np.diff(slopes)
+    return float(np.sum(np.maximum(jumps, 0.0))), float(np.sum(np.maximum(-jumps, 0.0)))
+
+
+def _knots(lo: float, hi: float, *breakpoints: np.ndarray) -> np.ndarray:
+    inside = [b[(b > lo) & (b < hi)] for b in breakpoints]
+    return np.unique(np.concatenate([[lo, hi], *inside]))
+
+
+def r2_curve_lower_bound(
+    experimental_x: np.ndarray,
+    experimental_y: np.ndarray,
+    partial_x: np.ndarray,
+    partial_y: np.ndarray,
+    end_at: float = np.inf,
+) -> float:
+    """A lower bound of `r2_curve(experimental, final simulated, end_at)` for any final curve that begins with
+    the partial one (the module's docstring says why)."""
+    if len(partial_x) < 2 or not (_strictly_increasing(experimental_x) and _strictly_increasing(partial_x)):
+        return 0.0
+    start = max(float(experimental_x[0]), float(partial_x[0]))
+    range_end = min(float(experimental_x[-1]), end_at)
+    if not range_end > start:
+        return 0.0
+    reached = float(partial_x[-1])
+    final_points_at_least = max(len(experimental_x), len(partial_x))
+    step = (range_end - start) / (2 * final_points_at_least - 1)
+
+    knots = _knots(start, range_end, experimental_x)
+    lab = np.interp(knots, experimental_x, experimental_y)
+    lengths, lab_slopes = _piecewise(knots, lab)
+    convex_kinks, _ = _square_kinks(knots, lab)
+    denominator = (_square_integral(lengths, lab[:-1], lab[1:]) + step**2 / 4.0 * float(np.sum(lab_slopes**2 * lengths))
+                   + step**2 / 8.0 * convex_kinks)
+
+    known_end = range_end if reached >= range_end else reached - step
+    if not known_end > start or denominator <= 0.0:
+        return 0.0
+    knots = _knots(start, known_end, experimental_x, partial_x)
+    residual = np.interp(knots, experimental_x, experimental_y) - np.interp(knots, partial_x, partial_y)
+    lengths, _ = _piecewise(knots, residual)
+    # The kinks up to x_k: where the grid interval that straddles known_end lies, they may all be inside it.
+    kink_knots = _knots(start, min(reached, range_end), experimental_x, partial_x)
+    kink_residual = np.interp(kink_knots, experimental_x, experimental_y) - np.interp(kink_knots, partial_x, partial_y)
+    _, concave_kinks = _square_kinks(kink_knots, kink_residual)
+    numerator = _square_integral(lengths, residual[:-1], residual[1:]) - step**2 / 8.0 * concave_kinks
+    return max(0.0, numerator / denominator)
+
+
+def score_lower_bound(experimental: TriaxialCurves, partial: TriaxialCurves,
+                           settings: ObjectiveSettings = ObjectiveSettings()) -> float:
+    """A lower bound of `score_test(experimental, final, …).r2` for any final curve that begins with `partial`."""
+    end_at = np.inf if settings.pre_peak_fraction is None else pre_peak_end(experimental, settings.pre_peak_fraction)
+    bound = 0.5 * r2_curve_lower_bound(experimental.axial_strain, experimental.deviatoric_stress_mpa,
+                                       partial.axial_strain, partial.deviatoric_stress_mpa, end_at) \
+        + 0.5 * r2_curve_lower_bound(experimental.axial_strain, experimental.volumetric_strain,
+                                     partial.axial_strain, partial.volumetric_strain, end_at)
+    if settings.pre_peak_fraction is not None and len(partial.deviatoric_stress_mpa):
+        lab_peak = float(np.max(experimental.deviatoric_stress_mpa))
+        peak_so_far = float(np.max(partial.deviatoric_stress_mpa))
+        if peak_so_far > lab_peak:
+            bound += ((peak_so_far - lab_peak) / lab_peak) ** 2
+    return bound
+
+
+def objective_lower_bound(
+    lab_tests: Sequence[LabTest],
+    brazilian_tests: Sequence[BrazilianTest],
+    outcomes: Sequence,
+    settings: ObjectiveSettings = ObjectiveSettings(),
+) -> float:
+    """A lower bound of the objective of one packing's simulations, some of them still partial.
+
+    `outcomes` are `SimulationOutcome`s of replicate 0: finished ones count their exact score, partial ones
+    (`stopped_early`) the bound of their curves so far, missing or curveless ones 0."""
+    compression = {o.confining_pressure_mpa: o for o in outcomes if not o.brazilian and o.replicate == 0}
+    disc = next((o for o in outcomes if o.brazilian and o.replicate == 0), None)
+    terms, weights = [], []
+    for test in lab_tests:
+        outcome = compression.get(test.confining_pressure_mpa)
+        term = 0.0
+        if outcome is not None and not outcome.failure and isinstance(outcome.curves, TriaxialCurves):
+            if outcome.stopped_early:
+                term = score_lower_bound(test.curves, outcome.curves, settings)
+            elif len(outcome.curves.axial_strain) >= 2:
+                term = score_test(test.curves, outcome.curves, test.confining_pressure_mpa, settings).r2
+        terms.append(term)
+        weights.append(settings.test_weights.of(test.test_type))
+    finished_disc = disc is not None and not disc.stopped_early and not disc.failure and \
+        isinstance(disc.curves, BrazilianTest)
+    for lab in brazilian_tests:
+        terms.append(score_brazilian(lab, [disc.curves]).r2 if finished_disc else 0.0)
+        weights.append(settings.test_weights.brazilian)
+    return float(np.average(terms, weights=weights)) if sum(weights) > 0 else 0.0
