@@ -77,24 +77,35 @@ class CachedSimulations:
             in_flight = self._in_flight.setdefault(path, threading.Lock())
         with in_flight:
             if path.exists():
-                stored = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
-            else:
-                with self._slots:
-                    outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
-                stored = {"curves": None if outcome.curves is None else
-                          outcome.curves.to_dict() if brazilian else outcome.curves.to_lists(),
-                          "diagnostics": outcome.diagnostics, "failure": outcome.failure,
-                          "duration_s": outcome.duration_s, "packing_seed": packing_seed}
-                if outcome.failure and outcome.failure.startswith(NOT_THE_SIMULATIONS_OWN):
-                    # Killed from outside or out of time: another run may succeed, so it is not kept.
-                    return replace(outcome, replicate=replicate)
-                temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
-                temporary.write_text(json.dumps(stored))
-                temporary.replace(path)
+                return self._load(path, pressure, brazilian, replicate)
+            with self._slots:
+                outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
+            self._store(path, outcome, packing_seed)
+            return replace(outcome, replicate=replicate)
+
+    @staticmethod
+    def _load(path: Path, pressure: float, brazilian: bool, replicate: int) -> SimulationOutcome:
+        stored = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
         curves = None if not stored["curves"] else \
             BrazilianTest.from_dict(stored["curves"]) if brazilian else TriaxialCurves.from_lists(**stored["curves"])
+        # Runs cached before the worker measured CPU carry the script's own measure (its process time).
+        cpu_seconds = stored.get("cpu_seconds", stored["diagnostics"].get("cpu_seconds"))
         return SimulationOutcome(pressure, curves, stored["diagnostics"], stored["failure"],
-                                 duration_s=stored["duration_s"], replicate=replicate, brazilian=brazilian)
+                                 duration_s=stored["duration_s"], replicate=replicate, brazilian=brazilian,
+                                 cpu_seconds=cpu_seconds)
+
+    @staticmethod
+    def _store(path: Path, outcome: SimulationOutcome, packing_seed: int) -> None:
+        if outcome.stopped_early or (outcome.failure and outcome.failure.startswith(NOT_THE_SIMULATIONS_OWN)):
+            # Stopped, killed from outside or out of time: not the simulation's own end, so not kept.
+            return
+        stored = {"curves": None if outcome.curves is None else
+                  outcome.curves.to_dict() if outcome.brazilian else outcome.curves.to_lists(),
+                  "diagnostics": outcome.diagnostics, "failure": outcome.failure,
+                  "duration_s": outcome.duration_s, "cpu_seconds": outcome.cpu_seconds, "packing_seed": packing_seed}
+        temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
+        temporary.write_text(json.dumps(stored))
+        temporary.replace(path)
 
     def run_many(self, runs: Sequence[tuple[Mapping[str, float], float | None, int]]) -> list[SimulationOutcome]:
         """(microparameters, σ3 or None for the Brazilian disc, packing seed) each, within the process budget."""
@@ -102,10 +113,21 @@ class CachedSimulations:
             return list(pool.map(lambda run: self.run(*run), runs))
 
     def simulator(self, first_packing_seed: int):
-        """A `demcal.calibration.Simulator` whose replicate r runs on packing seed first_packing_seed + r."""
-        def simulate(microparameters, confining_pressures_mpa, replicates=1, brazilian=False):
+        """A `demcal.calibration.Simulator` whose replicate r runs on packing seed first_packing_seed + r.
+
+        With `stop_early` (one packing) a call that is not all in the cache runs for real, streaming, and may stop
+        early; what runs to its end is cached."""
+        def simulate(microparameters, confining_pressures_mpa, replicates=1, brazilian=False, stop_early=None):
             runs = [(p, r) for p in [*confining_pressures_mpa, *([None] if brazilian else [])]
                     for r in range(replicates)]
+            paths = [self.path(microparameters, p, first_packing_seed + r) for p, r in runs]
+            if stop_early is not None and replicates == 1 and not all(path.exists() for path in paths):
+                outcomes = self._simulator(first_packing_seed)(microparameters, confining_pressures_mpa, 1,
+                                                               brazilian, stop_early=stop_early)
+                for path, outcome in zip(paths, outcomes, strict=True):
+                    if not path.exists():
+                        self._store(path, outcome, first_packing_seed)
+                return outcomes
             with ThreadPoolExecutor(max_workers=len(runs)) as pool:
                 return list(pool.map(lambda run: self.run(microparameters, run[0], first_packing_seed + run[1],
                                                           run[1]), runs))

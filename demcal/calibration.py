@@ -17,6 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
+from demcal.early_stopping import objective_lower_bound
 from demcal.objective import (
     BrazilianScore,
     CurvesDoNotOverlap,
@@ -35,7 +36,6 @@ from demcal.optimizer import (
     OptimizerSettings,
     Proposal,
 )
-from demcal.early_stopping import objective_lower_bound
 from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
 from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design, noise_floor
@@ -248,7 +248,8 @@ def evaluate_microparameters(
         except CurvesDoNotOverlap as error:
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
-    brazilian_scores = [None if "brazilian" in failures or any(o.stopped_early for o in discs) else score_brazilian(lab, [o.disc for o in discs])
+    discs_scorable = "brazilian" not in failures and not any(o.stopped_early for o in discs)
+    brazilian_scores = [score_brazilian(lab, [o.disc for o in discs]) if discs_scorable else None
                         for lab in brazilian_tests]
     failure = "; ".join(failures.values()) or None
     replicate_noise = None

@@ -169,9 +169,9 @@ def objective_lower_bound(
                 term = score_test(test.curves, outcome.curves, test.confining_pressure_mpa, settings).r2
         terms.append(term)
         weights.append(settings.test_weights.of(test.test_type))
-    finished_disc = disc is not None and not disc.stopped_early and not disc.failure and \
-        isinstance(disc.curves, BrazilianTest)
+    finished_disc = disc.curves if disc is not None and not disc.stopped_early and not disc.failure and \
+        isinstance(disc.curves, BrazilianTest) else None
     for lab in brazilian_tests:
-        terms.append(score_brazilian(lab, [disc.curves]).r2 if finished_disc else 0.0)
+        terms.append(score_brazilian(lab, [finished_disc]).r2 if finished_disc is not None else 0.0)
         weights.append(settings.test_weights.brazilian)
     return float(np.average(terms, weights=weights)) if sum(weights) > 0 else 0.0

@@ -9,7 +9,7 @@ from typing import Literal, get_args
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from demcal.calibration import MIN_CURVE_POINTS
-from demcal.optimizer import OptimizerSettings
+from demcal.optimizer import EvaluationStatus, OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import (
@@ -218,6 +218,12 @@ class OptimizerIn(StrictModel):
         None, ge=1, le=10_000, description="stop a run once its best R2 has improved by no more than the expected "
         "floor (the noise: needs sample.replicates ≥ 2 or two specimens at one σ3) over this many Markov chains; "
         "null never stops for it",
+    )
+    early_stopping: bool = Field(
+        True, description="stop an evaluation's simulations as soon as their curves so far prove that GSA will "
+        "reject it and that it cannot be a new best (a certain lower bound of its R2, not an estimate): the search "
+        "proposes, accepts and finds exactly what it would without, at less cost. With one packing "
+        "(sample.replicates = 1) and GSA; ignored otherwise",
     )
 
 
@@ -514,6 +520,7 @@ class RunSummary(BaseModel):
     start: dict[str, float]
     evaluations_done: int
     failed_evaluations: int
+    stopped_early_evaluations: int = 0
     best_r2: float | None
     best_parameters: dict[str, float] | None
     best_evaluation_index: int | None
@@ -576,6 +583,11 @@ class CalibrationSummary(BaseModel):
     confining_pressures_mpa: list[float]
     evaluations_done: int
     failed_evaluations: int
+    stopped_early_evaluations: int
+    """Evaluations whose simulations were stopped once their curves proved the optimizer would reject them
+    (optimizer.early_stopping)."""
+    simulation_cpu_seconds: float
+    """CPU time of the simulations so far, all evaluations together."""
     max_evaluations: int
     best_r2: float | None
     best_parameters: dict[str, float] | None
@@ -620,7 +632,7 @@ class TestResultOut(BaseModel):
     r2_volumetric_strain: float | None
     peak_stress_term: float | None = None
     """((peak σd simulated − lab) / lab)², when the objective has a pre_peak_fraction."""
-    status: Literal["succeeded", "failed"]
+    status: EvaluationStatus
     failure_reason: str | None
     duration_s: float
     diagnostics: dict
@@ -647,7 +659,7 @@ class BrazilianResultOut(BaseModel):
     """With replicates: their mean."""
     r2: float | None
     """((simulated − lab) / lab)², this test's term in the objective."""
-    status: Literal["succeeded", "failed"]
+    status: EvaluationStatus
     failure_reason: str | None
     duration_s: float
     diagnostics: dict
@@ -669,12 +681,17 @@ class EvaluationOut(BaseModel):
     parameters: dict[str, float]
     microparameters: dict[str, float]
     r2: float | None
+    r2_lower_bound: float | None = None
+    """For an evaluation stopped early (status stopped_early, r2 null): what its R2 certainly is at least, from its
+    curves so far; the value its optimizer was told."""
     replicate_noise: float | None = None
     """With replicates: the R2 one replicate scores against another (mean over pairs), this evaluation's noise:
     what the truth itself would score against a specimen made on another packing."""
-    status: Literal["succeeded", "failed"]
+    status: EvaluationStatus
     failure_reason: str | None
     duration_s: float
+    cpu_seconds: float | None = None
+    """CPU time of its simulations, all tests together (null for evaluations stored before revision 0007)."""
     created_at: datetime
     tests: list[TestResultOut]
     brazilian_tests: list[BrazilianResultOut] = []
@@ -756,7 +773,7 @@ class SensitivityRowOut(BaseModel):
     value: float
     r2: float | None
     r2_per_test: list[float | None]
-    status: Literal["succeeded", "failed"]
+    status: EvaluationStatus
     failure_reason: str | None
 
 

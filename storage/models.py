@@ -79,6 +79,9 @@ class Calibration(Base):
     max_evaluations: Mapped[int] = mapped_column(Integer)
     evaluations_done: Mapped[int] = mapped_column(Integer, default=0)
     failed_evaluations: Mapped[int] = mapped_column(Integer, default=0)
+    stopped_early_evaluations: Mapped[int] = mapped_column(Integer, default=0)
+    simulation_cpu_seconds: Mapped[float] = mapped_column(Float, default=0.0)
+    """Of every stored evaluation's simulations (those measured: from revision 0007 on)."""
     accepted_points: Mapped[int] = mapped_column(Integer, default=0)
     best_objective: Mapped[float | None] = mapped_column(Float)
     best_evaluation_index: Mapped[int | None] = mapped_column(Integer)
@@ -115,7 +118,12 @@ class Evaluation(Base):
     parameters: Mapped[dict] = mapped_column(JSON)
     microparameters: Mapped[dict] = mapped_column(JSON)
     objective: Mapped[float | None] = mapped_column(Float)
-    """R2; NULL when the evaluation failed."""
+    """R2; NULL when the evaluation failed or was stopped early."""
+    objective_lower_bound: Mapped[float | None] = mapped_column(Float)
+    """For an evaluation stopped early (status 'stopped_early'): what its R2 certainly is at least, as its curves so
+    far proved; the value its optimizer was told."""
+    cpu_seconds: Mapped[float | None] = mapped_column(Float)
+    """The CPU time of its simulations (user + system), all tests and replicates together."""
     replicate_noise: Mapped[float | None] = mapped_column(Float)
     """With replicates: R2 of one replicate against another (mean over pairs), this evaluation's noise."""
     status: Mapped[str] = mapped_column(String(16))

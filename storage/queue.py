@@ -112,7 +112,11 @@ def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) ->
         runs = [dict(run) for run in calibration.runs]
         run = runs[evaluation.run]
         run["evaluations_done"] += 1
-        if evaluation.objective is None:
+        calibration.simulation_cpu_seconds += evaluation.cpu_seconds or 0.0
+        if evaluation.objective_lower_bound is not None:
+            calibration.stopped_early_evaluations += 1
+            run["stopped_early_evaluations"] = run.get("stopped_early_evaluations", 0) + 1
+        elif evaluation.objective is None:
             calibration.failed_evaluations += 1
             run["failed_evaluations"] += 1
         else:
@@ -172,10 +176,12 @@ def finish(sessions: sessionmaker[Session], calibration_id: int, status: str, re
 
 def evaluated_points(sessions: sessionmaker[Session], calibration_id: int) -> list[tuple[int, dict, float | None,
                                                                                           float | None]]:
-    """(index, parameters, objective, replicate dispersion) of every evaluation, in order."""
+    """(index, parameters, objective, replicate dispersion) of every evaluation, in order. An evaluation stopped
+    early counts at its lower bound: the interval's weights are then at least its true weight, never less."""
     with sessions() as session:
         return [tuple(row) for row in session.execute(
-            select(Evaluation.index, Evaluation.parameters, Evaluation.objective, Evaluation.replicate_noise)
+            select(Evaluation.index, Evaluation.parameters,
+                   func.coalesce(Evaluation.objective, Evaluation.objective_lower_bound), Evaluation.replicate_noise)
             .where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index))]
 
 

@@ -26,7 +26,7 @@ from demcal.calibration import (
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.objective import LabTestWeights, ObjectiveSettings
 from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
-from demcal.optimizer import OptimizerSettings
+from demcal.optimizer import EvaluationStatus, OptimizerSettings
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
 from storage import queue
@@ -144,6 +144,8 @@ def job_from_request(request: dict) -> Job:
         seed=optimizer["seed"],
         target_objective=optimizer["target_r2"],
         max_evaluations=optimizer["max_evaluations"],
+        # Exact: a job stored before it existed proposes the same points with it, so resumes use it too.
+        early_stopping=optimizer.get("early_stopping", True),
     )
     return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1),
                optimizer.get("random_starts", False), uncertainty_from_request(request), loading_from_request(request))
@@ -156,9 +158,12 @@ def _first_failed(runs: list[SimulationOutcome]) -> SimulationOutcome | None:
 def _runs_summary(runs: list[SimulationOutcome], scored: bool) -> dict:
     """What a test's row says of its simulations: status, the first failure, the slowest run, replicate 0's
     diagnostics."""
-    failed = _first_failed(runs)
+    failed = None if any(o.stopped_early for o in runs) else _first_failed(runs)
+    status = EvaluationStatus.SUCCEEDED if scored else \
+        EvaluationStatus.FAILED if failed or not any(o.stopped_early for o in runs) else EvaluationStatus.STOPPED_EARLY
     return {
-        "status": "succeeded" if scored else "failed",
+        "status": status,
+        "cpu_seconds": sum(o.cpu_seconds or 0.0 for o in runs),
         "failure_reason": failed.failure if failed else None,
         "duration_s": max(o.duration_s for o in runs),
         "diagnostics": runs[0].diagnostics,
@@ -199,7 +204,11 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
                             "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
                            for i, o in enumerate(runs)] if record.replicates > 1 else [],
         })
-        scored_curves.append(None if _first_failed(runs) else mean_curves([o.triaxial for o in runs]).to_lists())
+        if record.stopped_early:
+            # The curves so far of the one packing an evaluation that stops early has.
+            scored_curves.append(runs[0].triaxial.to_lists() if runs[0].curves is not None else None)
+        else:
+            scored_curves.append(None if _first_failed(runs) else mean_curves([o.triaxial for o in runs]).to_lists())
         replicate_curves.append([o.triaxial.to_lists() if o.curves is not None else None for o in runs])
     return Evaluation(
         calibration_id=calibration_id,
@@ -209,8 +218,11 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
         parameters=record.parameters,
         microparameters=record.microparameters,
         objective=record.objective,
+        objective_lower_bound=record.objective_lower_bound,
+        cpu_seconds=record.cpu_seconds,
         replicate_noise=record.replicate_noise,
-        status="failed" if record.failure else "succeeded",
+        status=EvaluationStatus.FAILED if record.failure else
+        EvaluationStatus.STOPPED_EARLY if record.stopped_early else EvaluationStatus.SUCCEEDED,
         failure_reason=record.failure,
         tests=tests,
         brazilian_tests=brazilian_rows(record),
@@ -226,7 +238,8 @@ def run_totals(evaluations: list[Evaluation]) -> dict:
     best = min(scored, key=lambda pair: pair[1])[0] if scored else None
     return {
         "evaluations_done": len(evaluations),
-        "failed_evaluations": len(evaluations) - len(scored),
+        "failed_evaluations": sum(e.status == EvaluationStatus.FAILED for e in evaluations),
+        "stopped_early_evaluations": sum(e.status == EvaluationStatus.STOPPED_EARLY for e in evaluations),
         "best_r2": best.objective if best else None,
         "best_parameters": best.parameters if best else None,
         "best_evaluation_index": best.index if best else None,
@@ -265,7 +278,8 @@ def run_calibration(
                                         .where(AcceptedPoint.calibration_id == calibration_id)).all()
     job = job_from_request(request)
     names = job.problem.names
-    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_noise)
+    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_noise,
+                                      e.objective_lower_bound)
                      for e in stored if e.run == run] for run in range(job.independent_runs)}
     queue.start_runs(sessions, calibration_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run), strict=True)),
@@ -302,7 +316,8 @@ def run_calibration(
                     queue.add_warning(sessions, calibration_id, warning, key)
             log.info("calibration %s: evaluation %d (run %d #%d) R2=%s (%.1f s)%s", calibration_id, index, run,
                      record.index, record.objective, record.duration_s,
-                     f" failed: {record.failure}" if record.failure else "")
+                     f" failed: {record.failure}" if record.failure else
+                     f" stopped early: R2 ≥ {record.objective_lower_bound:.4g}" if record.stopped_early else "")
 
         def on_accept(point: AcceptedPointRecord) -> None:
             nonlocal accepted_seen

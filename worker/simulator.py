@@ -259,6 +259,7 @@ class YadeSimulator:
                 _, status, usage = os.wait4(process.pid, 0)
                 process.returncode = os.waitstatus_to_exitcode(status)
                 timer.cancel()
+                timer.join()
                 with self._lock:
                     self._running.discard(process)
         cpu_seconds = usage.ru_utime + usage.ru_stime

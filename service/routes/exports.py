@@ -95,12 +95,12 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
             per_test.append(e.brazilian_tests[0]["simulated_tensile_strength_mpa"])
         rows.append([e.index, e.run, e.run_index, *(e.optimizer_fields.get(f) for f in fields),
                      *(e.parameters[n] for n in names),
-                     e.objective, e.replicate_noise, *per_test, e.status, e.failure_reason or "",
-                     round(e.duration_s, 3)])
+                     e.objective, e.objective_lower_bound, e.replicate_noise, *per_test, e.status,
+                     e.failure_reason or "", round(e.duration_s, 3), e.cpu_seconds])
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
-                ["index", "run", "run_index", *fields, *names, "r2", "replicate_noise_r2",
+                ["index", "run", "run_index", *fields, *names, "r2", "r2_lower_bound", "replicate_noise_r2",
                  *test_columns(calibration.request["tests"], len(calibration.request.get("brazilian_tests", []))),
-                 "status", "failure_reason", "duration_s"], rows)
+                 "status", "failure_reason", "duration_s", "cpu_seconds"], rows)
 
 
 def test_columns(tests: list[dict], brazilian_tests: int = 0) -> list[str]:

@@ -1,7 +1,6 @@
 """The lower bound of R2 from partial curves, and calibrations that stop evaluations early."""
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +109,7 @@ def test_the_objectives_bound_weighs_tests_as_the_objective_does_and_counts_unfi
         pytest.approx((exact_first + bound_second + 0.5 * 0.04) / 2.5)
 
 
-def test_gsas_rejection_bound_is_the_first_value_it_certainly_rejects():
+def test_gsas_rejection_bound_is_a_tight_value_it_certainly_rejects():
     bounds = [(0.0, 1.0), (0.0, 1.0)]
     optimizer = GeneralizedSimulatedAnnealing(bounds, OptimizerSettings(target_objective=-1.0))
     start = optimizer.ask()
@@ -125,8 +124,8 @@ def test_gsas_rejection_bound_is_the_first_value_it_certainly_rejects():
             current, temperature = optimizer._current_value, optimizer._acceptance_temperature
             assert bound >= optimizer.best_objective
             assert acceptance_probability(bound - current, temperature, -5.0) == 0.0
-            assert acceptance_probability(math.nextafter(bound, -math.inf) - current, temperature, -5.0) > 0.0 \
-                or bound == optimizer.best_objective
+            # And tight: a value a hair below it may still be accepted.
+            assert acceptance_probability(bound - 1e-9 * abs(bound) - current, temperature, -5.0) > 0.0
             checked += 1
         optimizer.tell(proposal, next(values))
 

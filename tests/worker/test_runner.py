@@ -44,8 +44,13 @@ def test_every_evaluation_and_accepted_point_is_stored_and_served(client, sessio
     accepted = client.get(f"/calibrations/{calibration_id}/accepted").json()
     assert accepted[0]["evaluation_index"] == 0 and [a["index"] for a in accepted] == list(range(len(accepted)))
     best = client.get(f"/calibrations/{calibration_id}/best").json()
-    all_r2 = [e["r2"] for e in evaluations["items"] + rest["items"]]
-    assert best["r2"] == min(all_r2) == summary["best_r2"]
+    every = evaluations["items"] + rest["items"]
+    assert best["r2"] == min(e["r2"] for e in every if e["r2"] is not None) == summary["best_r2"]
+    # GSA's certain rejections are stopped early: stored with their bound, counted, and never the best.
+    stopped = [e for e in every if e["status"] == "stopped_early"]
+    assert stopped and summary["stopped_early_evaluations"] == len(stopped)
+    assert all(e["r2"] is None and e["r2_lower_bound"] > best["r2"] for e in stopped)
+    assert summary["simulation_cpu_seconds"] == sum(e["cpu_seconds"] for e in every) > 0
     assert len(best["tests"]) == 2 and len(best["tests"][0]["simulated"]["axial_strain"]) == 60
     macro = best["macro_properties"]
     assert macro["experimental"]["youngs_modulus_gpa"] > 0 and macro["simulated"]["youngs_modulus_gpa"] > 0
