@@ -1,14 +1,21 @@
-"""The database under load: 100 concurrent clients poll a running calibration for 60 s.
+"""The API under load while Yade holds both cores: before and after conditional polls and niced simulations.
 
     .venv/bin/python bench/load_test.py [--seconds 60] [--clients 100]
 
-Starts an API and a worker (real Yade, tiny preset, σ3 = 1 MPa) on a fresh
-SQLite file, queues a long calibration, waits for its first evaluation, then
-loads the API over loopback twice while the worker keeps committing:
-1. wrk (Debian package `wrk`), 100 connections back to back: saturation latency;
-2. 100 Python pollers, one request per second each: what a room of users sees.
-Prints a Markdown table (percentiles, requests, errors, "database is locked"
-count, evaluations committed during the window) for docs/load_test.md.
+Starts an API on a fresh SQLite file (WAL, no connection pool) and queues a
+long calibration (real Yade, tiny preset, σ3 = 1 MPa, two independent runs, so
+that two simulations hold both cores). Then, twice, each time with a worker of
+its own committing evaluations meanwhile:
+
+- **before**: the worker's simulations at the API's own priority
+  (DEMCAL_SIMULATION_NICENESS=0) and clients that poll unconditionally;
+- **after**: simulations at nice 10 (the default) and clients that send back
+  the ETag they were given (If-None-Match), as a browser's cache does.
+
+Each time it measures wrk (Debian package `wrk`), 100 connections back to back
+on the status route (conditional after: bench/wrk_conditional.lua), and 100
+Python pollers, one request per second each, cycling through four routes.
+Prints a Markdown table for docs/load_test.md.
 """
 
 from __future__ import annotations
@@ -34,6 +41,10 @@ from tests.polling import poll  # noqa: E402
 from tests.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
 from worker.synthetic import read_curves_csv  # noqa: E402
 
+WRK_CONDITIONAL = ROOT / "bench" / "wrk_conditional.lua"
+PHASES = (("before", "0", False), ("after", "10", True))
+"""(name, the simulations' niceness, conditional clients)."""
+
 
 def lab_test(environment: dict, directory: Path) -> dict:
     subprocess.run([sys.executable, "-m", "worker.synthetic", "--preset", "tiny", "--sigma3", "1",
@@ -41,13 +52,20 @@ def lab_test(environment: dict, directory: Path) -> dict:
     return read_curves_csv(directory / "synthetic_tiny_1MPa.csv", 1.0)
 
 
-def wrk_percentiles(output: str) -> dict:
+def wrk_report(output: str) -> dict:
     found = dict(re.findall(r"^\s+(50|75|90|99)%\s+([\d.]+\w+)", output, re.MULTILINE))
     requests = re.search(r"(\d+) requests in", output)
+    rate = re.search(r"Requests/sec:\s+([\d.]+)", output)
     non_2xx = re.search(r"Non-2xx or 3xx responses: (\d+)", output)
     errors = re.search(r"Socket errors: (.*)", output)
     return {"percentiles": found, "requests": int(requests.group(1)) if requests else None,
+            "requests_per_s": float(rate.group(1)) if rate else None,
             "non_2xx": int(non_2xx.group(1)) if non_2xx else 0, "socket_errors": errors.group(1) if errors else "none"}
+
+
+def yade_processes() -> int:
+    return int(subprocess.run(["pgrep", "-c", "-f", "yade_scripts/triaxial.py"], capture_output=True,
+                              text=True).stdout.strip() or 0)
 
 
 def main() -> None:
@@ -55,59 +73,70 @@ def main() -> None:
     parser.add_argument("--seconds", type=int, default=60)
     parser.add_argument("--clients", type=int, default=100)
     args = parser.parse_args()
+    if not shutil.which("wrk"):
+        sys.exit("wrk is missing: apt-get install wrk")
     directory = Path(tempfile.mkdtemp(prefix="demcal-load-"))
-    environment = service_environment(directory, ROOT / "var" / "packings", DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
+    environment = service_environment(directory, ROOT / "var" / "packings", DEMCAL_MAX_PARALLEL_SIMULATIONS="2")
     test = lab_test(environment, directory)
     key = subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", "load"], env=environment,
                          check=True, capture_output=True, text=True, cwd=ROOT).stdout.strip()
     port = free_port()
     url = f"http://127.0.0.1:{port}"
     api = start("service", environment, directory / "api.log", "--port", str(port))
-    worker = start("worker", environment, directory / "worker.log")
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
 
     def evaluations_done(calibration_id: int) -> int:
         with sessions() as session:
-            return session.get(Calibration, calibration_id).evaluations_done
+            return session.get_one(Calibration, calibration_id).evaluations_done
 
+    results = []
     try:
         wait_until_healthy(url)
         created = httpx.post(f"{url}/calibrations", headers={"X-API-Key": key}, json={
             "tests": [test], "parameters": {"em_gpa": {"lower": 5, "upper": 120}},
-            "optimizer": {"max_evaluations": 10_000}, "sample": {"preset": "tiny"}}).raise_for_status().json()
-        while evaluations_done(created["id"]) == 0:
-            time.sleep(0.5)
-        results = []
-        if shutil.which("wrk"):
-            before = evaluations_done(created["id"])
-            output = subprocess.run(["wrk", "-t2", f"-c{args.clients}", f"-d{args.seconds}s", "--latency",
-                                     "--timeout", "30s", "-H", f"X-API-Key: {key}", f"{url}{created['url']}"],
-                                    capture_output=True, text=True, check=True).stdout
-            parsed = wrk_percentiles(output)
-            results.append((f"wrk, {args.clients} connections back to back", parsed["percentiles"].get("50"),
-                            parsed["percentiles"].get("90"), parsed["percentiles"].get("99"), parsed["requests"],
-                            f"{parsed['non_2xx']} non-2xx, socket errors: {parsed['socket_errors']}",
-                            evaluations_done(created["id"]) - before))
-        paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
-                 "/calibrations"]
-        before = evaluations_done(created["id"])
-        report = asyncio.run(poll(url, {"X-API-Key": key}, paths, args.clients, args.seconds, 1.0))
-        locked = sum("database is locked" in f for f in report["failures"])
-        results.append((f"{args.clients} pollers, 1 request/s each, 4 routes", f"{report['p50_ms']:.0f}ms",
-                        f"{report['p90_ms']:.0f}ms", f"{report['p99_ms']:.0f}ms", report["requests"],
-                        f"{len(report['failures'])} errors ({locked} 'database is locked'), "
-                        f"max {report['max_ms']:.0f}ms",
-                        evaluations_done(created["id"]) - before))
+            "optimizer": {"max_evaluations": 10_000, "independent_runs": 2},
+            "sample": {"preset": "tiny"}}).raise_for_status().json()
+        status_url = f"{url}{created['url']}"
+        for phase, niceness, conditional in PHASES:
+            worker = start("worker", {**environment, "DEMCAL_SIMULATION_NICENESS": niceness},
+                           directory / f"worker-{phase}.log")
+            try:
+                started_with = evaluations_done(created["id"])
+                while evaluations_done(created["id"]) == started_with or yade_processes() < 2:
+                    time.sleep(0.5)
+                before = evaluations_done(created["id"])
+                wrk = ["wrk", "-t2", f"-c{args.clients}", f"-d{args.seconds}s", "--latency", "--timeout", "30s",
+                       "-H", f"X-API-Key: {key}", *(["-s", str(WRK_CONDITIONAL)] if conditional else []), status_url]
+                parsed = wrk_report(subprocess.run(wrk, capture_output=True, text=True, check=True).stdout)
+                results.append((phase, f"wrk, {args.clients} connections back to back", parsed["percentiles"].get("50"),
+                                parsed["percentiles"].get("90"), parsed["percentiles"].get("99"),
+                                f"{parsed['requests_per_s']:.0f}", parsed["requests"],
+                                f"{parsed['non_2xx']} non-2xx, socket errors: {parsed['socket_errors']}",
+                                evaluations_done(created["id"]) - before))
+                paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
+                         "/calibrations"]
+                before = evaluations_done(created["id"])
+                report = asyncio.run(poll(url, {"X-API-Key": key}, paths, args.clients, args.seconds, 1.0,
+                                          conditional=conditional))
+                locked = sum("database is locked" in f for f in report["failures"])
+                results.append((phase, f"{args.clients} pollers, 1 request/s each, 4 routes",
+                                f"{report['p50_ms']:.0f}ms", f"{report['p90_ms']:.0f}ms", f"{report['p99_ms']:.0f}ms",
+                                f"{report['requests'] / args.seconds:.0f}", report["requests"],
+                                f"{len(report['failures'])} errors ({locked} 'database is locked'), "
+                                f"{report['not_modified']} answered 304, max {report['max_ms']:.0f}ms",
+                                evaluations_done(created["id"]) - before))
+            finally:
+                worker.terminate()
+                worker.wait(timeout=120)
     finally:
-        worker.terminate()
         api.terminate()
-        worker.wait(timeout=60)
         api.wait(timeout=60)
         engine.dispose()
-    print(f"{args.seconds} s per load, loopback, one worker committing real Yade evaluations meanwhile")
-    print("| load | p50 | p90 | p99 | requests | errors | evaluations committed |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"{args.seconds} s per load, loopback, one worker committing real Yade evaluations (two simulations at "
+          "once) meanwhile")
+    print("| | load | p50 | p90 | p99 | requests/s | requests | errors | evaluations committed |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for row in results:
         print("| " + " | ".join(str(cell) for cell in row) + " |")
 

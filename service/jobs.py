@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from typing import Sequence
 
@@ -149,6 +150,15 @@ def get_calibration(session: Session, team: Team, calibration_id: int) -> Calibr
     return get_job(session, team, calibration_id, JobKind.CALIBRATION)
 
 
+def calibration_etag(calibration: Calibration) -> str:
+    """A weak validator of what the calibration's status and evaluation pages show: it changes whenever the worker
+    stores an evaluation, a warning, a run's end or a status, and costs no read of the request or the evaluations.
+    (A summary served as 304 keeps the elapsed and remaining times of its last change.)"""
+    state = (calibration.status, calibration.status_reason, calibration.evaluations_done, calibration.started_at,
+             calibration.finished_at, calibration.warnings, calibration.runs, calibration.uncertainty is not None)
+    return 'W/"%s"' % hashlib.sha256(repr(state).encode()).hexdigest()[:20]
+
+
 def best_evaluation(session: Session, calibration: Calibration) -> Evaluation:
     if calibration.best_evaluation_index is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration.id} has no successful evaluation yet")
@@ -188,7 +198,8 @@ def job_page(session: Session, team: Team, kind: str, page: int, page_size: int)
     mine = (Calibration.team_id == team.id, Calibration.kind == kind)
     total = session.scalar(select(func.count(Calibration.id)).where(*mine))
     jobs = session.scalars(
-        select(Calibration).where(*mine).order_by(Calibration.id.desc()).offset((page - 1) * page_size).limit(page_size)
+        select(Calibration).options(undefer(Calibration.request)).where(*mine).order_by(Calibration.id.desc())
+        .offset((page - 1) * page_size).limit(page_size)
     )
     return CalibrationPage(items=[views.summary(j) for j in jobs], total=total, page=page, page_size=page_size)
 

@@ -74,7 +74,8 @@ class Calibration(Base):
     kind: Mapped[str] = mapped_column(String(16), default=JobKind.CALIBRATION)
     status: Mapped[str] = mapped_column(String(16), index=True, default=CalibrationStatus.QUEUED)
     status_reason: Mapped[str | None] = mapped_column(Text)
-    request: Mapped[dict] = mapped_column(JSON)
+    request: Mapped[dict] = deferred(mapped_column(JSON))
+    """Loaded when read: it holds the lab curves, which a status poll or an authorisation check does not need."""
     """The validated submission: tests, bounds, fixed values, optimizer, sample."""
     max_evaluations: Mapped[int] = mapped_column(Integer)
     evaluations_done: Mapped[int] = mapped_column(Integer, default=0)

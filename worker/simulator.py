@@ -34,8 +34,8 @@ STREAM_PREFIX = "demcal-point "
 # `preexec_fn` is unsafe in a threaded program): `nice` lowers its CPU priority below the API's and the
 # worker's, `setpriv --pdeathsig KILL` (util-linux) has the kernel kill it when the worker thread that
 # started it dies, even by SIGKILL.
-SIMULATION_NICENESS = 10
-LAUNCHER = ("nice", "-n", str(SIMULATION_NICENESS), "setpriv", "--pdeathsig", "KILL", "--")
+def launcher(niceness: int) -> tuple[str, ...]:
+    return ("nice", "-n", str(niceness), "setpriv", "--pdeathsig", "KILL", "--")
 
 
 def _sample_input(sample: SampleGeometry, protocol: LoadingProtocol) -> dict:
@@ -120,6 +120,7 @@ class YadeSimulator:
         timeout_s: float = 3600.0,
         script: Path = TRIAXIAL_SCRIPT,
         brazilian_script: Path = BRAZILIAN_SCRIPT,
+        niceness: int = Settings.model_fields["simulation_niceness"].default,
     ):
         self.sample = sample
         self.protocol = protocol
@@ -130,6 +131,7 @@ class YadeSimulator:
         self.packing_cache_dir = Path(packing_cache_dir).resolve()
         self.timeout_s = timeout_s
         self.script = script
+        self.niceness = niceness
         # Shared by every caller: concurrent runs of a calibration stay within the budget.
         self._slots = threading.BoundedSemaphore(max_parallel)
         self._running: set[subprocess.Popen] = set()
@@ -143,7 +145,7 @@ class YadeSimulator:
         """The simulator the worker's settings describe (interpreter, folders, process budget, timeout)."""
         return cls(sample, protocol, yade_python=settings.yade_python, work_dir=settings.work_dir,
                    packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
-                   timeout_s=settings.simulation_timeout_s)
+                   timeout_s=settings.simulation_timeout_s, niceness=settings.simulation_niceness)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
                  replicates: int = 1, brazilian: bool = False,
@@ -227,7 +229,7 @@ class YadeSimulator:
                 if self._terminated:
                     return "not started: the worker is shutting down", None
                 process = subprocess.Popen(
-                    [*LAUNCHER, self.yade_python, str(script), str(input_path), str(output_path)],
+                    [*launcher(self.niceness), self.yade_python, str(script), str(input_path), str(output_path)],
                     stdout=subprocess.PIPE, stderr=log, stdin=subprocess.DEVNULL,
                     env=environment, start_new_session=True,
                 )

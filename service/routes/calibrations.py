@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Query, Request, Response, status
+from fastapi import APIRouter, Header, Path, Query, Request, Response, status
 
 from service import jobs, views
 from service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
@@ -93,21 +93,41 @@ def _get_calibration(session, team, calibration_id: int) -> Calibration:
     return jobs.get_calibration(session, team, calibration_id)
 
 
-@router.get("/{calibration_id}", response_model=CalibrationSummary)
-def get_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
-    return views.summary(_get_calibration(session, team, calibration_id))
+IfNoneMatch = Annotated[str | None, Header(description="an ETag this route gave: 304 with no body while it holds")]
+_CONDITIONAL: dict[int | str, dict[str, Any]] = {304: {"description": "Not modified since the ETag in If-None-Match"}}
 
 
-@router.get("/{calibration_id}/evaluations", response_model=EvaluationPage, summary="Evaluations in order")
+def _not_modified(calibration: Calibration, if_none_match: str | None, response: Response) -> Response | None:
+    """304 when the client's copy is current; otherwise None, with the ETag set on the response to come."""
+    etag = jobs.calibration_etag(calibration)
+    if if_none_match is not None and etag in (tag.strip() for tag in if_none_match.split(",")):
+        return Response(status_code=status.HTTP_304_NOT_MODIFIED, headers={"ETag": etag})
+    response.headers["ETag"] = etag
+    return None
+
+
+@router.get("/{calibration_id}", response_model=CalibrationSummary, responses=_CONDITIONAL,
+            summary="A calibration's status and progress (conditional: ETag / If-None-Match)")
+def get_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep, response: Response,
+                    if_none_match: IfNoneMatch = None) -> CalibrationSummary | Response:
+    calibration = _get_calibration(session, team, calibration_id)
+    return _not_modified(calibration, if_none_match, response) or views.summary(calibration)
+
+
+@router.get("/{calibration_id}/evaluations", response_model=EvaluationPage, responses=_CONDITIONAL,
+            summary="Evaluations in order (conditional: ETag / If-None-Match)")
 def list_evaluations(
     calibration_id: CalibrationId,
     session: SessionDep,
     team: TeamDep,
+    response: Response,
     after: Annotated[int, Query(ge=-1, le=2**31, description="return evaluations with index > after")] = -1,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
-) -> EvaluationPage:
-    _get_calibration(session, team, calibration_id)
-    return jobs.evaluation_page(session, calibration_id, after, limit)
+    if_none_match: IfNoneMatch = None,
+) -> EvaluationPage | Response:
+    calibration = _get_calibration(session, team, calibration_id)
+    return _not_modified(calibration, if_none_match, response) or \
+        jobs.evaluation_page(session, calibration_id, after, limit)
 
 
 @router.get("/{calibration_id}/accepted", response_model=list[AcceptedPointOut], summary="Accepted points in order")
