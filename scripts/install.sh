@@ -4,8 +4,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-# Yade for the simulations; Chromium for the browser test (Python's Playwright drives it).
+# Yade for the simulations; Chromium for the browser test (Python's Playwright drives it); PostgreSQL's
+# server binaries for the tests that run on PostgreSQL too, where the machine has none.
 PACKAGES="yade python3-venv python3-pip chromium"
+if ! command -v pg_ctl >/dev/null 2>&1 && ! ls /usr/lib/postgresql/*/bin/pg_ctl >/dev/null 2>&1; then
+  PACKAGES="$PACKAGES postgresql"
+fi
 MISSING=""
 for package in $PACKAGES; do dpkg -s "$package" >/dev/null 2>&1 || MISSING="$MISSING $package"; done
 if [ -n "$MISSING" ]; then

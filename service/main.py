@@ -5,11 +5,13 @@ from __future__ import annotations
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Response, status
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic.json_schema import models_json_schema
+from sqlalchemy import text
+from sqlalchemy.exc import OperationalError
 
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
@@ -81,9 +83,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
-    @app.get("/health", tags=["service"])
-    def health() -> dict[str, str]:
-        return {"status": "ok"}
+    @app.get("/health", tags=["service"], summary="Up, and the database it uses (503 when that is unreachable)")
+    def health(response: Response) -> dict:
+        engine = app.state.sessions.kw["bind"]
+        database = {"backend": engine.url.get_backend_name(), "url": engine.url.render_as_string(hide_password=True)}
+        try:
+            with engine.connect() as connection:
+                connection.execute(text("SELECT 1"))
+        except OperationalError as error:
+            response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
+            return {"status": "database unreachable", "database": database, "error": str(error.orig)[:300]}
+        return {"status": "ok", "database": database}
 
     @app.get("/parameters", tags=["service"], summary="The microparameters: names, units, Table 3.2 values, bounds")
     def parameters() -> dict:

@@ -30,7 +30,9 @@ def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) 
 
     The team with the fewest jobs running goes first, so that one team's backlog does not starve the others.
     One UPDATE with the choice as a subquery, so two workers can never both win: the loser's statement finds
-    the row no longer claimable.
+    the row no longer claimable. On PostgreSQL the choice skips rows another claim has locked (FOR UPDATE SKIP
+    LOCKED), so that concurrent workers take the next calibration instead of all waiting on the first; SQLite
+    has one writer at a time and no such clause.
     """
     now = utcnow()
     other = aliased(Calibration)
@@ -41,7 +43,7 @@ def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) 
         .correlate(Calibration).scalar_subquery()
     )
     oldest = (select(Calibration.id).where(_claimable(now)).order_by(running_for_team, Calibration.id).limit(1)
-              .scalar_subquery())
+              .with_for_update(skip_locked=True).scalar_subquery())
     with sessions.begin() as session:
         claimed = session.execute(
             update(Calibration)

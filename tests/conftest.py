@@ -12,13 +12,41 @@ from storage.database import (
 )
 from storage.keys import create_key
 from tests.fakes import analytic_curves
+from tests.postgres import PostgresServer
 from worker.simulator import YadeSimulator
 
 
+# Tests of these folders that use a database run on SQLite and on a real PostgreSQL server.
+BOTH_DATABASES_IN = {"storage", "service", "worker"}
+
+
+def pytest_generate_tests(metafunc):
+    if "database_backend" in metafunc.fixturenames:
+        backends = ["sqlite", "postgresql"] if metafunc.definition.path.parent.name in BOTH_DATABASES_IN \
+            else ["sqlite"]
+        metafunc.parametrize("database_backend", backends, indirect=True)
+
+
 @pytest.fixture
-def database_url(tmp_path):
-    url = f"sqlite:///{tmp_path / 'demcal.db'}"
-    create_database_engine(url).dispose()
+def database_backend(request):
+    return request.param
+
+
+@pytest.fixture(scope="session")
+def postgres_server():
+    server = PostgresServer()
+    yield server
+    server.stop()
+
+
+@pytest.fixture
+def database_url(tmp_path, database_backend, request):
+    """A migrated, empty database: a SQLite file under tmp_path, or a fresh database on the session's server."""
+    if database_backend == "postgresql":
+        url = request.getfixturevalue("postgres_server").new_database_url()
+    else:
+        url = f"sqlite:///{tmp_path / 'demcal.db'}"
+        create_database_engine(url).dispose()
     upgrade_database(url)
     return url
 

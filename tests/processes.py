@@ -17,11 +17,13 @@ UNLIMITED_RATES = {f"DEMCAL_RATE_LIMIT_{kind}_PER_MINUTE": "1000000"
                    for kind in ("SUBMISSIONS", "PLOTS", "EVENT_STREAMS")}
 
 
-def service_environment(tmp_path: Path, packing_cache: Path, **overrides: str) -> dict[str, str]:
-    """Settings for processes sharing one migrated SQLite file under tmp_path."""
-    database_url = f"sqlite:///{tmp_path / 'demcal.db'}"
-    create_database_engine(database_url).dispose()
-    upgrade_database(database_url)
+def service_environment(tmp_path: Path, packing_cache: Path, database_url: str | None = None,
+                        **overrides: str) -> dict[str, str]:
+    """Settings for processes sharing one migrated database: `database_url`, or a SQLite file under tmp_path."""
+    if database_url is None:
+        database_url = f"sqlite:///{tmp_path / 'demcal.db'}"
+        create_database_engine(database_url).dispose()
+        upgrade_database(database_url)
     return {
         **os.environ,
         "DEMCAL_DATABASE_URL": database_url,

@@ -345,5 +345,5 @@ def test_the_corpus_has_at_least_200_cases():
 
 
 def test_the_service_is_still_up_and_accepts_a_good_job_after_the_corpus(client):
-    assert client.get("/health").json() == {"status": "ok"}
+    assert client.get("/health").json()["status"] == "ok"
     assert client.post("/calibrations", json=GOOD_REQUEST).status_code == 202

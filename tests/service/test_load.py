@@ -24,8 +24,9 @@ CLIENTS, SECONDS, INTERVAL_S = 100, 20.0, 1.0
 MAX_ROUNDS = 6
 
 
-def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing_cache, synthetic_lab_tests):
-    environment = service_environment(tmp_path, packing_cache, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
+def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing_cache, synthetic_lab_tests,
+                                                              database_url):
+    environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
     key = create_api_key(environment, "load")
     port = free_port()
     api = start("service", environment, tmp_path / "api.log", "--port", str(port))

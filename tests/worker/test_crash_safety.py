@@ -54,8 +54,8 @@ def wait_for(condition, timeout_s, what):
 
 
 def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically(tmp_path, packing_cache,
-                                                                                 synthetic_lab_tests):
-    environment = service_environment(tmp_path, packing_cache, DEMCAL_LEASE_S="3")
+                                                                                 synthetic_lab_tests, database_url):
+    environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_LEASE_S="3")
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
     lab_test, evaluations, killed_during = synthetic_lab_tests[1.0], 5, 2
@@ -86,8 +86,9 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     engine.dispose()
 
 
-def test_two_workers_and_ten_calibrations_each_runs_exactly_once(tmp_path, packing_cache, synthetic_lab_tests):
-    environment = service_environment(tmp_path, packing_cache, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
+def test_two_workers_and_ten_calibrations_each_runs_exactly_once(tmp_path, packing_cache, synthetic_lab_tests,
+                                                                database_url):
+    environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
     ids = [submit(sessions, synthetic_lab_tests[1.0], 1) for _ in range(10)]
