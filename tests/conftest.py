@@ -15,7 +15,6 @@ from tests.fakes import analytic_curves
 from tests.postgres import PostgresServer
 from worker.simulator import YadeSimulator
 
-
 # Tests of these folders that use a database run on SQLite and on a real PostgreSQL server.
 BOTH_DATABASES_IN = {"storage", "service", "worker"}
 
