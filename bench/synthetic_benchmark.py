@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from demcal.parameters import complete_microparameters  # noqa: E402
+from demcal.statuses import FINISHED_JOB_STATUSES  # noqa: E402
 from storage.database import (  # noqa: E402
     create_database_engine,
     create_session_factory,
@@ -151,7 +152,7 @@ def main() -> None:
                     (directory / "results.json").write_text(json.dumps(rows, indent=2))
                 print(" | ".join(f"#{c['id']} {c['status']} {c['evaluations_done']} best {c['best_r2']}"
                                  for c in calibrations), flush=True)
-                if args.report or all(c["status"] in ("succeeded", "failed", "cancelled") for c in calibrations):
+                if args.report or all(c["status"] in FINISHED_JOB_STATUSES for c in calibrations):
                     break
                 time.sleep(30)
     finally:

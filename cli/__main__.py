@@ -29,10 +29,11 @@ from pathlib import Path
 import httpx
 
 from demcal.parameters import MICROPARAMETERS
+from demcal.statuses import FINISHED_JOB_STATUSES
 
 _SHORT_NAMES = {name.rsplit("_", 1)[0] if name.endswith(("_gpa", "_mpa", "_deg")) else name: name
                 for name in MICROPARAMETERS}
-_FINISHED = {"succeeded", "failed", "cancelled"}
+_FINISHED = FINISHED_JOB_STATUSES
 RESULT_FILES = [
     ("export", "calibration.json"),
     ("evaluations.csv", "evaluations.csv"),

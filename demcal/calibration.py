@@ -31,13 +31,13 @@ from demcal.objective import (
 )
 from demcal.optimizer import (
     AcceptedPoint,
-    EvaluationStatus,
     OptimizerResult,
     OptimizerSettings,
     Proposal,
 )
 from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
+from demcal.statuses import EvaluationStatus
 from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design, noise_floor
 
 # What the annealer is told about an evaluation whose simulation failed. Any

@@ -11,18 +11,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import StrEnum
 from typing import Callable, Generator, Protocol, Sequence
 
 import numpy as np
 
-
-class EvaluationStatus(StrEnum):
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-    """The simulation failed: the optimizer is told a penalty value."""
-    STOPPED_EARLY = "stopped_early"
-    """The simulations were stopped once the value was known to be no better than the bound it is told."""
+from demcal.statuses import EvaluationStatus
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from pydantic import BaseModel, ValidationError
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, undefer
 
+from demcal.statuses import FINISHED_JOB_STATUSES, JobStatus
 from service import views
 from service.schemas import (
     CalibrationPage,
@@ -26,7 +27,6 @@ from service.uploads import UploadError, read_multipart
 from storage.models import (
     AcceptedPoint,
     Calibration,
-    CalibrationStatus,
     Evaluation,
     JobKind,
     Team,
@@ -131,7 +131,7 @@ def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max
     """Queued with the request as the worker reads it and, for uploaded files, what was read from each."""
     if lab_files:
         stored_request = {**stored_request, "lab_files": list(lab_files)}
-    job = Calibration(team_id=team.id, kind=kind, status=CalibrationStatus.QUEUED, request=stored_request,
+    job = Calibration(team_id=team.id, kind=kind, status=JobStatus.QUEUED, request=stored_request,
                       max_evaluations=max_evaluations, warnings=list(warnings), runs=[])
     session.add(job)
     session.commit()
@@ -216,7 +216,7 @@ def evaluation_page(session: Session, job_id: int, after: int, limit: int) -> Ev
 
 
 def cancel(session: Session, job: Calibration) -> CalibrationSummary:
-    if job.status in CalibrationStatus.FINISHED:
+    if job.status in FINISHED_JOB_STATUSES:
         raise HTTPException(status.HTTP_409_CONFLICT, f"{job.kind} {job.id} already {job.status}")
     request_cancel(session, job.id)
     session.commit()

@@ -16,6 +16,7 @@ from sqlalchemy.exc import OperationalError
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import Settings, get_settings
+from demcal.statuses import FINISHED_JOB_STATUSES, EvaluationStatus, JobStatus
 from service.ratelimit import RateLimiter
 from service.routes import calibrations, events, exports, lab_files, sensitivities
 from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
@@ -104,6 +105,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 for p in MICROPARAMETERS.values()
             ],
             "optimizer_defaults": OptimizerIn().model_dump(),
+            "job_statuses": {"all": list(JobStatus), "finished": sorted(FINISHED_JOB_STATUSES)},
+            "evaluation_statuses": list(EvaluationStatus),
             "sample_presets": {name: preset.to_dict() for name, preset in SAMPLE_PRESETS.items()},
         }
 

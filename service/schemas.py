@@ -9,7 +9,7 @@ from typing import Literal, get_args
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from demcal.calibration import MIN_CURVE_POINTS
-from demcal.optimizer import EvaluationStatus, OptimizerSettings
+from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import (
@@ -20,6 +20,7 @@ from demcal.presets import (
     LoadingProtocol,
     SampleGeometry,
 )
+from demcal.statuses import EvaluationStatus, JobStatus
 from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
 from demcal.uncertainty import DEFAULT_METHOD as DEFAULT_UNCERTAINTY_METHOD
 from demcal.uncertainty import METHODS as UNCERTAINTY_METHODS
@@ -488,7 +489,7 @@ class SensitivityRequest(StrictModel):
         return stored
 
 
-Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+Status = JobStatus
 
 
 class LabFileReport(BaseModel):

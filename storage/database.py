@@ -17,6 +17,10 @@ MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
 UPGRADE_COMMAND = "demcal-admin upgrade"
 
 
+API_THREADS = 40
+"""The threads FastAPI runs synchronous routes and dependencies in (AnyIO's default limiter)."""
+
+
 class SchemaOutdated(RuntimeError):
     pass
 
@@ -24,7 +28,11 @@ class SchemaOutdated(RuntimeError):
 def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000) -> Engine:
     url = make_url(database_url)
     if url.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True)
+        # A pool at least as large as the API's thread pool (AnyIO's 40): a request's session is opened by its
+        # dependency in one worker thread and used by its route in another, so with fewer connections than
+        # threads, threads waiting for a connection starve the requests that hold one (measured: 100 pollers
+        # timed out after 30 s with SQLAlchemy's default 5 + 10).
+        return create_engine(url, pool_pre_ping=True, pool_size=API_THREADS, max_overflow=20)
     if url.database and url.database != ":memory:":
         Path(url.database).parent.mkdir(parents=True, exist_ok=True)
     # No pool: a SQLite connection costs well under a millisecond, and a

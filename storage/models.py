@@ -17,6 +17,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, deferred, mapped_column
 
+from demcal.statuses import JobStatus
+
 
 def utcnow() -> datetime:
     """Naive UTC, the form SQLite hands back."""
@@ -25,15 +27,6 @@ def utcnow() -> datetime:
 
 class Base(DeclarativeBase):
     pass
-
-
-class CalibrationStatus:
-    QUEUED = "queued"
-    RUNNING = "running"
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
-    CANCELLED = "cancelled"
-    FINISHED = (SUCCEEDED, FAILED, CANCELLED)
 
 
 class Team(Base):
@@ -72,7 +65,7 @@ class Calibration(Base):
                                                 index=True)
     """NULL only for calibrations submitted before teams existed (migration 0002): no key sees them."""
     kind: Mapped[str] = mapped_column(String(16), default=JobKind.CALIBRATION)
-    status: Mapped[str] = mapped_column(String(16), index=True, default=CalibrationStatus.QUEUED)
+    status: Mapped[str] = mapped_column(String(16), index=True, default=JobStatus.QUEUED)
     status_reason: Mapped[str | None] = mapped_column(Text)
     request: Mapped[dict] = deferred(mapped_column(JSON))
     """Loaded when read: it holds the lab curves, which a status poll or an authorisation check does not need."""

@@ -8,10 +8,10 @@ from typing import cast
 from sqlalchemy import CursorResult, and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
+from demcal.statuses import JobStatus
 from storage.models import (
     AcceptedPoint,
     Calibration,
-    CalibrationStatus,
     Evaluation,
     utcnow,
 )
@@ -20,8 +20,8 @@ from storage.models import (
 def _claimable(now):
     # A running calibration whose lease has lapsed lost its worker.
     return or_(
-        Calibration.status == CalibrationStatus.QUEUED,
-        and_(Calibration.status == CalibrationStatus.RUNNING, Calibration.lease_expires_at < now),
+        Calibration.status == JobStatus.QUEUED,
+        and_(Calibration.status == JobStatus.RUNNING, Calibration.lease_expires_at < now),
     )
 
 
@@ -38,7 +38,7 @@ def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) 
     other = aliased(Calibration)
     running_for_team = (
         select(func.count(other.id))
-        .where(other.team_id == Calibration.team_id, other.status == CalibrationStatus.RUNNING,
+        .where(other.team_id == Calibration.team_id, other.status == JobStatus.RUNNING,
                other.lease_expires_at >= now)
         .correlate(Calibration).scalar_subquery()
     )
@@ -49,7 +49,7 @@ def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) 
             update(Calibration)
             .where(Calibration.id == oldest, _claimable(now), Calibration.cancel_requested.is_(False))
             .values(
-                status=CalibrationStatus.RUNNING,
+                status=JobStatus.RUNNING,
                 worker_id=worker_id,
                 lease_expires_at=now + timedelta(seconds=lease_s),
             )
@@ -72,7 +72,7 @@ def renew_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id:
             .where(
                 Calibration.id == calibration_id,
                 Calibration.worker_id == worker_id,
-                Calibration.status == CalibrationStatus.RUNNING,
+                Calibration.status == JobStatus.RUNNING,
             )
             .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
         )
@@ -85,7 +85,7 @@ def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_i
         session.execute(
             update(Calibration)
             .where(Calibration.id == calibration_id, Calibration.worker_id == worker_id,
-                   Calibration.status == CalibrationStatus.RUNNING)
+                   Calibration.status == JobStatus.RUNNING)
             .values(worker_id=None, lease_expires_at=utcnow())
         )
 
@@ -191,7 +191,7 @@ def active_jobs(session: Session, team_id: int) -> int:
     """The team's queued and running jobs."""
     return session.scalar(select(func.count(Calibration.id)).where(
         Calibration.team_id == team_id,
-        Calibration.status.in_((CalibrationStatus.QUEUED, CalibrationStatus.RUNNING)))) or 0
+        Calibration.status.in_((JobStatus.QUEUED, JobStatus.RUNNING)))) or 0
 
 
 def request_cancel(session: Session, calibration_id: int) -> None:
@@ -202,12 +202,12 @@ def request_cancel(session: Session, calibration_id: int) -> None:
     """
     session.execute(
         update(Calibration)
-        .where(Calibration.id == calibration_id, Calibration.status == CalibrationStatus.QUEUED)
-        .values(status=CalibrationStatus.CANCELLED, status_reason="cancelled before it started",
+        .where(Calibration.id == calibration_id, Calibration.status == JobStatus.QUEUED)
+        .values(status=JobStatus.CANCELLED, status_reason="cancelled before it started",
                 finished_at=utcnow(), cancel_requested=True)
     )
     session.execute(
         update(Calibration)
-        .where(Calibration.id == calibration_id, Calibration.status == CalibrationStatus.RUNNING)
+        .where(Calibration.id == calibration_id, Calibration.status == JobStatus.RUNNING)
         .values(cancel_requested=True)
     )

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import math
+import ssl
 import time
 
 import httpx
@@ -16,24 +18,34 @@ async def poll(url: str, headers: dict, paths: list[str], clients: int, seconds:
     latencies: list[float] = []
     failures: list[str] = []
     not_modified = 0
-    deadline = time.monotonic() + seconds
+    # One TLS context for all: making one reads the CA bundle (~0.1 s, so 10 s for 100 clients, more on a loaded
+    # machine); and the clock starts once every client exists.
+    context = ssl.create_default_context()
+    deadline = math.inf
+    ready = 0
+    all_ready = asyncio.Event()
 
     async def client_loop(number: int) -> None:
-        nonlocal not_modified
+        nonlocal not_modified, ready, deadline
         tags: dict[str, str] = {}
-        async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30.0) as client:
+        async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30.0, verify=context) as client:
+            ready += 1
+            if ready == clients:
+                deadline = time.monotonic() + seconds
+                all_ready.set()
+            await all_ready.wait()
             i = number
             await asyncio.sleep(interval_s * number / clients)
             while time.monotonic() < deadline:
                 path = paths[i % len(paths)]
                 i += 1
-                started = time.monotonic()
+                sent = time.monotonic()
                 try:
                     response = await client.get(path, headers={"If-None-Match": tags[path]} if path in tags else None)
                 except httpx.HTTPError as error:
                     failures.append(f"{path}: {type(error).__name__}: {error}")
                     continue
-                latencies.append(time.monotonic() - started)
+                latencies.append(time.monotonic() - sent)
                 if conditional and "ETag" in response.headers:
                     tags[path] = response.headers["ETag"]
                 not_modified += response.status_code == 304

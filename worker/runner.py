@@ -26,14 +26,14 @@ from demcal.calibration import (
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.objective import LabTestWeights, ObjectiveSettings
 from demcal.optimizer import AcceptedPoint as AcceptedPointRecord
-from demcal.optimizer import EvaluationStatus, OptimizerSettings
+from demcal.optimizer import OptimizerSettings
 from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.statuses import EvaluationStatus, JobStatus
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
 from storage import queue
 from storage.models import (
     AcceptedPoint,
     Calibration,
-    CalibrationStatus,
     Evaluation,
     JobKind,
 )
@@ -367,14 +367,14 @@ def run_calibration(
     if SHUTDOWN in reasons or LEASE_LOST in reasons:
         if LEASE_LOST not in reasons:
             queue.release_lease(sessions, calibration_id, worker_id)
-        return CalibrationStatus.RUNNING
+        return JobStatus.RUNNING
     if CANCELLED in reasons:
-        status, reason = CalibrationStatus.CANCELLED, "cancelled by request"
+        status, reason = JobStatus.CANCELLED, "cancelled by request"
     elif any(r in _SUCCESS_REASONS for r in reasons):
-        status = CalibrationStatus.SUCCEEDED
+        status = JobStatus.SUCCEEDED
         reason = "; ".join(sorted({_SUCCESS_REASONS.get(r, r) for r in reasons}))
     else:
-        status, reason = CalibrationStatus.FAILED, "; ".join(sorted(set(reasons)))
+        status, reason = JobStatus.FAILED, "; ".join(sorted(set(reasons)))
     uncertainty = calibration_uncertainty(sessions, calibration_id, job)
     queue.finish(sessions, calibration_id, status, reason, uncertainty.to_dict())
     log.info("calibration %s %s: %s", calibration_id, status, reason)
@@ -445,15 +445,15 @@ def run_sensitivity_job(
         reason = SHUTDOWN
     except Exception as error:
         log.exception("sensitivity %s failed", job_id)
-        queue.finish(sessions, job_id, CalibrationStatus.FAILED, f"{type(error).__name__}: {error}")
-        return CalibrationStatus.FAILED
+        queue.finish(sessions, job_id, JobStatus.FAILED, f"{type(error).__name__}: {error}")
+        return JobStatus.FAILED
     finally:
         lease.stop()
     if reason == SHUTDOWN:
         if not lease.lost.is_set():
             queue.release_lease(sessions, job_id, worker_id)
-        return CalibrationStatus.RUNNING
-    status = CalibrationStatus.CANCELLED if reason == CANCELLED else CalibrationStatus.SUCCEEDED
+        return JobStatus.RUNNING
+    status = JobStatus.CANCELLED if reason == CANCELLED else JobStatus.SUCCEEDED
     queue.finish(sessions, job_id, status, "cancelled by request" if reason == CANCELLED else
                  f"all {len(points)} points evaluated")
     return status

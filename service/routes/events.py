@@ -10,10 +10,11 @@ from fastapi import APIRouter, Header, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 
+from demcal.statuses import FINISHED_JOB_STATUSES
 from service import jobs, views
 from service.deps import SessionDep, TeamDep, rate_limit
 from service.routes.calibrations import CalibrationId
-from storage.models import Calibration, CalibrationStatus
+from storage.models import Calibration
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 POLL_S = 1.0
@@ -59,7 +60,7 @@ async def calibration_events(
             if changed != last_progress:
                 last_progress = changed
                 yield f"event: progress\ndata: {json.dumps(progress)}\n\n"
-            if progress["status"] in CalibrationStatus.FINISHED and not evaluations:
+            if progress["status"] in FINISHED_JOB_STATUSES and not evaluations:
                 yield "event: end\ndata: {}\n\n"
                 return
             if evaluations or quiet_s >= HEARTBEAT_S:

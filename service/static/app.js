@@ -2,7 +2,8 @@
 "use strict";
 
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"];
-const FINISHED = ["succeeded", "failed", "cancelled"];
+// The job statuses that are final, as the API names them (GET /parameters), read before the first view.
+let FINISHED = [];
 let currentEvents = null;
 
 // ---------------------------------------------------------------- API access
@@ -288,4 +289,4 @@ keyInput.value = apiKey();
 keyInput.addEventListener("change", () => { setApiKey(keyInput.value.trim()); route(); });
 if (apiKey()) setApiKey(apiKey());
 window.addEventListener("hashchange", route);
-route();
+fetch("/parameters").then(r => r.json()).then(meta => { FINISHED = meta.job_statuses.finished; }).finally(route);

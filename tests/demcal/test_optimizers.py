@@ -3,9 +3,10 @@
 import pytest
 
 from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
-from demcal.optimizer import EvaluationStatus, OptimizerSettings
+from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS, create_optimizer
 from demcal.parameters import complete_microparameters
+from demcal.statuses import EvaluationStatus
 from tests.fakes import FakeSimulator, lab_tests
 
 TRUTH = complete_microparameters({})

@@ -3,7 +3,8 @@ from datetime import timedelta
 
 from sqlalchemy import select, update
 
-from storage.models import Calibration, CalibrationStatus, Team, utcnow
+from demcal.statuses import JobStatus
+from storage.models import Calibration, Team, utcnow
 from storage.queue import claim_next, release_lease, renew_lease
 
 
@@ -32,7 +33,7 @@ def test_concurrent_claims_take_each_calibration_exactly_once(sessions):
     assert taken == list(range(1, 41))
     with sessions() as session:
         rows = session.scalars(select(Calibration)).all()
-    assert all(r.status == CalibrationStatus.RUNNING and r.started_at is not None for r in rows)
+    assert all(r.status == JobStatus.RUNNING and r.started_at is not None for r in rows)
     assert all(r.id in claims[r.worker_id] for r in rows)
 
 
