@@ -196,7 +196,9 @@ async function calibrationView(id) {
     const row = evaluationsBody.insertRow(0);
     cell(row, e.index); cell(row, e.run);
     cell(row, Object.entries(e.parameters).map(([k, v]) => `${k} ${v.toPrecision(4)}`).join(", "));
-    cell(row, fmt(e.r2)); cell(row, e.status).className = `status-${e.status}`;
+    // An evaluation stopped early has no R2, only what it certainly is at least.
+    cell(row, e.r2_lower_bound !== null && e.r2 === null ? `≥ ${fmt(e.r2_lower_bound)}` : fmt(e.r2));
+    cell(row, e.status).className = `status-${e.status}`;
     cell(row, e.tests.map(t => t.diagnostics.bonds_created ? `${(100 * t.diagnostics.bonds_at_loading_start / t.diagnostics.bonds_created).toFixed(0)} %` : "—").join(" / "));
     cell(row, e.duration_s.toFixed(1));
   };
@@ -204,7 +206,9 @@ async function calibrationView(id) {
     const line = view.querySelector("#status-line");
     line.className = `status-${summary.status}`;
     const left = summary.estimated_time_left_s ? `, ≤ ${(summary.estimated_time_left_s / 60).toFixed(0)} min left` : "";
-    line.textContent = `${summary.status}${summary.status_reason ? ` (${summary.status_reason})` : ""}: ${summary.evaluations_done} / ${summary.max_evaluations} evaluations, best R2 ${fmt(summary.best_r2)}${left}` +
+    line.textContent = `${summary.status}${summary.status_reason ? ` (${summary.status_reason})` : ""}: ${summary.evaluations_done} / ${summary.max_evaluations} evaluations` +
+      (summary.stopped_early_evaluations ? ` (${summary.stopped_early_evaluations} stopped early)` : "") +
+      `, best R2 ${fmt(summary.best_r2)}, simulations ${(summary.simulation_cpu_seconds / 60).toFixed(1)} CPU min${left}` +
       (summary.warnings.length ? ` — ${summary.warnings.join("; ")}` : "");
     view.querySelector("#cancel").disabled = FINISHED.includes(summary.status);
     if (FINISHED.includes(summary.status) && summary.best_r2 !== null && !view.querySelector("#noise-floor-result").textContent)
