@@ -28,6 +28,11 @@ def test_gsa_chain_and_temperature_move_into_the_optimizer_fields_and_back(tmp_p
             "objective, parameters, created_at) VALUES (1, 1, 0, 0, 0, 3, 1.25, 0.5, '{}', '2026-01-01')"))
     command.upgrade(config, "head")
     with engine.connect() as connection:
+        # 0007: an evaluation stored before early stopping ran to its end; its CPU was not measured.
+        assert connection.execute(sa.text("SELECT objective_lower_bound, cpu_seconds FROM evaluations")).one() == \
+            (None, None)
+        assert connection.execute(sa.text(
+            "SELECT stopped_early_evaluations, simulation_cpu_seconds FROM calibrations")).one() == (0, 0.0)
         for table in ("evaluations", "accepted_points"):
             (fields,) = connection.execute(sa.text(f"SELECT optimizer_fields FROM {table}")).one()
             assert json.loads(fields) == {"chain": 3, "temperature": 1.25}
