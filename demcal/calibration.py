@@ -97,6 +97,11 @@ partial outcomes, marked `stopped_early`. A simulator may ignore it."""
 StopEarly = Callable[[list[SimulationOutcome]], bool]
 
 
+class SimulatorUnavailable(RuntimeError):
+    """What a simulator raises when it cannot run simulations now (its cluster is gone): not a failed simulation,
+    so nothing is recorded and the calibration is left to be resumed."""
+
+
 @dataclass(frozen=True)
 class EvaluationRecord:
     index: int

@@ -25,6 +25,9 @@ class Settings(BaseSettings):
     yade_python: str = "/usr/bin/python3"
     """Debian's interpreter, which imports Yade as a module (no open ports)."""
     poll_interval_s: float = 1.0
+    dask_scheduler: str | None = None
+    """`tcp://HOST:PORT` of a Dask scheduler: every simulation becomes a task of its cluster (worker/dask_simulator.py).
+    Unset, simulations are local subprocesses."""
     simulation_niceness: int = 10
     """The `nice` increment of every Yade process: the API and the worker's own threads keep the CPU they need while
     simulations take the rest (0 runs them at the API's priority)."""

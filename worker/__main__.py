@@ -14,7 +14,9 @@ import signal
 import socket
 import sys
 import threading
+from typing import TYPE_CHECKING
 
+from demcal.calibration import SimulatorUnavailable
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from storage.database import (
@@ -26,6 +28,9 @@ from storage.database import (
 from storage.queue import claim_next
 from worker.runner import run_job
 from worker.simulator import YadeSimulator
+
+if TYPE_CHECKING:
+    from worker.dask_simulator import DaskSimulator
 
 log = logging.getLogger("demcal.worker")
 
@@ -44,10 +49,28 @@ def main(argv: list[str] | None = None) -> None:
     sessions = create_session_factory(engine)
     worker_id = f"{socket.gethostname()}:{os.getpid()}"
     shutdown = threading.Event()
-    simulators: list[YadeSimulator] = []
+    simulators: list[YadeSimulator | DaskSimulator] = []
+    dask_client = None
+    if settings.dask_scheduler:
+        from worker.dask_simulator import connect  # distributed is needed only with a scheduler
 
-    def make_simulator(sample: SampleGeometry, loading: LoadingProtocol) -> YadeSimulator:
-        simulator = YadeSimulator.from_settings(sample, settings, loading)
+        try:
+            dask_client = connect(settings.dask_scheduler)
+        except SimulatorUnavailable as error:
+            sys.exit(f"demcal-worker: {error}")
+        log.info("executor: Dask scheduler %s (%d workers)", settings.dask_scheduler,
+                 len(dask_client.scheduler_info()["workers"]))
+    else:
+        log.info("executor: local Yade processes, %d at once", settings.max_parallel_simulations)
+
+    def make_simulator(sample: SampleGeometry, loading: LoadingProtocol) -> YadeSimulator | DaskSimulator:
+        simulator: YadeSimulator | DaskSimulator
+        if dask_client is not None:
+            from worker.dask_simulator import DaskSimulator
+
+            simulator = DaskSimulator(sample, loading, settings.dask_scheduler or "", client=dask_client)
+        else:
+            simulator = YadeSimulator.from_settings(sample, settings, loading)
         simulators[:] = [simulator]
         return simulator
 
@@ -70,6 +93,8 @@ def main(argv: list[str] | None = None) -> None:
         log.info("claimed calibration %s", calibration_id)
         run_job(sessions, calibration_id, worker_id, make_simulator, settings.lease_s, shutdown)
     engine.dispose()
+    if dask_client is not None:
+        dask_client.close()
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from demcal.calibration import (
     ReplayDiverged,
     SimulationOutcome,
     Simulator,
+    SimulatorUnavailable,
     StoredEvaluation,
     calibrate,
 )
@@ -342,6 +343,11 @@ def run_calibration(
             if reason in _SUCCESS_REASONS and result.best_objective >= FAILED_EVALUATION_OBJECTIVE:
                 reason = f"{_SUCCESS_REASONS[reason]}, but no evaluation succeeded"
         except _Abandon:
+            reason = SHUTDOWN
+        except SimulatorUnavailable as error:
+            # Not the calibration's fault: give it back for a worker whose simulations can run, and stop this one.
+            log.error("calibration %s run %d: %s; giving the calibration back", calibration_id, run, error)
+            shutdown.set()
             reason = SHUTDOWN
         except ReplayDiverged as error:
             reason = f"could not resume: {error}"

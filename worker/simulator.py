@@ -140,10 +140,12 @@ class YadeSimulator:
 
     @classmethod
     def from_settings(
-        cls, sample: SampleGeometry, settings: Settings, protocol: LoadingProtocol = LoadingProtocol()
+        cls, sample: SampleGeometry, settings: Settings, protocol: LoadingProtocol = LoadingProtocol(),
+        brazilian_protocol: BrazilianProtocol = BrazilianProtocol(),
     ) -> "YadeSimulator":
         """The simulator the worker's settings describe (interpreter, folders, process budget, timeout)."""
-        return cls(sample, protocol, yade_python=settings.yade_python, work_dir=settings.work_dir,
+        return cls(sample, protocol, brazilian_protocol=brazilian_protocol, yade_python=settings.yade_python,
+                   work_dir=settings.work_dir,
                    packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
                    timeout_s=settings.simulation_timeout_s, niceness=settings.simulation_niceness)
 

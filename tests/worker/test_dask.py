@@ -1,0 +1,105 @@
+"""Simulations on a real Dask cluster: a scheduler and two single-threaded workers on loopback, sharing no disk."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demcal.parameters import complete_microparameters
+from demcal.presets import SAMPLE_PRESETS
+from tests.processes import free_port, yade_processes_under
+from worker.simulator import YadeSimulator
+
+pytestmark = pytest.mark.yade
+distributed = pytest.importorskip("distributed")
+DASK = str(Path(sys.executable).with_name("dask"))
+TABLE_3_2 = complete_microparameters({})
+
+
+def wait_for(condition, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.1)
+
+
+@pytest.fixture
+def cluster(tmp_path, packing_cache):
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    logs = []
+
+    def launch(name, *arguments, **environment):
+        log = open(tmp_path / f"{name}.log", "wb")
+        logs.append(log)
+        return subprocess.Popen([DASK, *arguments], stdout=log, stderr=subprocess.STDOUT,
+                                env={**os.environ, **environment})
+
+    scheduler = launch("scheduler", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+    workers = {}
+    for name in ("a", "b"):
+        # Each worker its own folders: nothing is shared on disk with the demcal side or the other worker.
+        workers[name] = launch(f"worker-{name}", "worker", address, "--nthreads", "1", "--no-nanny",
+                               "--no-dashboard", "--host", "127.0.0.1", "--name", name,
+                               DEMCAL_WORK_DIR=str(tmp_path / name / "work"),
+                               DEMCAL_PACKING_CACHE_DIR=str(tmp_path / name / "packings"))
+    client = distributed.Client(address, timeout=30, set_as_default=False)
+    client.wait_for_workers(2, timeout=60)
+    yield address, client, workers
+    client.close()
+    for process in [*workers.values(), scheduler]:
+        if process.poll() is None:
+            process.terminate()
+            process.wait(timeout=30)
+    for log in logs:
+        log.close()
+
+
+def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, tmp_path, packing_cache):
+    from worker.dask_simulator import DaskSimulator
+
+    address, client, _ = cluster
+    sample = SAMPLE_PRESETS["tiny"]
+    outcomes = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)(TABLE_3_2, [1.0, 5.0])
+    assert [o.failure for o in outcomes] == [None, None]
+    # Both workers packed the sample themselves, in their own folders: the tasks ran there.
+    assert all(list((tmp_path / name / "packings").glob("packing-*.json")) for name in ("a", "b"))
+    local = YadeSimulator(sample, work_dir=packing_cache / "work", packing_cache_dir=packing_cache)(TABLE_3_2, [1.0])
+    assert np.array_equal(outcomes[0].curves.deviatoric_stress_mpa, local[0].curves.deviatoric_stress_mpa)
+
+
+def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster, tmp_path):
+    from worker.dask_simulator import DaskSimulator
+
+    address, client, workers = cluster
+    sample = SAMPLE_PRESETS["tiny"]
+    simulator = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)
+    result = {}
+    call = threading.Thread(target=lambda: result.update(outcomes=simulator(TABLE_3_2, [1.0, 5.0])))
+    call.start()
+    wait_for(lambda: yade_processes_under(tmp_path / "a" / "work"), 120, "worker a to start a simulation")
+    os.kill(workers["a"].pid, signal.SIGKILL)
+    workers["a"].wait()
+    # Its Yade dies with it (PR_SET_PDEATHSIG), and the scheduler gives the task to worker b.
+    wait_for(lambda: not yade_processes_under(tmp_path / "a" / "work"), 30, "worker a's Yade to die")
+    call.join(timeout=600)
+    assert [o.failure for o in result["outcomes"]] == [None, None]
+    assert [o.confining_pressure_mpa for o in result["outcomes"]] == [1.0, 5.0]
+
+
+def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path):
+    from tests.processes import service_environment
+
+    environment = service_environment(tmp_path, tmp_path / "packings")
+    wrong = f"tcp://127.0.0.1:{free_port()}"
+    done = subprocess.run([sys.executable, "-m", "worker", "--once"], capture_output=True, text=True, timeout=120,
+                          env={**environment, "DEMCAL_DASK_SCHEDULER": wrong})
+    assert done.returncode != 0 and wrong in done.stderr and "DEMCAL_DASK_SCHEDULER" in done.stderr

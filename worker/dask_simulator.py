@@ -1,0 +1,117 @@
+"""Simulations as Dask tasks: each test × replicate of an evaluation runs on a Dask worker.
+
+With `DEMCAL_DASK_SCHEDULER=tcp://HOST:PORT` the demcal worker hands every
+simulation of an evaluation to that scheduler; without it, simulations stay
+local subprocesses (`worker.simulator.YadeSimulator`). A Dask worker runs the
+same `YadeSimulator` with its own machine's settings (its `DEMCAL_WORK_DIR`,
+`DEMCAL_PACKING_CACHE_DIR`, Yade interpreter, niceness): nothing is shared on
+disk with the demcal worker, and each packing is built once per machine under
+the key of its geometry and seed (`yade_scripts/triaxial.py`'s content-addressed
+cache), so every machine builds the same packing.
+
+- A Dask worker that dies during a simulation: the scheduler runs the task again
+  elsewhere (Dask's `allowed-failures`), and the evaluation completes.
+- The scheduler lost: the call raises `SimulatorUnavailable`, the calibration
+  ends its run with that reason and gives its lease back, and a later worker
+  resumes it by replay.
+- Shutdown or cancel: `terminate_all` sets a Dask `Event` that every task of the
+  call watches; a task that sees it kills its Yade process.
+
+Early stopping needs each simulation's stream in the demcal worker, which Dask
+does not carry here: a `DaskSimulator` ignores `stop_early`, and its evaluations
+run to their end.
+"""
+
+from __future__ import annotations
+
+import threading
+import uuid
+from dataclasses import asdict
+from typing import Mapping, Sequence
+
+from distributed import Client, Event
+
+from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly
+from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
+from demcal.settings import get_settings
+from worker.simulator import YadeSimulator
+
+CONNECT_TIMEOUT_S = 10.0
+STOP_POLL_S = 1.0
+
+
+def simulate_on_dask_worker(microparameters: dict[str, float], confining_pressure_mpa: float | None, replicate: int,
+                            sample: dict, protocol: dict, brazilian_protocol: dict,
+                            stop_event: str) -> SimulationOutcome:
+    """A Dask task: one test on this machine, with this machine's settings; killed when `stop_event` is set."""
+    settings = get_settings()
+    simulator = YadeSimulator.from_settings(SampleGeometry(**sample), settings, LoadingProtocol(**protocol),
+                                            BrazilianProtocol(**brazilian_protocol))
+    done = threading.Event()
+
+    def watch() -> None:
+        event = Event(stop_event)
+        while not done.is_set():
+            if event.wait(STOP_POLL_S):
+                simulator.terminate_all()
+                return
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        return simulator.run_test(microparameters, confining_pressure_mpa, replicate)
+    finally:
+        done.set()
+
+
+class DaskSimulator:
+    """A `demcal.calibration.Simulator` whose runs are tasks of a Dask cluster."""
+
+    def __init__(self, sample: SampleGeometry, protocol: LoadingProtocol, scheduler_address: str,
+                 brazilian_protocol: BrazilianProtocol = BrazilianProtocol(), client: Client | None = None):
+        self.sample, self.protocol, self.brazilian_protocol = sample, protocol, brazilian_protocol
+        self.scheduler_address = scheduler_address
+        self.client = client or connect(scheduler_address)
+        self._stop_events: set[str] = set()
+        self._lock = threading.Lock()
+
+    def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
+                 replicates: int = 1, brazilian: bool = False,
+                 stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
+        runs: list[tuple[float | None, int]] = [
+            (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
+        runs += [(None, replicate) for replicate in range(replicates) if brazilian]
+        stop_event = f"demcal-stop-{uuid.uuid4().hex}"
+        with self._lock:
+            self._stop_events.add(stop_event)
+        try:
+            futures = [self.client.submit(simulate_on_dask_worker, dict(microparameters), pressure, replicate,
+                                          asdict(self.sample), asdict(self.protocol), asdict(self.brazilian_protocol),
+                                          stop_event, pure=False, key=f"simulation-{uuid.uuid4().hex}")
+                       for pressure, replicate in runs]
+            try:
+                return list(self.client.gather(futures))
+            except (OSError, TimeoutError) as error:
+                raise SimulatorUnavailable(f"Dask scheduler {self.scheduler_address} lost: {error}") from error
+        finally:
+            with self._lock:
+                self._stop_events.discard(stop_event)
+
+    def terminate_all(self) -> None:
+        """Kill every simulation in flight (worker shutdown)."""
+        with self._lock:
+            events = list(self._stop_events)
+        for name in events:
+            try:
+                Event(name, client=self.client).set()
+            except (OSError, TimeoutError):
+                pass  # the scheduler is gone: so are the tasks it would reach
+
+
+def connect(scheduler_address: str) -> Client:
+    """A client of the scheduler, or an error that names the address."""
+    try:
+        return Client(scheduler_address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+    except (OSError, TimeoutError) as error:
+        raise SimulatorUnavailable(f"cannot reach the Dask scheduler at {scheduler_address} "
+                                   f"(DEMCAL_DASK_SCHEDULER): {error}") from error
