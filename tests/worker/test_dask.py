@@ -10,7 +10,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from demcal.parameters import complete_microparameters
@@ -31,8 +30,10 @@ def wait_for(condition, timeout_s, what):
         time.sleep(0.1)
 
 
-@pytest.fixture
-def cluster(tmp_path, packing_cache):
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """For the whole module, so that each worker packs the sample once; the test that kills a worker comes last."""
+    tmp_path = tmp_path_factory.mktemp("dask")
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     logs = []
@@ -53,7 +54,7 @@ def cluster(tmp_path, packing_cache):
                                DEMCAL_PACKING_CACHE_DIR=str(tmp_path / name / "packings"))
     client = distributed.Client(address, timeout=30, set_as_default=False)
     client.wait_for_workers(2, timeout=60)
-    yield address, client, workers
+    yield address, client, workers, tmp_path
     client.close()
     for process in [*workers.values(), scheduler]:
         if process.poll() is None:
@@ -63,23 +64,33 @@ def cluster(tmp_path, packing_cache):
         log.close()
 
 
-def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, tmp_path, packing_cache):
+def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synthetic_lab_tests):
     from worker.dask_simulator import DaskSimulator
 
-    address, client, _ = cluster
+    address, client, _, tmp_path = cluster
     sample = SAMPLE_PRESETS["tiny"]
     outcomes = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)(TABLE_3_2, [1.0, 5.0])
     assert [o.failure for o in outcomes] == [None, None]
     # Both workers packed the sample themselves, in their own folders: the tasks ran there.
     assert all(list((tmp_path / name / "packings").glob("packing-*.json")) for name in ("a", "b"))
-    local = YadeSimulator(sample, work_dir=packing_cache / "work", packing_cache_dir=packing_cache)(TABLE_3_2, [1.0])
-    assert np.array_equal(outcomes[0].curves.deviatoric_stress_mpa, local[0].curves.deviatoric_stress_mpa)
+    # The same curve as the same run made locally (the session's Table 3.2 run at 1 MPa).
+    assert outcomes[0].curves.deviatoric_stress_mpa.tolist() == synthetic_lab_tests[1.0]["deviatoric_stress_mpa"]
 
 
-def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster, tmp_path):
+def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path):
+    from tests.processes import service_environment
+
+    environment = service_environment(tmp_path, tmp_path / "packings")
+    wrong = f"tcp://127.0.0.1:{free_port()}"
+    done = subprocess.run([sys.executable, "-m", "worker", "--once"], capture_output=True, text=True, timeout=120,
+                          env={**environment, "DEMCAL_DASK_SCHEDULER": wrong})
+    assert done.returncode != 0 and wrong in done.stderr and "DEMCAL_DASK_SCHEDULER" in done.stderr
+
+
+def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster):
     from worker.dask_simulator import DaskSimulator
 
-    address, client, workers = cluster
+    address, client, workers, tmp_path = cluster
     sample = SAMPLE_PRESETS["tiny"]
     simulator = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)
     result = {}
@@ -93,13 +104,3 @@ def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster, tmp
     call.join(timeout=600)
     assert [o.failure for o in result["outcomes"]] == [None, None]
     assert [o.confining_pressure_mpa for o in result["outcomes"]] == [1.0, 5.0]
-
-
-def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path):
-    from tests.processes import service_environment
-
-    environment = service_environment(tmp_path, tmp_path / "packings")
-    wrong = f"tcp://127.0.0.1:{free_port()}"
-    done = subprocess.run([sys.executable, "-m", "worker", "--once"], capture_output=True, text=True, timeout=120,
-                          env={**environment, "DEMCAL_DASK_SCHEDULER": wrong})
-    assert done.returncode != 0 and wrong in done.stderr and "DEMCAL_DASK_SCHEDULER" in done.stderr
