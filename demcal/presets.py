@@ -20,7 +20,8 @@ class SampleGeometry:
     def estimated_spheres(self) -> int:
         """How many spheres the packing holds: solid fraction 0.57 in a walled box, as the Yade script packs."""
         smallest, largest = self.mean_radius_mm * (1 - self.radius_fuzz), self.mean_radius_mm * (1 + self.radius_fuzz)
-        mean_cube = (largest**4 - smallest**4) / (4 * (largest - smallest)) if self.radius_fuzz else smallest**3
+        # A fuzz too small to separate the two radii in floating point (schemathesis sent 1e-308) is no fuzz.
+        mean_cube = (largest**4 - smallest**4) / (4 * (largest - smallest)) if largest > smallest else smallest**3
         return round(0.57 * self.width_mm**2 * self.height_mm / (4.0 / 3.0 * math.pi * mean_cube))
 
     def to_dict(self) -> dict:

@@ -127,6 +127,8 @@ FIELD_CASES = [
     (("sample",), {"width_mm": 1, "height_mm": 2, "mean_radius_mm": 0.8}, "at least 4 largest sphere radii"),
     (("sample",), {"width_mm": -10, "height_mm": 20, "mean_radius_mm": 0.8}, "greater than 0"),
     (("sample",), {"preset": "tiny", "radius_fuzz": 1.0}, "less than 1"),
+    # A fuzz below what separates two radii in floating point (found by schemathesis: a division by zero).
+    (("sample",), {"width_mm": 50, "height_mm": 100, "mean_radius_mm": 10, "radius_fuzz": 1e-308}, "spheres"),
     (("name",), "x" * 10_000, "at most 200 characters"),
     (("name",), 42, "valid string"),
     (("priority",), "high", "Extra inputs"),
