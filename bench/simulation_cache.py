@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from demcal.calibration import SimulationOutcome
+from demcal.calibration import SimulationOutcome, simulation_runs
 from demcal.curves import BrazilianTest, TriaxialCurves
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import Settings, get_settings
@@ -118,8 +118,7 @@ class CachedSimulations:
         With `stop_early` (one packing) a call that is not all in the cache runs for real, streaming, and may stop
         early; what runs to its end is cached."""
         def simulate(microparameters, confining_pressures_mpa, replicates=1, brazilian=False, stop_early=None):
-            runs = [(p, r) for p in [*confining_pressures_mpa, *([None] if brazilian else [])]
-                    for r in range(replicates)]
+            runs = simulation_runs(confining_pressures_mpa, replicates, brazilian)
             paths = [self.path(microparameters, p, first_packing_seed + r) for p, r in runs]
             if stop_early is not None and replicates == 1 and not all(path.exists() for path in paths):
                 outcomes = self._simulator(first_packing_seed)(microparameters, confining_pressures_mpa, 1,

@@ -97,6 +97,15 @@ partial outcomes, marked `stopped_early`. A simulator may ignore it."""
 StopEarly = Callable[[list[SimulationOutcome]], bool]
 
 
+def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: int,
+                    brazilian: bool = False) -> list[tuple[float | None, int]]:
+    """The (σ3, replicate) runs of one `Simulator` call, in the order its outcomes come back; σ3 None is the
+    Brazilian disc."""
+    runs: list[tuple[float | None, int]] = [
+        (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
+    return runs + [(None, replicate) for replicate in range(replicates) if brazilian]
+
+
 class SimulatorUnavailable(RuntimeError):
     """What a simulator raises when it cannot run simulations now (its cluster is gone): not a failed simulation,
     so nothing is recorded and the calibration is left to be resumed."""

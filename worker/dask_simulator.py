@@ -31,7 +31,7 @@ from typing import Mapping, Sequence
 
 from distributed import Client, Event
 
-from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly
+from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly, simulation_runs
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from worker.simulator import YadeSimulator
@@ -78,9 +78,7 @@ class DaskSimulator:
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
                  replicates: int = 1, brazilian: bool = False,
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
-        runs: list[tuple[float | None, int]] = [
-            (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
-        runs += [(None, replicate) for replicate in range(replicates) if brazilian]
+        runs = simulation_runs(confining_pressures_mpa, replicates, brazilian)
         stop_event = f"demcal-stop-{uuid.uuid4().hex}"
         with self._lock:
             self._stop_events.add(stop_event)

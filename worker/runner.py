@@ -159,9 +159,10 @@ def _first_failed(runs: list[SimulationOutcome]) -> SimulationOutcome | None:
 def _runs_summary(runs: list[SimulationOutcome], scored: bool) -> dict:
     """What a test's row says of its simulations: status, the first failure, the slowest run, replicate 0's
     diagnostics."""
-    failed = None if any(o.stopped_early for o in runs) else _first_failed(runs)
+    stopped = any(o.stopped_early for o in runs)
+    failed = None if stopped else _first_failed(runs)
     status = EvaluationStatus.SUCCEEDED if scored else \
-        EvaluationStatus.FAILED if failed or not any(o.stopped_early for o in runs) else EvaluationStatus.STOPPED_EARLY
+        EvaluationStatus.STOPPED_EARLY if stopped else EvaluationStatus.FAILED
     return {
         "status": status,
         "cpu_seconds": sum(o.cpu_seconds or 0.0 for o in runs),

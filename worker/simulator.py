@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from demcal.calibration import SimulationOutcome, StopEarly
+from demcal.calibration import SimulationOutcome, StopEarly, simulation_runs
 from demcal.curves import BrazilianTest, TriaxialCurves
 from demcal.parameters import to_simulator_microparameters
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
@@ -152,9 +152,7 @@ class YadeSimulator:
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
                  replicates: int = 1, brazilian: bool = False,
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
-        runs: list[tuple[float | None, int]] = [
-            (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
-        runs += [(None, replicate) for replicate in range(replicates) if brazilian]
+        runs = simulation_runs(confining_pressures_mpa, replicates, brazilian)
         watch = _CallWatch(runs, stop_early) if stop_early is not None else None
         with ThreadPoolExecutor(max_workers=len(runs)) as pool:
             return list(pool.map(lambda i: self.run_test(microparameters, *runs[i], watch=watch, run=i),
