@@ -71,7 +71,7 @@ def test_the_stream_is_the_curve_and_a_stopped_call_keeps_what_it_streamed(simul
     assert not simulator._running  # Yade itself was reaped
 
 
-def test_a_calibration_with_early_stopping_has_the_same_search_for_less_cpu(packing_cache, synthetic_lab_tests):
+def test_a_calibration_with_early_stopping_has_the_same_search_and_simulates_less(packing_cache, synthetic_lab_tests):
     lab = [LabTest(1.0, TriaxialCurves.from_lists(*(synthetic_lab_tests[1.0][k] for k in
                                                     ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain"))))]
     problem = CalibrationProblem(lab, {"em_gpa": (20.0, 80.0), "t_mpa": (0.5, 2.0)}, {"em_gpa": 30.0, "t_mpa": 1.6})
@@ -100,4 +100,9 @@ def test_a_calibration_with_early_stopping_has_the_same_search_for_less_cpu(pack
     assert early, "no evaluation was stopped: the test proves nothing"
     for s, f in early:
         assert s.objective_lower_bound <= f.objective
-        assert s.cpu_seconds < f.cpu_seconds
+        # Fewer points simulated, not less CPU per pair: on two shared cores one run's CPU varies by ±20 % (a run
+        # stopped at 90 % of its points once took 12.5 s against its full twin's 10.8 s). The CPU saved is the
+        # benchmark's figure (bench/early_stopping.py), over hundreds of evaluations.
+        (stopped_outcome,), (full_outcome,) = s.outcomes, f.outcomes
+        assert stopped_outcome.stopped_early
+        assert len(stopped_outcome.curves.axial_strain) < len(full_outcome.curves.axial_strain)
