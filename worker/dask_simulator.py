@@ -24,12 +24,13 @@ run to their end.
 
 from __future__ import annotations
 
+import socket
 import threading
 import uuid
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Mapping, Sequence
 
-from distributed import Client, Event
+from distributed import Client, Event, get_worker
 
 from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly, simulation_runs
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
@@ -59,9 +60,12 @@ def simulate_on_dask_worker(microparameters: dict[str, float], confining_pressur
     watcher = threading.Thread(target=watch, daemon=True)
     watcher.start()
     try:
-        return simulator.run_test(microparameters, confining_pressure_mpa, replicate)
+        outcome = simulator.run_test(microparameters, confining_pressure_mpa, replicate)
     finally:
         done.set()
+    # Where it ran, for operators (and the Docker smoke test): the Dask worker's name and its machine.
+    return replace(outcome, diagnostics={**outcome.diagnostics, "dask_worker": get_worker().name,
+                                         "host": socket.gethostname()})
 
 
 class DaskSimulator:

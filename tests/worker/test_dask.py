@@ -73,6 +73,7 @@ def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synt
     assert [o.failure for o in outcomes] == [None, None]
     # Both workers packed the sample themselves, in their own folders: the tasks ran there.
     assert all(list((tmp_path / name / "packings").glob("packing-*.json")) for name in ("a", "b"))
+    assert {o.diagnostics["dask_worker"] for o in outcomes} <= {"a", "b"}
     # The same curve as the same run made locally (the session's Table 3.2 run at 1 MPa).
     assert outcomes[0].curves.deviatoric_stress_mpa.tolist() == synthetic_lab_tests[1.0]["deviatoric_stress_mpa"]
 
