@@ -1,7 +1,8 @@
-"""The calibration queue: claims, leases, and the worker's short write transactions."""
+"""The job queue: claims, leases, and the worker's short transactions (every query the worker makes)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from datetime import timedelta
 from typing import cast
 
@@ -90,6 +91,28 @@ def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_i
         )
 
 
+@dataclass(frozen=True)
+class StoredJob:
+    """What a worker reads of a claimed job before it runs it."""
+
+    kind: str
+    request: dict
+    evaluations: list[Evaluation]
+    """Its stored evaluations, by run then within the run (their curves not loaded)."""
+    accepted_per_run: dict[int, int]
+    """How many accepted points each run has stored."""
+
+
+def load_job(sessions: sessionmaker[Session], job_id: int) -> StoredJob:
+    with sessions() as session:
+        job = session.get_one(Calibration, job_id)
+        evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == job_id)
+                                      .order_by(Evaluation.run, Evaluation.run_index)).all()
+        accepted = session.execute(select(AcceptedPoint.run, func.count()).where(AcceptedPoint.calibration_id == job_id)
+                                   .group_by(AcceptedPoint.run)).all()
+        return StoredJob(job.kind, job.request, list(evaluations), {run: count for run, count in accepted})
+
+
 def start_runs(sessions: sessionmaker[Session], calibration_id: int, runs: list[dict]) -> None:
     """Record the independent runs once; a resumed calibration keeps its record."""
     with sessions.begin() as session:
@@ -141,14 +164,19 @@ def finish_run(sessions: sessionmaker[Session], calibration_id: int, run: int, s
         calibration.runs = runs
 
 
-def store_accepted_point(sessions: sessionmaker[Session], point: AcceptedPoint) -> None:
+def store_accepted_point(sessions: sessionmaker[Session], job_id: int, run: int, run_index: int, objective: float,
+                         parameters: dict[str, float], optimizer_fields: dict[str, float]) -> None:
+    """The point run `run` moved to at its evaluation `run_index` (stored already)."""
     with sessions.begin() as session:
         # Counter first, as in store_evaluation: a write opens the transaction.
-        point.index = session.execute(
-            update(Calibration).where(Calibration.id == point.calibration_id)
+        index = session.execute(
+            update(Calibration).where(Calibration.id == job_id)
             .values(accepted_points=Calibration.accepted_points + 1).returning(Calibration.accepted_points)
         ).scalar_one() - 1
-        session.add(point)
+        evaluation_index = session.scalar(select(Evaluation.index).where(
+            Evaluation.calibration_id == job_id, Evaluation.run == run, Evaluation.run_index == run_index))
+        session.add(AcceptedPoint(calibration_id=job_id, index=index, run=run, evaluation_index=evaluation_index,
+                                  objective=objective, parameters=parameters, optimizer_fields=optimizer_fields))
 
 
 def add_warning(sessions: sessionmaker[Session], calibration_id: int, warning: str, key: str) -> None:

@@ -6,7 +6,7 @@ import sqlalchemy as sa
 from alembic import command
 
 from storage.database import _alembic_config, create_database_engine
-from worker.runner import job_from_request
+from worker.requests import job_from_request
 
 
 def test_gsa_chain_and_temperature_move_into_the_optimizer_fields_and_back(tmp_path):

@@ -376,7 +376,7 @@ def test_the_interval_method_and_the_local_exploration_come_from_the_request(cli
 
 def test_the_simulator_gets_the_jobs_strain_limit_and_old_jobs_keep_the_thesis_one(client, sessions, valid_request):
     from demcal.presets import LoadingProtocol
-    from worker.runner import job_from_request, loading_from_request
+    from worker.requests import job_from_request, loading_from_request
 
     calibration_id = submit(client, valid_request)
     claimed = claim_next(sessions, "w1", 60)
