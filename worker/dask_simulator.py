@@ -30,7 +30,7 @@ import uuid
 from dataclasses import asdict, replace
 from typing import Mapping, Sequence
 
-from distributed import Client, Event, get_worker
+from distributed import Client, Event, get_client, get_worker
 
 from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly, simulation_runs
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
@@ -49,9 +49,11 @@ def simulate_on_dask_worker(microparameters: dict[str, float], confining_pressur
     simulator = YadeSimulator.from_settings(SampleGeometry(**sample), settings, LoadingProtocol(**protocol),
                                             BrazilianProtocol(**brazilian_protocol))
     done = threading.Event()
+    # Made here, in the task's thread, where Dask knows the worker and its client: a thread of our own has
+    # neither, and an Event made there fails (silently, in that thread).
+    event = Event(stop_event, client=get_client())
 
     def watch() -> None:
-        event = Event(stop_event)
         while not done.is_set():
             if event.wait(STOP_POLL_S):
                 simulator.terminate_all()

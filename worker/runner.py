@@ -4,7 +4,9 @@
 keeps its lease from a thread, answers "should this stop?" (shutdown, lease
 lost, cancel), stores each evaluation with its warnings, and ends the job, or
 gives it back to the queue when it was interrupted so that a later worker
-resumes it by replay. A strategy (`run_calibration`, `run_sensitivity`) only
+resumes it by replay. A cancel reaches the simulations in flight: the lease
+thread sees it within `CANCEL_POLL_S` and kills them (locally or on Dask), and
+the killed evaluation is not kept. A strategy (`run_calibration`, `run_sensitivity`) only
 turns the stored request into the core's loop and says how the job ended.
 """
 
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable
@@ -55,6 +58,9 @@ _SUCCESS_REASONS = {
                   "last optimizer.stop_within_noise_chains chains",
 }
 
+CANCEL_POLL_S = 2.0
+"""How often a running job looks for a cancel request, to kill its simulations in flight."""
+
 MakeSimulator = Callable[[SampleGeometry, LoadingProtocol], Simulator]
 
 
@@ -73,23 +79,39 @@ class JobContext:
     def __init__(self, sessions: sessionmaker[Session], job_id: int, stored: queue.StoredJob,
                  make_simulator: MakeSimulator, shutdown: threading.Event, lease: _LeaseKeeper):
         self.sessions, self.job_id, self.stored = sessions, job_id, stored
-        self.make_simulator, self.shutdown, self._lease = make_simulator, shutdown, lease
+        self._make_simulator, self.shutdown, self._lease = make_simulator, shutdown, lease
+        self._simulators: list[Simulator] = []
         # One lock for this job's writes: its runs update the same row.
         self.writes = threading.Lock()
+
+    def make_simulator(self, sample: SampleGeometry, loading: LoadingProtocol) -> Simulator:
+        simulator = self._make_simulator(sample, loading)
+        self._simulators.append(simulator)
+        return simulator
+
+    def kill_simulations(self) -> None:
+        """Kill the job's simulations in flight (a cancel request)."""
+        for simulator in self._simulators:
+            terminate_all = getattr(simulator, "terminate_all", None)
+            if terminate_all is not None:
+                terminate_all()
 
     def should_stop(self) -> str | None:
         if self.shutdown.is_set():
             return SHUTDOWN
         if self._lease.lost.is_set():
             return LEASE_LOST
-        if queue.cancel_requested(self.sessions, self.job_id):
+        if self._lease.cancelled.is_set() or queue.cancel_requested(self.sessions, self.job_id):
             return CANCELLED
         return None
 
     def store(self, record: EvaluationRecord, run: int, lab_tests: list[LabTest]) -> int:
         """Commit an evaluation and its warnings; returns its job-wide index."""
+        # Simulations killed by a shutdown or a cancel: not a result to keep (one that ended before is kept).
         if self.shutdown.is_set():
-            raise _Abandon()  # its simulations were killed: not a result to keep
+            raise _Abandon(SHUTDOWN)
+        if self._lease.cancelled.is_set() and record.failure:
+            raise _Abandon(CANCELLED)
         with self.writes:
             index = queue.store_evaluation(self.sessions, evaluation_row(self.job_id, run, record, lab_tests))
             for key, warning in bond_warnings(record, index).items():
@@ -110,11 +132,12 @@ def run_job(
     strategy = run_sensitivity if stored.kind == JobKind.SENSITIVITY else run_calibration
     lease = _LeaseKeeper(sessions, job_id, worker_id, lease_s)
     context = JobContext(sessions, job_id, stored, make_simulator, shutdown, lease)
+    lease.on_cancel = context.kill_simulations
     lease.start()
     try:
         ending = strategy(context)
-    except _Abandon:
-        ending = SHUTDOWN
+    except _Abandon as stop:
+        ending = cancelled() if stop.reason == CANCELLED else stop.reason
     except Exception as error:  # a bug or a broken environment: record it, keep the worker alive
         log.exception("%s %s failed", stored.kind, job_id)
         ending = Ending(JobStatus.FAILED, f"{type(error).__name__}: {error}")
@@ -127,6 +150,10 @@ def run_job(
     queue.finish(sessions, job_id, ending.status, ending.reason, ending.uncertainty)
     log.info("%s %s %s: %s", stored.kind, job_id, ending.status, ending.reason)
     return ending.status
+
+
+def cancelled(uncertainty: dict | None = None) -> Ending:
+    return Ending(JobStatus.CANCELLED, "cancelled by request", uncertainty)
 
 
 def run_calibration(context: JobContext) -> Ending | str:
@@ -172,8 +199,8 @@ def run_calibration(context: JobContext) -> Ending | str:
             reason = result.stop_reason
             if reason in _SUCCESS_REASONS and result.best_objective >= FAILED_EVALUATION_OBJECTIVE:
                 reason = f"{_SUCCESS_REASONS[reason]}, but no evaluation succeeded"
-        except _Abandon:
-            reason = SHUTDOWN
+        except _Abandon as stop:
+            reason = stop.reason
         except SimulatorUnavailable as error:
             # Not the calibration's fault: give it back for a worker whose simulations can run, and stop this one.
             log.error("calibration %s run %d: %s; giving the calibration back", context.job_id, run, error)
@@ -199,14 +226,13 @@ def run_calibration(context: JobContext) -> Ending | str:
     interrupted = [r for r in reasons if r in INTERRUPTED]
     if interrupted:
         return LEASE_LOST if LEASE_LOST in interrupted else SHUTDOWN
+    uncertainty = calibration_uncertainty(context, job).to_dict()
     if CANCELLED in reasons:
-        status, reason = JobStatus.CANCELLED, "cancelled by request"
-    elif any(r in _SUCCESS_REASONS for r in reasons):
-        status = JobStatus.SUCCEEDED
-        reason = "; ".join(sorted({_SUCCESS_REASONS.get(r, r) for r in reasons}))
-    else:
-        status, reason = JobStatus.FAILED, "; ".join(sorted(set(reasons)))
-    return Ending(status, reason, calibration_uncertainty(context, job).to_dict())
+        return cancelled(uncertainty)
+    if any(r in _SUCCESS_REASONS for r in reasons):
+        return Ending(JobStatus.SUCCEEDED, "; ".join(sorted({_SUCCESS_REASONS.get(r, r) for r in reasons})),
+                      uncertainty)
+    return Ending(JobStatus.FAILED, "; ".join(sorted(set(reasons))), uncertainty)
 
 
 def calibration_uncertainty(context: JobContext, job: Job):
@@ -235,22 +261,29 @@ def run_sensitivity(context: JobContext) -> Ending | str:
     if reason in INTERRUPTED:
         return reason
     if reason == CANCELLED:
-        return Ending(JobStatus.CANCELLED, "cancelled by request")
+        return cancelled()
     return Ending(JobStatus.SUCCEEDED, f"all {len(job.points)} points evaluated")
 
 
 class _Abandon(Exception):
-    pass
+    """The evaluation in hand was killed from outside (`reason`: SHUTDOWN or CANCELLED)."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
 
 
 class _LeaseKeeper:
-    """Renews the lease from a thread while the job runs."""
+    """Renews the lease from a thread while the job runs, and watches for a cancel request."""
 
     def __init__(self, sessions, job_id: int, worker_id: str, lease_s: float):
+        self._sessions, self._job_id = sessions, job_id
         self._args = (sessions, job_id, worker_id, lease_s)
-        self._interval = lease_s / 3.0
+        self._renew_every_s = lease_s / 3.0
         self._stop = threading.Event()
         self.lost = threading.Event()
+        self.cancelled = threading.Event()
+        self.on_cancel: Callable[[], None] = lambda: None
         self._thread = threading.Thread(target=self._run, name=f"lease-{job_id}", daemon=True)
 
     def start(self) -> None:
@@ -261,10 +294,17 @@ class _LeaseKeeper:
         self._thread.join()
 
     def _run(self) -> None:
-        while not self._stop.wait(self._interval):
+        renewed_at = time.monotonic()
+        while not self._stop.wait(min(CANCEL_POLL_S, self._renew_every_s)):
             try:
-                if not queue.renew_lease(*self._args):
-                    self.lost.set()
-                    return
+                if not self.cancelled.is_set() and queue.cancel_requested(self._sessions, self._job_id):
+                    self.cancelled.set()
+                    log.info("job %s: cancel requested, killing its simulations in flight", self._job_id)
+                    self.on_cancel()
+                if time.monotonic() - renewed_at >= self._renew_every_s:
+                    if not queue.renew_lease(*self._args):
+                        self.lost.set()
+                        return
+                    renewed_at = time.monotonic()
             except Exception:  # a busy database: try again at the next beat
-                log.exception("lease renewal failed")
+                log.exception("lease renewal or cancel check failed")

@@ -88,6 +88,27 @@ def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path)
     assert done.returncode != 0 and wrong in done.stderr and "DEMCAL_DASK_SCHEDULER" in done.stderr
 
 
+def test_terminate_all_kills_the_tasks_in_flight_on_the_workers(cluster):
+    """What a cancel or a shutdown does to an evaluation running on Dask."""
+    from worker.dask_simulator import DaskSimulator
+
+    address, client, _, tmp_path = cluster
+    sample = SAMPLE_PRESETS["tiny"]
+    simulator = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)
+    result = {}
+    call = threading.Thread(target=lambda: result.update(outcomes=simulator(TABLE_3_2, [1.0, 5.0])))
+    call.start()
+    wait_for(lambda: yade_processes_under(tmp_path / "a" / "work") or yade_processes_under(tmp_path / "b" / "work"),
+             120, "a worker to start a simulation")
+    killed_at = time.monotonic()
+    simulator.terminate_all()
+    call.join(timeout=60)
+    assert not call.is_alive() and time.monotonic() - killed_at < 30
+    assert all(o.failure for o in result["outcomes"]), [o.failure for o in result["outcomes"]]
+    wait_for(lambda: not (yade_processes_under(tmp_path / "a" / "work") or
+                          yade_processes_under(tmp_path / "b" / "work")), 30, "the workers' Yade to die")
+
+
 def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster):
     from worker.dask_simulator import DaskSimulator
 

@@ -4,10 +4,11 @@ import time
 import pytest
 from sqlalchemy import select
 
+from demcal.calibration import SimulationOutcome
 from storage.models import AcceptedPoint, Calibration, Evaluation
 from storage.queue import claim_next
 from tests.fakes import FakeSimulator
-from worker.runner import run_job
+from worker.runner import CANCEL_POLL_S, run_job
 
 
 def submit(client, request):
@@ -84,6 +85,50 @@ def test_cancel_while_running_stops_after_the_current_evaluation(client, session
     _, status = run_next(sessions, simulator)
     assert status == "cancelled" and len(simulator.calls) == 3
     assert client.get(f"/calibrations/{calibration_id}").json()["evaluations_done"] == 3
+
+
+class SimulatorThatRunsUntilKilled:
+    """Each call blocks as a long Yade run would, until `terminate_all` kills it."""
+
+    def __init__(self):
+        self.started, self.killed = threading.Event(), threading.Event()
+
+    def __call__(self, microparameters, pressures, replicates=1, brazilian=False, stop_early=None):
+        self.started.set()
+        assert self.killed.wait(60), "the simulation was never killed"
+        return [SimulationOutcome(p, None, {}, "Yade was killed (signal 9)", replicate=r)
+                for p in pressures for r in range(replicates)]
+
+    def terminate_all(self):
+        self.killed.set()
+
+
+@pytest.mark.parametrize("kind", ["calibration", "sensitivity"])
+def test_cancel_reaches_the_simulation_in_flight(client, sessions, valid_request, kind):
+    if kind == "calibration":
+        job_id = submit(client, valid_request)
+    else:
+        response = client.post("/sensitivities", json={
+            "tests": valid_request["tests"], "sample": valid_request["sample"], "base": {},
+            "sweeps": {"em_gpa": [30.0, 40.0]}})
+        assert response.status_code == 202, response.text
+        job_id = response.json()["id"]
+    simulator = SimulatorThatRunsUntilKilled()
+    result = {}
+    worker = threading.Thread(target=lambda: result.update(status=run_next(sessions, simulator)[1]))
+    worker.start()
+    assert simulator.started.wait(30)
+    cancel_sent = time.monotonic()
+    assert client.post(f"/{'calibrations' if kind == 'calibration' else 'sensitivities'}/{job_id}/cancel"
+                       ).status_code == 202
+    worker.join(30)
+    assert not worker.is_alive() and simulator.killed.is_set()
+    assert time.monotonic() - cancel_sent < CANCEL_POLL_S + 5
+    assert result["status"] == "cancelled"
+    summary = client.get(f"/calibrations/{job_id}").json() if kind == "calibration" else \
+        client.get(f"/sensitivities/{job_id}").json()["job"]
+    # The killed evaluation is not a result: nothing is stored for it.
+    assert summary["status"] == "cancelled" and summary["evaluations_done"] == 0
 
 
 def test_an_interrupted_calibration_resumes_without_simulating_twice(client, sessions, valid_request):
