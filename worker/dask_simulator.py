@@ -11,8 +11,9 @@ cache), so every machine builds the same packing.
 
 - A Dask worker that dies during a simulation: the scheduler runs the task again
   elsewhere (Dask's `allowed-failures`), and the evaluation completes.
-- The scheduler lost: the call raises `SimulatorUnavailable`, the calibration
-  ends its run with that reason and gives its lease back, and a later worker
+- The scheduler lost: Dask cancels the call's futures, the call raises
+  `SimulatorUnavailable`, and the demcal worker gives the calibration back
+  (its lease released, nothing marked failed) and stops; a later worker
   resumes it by replay.
 - Shutdown or cancel: `terminate_all` sets a Dask `Event` that every task of the
   call watches; a task that sees it kills its Yade process.
@@ -27,6 +28,7 @@ from __future__ import annotations
 import socket
 import threading
 import uuid
+from concurrent.futures import CancelledError
 from dataclasses import asdict, replace
 from typing import Mapping, Sequence
 
@@ -95,7 +97,8 @@ class DaskSimulator:
                        for pressure, replicate in runs]
             try:
                 return list(self.client.gather(futures))
-            except (OSError, TimeoutError) as error:
+            except (OSError, TimeoutError, CancelledError) as error:
+                # A lost scheduler cancels every future ("scheduler-connection-lost"); demcal never cancels its own.
                 raise SimulatorUnavailable(f"Dask scheduler {self.scheduler_address} lost: {error}") from error
         finally:
             with self._lock:

@@ -109,6 +109,52 @@ def test_terminate_all_kills_the_tasks_in_flight_on_the_workers(cluster):
                           yade_processes_under(tmp_path / "b" / "work")), 30, "the workers' Yade to die")
 
 
+def test_a_lost_scheduler_gives_the_calibration_back_and_a_later_worker_resumes_it(tmp_path, client, sessions,
+                                                                                    valid_request):
+    """Its own scheduler and worker, since it kills the scheduler."""
+    from storage.queue import claim_next
+    from tests.fakes import FakeSimulator
+    from worker.dask_simulator import DaskSimulator
+    from worker.runner import run_job
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = subprocess.Popen([DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                               "--host", "127.0.0.1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env={**os.environ, "DEMCAL_WORK_DIR": str(tmp_path / "work"),
+                                   "DEMCAL_PACKING_CACHE_DIR": str(tmp_path / "packings")})
+    dask_client = distributed.Client(address, timeout=30, set_as_default=False)
+    try:
+        dask_client.wait_for_workers(1, timeout=60)
+        job_id = client.post("/calibrations", json=valid_request).json()["id"]
+        assert claim_next(sessions, "w1", 60) == job_id
+        shutdown, result = threading.Event(), {}
+
+        def make_simulator(sample, loading):
+            return DaskSimulator(sample, loading, address, client=dask_client)
+
+        first = threading.Thread(target=lambda: result.update(
+            status=run_job(sessions, job_id, "w1", make_simulator, 60, shutdown)))
+        first.start()
+        wait_for(lambda: yade_processes_under(tmp_path / "work"), 120, "the Dask worker to start a simulation")
+        scheduler.kill()
+        first.join(60)
+        assert not first.is_alive()
+        # Given back, not failed: the worker stops (its simulations cannot run) and another may claim the job.
+        assert result["status"] == "running" and shutdown.is_set()
+        assert client.get(f"/calibrations/{job_id}").json()["evaluations_done"] == 0
+        assert claim_next(sessions, "w2", 60) == job_id
+        assert run_job(sessions, job_id, "w2", lambda sample, loading: FakeSimulator(), 60,
+                       threading.Event()) == "succeeded"
+    finally:
+        dask_client.close()
+        for process in (worker, scheduler):
+            process.kill()
+            process.wait()
+
+
 def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster):
     from worker.dask_simulator import DaskSimulator
 
