@@ -10,10 +10,9 @@ from fastapi import HTTPException, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
-from sqlalchemy import func, select
-from sqlalchemy.orm import Session, undefer
+from sqlalchemy.orm import Session
 
-from demcal.statuses import FINISHED_JOB_STATUSES, JobStatus
+from demcal.statuses import FINISHED_JOB_STATUSES
 from service import views
 from service.schemas import (
     CalibrationPage,
@@ -24,13 +23,8 @@ from service.schemas import (
     SensitivityRequest,
 )
 from service.uploads import UploadError, read_multipart
-from storage.models import (
-    AcceptedPoint,
-    Calibration,
-    Evaluation,
-    JobKind,
-    Team,
-)
+from storage import jobs as stored_jobs
+from storage.models import Calibration, Evaluation, JobKind, Team
 from storage.queue import active_jobs, request_cancel
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
@@ -131,16 +125,12 @@ def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max
     """Queued with the request as the worker reads it and, for uploaded files, what was read from each."""
     if lab_files:
         stored_request = {**stored_request, "lab_files": list(lab_files)}
-    job = Calibration(team_id=team.id, kind=kind, status=JobStatus.QUEUED, request=stored_request,
-                      max_evaluations=max_evaluations, warnings=list(warnings), runs=[])
-    session.add(job)
-    session.commit()
-    return job
+    return stored_jobs.add_job(session, team.id, kind, stored_request, max_evaluations, warnings)
 
 
 def get_job(session: Session, team: Team, job_id: int, kind: str) -> Calibration:
     """The team's job of that kind; another team's is 404, as if it did not exist."""
-    job = session.get(Calibration, job_id)
+    job = stored_jobs.find_job(session, job_id)
     if job is None or job.team_id != team.id or job.kind != kind:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"{kind} {job_id} not found")
     return job
@@ -162,10 +152,7 @@ def calibration_etag(calibration: Calibration) -> str:
 def best_evaluation(session: Session, calibration: Calibration) -> Evaluation:
     if calibration.best_evaluation_index is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration.id} has no successful evaluation yet")
-    return session.scalars(
-        select(Evaluation).options(undefer(Evaluation.simulated_curves))
-        .where(Evaluation.calibration_id == calibration.id, Evaluation.index == calibration.best_evaluation_index)
-    ).one()
+    return stored_jobs.evaluation_at(session, calibration.id, calibration.best_evaluation_index)
 
 
 def noise_floor_analysis(session: Session, calibration: Calibration, options: NoiseFloorRequest) -> SensitivityRequest:
@@ -182,33 +169,13 @@ def noise_floor_analysis(session: Session, calibration: Calibration, options: No
     )
 
 
-def accepted_points(session: Session, calibration_id: int) -> list[AcceptedPoint]:
-    return list(session.scalars(
-        select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id).order_by(AcceptedPoint.index)
-    ))
-
-
-def all_evaluations(session: Session, calibration_id: int) -> list[Evaluation]:
-    return list(session.scalars(
-        select(Evaluation).where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index)
-    ))
-
-
 def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> CalibrationPage:
-    mine = (Calibration.team_id == team.id, Calibration.kind == kind)
-    total = session.scalar(select(func.count(Calibration.id)).where(*mine))
-    jobs = session.scalars(
-        select(Calibration).options(undefer(Calibration.request)).where(*mine).order_by(Calibration.id.desc())
-        .offset((page - 1) * page_size).limit(page_size)
-    )
+    total, jobs = stored_jobs.team_jobs(session, team.id, kind, (page - 1) * page_size, page_size)
     return CalibrationPage(items=[views.summary(j) for j in jobs], total=total, page=page, page_size=page_size)
 
 
 def evaluation_page(session: Session, job_id: int, after: int, limit: int) -> EvaluationPage:
-    evaluations = list(session.scalars(
-        select(Evaluation).where(Evaluation.calibration_id == job_id, Evaluation.index > after)
-        .order_by(Evaluation.index).limit(limit)
-    ))
+    evaluations = stored_jobs.evaluations(session, job_id, after, limit)
     return EvaluationPage(
         items=[views.evaluation(e) for e in evaluations],
         next_after=evaluations[-1].index if len(evaluations) == limit else None,

@@ -10,8 +10,6 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic.json_schema import models_json_schema
-from sqlalchemy import text
-from sqlalchemy.exc import OperationalError
 
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
@@ -24,6 +22,7 @@ from storage.database import (
     check_schema,
     create_database_engine,
     create_session_factory,
+    database_health,
 )
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -84,17 +83,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
-    @app.get("/health", tags=["service"], summary="Up, and the database it uses (503 when that is unreachable)")
+    @app.get("/health", tags=["service"],
+             summary="Up, the database it uses (503 when that is unreachable) and the Dask scheduler, if any")
     def health(response: Response) -> dict:
-        engine = app.state.sessions.kw["bind"]
-        database = {"backend": engine.url.get_backend_name(), "url": engine.url.render_as_string(hide_password=True)}
-        try:
-            with engine.connect() as connection:
-                connection.execute(text("SELECT 1"))
-        except OperationalError as error:
+        database, error = database_health(app.state.sessions.kw["bind"])
+        # The workers' executor as configured here (the API itself never connects to it): null for local processes.
+        executor = {"dask_scheduler": settings.dask_scheduler}
+        if error is not None:
             response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
-            return {"status": "database unreachable", "database": database, "error": str(error.orig)[:300]}
-        return {"status": "ok", "database": database}
+            return {"status": "database unreachable", "database": database, "error": error, "executor": executor}
+        return {"status": "ok", "database": database, "executor": executor}
 
     @app.get("/parameters", tags=["service"], summary="The microparameters: names, units, Table 3.2 values, bounds")
     def parameters() -> dict:

@@ -8,8 +8,9 @@ from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import NullPool
 
@@ -87,3 +88,14 @@ def check_schema(engine: Engine) -> None:
             f"the database {engine.url.render_as_string(hide_password=True)} is {state}, "
             f"demcal needs revision {head}: run `{UPGRADE_COMMAND}` (with the same DEMCAL_DATABASE_URL) to migrate it"
         )
+
+
+def database_health(engine: Engine) -> tuple[dict, str | None]:
+    """Which database the engine uses (its password hidden), and why it does not answer (None when it does)."""
+    described = {"backend": engine.url.get_backend_name(), "url": engine.url.render_as_string(hide_password=True)}
+    try:
+        with engine.connect() as connection:
+            connection.execute(text("SELECT 1"))
+    except OperationalError as error:
+        return described, str(error.orig)[:300]
+    return described, None

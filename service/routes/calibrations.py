@@ -18,6 +18,7 @@ from service.schemas import (
     EvaluationPage,
     NoiseFloorRequest,
 )
+from storage import jobs as stored_jobs
 from storage.models import Calibration, JobKind
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
@@ -133,7 +134,7 @@ def list_evaluations(
 @router.get("/{calibration_id}/accepted", response_model=list[AcceptedPointOut], summary="Accepted points in order")
 def list_accepted(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> list[AcceptedPointOut]:
     _get_calibration(session, team, calibration_id)
-    return [views.accepted_point(p) for p in jobs.accepted_points(session, calibration_id)]
+    return [views.accepted_point(p) for p in stored_jobs.accepted_points(session, calibration_id)]
 
 
 @router.get("/{calibration_id}/best", response_model=BestOut, summary="Best parameters and curves per test")

@@ -14,7 +14,7 @@ from demcal.statuses import FINISHED_JOB_STATUSES
 from service import jobs, views
 from service.deps import SessionDep, TeamDep, rate_limit
 from service.routes.calibrations import CalibrationId
-from storage.models import Calibration
+from storage import jobs as stored_jobs
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 POLL_S = 1.0
@@ -24,7 +24,10 @@ HEARTBEAT_S = 15.0
 def _read(sessions, calibration_id: int, after: int) -> tuple[list[dict], dict]:
     with sessions() as session:
         page = jobs.evaluation_page(session, calibration_id, after, 100)
-        summary = views.summary(session.get(Calibration, calibration_id))
+        job = stored_jobs.find_job(session, calibration_id)
+        if job is None:  # the route found it when the stream began; jobs are never deleted
+            raise LookupError(f"calibration {calibration_id} vanished")
+        summary = views.summary(job)
     return [e.model_dump(mode="json") for e in page.items], summary.model_dump(mode="json")
 
 

@@ -13,6 +13,7 @@ from demcal.parameters import MICROPARAMETERS
 from service import jobs, plots, views
 from service.deps import SessionDep, TeamDep, rate_limit
 from service.routes.calibrations import CalibrationId
+from storage import jobs as stored_jobs
 
 router = APIRouter(prefix="/calibrations", tags=["downloads"])
 ImageFormat = Literal["png", "svg"]
@@ -32,7 +33,7 @@ def _csv(filename: str, header: list[str], rows: list[list]) -> Response:
             dependencies=[rate_limit("plots")])
 async def plot_r2(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
-    history = [(e.index, e.objective) for e in jobs.all_evaluations(session, calibration_id)]
+    history = [(e.index, e.objective) for e in stored_jobs.evaluations(session, calibration_id)]
     image = await run_in_threadpool(plots.r2_history, history, f"calibration {calibration.id}: R2 history",
                                     image_format)
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])
@@ -57,7 +58,7 @@ async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, 
 async def plot_pairs(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])
-    evaluations = [e for e in jobs.all_evaluations(session, calibration_id) if e.objective is not None]
+    evaluations = [e for e in stored_jobs.evaluations(session, calibration_id) if e.objective is not None]
     position = {e.index: i for i, e in enumerate(evaluations)}
     marked = (calibration.uncertainty or {}).get("indistinguishable", [])
     best = calibration.best_evaluation_index
@@ -86,7 +87,7 @@ def intervals_csv(calibration_id: CalibrationId, session: SessionDep, team: Team
 def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])
-    evaluations = jobs.all_evaluations(session, calibration_id)
+    evaluations = stored_jobs.evaluations(session, calibration_id)
     fields = optimizer_field_names(e.optimizer_fields for e in evaluations)
     rows = []
     for e in evaluations:
@@ -125,7 +126,7 @@ def _compression_columns(pressures: list[float]) -> list[str]:
 def accepted_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])
-    points = jobs.accepted_points(session, calibration_id)
+    points = stored_jobs.accepted_points(session, calibration_id)
     fields = optimizer_field_names(p.optimizer_fields for p in points)
     rows = [[p.index, p.run, p.evaluation_index, *(p.optimizer_fields.get(f) for f in fields),
              *(p.parameters[n] for n in names), p.objective] for p in points]
@@ -162,8 +163,8 @@ def export(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) ->
         "calibration": views.summary(calibration).model_dump(mode="json"),
         "request": calibration.request,
         "evaluations": [views.evaluation(e).model_dump(mode="json")
-                        for e in jobs.all_evaluations(session, calibration_id)],
+                        for e in stored_jobs.evaluations(session, calibration_id)],
         "accepted": [views.accepted_point(p).model_dump(mode="json")
-                     for p in jobs.accepted_points(session, calibration_id)],
+                     for p in stored_jobs.accepted_points(session, calibration_id)],
         "best": best,
     }

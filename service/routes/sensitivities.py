@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response, status
-from sqlalchemy import select
 
 from service import jobs, views
 from service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
@@ -18,7 +17,8 @@ from service.schemas import (
     SensitivityOut,
     SensitivityRequest,
 )
-from storage.models import Calibration, Evaluation, JobKind
+from storage import jobs as stored_jobs
+from storage.models import Calibration, JobKind
 
 router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
 
@@ -61,8 +61,7 @@ def _get(session, team, job_id: int) -> Calibration:
 @router.get("/{job_id}", response_model=SensitivityOut, summary="Progress, the R2 table and the determinism check")
 def get_sensitivity(job_id: CalibrationId, session: SessionDep, team: TeamDep) -> SensitivityOut:
     job = _get(session, team, job_id)
-    evaluations = list(session.scalars(select(Evaluation).where(Evaluation.calibration_id == job_id)
-                                       .order_by(Evaluation.run_index)))
+    evaluations = stored_jobs.evaluations(session, job_id)
     return views.sensitivity(job, evaluations)
 
 
