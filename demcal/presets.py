@@ -5,6 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, replace
 
+PACKING_SOLID_FRACTION = 0.57
+"""What the Yade script's packing reaches in a walled box (the wall effect). yade_scripts/triaxial.py, which runs in
+Yade's Python and cannot import demcal, holds the same constant; tests/demcal/test_presets.py keeps them equal."""
+
 
 @dataclass(frozen=True)
 class SampleGeometry:
@@ -18,11 +22,11 @@ class SampleGeometry:
     packing_seed: int = 1
 
     def estimated_spheres(self) -> int:
-        """How many spheres the packing holds: solid fraction 0.57 in a walled box, as the Yade script packs."""
+        """How many spheres the packing holds at the Yade script's solid fraction."""
         smallest, largest = self.mean_radius_mm * (1 - self.radius_fuzz), self.mean_radius_mm * (1 + self.radius_fuzz)
         # A fuzz too small to separate the two radii in floating point (schemathesis sent 1e-308) is no fuzz.
         mean_cube = (largest**4 - smallest**4) / (4 * (largest - smallest)) if largest > smallest else smallest**3
-        return round(0.57 * self.width_mm**2 * self.height_mm / (4.0 / 3.0 * math.pi * mean_cube))
+        return round(PACKING_SOLID_FRACTION * self.width_mm**2 * self.height_mm / (4.0 / 3.0 * math.pi * mean_cube))
 
     def to_dict(self) -> dict:
         return asdict(self)
