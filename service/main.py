@@ -84,11 +84,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
     @app.get("/health", tags=["service"],
-             summary="Up, the database it uses (503 when that is unreachable) and the Dask scheduler, if any")
+             summary="Up, the database it uses (503 when that is unreachable) and the executor its settings name")
     def health(response: Response) -> dict:
         database, error = database_health(app.state.sessions.kw["bind"])
-        # The workers' executor as configured here (the API itself never connects to it): null for local processes.
-        executor = {"dask_scheduler": settings.dask_scheduler}
+        # What DEMCAL_DASK_SCHEDULER says where the API runs (the API itself never connects to it).
+        executor = ({"kind": "dask", "scheduler": settings.dask_scheduler} if settings.dask_scheduler else
+                    {"kind": "local", "max_parallel_simulations": settings.max_parallel_simulations})
         if error is not None:
             response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
             return {"status": "database unreachable", "database": database, "error": error, "executor": executor}
