@@ -29,25 +29,38 @@ else
 fi
 "${PIP[@]}" --version | grep -q 'python 3\.11' || { echo "docker_build.sh: the wheelhouse needs a Python 3.11 pip" >&2; exit 1; }
 mkdir -p "$WHEELHOUSE"
-python3 - >"$WHEELHOUSE/wanted.txt" <<'EOF'
+python3 - >"$WHEELHOUSE/wanted.new" <<'EOF'
 import tomllib
 with open("pyproject.toml", "rb") as handle:
     project = tomllib.load(handle)
 print("\n".join([*project["project"]["dependencies"], *project["build-system"]["requires"], "wheel"]))
 EOF
-echo "wheelhouse $WHEELHOUSE: demcal's runtime dependencies and build backend, with the host's pip"
-"${PIP[@]}" wheel --quiet --wheel-dir "$WHEELHOUSE" -r "$WHEELHOUSE/wanted.txt"
-# What the image installs: exactly the wheels of this resolution (name==version), nothing else in the folder.
-"${PIP[@]}" install --quiet --dry-run --ignore-installed --no-index --find-links "$WHEELHOUSE" \
-  --report "$WHEELHOUSE/report.json" -r "$WHEELHOUSE/wanted.txt"
-python3 - <<'EOF'
+if [ -s "$WHEELHOUSE/requirements.txt" ] && cmp -s "$WHEELHOUSE/wanted.new" "$WHEELHOUSE/wanted.txt" \
+   && [ "${DEMCAL_WHEELHOUSE_REFRESH:-}" != 1 ]; then
+  rm "$WHEELHOUSE/wanted.new"
+  echo "wheelhouse $WHEELHOUSE: up to date with pyproject.toml ($(wc -l <"$WHEELHOUSE/requirements.txt") packages;" \
+    "DEMCAL_WHEELHOUSE_REFRESH=1 resolves again)"
+else
+  mv "$WHEELHOUSE/wanted.new" "$WHEELHOUSE/wanted.txt"
+  rm -f "$WHEELHOUSE/requirements.txt"
+  echo "wheelhouse $WHEELHOUSE: demcal's runtime dependencies and build backend, with the host's pip"
+  # (pip's warnings about this machine's extra index folders that lack a package are left out.)
+  "${PIP[@]}" wheel --quiet --wheel-dir "$WHEELHOUSE" -r "$WHEELHOUSE/wanted.txt" \
+    2> >(grep -v 'is neither a file nor a directory' >&2)
+  # What the image installs: exactly this resolution's wheels (name==version), whatever else the folder holds.
+  "${PIP[@]}" install --quiet --dry-run --ignore-installed --no-index --find-links "$WHEELHOUSE" \
+    --report "$WHEELHOUSE/report.json" -r "$WHEELHOUSE/wanted.txt"
+  python3 - <<'EOF'
 import json
-report = json.load(open("var/wheelhouse/report.json"))
+with open("var/wheelhouse/report.json") as handle:
+    report = json.load(handle)
 pins = sorted(f"{item['metadata']['name']}=={item['metadata']['version']}" for item in report["install"])
-open("var/wheelhouse/requirements.txt", "w").write("\n".join(pins) + "\n")
+with open("var/wheelhouse/requirements.txt", "w") as handle:
+    handle.write("\n".join(pins) + "\n")
 print(f"wheelhouse: {len(pins)} packages pinned in var/wheelhouse/requirements.txt")
 EOF
-rm -f "$WHEELHOUSE/report.json"
+  rm -f "$WHEELHOUSE/report.json"
+fi
 
 echo "docker build -t $IMAGE (base $BASE)"
 docker build --build-arg "BASE=$BASE" -t "$IMAGE" -f docker/Dockerfile .
