@@ -58,6 +58,8 @@ esac
 rm -rf "$ROOTFS"/var/lib/apt/lists/* "$ROOTFS"/var/cache/apt/archives/*.deb
 printf 'APT::Install-Recommends "false";\nAPT::Install-Suggests "false";\n' \
   >"$ROOTFS/etc/apt/apt.conf.d/90demcal-no-recommends"
+# dpkg without an fsync per file (as Docker's Debian images once had it): a layer is written whole or not at all.
+echo force-unsafe-io >"$ROOTFS/etc/dpkg/dpkg.cfg.d/90demcal-unsafe-io"
 tar --numeric-owner -C "$ROOTFS" -c . | docker import \
   --change 'ENV LANG=C.UTF-8' --change 'CMD ["bash"]' \
   --message "debootstrap --variant=minbase bookworm $MIRROR" - "$IMAGE" >/dev/null
