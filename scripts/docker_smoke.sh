@@ -213,4 +213,11 @@ for evaluation in page["items"]:
 if problems:
     sys.exit("\n".join(problems))
 EOF
+# Nothing failed quietly on the way: no traceback in the logs of the worker and the Dask workers (a task's thread
+# that died, say, leaves the evaluation fine and only its log tells).
+compose logs --no-color worker dask-worker-1 dask-worker-2 >"$LOGS/workers.log" 2>&1
+if grep -q 'Traceback' "$LOGS/workers.log"; then
+  grep -B 2 -A 12 'Traceback' "$LOGS/workers.log" | head -n 60 >&2
+  fail "a traceback in the logs of the worker or the Dask workers (above; all of them in $LOGS/workers.log)"
+fi
 phase "calibration: $EVALUATIONS evaluations"
