@@ -99,6 +99,7 @@ phase "docker daemon and tools"
 # --- Build --------------------------------------------------------------------------------------------------------
 bash scripts/docker_base_image.sh || fail "making the base image"
 phase "base image"
+echo "building the image (a first build downloads Yade and its dependencies, some 490 MB, and takes minutes; log: $LOGS/build.log)"
 bash scripts/docker_build.sh >"$LOGS/build.log" 2>&1 || { tail -n 40 "$LOGS/build.log" >&2; fail "building the image (log: $LOGS/build.log)"; }
 grep -E '^(wheelhouse|image|Successfully tagged)' "$LOGS/build.log" || true
 phase "wheelhouse and image build"
