@@ -20,7 +20,7 @@ TIMEOUT_S="${DEMCAL_SMOKE_TIMEOUT_S:-900}"
 export DEMCAL_IMAGE="${DEMCAL_IMAGE:-demcal:latest}"
 PROJECT="demcal-smoke-$$"
 LOGS=var/docker-smoke
-mkdir -p "$LOGS"
+mkdir -p "$LOGS" 2>/dev/null || LOGS=$(mktemp -d /tmp/demcal-docker-smoke-XXXXXX)
 STARTED=$SECONDS
 PHASE_START=$SECONDS
 TIMES=()
