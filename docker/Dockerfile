@@ -7,7 +7,7 @@
 #   wheels    var/wheelhouse/, filled by the host's pip: pip here runs with --no-index, so the build needs no
 #             package index and no certificate, and the same wheelhouse gives the same Python packages.
 ARG BASE=demcal-base:bookworm
-FROM ${BASE}
+FROM ${BASE} AS system
 
 # yade (its Python module runs in Debian's /usr/bin/python3); python3-venv for demcal's own interpreter;
 # postgresql-15 for the compose file's database (no cluster is made at install: the postgres service makes its
@@ -20,8 +20,9 @@ RUN mkdir -p /etc/postgresql-common/createcluster.d \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/archives/*.deb \
  && /usr/bin/python3 -c "import sys; sys.path.insert(0, '/usr/lib/x86_64-linux-gnu/yade-double/py'); import yade"
 
-# Python packages: the pinned wheels first (a layer that changes only with the wheelhouse), then demcal itself
-# (non-editable), with no index.
+# Python packages, in a stage of their own (the wheels and the sources stay out of the final image): the pinned
+# wheels first (a layer that changes only with the wheelhouse), then demcal itself (non-editable), with no index.
+FROM system AS python
 COPY var/wheelhouse /wheels
 RUN python3 -m venv /venv \
  && /venv/bin/pip install --no-cache-dir --no-index --find-links /wheels -r /wheels/requirements.txt
@@ -34,11 +35,12 @@ COPY service service
 COPY worker worker
 COPY migrations migrations
 COPY yade_scripts yade_scripts
-RUN /venv/bin/pip install --no-cache-dir --no-index --no-deps --no-build-isolation . \
- && rm -rf /src/build /src/*.egg-info \
- && /venv/bin/python -c "import demcal, service.main, worker.dask_simulator, storage.database" \
- && /venv/bin/demcal-admin --help >/dev/null
+RUN /venv/bin/pip install --no-cache-dir --no-index --no-deps --no-build-isolation .
 
+FROM system
+COPY --from=python /venv /venv
+RUN /venv/bin/python -c "import demcal, service.main, worker.dask_simulator, storage.database" \
+ && /venv/bin/demcal-admin --help >/dev/null
 COPY docker/postgres-entrypoint.sh /usr/local/bin/demcal-postgres
 # demcal's processes run as an unprivileged user; its simulations and packings live in /data.
 RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin demcal \
