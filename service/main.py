@@ -84,22 +84,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
-    @app.get("/health", tags=["service"],
-             summary="Up, the database it uses (503 when that is unreachable) and the executor its settings name")
+    @app.get("/health", tags=["service"], summary="Up, and the database it uses (503 when that is unreachable)")
     def health(response: Response) -> dict:
         engine = app.state.sessions.kw["bind"]
         database = {"backend": engine.url.get_backend_name(), "url": engine.url.render_as_string(hide_password=True)}
-        # What DEMCAL_DASK_SCHEDULER says where the API runs (the API itself never connects to it).
-        executor = ({"kind": "dask", "scheduler": settings.dask_scheduler} if settings.dask_scheduler else
-                    {"kind": "local", "max_parallel_simulations": settings.max_parallel_simulations})
         try:
             with engine.connect() as connection:
                 connection.execute(text("SELECT 1"))
         except OperationalError as error:
             response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
-            return {"status": "database unreachable", "database": database, "executor": executor,
-                    "error": str(error.orig)[:300]}
-        return {"status": "ok", "database": database, "executor": executor}
+            return {"status": "database unreachable", "database": database, "error": str(error.orig)[:300]}
+        return {"status": "ok", "database": database}
 
     @app.get("/parameters", tags=["service"], summary="The microparameters: names, units, Table 3.2 values, bounds")
     def parameters() -> dict:
