@@ -133,8 +133,8 @@ else:
 print(f"/health: {health}")
 if health["database"]["backend"] != "postgresql":
     sys.exit(f"the API does not use the compose file's PostgreSQL: {health}")
-# Where /health names the workers' executor (main's 81d8387), it is the stack's scheduler.
-if "executor" in health and health["executor"].get("dask_scheduler") != "tcp://dask-scheduler:8786":
+# The workers' executor, as the API's settings name it: the stack's scheduler.
+if health["executor"] != {"kind": "dask", "scheduler": "tcp://dask-scheduler:8786"}:
     sys.exit(f"/health does not name the stack's Dask scheduler: {health}")
 EOF
 WORKERS=""
