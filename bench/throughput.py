@@ -5,7 +5,8 @@
 The job is what a calibration's worker asks for: independent runs side by side,
 each evaluation one simulator call with a simulation per test and replicate.
 Every evaluation has its own microparameters (a small nudge of Table 3.2), so no
-simulation is the same as another. It runs on
+simulation of the job is the same as another; every executor runs the same job
+(the same simulations: Yade caches nothing but the packing). It runs on
 
 - the local executor (`worker.simulator.YadeSimulator`, the default) with 1 and
   2 simulations at once;
@@ -51,9 +52,9 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-def job_points(runs: int, evaluations: int, offset: int) -> list[list[dict[str, float]]]:
+def job_points(runs: int, evaluations: int) -> list[list[dict[str, float]]]:
     """Per run, its evaluations' microparameters: Table 3.2 with Em nudged, different for every evaluation."""
-    return [[complete_microparameters({"em_gpa": 38.9 * (1 + 1e-3 * (offset + run * evaluations + k))})
+    return [[complete_microparameters({"em_gpa": 38.9 * (1 + 1e-3 * (1 + run * evaluations + k))})
              for k in range(evaluations)] for run in range(runs)]
 
 
@@ -120,8 +121,8 @@ def main() -> None:
         warm = YadeSimulator(sample, work_dir=directory / "warm", packing_cache_dir=packings)
         warm(complete_microparameters({}), args.pressures[:1], args.replicates)  # builds the packing(s)
         executors = [("local", 1), ("local", 2), ("dask", 1), ("dask", 2)]
-        for number, (executor, width) in enumerate(executors):
-            points = job_points(args.runs, args.evaluations, offset=1000 * (number + 1))
+        points = job_points(args.runs, args.evaluations)
+        for executor, width in executors:
             if executor == "local":
                 simulator = YadeSimulator(sample, work_dir=directory / f"local-{width}", packing_cache_dir=packings,
                                           max_parallel=width)
