@@ -4,6 +4,10 @@ The server binaries (`initdb`, `pg_ctl`) come from PATH or Debian's `postgresql`
 package (/usr/lib/postgresql/N/bin). PostgreSQL refuses to run as root, so under
 root the cluster belongs to `nobody` and the binaries run through
 `setpriv --reuid` (util-linux). Each test gets a database of its own.
+
+The server is the test session's child (not daemonized by `pg_ctl`) with a
+parent-death signal, so a session killed from outside takes it along instead of
+leaving it running.
 """
 
 from __future__ import annotations
@@ -11,8 +15,10 @@ from __future__ import annotations
 import glob
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
+import time
 import uuid
 from pathlib import Path
 
@@ -40,17 +46,37 @@ class PostgresServer:
         self.port = free_port()
         self._as_owner: list[str] = []
         if os.geteuid() == 0:
-            self._as_owner = ["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups", "--"]
+            self._as_owner = ["--reuid=nobody", "--regid=nogroup", "--clear-groups"]
             os.chown(self.directory, 65534, 65534)
-        self._run("initdb", "-D", str(self.data), "-U", USER, "--auth=trust", "--no-sync", "-E", "UTF8")
+        subprocess.run(self._command("initdb", "-D", str(self.data), "-U", USER, "--auth=trust", "--no-sync",
+                                     "-E", "UTF8"), check=True, capture_output=True, cwd=self.directory)
+        self._log = open(self.directory / "server.log", "wb")
         # Durability off: a test cluster is thrown away; listening on loopback only, the socket in its own folder.
-        self._run("pg_ctl", "-D", str(self.data), "-l", str(self.directory / "server.log"), "-w", "-o",
-                  f"-p {self.port} -c listen_addresses=127.0.0.1 -k {self.directory} -c fsync=off "
-                  "-c synchronous_commit=off -c full_page_writes=off -c max_connections=300", "start")
+        self._server = subprocess.Popen(
+            self._command("postgres", "-D", str(self.data), "-p", str(self.port), "-c", "listen_addresses=127.0.0.1",
+                          "-k", str(self.directory), "-c", "fsync=off", "-c", "synchronous_commit=off",
+                          "-c", "full_page_writes=off", "-c", "max_connections=300"),
+            stdout=self._log, stderr=subprocess.STDOUT, cwd=self.directory)
+        self._wait_until_ready()
 
-    def _run(self, program: str, *arguments: str) -> None:
-        subprocess.run([*self._as_owner, str(self.binaries / program), *arguments], check=True,
-                       capture_output=True, cwd=self.directory)
+    def _command(self, program: str, *arguments: str) -> list[str]:
+        return ["setpriv", *self._as_owner, "--pdeathsig", "KILL", "--", str(self.binaries / program), *arguments]
+
+    def _wait_until_ready(self, timeout_s: float = 60.0) -> None:
+        import psycopg
+
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if self._server.poll() is not None:
+                raise RuntimeError(f"PostgreSQL exited at start: {(self.directory / 'server.log').read_text()}")
+            try:
+                psycopg.connect(f"host=127.0.0.1 port={self.port} user={USER} dbname=postgres", connect_timeout=2
+                                ).close()
+                return
+            except psycopg.OperationalError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
 
     def new_database_url(self) -> str:
         """A fresh, empty database's SQLAlchemy URL."""
@@ -63,5 +89,7 @@ class PostgresServer:
         return f"postgresql+psycopg://{USER}@127.0.0.1:{self.port}/{name}"
 
     def stop(self) -> None:
-        self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop")
+        self._server.send_signal(signal.SIGQUIT)  # PostgreSQL's immediate shutdown
+        self._server.wait(timeout=60)
+        self._log.close()
         shutil.rmtree(self.directory, ignore_errors=True)
