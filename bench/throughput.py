@@ -39,17 +39,10 @@ sys.path.insert(0, str(ROOT))
 
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from tests.processes import free_port  # noqa: E402
 from worker.simulator import YadeSimulator  # noqa: E402
 
 DASK = str(Path(sys.executable).with_name("dask"))
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def job_points(runs: int, evaluations: int) -> list[list[dict[str, float]]]:

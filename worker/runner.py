@@ -37,7 +37,7 @@ from demcal.curves import LabTest
 from demcal.optimizer import AcceptedPoint
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
-from demcal.uncertainty import EvaluatedPoint, estimate_uncertainty
+from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
 from storage import queue
 from storage.models import JobKind
 from storage.records import evaluation_row, run_totals
@@ -235,7 +235,7 @@ def run_calibration(context: JobContext) -> Ending | str:
     return Ending(JobStatus.FAILED, "; ".join(sorted(set(reasons))), uncertainty)
 
 
-def calibration_uncertainty(context: JobContext, job: Job):
+def calibration_uncertainty(context: JobContext, job: Job) -> Uncertainty:
     """From every evaluation of every run: the runs explore the same problem."""
     points = [EvaluatedPoint(index, parameters, objective, dispersion)
               for index, parameters, objective, dispersion in queue.evaluated_points(context.sessions,
@@ -277,8 +277,7 @@ class _LeaseKeeper:
     """Renews the lease from a thread while the job runs, and watches for a cancel request."""
 
     def __init__(self, sessions, job_id: int, worker_id: str, lease_s: float):
-        self._sessions, self._job_id = sessions, job_id
-        self._args = (sessions, job_id, worker_id, lease_s)
+        self._sessions, self._job_id, self._worker_id, self._lease_s = sessions, job_id, worker_id, lease_s
         self._renew_every_s = lease_s / 3.0
         self._stop = threading.Event()
         self.lost = threading.Event()
@@ -302,7 +301,7 @@ class _LeaseKeeper:
                     log.info("job %s: cancel requested, killing its simulations in flight", self._job_id)
                     self.on_cancel()
                 if time.monotonic() - renewed_at >= self._renew_every_s:
-                    if not queue.renew_lease(*self._args):
+                    if not queue.renew_lease(self._sessions, self._job_id, self._worker_id, self._lease_s):
                         self.lost.set()
                         return
                     renewed_at = time.monotonic()

@@ -30,28 +30,34 @@ def wait_for(condition, timeout_s, what):
         time.sleep(0.1)
 
 
+def dask_process(log_path: Path, *arguments: str, **environment: str) -> subprocess.Popen:
+    """A `dask` command, its output in log_path."""
+    with open(log_path, "wb") as log:
+        return subprocess.Popen([DASK, *arguments], stdout=log, stderr=subprocess.STDOUT,
+                                env={**os.environ, **environment})
+
+
+def start_scheduler(directory: Path) -> tuple[str, subprocess.Popen]:
+    port = free_port()
+    return f"tcp://127.0.0.1:{port}", dask_process(directory / "scheduler.log", "scheduler", "--host", "127.0.0.1",
+                                                   "--port", str(port), "--no-dashboard")
+
+
+def start_worker(address: str, directory: Path, name: str) -> subprocess.Popen:
+    """Single-threaded, with its own folders under directory/name: it shares no disk with the demcal side or
+    another worker."""
+    return dask_process(directory / f"worker-{name}.log", "worker", address, "--nthreads", "1", "--no-nanny",
+                        "--no-dashboard", "--host", "127.0.0.1", "--name", name,
+                        DEMCAL_WORK_DIR=str(directory / name / "work"),
+                        DEMCAL_PACKING_CACHE_DIR=str(directory / name / "packings"))
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """For the whole module, so that each worker packs the sample once; the test that kills a worker comes last."""
     tmp_path = tmp_path_factory.mktemp("dask")
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    logs = []
-
-    def launch(name, *arguments, **environment):
-        log = open(tmp_path / f"{name}.log", "wb")
-        logs.append(log)
-        return subprocess.Popen([DASK, *arguments], stdout=log, stderr=subprocess.STDOUT,
-                                env={**os.environ, **environment})
-
-    scheduler = launch("scheduler", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
-    workers = {}
-    for name in ("a", "b"):
-        # Each worker its own folders: nothing is shared on disk with the demcal side or the other worker.
-        workers[name] = launch(f"worker-{name}", "worker", address, "--nthreads", "1", "--no-nanny",
-                               "--no-dashboard", "--host", "127.0.0.1", "--name", name,
-                               DEMCAL_WORK_DIR=str(tmp_path / name / "work"),
-                               DEMCAL_PACKING_CACHE_DIR=str(tmp_path / name / "packings"))
+    address, scheduler = start_scheduler(tmp_path)
+    workers = {name: start_worker(address, tmp_path, name) for name in ("a", "b")}
     client = distributed.Client(address, timeout=30, set_as_default=False)
     client.wait_for_workers(2, timeout=60)
     yield address, client, workers, tmp_path
@@ -60,8 +66,6 @@ def cluster(tmp_path_factory):
         if process.poll() is None:
             process.terminate()
             process.wait(timeout=30)
-    for log in logs:
-        log.close()
 
 
 def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synthetic_lab_tests):
@@ -117,14 +121,8 @@ def test_a_lost_scheduler_gives_the_calibration_back_and_a_later_worker_resumes_
     from worker.dask_simulator import DaskSimulator
     from worker.runner import run_job
 
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    scheduler = subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    worker = subprocess.Popen([DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
-                               "--host", "127.0.0.1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              env={**os.environ, "DEMCAL_WORK_DIR": str(tmp_path / "work"),
-                                   "DEMCAL_PACKING_CACHE_DIR": str(tmp_path / "packings")})
+    address, scheduler = start_scheduler(tmp_path)
+    worker = start_worker(address, tmp_path, "solo")
     dask_client = distributed.Client(address, timeout=30, set_as_default=False)
     try:
         dask_client.wait_for_workers(1, timeout=60)
@@ -138,7 +136,8 @@ def test_a_lost_scheduler_gives_the_calibration_back_and_a_later_worker_resumes_
         first = threading.Thread(target=lambda: result.update(
             status=run_job(sessions, job_id, "w1", make_simulator, 60, shutdown)))
         first.start()
-        wait_for(lambda: yade_processes_under(tmp_path / "work"), 120, "the Dask worker to start a simulation")
+        wait_for(lambda: yade_processes_under(tmp_path / "solo" / "work"), 120,
+                 "the Dask worker to start a simulation")
         scheduler.kill()
         first.join(60)
         assert not first.is_alive()
