@@ -31,7 +31,7 @@ from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol
 from demcal.sensitivity import plan
 from demcal.settings import get_settings
-from worker.simulator import YadeSimulator
+from demcal.worker.simulator import YadeSimulator
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 PRESSURES_MPA = (1.0, 5.0, 10.0)

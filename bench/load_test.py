@@ -35,11 +35,11 @@ import httpx
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from storage.database import create_database_engine, create_session_factory  # noqa: E402
-from storage.models import Calibration  # noqa: E402
+from demcal.storage.database import create_database_engine, create_session_factory  # noqa: E402
+from demcal.storage.models import Calibration  # noqa: E402
+from demcal.worker.synthetic import read_curves_csv  # noqa: E402
 from tests.polling import poll  # noqa: E402
 from tests.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
-from worker.synthetic import read_curves_csv  # noqa: E402
 
 WRK_CONDITIONAL = ROOT / "bench" / "wrk_conditional.lua"
 PHASES = (("before", "0", False), ("after", "10", True))
@@ -47,7 +47,7 @@ PHASES = (("before", "0", False), ("after", "10", True))
 
 
 def lab_test(environment: dict, directory: Path) -> dict:
-    subprocess.run([sys.executable, "-m", "worker.synthetic", "--preset", "tiny", "--sigma3", "1",
+    subprocess.run([sys.executable, "-m", "demcal.worker.synthetic", "--preset", "tiny", "--sigma3", "1",
                     "--out", str(directory)], env=environment, check=True, cwd=ROOT)
     return read_curves_csv(directory / "synthetic_tiny_1MPa.csv", 1.0)
 
@@ -78,11 +78,11 @@ def main() -> None:
     directory = Path(tempfile.mkdtemp(prefix="demcal-load-"))
     environment = service_environment(directory, ROOT / "var" / "packings", DEMCAL_MAX_PARALLEL_SIMULATIONS="2")
     test = lab_test(environment, directory)
-    key = subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", "load"], env=environment,
+    key = subprocess.run([sys.executable, "-m", "demcal.storage", "create-key", "--team", "load"], env=environment,
                          check=True, capture_output=True, text=True, cwd=ROOT).stdout.strip()
     port = free_port()
     url = f"http://127.0.0.1:{port}"
-    api = start("service", environment, directory / "api.log", "--port", str(port))
+    api = start("demcal.service", environment, directory / "api.log", "--port", str(port))
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
 
@@ -99,7 +99,7 @@ def main() -> None:
             "sample": {"preset": "tiny"}}).raise_for_status().json()
         status_url = f"{url}{created['url']}"
         for phase, niceness, conditional in PHASES:
-            worker = start("worker", {**environment, "DEMCAL_SIMULATION_NICENESS": niceness},
+            worker = start("demcal.worker", {**environment, "DEMCAL_SIMULATION_NICENESS": niceness},
                            directory / f"worker-{phase}.log")
             try:
                 started_with = evaluations_done(created["id"])

@@ -21,7 +21,7 @@ from demcal.calibration import SimulationOutcome, simulation_runs
 from demcal.curves import BrazilianTest, TriaxialCurves
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import Settings, get_settings
-from worker.simulator import YadeSimulator, brazilian_input, simulation_input
+from demcal.worker.simulator import YadeSimulator, brazilian_input, simulation_input
 
 NOT_THE_SIMULATIONS_OWN = ("Yade was killed", "simulation timed out", "not started")
 

@@ -36,14 +36,14 @@ sys.path.insert(0, str(ROOT))
 
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.statuses import FINISHED_JOB_STATUSES  # noqa: E402
-from storage.database import (  # noqa: E402
+from demcal.storage.database import (  # noqa: E402
     create_database_engine,
     create_session_factory,
     upgrade_database,
 )
-from storage.keys import create_key  # noqa: E402
+from demcal.storage.keys import create_key  # noqa: E402
+from demcal.worker.synthetic import read_curves_csv  # noqa: E402
 from tests.processes import start, wait_until_healthy  # noqa: E402
-from worker.synthetic import read_curves_csv  # noqa: E402
 
 TRUTH = complete_microparameters({})
 FREE = {"phi_b_deg": (10.0, 50.0, 31.4), "t_mpa": (1.0, 15.0, 9.0), "em_gpa": (5.0, 120.0, 38.9)}
@@ -53,7 +53,7 @@ PRESSURES = (1.0, 5.0, 10.0)
 def lab_tests(preset: str, directory: Path, environment: dict) -> list[dict]:
     csv_dir = directory / "lab"
     if not all((csv_dir / f"synthetic_{preset}_{p:g}MPa.csv").exists() for p in PRESSURES):
-        subprocess.run([sys.executable, "-m", "worker.synthetic", "--preset", preset, "--sigma3",
+        subprocess.run([sys.executable, "-m", "demcal.worker.synthetic", "--preset", preset, "--sigma3",
                         *map(str, PRESSURES), "--out", str(csv_dir)], env=environment, check=True, cwd=ROOT)
     return [read_curves_csv(csv_dir / f"synthetic_{preset}_{p:g}MPa.csv", p) for p in PRESSURES]
 
@@ -121,8 +121,8 @@ def main() -> None:
     tests = lab_tests(args.preset, directory, environment)
 
     url = f"http://127.0.0.1:{args.port}"
-    api = start("service", environment, directory / "api.log", "--port", str(args.port))
-    worker = None if args.report else start("worker", environment, directory / "worker.log")
+    api = start("demcal.service", environment, directory / "api.log", "--port", str(args.port))
+    worker = None if args.report else start("demcal.worker", environment, directory / "worker.log")
     try:
         wait_until_healthy(url)
         with httpx.Client(base_url=url, headers={"X-API-Key": key_file.read_text()}, timeout=60.0) as client:

@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.settings import get_settings  # noqa: E402
-from worker.simulator import YadeSimulator  # noqa: E402
+from demcal.worker.simulator import YadeSimulator  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 PRESSURES_MPA = (1.0, 5.0, 10.0)

@@ -39,8 +39,8 @@ sys.path.insert(0, str(ROOT))
 
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.worker.simulator import YadeSimulator  # noqa: E402
 from tests.processes import free_port  # noqa: E402
-from worker.simulator import YadeSimulator  # noqa: E402
 
 DASK = str(Path(sys.executable).with_name("dask"))
 
@@ -104,7 +104,7 @@ def main() -> None:
     parser.add_argument("--pressures", type=float, nargs="+", default=[1.0, 5.0], help="the tests' σ3, MPa")
     parser.add_argument("--replicates", type=int, default=1)
     args = parser.parse_args()
-    from worker.dask_simulator import DaskSimulator
+    from demcal.worker.dask_simulator import DaskSimulator
 
     sample = SAMPLE_PRESETS[args.preset]
     rows = []

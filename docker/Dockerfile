@@ -39,7 +39,7 @@ RUN /venv/bin/pip install --no-cache-dir --no-index --no-deps --no-build-isolati
 
 FROM system
 COPY --from=python /venv /venv
-RUN /venv/bin/python -c "import demcal, service.main, worker.dask_simulator, storage.database" \
+RUN /venv/bin/python -c "import demcal.service.main, demcal.worker.dask_simulator, demcal.storage.database, importlib.util as u; assert u.find_spec('service') is None" \
  && /venv/bin/demcal-admin --help >/dev/null
 COPY docker/postgres-entrypoint.sh /usr/local/bin/demcal-postgres
 # demcal's processes run as an unprivileged user; its simulations and packings live in /data.

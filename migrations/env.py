@@ -1,9 +1,11 @@
 from alembic import context
 from sqlalchemy import create_engine
 
-from storage.models import Base
+from demcal.storage.models import Base
 
 url = context.config.get_main_option("sqlalchemy.url")
+if url is None:
+    raise RuntimeError("alembic's sqlalchemy.url is not set: run migrations through demcal-admin upgrade")
 
 if context.is_offline_mode():
     context.configure(url=url, target_metadata=Base.metadata, literal_binds=True)

@@ -17,7 +17,7 @@ echo $! >var/api.pid
 nohup .venv/bin/demcal-worker >var/worker.log 2>&1 &
 echo $! >var/worker.pid
 echo "making the synthetic 'experimental' curves with real Yade (about 30 s)..."
-.venv/bin/python -m worker.synthetic --preset tiny --sigma3 5 --out var/demo
+.venv/bin/python -m demcal.worker.synthetic --preset tiny --sigma3 5 --out var/demo
 for _ in $(seq 50); do .venv/bin/python -c "import httpx; httpx.get('$URL/health').raise_for_status()" 2>/dev/null && break; sleep 0.2; done
 SUBMITTED=$(.venv/bin/demcal --url "$URL" submit var/demo/synthetic_tiny_5MPa.csv \
   --free em:5:120:38.9 --free phi_b:10:50:31.4 --preset tiny --max-evaluations 30 --name "demo: Table 3.2, tiny")

@@ -8,7 +8,7 @@ import sys
 import uvicorn
 
 from demcal.settings import get_settings
-from storage.database import SchemaOutdated, check_schema, create_database_engine
+from demcal.storage.database import SchemaOutdated, check_schema, create_database_engine
 
 
 def main() -> None:
@@ -21,7 +21,7 @@ def main() -> None:
         check_schema(create_database_engine(settings.database_url))
     except SchemaOutdated as error:
         sys.exit(f"demcal-api: {error}")
-    uvicorn.run("service.main:create_app", factory=True, host=args.host, port=args.port)
+    uvicorn.run("demcal.service.main:create_app", factory=True, host=args.host, port=args.port)
 
 
 if __name__ == "__main__":

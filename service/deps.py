@@ -8,10 +8,10 @@ from fastapi import Depends, HTTPException, Request, Security, status
 from fastapi.security import APIKeyCookie, APIKeyHeader
 from sqlalchemy.orm import Session
 
+from demcal.service.ratelimit import retry_after_header
 from demcal.settings import Settings
-from service.ratelimit import retry_after_header
-from storage.keys import team_for_key
-from storage.models import Team
+from demcal.storage.keys import team_for_key
+from demcal.storage.models import Team
 
 API_KEY_HEADER = "X-API-Key"
 API_KEY_COOKIE = "demcal_api_key"

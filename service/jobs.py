@@ -12,9 +12,8 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 from sqlalchemy.orm import Session
 
-from demcal.statuses import FINISHED_JOB_STATUSES
-from service import views
-from service.schemas import (
+from demcal.service import views
+from demcal.service.schemas import (
     CalibrationPage,
     CalibrationSummary,
     EvaluationPage,
@@ -22,10 +21,11 @@ from service.schemas import (
     SampleIn,
     SensitivityRequest,
 )
-from service.uploads import UploadError, read_multipart
-from storage import jobs as stored_jobs
-from storage.models import Calibration, Evaluation, JobKind, Team
-from storage.queue import active_jobs, request_cancel
+from demcal.service.uploads import UploadError, read_multipart
+from demcal.statuses import FINISHED_JOB_STATUSES
+from demcal.storage import jobs as stored_jobs
+from demcal.storage.models import Calibration, Evaluation, JobKind, Team
+from demcal.storage.queue import active_jobs, request_cancel
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
 

@@ -13,12 +13,12 @@ from pydantic.json_schema import models_json_schema
 
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
+from demcal.service.ratelimit import RateLimiter
+from demcal.service.routes import calibrations, events, exports, lab_files, sensitivities
+from demcal.service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
 from demcal.settings import Settings, get_settings
 from demcal.statuses import FINISHED_JOB_STATUSES, EvaluationStatus, JobStatus
-from service.ratelimit import RateLimiter
-from service.routes import calibrations, events, exports, lab_files, sensitivities
-from service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
-from storage.database import (
+from demcal.storage.database import (
     check_schema,
     create_database_engine,
     create_session_factory,

@@ -9,7 +9,7 @@ from demcal.curves import LabTest, TriaxialCurves, compression_test_type
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
 from demcal.sensitivity import determinism
-from service.schemas import (
+from demcal.service.schemas import (
     AcceptedPointOut,
     BestBrazilianOut,
     BestOut,
@@ -25,7 +25,7 @@ from service.schemas import (
     SensitivityRowOut,
     TestResultOut,
 )
-from storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
+from demcal.storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
 
 
 def summary(calibration: Calibration) -> CalibrationSummary:

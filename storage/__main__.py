@@ -14,7 +14,7 @@ import sys
 from sqlalchemy import select
 
 from demcal.settings import get_settings
-from storage.database import (
+from demcal.storage.database import (
     SchemaOutdated,
     check_schema,
     create_database_engine,
@@ -22,8 +22,8 @@ from storage.database import (
     head_revision,
     upgrade_database,
 )
-from storage.keys import create_key, revoke_key
-from storage.models import ApiKey, Team
+from demcal.storage.keys import create_key, revoke_key
+from demcal.storage.models import ApiKey, Team
 
 
 def main(argv: list[str] | None = None) -> None:

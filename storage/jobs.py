@@ -8,7 +8,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, undefer
 
 from demcal.statuses import JobStatus
-from storage.models import AcceptedPoint, Calibration, Evaluation
+from demcal.storage.models import AcceptedPoint, Calibration, Evaluation
 
 
 def add_job(session: Session, team_id: int, kind: str, request: dict, max_evaluations: int,

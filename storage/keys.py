@@ -10,7 +10,7 @@ from typing import cast
 from sqlalchemy import CursorResult, select, update
 from sqlalchemy.orm import Session
 
-from storage.models import ApiKey, Team, utcnow
+from demcal.storage.models import ApiKey, Team, utcnow
 
 KEY_PREFIX = "dmc"
 

@@ -10,7 +10,7 @@ from sqlalchemy import CursorResult, and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from demcal.statuses import JobStatus
-from storage.models import (
+from demcal.storage.models import (
     AcceptedPoint,
     Calibration,
     Evaluation,

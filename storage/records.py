@@ -5,7 +5,7 @@ from __future__ import annotations
 from demcal.calibration import EvaluationRecord, SimulationOutcome
 from demcal.curves import LabTest, mean_curves
 from demcal.statuses import EvaluationStatus
-from storage.models import Evaluation
+from demcal.storage.models import Evaluation
 
 
 def _first_failed(runs: list[SimulationOutcome]) -> SimulationOutcome | None:

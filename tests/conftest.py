@@ -3,17 +3,17 @@ from fastapi.testclient import TestClient
 
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
+from demcal.service.main import create_app
 from demcal.settings import Settings
-from service.main import create_app
-from storage.database import (
+from demcal.storage.database import (
     create_database_engine,
     create_session_factory,
     upgrade_database,
 )
-from storage.keys import create_key
+from demcal.storage.keys import create_key
+from demcal.worker.simulator import YadeSimulator
 from tests.fakes import analytic_curves
 from tests.postgres import PostgresServer
-from worker.simulator import YadeSimulator
 
 # Tests of these folders that use a database run on SQLite and on a real PostgreSQL server.
 BOTH_DATABASES_IN = {"storage", "service", "worker"}

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import httpx
 
-from storage.database import create_database_engine, upgrade_database
+from demcal.storage.database import create_database_engine, upgrade_database
 
 UNLIMITED_RATES = {f"DEMCAL_RATE_LIMIT_{kind}_PER_MINUTE": "1000000"
                    for kind in ("SUBMISSIONS", "PLOTS", "EVENT_STREAMS")}
@@ -36,7 +36,7 @@ def service_environment(tmp_path: Path, packing_cache: Path, database_url: str |
 
 def create_api_key(environment: dict[str, str], team: str) -> str:
     """A key made by the real admin command."""
-    return subprocess.run([sys.executable, "-m", "storage", "create-key", "--team", team], env=environment,
+    return subprocess.run([sys.executable, "-m", "demcal.storage", "create-key", "--team", team], env=environment,
                           check=True, capture_output=True, text=True).stdout.strip()
 
 

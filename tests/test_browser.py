@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from demcal.worker.synthetic import write_curves_csv
 from tests.processes import (
     create_api_key,
     free_port,
@@ -18,7 +19,6 @@ from tests.processes import (
     start,
     wait_until_healthy,
 )
-from worker.synthetic import write_curves_csv
 
 pytestmark = pytest.mark.yade
 ROOT = Path(__file__).resolve().parent.parent
@@ -94,8 +94,8 @@ def test_upload_submit_watch_see_the_plots_and_measure_the_noise_floor(tmp_path,
     environment = service_environment(tmp_path, packing_cache)
     key = create_api_key(environment, "browser")
     port = free_port()
-    api = start("service", environment, tmp_path / "api.log", "--port", str(port))
-    worker = start("worker", environment, tmp_path / "worker.log")
+    api = start("demcal.service", environment, tmp_path / "api.log", "--port", str(port))
+    worker = start("demcal.worker", environment, tmp_path / "worker.log")
     try:
         wait_until_healthy(f"http://127.0.0.1:{port}")
         started = time.monotonic()

@@ -3,10 +3,10 @@
 import httpx
 import pytest
 
-from cli.__main__ import main
+from demcal.cli.__main__ import main
+from demcal.worker.synthetic import write_curves_csv
 from tests.fakes import FakeSimulator
 from tests.worker.test_runner import run_next
-from worker.synthetic import write_curves_csv
 
 
 @pytest.fixture
@@ -54,7 +54,7 @@ def test_noise_floor_reruns_the_best_point_nudged(cli, client, sessions, valid_r
     capsys.readouterr()
     simulator = FakeSimulator()
     # The command polls with time.sleep; the worker runs the job in that pause.
-    monkeypatch.setattr("cli.__main__.time.sleep", lambda seconds: run_next(sessions, simulator))
+    monkeypatch.setattr("demcal.cli.__main__.time.sleep", lambda seconds: run_next(sessions, simulator))
     cli(["noise-floor", "1", "--repeats", "2", "--wait"])
     output = capsys.readouterr().out
     assert "sensitivity 2 queued" in output and "succeeded: R2 at the best point" in output
@@ -68,7 +68,7 @@ def test_noise_floor_reruns_the_best_point_nudged(cli, client, sessions, valid_r
 
 
 def test_synthetic_curves_written_as_csv_read_back_as_the_api_reads_lab_files(tmp_path, valid_request):
-    from worker.synthetic import read_curves_csv
+    from demcal.worker.synthetic import read_curves_csv
 
     test = valid_request["tests"][1]
     write_curves_csv(tmp_path / "lab_5MPa.csv", test)

@@ -30,8 +30,8 @@ def running_service(tmp_path, packing_cache):
     environment = service_environment(tmp_path, packing_cache)
     api_key = create_api_key(environment, "e2e")
     port = free_port()
-    api = start("service", environment, tmp_path / "api.log", "--port", str(port))
-    worker = start("worker", environment, tmp_path / "worker.log")
+    api = start("demcal.service", environment, tmp_path / "api.log", "--port", str(port))
+    worker = start("demcal.worker", environment, tmp_path / "worker.log")
     url = f"http://127.0.0.1:{port}"
     wait_until_healthy(url)
     yield url, api_key, tmp_path

@@ -1,4 +1,4 @@
-"""`demcal-worker` / `python -m worker`: claim queued calibrations and run them.
+"""`demcal-worker` / `python -m demcal.worker`: claim queued calibrations and run them.
 
 SIGTERM or SIGINT: stop taking work, abandon the evaluation in flight (its
 Yade runs are killed, nothing of it is stored), give the calibration's lease
@@ -19,18 +19,18 @@ from typing import TYPE_CHECKING
 from demcal.calibration import SimulatorUnavailable
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
-from storage.database import (
+from demcal.storage.database import (
     SchemaOutdated,
     check_schema,
     create_database_engine,
     create_session_factory,
 )
-from storage.queue import claim_next
-from worker.runner import run_job
-from worker.simulator import YadeSimulator
+from demcal.storage.queue import claim_next
+from demcal.worker.runner import run_job
+from demcal.worker.simulator import YadeSimulator
 
 if TYPE_CHECKING:
-    from worker.dask_simulator import DaskSimulator
+    from demcal.worker.dask_simulator import DaskSimulator
 
 log = logging.getLogger("demcal.worker")
 
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     simulators: list[YadeSimulator | DaskSimulator] = []
     dask_client = None
     if settings.dask_scheduler:
-        from worker.dask_simulator import connect  # distributed is needed only with a scheduler
+        from demcal.worker.dask_simulator import connect  # distributed is needed only with a scheduler
 
         try:
             dask_client = connect(settings.dask_scheduler)
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     def make_simulator(sample: SampleGeometry, loading: LoadingProtocol) -> YadeSimulator | DaskSimulator:
         simulator: YadeSimulator | DaskSimulator
         if dask_client is not None:
-            from worker.dask_simulator import DaskSimulator
+            from demcal.worker.dask_simulator import DaskSimulator
 
             simulator = DaskSimulator(sample, loading, settings.dask_scheduler or "", client=dask_client)
         else:

@@ -37,7 +37,7 @@ from distributed import Client, Event, get_client, get_worker
 from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly, simulation_runs
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
-from worker.simulator import YadeSimulator
+from demcal.worker.simulator import YadeSimulator
 
 CONNECT_TIMEOUT_S = 10.0
 STOP_POLL_S = 1.0

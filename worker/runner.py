@@ -37,11 +37,11 @@ from demcal.curves import LabTest
 from demcal.optimizer import AcceptedPoint
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
+from demcal.storage import queue
+from demcal.storage.models import JobKind
+from demcal.storage.records import evaluation_row, run_totals
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
-from storage import queue
-from storage.models import JobKind
-from storage.records import evaluation_row, run_totals
-from worker.requests import Job, job_from_request, sensitivity_job_from_request
+from demcal.worker.requests import Job, job_from_request, sensitivity_job_from_request
 
 log = logging.getLogger("demcal.worker")
 

@@ -1,6 +1,6 @@
 """Synthetic "experimental" curves: real Yade runs at known microparameters.
 
-`python -m worker.synthetic --preset tiny --sigma3 1 5 10 --out DIR` writes
+`python -m demcal.worker.synthetic --preset tiny --sigma3 1 5 10 --out DIR` writes
 one CSV per σ3 (`synthetic_tiny_5MPa.csv`, the format the API's multipart
 submission reads) plus the diagnostics as JSON. With no `--set`, the
 microparameters are the thesis's Table 3.2.
@@ -18,7 +18,7 @@ from demcal.labfiles import read_lab_file
 from demcal.parameters import MICROPARAMETERS, complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
 from demcal.settings import get_settings
-from worker.simulator import YadeSimulator
+from demcal.worker.simulator import YadeSimulator
 
 CSV_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
 
@@ -38,7 +38,7 @@ def read_curves_csv(path: Path, confining_pressure_mpa: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m worker.synthetic", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m demcal.worker.synthetic", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
     parser.add_argument("--sigma3", type=float, nargs="+", default=[1.0, 5.0, 10.0], help="MPa")

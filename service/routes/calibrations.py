@@ -6,9 +6,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response, status
 
-from service import jobs, views
-from service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
-from service.schemas import (
+from demcal.service import jobs, views
+from demcal.service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
+from demcal.service.schemas import (
     AcceptedPointOut,
     BestOut,
     CalibrationCreated,
@@ -18,8 +18,8 @@ from service.schemas import (
     EvaluationPage,
     NoiseFloorRequest,
 )
-from storage import jobs as stored_jobs
-from storage.models import Calibration, JobKind
+from demcal.storage import jobs as stored_jobs
+from demcal.storage.models import Calibration, JobKind
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 

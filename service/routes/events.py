@@ -10,11 +10,11 @@ from fastapi import APIRouter, Header, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 
+from demcal.service import jobs, views
+from demcal.service.deps import SessionDep, TeamDep, rate_limit
+from demcal.service.routes.calibrations import CalibrationId
 from demcal.statuses import FINISHED_JOB_STATUSES
-from service import jobs, views
-from service.deps import SessionDep, TeamDep, rate_limit
-from service.routes.calibrations import CalibrationId
-from storage import jobs as stored_jobs
+from demcal.storage import jobs as stored_jobs
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 POLL_S = 1.0

@@ -10,10 +10,10 @@ from fastapi import APIRouter, Response
 from fastapi.concurrency import run_in_threadpool
 
 from demcal.parameters import MICROPARAMETERS
-from service import jobs, plots, views
-from service.deps import SessionDep, TeamDep, rate_limit
-from service.routes.calibrations import CalibrationId
-from storage import jobs as stored_jobs
+from demcal.service import jobs, plots, views
+from demcal.service.deps import SessionDep, TeamDep, rate_limit
+from demcal.service.routes.calibrations import CalibrationId
+from demcal.storage import jobs as stored_jobs
 
 router = APIRouter(prefix="/calibrations", tags=["downloads"])
 ImageFormat = Literal["png", "svg"]

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-from service import jobs
-from service.deps import TeamDep, rate_limit
-from service.schemas import LabFilePreview
-from service.uploads import (
+from demcal.service import jobs
+from demcal.service.deps import TeamDep, rate_limit
+from demcal.service.schemas import LabFilePreview
+from demcal.service.uploads import (
     PRESSURE_COLUMN,
     UploadError,
     known_pressure,

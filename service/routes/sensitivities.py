@@ -6,10 +6,10 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response, status
 
-from service import jobs, views
-from service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
-from service.routes.calibrations import CalibrationId
-from service.schemas import (
+from demcal.service import jobs, views
+from demcal.service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
+from demcal.service.routes.calibrations import CalibrationId
+from demcal.service.schemas import (
     CalibrationCreated,
     CalibrationPage,
     CalibrationSummary,
@@ -17,8 +17,8 @@ from service.schemas import (
     SensitivityOut,
     SensitivityRequest,
 )
-from storage import jobs as stored_jobs
-from storage.models import Calibration, JobKind
+from demcal.storage import jobs as stored_jobs
+from demcal.storage.models import Calibration, JobKind
 
 router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
 

@@ -107,7 +107,7 @@ def test_the_corpus_is_big_enough():
 
 @pytest.mark.parametrize("case, content, name, conversion, metadata", READABLE, ids=[c[0] for c in READABLE])
 def test_a_readable_file_yields_the_test_and_states_its_conversions(case, content, name, conversion, metadata):
-    from service.uploads import pressure_for
+    from demcal.service.uploads import pressure_for
 
     lab_file = read_lab_file(content, name)
     np.testing.assert_allclose(lab_file.columns["axial_strain"], AXIAL, rtol=1e-6, atol=1e-12)
@@ -129,7 +129,7 @@ def test_an_ambiguous_or_broken_file_is_refused_with_the_way_out(case, content, 
 
 
 def test_an_unconfined_test_as_its_rig_exports_it():
-    from service.uploads import pressure_for
+    from demcal.service.uploads import pressure_for
 
     ucs = table(["Axial Strain (%)", "Axial Stress (MPa)", "Radial Strain (%)"],
                 [AXIAL * 100, STRESS, LATERAL * 100]).encode("latin-1")

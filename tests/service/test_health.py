@@ -2,8 +2,8 @@
 
 from fastapi.testclient import TestClient
 
+from demcal.service.main import create_app
 from demcal.settings import Settings
-from service.main import create_app
 
 
 def test_health_names_the_database_without_its_password(client, database_url):

@@ -9,9 +9,9 @@ import httpx
 import pytest
 from sqlalchemy import func, select
 
-from storage.database import create_database_engine, create_session_factory
-from storage.keys import create_key
-from storage.models import Calibration
+from demcal.storage.database import create_database_engine, create_session_factory
+from demcal.storage.keys import create_key
+from demcal.storage.models import Calibration
 from tests.conftest import lab_test_json
 from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
@@ -191,7 +191,7 @@ def live(tmp_path_factory):
     with sessions.begin() as session:
         key = create_key(session, "lab-a")
     port = free_port()
-    api = start("service", environment, directory / "api.log", "--port", str(port))
+    api = start("demcal.service", environment, directory / "api.log", "--port", str(port))
     url = f"http://127.0.0.1:{port}"
     wait_until_healthy(url)
     with httpx.Client(base_url=url, headers={"X-API-Key": key}, timeout=60.0) as client:

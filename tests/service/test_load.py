@@ -7,8 +7,8 @@ import asyncio
 import httpx
 import pytest
 
-from storage.database import create_database_engine, create_session_factory
-from storage.models import Calibration
+from demcal.storage.database import create_database_engine, create_session_factory
+from demcal.storage.models import Calibration
 from tests.polling import poll
 from tests.processes import (
     create_api_key,
@@ -29,8 +29,8 @@ def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing
     environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
     key = create_api_key(environment, "load")
     port = free_port()
-    api = start("service", environment, tmp_path / "api.log", "--port", str(port))
-    worker = start("worker", environment, tmp_path / "worker.log")
+    api = start("demcal.service", environment, tmp_path / "api.log", "--port", str(port))
+    worker = start("demcal.worker", environment, tmp_path / "worker.log")
     url = f"http://127.0.0.1:{port}"
     try:
         wait_until_healthy(url)

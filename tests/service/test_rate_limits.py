@@ -3,9 +3,9 @@
 import pytest
 from fastapi.testclient import TestClient
 
+from demcal.service.main import create_app
+from demcal.service.ratelimit import RateLimiter
 from demcal.settings import Settings
-from service.main import create_app
-from service.ratelimit import RateLimiter
 
 
 def test_the_window_slides():

@@ -7,8 +7,8 @@ import schemathesis
 from hypothesis import HealthCheck, given, settings
 from schemathesis.checks import not_a_server_error
 
-from storage.database import create_database_engine, create_session_factory
-from storage.keys import create_key
+from demcal.storage.database import create_database_engine, create_session_factory
+from demcal.storage.keys import create_key
 from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
 MAX_EXAMPLES = 60
@@ -24,7 +24,7 @@ def live_api(tmp_path_factory):
         key = create_key(session, "lab-a")
     engine.dispose()
     port = free_port()
-    api = start("service", environment, directory / "api.log", "--port", str(port))
+    api = start("demcal.service", environment, directory / "api.log", "--port", str(port))
     url = f"http://127.0.0.1:{port}"
     wait_until_healthy(url)
     yield url, key

@@ -6,7 +6,7 @@ import math
 import pytest
 from sqlalchemy import func, select
 
-from storage.models import Calibration
+from demcal.storage.models import Calibration
 
 
 def queued_count(sessions):
@@ -133,7 +133,7 @@ def test_list_is_paginated_newest_first(client, valid_request):
 
 
 def test_cancel_a_queued_calibration_and_it_never_starts(client, valid_request, sessions):
-    from storage.queue import claim_next
+    from demcal.storage.queue import claim_next
 
     calibration_id = client.post("/calibrations", json=valid_request).json()["id"]
     response = client.post(f"/calibrations/{calibration_id}/cancel")

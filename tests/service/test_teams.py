@@ -3,8 +3,8 @@
 import pytest
 from sqlalchemy import select
 
-from storage.keys import revoke_key
-from storage.models import ApiKey
+from demcal.storage.keys import revoke_key
+from demcal.storage.models import ApiKey
 from tests.fakes import FakeSimulator
 from tests.worker.test_runner import run_next, submit
 

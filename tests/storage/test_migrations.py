@@ -5,8 +5,8 @@ import json
 import sqlalchemy as sa
 from alembic import command
 
-from storage.database import _alembic_config, create_database_engine
-from worker.requests import job_from_request
+from demcal.storage.database import _alembic_config, create_database_engine
+from demcal.worker.requests import job_from_request
 
 
 def test_gsa_chain_and_temperature_move_into_the_optimizer_fields_and_back(tmp_path):

@@ -4,8 +4,8 @@ from datetime import timedelta
 from sqlalchemy import select, update
 
 from demcal.statuses import JobStatus
-from storage.models import Calibration, Team, utcnow
-from storage.queue import claim_next, release_lease, renew_lease
+from demcal.storage.models import Calibration, Team, utcnow
+from demcal.storage.queue import claim_next, release_lease, renew_lease
 
 
 def add_calibrations(sessions, count):

@@ -9,9 +9,9 @@ import time
 import pytest
 from sqlalchemy import select
 
-from service.schemas import CalibrationRequest
-from storage.database import create_database_engine, create_session_factory
-from storage.models import AcceptedPoint, Calibration, Evaluation
+from demcal.service.schemas import CalibrationRequest
+from demcal.storage.database import create_database_engine, create_session_factory
+from demcal.storage.models import AcceptedPoint, Calibration, Evaluation
 from tests.processes import service_environment, start, yade_processes_under
 
 pytestmark = pytest.mark.yade
@@ -61,10 +61,10 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     lab_test, evaluations, killed_during = synthetic_lab_tests[1.0], 5, 2
 
     reference = submit(sessions, lab_test, evaluations)
-    assert start("worker", environment, tmp_path / "reference.log", "--once").wait(timeout=600) == 0
+    assert start("demcal.worker", environment, tmp_path / "reference.log", "--once").wait(timeout=600) == 0
 
     interrupted = submit(sessions, lab_test, evaluations)
-    first = start("worker", environment, tmp_path / "first.log")
+    first = start("demcal.worker", environment, tmp_path / "first.log")
     wait_for(lambda: history(sessions, interrupted)["final"][4] == killed_during, 300, "two evaluations")
     wait_for(lambda: yade_processes_under(tmp_path), 60, "evaluation 3 to start")
     os.kill(first.pid, signal.SIGKILL)
@@ -73,7 +73,7 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     wait_for(lambda: not yade_processes_under(tmp_path), 10, "the orphaned Yade process to die")
     assert history(sessions, interrupted)["final"][0] == "running"
 
-    second = start("worker", environment, tmp_path / "second.log")
+    second = start("demcal.worker", environment, tmp_path / "second.log")
     wait_for(lambda: history(sessions, interrupted)["final"][0] != "running", 600, "the calibration to finish")
     second.send_signal(signal.SIGTERM)
     assert second.wait(timeout=30) == 0
@@ -92,7 +92,7 @@ def test_two_workers_and_ten_calibrations_each_runs_exactly_once(tmp_path, packi
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
     ids = [submit(sessions, synthetic_lab_tests[1.0], 1) for _ in range(10)]
-    workers = [start("worker", environment, tmp_path / f"worker{i}.log", "--once") for i in range(2)]
+    workers = [start("demcal.worker", environment, tmp_path / f"worker{i}.log", "--once") for i in range(2)]
     assert [w.wait(timeout=600) for w in workers] == [0, 0]
     claims = {i: [] for i in ids}
     for i in range(2):

@@ -14,8 +14,8 @@ import pytest
 
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
+from demcal.worker.simulator import YadeSimulator
 from tests.processes import free_port, yade_processes_under
-from worker.simulator import YadeSimulator
 
 pytestmark = pytest.mark.yade
 distributed = pytest.importorskip("distributed")
@@ -69,7 +69,7 @@ def cluster(tmp_path_factory):
 
 
 def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synthetic_lab_tests):
-    from worker.dask_simulator import DaskSimulator
+    from demcal.worker.dask_simulator import DaskSimulator
 
     address, client, _, tmp_path = cluster
     sample = SAMPLE_PRESETS["tiny"]
@@ -87,14 +87,14 @@ def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path)
 
     environment = service_environment(tmp_path, tmp_path / "packings")
     wrong = f"tcp://127.0.0.1:{free_port()}"
-    done = subprocess.run([sys.executable, "-m", "worker", "--once"], capture_output=True, text=True, timeout=120,
-                          env={**environment, "DEMCAL_DASK_SCHEDULER": wrong})
+    done = subprocess.run([sys.executable, "-m", "demcal.worker", "--once"], capture_output=True, text=True,
+                          timeout=120, env={**environment, "DEMCAL_DASK_SCHEDULER": wrong})
     assert done.returncode != 0 and wrong in done.stderr and "DEMCAL_DASK_SCHEDULER" in done.stderr
 
 
 def test_terminate_all_kills_the_tasks_in_flight_on_the_workers(cluster):
     """What a cancel or a shutdown does to an evaluation running on Dask."""
-    from worker.dask_simulator import DaskSimulator
+    from demcal.worker.dask_simulator import DaskSimulator
 
     address, client, _, tmp_path = cluster
     sample = SAMPLE_PRESETS["tiny"]
@@ -116,10 +116,10 @@ def test_terminate_all_kills_the_tasks_in_flight_on_the_workers(cluster):
 def test_a_lost_scheduler_gives_the_calibration_back_and_a_later_worker_resumes_it(tmp_path, client, sessions,
                                                                                     valid_request):
     """Its own scheduler and worker, since it kills the scheduler."""
-    from storage.queue import claim_next
+    from demcal.storage.queue import claim_next
+    from demcal.worker.dask_simulator import DaskSimulator
+    from demcal.worker.runner import run_job
     from tests.fakes import FakeSimulator
-    from worker.dask_simulator import DaskSimulator
-    from worker.runner import run_job
 
     address, scheduler = start_scheduler(tmp_path)
     worker = start_worker(address, tmp_path, "solo")
@@ -155,7 +155,7 @@ def test_a_lost_scheduler_gives_the_calibration_back_and_a_later_worker_resumes_
 
 
 def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster):
-    from worker.dask_simulator import DaskSimulator
+    from demcal.worker.dask_simulator import DaskSimulator
 
     address, client, workers, tmp_path = cluster
     sample = SAMPLE_PRESETS["tiny"]

@@ -5,10 +5,10 @@ import pytest
 from sqlalchemy import select
 
 from demcal.calibration import SimulationOutcome
-from storage.models import AcceptedPoint, Calibration, Evaluation
-from storage.queue import claim_next
+from demcal.storage.models import AcceptedPoint, Calibration, Evaluation
+from demcal.storage.queue import claim_next
+from demcal.worker.runner import CANCEL_POLL_S, run_job
 from tests.fakes import FakeSimulator
-from worker.runner import CANCEL_POLL_S, run_job
 
 
 def submit(client, request):
@@ -421,7 +421,7 @@ def test_the_interval_method_and_the_local_exploration_come_from_the_request(cli
 
 def test_the_simulator_gets_the_jobs_strain_limit_and_old_jobs_keep_the_thesis_one(client, sessions, valid_request):
     from demcal.presets import LoadingProtocol
-    from worker.requests import job_from_request, loading_from_request
+    from demcal.worker.requests import job_from_request, loading_from_request
 
     calibration_id = submit(client, valid_request)
     claimed = claim_next(sessions, "w1", 60)

@@ -13,8 +13,8 @@ from demcal.calibration import unscorable_reason
 from demcal.curves import TriaxialCurves
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol
+from demcal.worker.simulator import YadeSimulator
 from tests.processes import yade_processes_under
-from worker.simulator import YadeSimulator
 
 pytestmark = pytest.mark.yade
 TABLE_3_2 = complete_microparameters({})

@@ -20,7 +20,7 @@ import pytest
 
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS, BrazilianProtocol, LoadingProtocol
-from worker.simulator import BRAZILIAN_SCRIPT, YadeSimulator, brazilian_input
+from demcal.worker.simulator import BRAZILIAN_SCRIPT, YadeSimulator, brazilian_input
 
 pytestmark = pytest.mark.yade
 YADE_PYTHON = "/usr/bin/python3"

@@ -7,7 +7,7 @@ import pytest
 
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
-from worker.simulator import YadeSimulator
+from demcal.worker.simulator import YadeSimulator
 
 pytestmark = pytest.mark.yade
 TABLE_3_2 = complete_microparameters({})
