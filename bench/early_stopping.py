@@ -64,8 +64,8 @@ class Lockstep:
 
 
 def record_row(record) -> dict:
-    return {"index": record.index, "parameters": record.parameters, "objective": record.objective,
-            "objective_lower_bound": record.objective_lower_bound, "cpu_seconds": record.cpu_seconds,
+    return {"index": record.index, "parameters": record.parameters, "objective": record.r2,
+            "r2_lower_bound": record.r2_lower_bound, "cpu_seconds": record.cpu_seconds,
             "failure": record.failure, "points": [None if o.curves is None else len(o.curves.axial_strain)
                                                  for o in record.outcomes]}
 
@@ -89,7 +89,7 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
         log.parent.mkdir(parents=True, exist_ok=True)
         stored = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
         replay = [StoredEvaluation(tuple(row["parameters"][n] for n in FREE_BOUNDS), row["objective"], None,
-                                   row["objective_lower_bound"]) for row in stored]
+                                   row["r2_lower_bound"]) for row in stored]
         if early_stopping:
             lockstep.advance(len(stored))
 
@@ -111,15 +111,15 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
                     print(f"{truth} seed {seed} {'with' if early_stopping else 'without'}: {len(rows)} evaluations",
                           flush=True)
 
-        settings = OptimizerSettings(seed=seed, max_evaluations=args.max_evaluations, target_objective=0.0,
+        settings = OptimizerSettings(seed=seed, max_evaluations=args.max_evaluations, target_r2=0.0,
                                      early_stopping=early_stopping)
         try:
             result = calibrate(problem, simulate, settings, on_evaluation, accepted.append, replay=replay)
         finally:
             if early_stopping:
                 lockstep.advance(len(rows), finished=True)
-        runs[early_stopping] = {"rows": rows, "accepted": [[a.evaluation_index, a.objective] for a in accepted],
-                                "best_objective": result.best_objective, "best_x": list(result.best_x),
+        runs[early_stopping] = {"rows": rows, "accepted": [[a.evaluation_index, a.r2] for a in accepted],
+                                "best_r2": result.best_r2, "best_x": list(result.best_x),
                                 "stop_reason": result.stop_reason}
 
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -128,25 +128,25 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
     identical = {
         "proposals": [r["parameters"] for r in with_it["rows"]] == [r["parameters"] for r in without["rows"]],
         "accepted": with_it["accepted"] == without["accepted"],
-        "best": (with_it["best_objective"], with_it["best_x"]) == (without["best_objective"], without["best_x"]),
+        "best": (with_it["best_r2"], with_it["best_x"]) == (without["best_r2"], without["best_x"]),
     }
     stopped = [(w, o) for w, o in zip(with_it["rows"], without["rows"], strict=True)
-               if w["objective_lower_bound"] is not None]
-    bound_holds = all(w["objective_lower_bound"] <= (o["objective"] if o["objective"] is not None else
+               if w["r2_lower_bound"] is not None]
+    bound_holds = all(w["r2_lower_bound"] <= (o["objective"] if o["objective"] is not None else
                                                      float("inf")) for w, o in stopped)
     cpu_with = sum(r["cpu_seconds"] or 0.0 for r in with_it["rows"])
     cpu_without = sum(r["cpu_seconds"] or 0.0 for r in without["rows"])
     with print_lock:
         print(f"{truth} seed {seed}: CPU {cpu_with:.0f} s with, {cpu_without:.0f} s without; "
               f"{len(stopped)} of {len(with_it['rows'])} stopped; identical {identical}", flush=True)
-    return {"truth": truth, "seed": seed, "truth_objective": truth_on_model.objective,
+    return {"truth": truth, "seed": seed, "truth_objective": truth_on_model.r2,
             "evaluations": len(with_it["rows"]), "stopped_early": len(stopped),
             "cpu_seconds_with": cpu_with, "cpu_seconds_without": cpu_without,
             "saving": 1.0 - cpu_with / cpu_without if cpu_without else None,
             "identical": identical, "bounds_below_final_values": bound_holds,
-            "bound_over_final_median": statistics.median(w["objective_lower_bound"] / o["objective"]
+            "bound_over_final_median": statistics.median(w["r2_lower_bound"] / o["objective"]
                                                           for w, o in stopped if o["objective"]) if stopped else None,
-            "best_objective": with_it["best_objective"], "runs": {"with": with_it, "without": without}}
+            "best_r2": with_it["best_r2"], "runs": {"with": with_it, "without": without}}
 
 
 def markdown(report: dict) -> str:
@@ -159,7 +159,7 @@ def markdown(report: dict) -> str:
                      f"{row['cpu_seconds_without']:.0f} s | {100 * row['saving']:.0f} % | "
                      f"{'yes' if all(row['identical'].values()) else 'NO ' + str(row['identical'])} | "
                      f"{'yes' if row['bounds_below_final_values'] else 'NO'} | {row['truth_objective']:.4f} | "
-                     f"{row['best_objective']:.4f} |")
+                     f"{row['best_r2']:.4f} |")
     with_total = sum(r["cpu_seconds_with"] for r in report["rows"])
     without_total = sum(r["cpu_seconds_without"] for r in report["rows"])
     stopped = sum(r["stopped_early"] for r in report["rows"])

@@ -95,11 +95,11 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     settings = OptimizerSettings(method=args.method, seed=args.seed, max_evaluations=args.max_evaluations,
                                  visiting_distribution=args.visiting_distribution)
     result = calibrate(problem, simulator, settings, records.append)
-    best = min((r for r in records if r.objective is not None), key=lambda r: r.objective)
+    best = min((r for r in records if r.r2 is not None), key=lambda r: r.r2)
     truth_free = {name: truth_values[name] for name in FREE_BOUNDS}
     with lock:
         print(f"{truth} lab {lab_seed}{' + UCS + Brazilian' if with_ucs_and_brazilian else ''}: {len(records)} "
-              f"evaluations, best {best.objective:.4g}, truth {truth_on_model.objective:.4g}", flush=True)
+              f"evaluations, best {best.r2:.4g}, truth {truth_on_model.r2:.4g}", flush=True)
     return {
         "truth": truth, "truth_parameters": truth_free, "lab_packing_seed": lab_seed,
         "lab_tests": [str(t.test_type) for t in lab_tests] + ["brazilian"] * len(brazilian_tests),
@@ -107,15 +107,15 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
         "lab_tensile_strength_mpa": brazilian_tests[0].tensile_strength_mpa if brazilian_tests else None,
         "replicates": args.replicates, "evaluations": result.evaluations,
         "local_evaluations": len(records) - result.evaluations, "stop_reason": result.stop_reason,
-        "truth_objective": truth_on_model.objective, "truth_replicate_noise": truth_on_model.replicate_noise,
-        "best_objective": best.objective, "best_evaluation": best.index, "best_parameters": best.parameters,
+        "truth_objective": truth_on_model.r2, "truth_replicate_noise": truth_on_model.replicate_noise,
+        "best_r2": best.r2, "best_evaluation": best.index, "best_parameters": best.parameters,
         "relative_errors": {n: abs(best.parameters[n] - v) / v for n, v in truth_free.items()},
         "yade_cpu_s": sum(o.diagnostics.get("cpu_seconds", 0.0) for r in records for o in r.outcomes),
         "yade_cpu_s_by_test_type": yade_cpu_by_test_type(records),
         "lab_noise": problem.lab_noise,
-        "points": [{"index": r.index, "parameters": r.parameters, "objective": r.objective,
+        "points": [{"index": r.index, "parameters": r.parameters, "objective": r.r2,
                     "replicate_noise": r.replicate_noise,
-                    "terms": None if r.objective is None else
+                    "terms": None if r.r2 is None else
                     [[str(s.test_type), s.r2] for s in [*r.scores, *r.brazilian_scores]]} for r in records],
     }
 
@@ -185,7 +185,7 @@ def markdown(report: dict) -> str:
         lines.append(f"| {r['truth']} ({', '.join(f'{v:g}' for v in r['truth_parameters'].values())}) "
                      f"| {r['lab_packing_seed']} | {r['replicates']} | {r['truth_objective']:.4f} "
                      f"| {cov['expected_floor']:.4f} | {r['evaluations']} (+ {r.get('local_evaluations', 0)}) "
-                     f"| {r['best_objective']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
+                     f"| {r['best_r2']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
     lines += ["", "| method | floor | z | " + " | ".join(f"{n}: covered, median width (share of bounds)"
                                                        for n in names) + " |", "|---" * (3 + len(names)) + "|"]
     for method in METHODS:

@@ -68,7 +68,7 @@ def main() -> None:
         else:  # a nudged repeat: every microparameter scaled alike
             name, value = "all", evaluation.microparameters["em_gpa"] / truth["em_gpa"]
         offset = 100 * (value - 1 if name == "all" else value / truth[name] - 1)
-        row = {"parameter": name, "value": value, "offset_percent": offset, "r2": evaluation.objective,
+        row = {"parameter": name, "value": value, "offset_percent": offset, "r2": evaluation.r2,
                "failure": evaluation.failure, "duration_s": evaluation.duration_s}
         if evaluation.scores:
             row["r2_deviatoric_stress"] = statistics.fmean(s.r2_deviatoric_stress for s in evaluation.scores)

@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from demcal.storage.database import create_database_engine, create_session_factory  # noqa: E402
-from demcal.storage.models import Calibration  # noqa: E402
+from demcal.storage.models import Job  # noqa: E402
 from demcal.worker.synthetic import read_curves_csv  # noqa: E402
 from tests.polling import poll  # noqa: E402
 from tests.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
@@ -88,7 +88,7 @@ def main() -> None:
 
     def evaluations_done(calibration_id: int) -> int:
         with sessions() as session:
-            return session.get_one(Calibration, calibration_id).evaluations_done
+            return session.get_one(Job, calibration_id).evaluations_done
 
     results = []
     try:

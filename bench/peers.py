@@ -68,7 +68,7 @@ class BudgetSpent(Exception):
 
 
 def record_row(record: EvaluationRecord) -> dict:
-    return {"index": record.index, "parameters": record.parameters, "objective": record.objective,
+    return {"index": record.index, "parameters": record.parameters, "objective": record.r2,
             "cpu_seconds": record.cpu_seconds, "failure": record.failure}
 
 
@@ -86,7 +86,7 @@ def counted(problem: CalibrationProblem, simulator, budget: int, rows: list[dict
 def run_demcal(method: str, problem: CalibrationProblem, simulator, seed: int, budget: int) -> list[dict]:
     rows: list[dict] = []
     # Without early stopping, every evaluation has its value: the same columns as the methods that cannot stop.
-    settings = OptimizerSettings(method=method, seed=seed, max_evaluations=budget, target_objective=0.0,
+    settings = OptimizerSettings(method=method, seed=seed, max_evaluations=budget, target_r2=0.0,
                                  early_stopping=False)
     calibrate(problem, simulator, settings, lambda record: rows.append(record_row(record)))
     return rows
@@ -100,7 +100,7 @@ def run_dual_annealing(problem: CalibrationProblem, simulator, seed: int, budget
 
     def objective(x) -> float:
         record = evaluate_point(x)
-        return FAILED_OBJECTIVE if record.objective is None else record.objective
+        return FAILED_OBJECTIVE if record.r2 is None else record.r2
 
     try:
         # maxfun may be passed by a few calls within an iteration: BudgetSpent holds the budget exactly.
@@ -183,7 +183,7 @@ def summarise(rows: list[dict], floor: float, truth: dict[str, float], budget: i
             reached = number
     errors = {name: abs(best_row["parameters"][name] - truth[name]) / truth[name] for name in FREE_BOUNDS} \
         if best_row else {}
-    return {"evaluations": len(rows), "evaluations_to_floor": reached, "best_objective": best,
+    return {"evaluations": len(rows), "evaluations_to_floor": reached, "best_r2": best,
             "best_parameters": best_row["parameters"] if best_row else None, "relative_errors": errors,
             "failed": sum(row["objective"] is None for row in rows),
             "cpu_seconds": sum(row["cpu_seconds"] or 0.0 for row in rows), "budget": budget}
@@ -213,7 +213,7 @@ def run_one(cache: CachedSimulations, method: str, truth: str, seed: int, args, 
     kept.parent.mkdir(parents=True, exist_ok=True)
     kept.write_text(json.dumps(result))
     with lock:
-        print(f"{method} {truth} seed {seed}: best {result['best_objective']:.4f} (floor {floor:.4f}), "
+        print(f"{method} {truth} seed {seed}: best {result['best_r2']:.4f} (floor {floor:.4f}), "
               f"floor reached at {result['evaluations_to_floor']}", flush=True)
     return result
 
@@ -234,7 +234,7 @@ def markdown(report: dict) -> str:
         for run in runs:
             errors = run["relative_errors"]
             lines.append(f"| {method} | {run['truth']} ({run['seed']}) | "
-                         f"{run['evaluations_to_floor'] or f'> {budget}'} | {run['best_objective']:.4f} | "
+                         f"{run['evaluations_to_floor'] or f'> {budget}'} | {run['best_r2']:.4f} | "
                          f"{run['floor']:.4f} | " + " | ".join(f"{100 * errors[n]:.0f} %" for n in FREE_BOUNDS) +
                          f" | {run['cpu_seconds'] / 60:.0f} min |")
     lines += ["", "| method | median evaluations to the floor | ratio to GSA | median best R2 | "
@@ -246,7 +246,7 @@ def markdown(report: dict) -> str:
         errors = ", ".join(f"{100 * statistics.median(r['relative_errors'][n] for r in runs):.0f} %"
                            for n in FREE_BOUNDS)
         lines.append(f"| {method} | {median:g}{'' if reached_all else ' (a run did not reach it)'} | "
-                     f"{median / gsa:.2f} | {statistics.median(r['best_objective'] for r in runs):.4f} | "
+                     f"{median / gsa:.2f} | {statistics.median(r['best_r2'] for r in runs):.4f} | "
                      f"{errors} |" if gsa else "")
     return "\n".join(lines)
 

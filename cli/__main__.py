@@ -61,7 +61,7 @@ def interval_lines(calibration: dict) -> list[str]:
     lines.append(f"{uncertainty['method']} (docs/benchmarks.md), "
                  f"expected floor R2 {uncertainty['expected_floor']:.3g}, "
                  f"z = {uncertainty['floor_multiple']:g}: {len(uncertainty['indistinguishable'])} evaluations within "
-                 f"R2 ≤ {uncertainty['threshold']:.3g} of the best {uncertainty['best_objective']:.3g}")
+                 f"R2 ≤ {uncertainty['threshold']:.3g} of the best {uncertainty['best_r2']:.3g}")
     return lines + [f"warning: {w}" for w in uncertainty["warnings"]]
 
 

@@ -29,14 +29,14 @@ from typing import Generator, Sequence
 
 import numpy as np
 
-from demcal.optimizer import AcceptedPoint, OptimizerResult, OptimizerSettings, Proposal, SequentialOptimizer, minimize
+from demcal.optimizer import Acceptance, OptimizerResult, OptimizerSettings, Proposal, SequentialOptimizer, minimize
 
 # A visiting step beyond this is replaced by a random fraction of it, as in scipy, to keep the wrap finite.
 _VISITING_TAIL_LIMIT = 1.0e8
 # A visit that lands on a lower bound is nudged inside it, as in scipy.
 _MIN_VISIT_BOUND = 1.0e-10
 
-__all__ = ["AcceptedPoint", "GeneralizedSimulatedAnnealing", "OptimizerResult", "Proposal", "anneal",
+__all__ = ["Acceptance", "GeneralizedSimulatedAnnealing", "OptimizerResult", "Proposal", "anneal",
            "schedule_temperature", "acceptance_probability", "TsallisVisiting"]
 
 
@@ -102,7 +102,7 @@ class GeneralizedSimulatedAnnealing(SequentialOptimizer):
         # (A bracket of 1e-16 left by rounding would still accept with probability 1e-16^(1/6) ≈ 2e-3.)
         while acceptance_probability(bound - current, temperature, q) > 0.0:
             bound = math.nextafter(bound, math.inf)
-        return max(bound, self.best_objective)
+        return max(bound, self.best_r2)
 
     def _visit(self, current: np.ndarray, step: int, temperature: float) -> np.ndarray:
         dim, span = len(current), self.upper - self.lower

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
-from demcal.early_stopping import objective_lower_bound
+from demcal.early_stopping import r2_lower_bound
 from demcal.objective import (
     BrazilianScore,
     CurvesDoNotOverlap,
@@ -30,7 +30,7 @@ from demcal.objective import (
     score_test,
 )
 from demcal.optimizer import (
-    AcceptedPoint,
+    Acceptance,
     OptimizerResult,
     OptimizerSettings,
     Proposal,
@@ -120,8 +120,8 @@ class EvaluationRecord:
     """The free microparameters, in their API units."""
     microparameters: dict[str, float]
     """All seven, as simulated."""
-    objective: float | None
-    """R2, or None when the evaluation failed."""
+    r2: float | None
+    """The objective's value, or None when the evaluation failed."""
     scores: list[TestScore | None]
     """Per lab test, in order; None where its simulations failed."""
     outcomes: list[SimulationOutcome]
@@ -134,12 +134,12 @@ class EvaluationRecord:
     this evaluation's noise estimate."""
     brazilian_scores: list[BrazilianScore | None] = field(default_factory=list)
     """Per Brazilian lab test, in order; None where its simulations failed."""
-    objective_lower_bound: float | None = None
-    """Set when the evaluation was stopped early: what its objective certainly is at least (objective None)."""
+    r2_lower_bound: float | None = None
+    """Set when the evaluation was stopped early: what its R2 certainly is at least (r2 None)."""
 
     @property
     def stopped_early(self) -> bool:
-        return self.objective_lower_bound is not None
+        return self.r2_lower_bound is not None
 
     @property
     def cpu_seconds(self) -> float | None:
@@ -226,17 +226,17 @@ def evaluate_microparameters(
         threshold = stop_at
 
         def stop_early(so_far: list[SimulationOutcome]) -> bool:
-            return objective_lower_bound(lab_tests, brazilian_tests, so_far, objective) >= threshold
+            return r2_lower_bound(lab_tests, brazilian_tests, so_far, objective) >= threshold
 
         options["stop_early"] = stop_early
     outcomes = simulator(microparameters, pressures, replicates, **options)
     if any(o.stopped_early for o in outcomes) and not any(o.failure for o in outcomes):
         return EvaluationRecord(
             index=index, optimizer_fields=dict(optimizer_fields or {}), parameters=parameters,
-            microparameters=microparameters, objective=None, scores=[None] * len(lab_tests), outcomes=outcomes,
+            microparameters=microparameters, r2=None, scores=[None] * len(lab_tests), outcomes=outcomes,
             failure=None, duration_s=time.monotonic() - started, replicates=replicates,
             brazilian_scores=[None] * len(brazilian_tests),
-            objective_lower_bound=objective_lower_bound(lab_tests, brazilian_tests, outcomes, objective))
+            r2_lower_bound=r2_lower_bound(lab_tests, brazilian_tests, outcomes, objective))
     triaxial = {p: [o for o in outcomes if not o.brazilian and o.confining_pressure_mpa == p] for p in pressures}
     discs = [o for o in outcomes if o.brazilian]
     failures: dict[float | str, str] = {}
@@ -280,7 +280,7 @@ def evaluate_microparameters(
         optimizer_fields=dict(optimizer_fields or {}),
         parameters=parameters,
         microparameters=microparameters,
-        objective=None if failure else objective_value(
+        r2=None if failure else objective_value(
             [s for s in (*scores, *brazilian_scores) if s is not None], objective.test_weights),
         scores=scores,
         outcomes=outcomes,
@@ -310,10 +310,10 @@ class ReplayDiverged(RuntimeError):
 @dataclass(frozen=True)
 class StoredEvaluation:
     x: tuple[float, ...]
-    objective: float | None
+    r2: float | None
     """None for a failed evaluation, and for one stopped early."""
     replicate_noise: float | None = None
-    objective_lower_bound: float | None = None
+    r2_lower_bound: float | None = None
     """For an evaluation stopped early: the bound its optimizer was told."""
 
 
@@ -325,7 +325,7 @@ def calibrate(
     simulator: Simulator,
     settings: OptimizerSettings,
     on_evaluation: Callable[[EvaluationRecord], None] = lambda record: None,
-    on_accept: Callable[[AcceptedPoint], None] = lambda point: None,
+    on_accept: Callable[[Acceptance], None] = lambda point: None,
     should_stop: Callable[[], str | None] = lambda: None,
     replay: Sequence[StoredEvaluation] = (),
     start: Sequence[float] | None = None,
@@ -356,14 +356,14 @@ def calibrate(
         window = (problem.stop_within_noise_chains or 0) * 2 * len(problem.bounds)
         if not window or len(history) <= window:
             return False
-        earlier = [p.objective for p in history[:-window] if p.objective is not None]
-        scored = [p.objective for p in history if p.objective is not None]
+        earlier = [p.r2 for p in history[:-window] if p.r2 is not None]
+        scored = [p.r2 for p in history if p.r2 is not None]
         # The measured noise only: the best fit's residual would stop a search that is still improving.
         floor = noise_floor(history, problem.lab_noise, residual_floor=False)[1]
         return bool(earlier) and floor is not None and min(earlier) - min(scored) <= floor
 
     def simulate_or_replay(proposal: Proposal, stop_at: float | None = None) -> tuple[float | None, float | None]:
-        """(objective, lower bound): the objective, None for a failure; or None and the bound of one stopped
+        """(R2, lower bound): the R2, None for a failure; or None and the bound of one stopped
         early."""
         if proposal.evaluation_index < len(replay):
             stored = replay[proposal.evaluation_index]
@@ -371,16 +371,16 @@ def calibrate(
                        for a, b in zip(stored.x, proposal.x, strict=True)):
                 raise ReplayDiverged(
                     f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
-            objective, replicate_noise, bound = stored.objective, stored.replicate_noise, stored.objective_lower_bound
+            r2, replicate_noise, bound = stored.r2, stored.replicate_noise, stored.r2_lower_bound
         else:
             record = evaluate(problem, simulator, proposal, stop_at)
             on_evaluation(record)
-            objective, replicate_noise, bound = record.objective, record.replicate_noise, record.objective_lower_bound
+            r2, replicate_noise, bound = record.r2, record.replicate_noise, record.r2_lower_bound
         # A stopped evaluation enters the history at its bound: it is no better than the best, which is all the
         # stop within the noise asks of it (with one packing there is no replicate noise to miss).
-        history.append(EvaluatedPoint(proposal.evaluation_index, {}, objective if bound is None else bound,
+        history.append(EvaluatedPoint(proposal.evaluation_index, {}, r2 if bound is None else bound,
                                       replicate_noise))
-        return objective, bound
+        return r2, bound
 
     while True:
         if consecutive_failures >= problem.max_consecutive_failures:
@@ -392,20 +392,20 @@ def calibrate(
         if proposal is None:
             break
         stop_at = optimizer.rejection_bound(proposal) if settings.early_stopping else None
-        objective, bound = simulate_or_replay(proposal, stop_at)
+        r2, bound = simulate_or_replay(proposal, stop_at)
         if bound is not None:
             consecutive_failures = 0
             accepted = optimizer.tell(proposal, bound, EvaluationStatus.STOPPED_EARLY)
-        elif objective is None:
+        elif r2 is None:
             consecutive_failures += 1
             accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE, EvaluationStatus.FAILED)
         else:
             consecutive_failures = 0
-            accepted = optimizer.tell(proposal, objective, EvaluationStatus.SUCCEEDED)
+            accepted = optimizer.tell(proposal, r2, EvaluationStatus.SUCCEEDED)
         if accepted is not None:
             on_accept(accepted)
     result = optimizer.result()
-    if not problem.local_evaluations or result.stop_reason not in SEARCH_ENDS or result.best_objective >= \
+    if not problem.local_evaluations or result.stop_reason not in SEARCH_ENDS or result.best_r2 >= \
             FAILED_EVALUATION_OBJECTIVE:
         return result
     design = local_design(result.best_x, list(problem.bounds.values()), problem.local_evaluations, settings.seed)

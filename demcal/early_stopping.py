@@ -146,7 +146,7 @@ def score_lower_bound(experimental: TriaxialCurves, partial: TriaxialCurves,
     return bound
 
 
-def objective_lower_bound(
+def r2_lower_bound(
     lab_tests: Sequence[LabTest],
     brazilian_tests: Sequence[BrazilianTest],
     outcomes: Sequence,

@@ -1,4 +1,4 @@
-"""The seam between the calibration loop and a search method: ask for a point, tell its objective.
+"""The seam between the calibration loop and a search method: ask for a point, tell its R2 (the objective's value).
 
 In the style of Optuna's ask-and-tell interface. The loop (`demcal.calibration`)
 knows a search method only through `Optimizer`; GSA (`demcal.annealing`) and
@@ -26,7 +26,7 @@ class OptimizerSettings:
 
     method: str = "gsa"
     seed: int = 419303
-    target_objective: float = 2.0e-4
+    target_r2: float = 2.0e-4
     max_evaluations: int = 1000
     early_stopping: bool = True
     """Stop an evaluation's simulations once their curves prove that the method will certainly reject it and that
@@ -53,19 +53,19 @@ class Proposal:
 
 
 @dataclass(frozen=True)
-class AcceptedPoint:
+class Acceptance:
     """A point the optimizer moved to: GSA's accepted moves; for other methods, each new best."""
 
     evaluation_index: int
     x: tuple[float, ...]
-    objective: float
+    r2: float
     fields: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class OptimizerResult:
     best_x: tuple[float, ...]
-    best_objective: float
+    best_r2: float
     evaluations: int
     stop_reason: str
     """'converged', 'max_evaluations', the method's own end ('max_chains') or the reason the loop stopped it."""
@@ -75,13 +75,13 @@ class Optimizer(Protocol):
     def ask(self) -> Proposal | None:
         """The next point to evaluate; None once the search has ended (`result().stop_reason` says why)."""
 
-    def tell(self, proposal: Proposal, objective: float,
-             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> AcceptedPoint | None:
-        """The objective of the point last asked (for STOPPED_EARLY, a lower bound of it); the accepted point,
+    def tell(self, proposal: Proposal, r2: float,
+             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> Acceptance | None:
+        """The R2 of the point last asked (for STOPPED_EARLY, a lower bound of it); the accepted point,
         if the optimizer moved there."""
 
     def rejection_bound(self, proposal: Proposal) -> float | None:
-        """An objective at or above which the pending proposal is certainly neither accepted nor a new best, so
+        """An R2 at or above which the pending proposal is certainly neither accepted nor a new best, so
         that its simulations may stop once a lower bound reaches it; None when every value informs the search."""
 
     def stop(self, reason: str) -> None:
@@ -103,7 +103,7 @@ class SequentialOptimizer:
         self.settings = settings
         self.evaluations = 0
         self.best_x: tuple[float, ...] | None = None
-        self.best_objective = math.inf
+        self.best_r2 = math.inf
         self._stop_reason: str | None = None
         self._pending: Proposal | None = None
         self._accepted = False
@@ -132,22 +132,22 @@ class SequentialOptimizer:
         self._pending = Proposal(self.evaluations, tuple(float(v) for v in x), dict(fields))
         return self._pending
 
-    def tell(self, proposal: Proposal, objective: float,
-             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> AcceptedPoint | None:
+    def tell(self, proposal: Proposal, r2: float,
+             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> Acceptance | None:
         if self._pending is None or proposal.evaluation_index != self._pending.evaluation_index:
             raise RuntimeError(f"evaluation {proposal.evaluation_index} was not the one asked")
         self._pending = None
         self.evaluations += 1
-        if objective < self.best_objective:
-            self.best_objective, self.best_x = float(objective), proposal.x
-        if self.best_objective <= self.settings.target_objective:
+        if r2 < self.best_r2:
+            self.best_r2, self.best_x = float(r2), proposal.x
+        if self.best_r2 <= self.settings.target_r2:
             self._stop_reason = "converged"
             return None
         self._accepted = False
-        self._next = self._advance(float(objective))
+        self._next = self._advance(float(r2))
         if not self._accepted:
             return None
-        return AcceptedPoint(proposal.evaluation_index, proposal.x, float(objective), proposal.fields)
+        return Acceptance(proposal.evaluation_index, proposal.x, float(r2), proposal.fields)
 
     def rejection_bound(self, proposal: Proposal) -> float | None:
         return None
@@ -159,14 +159,14 @@ class SequentialOptimizer:
 
     def result(self) -> OptimizerResult:
         best_x = self.best_x if self.best_x is not None else tuple(float(v) for v in self.lower * np.nan)
-        return OptimizerResult(best_x, float(self.best_objective), self.evaluations,
+        return OptimizerResult(best_x, float(self.best_r2), self.evaluations,
                                self._stop_reason or "not finished")
 
 
 def minimize(
     optimizer: Optimizer,
     objective: Callable[[Proposal], float],
-    on_accept: Callable[[AcceptedPoint], None] = lambda point: None,
+    on_accept: Callable[[Acceptance], None] = lambda point: None,
     should_stop: Callable[[], str | None] = lambda: None,
 ) -> OptimizerResult:
     """Ask, evaluate, tell, until the optimizer ends or `should_stop` (asked before every evaluation) says why."""

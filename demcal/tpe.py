@@ -10,7 +10,7 @@ deterministic for a seed with Optuna's in-memory storage (so a calibration
 resumes by replay), and Optuna is a maintained, light dependency (SQLAlchemy
 and Alembic, which demcal has already).
 
-Settings it reads: `seed`, `target_objective`, `max_evaluations`; the first
+Settings it reads: `seed`, `target_r2`, `max_evaluations`; the first
 `TPE_STARTUP_TRIALS` after the start are drawn uniformly, as Optuna advises.
 """
 

@@ -70,7 +70,7 @@ WIDE_INTERVAL_SHARE = 0.5
 class EvaluatedPoint:
     index: int
     parameters: dict[str, float]
-    objective: float | None
+    r2: float | None
     """None for a failed evaluation."""
     replicate_noise: float | None = None
 
@@ -96,7 +96,7 @@ class Uncertainty:
     expected_floor: float | None
     """What the truth itself is expected to score: the largest of the two noises and, with the residual floor,
     the best fit's own objective."""
-    best_objective: float | None
+    best_r2: float | None
     threshold: float | None
     """Objectives at or below it cannot be told from the best."""
     indistinguishable: list[int] = field(default_factory=list)
@@ -176,11 +176,11 @@ def estimate_uncertainty(
     if floor is None:
         return _without_interval(empty, "the noise is unknown: run on sample.replicates ≥ 2 packings, or give "
                                         "two or more specimens at one σ3")
-    best, best_objective = scored[0]
-    threshold = best_objective + floor_multiple * floor
-    within = [p for p, objective in scored if objective <= threshold]
+    best, best_r2 = scored[0]
+    threshold = best_r2 + floor_multiple * floor
+    within = [p for p, r2 in scored if r2 <= threshold]
     # exp(−Δf / (z·floor)): a point one (z·)floor worse than the best weighs 1/e of it.
-    weights = np.exp(-np.array([objective - best_objective for _, objective in scored]) / (floor_multiple * floor))
+    weights = np.exp(-np.array([r2 - best_r2 for _, r2 in scored]) / (floor_multiple * floor))
     effective_points = float(weights.sum() ** 2 / (weights**2).sum())
     intervals, warnings = {}, []
     for name, (low, high) in bounds.items():
@@ -202,13 +202,13 @@ def estimate_uncertainty(
     if model_noise is None and lab_noise is None:
         warnings.append("the noise is only the best fit's own R2: run on sample.replicates ≥ 2 packings or give "
                         "two specimens at one σ3 to measure it")
-    return Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor, best_objective,
+    return Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor, best_r2,
                        threshold, [p.index for p in within], effective_points, intervals, warnings)
 
 
 def _scored(points: Sequence[EvaluatedPoint]) -> list[tuple[EvaluatedPoint, float]]:
-    """The points that have an objective, with it, best first."""
-    return sorted(((p, p.objective) for p in points if p.objective is not None), key=lambda pair: pair[1])
+    """The points that have an R2, with it, best first."""
+    return sorted(((p, p.r2) for p in points if p.r2 is not None), key=lambda pair: pair[1])
 
 
 def _without_interval(uncertainty: Uncertainty, reason: str) -> Uncertainty:

@@ -14,9 +14,9 @@ from sqlalchemy.orm import Session
 
 from demcal.service import views
 from demcal.service.schemas import (
-    CalibrationPage,
-    CalibrationSummary,
     EvaluationPage,
+    JobPage,
+    JobSummary,
     NoiseFloorRequest,
     SampleIn,
     SensitivityRequest,
@@ -24,7 +24,7 @@ from demcal.service.schemas import (
 from demcal.service.uploads import UploadError, read_multipart
 from demcal.statuses import FINISHED_JOB_STATUSES
 from demcal.storage import jobs as stored_jobs
-from demcal.storage.models import Calibration, Evaluation, JobKind, Team
+from demcal.storage.models import Evaluation, Job, JobKind, Team
 from demcal.storage.queue import active_jobs, request_cancel
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
@@ -121,14 +121,14 @@ def process_budget_warnings(simulations_per_evaluation: int, independent_runs: i
 
 
 def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int,
-              warnings: Sequence[str] = (), lab_files: Sequence[dict] = ()) -> Calibration:
+              warnings: Sequence[str] = (), lab_files: Sequence[dict] = ()) -> Job:
     """Queued with the request as the worker reads it and, for uploaded files, what was read from each."""
     if lab_files:
         stored_request = {**stored_request, "lab_files": list(lab_files)}
     return stored_jobs.add_job(session, team.id, kind, stored_request, max_evaluations, warnings)
 
 
-def get_job(session: Session, team: Team, job_id: int, kind: str) -> Calibration:
+def get_job(session: Session, team: Team, job_id: int, kind: str) -> Job:
     """The team's job of that kind; another team's is 404, as if it did not exist."""
     job = stored_jobs.find_job(session, job_id)
     if job is None or job.team_id != team.id or job.kind != kind:
@@ -136,11 +136,11 @@ def get_job(session: Session, team: Team, job_id: int, kind: str) -> Calibration
     return job
 
 
-def get_calibration(session: Session, team: Team, calibration_id: int) -> Calibration:
+def get_calibration(session: Session, team: Team, calibration_id: int) -> Job:
     return get_job(session, team, calibration_id, JobKind.CALIBRATION)
 
 
-def calibration_etag(calibration: Calibration) -> str:
+def calibration_etag(calibration: Job) -> str:
     """A weak validator of what the calibration's status and evaluation pages show: it changes whenever the worker
     stores an evaluation, a warning, a run's end or a status, and costs no read of the request or the evaluations.
     (A summary served as 304 keeps the elapsed and remaining times of its last change.)"""
@@ -149,13 +149,13 @@ def calibration_etag(calibration: Calibration) -> str:
     return 'W/"%s"' % hashlib.sha256(repr(state).encode()).hexdigest()[:20]
 
 
-def best_evaluation(session: Session, calibration: Calibration) -> Evaluation:
+def best_evaluation(session: Session, calibration: Job) -> Evaluation:
     if calibration.best_evaluation_index is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"calibration {calibration.id} has no successful evaluation yet")
     return stored_jobs.evaluation_at(session, calibration.id, calibration.best_evaluation_index)
 
 
-def noise_floor_analysis(session: Session, calibration: Calibration, options: NoiseFloorRequest) -> SensitivityRequest:
+def noise_floor_analysis(session: Session, calibration: Job, options: NoiseFloorRequest) -> SensitivityRequest:
     """The sensitivity job that reruns a calibration's best point nudged, against the same lab tests."""
     best = best_evaluation(session, calibration)
     return SensitivityRequest(
@@ -169,9 +169,9 @@ def noise_floor_analysis(session: Session, calibration: Calibration, options: No
     )
 
 
-def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> CalibrationPage:
+def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> JobPage:
     total, jobs = stored_jobs.team_jobs(session, team.id, kind, (page - 1) * page_size, page_size)
-    return CalibrationPage(items=[views.summary(j) for j in jobs], total=total, page=page, page_size=page_size)
+    return JobPage(items=[views.summary(j) for j in jobs], total=total, page=page, page_size=page_size)
 
 
 def evaluation_page(session: Session, job_id: int, after: int, limit: int) -> EvaluationPage:
@@ -182,7 +182,7 @@ def evaluation_page(session: Session, job_id: int, after: int, limit: int) -> Ev
     )
 
 
-def cancel(session: Session, job: Calibration) -> CalibrationSummary:
+def cancel(session: Session, job: Job) -> JobSummary:
     if job.status in FINISHED_JOB_STATUSES:
         raise HTTPException(status.HTTP_409_CONFLICT, f"{job.kind} {job.id} already {job.status}")
     request_cancel(session, job.id)

@@ -204,7 +204,7 @@ class OptimizerIn(StrictModel):
     initial_temperature: float = Field(_DEFAULTS.initial_temperature, gt=0.01, le=50_000.0, description="T0")
     max_chains: int = Field(_DEFAULTS.max_chains, ge=1, le=10_000, description="Markov chains (2·D evaluations each)")
     seed: int = Field(_DEFAULTS.seed, ge=0, le=2**32 - 1)
-    target_r2: float = Field(_DEFAULTS.target_objective, ge=0.0, description="stop once the best R2 is at or below it")
+    target_r2: float = Field(_DEFAULTS.target_r2, ge=0.0, description="stop once the best R2 is at or below it")
     max_evaluations: int | None = Field(
         None, ge=1, le=100_000, description="objective evaluations per run at most; default 2·D·max_chains + 1"
     )
@@ -505,7 +505,7 @@ class LabFilePreview(LabFileReport):
     """The curves read, per test; confining_pressure_mpa is null when neither the file nor its metadata gives it."""
 
 
-class CalibrationCreated(BaseModel):
+class JobCreated(BaseModel):
     id: int
     status: Status
     url: str
@@ -560,7 +560,7 @@ class UncertaintyOut(BaseModel):
     expected_floor: float | None
     """R2 the truth itself is expected to score against these lab curves: the largest of the two noises and the
     best fit's own R2."""
-    best_objective: float | None
+    best_r2: float | None
     threshold: float | None
     indistinguishable: list[int]
     """Evaluation indices within the threshold."""
@@ -572,7 +572,7 @@ class UncertaintyOut(BaseModel):
     """Why there is no interval, when there is none."""
 
 
-class CalibrationSummary(BaseModel):
+class JobSummary(BaseModel):
     id: int
     kind: Literal["calibration", "sensitivity"]
     name: str | None
@@ -606,8 +606,8 @@ class CalibrationSummary(BaseModel):
     """Once the calibration has finished: an interval per free parameter."""
 
 
-class CalibrationPage(BaseModel):
-    items: list[CalibrationSummary]
+class JobPage(BaseModel):
+    items: list[JobSummary]
     total: int
     page: int
     page_size: int
@@ -792,7 +792,7 @@ class DeterminismOut(BaseModel):
 
 
 class SensitivityOut(BaseModel):
-    job: CalibrationSummary
+    job: JobSummary
     base_microparameters: dict[str, float]
     base_r2: float | None
     table: list[SensitivityRowOut]

@@ -16,19 +16,19 @@ from demcal.service.schemas import (
     BestTestOut,
     BrazilianCurveOut,
     BrazilianResultOut,
-    CalibrationSummary,
     CurvesOut,
     EvaluationOut,
+    JobSummary,
     MacroComparisonOut,
     ParameterStatistics,
     SensitivityOut,
     SensitivityRowOut,
     TestResultOut,
 )
-from demcal.storage.models import AcceptedPoint, Calibration, Evaluation, utcnow
+from demcal.storage.models import AcceptedPoint, Evaluation, Job, utcnow
 
 
-def summary(calibration: Calibration) -> CalibrationSummary:
+def summary(calibration: Job) -> JobSummary:
     request = calibration.request
     elapsed_s = rate_per_hour = time_left_s = None
     if calibration.started_at is not None:
@@ -40,7 +40,7 @@ def summary(calibration: Calibration) -> CalibrationSummary:
                 time_left_s = left / rate_per_hour * 3600.0
     if calibration.finished_at is not None:
         time_left_s = 0.0
-    return CalibrationSummary(
+    return JobSummary(
         id=calibration.id,
         kind=calibration.kind,
         name=request.get("name"),
@@ -55,7 +55,7 @@ def summary(calibration: Calibration) -> CalibrationSummary:
         stopped_early_evaluations=calibration.stopped_early_evaluations,
         simulation_cpu_seconds=calibration.simulation_cpu_seconds,
         max_evaluations=calibration.max_evaluations,
-        best_r2=calibration.best_objective,
+        best_r2=calibration.best_r2,
         best_parameters=calibration.best_parameters,
         best_evaluation_index=calibration.best_evaluation_index,
         created_at=calibration.created_at,
@@ -92,8 +92,8 @@ def evaluation(row: Evaluation) -> EvaluationOut:
         optimizer_fields=row.optimizer_fields,
         parameters=row.parameters,
         microparameters=row.microparameters,
-        r2=row.objective,
-        r2_lower_bound=row.objective_lower_bound,
+        r2=row.r2,
+        r2_lower_bound=row.r2_lower_bound,
         replicate_noise=row.replicate_noise,
         status=row.status,
         failure_reason=row.failure_reason,
@@ -112,7 +112,7 @@ def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
         run=row.run,
         evaluation_index=row.evaluation_index,
         optimizer_fields=row.optimizer_fields,
-        r2=row.objective,
+        r2=row.r2,
         parameters=row.parameters,
     )
 
@@ -143,7 +143,7 @@ def macro_comparison(experimental: list[LabTest], simulated: list[LabTest], lab_
     return MacroComparisonOut(experimental=lab.to_dict(), simulated=model.to_dict(), relative_difference=differences)
 
 
-def best(calibration: Calibration, row: Evaluation) -> BestOut:
+def best(calibration: Job, row: Evaluation) -> BestOut:
     tests = []
     replicate_curves = row.replicate_curves or [[] for _ in row.tests]
     for lab_test, result, simulated, replicates in zip(calibration.request["tests"], row.tests, row.simulated_curves,
@@ -184,7 +184,7 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
     return BestOut(
         calibration_id=calibration.id,
         evaluation_index=row.index,
-        r2=row.objective,
+        r2=row.r2,
         parameters=row.parameters,
         microparameters=row.microparameters,
         tests=tests,
@@ -196,13 +196,13 @@ def best(calibration: Calibration, row: Evaluation) -> BestOut:
     )
 
 
-def sensitivity(job: Calibration, evaluations: list[Evaluation]) -> SensitivityOut:
+def sensitivity(job: Job, evaluations: list[Evaluation]) -> SensitivityOut:
     """Evaluations that varied nothing are the base point and its repeats; the others are table rows."""
     base = complete_microparameters({}, job.request["base"])
     base_runs = [e for e in evaluations if not e.parameters]
     rows = [
         SensitivityRowOut(
-            parameter=name, value=value, r2=e.objective, r2_per_test=[t["r2"] for t in e.tests],
+            parameter=name, value=value, r2=e.r2, r2_per_test=[t["r2"] for t in e.tests],
             status=e.status, failure_reason=e.failure_reason,
         )
         for e in evaluations for name, value in e.parameters.items()
@@ -210,7 +210,7 @@ def sensitivity(job: Calibration, evaluations: list[Evaluation]) -> SensitivityO
     return SensitivityOut(
         job=summary(job),
         base_microparameters=base,
-        base_r2=base_runs[0].objective if base_runs else None,
+        base_r2=base_runs[0].r2 if base_runs else None,
         table=rows,
-        determinism=determinism([e.objective for e in base_runs], job.request.get("repeat_nudge_relative", 0.0)),
+        determinism=determinism([e.r2 for e in base_runs], job.request.get("repeat_nudge_relative", 0.0)),
     )

@@ -57,19 +57,22 @@ class JobKind:
     SENSITIVITY = "sensitivity"
 
 
-class Calibration(Base):
-    __tablename__ = "calibrations"
+class Job(Base):
+    """A calibration, a sensitivity analysis or a noise floor (`kind`): its request, progress, lease and result."""
+
+    __tablename__ = "jobs"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    team_id: Mapped[int | None] = mapped_column(ForeignKey("teams.id", name="fk_calibrations_team_id_teams"),
+    team_id: Mapped[int | None] = mapped_column(ForeignKey("teams.id", name="fk_jobs_team_id_teams"),
                                                 index=True)
     """NULL only for calibrations submitted before teams existed (migration 0002): no key sees them."""
     kind: Mapped[str] = mapped_column(String(16), default=JobKind.CALIBRATION)
     status: Mapped[str] = mapped_column(String(16), index=True, default=JobStatus.QUEUED)
     status_reason: Mapped[str | None] = mapped_column(Text)
-    request: Mapped[dict] = deferred(mapped_column(JSON))
-    """Loaded when read: it holds the lab curves, which a status poll or an authorisation check does not need."""
-    """The validated submission: tests, bounds, fixed values, optimizer, sample."""
+    # nullable=False said again: `deferred` hides the Mapped[dict] annotation that would imply it.
+    request: Mapped[dict] = deferred(mapped_column(JSON, nullable=False))
+    """The validated submission as the worker reads it (storage/stored_requests.py). Loaded when read: it holds the
+    lab curves, which a status poll or an authorisation check does not need."""
     max_evaluations: Mapped[int] = mapped_column(Integer)
     evaluations_done: Mapped[int] = mapped_column(Integer, default=0)
     failed_evaluations: Mapped[int] = mapped_column(Integer, default=0)
@@ -77,7 +80,7 @@ class Calibration(Base):
     simulation_cpu_seconds: Mapped[float] = mapped_column(Float, default=0.0)
     """Of every stored evaluation's simulations (those measured: from revision 0007 on)."""
     accepted_points: Mapped[int] = mapped_column(Integer, default=0)
-    best_objective: Mapped[float | None] = mapped_column(Float)
+    best_r2: Mapped[float | None] = mapped_column(Float)
     best_evaluation_index: Mapped[int | None] = mapped_column(Integer)
     best_parameters: Mapped[dict | None] = mapped_column(JSON)
     warnings: Mapped[list] = mapped_column(JSON, default=list)
@@ -96,12 +99,12 @@ class Calibration(Base):
 class Evaluation(Base):
     __tablename__ = "evaluations"
     __table_args__ = (
-        UniqueConstraint("calibration_id", "index"),
-        UniqueConstraint("calibration_id", "run", "run_index", name="uq_evaluations_run_index"),
+        UniqueConstraint("job_id", "index"),
+        UniqueConstraint("job_id", "run", "run_index", name="uq_evaluations_run_index"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    calibration_id: Mapped[int] = mapped_column(ForeignKey("calibrations.id", ondelete="CASCADE"), index=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
     index: Mapped[int] = mapped_column(Integer)
     """Order of completion within the calibration, all runs together."""
     run: Mapped[int] = mapped_column(Integer, default=0)
@@ -111,9 +114,9 @@ class Evaluation(Base):
     """The optimizer's own bookkeeping for this proposal: GSA's chain and temperature, TPE's trial."""
     parameters: Mapped[dict] = mapped_column(JSON)
     microparameters: Mapped[dict] = mapped_column(JSON)
-    objective: Mapped[float | None] = mapped_column(Float)
-    """R2; NULL when the evaluation failed or was stopped early."""
-    objective_lower_bound: Mapped[float | None] = mapped_column(Float)
+    r2: Mapped[float | None] = mapped_column(Float)
+    """The objective's value; NULL when the evaluation failed or was stopped early."""
+    r2_lower_bound: Mapped[float | None] = mapped_column(Float)
     """For an evaluation stopped early (status 'stopped_early'): what its R2 certainly is at least, as its curves so
     far proved; the value its optimizer was told."""
     cpu_seconds: Mapped[float | None] = mapped_column(Float)
@@ -138,15 +141,15 @@ class Evaluation(Base):
 
 class AcceptedPoint(Base):
     __tablename__ = "accepted_points"
-    __table_args__ = (UniqueConstraint("calibration_id", "index"),)
+    __table_args__ = (UniqueConstraint("job_id", "index"),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    calibration_id: Mapped[int] = mapped_column(ForeignKey("calibrations.id", ondelete="CASCADE"), index=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
     index: Mapped[int] = mapped_column(Integer)
     run: Mapped[int] = mapped_column(Integer, default=0)
     evaluation_index: Mapped[int] = mapped_column(Integer)
     """The evaluation's `index` (calibration-wide)."""
     optimizer_fields: Mapped[dict] = mapped_column(JSON, default=dict)
-    objective: Mapped[float] = mapped_column(Float)
+    r2: Mapped[float] = mapped_column(Float)
     parameters: Mapped[dict] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(DateTime, default=utcnow)

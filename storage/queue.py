@@ -12,8 +12,8 @@ from sqlalchemy.orm import Session, aliased, sessionmaker
 from demcal.statuses import JobStatus
 from demcal.storage.models import (
     AcceptedPoint,
-    Calibration,
     Evaluation,
+    Job,
     utcnow,
 )
 
@@ -21,8 +21,8 @@ from demcal.storage.models import (
 def _claimable(now):
     # A running calibration whose lease has lapsed lost its worker.
     return or_(
-        Calibration.status == JobStatus.QUEUED,
-        and_(Calibration.status == JobStatus.RUNNING, Calibration.lease_expires_at < now),
+        Job.status == JobStatus.QUEUED,
+        and_(Job.status == JobStatus.RUNNING, Job.lease_expires_at < now),
     )
 
 
@@ -36,57 +36,57 @@ def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) 
     has one writer at a time and no such clause.
     """
     now = utcnow()
-    other = aliased(Calibration)
+    other = aliased(Job)
     running_for_team = (
         select(func.count(other.id))
-        .where(other.team_id == Calibration.team_id, other.status == JobStatus.RUNNING,
+        .where(other.team_id == Job.team_id, other.status == JobStatus.RUNNING,
                other.lease_expires_at >= now)
-        .correlate(Calibration).scalar_subquery()
+        .correlate(Job).scalar_subquery()
     )
-    oldest = (select(Calibration.id).where(_claimable(now)).order_by(running_for_team, Calibration.id).limit(1)
+    oldest = (select(Job.id).where(_claimable(now)).order_by(running_for_team, Job.id).limit(1)
               .with_for_update(skip_locked=True).scalar_subquery())
     with sessions.begin() as session:
         claimed = session.execute(
-            update(Calibration)
-            .where(Calibration.id == oldest, _claimable(now), Calibration.cancel_requested.is_(False))
+            update(Job)
+            .where(Job.id == oldest, _claimable(now), Job.cancel_requested.is_(False))
             .values(
                 status=JobStatus.RUNNING,
                 worker_id=worker_id,
                 lease_expires_at=now + timedelta(seconds=lease_s),
             )
-            .returning(Calibration.id)
+            .returning(Job.id)
         ).scalar_one_or_none()
         if claimed is not None:
             session.execute(
-                update(Calibration)
-                .where(Calibration.id == claimed, Calibration.started_at.is_(None))
+                update(Job)
+                .where(Job.id == claimed, Job.started_at.is_(None))
                 .values(started_at=now)
             )
     return claimed
 
 
-def renew_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id: str, lease_s: float) -> bool:
+def renew_lease(sessions: sessionmaker[Session], job_id: int, worker_id: str, lease_s: float) -> bool:
     """Extend the lease; False when this worker no longer holds it."""
     with sessions.begin() as session:
         result = session.execute(
-            update(Calibration)
+            update(Job)
             .where(
-                Calibration.id == calibration_id,
-                Calibration.worker_id == worker_id,
-                Calibration.status == JobStatus.RUNNING,
+                Job.id == job_id,
+                Job.worker_id == worker_id,
+                Job.status == JobStatus.RUNNING,
             )
             .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
         )
         return cast(CursorResult, result).rowcount == 1
 
 
-def release_lease(sessions: sessionmaker[Session], calibration_id: int, worker_id: str) -> None:
+def release_lease(sessions: sessionmaker[Session], job_id: int, worker_id: str) -> None:
     """Give a running calibration back to the queue at once (graceful shutdown)."""
     with sessions.begin() as session:
         session.execute(
-            update(Calibration)
-            .where(Calibration.id == calibration_id, Calibration.worker_id == worker_id,
-                   Calibration.status == JobStatus.RUNNING)
+            update(Job)
+            .where(Job.id == job_id, Job.worker_id == worker_id,
+                   Job.status == JobStatus.RUNNING)
             .values(worker_id=None, lease_expires_at=utcnow())
         )
 
@@ -105,20 +105,20 @@ class StoredJob:
 
 def load_job(sessions: sessionmaker[Session], job_id: int) -> StoredJob:
     with sessions() as session:
-        job = session.get_one(Calibration, job_id)
-        evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == job_id)
+        job = session.get_one(Job, job_id)
+        evaluations = session.scalars(select(Evaluation).where(Evaluation.job_id == job_id)
                                       .order_by(Evaluation.run, Evaluation.run_index)).all()
-        accepted = session.execute(select(AcceptedPoint.run, func.count()).where(AcceptedPoint.calibration_id == job_id)
+        accepted = session.execute(select(AcceptedPoint.run, func.count()).where(AcceptedPoint.job_id == job_id)
                                    .group_by(AcceptedPoint.run)).all()
         return StoredJob(job.kind, job.request, list(evaluations), {run: count for run, count in accepted})
 
 
-def start_runs(sessions: sessionmaker[Session], calibration_id: int, runs: list[dict]) -> None:
+def start_runs(sessions: sessionmaker[Session], job_id: int, runs: list[dict]) -> None:
     """Record the independent runs once; a resumed calibration keeps its record."""
     with sessions.begin() as session:
-        calibration = session.get_one(Calibration, calibration_id)
-        if not calibration.runs:
-            calibration.runs = runs
+        job = session.get_one(Job, job_id)
+        if not job.runs:
+            job.runs = runs
 
 
 def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) -> int:
@@ -127,115 +127,115 @@ def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) ->
         # The counter's UPDATE comes first: it takes SQLite's write lock, so the
         # reads below are current and two runs cannot draw the same index.
         done = session.execute(
-            update(Calibration).where(Calibration.id == evaluation.calibration_id)
-            .values(evaluations_done=Calibration.evaluations_done + 1).returning(Calibration.evaluations_done)
+            update(Job).where(Job.id == evaluation.job_id)
+            .values(evaluations_done=Job.evaluations_done + 1).returning(Job.evaluations_done)
         ).scalar_one()
         evaluation.index = done - 1
         session.add(evaluation)
-        calibration = session.get_one(Calibration, evaluation.calibration_id)
-        session.refresh(calibration)
-        runs = [dict(run) for run in calibration.runs]
+        job = session.get_one(Job, evaluation.job_id)
+        session.refresh(job)
+        runs = [dict(run) for run in job.runs]
         run = runs[evaluation.run]
         run["evaluations_done"] += 1
-        calibration.simulation_cpu_seconds += evaluation.cpu_seconds or 0.0
-        if evaluation.objective_lower_bound is not None:
-            calibration.stopped_early_evaluations += 1
+        job.simulation_cpu_seconds += evaluation.cpu_seconds or 0.0
+        if evaluation.r2_lower_bound is not None:
+            job.stopped_early_evaluations += 1
             run["stopped_early_evaluations"] = run.get("stopped_early_evaluations", 0) + 1
-        elif evaluation.objective is None:
-            calibration.failed_evaluations += 1
+        elif evaluation.r2 is None:
+            job.failed_evaluations += 1
             run["failed_evaluations"] += 1
         else:
-            if run["best_r2"] is None or evaluation.objective < run["best_r2"]:
-                run.update(best_r2=evaluation.objective, best_parameters=evaluation.parameters,
+            if run["best_r2"] is None or evaluation.r2 < run["best_r2"]:
+                run.update(best_r2=evaluation.r2, best_parameters=evaluation.parameters,
                            best_evaluation_index=evaluation.index)
-            if calibration.best_objective is None or evaluation.objective < calibration.best_objective:
-                calibration.best_objective = evaluation.objective
-                calibration.best_evaluation_index = evaluation.index
-                calibration.best_parameters = evaluation.parameters
-        calibration.runs = runs
+            if job.best_r2 is None or evaluation.r2 < job.best_r2:
+                job.best_r2 = evaluation.r2
+                job.best_evaluation_index = evaluation.index
+                job.best_parameters = evaluation.parameters
+        job.runs = runs
         return evaluation.index
 
 
-def finish_run(sessions: sessionmaker[Session], calibration_id: int, run: int, stop_reason: str) -> None:
+def finish_run(sessions: sessionmaker[Session], job_id: int, run: int, stop_reason: str) -> None:
     with sessions.begin() as session:
-        calibration = session.get_one(Calibration, calibration_id)
-        runs = [dict(r) for r in calibration.runs]
+        job = session.get_one(Job, job_id)
+        runs = [dict(r) for r in job.runs]
         runs[run]["stop_reason"] = stop_reason
-        calibration.runs = runs
+        job.runs = runs
 
 
-def store_accepted_point(sessions: sessionmaker[Session], job_id: int, run: int, run_index: int, objective: float,
+def store_accepted_point(sessions: sessionmaker[Session], job_id: int, run: int, run_index: int, r2: float,
                          parameters: dict[str, float], optimizer_fields: dict[str, float]) -> None:
     """The point run `run` moved to at its evaluation `run_index` (stored already)."""
     with sessions.begin() as session:
         # Counter first, as in store_evaluation: a write opens the transaction.
         index = session.execute(
-            update(Calibration).where(Calibration.id == job_id)
-            .values(accepted_points=Calibration.accepted_points + 1).returning(Calibration.accepted_points)
+            update(Job).where(Job.id == job_id)
+            .values(accepted_points=Job.accepted_points + 1).returning(Job.accepted_points)
         ).scalar_one() - 1
         evaluation_index = session.scalar(select(Evaluation.index).where(
-            Evaluation.calibration_id == job_id, Evaluation.run == run, Evaluation.run_index == run_index))
-        session.add(AcceptedPoint(calibration_id=job_id, index=index, run=run, evaluation_index=evaluation_index,
-                                  objective=objective, parameters=parameters, optimizer_fields=optimizer_fields))
+            Evaluation.job_id == job_id, Evaluation.run == run, Evaluation.run_index == run_index))
+        session.add(AcceptedPoint(job_id=job_id, index=index, run=run, evaluation_index=evaluation_index,
+                                  r2=r2, parameters=parameters, optimizer_fields=optimizer_fields))
 
 
-def add_warning(sessions: sessionmaker[Session], calibration_id: int, warning: str, key: str) -> None:
+def add_warning(sessions: sessionmaker[Session], job_id: int, warning: str, key: str) -> None:
     """Add the warning unless one starting with `key` is there already (the first occurrence stays)."""
     with sessions.begin() as session:
-        calibration = session.get_one(Calibration, calibration_id)
-        if not any(existing.startswith(key) for existing in calibration.warnings):
-            calibration.warnings = [*calibration.warnings, warning]
+        job = session.get_one(Job, job_id)
+        if not any(existing.startswith(key) for existing in job.warnings):
+            job.warnings = [*job.warnings, warning]
 
 
-def cancel_requested(sessions: sessionmaker[Session], calibration_id: int) -> bool:
+def cancel_requested(sessions: sessionmaker[Session], job_id: int) -> bool:
     with sessions() as session:
-        return bool(session.scalar(select(Calibration.cancel_requested).where(Calibration.id == calibration_id)))
+        return bool(session.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
 
 
-def finish(sessions: sessionmaker[Session], calibration_id: int, status: str, reason: str | None,
+def finish(sessions: sessionmaker[Session], job_id: int, status: str, reason: str | None,
            uncertainty: dict | None = None) -> None:
     """The job's end; a calibration's end also carries its uncertainty (demcal.uncertainty)."""
     with sessions.begin() as session:
         session.execute(
-            update(Calibration)
-            .where(Calibration.id == calibration_id)
+            update(Job)
+            .where(Job.id == job_id)
             .values(status=status, status_reason=reason, finished_at=utcnow(), lease_expires_at=None,
                     uncertainty=uncertainty)
         )
 
 
-def evaluated_points(sessions: sessionmaker[Session], calibration_id: int) -> list[tuple[int, dict, float | None,
+def evaluated_points(sessions: sessionmaker[Session], job_id: int) -> list[tuple[int, dict, float | None,
                                                                                           float | None]]:
-    """(index, parameters, objective, replicate dispersion) of every evaluation, in order. An evaluation stopped
+    """(index, parameters, R2, replicate dispersion) of every evaluation, in order. An evaluation stopped
     early counts at its lower bound: the interval's weights are then at least its true weight, never less."""
     with sessions() as session:
         return [tuple(row) for row in session.execute(
             select(Evaluation.index, Evaluation.parameters,
-                   func.coalesce(Evaluation.objective, Evaluation.objective_lower_bound), Evaluation.replicate_noise)
-            .where(Evaluation.calibration_id == calibration_id).order_by(Evaluation.index))]
+                   func.coalesce(Evaluation.r2, Evaluation.r2_lower_bound), Evaluation.replicate_noise)
+            .where(Evaluation.job_id == job_id).order_by(Evaluation.index))]
 
 
 def active_jobs(session: Session, team_id: int) -> int:
     """The team's queued and running jobs."""
-    return session.scalar(select(func.count(Calibration.id)).where(
-        Calibration.team_id == team_id,
-        Calibration.status.in_((JobStatus.QUEUED, JobStatus.RUNNING)))) or 0
+    return session.scalar(select(func.count(Job.id)).where(
+        Job.team_id == team_id,
+        Job.status.in_((JobStatus.QUEUED, JobStatus.RUNNING)))) or 0
 
 
-def request_cancel(session: Session, calibration_id: int) -> None:
+def request_cancel(session: Session, job_id: int) -> None:
     """A queued calibration is cancelled now; a running one after its current evaluation.
 
     Both are conditional UPDATEs, so a worker claiming the calibration at the
     same moment either never gets it or sees the request.
     """
     session.execute(
-        update(Calibration)
-        .where(Calibration.id == calibration_id, Calibration.status == JobStatus.QUEUED)
+        update(Job)
+        .where(Job.id == job_id, Job.status == JobStatus.QUEUED)
         .values(status=JobStatus.CANCELLED, status_reason="cancelled before it started",
                 finished_at=utcnow(), cancel_requested=True)
     )
     session.execute(
-        update(Calibration)
-        .where(Calibration.id == calibration_id, Calibration.status == JobStatus.RUNNING)
+        update(Job)
+        .where(Job.id == job_id, Job.status == JobStatus.RUNNING)
         .values(cancel_requested=True)
     )

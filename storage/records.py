@@ -45,7 +45,7 @@ def brazilian_rows(record: EvaluationRecord) -> list[dict]:
     } for score in record.brazilian_scores]
 
 
-def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_tests: list[LabTest]) -> Evaluation:
+def evaluation_row(job_id: int, run: int, record: EvaluationRecord, lab_tests: list[LabTest]) -> Evaluation:
     """Per lab test: its scores, and the diagnostics of every replicate simulation of its σ3."""
     tests, scored_curves, replicate_curves = [], [], []
     for test, score in zip(lab_tests, record.scores, strict=True):
@@ -69,14 +69,14 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
             scored_curves.append(None if _first_failed(runs) else mean_curves([o.triaxial for o in runs]).to_lists())
         replicate_curves.append([o.triaxial.to_lists() if o.curves is not None else None for o in runs])
     return Evaluation(
-        calibration_id=calibration_id,
+        job_id=job_id,
         run=run,
         run_index=record.index,
         optimizer_fields=record.optimizer_fields,
         parameters=record.parameters,
         microparameters=record.microparameters,
-        objective=record.objective,
-        objective_lower_bound=record.objective_lower_bound,
+        r2=record.r2,
+        r2_lower_bound=record.r2_lower_bound,
         cpu_seconds=record.cpu_seconds,
         replicate_noise=record.replicate_noise,
         status=EvaluationStatus.FAILED if record.failure else
@@ -92,13 +92,13 @@ def evaluation_row(calibration_id: int, run: int, record: EvaluationRecord, lab_
 
 def run_totals(evaluations: list[Evaluation]) -> dict:
     """A run's running totals from its stored evaluations (none for a new run)."""
-    scored = [(e, e.objective) for e in evaluations if e.objective is not None]
+    scored = [(e, e.r2) for e in evaluations if e.r2 is not None]
     best = min(scored, key=lambda pair: pair[1])[0] if scored else None
     return {
         "evaluations_done": len(evaluations),
         "failed_evaluations": sum(e.status == EvaluationStatus.FAILED for e in evaluations),
         "stopped_early_evaluations": sum(e.status == EvaluationStatus.STOPPED_EARLY for e in evaluations),
-        "best_r2": best.objective if best else None,
+        "best_r2": best.r2 if best else None,
         "best_parameters": best.parameters if best else None,
         "best_evaluation_index": best.index if best else None,
     }

@@ -18,7 +18,7 @@ from demcal.presets import LoadingProtocol, SampleGeometry
 
 
 @dataclass(frozen=True)
-class Job:
+class CalibrationJob:
     problem: CalibrationProblem
     settings: OptimizerSettings
     sample: SampleGeometry
@@ -80,7 +80,7 @@ def sample_from_request(request: dict) -> SampleGeometry:
     )
 
 
-def job_from_request(request: dict) -> Job:
+def job_from_request(request: dict) -> CalibrationJob:
     parameters = request["parameters"]
     problem = CalibrationProblem(
         lab_tests=lab_tests_from_request(request),
@@ -103,12 +103,12 @@ def job_from_request(request: dict) -> Job:
         initial_temperature=optimizer["initial_temperature"],
         max_chains=optimizer["max_chains"],
         seed=optimizer["seed"],
-        target_objective=optimizer["target_r2"],
+        target_r2=optimizer["target_r2"],
         max_evaluations=optimizer["max_evaluations"],
         # Exact: a job stored before it existed proposes the same points with it, so resumes use it too.
         early_stopping=optimizer.get("early_stopping", True),
     )
-    return Job(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1),
+    return CalibrationJob(problem, settings, sample_from_request(request), optimizer.get("independent_runs", 1),
                optimizer.get("random_starts", False), uncertainty_from_request(request), loading_from_request(request))
 
 

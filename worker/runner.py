@@ -34,14 +34,14 @@ from demcal.calibration import (
     calibrate,
 )
 from demcal.curves import LabTest
-from demcal.optimizer import AcceptedPoint
+from demcal.optimizer import Acceptance
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
 from demcal.storage import queue
 from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
-from demcal.worker.requests import Job, job_from_request, sensitivity_job_from_request
+from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
 
 log = logging.getLogger("demcal.worker")
 
@@ -161,8 +161,8 @@ def run_calibration(context: JobContext) -> Ending | str:
     job = job_from_request(context.stored.request)
     names = job.problem.names
     evaluations = context.stored.evaluations
-    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.objective, e.replicate_noise,
-                                      e.objective_lower_bound)
+    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.r2, e.replicate_noise,
+                                      e.r2_lower_bound)
                      for e in evaluations if e.run == run] for run in range(job.independent_runs)}
     queue.start_runs(context.sessions, context.job_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run), strict=True)),
@@ -180,24 +180,24 @@ def run_calibration(context: JobContext) -> Ending | str:
         def on_evaluation(record: EvaluationRecord) -> None:
             index = context.store(record, run, job.problem.lab_tests)
             log.info("calibration %s: evaluation %d (run %d #%d) R2=%s (%.1f s)%s", context.job_id, index, run,
-                     record.index, record.objective, record.duration_s,
+                     record.index, record.r2, record.duration_s,
                      f" failed: {record.failure}" if record.failure else
-                     f" stopped early: R2 ≥ {record.objective_lower_bound:.4g}" if record.stopped_early else "")
+                     f" stopped early: R2 ≥ {record.r2_lower_bound:.4g}" if record.stopped_early else "")
 
-        def on_accept(point: AcceptedPoint) -> None:
+        def on_accept(point: Acceptance) -> None:
             nonlocal accepted_seen
             accepted_seen += 1
             if accepted_seen <= accepted_already:
                 return  # stored before the interruption; met again while replaying
             with context.writes:
                 queue.store_accepted_point(context.sessions, context.job_id, run, point.evaluation_index,
-                                           point.objective, dict(zip(names, point.x, strict=True)), point.fields)
+                                           point.r2, dict(zip(names, point.x, strict=True)), point.fields)
 
         try:
             result = calibrate(job.problem, simulator, job.run_settings(run), on_evaluation, on_accept,
                                context.should_stop, replays[run], job.run_start(run))
             reason = result.stop_reason
-            if reason in _SUCCESS_REASONS and result.best_objective >= FAILED_EVALUATION_OBJECTIVE:
+            if reason in _SUCCESS_REASONS and result.best_r2 >= FAILED_EVALUATION_OBJECTIVE:
                 reason = f"{_SUCCESS_REASONS[reason]}, but no evaluation succeeded"
         except _Abandon as stop:
             reason = stop.reason
@@ -235,10 +235,10 @@ def run_calibration(context: JobContext) -> Ending | str:
     return Ending(JobStatus.FAILED, "; ".join(sorted(set(reasons))), uncertainty)
 
 
-def calibration_uncertainty(context: JobContext, job: Job) -> Uncertainty:
+def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncertainty:
     """From every evaluation of every run: the runs explore the same problem."""
-    points = [EvaluatedPoint(index, parameters, objective, dispersion)
-              for index, parameters, objective, dispersion in queue.evaluated_points(context.sessions,
+    points = [EvaluatedPoint(index, parameters, r2, dispersion)
+              for index, parameters, r2, dispersion in queue.evaluated_points(context.sessions,
                                                                                       context.job_id)]
     return estimate_uncertainty(points, job.problem.bounds, job.problem.replicates, job.problem.lab_noise,
                                 **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
@@ -253,7 +253,7 @@ def run_sensitivity(context: JobContext) -> Ending | str:
     def on_evaluation(record: EvaluationRecord) -> None:
         context.store(record, 0, job.lab_tests)
         log.info("sensitivity %s: point %d/%d %s R2=%s", context.job_id, record.index + 1, len(job.points),
-                 record.parameters, record.objective)
+                 record.parameters, record.r2)
 
     reason = sensitivity.run_sensitivity(job.lab_tests, context.make_simulator(job.sample, job.loading), job.points,
                                          on_evaluation, context.should_stop, len(context.stored.evaluations),

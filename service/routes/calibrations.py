@@ -11,15 +11,15 @@ from demcal.service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
 from demcal.service.schemas import (
     AcceptedPointOut,
     BestOut,
-    CalibrationCreated,
-    CalibrationPage,
     CalibrationRequest,
-    CalibrationSummary,
     EvaluationPage,
+    JobCreated,
+    JobPage,
+    JobSummary,
     NoiseFloorRequest,
 )
 from demcal.storage import jobs as stored_jobs
-from demcal.storage.models import Calibration, JobKind
+from demcal.storage.models import Job, JobKind
 
 router = APIRouter(prefix="/calibrations", tags=["calibrations"])
 
@@ -59,14 +59,14 @@ _SUBMISSION_BODY = {
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
-    response_model=CalibrationCreated,
+    response_model=JobCreated,
     openapi_extra=_SUBMISSION_BODY,
     summary="Queue a calibration (JSON, or multipart with one CSV per test)",
     dependencies=[rate_limit("submissions")],
 )
 async def submit_calibration(
     request: Request, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep
-) -> CalibrationCreated:
+) -> JobCreated:
     payload, lab_files = await jobs.read_submission(request)
     job = await jobs.validated_off_the_loop(CalibrationRequest, payload)
     jobs.check_quota(session, team, settings, job.sphere_simulations())
@@ -77,20 +77,20 @@ async def submit_calibration(
                                  * job.optimizer.independent_runs, warnings, lab_files)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
-    return CalibrationCreated(id=calibration.id, status=calibration.status, url=url, lab_files=lab_files)
+    return JobCreated(id=calibration.id, status=calibration.status, url=url, lab_files=lab_files)
 
 
-@router.get("", response_model=CalibrationPage, summary="List calibrations, newest first")
+@router.get("", response_model=JobPage, summary="List calibrations, newest first")
 def list_calibrations(
     session: SessionDep,
     team: TeamDep,
     page: Annotated[int, Query(ge=1, le=1_000_000)] = 1,
     page_size: Annotated[int, Query(ge=1, le=100)] = 20,
-) -> CalibrationPage:
+) -> JobPage:
     return jobs.job_page(session, team, JobKind.CALIBRATION, page, page_size)
 
 
-def _get_calibration(session, team, calibration_id: int) -> Calibration:
+def _get_calibration(session, team, calibration_id: int) -> Job:
     return jobs.get_calibration(session, team, calibration_id)
 
 
@@ -98,7 +98,7 @@ IfNoneMatch = Annotated[str | None, Header(description="an ETag this route gave:
 _CONDITIONAL: dict[int | str, dict[str, Any]] = {304: {"description": "Not modified since the ETag in If-None-Match"}}
 
 
-def _not_modified(calibration: Calibration, if_none_match: str | None, response: Response) -> Response | None:
+def _not_modified(calibration: Job, if_none_match: str | None, response: Response) -> Response | None:
     """304 when the client's copy is current; otherwise None, with the ETag set on the response to come."""
     etag = jobs.calibration_etag(calibration)
     if if_none_match is not None and etag in (tag.strip() for tag in if_none_match.split(",")):
@@ -107,10 +107,10 @@ def _not_modified(calibration: Calibration, if_none_match: str | None, response:
     return None
 
 
-@router.get("/{calibration_id}", response_model=CalibrationSummary, responses=_CONDITIONAL,
+@router.get("/{calibration_id}", response_model=JobSummary, responses=_CONDITIONAL,
             summary="A calibration's status and progress (conditional: ETag / If-None-Match)")
 def get_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep, response: Response,
-                    if_none_match: IfNoneMatch = None) -> CalibrationSummary | Response:
+                    if_none_match: IfNoneMatch = None) -> JobSummary | Response:
     calibration = _get_calibration(session, team, calibration_id)
     return _not_modified(calibration, if_none_match, response) or views.summary(calibration)
 
@@ -146,28 +146,28 @@ def get_best(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) 
 @router.post(
     "/{calibration_id}/noise-floor",
     status_code=status.HTTP_202_ACCEPTED,
-    response_model=CalibrationCreated,
+    response_model=JobCreated,
     summary="Queue a sensitivity job of nudged repeats of the best point: the spread of R2 is the noise floor",
     dependencies=[rate_limit("submissions")],
 )
 def measure_noise_floor(
     calibration_id: CalibrationId, response: Response, session: SessionDep, team: TeamDep, settings: SettingsDep,
     options: NoiseFloorRequest | None = None,
-) -> CalibrationCreated:
+) -> JobCreated:
     calibration = _get_calibration(session, team, calibration_id)
     analysis = jobs.noise_floor_analysis(session, calibration, options or NoiseFloorRequest())
     jobs.check_quota(session, team, settings, analysis.sphere_simulations())
     job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points())
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url
-    return CalibrationCreated(id=job.id, status=job.status, url=url)
+    return JobCreated(id=job.id, status=job.status, url=url)
 
 
 @router.post(
     "/{calibration_id}/cancel",
     status_code=status.HTTP_202_ACCEPTED,
-    response_model=CalibrationSummary,
+    response_model=JobSummary,
     summary="Cancel: a queued calibration never starts, a running one stops after its current evaluation",
 )
-def cancel_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+def cancel_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> JobSummary:
     return jobs.cancel(session, _get_calibration(session, team, calibration_id))

@@ -33,7 +33,7 @@ def _csv(filename: str, header: list[str], rows: list[list]) -> Response:
             dependencies=[rate_limit("plots")])
 async def plot_r2(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
-    history = [(e.index, e.objective) for e in stored_jobs.evaluations(session, calibration_id)]
+    history = [(e.index, e.r2) for e in stored_jobs.evaluations(session, calibration_id)]
     image = await run_in_threadpool(plots.r2_history, history, f"calibration {calibration.id}: R2 history",
                                     image_format)
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])
@@ -58,12 +58,12 @@ async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, 
 async def plot_pairs(calibration_id: CalibrationId, image_format: ImageFormat, session: SessionDep, team: TeamDep):
     calibration = jobs.get_calibration(session, team, calibration_id)
     names = list(calibration.request["parameters"])
-    evaluations = [e for e in stored_jobs.evaluations(session, calibration_id) if e.objective is not None]
+    evaluations = [e for e in stored_jobs.evaluations(session, calibration_id) if e.r2 is not None]
     position = {e.index: i for i, e in enumerate(evaluations)}
     marked = (calibration.uncertainty or {}).get("indistinguishable", [])
     best = calibration.best_evaluation_index
     image = await run_in_threadpool(
-        plots.parameter_pairs, [(e.parameters, e.objective) for e in evaluations if e.objective is not None], names,
+        plots.parameter_pairs, [(e.parameters, e.r2) for e in evaluations if e.r2 is not None], names,
         {n: MICROPARAMETERS[n].unit for n in names}, [position[i] for i in marked if i in position],
         None if best is None else position.get(best), f"calibration {calibration.id}: evaluated points",
         image_format)
@@ -96,7 +96,7 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
             per_test.append(e.brazilian_tests[0]["simulated_tensile_strength_mpa"])
         rows.append([e.index, e.run, e.run_index, *(e.optimizer_fields.get(f) for f in fields),
                      *(e.parameters[n] for n in names),
-                     e.objective, e.objective_lower_bound, e.replicate_noise, *per_test, e.status,
+                     e.r2, e.r2_lower_bound, e.replicate_noise, *per_test, e.status,
                      e.failure_reason or "", round(e.duration_s, 3), e.cpu_seconds])
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
                 ["index", "run", "run_index", *fields, *names, "r2", "r2_lower_bound", "replicate_noise_r2",
@@ -129,7 +129,7 @@ def accepted_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamD
     points = stored_jobs.accepted_points(session, calibration_id)
     fields = optimizer_field_names(p.optimizer_fields for p in points)
     rows = [[p.index, p.run, p.evaluation_index, *(p.optimizer_fields.get(f) for f in fields),
-             *(p.parameters[n] for n in names), p.objective] for p in points]
+             *(p.parameters[n] for n in names), p.r2] for p in points]
     return _csv(f"calibration-{calibration_id}-accepted.csv",
                 ["index", "run", "evaluation_index", *fields, *names, "r2"], rows)
 

@@ -10,15 +10,15 @@ from demcal.service import jobs, views
 from demcal.service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
 from demcal.service.routes.calibrations import CalibrationId
 from demcal.service.schemas import (
-    CalibrationCreated,
-    CalibrationPage,
-    CalibrationSummary,
     EvaluationPage,
+    JobCreated,
+    JobPage,
+    JobSummary,
     SensitivityOut,
     SensitivityRequest,
 )
 from demcal.storage import jobs as stored_jobs
-from demcal.storage.models import Calibration, JobKind
+from demcal.storage.models import Job, JobKind
 
 router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
 
@@ -26,7 +26,7 @@ router = APIRouter(prefix="/sensitivities", tags=["sensitivity analyses"])
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
-    response_model=CalibrationCreated,
+    response_model=JobCreated,
     openapi_extra={"requestBody": {"required": True, "content": {
         "application/json": {"schema": {"$ref": "#/components/schemas/SensitivityRequest"}}}}},
     summary="Queue a sensitivity analysis (JSON, or multipart with one CSV per test as for calibrations)",
@@ -41,20 +41,20 @@ async def submit_sensitivity(request: Request, response: Response, session: Sess
                          lab_files=lab_files)
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url
-    return CalibrationCreated(id=job.id, status=job.status, url=url, lab_files=lab_files)
+    return JobCreated(id=job.id, status=job.status, url=url, lab_files=lab_files)
 
 
-@router.get("", response_model=CalibrationPage, summary="List sensitivity analyses, newest first")
+@router.get("", response_model=JobPage, summary="List sensitivity analyses, newest first")
 def list_sensitivities(
     session: SessionDep,
     team: TeamDep,
     page: Annotated[int, Query(ge=1, le=1_000_000)] = 1,
     page_size: Annotated[int, Query(ge=1, le=100)] = 20,
-) -> CalibrationPage:
+) -> JobPage:
     return jobs.job_page(session, team, JobKind.SENSITIVITY, page, page_size)
 
 
-def _get(session, team, job_id: int) -> Calibration:
+def _get(session, team, job_id: int) -> Job:
     return jobs.get_job(session, team, job_id, JobKind.SENSITIVITY)
 
 
@@ -77,6 +77,6 @@ def list_sensitivity_evaluations(
     return jobs.evaluation_page(session, job_id, after, limit)
 
 
-@router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, response_model=CalibrationSummary)
-def cancel_sensitivity(job_id: CalibrationId, session: SessionDep, team: TeamDep) -> CalibrationSummary:
+@router.post("/{job_id}/cancel", status_code=status.HTTP_202_ACCEPTED, response_model=JobSummary)
+def cancel_sensitivity(job_id: CalibrationId, session: SessionDep, team: TeamDep) -> JobSummary:
     return jobs.cancel(session, _get(session, team, job_id))

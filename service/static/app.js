@@ -249,7 +249,7 @@ async function calibrationView(id) {
       : `the interval spans the evaluated points with R2 ≤ ${fmt(uncertainty.threshold)}`;
     section.querySelector("#uncertainty-method").textContent = uncertainty.reason ? `No interval: ${uncertainty.reason}.` :
       `${uncertainty.method}: the expected floor, what the truth itself scores against a specimen, is R2 ${fmt(uncertainty.expected_floor)}; ` +
-      `${how}; ${uncertainty.indistinguishable.length} evaluation(s) lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_objective)}.` +
+      `${how}; ${uncertainty.indistinguishable.length} evaluation(s) lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_r2)}.` +
       (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "");
     section.querySelector("#pairs").src = `/calibrations/${id}/plots/pairs.svg`;
   };

@@ -21,9 +21,9 @@ def sphere(proposal):
 
 
 def test_finds_the_minimum_of_a_bowl_and_says_it_converged():
-    result = anneal(sphere, BOUNDS, OptimizerSettings(target_objective=1e-3, max_evaluations=5000, seed=7))
+    result = anneal(sphere, BOUNDS, OptimizerSettings(target_r2=1e-3, max_evaluations=5000, seed=7))
     assert result.stop_reason == "converged"
-    assert result.best_objective <= 1e-3
+    assert result.best_r2 <= 1e-3
     assert np.allclose(result.best_x, TARGET, atol=0.05)
 
 
@@ -43,7 +43,7 @@ def test_same_seed_same_search_and_every_visit_within_bounds():
 def test_chains_have_2d_steps_and_temperature_follows_the_schedule():
     proposals = []
     anneal(lambda p: proposals.append(p) or sphere(p), BOUNDS,
-           OptimizerSettings(max_chains=3, target_objective=0.0, initial_temperature=10.0))
+           OptimizerSettings(max_chains=3, target_r2=0.0, initial_temperature=10.0))
     assert [p.fields["chain"] for p in proposals] == [0] + [1] * 4 + [2] * 4 + [3] * 4
     qv = 2.2
     expected_t2 = 10.0 * (2 ** (qv - 1) - 1) / (3 ** (qv - 1) - 1)
@@ -58,7 +58,7 @@ def test_start_is_evaluated_first_and_accepted_and_downhill_moves_are_always_acc
         values.append(sphere(p))
         return values[-1]
 
-    anneal(objective, BOUNDS, OptimizerSettings(max_evaluations=60, seed=11, target_objective=0.0),
+    anneal(objective, BOUNDS, OptimizerSettings(max_evaluations=60, seed=11, target_r2=0.0),
            start=[0.0, 0.0], on_accept=accepted.append)
     assert accepted[0].evaluation_index == 0 and accepted[0].x == (0.0, 0.0)
     current = values[0]
@@ -78,7 +78,7 @@ def test_should_stop_ends_the_search_between_evaluations():
 
 
 def test_evaluation_limit():
-    result = anneal(sphere, BOUNDS, OptimizerSettings(max_evaluations=17, target_objective=0.0))
+    result = anneal(sphere, BOUNDS, OptimizerSettings(max_evaluations=17, target_r2=0.0))
     assert (result.stop_reason, result.evaluations) == ("max_evaluations", 17)
 
 
@@ -136,7 +136,7 @@ def test_the_acceptance_rule_is_scipys():
 
 
 def test_a_restart_resets_the_schedule_as_scipy_does():
-    settings = OptimizerSettings(max_chains=12, target_objective=-1.0, restart_temperature_ratio=0.3,
+    settings = OptimizerSettings(max_chains=12, target_r2=-1.0, restart_temperature_ratio=0.3,
                                  initial_temperature=10.0, seed=5, max_evaluations=10_000)
     proposals = []
     anneal(lambda p: proposals.append(p) or sphere(p), BOUNDS, settings)
@@ -151,7 +151,7 @@ def test_a_restart_resets_the_schedule_as_scipy_does():
 
 
 def test_a_candidate_at_or_above_the_rejection_bound_is_rejected():
-    optimizer = GeneralizedSimulatedAnnealing(BOUNDS, OptimizerSettings(seed=3, target_objective=-1.0), [0.0, 0.0])
+    optimizer = GeneralizedSimulatedAnnealing(BOUNDS, OptimizerSettings(seed=3, target_r2=-1.0), [0.0, 0.0])
     start = optimizer.ask()
     assert optimizer.rejection_bound(start) is None  # the start is accepted whatever it scores
     optimizer.tell(start, 1.0)
@@ -172,7 +172,7 @@ def test_the_whole_search_matches_scipys_dual_annealing_in_distribution():
     ours, theirs = [], []
     for seed in range(40):
         ours.append(anneal(lambda p: bumpy(p.x), BOUNDS, OptimizerSettings(
-            seed=seed, max_evaluations=200, target_objective=-1.0, visiting_q=2.62, initial_temperature=5230.0)
-        ).best_objective)
+            seed=seed, max_evaluations=200, target_r2=-1.0, visiting_q=2.62, initial_temperature=5230.0)
+        ).best_r2)
         theirs.append(dual_annealing(bumpy, BOUNDS, maxfun=200, no_local_search=True, rng=1000 + seed).fun)
     assert ks_2samp(ours, theirs).pvalue > 1e-3

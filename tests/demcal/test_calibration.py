@@ -24,7 +24,7 @@ def problem(**overrides):
 
 def test_recovers_known_parameters_and_reports_every_evaluation_first():
     records, accepted = [], []
-    result = calibrate(problem(), FakeSimulator(), OptimizerSettings(target_objective=2e-4),
+    result = calibrate(problem(), FakeSimulator(), OptimizerSettings(target_r2=2e-4),
                        records.append, accepted.append)
     assert result.stop_reason == "converged"
     # R2 ≤ 2e-4 leaves the fake's Em–φb valley a few per cent wide.
@@ -32,7 +32,7 @@ def test_recovers_known_parameters_and_reports_every_evaluation_first():
     assert [r.index for r in records] == list(range(result.evaluations))
     assert records[0].parameters == {"em_gpa": 38.9, "phi_b_deg": 31.4}
     assert records[0].microparameters["phi_c_deg"] == 31.4  # φc follows φb
-    assert all(a.objective == records[a.evaluation_index].objective for a in accepted)
+    assert all(a.r2 == records[a.evaluation_index].objective for a in accepted)
 
 
 def test_failed_simulations_get_the_penalty_and_too_many_in_a_row_end_the_run():
@@ -40,21 +40,21 @@ def test_failed_simulations_get_the_penalty_and_too_many_in_a_row_end_the_run():
     records = []
     result = calibrate(problem(max_consecutive_failures=4), always_failing, OptimizerSettings(), records.append)
     assert result.stop_reason == "4 evaluations failed in a row"
-    assert len(records) == 4 and all(r.objective is None and r.failure for r in records)
-    assert result.best_objective == FAILED_EVALUATION_OBJECTIVE  # what the optimizer was told
+    assert len(records) == 4 and all(r.r2 is None and r.failure for r in records)
+    assert result.best_r2 == FAILED_EVALUATION_OBJECTIVE  # what the optimizer was told
     assert "σ3 = 1 MPa: Yade exited with code 3" in records[0].failure
 
 
 def test_replay_resumes_without_simulating_stored_points_and_ends_like_an_uninterrupted_run():
-    settings = OptimizerSettings(max_evaluations=40, target_objective=0.0)
+    settings = OptimizerSettings(max_evaluations=40, target_r2=0.0)
     full = []
     uninterrupted = calibrate(problem(), FakeSimulator(), settings, full.append)
-    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective) for r in full[:15]]
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2) for r in full[:15]]
     simulator, resumed_records = FakeSimulator(), []
     resumed = calibrate(problem(), simulator, settings, resumed_records.append, replay=stored)
     assert len(simulator.calls) == 25
     assert [r.index for r in resumed_records] == list(range(15, 40))
-    assert [r.objective for r in resumed_records] == [r.objective for r in full[15:]]
+    assert [r.r2 for r in resumed_records] == [r.r2 for r in full[15:]]
     assert resumed == uninterrupted
 
 

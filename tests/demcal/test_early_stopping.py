@@ -9,7 +9,7 @@ import pytest
 from demcal.annealing import GeneralizedSimulatedAnnealing, acceptance_probability
 from demcal.calibration import CalibrationProblem, SimulationOutcome, StoredEvaluation, calibrate
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
-from demcal.early_stopping import objective_lower_bound, r2_curve_lower_bound, score_lower_bound
+from demcal.early_stopping import r2_curve_lower_bound, r2_lower_bound, score_lower_bound
 from demcal.objective import ObjectiveSettings, r2_curve, score_test
 from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
@@ -97,21 +97,21 @@ def test_the_objectives_bound_weighs_tests_as_the_objective_does_and_counts_unfi
     exact_first = score_test(labs[0].curves, simulated[0].curves, 1.0).r2
     bound_second = score_lower_bound(labs[1].curves, partial.curves)
     assert 0 < bound_second <= score_test(labs[1].curves, simulated[1].curves, 5.0).r2
-    assert objective_lower_bound(labs, [], [finished, partial]) == pytest.approx((exact_first + bound_second) / 2)
-    assert objective_lower_bound(labs, [], [finished]) == pytest.approx(exact_first / 2)
+    assert r2_lower_bound(labs, [], [finished, partial]) == pytest.approx((exact_first + bound_second) / 2)
+    assert r2_lower_bound(labs, [], [finished]) == pytest.approx(exact_first / 2)
     disc = SimulationOutcome(0.0, None, brazilian=True, stopped_early=True)
     lab_disc = BrazilianTest(5.0)
     # A Brazilian strength weighs 0.5 and counts 0 until its disc is done.
-    assert objective_lower_bound(labs, [lab_disc], [finished, partial, disc]) == \
+    assert r2_lower_bound(labs, [lab_disc], [finished, partial, disc]) == \
         pytest.approx((exact_first + bound_second) / 2.5)
     done = SimulationOutcome(0.0, BrazilianTest(6.0), brazilian=True)
-    assert objective_lower_bound(labs, [lab_disc], [finished, partial, done]) == \
+    assert r2_lower_bound(labs, [lab_disc], [finished, partial, done]) == \
         pytest.approx((exact_first + bound_second + 0.5 * 0.04) / 2.5)
 
 
 def test_gsas_rejection_bound_is_a_tight_value_it_certainly_rejects():
     bounds = [(0.0, 1.0), (0.0, 1.0)]
-    optimizer = GeneralizedSimulatedAnnealing(bounds, OptimizerSettings(target_objective=-1.0))
+    optimizer = GeneralizedSimulatedAnnealing(bounds, OptimizerSettings(target_r2=-1.0))
     start = optimizer.ask()
     assert optimizer.rejection_bound(start) is None  # the start point is accepted whatever it scores
     optimizer.tell(start, 0.6)
@@ -122,7 +122,7 @@ def test_gsas_rejection_bound_is_a_tight_value_it_certainly_rejects():
         bound = optimizer.rejection_bound(proposal)
         if bound is not None:
             current, temperature = optimizer._current_value, optimizer._acceptance_temperature
-            assert bound >= optimizer.best_objective
+            assert bound >= optimizer.best_r2
             assert acceptance_probability(bound - current, temperature, -5.0) == 0.0
             # And tight: a value a hair below it may still be accepted.
             assert acceptance_probability(bound - 1e-9 * abs(bound) - current, temperature, -5.0) > 0.0
@@ -131,7 +131,7 @@ def test_gsas_rejection_bound_is_a_tight_value_it_certainly_rejects():
 
 
 def settings(early_stopping, seed=7, evaluations=120):
-    return OptimizerSettings(seed=seed, max_evaluations=evaluations, target_objective=0.0,
+    return OptimizerSettings(seed=seed, max_evaluations=evaluations, target_r2=0.0,
                              initial_temperature=1.0, early_stopping=early_stopping)
 
 
@@ -150,8 +150,8 @@ def test_early_stopping_changes_nothing_but_the_cost(seed):
     early = [(s, f) for s, f in zip(stopped, full, strict=True) if s.stopped_early]
     assert len(early) > 10
     for s, f in early:
-        assert s.objective is None and s.failure is None
-        assert s.objective_lower_bound <= f.objective
+        assert s.r2 is None and s.failure is None
+        assert s.r2_lower_bound <= f.r2
     assert sum(r.cpu_seconds for r in stopped) < sum(r.cpu_seconds for r in full)
 
 
@@ -162,7 +162,7 @@ def test_a_resumed_calibration_replays_the_bounds_of_stopped_evaluations():
     uninterrupted = calibrate(problem, FakeSimulator(), settings(True, evaluations=60), full.append,
                               accepted_full.append)
     assert any(r.stopped_early for r in full[:30])
-    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective, None, r.objective_lower_bound)
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2, None, r.r2_lower_bound)
               for r in full[:30]]
     simulator, resumed_records, accepted_resumed = FakeSimulator(), [], []
     resumed = calibrate(problem, simulator, settings(True, evaluations=60), resumed_records.append,
@@ -180,11 +180,11 @@ def test_replicates_and_methods_without_a_rejection_bound_never_stop_early():
     assert not any(r.stopped_early for r in records)
     problem = CalibrationProblem(lab_tests(complete_microparameters({})), bounds)
     records = []
-    calibrate(problem, FakeSimulator(), OptimizerSettings(method="tpe", max_evaluations=30, target_objective=0.0),
+    calibrate(problem, FakeSimulator(), OptimizerSettings(method="tpe", max_evaluations=30, target_r2=0.0),
               records.append)
     assert not any(r.stopped_early for r in records)
 
 
 def test_a_lab_test_the_simulation_has_not_reached_bounds_nothing():
     lab = LabTest(5.0, lab_tests(complete_microparameters({}), (5.0,))[0].curves)
-    assert objective_lower_bound([lab], [], [SimulationOutcome(5.0, None, stopped_early=True)]) == 0.0
+    assert r2_lower_bound([lab], [], [SimulationOutcome(5.0, None, stopped_early=True)]) == 0.0

@@ -60,7 +60,7 @@ def test_the_disc_is_simulated_only_when_there_are_brazilian_tests_and_every_spe
     assert [s.simulated_tensile_strength_mpa for s in record.brazilian_scores] == [pytest.approx(simulated)] * 2
     terms = [((simulated - lab.tensile_strength_mpa) / lab.tensile_strength_mpa) ** 2 for lab in lab_strengths]
     curve_terms = [s.r2 for s in record.scores]
-    assert record.objective == pytest.approx((sum(curve_terms) + 0.5 * sum(terms)) / 3.0)
+    assert record.r2 == pytest.approx((sum(curve_terms) + 0.5 * sum(terms)) / 3.0)
     assert record.scores[0].test_type == LabTestType.UCS
 
 
@@ -68,7 +68,7 @@ def test_a_failed_disc_fails_the_evaluation_with_its_reason():
     simulator = FakeSimulator(lambda m: "Yade exited with code 3")
     record = evaluate_microparameters(lab_tests(TRUTH, (5.0,)), simulator, NEAR, {}, 0,
                                       brazilian_tests=[BrazilianTest(2.7)])
-    assert record.objective is None and record.brazilian_scores == [None]
+    assert record.r2 is None and record.brazilian_scores == [None]
     assert "Brazilian test: Yade exited with code 3" in record.failure
 
 

@@ -22,13 +22,13 @@ def problem():
 def test_starts_where_told_stays_in_bounds_and_stops_at_the_limit(method):
     records = []
     result = calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=30,
-                                                                     target_objective=0.0), records.append)
+                                                                     target_r2=0.0), records.append)
     assert (result.stop_reason, result.evaluations, len(records)) == ("max_evaluations", 30, 30)
     assert records[0].parameters == START
     for record in records:
         for name, (low, high) in BOUNDS.items():
             assert low <= record.parameters[name] <= high
-    assert result.best_objective == min(r.objective for r in records if r.objective is not None)
+    assert result.best_r2 == min(r.r2 for r in records if r.r2 is not None)
 
 
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
@@ -36,7 +36,7 @@ def test_the_same_seed_gives_the_same_search_and_another_seed_another(method):
     def visits(seed):
         records = []
         calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, seed=seed, max_evaluations=25,
-                                                                target_objective=0.0), records.append)
+                                                                target_r2=0.0), records.append)
         return [tuple(r.parameters.values()) for r in records]
 
     assert visits(4) == visits(4) != visits(5)
@@ -44,10 +44,10 @@ def test_the_same_seed_gives_the_same_search_and_another_seed_another(method):
 
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
 def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(method):
-    settings = OptimizerSettings(method=method, max_evaluations=36, target_objective=0.0)
+    settings = OptimizerSettings(method=method, max_evaluations=36, target_r2=0.0)
     full, accepted_full = [], []
     uninterrupted = calibrate(problem(), FakeSimulator(), settings, full.append, accepted_full.append)
-    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective, None, r.objective_lower_bound)
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2, None, r.r2_lower_bound)
               for r in full[:20]]
     simulator, resumed_records, accepted_resumed = FakeSimulator(), [], []
     resumed = calibrate(problem(), simulator, settings, resumed_records.append, accepted_resumed.append,
@@ -60,13 +60,13 @@ def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(metho
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
 def test_finds_its_way_down_on_the_fake(method):
     records = []
-    calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=80, target_objective=0.0),
+    calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=80, target_r2=0.0),
               records.append)
-    assert min(r.objective for r in records if r.objective is not None) < records[0].objective / 10
+    assert min(r.r2 for r in records if r.r2 is not None) < records[0].r2 / 10
 
 
 def test_tpe_reports_each_new_best_as_its_accepted_point_and_its_trial_number():
-    optimizer = create_optimizer(OptimizerSettings(method="tpe", target_objective=-1.0), list(BOUNDS.values()))
+    optimizer = create_optimizer(OptimizerSettings(method="tpe", target_r2=-1.0), list(BOUNDS.values()))
     best = float("inf")
     for value in (5.0, 7.0, 3.0, 3.5, 1.0):
         proposal = optimizer.ask()
@@ -74,7 +74,7 @@ def test_tpe_reports_each_new_best_as_its_accepted_point_and_its_trial_number():
         point = optimizer.tell(proposal, value)
         if value < best:
             best = value
-            assert point is not None and point.objective == value
+            assert point is not None and point.r2 == value
         else:
             assert point is None
     assert optimizer.rejection_bound(optimizer.ask()) is None  # every value informs TPE

@@ -44,7 +44,7 @@ def test_specimens_at_one_sigma3_share_its_simulations_and_each_is_a_term_of_the
     record = evaluate_microparameters(specimens, simulator, NEAR, {}, 0, replicates=2)
     assert simulator.pressures == [[5.0, 10.0]]
     assert len(record.scores) == 3 and record.scores[0].r2 != record.scores[1].r2
-    assert record.objective == pytest.approx(np.mean([s.r2 for s in record.scores]))
+    assert record.r2 == pytest.approx(np.mean([s.r2 for s in record.scores]))
 
 
 def test_one_failed_replicate_fails_the_evaluation_and_says_which():
@@ -55,5 +55,5 @@ def test_one_failed_replicate_fails_the_evaluation_and_says_which():
             return outcomes
 
     record = evaluate_microparameters(lab_tests(TRUTH), OneReplicateFails(), NEAR, {}, 0, replicates=2)
-    assert record.objective is None and record.failure == "σ3 = 1 MPa, replicate 1: Yade exited with code 3"
+    assert record.r2 is None and record.failure == "σ3 = 1 MPa, replicate 1: Yade exited with code 3"
     assert record.scores[0] is None and record.scores[1] is not None

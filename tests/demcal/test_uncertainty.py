@@ -120,16 +120,16 @@ def test_the_likelihood_method_weighs_each_point_by_its_misfit_in_floors():
 def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
     problem = held_out_problem(lab_replicate=2)
     records = []
-    calibrate(problem, FakeSimulator(), OptimizerSettings(max_evaluations=120, target_objective=0.0), records.append)
-    points = [EvaluatedPoint(r.index, r.parameters, r.objective, r.replicate_noise) for r in records]
+    calibrate(problem, FakeSimulator(), OptimizerSettings(max_evaluations=120, target_r2=0.0), records.append)
+    points = [EvaluatedPoint(r.index, r.parameters, r.r2, r.replicate_noise) for r in records]
     for method in METHODS:
         widths = []
         for z in (1.0, 3.0, 10.0):
             uncertainty = estimate_uncertainty(points, problem.bounds, 2, problem.lab_noise, z, method,
                                                residual_floor=False)
-            within = [r for r in records if r.objective is not None and r.objective <= uncertainty.threshold]
+            within = [r for r in records if r.r2 is not None and r.r2 <= uncertainty.threshold]
             assert sorted(uncertainty.indistinguishable) == [r.index for r in within]
-            best_ten = sorted((r for r in records if r.objective is not None), key=lambda r: r.objective)[:10]
+            best_ten = sorted((r for r in records if r.r2 is not None), key=lambda r: r.r2)[:10]
             assert uncertainty.expected_floor == pytest.approx(np.median([r.replicate_noise for r in best_ten]))
             widths.append(uncertainty.intervals["em_gpa"].upper - uncertainty.intervals["em_gpa"].lower)
         # The set only grows with z; the weighted spread need not, but a wider likelihood reaches further.
@@ -138,7 +138,7 @@ def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
 
 
 def test_a_calibration_may_stop_once_its_best_stays_within_the_noise():
-    settings = OptimizerSettings(max_evaluations=400, target_objective=0.0)
+    settings = OptimizerSettings(max_evaluations=400, target_r2=0.0)
     result = calibrate(held_out_problem(lab_replicate=3, stop_within_noise_chains=3), FakeSimulator(), settings)
     assert result.stop_reason == WITHIN_NOISE and result.evaluations < 400
     never = calibrate(held_out_problem(lab_replicate=3), FakeSimulator(), settings)
@@ -159,16 +159,16 @@ def test_the_local_design_is_a_latin_hypercube_around_the_best_within_the_bounds
 
 def test_the_local_exploration_follows_the_search_and_replays():
     problem = held_out_problem(lab_replicate=2, local_evaluations=6)
-    settings = OptimizerSettings(max_evaluations=20, target_objective=0.0)
+    settings = OptimizerSettings(max_evaluations=20, target_r2=0.0)
     records = []
     result = calibrate(problem, FakeSimulator(), settings, records.append)
     assert result.evaluations == 20 and len(records) == 26
     assert [r.optimizer_fields for r in records[20:]] == [{"local": k} for k in range(6)]
-    best = min(records[:20], key=lambda r: r.objective)
+    best = min(records[:20], key=lambda r: r.r2)
     for record in records[20:]:
         for name, (low, high) in BOUNDS.items():
             assert abs(record.parameters[name] - best.parameters[name]) <= 0.15 * (high - low) + 1e-9
-    stored = [StoredEvaluation(tuple(r.parameters.values()), r.objective, r.replicate_noise) for r in records[:23]]
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2, r.replicate_noise) for r in records[:23]]
     simulator, resumed = FakeSimulator(), []
     calibrate(problem, simulator, settings, resumed.append, replay=stored)
     assert len(simulator.calls) == 3 and [r.parameters for r in resumed] == [r.parameters for r in records[23:]]

@@ -11,7 +11,7 @@ from sqlalchemy import func, select
 
 from demcal.storage.database import create_database_engine, create_session_factory
 from demcal.storage.keys import create_key
-from demcal.storage.models import Calibration
+from demcal.storage.models import Job
 from tests.conftest import lab_test_json
 from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
@@ -217,7 +217,7 @@ def peak_memory_kib(pid: int) -> int:
 
 def count_calibrations(sessions) -> int:
     with sessions() as session:
-        return session.scalar(select(func.count(Calibration.id)))
+        return session.scalar(select(func.count(Job.id)))
 
 
 JSON_CASES = list(json_cases())

@@ -8,7 +8,7 @@ import httpx
 import pytest
 
 from demcal.storage.database import create_database_engine, create_session_factory
-from demcal.storage.models import Calibration
+from demcal.storage.models import Job
 from tests.polling import poll
 from tests.processes import (
     create_api_key,
@@ -45,7 +45,7 @@ def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing
 
         def evaluations_done() -> int:
             with create_session_factory(engine)() as session:
-                return session.get(Calibration, created["id"]).evaluations_done
+                return session.get(Job, created["id"]).evaluations_done
 
         before = evaluations_done()
         reports = []

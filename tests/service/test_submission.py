@@ -6,12 +6,12 @@ import math
 import pytest
 from sqlalchemy import func, select
 
-from demcal.storage.models import Calibration
+from demcal.storage.models import Job
 
 
 def queued_count(sessions):
     with sessions() as session:
-        return session.scalar(select(func.count(Calibration.id)))
+        return session.scalar(select(func.count(Job.id)))
 
 
 def test_valid_submission_is_queued_with_a_location(client, valid_request, sessions):

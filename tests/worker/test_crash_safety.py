@@ -11,7 +11,7 @@ from sqlalchemy import select
 
 from demcal.service.schemas import CalibrationRequest
 from demcal.storage.database import create_database_engine, create_session_factory
-from demcal.storage.models import AcceptedPoint, Calibration, Evaluation
+from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from tests.processes import service_environment, start, yade_processes_under
 
 pytestmark = pytest.mark.yade
@@ -25,7 +25,7 @@ def submit(sessions, lab_test, evaluations) -> int:
         "sample": {"preset": "tiny"},
     })
     with sessions.begin() as session:
-        calibration = Calibration(request=request.to_stored(), max_evaluations=evaluations, warnings=[])
+        calibration = Job(request=request.to_stored(), max_evaluations=evaluations, warnings=[])
         session.add(calibration)
         session.flush()
         return calibration.id
@@ -33,15 +33,15 @@ def submit(sessions, lab_test, evaluations) -> int:
 
 def history(sessions, calibration_id):
     with sessions() as session:
-        evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == calibration_id)
+        evaluations = session.scalars(select(Evaluation).where(Evaluation.job_id == calibration_id)
                                       .order_by(Evaluation.index)).all()
-        accepted = session.scalars(select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id)
+        accepted = session.scalars(select(AcceptedPoint).where(AcceptedPoint.job_id == calibration_id)
                                    .order_by(AcceptedPoint.index)).all()
-        calibration = session.get(Calibration, calibration_id)
+        calibration = session.get(Job, calibration_id)
         return {
-            "evaluations": [(e.index, e.parameters, e.objective) for e in evaluations],
-            "accepted": [(a.evaluation_index, a.parameters, a.objective) for a in accepted],
-            "final": (calibration.status, calibration.status_reason, calibration.best_objective,
+            "evaluations": [(e.index, e.parameters, e.r2) for e in evaluations],
+            "accepted": [(a.evaluation_index, a.parameters, a.r2) for a in accepted],
+            "final": (calibration.status, calibration.status_reason, calibration.best_r2,
                       calibration.best_parameters, calibration.evaluations_done),
         }
 

@@ -82,7 +82,7 @@ def test_a_calibration_with_early_stopping_has_the_same_search_and_simulates_les
     def calibration(early_stopping):
         records, accepted = [], []
         # A cool start (T0 = 0.05) puts the certain rejections within a few evaluations.
-        settings = OptimizerSettings(seed=11, max_evaluations=10, target_objective=0.0, initial_temperature=0.05,
+        settings = OptimizerSettings(seed=11, max_evaluations=10, target_r2=0.0, initial_temperature=0.05,
                                      early_stopping=early_stopping)
         result = calibrate(problem, YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work",
                                                   packing_cache_dir=packing_cache, max_parallel=1),
@@ -101,7 +101,7 @@ def test_a_calibration_with_early_stopping_has_the_same_search_and_simulates_les
     early = [(s, f) for s, f in zip(stopped, full, strict=True) if s.stopped_early]
     assert early, "no evaluation was stopped: the test proves nothing"
     for s, f in early:
-        assert s.objective_lower_bound <= f.objective
+        assert s.r2_lower_bound <= f.r2
         # Fewer points simulated, not less CPU per pair: on two shared cores one run's CPU varies by ±20 % (a run
         # stopped at 90 % of its points once took 12.5 s against its full twin's 10.8 s). The CPU saved is the
         # benchmark's figure (bench/early_stopping.py), over hundreds of evaluations.

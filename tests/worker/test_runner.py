@@ -5,7 +5,7 @@ import pytest
 from sqlalchemy import select
 
 from demcal.calibration import SimulationOutcome
-from demcal.storage.models import AcceptedPoint, Calibration, Evaluation
+from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
 from demcal.worker.runner import CANCEL_POLL_S, run_job
 from tests.fakes import FakeSimulator
@@ -145,14 +145,14 @@ def test_an_interrupted_calibration_resumes_without_simulating_twice(client, ses
     assert len(first.calls) + len(second.calls) == 20 + 1  # the abandoned 8th evaluation ran again
     with sessions() as session:
         def history(calibration_id):
-            evaluations = session.scalars(select(Evaluation).where(Evaluation.calibration_id == calibration_id)
+            evaluations = session.scalars(select(Evaluation).where(Evaluation.job_id == calibration_id)
                                           .order_by(Evaluation.index)).all()
-            accepted = session.scalars(select(AcceptedPoint).where(AcceptedPoint.calibration_id == calibration_id)
+            accepted = session.scalars(select(AcceptedPoint).where(AcceptedPoint.job_id == calibration_id)
                                        .order_by(AcceptedPoint.index)).all()
-            calibration = session.get(Calibration, calibration_id)
-            return ([(e.index, e.parameters, e.objective) for e in evaluations],
-                    [(a.evaluation_index, a.objective) for a in accepted],
-                    (calibration.best_objective, calibration.best_parameters, calibration.status))
+            calibration = session.get(Job, calibration_id)
+            return ([(e.index, e.parameters, e.r2) for e in evaluations],
+                    [(a.evaluation_index, a.r2) for a in accepted],
+                    (calibration.best_r2, calibration.best_parameters, calibration.status))
         assert history(interrupted_id) == history(reference_id)
 
 
@@ -353,7 +353,7 @@ def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_interva
     assert uncertainty == best["uncertainty"] and uncertainty["reason"] is None
     assert uncertainty["method"] == "noise likelihood" and summary["best_evaluation_index"] in \
         uncertainty["indistinguishable"]
-    assert uncertainty["expected_floor"] >= max(uncertainty["model_noise"], uncertainty["best_objective"])
+    assert uncertainty["expected_floor"] >= max(uncertainty["model_noise"], uncertainty["best_r2"])
     for name, interval in uncertainty["intervals"].items():
         assert interval["lower"] <= summary["best_parameters"][name] == interval["best"] <= interval["upper"]
     rows = client.get(f"{base}/intervals.csv").text.splitlines()
@@ -371,7 +371,7 @@ def test_on_one_packing_the_interval_rests_on_the_residual_and_says_so(client, s
     calibration_id = submit(client, valid_request)
     run_next(sessions, FakeSimulator())
     uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
-    assert uncertainty["model_noise"] is None and uncertainty["expected_floor"] == uncertainty["best_objective"]
+    assert uncertainty["model_noise"] is None and uncertainty["expected_floor"] == uncertainty["best_r2"]
     assert set(uncertainty["intervals"]) == {"em_gpa", "phi_b_deg"}
     assert any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
     assert client.get(f"/calibrations/{calibration_id}/intervals.csv").text.splitlines()[0] == \
