@@ -65,7 +65,7 @@ class Lockstep:
 
 def record_row(record) -> dict:
     return {"index": record.index, "parameters": record.parameters, "objective": record.r2,
-            "r2_lower_bound": record.r2_lower_bound, "cpu_seconds": record.cpu_seconds,
+            "objective_lower_bound": record.r2_lower_bound, "cpu_seconds": record.cpu_seconds,
             "failure": record.failure, "points": [None if o.curves is None else len(o.curves.axial_strain)
                                                  for o in record.outcomes]}
 
@@ -89,7 +89,7 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
         log.parent.mkdir(parents=True, exist_ok=True)
         stored = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
         replay = [StoredEvaluation(tuple(row["parameters"][n] for n in FREE_BOUNDS), row["objective"], None,
-                                   row["r2_lower_bound"]) for row in stored]
+                                   row["objective_lower_bound"]) for row in stored]
         if early_stopping:
             lockstep.advance(len(stored))
 
@@ -119,7 +119,7 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
             if early_stopping:
                 lockstep.advance(len(rows), finished=True)
         runs[early_stopping] = {"rows": rows, "accepted": [[a.evaluation_index, a.r2] for a in accepted],
-                                "best_r2": result.best_r2, "best_x": list(result.best_x),
+                                "best_objective": result.best_r2, "best_x": list(result.best_x),
                                 "stop_reason": result.stop_reason}
 
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -128,11 +128,11 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
     identical = {
         "proposals": [r["parameters"] for r in with_it["rows"]] == [r["parameters"] for r in without["rows"]],
         "accepted": with_it["accepted"] == without["accepted"],
-        "best": (with_it["best_r2"], with_it["best_x"]) == (without["best_r2"], without["best_x"]),
+        "best": (with_it["best_objective"], with_it["best_x"]) == (without["best_objective"], without["best_x"]),
     }
     stopped = [(w, o) for w, o in zip(with_it["rows"], without["rows"], strict=True)
-               if w["r2_lower_bound"] is not None]
-    bound_holds = all(w["r2_lower_bound"] <= (o["objective"] if o["objective"] is not None else
+               if w["objective_lower_bound"] is not None]
+    bound_holds = all(w["objective_lower_bound"] <= (o["objective"] if o["objective"] is not None else
                                                      float("inf")) for w, o in stopped)
     cpu_with = sum(r["cpu_seconds"] or 0.0 for r in with_it["rows"])
     cpu_without = sum(r["cpu_seconds"] or 0.0 for r in without["rows"])
@@ -144,9 +144,9 @@ def run_seed(cache: CachedSimulations, truth: str, seed: int, args, print_lock: 
             "cpu_seconds_with": cpu_with, "cpu_seconds_without": cpu_without,
             "saving": 1.0 - cpu_with / cpu_without if cpu_without else None,
             "identical": identical, "bounds_below_final_values": bound_holds,
-            "bound_over_final_median": statistics.median(w["r2_lower_bound"] / o["objective"]
+            "bound_over_final_median": statistics.median(w["objective_lower_bound"] / o["objective"]
                                                           for w, o in stopped if o["objective"]) if stopped else None,
-            "best_r2": with_it["best_r2"], "runs": {"with": with_it, "without": without}}
+            "best_objective": with_it["best_objective"], "runs": {"with": with_it, "without": without}}
 
 
 def markdown(report: dict) -> str:
@@ -159,7 +159,7 @@ def markdown(report: dict) -> str:
                      f"{row['cpu_seconds_without']:.0f} s | {100 * row['saving']:.0f} % | "
                      f"{'yes' if all(row['identical'].values()) else 'NO ' + str(row['identical'])} | "
                      f"{'yes' if row['bounds_below_final_values'] else 'NO'} | {row['truth_objective']:.4f} | "
-                     f"{row['best_r2']:.4f} |")
+                     f"{row['best_objective']:.4f} |")
     with_total = sum(r["cpu_seconds_with"] for r in report["rows"])
     without_total = sum(r["cpu_seconds_without"] for r in report["rows"])
     stopped = sum(r["stopped_early"] for r in report["rows"])

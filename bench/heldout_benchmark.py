@@ -108,7 +108,7 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
         "replicates": args.replicates, "evaluations": result.evaluations,
         "local_evaluations": len(records) - result.evaluations, "stop_reason": result.stop_reason,
         "truth_objective": truth_on_model.r2, "truth_replicate_noise": truth_on_model.replicate_noise,
-        "best_r2": best.r2, "best_evaluation": best.index, "best_parameters": best.parameters,
+        "best_objective": best.r2, "best_evaluation": best.index, "best_parameters": best.parameters,
         "relative_errors": {n: abs(best.parameters[n] - v) / v for n, v in truth_free.items()},
         "yade_cpu_s": sum(o.diagnostics.get("cpu_seconds", 0.0) for r in records for o in r.outcomes),
         "yade_cpu_s_by_test_type": yade_cpu_by_test_type(records),
@@ -185,7 +185,7 @@ def markdown(report: dict) -> str:
         lines.append(f"| {r['truth']} ({', '.join(f'{v:g}' for v in r['truth_parameters'].values())}) "
                      f"| {r['lab_packing_seed']} | {r['replicates']} | {r['truth_objective']:.4f} "
                      f"| {cov['expected_floor']:.4f} | {r['evaluations']} (+ {r.get('local_evaluations', 0)}) "
-                     f"| {r['best_r2']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
+                     f"| {r['best_objective']:.4f} | {' | '.join(best)} | {' | '.join(intervals)} |")
     lines += ["", "| method | floor | z | " + " | ".join(f"{n}: covered, median width (share of bounds)"
                                                        for n in names) + " |", "|---" * (3 + len(names)) + "|"]
     for method in METHODS:

@@ -114,7 +114,7 @@ def markdown(report: dict) -> str:
             cells.append(f"{r['best_parameters'][n]:.3g} ({100 * r['relative_errors'][n]:.0f} %), {low:.3g} – "
                          f"{high:.3g} ({100 * cov['share_of_bounds'][n]:.0f} %) {'✓' if cov['covers'][n] else '✗'}")
         lines.append(f"| {r['truth']} ({', '.join(f'{truth[n]:g}' for n in PARAMETERS)}) | {r['arm']} "
-                     f"| {r['truth_objective']:.4f} | {r['best_r2']:.4f} | {' | '.join(cells)} |")
+                     f"| {r['truth_objective']:.4f} | {r['best_objective']:.4f} | {' | '.join(cells)} |")
     lines += ["", "| lab tests | " + " | ".join(f"{n}: median error, median width, covered" for n in PARAMETERS)
               + " | Yade CPU per evaluation (s): triaxial / UCS / Brazilian |", "|---" * (2 + len(PARAMETERS)) + "|"]
     for arm in ARMS:

@@ -183,7 +183,7 @@ def summarise(rows: list[dict], floor: float, truth: dict[str, float], budget: i
             reached = number
     errors = {name: abs(best_row["parameters"][name] - truth[name]) / truth[name] for name in FREE_BOUNDS} \
         if best_row else {}
-    return {"evaluations": len(rows), "evaluations_to_floor": reached, "best_r2": best,
+    return {"evaluations": len(rows), "evaluations_to_floor": reached, "best_objective": best,
             "best_parameters": best_row["parameters"] if best_row else None, "relative_errors": errors,
             "failed": sum(row["objective"] is None for row in rows),
             "cpu_seconds": sum(row["cpu_seconds"] or 0.0 for row in rows), "budget": budget}
@@ -198,7 +198,7 @@ def run_one(cache: CachedSimulations, method: str, truth: str, seed: int, args, 
     lab_runs = cache.run_many([(truth_values, p, LAB_PACKING_SEED) for p in pressures])
     lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, lab_runs, strict=True)]
     simulator = cache.simulator(MODEL_FIRST_PACKING_SEED)
-    floor = evaluate_microparameters(lab_tests, simulator, truth_values, {}, 0).objective
+    floor = evaluate_microparameters(lab_tests, simulator, truth_values, {}, 0).r2
     problem = CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START),
                                  max_consecutive_failures=args.max_evaluations)
     budget = args.max_evaluations
@@ -213,7 +213,7 @@ def run_one(cache: CachedSimulations, method: str, truth: str, seed: int, args, 
     kept.parent.mkdir(parents=True, exist_ok=True)
     kept.write_text(json.dumps(result))
     with lock:
-        print(f"{method} {truth} seed {seed}: best {result['best_r2']:.4f} (floor {floor:.4f}), "
+        print(f"{method} {truth} seed {seed}: best {result['best_objective']:.4f} (floor {floor:.4f}), "
               f"floor reached at {result['evaluations_to_floor']}", flush=True)
     return result
 
@@ -234,7 +234,7 @@ def markdown(report: dict) -> str:
         for run in runs:
             errors = run["relative_errors"]
             lines.append(f"| {method} | {run['truth']} ({run['seed']}) | "
-                         f"{run['evaluations_to_floor'] or f'> {budget}'} | {run['best_r2']:.4f} | "
+                         f"{run['evaluations_to_floor'] or f'> {budget}'} | {run['best_objective']:.4f} | "
                          f"{run['floor']:.4f} | " + " | ".join(f"{100 * errors[n]:.0f} %" for n in FREE_BOUNDS) +
                          f" | {run['cpu_seconds'] / 60:.0f} min |")
     lines += ["", "| method | median evaluations to the floor | ratio to GSA | median best R2 | "
@@ -246,7 +246,7 @@ def markdown(report: dict) -> str:
         errors = ", ".join(f"{100 * statistics.median(r['relative_errors'][n] for r in runs):.0f} %"
                            for n in FREE_BOUNDS)
         lines.append(f"| {method} | {median:g}{'' if reached_all else ' (a run did not reach it)'} | "
-                     f"{median / gsa:.2f} | {statistics.median(r['best_r2'] for r in runs):.4f} | "
+                     f"{median / gsa:.2f} | {statistics.median(r['best_objective'] for r in runs):.4f} | "
                      f"{errors} |" if gsa else "")
     return "\n".join(lines)
 

@@ -26,6 +26,7 @@ from demcal.statuses import FINISHED_JOB_STATUSES
 from demcal.storage import jobs as stored_jobs
 from demcal.storage.models import Evaluation, Job, JobKind, Team
 from demcal.storage.queue import active_jobs, request_cancel
+from demcal.storage.stored_requests import StoredCalibrationRequest
 
 MAX_BODY_BYTES = 32 * 1024 * 1024
 
@@ -158,14 +159,15 @@ def best_evaluation(session: Session, calibration: Job) -> Evaluation:
 def noise_floor_analysis(session: Session, calibration: Job, options: NoiseFloorRequest) -> SensitivityRequest:
     """The sensitivity job that reruns a calibration's best point nudged, against the same lab tests."""
     best = best_evaluation(session, calibration)
+    stored = StoredCalibrationRequest.model_validate(calibration.request)
     return SensitivityRequest(
         name=f"noise floor of calibration {calibration.id}",
-        tests=calibration.request["tests"],
+        tests=[test.model_dump() for test in stored.tests],
         base=best.microparameters,
         repeats=options.repeats,
         repeat_nudge_relative=options.repeat_nudge_relative,
-        objective=calibration.request.get("objective", {}),
-        sample=SampleIn.from_resolved(calibration.request["sample"]),
+        objective=stored.objective.model_dump(),
+        sample=SampleIn.from_resolved(stored.sample),
     )
 
 

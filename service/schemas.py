@@ -21,6 +21,7 @@ from demcal.presets import (
     SampleGeometry,
 )
 from demcal.statuses import EvaluationStatus, JobStatus
+from demcal.storage.stored_requests import StoredCalibrationRequest, StoredSample, StoredSensitivityRequest
 from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
 from demcal.uncertainty import DEFAULT_METHOD as DEFAULT_UNCERTAINTY_METHOD
 from demcal.uncertainty import METHODS as UNCERTAINTY_METHODS
@@ -285,12 +286,11 @@ class SampleIn(StrictModel):
         return {"preset": self.preset, **self.geometry().to_dict(), "replicates": self.replicates}
 
     @classmethod
-    def from_resolved(cls, stored: dict) -> "SampleIn":
+    def from_resolved(cls, stored: StoredSample) -> "SampleIn":
         """Back from `resolved()`: the same preset, or the same explicit prism, on as many packings."""
-        replicates = stored.get("replicates", 1)
-        if stored["preset"] is not None:
-            return cls(preset=stored["preset"], packing_seed=stored["packing_seed"], replicates=replicates)
-        return cls(**{k: v for k, v in stored.items() if k not in ("preset", "replicates")}, replicates=replicates)
+        if stored.preset is not None:
+            return cls(preset=stored.preset, packing_seed=stored.packing_seed, replicates=stored.replicates)
+        return cls(**stored.model_dump(exclude={"preset"}))
 
     def geometry(self) -> SampleGeometry:
         if self.preset is not None:
@@ -404,14 +404,14 @@ class CalibrationRequest(StrictModel):
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
 
     def to_stored(self) -> dict:
-        """The request as the worker reads it: the sample's sizes, the evaluation limit and GSA's sampler made
-        explicit."""
+        """The request as it is stored and the worker reads it (storage/stored_requests.py): the sample's sizes,
+        the evaluation limit, GSA's sampler and the strain limit made explicit."""
         stored = self.model_dump(mode="json")
         stored["sample"] = self.sample.resolved()
         stored["optimizer"]["max_evaluations"] = self.max_evaluations()
         stored["optimizer"]["visiting_distribution"] = _DEFAULTS.visiting_distribution
         stored["loading"] = stored_loading(self.tests)
-        return stored
+        return StoredCalibrationRequest.model_validate(stored).model_dump(mode="json")
 
 
 MAX_SWEEP_VALUES = 50
@@ -486,7 +486,7 @@ class SensitivityRequest(StrictModel):
         stored = self.model_dump(mode="json")
         stored["sample"] = self.sample.resolved()
         stored["loading"] = stored_loading(self.tests)
-        return stored
+        return StoredSensitivityRequest.model_validate(stored).model_dump(mode="json")
 
 
 Status = JobStatus

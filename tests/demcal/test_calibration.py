@@ -32,7 +32,7 @@ def test_recovers_known_parameters_and_reports_every_evaluation_first():
     assert [r.index for r in records] == list(range(result.evaluations))
     assert records[0].parameters == {"em_gpa": 38.9, "phi_b_deg": 31.4}
     assert records[0].microparameters["phi_c_deg"] == 31.4  # φc follows φb
-    assert all(a.r2 == records[a.evaluation_index].objective for a in accepted)
+    assert all(a.r2 == records[a.evaluation_index].r2 for a in accepted)
 
 
 def test_failed_simulations_get_the_penalty_and_too_many_in_a_row_end_the_run():

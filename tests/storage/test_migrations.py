@@ -1,6 +1,7 @@
 """Migrations move existing data (a database at 0004 with GSA rows comes to head and back), and at head the
 database is what storage/models.py says, on SQLite and on PostgreSQL."""
 
+import importlib.util
 import json
 
 import sqlalchemy as sa
@@ -8,9 +9,19 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 
-from demcal.storage.database import _alembic_config, create_database_engine
+from demcal.objective import ObjectiveSettings
+from demcal.service.schemas import CalibrationRequest, SensitivityRequest
+from demcal.storage.database import MIGRATIONS_DIR, _alembic_config, create_database_engine
 from demcal.storage.models import Base
-from demcal.worker.requests import job_from_request
+from demcal.worker.requests import job_from_request, sensitivity_job_from_request
+
+# The revision's module name starts with a digit: imported by path.
+_spec = importlib.util.spec_from_file_location(
+    "revision_0009", MIGRATIONS_DIR / "versions" / "0009_complete_stored_requests.py")
+assert _spec and _spec.loader
+_revision_0009 = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_revision_0009)
+complete_calibration, complete_sensitivity = _revision_0009.complete_calibration, _revision_0009.complete_sensitivity
 
 
 def test_gsa_chain_and_temperature_move_into_the_optimizer_fields_and_back(tmp_path):
@@ -57,15 +68,63 @@ def test_gsa_chain_and_temperature_move_into_the_optimizer_fields_and_back(tmp_p
     engine.dispose()
 
 
-def test_a_calibration_stored_before_scipys_sampler_keeps_its_own_to_resume(valid_request):
-    stored = {**valid_request, "sample": {"preset": "tiny", "width_mm": 10.0, "height_mm": 20.0,
-                                          "mean_radius_mm": 0.8, "radius_fuzz": 1 / 3, "packing_seed": 1}}
-    stored["optimizer"] = {"visiting_q": 2.2, "acceptance_q": -5.0, "initial_temperature": 10.0, "max_chains": 120,
-                           "seed": 1, "target_r2": 2e-4, "max_evaluations": 3}
-    assert job_from_request(stored).settings.visiting_distribution == "student_t_legacy"
-    assert job_from_request(stored).settings.method == "gsa"
-    stored["optimizer"]["visiting_distribution"] = "tsallis"
-    assert job_from_request(stored).settings.visiting_distribution == "tsallis"
+def _store_at_0008(url: str, kind: str, request: dict) -> None:
+    command.upgrade(_alembic_config(url), "0008")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        connection.execute(sa.text(
+            "INSERT INTO jobs (id, kind, status, request, max_evaluations, evaluations_done, failed_evaluations, "
+            "stopped_early_evaluations, simulation_cpu_seconds, accepted_points, warnings, runs, cancel_requested, "
+            "created_at) VALUES (1, :kind, 'running', :request, 3, 0, 0, 0, 0, 0, '[]', '[]', 0, '2026-01-01')"),
+            {"kind": kind, "request": json.dumps(request)})
+    command.upgrade(_alembic_config(url), "head")
+    engine.dispose()
+
+
+def _stored_request(url: str) -> dict:
+    engine = create_database_engine(url)
+    with engine.connect() as connection:
+        (request,) = connection.execute(sa.text("SELECT request FROM jobs")).one()
+    engine.dispose()
+    return json.loads(request)
+
+
+def test_a_calibration_stored_before_its_fields_existed_resumes_as_it_ran(tmp_path, valid_request):
+    # The request as the first revisions stored it: no Brazilian tests, objective, uncertainty, loading,
+    # replicates or optimizer choices; GSA sampled its visits with demcal's own Student-t then.
+    legacy = {"tests": valid_request["tests"], "parameters": {"em_gpa": {"lower": 10.0, "upper": 30.0}},
+              "sample": {"preset": "tiny", "width_mm": 10.0, "height_mm": 20.0, "mean_radius_mm": 0.8,
+                         "radius_fuzz": 1 / 3, "packing_seed": 1},
+              "optimizer": {"visiting_q": 2.2, "acceptance_q": -5.0, "initial_temperature": 10.0, "max_chains": 120,
+                            "seed": 1, "target_r2": 2e-4, "max_evaluations": 3}}
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    _store_at_0008(url, "calibration", legacy)
+    job = job_from_request(_stored_request(url))
+    assert (job.settings.method, job.settings.visiting_distribution) == ("gsa", "student_t_legacy")
+    assert job.loading.max_axial_strain == 0.007 and job.problem.replicates == 1
+    assert job.problem.brazilian_tests == [] and job.problem.objective == ObjectiveSettings()
+    assert (job.independent_runs, job.random_starts, job.settings.early_stopping) == (1, False, True)
+    assert job.problem.start == {} and job.problem.fixed == {}
+
+
+def test_a_sensitivity_stored_before_nudges_existed_repeats_exactly(tmp_path, valid_request):
+    legacy = {"tests": valid_request["tests"], "base": {}, "sweeps": {"em_gpa": [20.0]}, "repeats": 2,
+              "sample": {"preset": "tiny", "width_mm": 10.0, "height_mm": 20.0, "mean_radius_mm": 0.8,
+                         "radius_fuzz": 1 / 3, "packing_seed": 1}}
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    _store_at_0008(url, "sensitivity", legacy)
+    job = sensitivity_job_from_request(_stored_request(url))
+    assert [p.microparameters for p in job.points[-2:]] == [job.points[0].microparameters] * 2
+    assert job.loading.max_axial_strain == 0.007 and job.replicates == 1
+
+
+def test_completing_a_request_stored_now_changes_nothing(valid_request):
+    # 0009's defaults fill only what is missing: they never overwrite what a request says.
+    stored = CalibrationRequest.model_validate(valid_request).to_stored()
+    assert complete_calibration(stored) == stored
+    sensitivity = SensitivityRequest(tests=valid_request["tests"], sweeps={"em_gpa": [20.0]},
+                                     repeat_nudge_relative=0.0, sample={"preset": "tiny"}).to_stored()
+    assert complete_sensitivity(sensitivity) == sensitivity
 
 
 def test_a_new_calibration_stores_scipys_sampler(client, valid_request):
