@@ -38,8 +38,8 @@ sys.path.insert(0, str(ROOT))
 from demcal.storage.database import create_database_engine, create_session_factory  # noqa: E402
 from demcal.storage.models import Job  # noqa: E402
 from demcal.worker.synthetic import read_curves_csv  # noqa: E402
-from tests.polling import poll  # noqa: E402
-from tests.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
+from devtools.polling import poll  # noqa: E402
+from devtools.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
 
 WRK_CONDITIONAL = ROOT / "bench" / "wrk_conditional.lua"
 PHASES = (("before", "0", False), ("after", "10", True))

@@ -43,7 +43,7 @@ from demcal.storage.database import (  # noqa: E402
 )
 from demcal.storage.keys import create_key  # noqa: E402
 from demcal.worker.synthetic import read_curves_csv  # noqa: E402
-from tests.processes import start, wait_until_healthy  # noqa: E402
+from devtools.processes import start, wait_until_healthy  # noqa: E402
 
 TRUTH = complete_microparameters({})
 FREE = {"phi_b_deg": (10.0, 50.0, 31.4), "t_mpa": (1.0, 15.0, 9.0), "em_gpa": (5.0, 120.0, 38.9)}

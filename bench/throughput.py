@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.worker.simulator import YadeSimulator  # noqa: E402
-from tests.processes import free_port  # noqa: E402
+from devtools.processes import free_port  # noqa: E402
 
 DASK = str(Path(sys.executable).with_name("dask"))
 

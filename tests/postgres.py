@@ -22,7 +22,7 @@ import time
 import uuid
 from pathlib import Path
 
-from tests.processes import free_port
+from devtools.processes import free_port
 
 USER = "demcal"
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from demcal.worker.synthetic import write_curves_csv
-from tests.processes import (
+from devtools.processes import (
     create_api_key,
     free_port,
     service_environment,

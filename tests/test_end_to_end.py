@@ -13,7 +13,7 @@ import httpx
 import numpy as np
 import pytest
 
-from tests.processes import (
+from devtools.processes import (
     create_api_key,
     free_port,
     service_environment,

@@ -1,6 +1,7 @@
 """The floors of docs/architecture.md, checked on every module's imports: the core (demcal/*.py) imports no web,
 SQL, subprocess or cluster code and none of the packages built on it; storage imports neither the API nor the
-worker; the API and the worker do not import each other; nothing imports the folders under their bare names
+worker; the API and the worker do not import each other; the installed package imports neither the tests nor
+their helpers (devtools/) nor the benchmarks; nothing imports the folders under their bare names
 (`service`, `worker`, ...), which are installed only as demcal's subpackages."""
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ FORBIDDEN = {
     "worker": ("fastapi", "starlette", "demcal.service", "demcal.cli"),
     "cli": ("sqlalchemy", "demcal.storage", "demcal.service", "demcal.worker"),
 }
+NOT_INSTALLED = ("tests", "devtools", "bench")
+"""What the installed package may never import: the tests, their helpers and the benchmarks stay in the repository."""
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -43,12 +46,12 @@ def modules_of(floor: str) -> list[Path]:
 def test_each_floor_imports_only_what_lies_below_it(floor):
     crossings = [f"{path.relative_to(ROOT)} imports {name}"
                  for path in modules_of(floor) for name in sorted(imported_modules(path))
-                 if any(name == bad or name.startswith(bad + ".") for bad in FORBIDDEN[floor])]
+                 if any(name == bad or name.startswith(bad + ".") for bad in FORBIDDEN[floor] + NOT_INSTALLED)]
     assert modules_of(floor) and not crossings, crossings
 
 
 def test_no_module_imports_a_folder_by_its_bare_name():
-    everywhere = [path for folder in (*SUBPACKAGES, "demcal", "tests", "bench")
+    everywhere = [path for folder in (*SUBPACKAGES, "demcal", *NOT_INSTALLED)
                   for path in modules_of(folder)]
     bare = [f"{path.relative_to(ROOT)} imports {name}" for path in everywhere
             for name in sorted(imported_modules(path)) if name.split(".")[0] in SUBPACKAGES]

@@ -13,7 +13,6 @@ import os
 import signal
 import socket
 import sys
-import threading
 from typing import TYPE_CHECKING
 
 from demcal.calibration import SimulatorUnavailable
@@ -26,7 +25,7 @@ from demcal.storage.database import (
     create_session_factory,
 )
 from demcal.storage.queue import claim_next
-from demcal.worker.runner import run_job
+from demcal.worker.runner import WorkerShutdown, run_job
 from demcal.worker.simulator import YadeSimulator
 
 if TYPE_CHECKING:
@@ -48,8 +47,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"demcal-worker: {error}")
     sessions = create_session_factory(engine)
     worker_id = f"{socket.gethostname()}:{os.getpid()}"
-    shutdown = threading.Event()
-    simulators: list[YadeSimulator | DaskSimulator] = []
+    shutdown = WorkerShutdown()
     dask_client = None
     if settings.dask_scheduler:
         from demcal.worker.dask_simulator import connect  # distributed is needed only with a scheduler
@@ -71,14 +69,11 @@ def main(argv: list[str] | None = None) -> None:
             simulator = DaskSimulator(sample, loading, settings.dask_scheduler or "", client=dask_client)
         else:
             simulator = YadeSimulator.from_settings(sample, settings, loading)
-        simulators[:] = [simulator]
         return simulator
 
     def on_signal(signum, _frame) -> None:
         log.info("%s: stopping", signal.Signals(signum).name)
-        shutdown.set()
-        for simulator in simulators:
-            simulator.terminate_all()
+        shutdown.set()  # which kills the running job's simulations too
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)

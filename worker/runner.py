@@ -16,8 +16,9 @@ import logging
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Iterator
 
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -64,6 +65,28 @@ CANCEL_POLL_S = 2.0
 MakeSimulator = Callable[[SampleGeometry, LoadingProtocol], Simulator]
 
 
+class WorkerShutdown(threading.Event):
+    """The worker's stop (SIGTERM, SIGINT): once set, the running job stops, and its simulations in flight are
+    killed at once by the job's own `JobContext.kill_simulations`, the one list of simulators a worker keeps."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._kill: Callable[[], None] = lambda: None
+
+    def set(self) -> None:
+        super().set()
+        self._kill()
+
+    @contextmanager
+    def killing(self, kill: Callable[[], None]) -> Iterator[None]:
+        """While the block runs, setting the shutdown also calls `kill`."""
+        self._kill = kill
+        try:
+            yield
+        finally:
+            self._kill = lambda: None
+
+
 @dataclass(frozen=True)
 class Ending:
     """How a strategy's job ended: its status, its reason and (calibrations) its interval."""
@@ -90,7 +113,7 @@ class JobContext:
         return simulator
 
     def kill_simulations(self) -> None:
-        """Kill the job's simulations in flight (a cancel request)."""
+        """Kill the job's simulations in flight (a cancel request, or the worker's shutdown)."""
         for simulator in self._simulators:
             terminate_all = getattr(simulator, "terminate_all", None)
             if terminate_all is not None:
@@ -134,8 +157,11 @@ def run_job(
     context = JobContext(sessions, job_id, stored, make_simulator, shutdown, lease)
     lease.on_cancel = context.kill_simulations
     lease.start()
+    kills_on_shutdown = shutdown.killing(context.kill_simulations) if isinstance(shutdown, WorkerShutdown) \
+        else nullcontext()
     try:
-        ending = strategy(context)
+        with kills_on_shutdown:
+            ending = strategy(context)
     except _Abandon as stop:
         ending = cancelled() if stop.reason == CANCELLED else stop.reason
     except Exception as error:  # a bug or a broken environment: record it, keep the worker alive

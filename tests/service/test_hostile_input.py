@@ -12,8 +12,8 @@ from sqlalchemy import func, select
 from demcal.storage.database import create_database_engine, create_session_factory
 from demcal.storage.keys import create_key
 from demcal.storage.models import Job
+from devtools.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 from tests.conftest import lab_test_json
-from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
 GOOD_TEST = lab_test_json(5.0)
 N = len(GOOD_TEST["axial_strain"])

@@ -9,8 +9,8 @@ import pytest
 
 from demcal.storage.database import create_database_engine, create_session_factory
 from demcal.storage.models import Job
-from tests.polling import poll
-from tests.processes import (
+from devtools.polling import poll
+from devtools.processes import (
     create_api_key,
     free_port,
     service_environment,

@@ -9,7 +9,7 @@ from schemathesis.checks import not_a_server_error
 
 from demcal.storage.database import create_database_engine, create_session_factory
 from demcal.storage.keys import create_key
-from tests.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
+from devtools.processes import UNLIMITED_RATES, free_port, service_environment, start, wait_until_healthy
 
 MAX_EXAMPLES = 60
 

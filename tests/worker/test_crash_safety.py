@@ -12,7 +12,7 @@ from sqlalchemy import select
 from demcal.service.schemas import CalibrationRequest
 from demcal.storage.database import create_database_engine, create_session_factory
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
-from tests.processes import service_environment, start, yade_processes_under
+from devtools.processes import service_environment, start, yade_processes_under
 
 pytestmark = pytest.mark.yade
 

@@ -15,7 +15,7 @@ import pytest
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
 from demcal.worker.simulator import YadeSimulator
-from tests.processes import free_port, yade_processes_under
+from devtools.processes import free_port, yade_processes_under
 
 pytestmark = pytest.mark.yade
 distributed = pytest.importorskip("distributed")
@@ -83,7 +83,7 @@ def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synt
 
 
 def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path):
-    from tests.processes import service_environment
+    from devtools.processes import service_environment
 
     environment = service_environment(tmp_path, tmp_path / "packings")
     wrong = f"tcp://127.0.0.1:{free_port()}"

@@ -7,7 +7,7 @@ from sqlalchemy import select
 from demcal.calibration import SimulationOutcome
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
-from demcal.worker.runner import CANCEL_POLL_S, run_job
+from demcal.worker.runner import CANCEL_POLL_S, WorkerShutdown, run_job
 from tests.fakes import FakeSimulator
 
 
@@ -129,6 +129,20 @@ def test_cancel_reaches_the_simulation_in_flight(client, sessions, valid_request
         client.get(f"/sensitivities/{job_id}").json()["job"]
     # The killed evaluation is not a result: nothing is stored for it.
     assert summary["status"] == "cancelled" and summary["evaluations_done"] == 0
+
+
+def test_the_workers_shutdown_kills_the_simulation_in_flight_and_gives_the_job_back(client, sessions, valid_request):
+    job_id = submit(client, valid_request)
+    simulator, shutdown, result = SimulatorThatRunsUntilKilled(), WorkerShutdown(), {}
+    worker = threading.Thread(target=lambda: result.update(status=run_next(sessions, simulator, "w1", shutdown)[1]))
+    worker.start()
+    assert simulator.started.wait(30)
+    shutdown.set()  # what the worker's SIGTERM handler does, and all it does
+    worker.join(10)
+    assert not worker.is_alive() and simulator.killed.is_set() and result["status"] == "running"
+    # Nothing of the killed evaluation is stored, and the lease is given back: another worker claims the job now.
+    assert client.get(f"/calibrations/{job_id}").json()["evaluations_done"] == 0
+    assert claim_next(sessions, "w2", 60) == job_id
 
 
 def test_an_interrupted_calibration_resumes_without_simulating_twice(client, sessions, valid_request):

@@ -14,7 +14,7 @@ from demcal.curves import TriaxialCurves
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol
 from demcal.worker.simulator import YadeSimulator
-from tests.processes import yade_processes_under
+from devtools.processes import yade_processes_under
 
 pytestmark = pytest.mark.yade
 TABLE_3_2 = complete_microparameters({})

@@ -1,4 +1,4 @@
-"""Real demcal processes for the end-to-end tests."""
+"""Real demcal processes for the end-to-end tests and the benchmarks."""
 
 from __future__ import annotations
 
