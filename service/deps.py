@@ -21,7 +21,8 @@ _api_key = APIKeyHeader(name=API_KEY_HEADER, auto_error=False,
 _api_key_cookie = APIKeyCookie(name=API_KEY_COOKIE, auto_error=False, description="the same key, for the web page")
 
 
-def get_settings(request: Request) -> Settings:
+def app_settings(request: Request) -> Settings:
+    """The settings the app was made with (tests make apps with their own), not the environment's."""
     return request.app.state.settings
 
 
@@ -30,7 +31,7 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-SettingsDep = Annotated[Settings, Depends(get_settings)]
+SettingsDep = Annotated[Settings, Depends(app_settings)]
 SessionDep = Annotated[Session, Depends(get_session)]
 
 

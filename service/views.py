@@ -43,12 +43,12 @@ def summary(calibration: Job) -> JobSummary:
     return JobSummary(
         id=calibration.id,
         kind=calibration.kind,
-        name=request.get("name"),
+        name=request["name"],
         status=calibration.status,
         status_reason=calibration.status_reason,
         warnings=calibration.warnings,
         sample=request["sample"],
-        free_parameters=list(request.get("parameters", {})),
+        free_parameters=list(request.get("parameters", {})),  # a sensitivity analysis has none
         confining_pressures_mpa=[t["confining_pressure_mpa"] for t in request["tests"]],
         evaluations_done=calibration.evaluations_done,
         failed_evaluations=calibration.failed_evaluations,
@@ -179,7 +179,7 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
                         if replicate["curve"] is not None],
             diagnostics=result["diagnostics"],
         )
-        for lab_test, result in zip(calibration.request.get("brazilian_tests", []), row.brazilian_tests, strict=True)
+        for lab_test, result in zip(calibration.request["brazilian_tests"], row.brazilian_tests, strict=True)
     ]
     return BestOut(
         calibration_id=calibration.id,
@@ -212,5 +212,5 @@ def sensitivity(job: Job, evaluations: list[Evaluation]) -> SensitivityOut:
         base_microparameters=base,
         base_r2=base_runs[0].r2 if base_runs else None,
         table=rows,
-        determinism=determinism([e.r2 for e in base_runs], job.request.get("repeat_nudge_relative", 0.0)),
+        determinism=determinism([e.r2 for e in base_runs], job.request["repeat_nudge_relative"]),
     )

@@ -100,7 +100,7 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
                      e.failure_reason or "", round(e.duration_s, 3), e.cpu_seconds])
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
                 ["index", "run", "run_index", *fields, *names, "r2", "r2_lower_bound", "replicate_noise_r2",
-                 *test_columns(calibration.request["tests"], len(calibration.request.get("brazilian_tests", []))),
+                 *test_columns(calibration.request["tests"], len(calibration.request["brazilian_tests"])),
                  "status", "failure_reason", "duration_s", "cpu_seconds"], rows)
 
 
