@@ -122,10 +122,8 @@ def process_budget_warnings(simulations_per_evaluation: int, independent_runs: i
 
 
 def queue_job(session: Session, team: Team, kind: str, stored_request: dict, max_evaluations: int,
-              warnings: Sequence[str] = (), lab_files: Sequence[dict] = ()) -> Job:
-    """Queued with the request as the worker reads it and, for uploaded files, what was read from each."""
-    if lab_files:
-        stored_request = {**stored_request, "lab_files": list(lab_files)}
+              warnings: Sequence[str] = ()) -> Job:
+    """Queued with the request as the worker reads it (`to_stored()`)."""
     return stored_jobs.add_job(session, team.id, kind, stored_request, max_evaluations, warnings)
 
 

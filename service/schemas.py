@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Literal, get_args
+from typing import Literal, Sequence, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -403,7 +403,7 @@ class CalibrationRequest(StrictModel):
         """Per run, the local exploration after the search not included."""
         return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
 
-    def to_stored(self) -> dict:
+    def to_stored(self, lab_files: Sequence[dict] = ()) -> dict:
         """The request as it is stored and the worker reads it (storage/stored_requests.py): the sample's sizes,
         the evaluation limit, GSA's sampler and the strain limit made explicit."""
         stored = self.model_dump(mode="json")
@@ -411,6 +411,7 @@ class CalibrationRequest(StrictModel):
         stored["optimizer"]["max_evaluations"] = self.max_evaluations()
         stored["optimizer"]["visiting_distribution"] = _DEFAULTS.visiting_distribution
         stored["loading"] = stored_loading(self.tests)
+        stored["lab_files"] = list(lab_files)
         return StoredCalibrationRequest.model_validate(stored).model_dump(mode="json")
 
 
@@ -482,10 +483,12 @@ class SensitivityRequest(StrictModel):
         return float(self.points() * len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
                      * self.sample.geometry().estimated_spheres())
 
-    def to_stored(self) -> dict:
+    def to_stored(self, lab_files: Sequence[dict] = ()) -> dict:
+        """As a calibration's: with the sample's sizes, the strain limit and what was read from uploaded files."""
         stored = self.model_dump(mode="json")
         stored["sample"] = self.sample.resolved()
         stored["loading"] = stored_loading(self.tests)
+        stored["lab_files"] = list(lab_files)
         return StoredSensitivityRequest.model_validate(stored).model_dump(mode="json")
 
 

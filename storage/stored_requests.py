@@ -90,8 +90,18 @@ class StoredLoading(StoredModel):
     """The strain limit of every simulation: the lab's longest curve's (the thesis's 0.7 % before it followed it)."""
 
 
+class StoredLabFile(StoredModel):
+    """What was read from one uploaded lab file, and every conversion made on the way."""
+
+    file: str
+    conversions: list[str]
+    metadata: dict[str, str | float]
+
+
 class StoredCalibrationRequest(StoredModel):
     name: str | None
+    lab_files: list[StoredLabFile]
+    """Empty for a JSON submission."""
     tests: list[StoredLabTest]
     brazilian_tests: list[StoredBrazilianTest]
     parameters: dict[str, StoredBounds]
@@ -107,6 +117,7 @@ class StoredSensitivityRequest(StoredModel):
     """A one-at-a-time sweep, or a calibration's noise floor (repeats of its best point)."""
 
     name: str | None
+    lab_files: list[StoredLabFile]
     tests: list[StoredLabTest]
     base: dict[str, float]
     sweeps: dict[str, list[float]]

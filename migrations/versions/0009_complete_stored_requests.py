@@ -45,7 +45,7 @@ def _complete_objective(objective: dict | None) -> dict:
 
 def complete_calibration(request: dict) -> dict:
     return {
-        "name": None, "fixed": {},
+        "name": None, "fixed": {}, "lab_files": [],
         **request,
         "parameters": {name: {"start": None, **bounds} for name, bounds in request["parameters"].items()},
         "brazilian_tests": [{"platen_displacement_mm": None, "force_kn": None, **test}
@@ -60,7 +60,7 @@ def complete_calibration(request: dict) -> dict:
 
 def complete_sensitivity(request: dict) -> dict:
     return {
-        "name": None, "repeat_nudge_relative": 0.0,
+        "name": None, "repeat_nudge_relative": 0.0, "lab_files": [],
         **request,
         "objective": _complete_objective(request.get("objective")),
         "sample": _complete_sample(request["sample"]),

@@ -72,9 +72,9 @@ async def submit_calibration(
     jobs.check_quota(session, team, settings, job.sphere_simulations())
     warnings = job.warnings() + jobs.process_budget_warnings(
         job.simulations_per_evaluation(), job.optimizer.independent_runs, settings.max_parallel_simulations)
-    calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(),
+    calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(lab_files),
                                  (job.max_evaluations() + job.uncertainty.local_evaluations)
-                                 * job.optimizer.independent_runs, warnings, lab_files)
+                                 * job.optimizer.independent_runs, warnings)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
     return JobCreated(id=calibration.id, status=calibration.status, url=url, lab_files=lab_files)

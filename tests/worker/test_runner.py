@@ -433,9 +433,9 @@ def test_the_interval_method_and_the_local_exploration_come_from_the_request(cli
     assert [e["optimizer_fields"] for e in evaluations[10:]] == [{"local": k} for k in range(4)]
 
 
-def test_the_simulator_gets_the_jobs_strain_limit_and_old_jobs_keep_the_thesis_one(client, sessions, valid_request):
-    from demcal.presets import LoadingProtocol
-    from demcal.worker.requests import job_from_request, loading_from_request
+def test_the_simulator_gets_the_jobs_strain_limit(client, sessions, valid_request):
+    # Jobs stored before the limit followed the lab keep the thesis's 0.7 %: tests/storage/test_migrations.py.
+    from demcal.worker.requests import job_from_request
 
     calibration_id = submit(client, valid_request)
     claimed = claim_next(sessions, "w1", 60)
@@ -444,5 +444,4 @@ def test_the_simulator_gets_the_jobs_strain_limit_and_old_jobs_keep_the_thesis_o
             threading.Event())
     longest = max(t["axial_strain"][-1] for t in valid_request["tests"])
     assert calibration_id == claimed and asked[0].max_axial_strain == pytest.approx(1.05 * longest)
-    assert loading_from_request({}) == LoadingProtocol() and LoadingProtocol().max_axial_strain == 0.007
     assert job_from_request(client.get(f"/calibrations/{claimed}/export").json()["request"]).loading == asked[0]
