@@ -14,6 +14,14 @@ class Settings(BaseSettings):
     database_url: str = "sqlite:///var/demcal.db"
     """Any SQLAlchemy URL; the default is a SQLite file under ./var."""
     sqlite_busy_timeout_ms: int = 30_000
+    database_pool_size: int = 40
+    """Connections each process keeps open to a database server (PostgreSQL); SQLite opens one per use. At least
+    the API's 40 threads (AnyIO's limiter), so that each thread can hold one."""
+    database_max_overflow: int = 20
+    """Connections beyond the pool under load. The API lets at most pool + overflow requests hold a session at
+    once (service/deps.py): keep that, times the API and worker processes, below the server's max_connections."""
+    database_pool_timeout_s: float = 30.0
+    """How long a request waits for a connection before it fails (it never should: see database_max_overflow)."""
 
     # Worker
     work_dir: Path = Path("var/work")

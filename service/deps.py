@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Iterator
+from typing import Annotated, AsyncIterator
 
 from fastapi import Depends, HTTPException, Request, Security, status
 from fastapi.security import APIKeyCookie, APIKeyHeader
@@ -26,13 +26,21 @@ def app_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    with request.app.state.sessions() as session:
-        yield session
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    # A request holds its session's connection from its first query (the key lookup, in one thread) to its end,
+    # also while it waits for a thread to run its route in. Were more requests holding connections than the pool
+    # has, every thread could end up waiting for a connection that a request waiting for a thread holds: a
+    # deadlock until the pool's timeout (measured: 100 pollers on PostgreSQL, every one of them timing out after
+    # 30 s). So at most pool + overflow requests hold a session at once; the others wait here, in the event loop,
+    # holding neither a thread nor a connection. The session ends when the route function returns
+    # (scope="function"), so an event stream does not keep its slot.
+    async with request.app.state.session_slots:
+        with request.app.state.sessions() as session:
+            yield session
 
 
 SettingsDep = Annotated[Settings, Depends(app_settings)]
-SessionDep = Annotated[Session, Depends(get_session)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 
 
 def get_team(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -20,9 +21,9 @@ from demcal.settings import Settings, get_settings
 from demcal.statuses import FINISHED_JOB_STATUSES, EvaluationStatus, JobStatus
 from demcal.storage.database import (
     check_schema,
-    create_database_engine,
     create_session_factory,
     database_health,
+    engine_from_settings,
 )
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -41,11 +42,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        engine = create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+        engine = engine_from_settings(settings)
         check_schema(engine)
         app.state.settings = settings
         app.state.rate_limiter = RateLimiter()
         app.state.sessions = create_session_factory(engine)
+        app.state.session_slots = asyncio.Semaphore(settings.database_pool_size + settings.database_max_overflow)
         yield
         engine.dispose()
 

@@ -14,6 +14,8 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import NullPool
 
+from demcal.settings import Settings
+
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
 UPGRADE_COMMAND = "demcal-admin upgrade"
 
@@ -26,14 +28,13 @@ class SchemaOutdated(RuntimeError):
     pass
 
 
-def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000) -> Engine:
+def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000, pool_size: int = API_THREADS,
+                           max_overflow: int = 20, pool_timeout_s: float = 30.0) -> Engine:
     url = make_url(database_url)
     if url.get_backend_name() != "sqlite":
-        # A pool at least as large as the API's thread pool (AnyIO's 40): a request's session is opened by its
-        # dependency in one worker thread and used by its route in another, so with fewer connections than
-        # threads, threads waiting for a connection starve the requests that hold one (measured: 100 pollers
-        # timed out after 30 s with SQLAlchemy's default 5 + 10).
-        return create_engine(url, pool_pre_ping=True, pool_size=API_THREADS, max_overflow=20)
+        # The API never lets more requests hold a session than pool_size + max_overflow (service/deps.py).
+        return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=max_overflow,
+                             pool_timeout=pool_timeout_s)
     if url.database and url.database != ":memory:":
         Path(url.database).parent.mkdir(parents=True, exist_ok=True)
     # No pool: a SQLite connection costs well under a millisecond, and a
@@ -53,6 +54,11 @@ def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000) -> 
         cursor.close()
 
     return engine
+
+
+def engine_from_settings(settings: Settings) -> Engine:
+    return create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms, settings.database_pool_size,
+                                  settings.database_max_overflow, settings.database_pool_timeout_s)
 
 
 def create_session_factory(engine: Engine) -> sessionmaker[Session]:

@@ -21,8 +21,8 @@ from demcal.settings import get_settings
 from demcal.storage.database import (
     SchemaOutdated,
     check_schema,
-    create_database_engine,
     create_session_factory,
+    engine_from_settings,
 )
 from demcal.storage.queue import claim_next
 from demcal.worker.runner import WorkerShutdown, run_job
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = get_settings()
-    engine = create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+    engine = engine_from_settings(settings)
     try:
         check_schema(engine)
     except SchemaOutdated as error:
