@@ -29,6 +29,7 @@ from demcal.uncertainty import METHODS as UNCERTAINTY_METHODS
 MAX_POINTS_PER_TEST = 20_000
 MAX_TESTS = 12
 MAX_SPHERES = 200_000
+MIN_MEAN_RADIUS_MM = 1e-3
 MAX_DEVIATORIC_STRESS_MPA = 10_000.0
 MAX_REPLICATES = 16
 MAX_LOCAL_EVALUATIONS = 200
@@ -254,7 +255,8 @@ class SampleIn(StrictModel):
     )
     width_mm: float | None = Field(None, gt=0, le=1000)
     height_mm: float | None = Field(None, gt=0, le=2000)
-    mean_radius_mm: float | None = Field(None, gt=0, le=100)
+    # A floor: below it the estimated sphere count under- or overflows a float (schemathesis sent 1e-300).
+    mean_radius_mm: float | None = Field(None, ge=MIN_MEAN_RADIUS_MM, le=100)
     radius_fuzz: float = Field(1.0 / 3.0, ge=0.0, lt=1.0, description="radii uniform in mean·(1 ± fuzz)")
     packing_seed: int = Field(1, ge=0, le=2**31 - 1)
     replicates: int = Field(

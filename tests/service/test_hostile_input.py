@@ -129,6 +129,8 @@ FIELD_CASES = [
     (("sample",), {"preset": "tiny", "radius_fuzz": 1.0}, "less than 1"),
     # A fuzz below what separates two radii in floating point (found by schemathesis: a division by zero).
     (("sample",), {"width_mm": 50, "height_mm": 100, "mean_radius_mm": 10, "radius_fuzz": 1e-308}, "spheres"),
+    # An estimated sphere count that under- or overflowed a float answered 500 (schemathesis: 1e-300).
+    (("sample",), {"width_mm": 10, "height_mm": 20, "mean_radius_mm": 1e-300}, "greater than or equal to 0.001"),
     (("name",), "x" * 10_000, "at most 200 characters"),
     (("name",), 42, "valid string"),
     (("priority",), "high", "Extra inputs"),
