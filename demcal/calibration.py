@@ -43,7 +43,7 @@ from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design,
 # What the annealer is told about an evaluation whose simulation failed. Any
 # curve worth keeping scores far below it (R2 ≈ 1 already means the simulated
 # curve misses the measured one by its own size), so the search moves away.
-FAILED_EVALUATION_OBJECTIVE = 100.0
+FAILED_EVALUATION_R2 = 100.0
 
 # Fewer points than this cannot be scored meaningfully.
 MIN_CURVE_POINTS = 10
@@ -398,7 +398,7 @@ def calibrate(
             accepted = optimizer.tell(proposal, bound, EvaluationStatus.STOPPED_EARLY)
         elif r2 is None:
             consecutive_failures += 1
-            accepted = optimizer.tell(proposal, FAILED_EVALUATION_OBJECTIVE, EvaluationStatus.FAILED)
+            accepted = optimizer.tell(proposal, FAILED_EVALUATION_R2, EvaluationStatus.FAILED)
         else:
             consecutive_failures = 0
             accepted = optimizer.tell(proposal, r2, EvaluationStatus.SUCCEEDED)
@@ -406,7 +406,7 @@ def calibrate(
             on_accept(accepted)
     result = optimizer.result()
     if not problem.local_evaluations or result.stop_reason not in SEARCH_ENDS or result.best_r2 >= \
-            FAILED_EVALUATION_OBJECTIVE:
+            FAILED_EVALUATION_R2:
         return result
     design = local_design(result.best_x, list(problem.bounds.values()), problem.local_evaluations, settings.seed)
     for k, x in enumerate(design):

@@ -8,7 +8,7 @@ import sys
 import uvicorn
 
 from demcal.settings import get_settings
-from demcal.storage.database import SchemaOutdated, check_schema, create_database_engine
+from demcal.storage.database import SchemaOutdated, check_schema, engine_from_settings
 
 
 def main() -> None:
@@ -18,7 +18,9 @@ def main() -> None:
     args = parser.parse_args()
     settings = get_settings()
     try:
-        check_schema(create_database_engine(settings.database_url))
+        engine = engine_from_settings(settings)
+        check_schema(engine)
+        engine.dispose()
     except SchemaOutdated as error:
         sys.exit(f"demcal-api: {error}")
     uvicorn.run("demcal.service.main:create_app", factory=True, host=args.host, port=args.port)

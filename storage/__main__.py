@@ -17,8 +17,8 @@ from demcal.settings import get_settings
 from demcal.storage.database import (
     SchemaOutdated,
     check_schema,
-    create_database_engine,
     create_session_factory,
+    engine_from_settings,
     head_revision,
     upgrade_database,
 )
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     settings = get_settings()
     # Creating the engine makes the SQLite file's folder and sets WAL.
-    engine = create_database_engine(settings.database_url, settings.sqlite_busy_timeout_ms)
+    engine = engine_from_settings(settings)
     if args.action == "upgrade":
         upgrade_database(settings.database_url)
         print(f"database at revision {head_revision()}: {settings.database_url}")

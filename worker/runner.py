@@ -24,7 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from demcal import sensitivity
 from demcal.calibration import (
-    FAILED_EVALUATION_OBJECTIVE,
+    FAILED_EVALUATION_R2,
     WITHIN_NOISE,
     EvaluationRecord,
     ReplayDiverged,
@@ -223,7 +223,7 @@ def run_calibration(context: JobContext) -> Ending | str:
             result = calibrate(job.problem, simulator, job.run_settings(run), on_evaluation, on_accept,
                                context.should_stop, replays[run], job.run_start(run))
             reason = result.stop_reason
-            if reason in _SUCCESS_REASONS and result.best_r2 >= FAILED_EVALUATION_OBJECTIVE:
+            if reason in _SUCCESS_REASONS and result.best_r2 >= FAILED_EVALUATION_R2:
                 reason = f"{_SUCCESS_REASONS[reason]}, but no evaluation succeeded"
         except _Abandon as stop:
             reason = stop.reason

@@ -1,7 +1,7 @@
 import pytest
 
 from demcal.calibration import (
-    FAILED_EVALUATION_OBJECTIVE,
+    FAILED_EVALUATION_R2,
     CalibrationProblem,
     StoredEvaluation,
     calibrate,
@@ -41,7 +41,7 @@ def test_failed_simulations_get_the_penalty_and_too_many_in_a_row_end_the_run():
     result = calibrate(problem(max_consecutive_failures=4), always_failing, OptimizerSettings(), records.append)
     assert result.stop_reason == "4 evaluations failed in a row"
     assert len(records) == 4 and all(r.r2 is None and r.failure for r in records)
-    assert result.best_r2 == FAILED_EVALUATION_OBJECTIVE  # what the optimizer was told
+    assert result.best_r2 == FAILED_EVALUATION_R2  # what the optimizer was told
     assert "σ3 = 1 MPa: Yade exited with code 3" in records[0].failure
 
 
