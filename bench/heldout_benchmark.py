@@ -52,7 +52,7 @@ from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.uncertainty import (  # noqa: E402
     DEFAULT_FLOOR_MULTIPLE,
-    DEFAULT_METHOD,
+    DEFAULT_R2_METHOD,
     DEFAULT_RESIDUAL_FLOOR,
     METHODS,
     EvaluatedPoint,
@@ -173,7 +173,7 @@ def main() -> None:
 def markdown(report: dict) -> str:
     names = list(FREE_BOUNDS)
     for row in report["rows"]:
-        row["coverage"] = coverage(row, DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
+        row["coverage"] = coverage(row, DEFAULT_R2_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
     lines = ["| truth | lab packing | M | truth's own objective | expected floor | evaluations (+ local) "
              "| best objective | " + " | ".join(f"{n} best (err)" for n in names) + " | "
              + " | ".join(f"{n} interval" for n in names) + " |", "|---" * (7 + 2 * len(names)) + "|"]

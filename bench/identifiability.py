@@ -33,7 +33,7 @@ from bench.heldout import TRUTHS  # noqa: E402
 from bench.heldout_benchmark import coverage, run_problem  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE, DEFAULT_METHOD, DEFAULT_RESIDUAL_FLOOR  # noqa: E402
+from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE, DEFAULT_R2_METHOD, DEFAULT_RESIDUAL_FLOOR  # noqa: E402
 
 ARMS = {"triaxials alone": False, "triaxials + UCS + Brazilian": True}
 PARAMETERS = ("t_mpa", "phi_b_deg", "em_gpa")
@@ -102,7 +102,7 @@ def main() -> None:
 
 def markdown(report: dict) -> str:
     for row in report["rows"]:
-        row["coverage"] = coverage(row, DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
+        row["coverage"] = coverage(row, DEFAULT_R2_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
     lines = ["| truth (t MPa, φb °, Em GPa) | lab tests | truth's own objective | best objective | "
              + " | ".join(f"{n}: best (error), interval (width)" for n in PARAMETERS) + " |",
              "|---" * (4 + len(PARAMETERS)) + "|"]
@@ -133,7 +133,7 @@ def markdown(report: dict) -> str:
               "| Brazilian weight | " + " | ".join(f"{n}: covered, median width" for n in PARAMETERS) + " |",
               "|---" * (1 + len(PARAMETERS)) + "|"]
     for weight in BRAZILIAN_WEIGHTS:
-        results = [coverage(reweighted(r, weight), DEFAULT_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
+        results = [coverage(reweighted(r, weight), DEFAULT_R2_METHOD, DEFAULT_FLOOR_MULTIPLE, DEFAULT_RESIDUAL_FLOOR)
                    for r in mixed]
         cells = [f"{sum(c['covers'][n] for c in results)}/{len(results)}, "
                  f"{100 * statistics.median(c['share_of_bounds'][n] for c in results):.0f} %" for n in PARAMETERS]

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Callable, Sequence
 
 import numpy as np
 
+from demcal.bayes import POSTERIOR_CONVERGED
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.early_stopping import r2_lower_bound
 from demcal.objective import (
@@ -29,6 +31,7 @@ from demcal.objective import (
     score_brazilian,
     score_test,
 )
+from demcal.observations import observation, outcome_curves
 from demcal.optimizer import (
     Acceptance,
     OptimizerResult,
@@ -38,6 +41,7 @@ from demcal.optimizer import (
 from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
 from demcal.statuses import EvaluationStatus
+from demcal.surrogate import FeatureSpace, Observation
 from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design, noise_floor
 
 # What the annealer is told about an evaluation whose simulation failed. Any
@@ -315,6 +319,12 @@ class StoredEvaluation:
     replicate_noise: float | None = None
     r2_lower_bound: float | None = None
     """For an evaluation stopped early: the bound its optimizer was told."""
+    evaluation_index: int | None = None
+    """Its index within the run; None: its position in the replay."""
+    curves_by_pressure: dict[float, list[TriaxialCurves]] | None = None
+    """Each replicate's simulated curves per σ3, as stored (for the methods that model features)."""
+    tensile_strengths_mpa: tuple[float, ...] = ()
+    """Each replicate disc's tensile strength, as stored."""
 
 
 WITHIN_NOISE = "within_noise"
@@ -335,9 +345,14 @@ def calibrate(
     `on_evaluation` sees each evaluation before the optimizer gets its value,
     so a caller that stores it there never loses a simulated point.
 
+    The optimizer asks a round of points at a time (`Optimizer.ask_round`: one
+    for GSA and TPE); a round's points are simulated concurrently, within the
+    simulator's own budget, and told in index order.
+
     `replay` resumes an interrupted calibration: the optimizer is deterministic
-    for a seed, so it proposes the stored evaluations again, in order, and is
-    told their stored values without simulating; new simulations start after.
+    for a seed, so it proposes the stored evaluations again, and is told their
+    stored values without simulating; new simulations start after (or, within
+    an interrupted round, fill its gaps).
 
     With `settings.early_stopping` and one packing, an evaluation whose curves so
     far prove that the optimizer will reject it and that it cannot be a new best
@@ -345,8 +360,10 @@ def calibrate(
     bound: it decides exactly as it would have with the final value, so the
     proposals, accepted points and best are those of a run without it.
     """
+    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
     optimizer = create_optimizer(settings, list(problem.bounds.values()),
-                                 problem.start_point() if start is None else start)
+                                 problem.start_point() if start is None else start, space)
+    stored = {k if e.evaluation_index is None else e.evaluation_index: e for k, e in enumerate(replay)}
     consecutive_failures = 0
     history: list[EvaluatedPoint] = []
     """Every evaluation so far, replayed ones included, for the stop within the noise."""
@@ -362,25 +379,59 @@ def calibrate(
         floor = noise_floor(history, problem.lab_noise, residual_floor=False)[1]
         return bool(earlier) and floor is not None and min(earlier) - min(scored) <= floor
 
-    def simulate_or_replay(proposal: Proposal, stop_at: float | None = None) -> tuple[float | None, float | None]:
-        """(R2, lower bound): the R2, None for a failure; or None and the bound of one stopped
-        early."""
-        if proposal.evaluation_index < len(replay):
-            stored = replay[proposal.evaluation_index]
-            if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
-                       for a, b in zip(stored.x, proposal.x, strict=True)):
-                raise ReplayDiverged(
-                    f"evaluation {proposal.evaluation_index}: stored {stored.x}, proposed {proposal.x}")
-            r2, replicate_noise, bound = stored.r2, stored.replicate_noise, stored.r2_lower_bound
-        else:
-            record = evaluate(problem, simulator, proposal, stop_at)
-            on_evaluation(record)
-            r2, replicate_noise, bound = record.r2, record.replicate_noise, record.r2_lower_bound
-        # A stopped evaluation enters the history at its bound: it is no better than the best, which is all the
-        # stop within the noise asks of it (with one packing there is no replicate noise to miss).
-        history.append(EvaluatedPoint(proposal.evaluation_index, {}, r2 if bound is None else bound,
-                                      replicate_noise))
-        return r2, bound
+    def replayed(proposal: Proposal) -> _Evaluated:
+        evaluation = stored[proposal.evaluation_index]
+        if not all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+                   for a, b in zip(evaluation.x, proposal.x, strict=True)):
+            raise ReplayDiverged(
+                f"evaluation {proposal.evaluation_index}: stored {evaluation.x}, proposed {proposal.x}")
+        seen = None if evaluation.r2_lower_bound is not None else observation(
+            space, proposal.x, evaluation.r2 is None, evaluation.curves_by_pressure, evaluation.tensile_strengths_mpa)
+        return _Evaluated(evaluation.r2, evaluation.r2_lower_bound, evaluation.replicate_noise, seen)
+
+    def simulated(record: EvaluationRecord) -> _Evaluated:
+        on_evaluation(record)
+        seen = None if record.stopped_early else observation(
+            space, tuple(record.parameters.values()), record.r2 is None, *outcome_curves(record.outcomes))
+        return _Evaluated(record.r2, record.r2_lower_bound, record.replicate_noise, seen)
+
+    def evaluate_round(proposals: list[Proposal], stop_at: float | None) -> list[_Evaluated]:
+        """Replays what is stored and simulates the rest, all at once; each new record is handed to
+        `on_evaluation` as it finishes."""
+        results: dict[int, _Evaluated] = {p.evaluation_index: replayed(p) for p in proposals
+                                          if p.evaluation_index in stored}
+        new = [p for p in proposals if p.evaluation_index not in stored]
+        if len(new) == 1:
+            results[new[0].evaluation_index] = simulated(evaluate(problem, simulator, new[0], stop_at))
+        elif new:
+            with ThreadPoolExecutor(max_workers=len(new), thread_name_prefix="round") as pool:
+                futures = {pool.submit(evaluate, problem, simulator, p): p for p in new}
+                for future in as_completed(futures):
+                    results[futures[future].evaluation_index] = simulated(future.result())
+        return [results[p.evaluation_index] for p in proposals]
+
+    def run_round(proposals: list[Proposal]) -> None:
+        nonlocal consecutive_failures
+        stop_at = optimizer.rejection_bound(proposals[0]) if settings.early_stopping and len(proposals) == 1 \
+            else None
+        for proposal, result in zip(proposals, evaluate_round(proposals, stop_at), strict=True):
+            # A stopped evaluation enters the history at its bound: it is no better than the best, which is all
+            # the stop within the noise asks of it (with one packing there is no replicate noise to miss).
+            history.append(EvaluatedPoint(proposal.evaluation_index, {},
+                                          result.r2 if result.bound is None else result.bound,
+                                          result.replicate_noise))
+            if result.bound is not None:
+                consecutive_failures = 0
+                accepted = optimizer.tell(proposal, result.bound, EvaluationStatus.STOPPED_EARLY, result.observation)
+            elif result.r2 is None:
+                consecutive_failures += 1
+                accepted = optimizer.tell(proposal, FAILED_EVALUATION_R2, EvaluationStatus.FAILED,
+                                          result.observation)
+            else:
+                consecutive_failures = 0
+                accepted = optimizer.tell(proposal, result.r2, EvaluationStatus.SUCCEEDED, result.observation)
+            if accepted is not None:
+                on_accept(accepted)
 
     while True:
         if consecutive_failures >= problem.max_consecutive_failures:
@@ -388,22 +439,10 @@ def calibrate(
         reason = should_stop() or (WITHIN_NOISE if within_noise() else None)
         if reason:
             optimizer.stop(reason)
-        proposal = optimizer.ask()
-        if proposal is None:
+        proposals = optimizer.ask_round()
+        if not proposals:
             break
-        stop_at = optimizer.rejection_bound(proposal) if settings.early_stopping else None
-        r2, bound = simulate_or_replay(proposal, stop_at)
-        if bound is not None:
-            consecutive_failures = 0
-            accepted = optimizer.tell(proposal, bound, EvaluationStatus.STOPPED_EARLY)
-        elif r2 is None:
-            consecutive_failures += 1
-            accepted = optimizer.tell(proposal, FAILED_EVALUATION_R2, EvaluationStatus.FAILED)
-        else:
-            consecutive_failures = 0
-            accepted = optimizer.tell(proposal, r2, EvaluationStatus.SUCCEEDED)
-        if accepted is not None:
-            on_accept(accepted)
+        run_round(proposals)
     result = optimizer.result()
     if not problem.local_evaluations or result.stop_reason not in SEARCH_ENDS or result.best_r2 >= \
             FAILED_EVALUATION_R2:
@@ -413,11 +452,24 @@ def calibrate(
         reason = should_stop()
         if reason:
             return replace(result, stop_reason=reason)
-        simulate_or_replay(Proposal(result.evaluations + k, x, {"local": k}))
+        local = Proposal(result.evaluations + k, x, {"local": k})
+        if local.evaluation_index in stored:
+            replayed(local)
+        else:
+            simulated(evaluate(problem, simulator, local))
     return result
 
 
-SEARCH_ENDS = ("converged", "max_evaluations", "max_chains", WITHIN_NOISE)
+@dataclass(frozen=True)
+class _Evaluated:
+    r2: float | None
+    bound: float | None
+    replicate_noise: float | None
+    observation: Observation | None
+    """None for an evaluation stopped early: its curves are partial."""
+
+
+SEARCH_ENDS = ("converged", "max_evaluations", "max_chains", WITHIN_NOISE, POSTERIOR_CONVERGED)
 """How a search may end and still be followed by its local exploration (a stop request is not one)."""
 
 

@@ -16,6 +16,7 @@ from typing import Callable, Generator, Protocol, Sequence
 import numpy as np
 
 from demcal.statuses import EvaluationStatus
+from demcal.surrogate import Observation
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,14 @@ class OptimizerSettings:
     visiting_distribution: str = "tsallis"
     """"tsallis" (scipy's); "student_t_legacy" replays calibrations stored before migration 0005, when demcal
     drew a Student t."""
+    # Bayesian (demcal.bayes)
+    batch_size: int | None = None
+    """q, the points of one round; None: what the executor runs at once over the simulations per point."""
+    initial_points: int | None = None
+    """The space-filling design before the first surrogate; None: 2·D + 2, rounded up to whole rounds."""
+    posterior_tolerance: float = 0.02
+    """The posterior has settled once no tracked percentile moves by more than this share of its bounds."""
+    stable_rounds: int = 2
 
 
 @dataclass(frozen=True)
@@ -75,10 +84,15 @@ class Optimizer(Protocol):
     def ask(self) -> Proposal | None:
         """The next point to evaluate; None once the search has ended (`result().stop_reason` says why)."""
 
-    def tell(self, proposal: Proposal, r2: float,
-             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> Acceptance | None:
-        """The R2 of the point last asked (for STOPPED_EARLY, a lower bound of it); the accepted point,
-        if the optimizer moved there."""
+    def ask_round(self) -> list[Proposal]:
+        """The points that may be evaluated at once (one for a sequential method); every one must be told before
+        the next call. Empty once the search has ended."""
+
+    def tell(self, proposal: Proposal, r2: float, status: EvaluationStatus = EvaluationStatus.SUCCEEDED,
+             observation: Observation | None = None) -> Acceptance | None:
+        """The R2 of a point asked (for STOPPED_EARLY, a lower bound of it; for FAILED, FAILED_EVALUATION_R2),
+        and what the simulations showed (`demcal.surrogate.Observation`, for methods that model it); the accepted
+        point, if the optimizer moved there."""
 
     def rejection_bound(self, proposal: Proposal) -> float | None:
         """An R2 at or above which the pending proposal is certainly neither accepted nor a new best, so
@@ -132,8 +146,12 @@ class SequentialOptimizer:
         self._pending = Proposal(self.evaluations, tuple(float(v) for v in x), dict(fields))
         return self._pending
 
-    def tell(self, proposal: Proposal, r2: float,
-             status: EvaluationStatus = EvaluationStatus.SUCCEEDED) -> Acceptance | None:
+    def ask_round(self) -> list[Proposal]:
+        proposal = self.ask()
+        return [] if proposal is None else [proposal]
+
+    def tell(self, proposal: Proposal, r2: float, status: EvaluationStatus = EvaluationStatus.SUCCEEDED,
+             observation: Observation | None = None) -> Acceptance | None:
         if self._pending is None or proposal.evaluation_index != self._pending.evaluation_index:
             raise RuntimeError(f"evaluation {proposal.evaluation_index} was not the one asked")
         self._pending = None

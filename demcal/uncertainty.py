@@ -50,11 +50,15 @@ from demcal.objective import ObjectiveSettings, pairwise_r2, pairwise_strength_t
 
 INDISTINGUISHABLE_SET: Final = "indistinguishable set"
 NOISE_LIKELIHOOD: Final = "noise likelihood"
-METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
+SURROGATE_POSTERIOR: Final = "surrogate posterior"
+"""The default: credible intervals of a surrogate's posterior (`demcal.observations.posterior_uncertainty`)."""
+METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD, SURROGATE_POSTERIOR)
 # Chosen on the held-out benchmark (docs/benchmarks.md: 3 truths × 2 specimens, tiny, M = 2, 30 GSA + 12 local
 # evaluations): the only setting that covered the truth on t and Em in 6 of 6 problems; φb in 4 of 6. On a
 # specimen it was not chosen on (seed 103) it covered all three parameters of the three truths.
-DEFAULT_METHOD: Final = NOISE_LIKELIHOOD
+DEFAULT_R2_METHOD: Final = NOISE_LIKELIHOOD
+"""The default of the two methods that weigh R2 values (`estimate_uncertainty`)."""
+DEFAULT_METHOD: Final = SURROGATE_POSTERIOR
 DEFAULT_FLOOR_MULTIPLE = 3.0
 DEFAULT_RESIDUAL_FLOOR = True
 # The model-side noise is the median over this many of the best evaluations:
@@ -107,6 +111,8 @@ class Uncertainty:
     warnings: list[str] = field(default_factory=list)
     reason: str | None = None
     """Why there is no interval, when there is none."""
+    posterior: dict | None = None
+    """With the surrogate posterior: `demcal.posterior.Posterior.to_dict()`."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -162,10 +168,10 @@ def estimate_uncertainty(
     replicates: int,
     lab_noise: float | None = None,
     floor_multiple: float = DEFAULT_FLOOR_MULTIPLE,
-    method: str = DEFAULT_METHOD,
+    method: str = DEFAULT_R2_METHOD,
     residual_floor: bool = DEFAULT_RESIDUAL_FLOOR,
 ) -> Uncertainty:
-    if method not in METHODS:
+    if method not in (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD):
         raise ValueError(f"unknown interval method {method!r}; known: {', '.join(METHODS)}")
     scored = _scored(points)
     model_noise, floor = noise_floor(points, lab_noise, residual_floor)

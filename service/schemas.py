@@ -73,8 +73,8 @@ def _check_distinct_specimens(tests: list["LabTestIn"]) -> None:
 
 
 # Spelt out for the type checker; checked against the core's registries at import.
-OptimizerMethod = Literal["gsa", "tpe"]
-UncertaintyMethod = Literal["indistinguishable set", "noise likelihood"]
+OptimizerMethod = Literal["gsa", "tpe", "bayesian"]
+UncertaintyMethod = Literal["surrogate posterior", "indistinguishable set", "noise likelihood"]
 assert set(get_args(OptimizerMethod)) == set(OPTIMIZERS), "OptimizerMethod must list OPTIMIZERS"
 assert set(get_args(UncertaintyMethod)) == set(UNCERTAINTY_METHODS), "UncertaintyMethod must list the methods"
 
@@ -198,7 +198,9 @@ class OptimizerIn(StrictModel):
     method: OptimizerMethod = Field(
         "gsa", description="gsa: Generalized Simulated Annealing (the thesis's, scipy's dual_annealing without local "
         "search); tpe: Optuna's tree-structured Parzen estimator, which ranks values instead of comparing them and so "
-        "is less led astray by a noisy one. Settings a method does not use are ignored",
+        "is less led astray by a noisy one; bayesian: rounds of batch_size points from a Gaussian-process "
+        "surrogate's posterior, simulated at once, until the posterior settles. Settings a method does not use are "
+        "ignored",
     )
 
     visiting_q: float = Field(_DEFAULTS.visiting_q, gt=1.0, lt=3.0, description="qv")
@@ -222,6 +224,20 @@ class OptimizerIn(StrictModel):
         "floor (the noise: needs sample.replicates ≥ 2 or two specimens at one σ3) over this many Markov chains; "
         "null never stops for it",
     )
+    batch_size: int | None = Field(
+        None, ge=1, le=256, description="bayesian: points per round, simulated at once; default: what the "
+        "executor runs at once (local process budget or Dask threads) over the simulations per point",
+    )
+    initial_points: int | None = Field(
+        None, ge=1, le=1000, description="bayesian: the space-filling design before the first surrogate; default "
+        "2·D + 2, rounded up to whole rounds",
+    )
+    posterior_tolerance: float = Field(
+        _DEFAULTS.posterior_tolerance, ge=0.0, le=1.0, description="bayesian: the search ends once no parameter's "
+        "5th, 50th or 95th posterior percentile moves by more than this share of its bounds for stable_rounds "
+        "rounds in a row; 0 never ends for it",
+    )
+    stable_rounds: int = Field(_DEFAULTS.stable_rounds, ge=1, le=100)
     early_stopping: bool = Field(
         True, description="stop an evaluation's simulations as soon as their curves so far prove that GSA will "
         "reject it and that it cannot be a new best (a certain lower bound of its R2, not an estimate): the search "
@@ -235,7 +251,10 @@ class UncertaintyIn(StrictModel):
     truth is measured in docs/benchmarks.md)."""
 
     method: UncertaintyMethod = Field(
-        DEFAULT_UNCERTAINTY_METHOD, description="indistinguishable set: the range of the evaluated points whose R2 is "
+        DEFAULT_UNCERTAINTY_METHOD, description="surrogate posterior: the 2.5–97.5 % credible intervals of the "
+        "posterior of a Gaussian-process surrogate of every evaluation's peak σd, strain and εv at the peak, modulus "
+        "and tensile strength, with a likelihood whose variance is their learned noise (samples, correlations and "
+        "predictive bands in `posterior`); indistinguishable set: the range of the evaluated points whose R2 is "
         "within floor_multiple × the expected floor of the best; noise likelihood: mean ± 2 sd of all evaluated "
         "points weighted by exp(−ΔR2 / (floor_multiple × floor))",
     )
@@ -575,6 +594,10 @@ class UncertaintyOut(BaseModel):
     warnings: list[str]
     reason: str | None
     """Why there is no interval, when there is none."""
+    posterior: dict | None = None
+    """With the surrogate posterior: its credible intervals per level ("50", "90", "95"), mean, median, std,
+    correlation matrix (in `parameters` order), up to 400 equally weighted samples, the 95 % predictive band of
+    every lab value (`covers_lab`), the trade-offs between parameters and the noise's scale factor (birge_ratio)."""
 
 
 class JobSummary(BaseModel):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import cast
@@ -101,6 +102,8 @@ class StoredJob:
     """Its stored evaluations, by run then within the run (their curves not loaded)."""
     accepted_per_run: dict[int, int]
     """How many accepted points each run has stored."""
+    runs: list = dataclasses.field(default_factory=list)
+    """The runs as recorded at the job's first start (`start_runs`); empty before it."""
 
 
 def load_job(sessions: sessionmaker[Session], job_id: int) -> StoredJob:
@@ -110,7 +113,8 @@ def load_job(sessions: sessionmaker[Session], job_id: int) -> StoredJob:
                                       .order_by(Evaluation.run, Evaluation.run_index)).all()
         accepted = session.execute(select(AcceptedPoint.run, func.count()).where(AcceptedPoint.job_id == job_id)
                                    .group_by(AcceptedPoint.run)).all()
-        return StoredJob(job.kind, job.request, list(evaluations), {run: count for run, count in accepted})
+        return StoredJob(job.kind, job.request, list(evaluations), {run: count for run, count in accepted},
+                         list(job.runs or []))
 
 
 def start_runs(sessions: sessionmaker[Session], job_id: int, runs: list[dict]) -> None:
@@ -213,6 +217,33 @@ def evaluated_points(sessions: sessionmaker[Session], job_id: int) -> list[tuple
             select(Evaluation.index, Evaluation.parameters,
                    func.coalesce(Evaluation.r2, Evaluation.r2_lower_bound), Evaluation.replicate_noise)
             .where(Evaluation.job_id == job_id).order_by(Evaluation.index))]
+
+
+@dataclass(frozen=True)
+class StoredCurves:
+    """What an evaluation's row holds of its simulations, per lab test (in the request's order)."""
+
+    run: int
+    run_index: int
+    simulated_curves: list
+    """Per lab test: the replicates' mean curves (lists), None where its simulations failed."""
+    replicate_curves: list | None
+    """Per lab test: each replicate's curves (with M ≥ 2 packings)."""
+    tensile_strengths_mpa: list[float]
+    """Each replicate disc's strength (the first Brazilian test's row: every Brazilian test shares the discs)."""
+
+
+def evaluation_curves(sessions: sessionmaker[Session], job_id: int) -> list[StoredCurves]:
+    """The simulated curves of every evaluation of the job, by run then within the run."""
+    with sessions() as session:
+        rows = session.execute(
+            select(Evaluation.run, Evaluation.run_index, Evaluation.simulated_curves, Evaluation.replicate_curves,
+                   Evaluation.brazilian_tests)
+            .where(Evaluation.job_id == job_id).order_by(Evaluation.run, Evaluation.run_index)).all()
+    return [StoredCurves(run, run_index, simulated or [], replicates,
+                         [r["tensile_strength_mpa"] for r in (discs[0]["replicates"] if discs else [])
+                          if r.get("tensile_strength_mpa") is not None])
+            for run, run_index, simulated, replicates, discs in rows]
 
 
 def active_jobs(session: Session, team_id: int) -> int:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict
 
+from demcal.optimizer import OptimizerSettings
+
 
 class StoredModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -65,6 +67,12 @@ class StoredOptimizer(StoredModel):
     random_starts: bool
     stop_within_noise_chains: int | None
     early_stopping: bool
+    # The batch Bayesian method's (absent from requests stored before it: their defaults, which no other method
+    # reads).
+    batch_size: int | None = None
+    initial_points: int | None = None
+    posterior_tolerance: float = OptimizerSettings.posterior_tolerance
+    stable_rounds: int = OptimizerSettings.stable_rounds
 
 
 class StoredUncertainty(StoredModel):

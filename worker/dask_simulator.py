@@ -104,6 +104,14 @@ class DaskSimulator:
             with self._lock:
                 self._stop_events.discard(stop_event)
 
+    @property
+    def parallel_simulations(self) -> int:
+        """How many simulations the cluster runs at once now: its workers' threads (at least 1)."""
+        try:
+            return max(1, sum(self.client.nthreads().values()))
+        except (OSError, TimeoutError):
+            return 1
+
     def terminate_all(self) -> None:
         """Kill every simulation in flight (worker shutdown)."""
         with self._lock:

@@ -29,6 +29,12 @@ class CalibrationJob:
     """How the interval is found: the request's `uncertainty` (method, floor_multiple)."""
     loading: LoadingProtocol = LoadingProtocol()
 
+    @property
+    def simulations_per_point(self) -> int:
+        """Simulations one evaluation runs: each distinct σ3 and the Brazilian disc, on every packing."""
+        pressures = {test.confining_pressure_mpa for test in self.problem.lab_tests}
+        return (len(pressures) + (1 if self.problem.brazilian_tests else 0)) * self.problem.replicates
+
     def run_settings(self, run: int) -> OptimizerSettings:
         return replace(self.settings, seed=self.settings.seed + run)
 
@@ -82,6 +88,10 @@ def job_from_request(stored: dict) -> CalibrationJob:
         target_r2=optimizer.target_r2,
         max_evaluations=optimizer.max_evaluations,
         early_stopping=optimizer.early_stopping,
+        batch_size=optimizer.batch_size,
+        initial_points=optimizer.initial_points,
+        posterior_tolerance=optimizer.posterior_tolerance,
+        stable_rounds=optimizer.stable_rounds,
     )
     return CalibrationJob(problem, settings, sample_from_request(request), optimizer.independent_runs,
                           optimizer.random_starts, request.uncertainty.model_dump(), loading_from_request(request))

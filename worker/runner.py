@@ -17,7 +17,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Iterator
 
 from sqlalchemy.orm import Session, sessionmaker
@@ -34,14 +34,17 @@ from demcal.calibration import (
     bond_warnings,
     calibrate,
 )
-from demcal.curves import LabTest
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.observations import observation, posterior_uncertainty
 from demcal.optimizer import Acceptance
+from demcal.optimizers import OPTIMIZERS
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
 from demcal.storage import queue
 from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
-from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
+from demcal.surrogate import FeatureSpace
+from demcal.uncertainty import SURROGATE_POSTERIOR, EvaluatedPoint, Uncertainty, estimate_uncertainty
 from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
 
 log = logging.getLogger("demcal.worker")
@@ -187,17 +190,22 @@ def run_calibration(context: JobContext) -> Ending | str:
     job = job_from_request(context.stored.request)
     names = job.problem.names
     evaluations = context.stored.evaluations
-    replays = {run: [StoredEvaluation(tuple(e.parameters[n] for n in names), e.r2, e.replicate_noise,
-                                      e.r2_lower_bound)
-                     for e in evaluations if e.run == run] for run in range(job.independent_runs)}
+    models_features = getattr(OPTIMIZERS[job.settings.method], "models_features", False)
+    curves = queue.evaluation_curves(context.sessions, context.job_id) if models_features and evaluations else []
+    replays = {run: stored_evaluations(job, [e for e in evaluations if e.run == run], curves)
+               for run in range(job.independent_runs)}
+    simulator = context.make_simulator(job.sample, job.loading)
+    # The round size is fixed at the job's first start, from the executor of that moment: a resumed job replays
+    # the same rounds on whatever executor it meets.
+    batch_size = job.settings.batch_size or max(1, simulator_capacity(simulator) // job.simulations_per_point)
     queue.start_runs(context.sessions, context.job_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run), strict=True)),
-         **run_totals([e for e in evaluations if e.run == run]), "stop_reason": None}
+         **run_totals([e for e in evaluations if e.run == run]), "stop_reason": None, "batch_size": batch_size}
         for run in range(job.independent_runs)
     ])
+    recorded = {r["run"]: r.get("batch_size") for r in context.stored.runs}
     if evaluations:
         log.info("calibration %s: resuming after %d stored evaluations", context.job_id, len(evaluations))
-    simulator = context.make_simulator(job.sample, job.loading)
 
     def one_run(run: int) -> str:
         accepted_already = context.stored.accepted_per_run.get(run, 0)
@@ -220,7 +228,8 @@ def run_calibration(context: JobContext) -> Ending | str:
                                            point.r2, dict(zip(names, point.x, strict=True)), point.fields)
 
         try:
-            result = calibrate(job.problem, simulator, job.run_settings(run), on_evaluation, on_accept,
+            settings = replace(job.run_settings(run), batch_size=recorded.get(run) or batch_size)
+            result = calibrate(job.problem, simulator, settings, on_evaluation, on_accept,
                                context.should_stop, replays[run], job.run_start(run))
             reason = result.stop_reason
             if reason in _SUCCESS_REASONS and result.best_r2 >= FAILED_EVALUATION_R2:
@@ -266,8 +275,47 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
     points = [EvaluatedPoint(index, parameters, r2, dispersion)
               for index, parameters, r2, dispersion in queue.evaluated_points(context.sessions,
                                                                                       context.job_id)]
-    return estimate_uncertainty(points, job.problem.bounds, job.problem.replicates, job.problem.lab_noise,
+    problem = job.problem
+    if job.uncertainty["method"] == SURROGATE_POSTERIOR:
+        stored = queue.load_job(context.sessions, context.job_id).evaluations
+        replay = stored_evaluations(job, stored, queue.evaluation_curves(context.sessions, context.job_id))
+        space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
+        seen = [observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.tensile_strengths_mpa)
+                for e in replay if e.r2_lower_bound is None]
+        return posterior_uncertainty(problem.lab_tests, problem.brazilian_tests, problem.bounds,
+                                     [o for o in seen if o is not None], points, problem.replicates,
+                                     problem.lab_noise, job.settings.seed)
+    return estimate_uncertainty(points, problem.bounds, problem.replicates, problem.lab_noise,
                                 **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
+
+
+def simulator_capacity(simulator: Simulator) -> int:
+    """How many simulations the executor runs at once (1 where it does not say)."""
+    return int(getattr(simulator, "parallel_simulations", 1))
+
+
+def stored_evaluations(job: CalibrationJob, evaluations: list, curves: list[queue.StoredCurves]) \
+        -> list[StoredEvaluation]:
+    """The stored evaluations as the core replays them; with `curves` (`queue.evaluation_curves`), each one's
+    simulated curves per σ3, rebuilt as the live evaluation held them."""
+    names = job.problem.names
+    by_key = {(c.run, c.run_index): c for c in curves}
+    replay = []
+    for e in evaluations:
+        stored = by_key.get((e.run, e.run_index))
+        curves_by_pressure = None
+        if stored is not None:
+            curves_by_pressure = {}
+            for i, test in enumerate(job.problem.lab_tests):
+                if test.confining_pressure_mpa in curves_by_pressure:
+                    continue
+                runs = stored.replicate_curves[i] if stored.replicate_curves else [stored.simulated_curves[i]]
+                curves_by_pressure[test.confining_pressure_mpa] = [
+                    TriaxialCurves.from_lists(**c) for c in runs if c is not None]
+        replay.append(StoredEvaluation(tuple(e.parameters[n] for n in names), e.r2, e.replicate_noise,
+                                       e.r2_lower_bound, e.run_index, curves_by_pressure,
+                                       tuple(stored.tensile_strengths_mpa) if stored else ()))
+    return replay
 
 
 def run_sensitivity(context: JobContext) -> Ending | str:

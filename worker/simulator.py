@@ -132,6 +132,8 @@ class YadeSimulator:
         self.timeout_s = timeout_s
         self.script = script
         self.niceness = niceness
+        self.parallel_simulations = max_parallel
+        """How many simulations it runs at once (the batch method sizes its rounds by it)."""
         # Shared by every caller: concurrent runs of a calibration stay within the budget.
         self._slots = threading.BoundedSemaphore(max_parallel)
         self._running: set[subprocess.Popen] = set()

@@ -3,6 +3,7 @@
 import pytest
 
 from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
+from demcal.observations import outcome_curves
 from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS, create_optimizer
 from demcal.parameters import complete_microparameters
@@ -21,8 +22,11 @@ def problem():
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
 def test_starts_where_told_stays_in_bounds_and_stops_at_the_limit(method):
     records = []
+    # A tolerance of 0: the bayesian method's posterior never counts as settled, so it too runs to the limit.
     result = calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, max_evaluations=30,
-                                                                     target_r2=0.0), records.append)
+                                                                     target_r2=0.0, posterior_tolerance=0.0),
+                       records.append)
+    records.sort(key=lambda r: r.index)  # a round's evaluations are handed over as they finish
     assert (result.stop_reason, result.evaluations, len(records)) == ("max_evaluations", 30, 30)
     assert records[0].parameters == START
     for record in records:
@@ -37,7 +41,7 @@ def test_the_same_seed_gives_the_same_search_and_another_seed_another(method):
         records = []
         calibrate(problem(), FakeSimulator(), OptimizerSettings(method=method, seed=seed, max_evaluations=25,
                                                                 target_r2=0.0), records.append)
-        return [tuple(r.parameters.values()) for r in records]
+        return [tuple(r.parameters.values()) for r in sorted(records, key=lambda r: r.index)]
 
     assert visits(4) == visits(4) != visits(5)
 
@@ -47,12 +51,14 @@ def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(metho
     settings = OptimizerSettings(method=method, max_evaluations=36, target_r2=0.0)
     full, accepted_full = [], []
     uninterrupted = calibrate(problem(), FakeSimulator(), settings, full.append, accepted_full.append)
-    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2, None, r.r2_lower_bound)
-              for r in full[:20]]
+    full.sort(key=lambda r: r.index)
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2, None, r.r2_lower_bound, r.index,
+                               *outcome_curves(r.outcomes)) for r in full[:20]]
     simulator, resumed_records, accepted_resumed = FakeSimulator(), [], []
     resumed = calibrate(problem(), simulator, settings, resumed_records.append, accepted_resumed.append,
                         replay=stored)
     assert len(simulator.calls) == 16
+    resumed_records.sort(key=lambda r: r.index)
     assert [r.parameters for r in resumed_records] == [r.parameters for r in full[20:]]
     assert resumed == uninterrupted and accepted_resumed == accepted_full
 

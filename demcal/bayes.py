@@ -1,0 +1,221 @@
+"""Batch Bayesian calibration: q points per round from a surrogate's posterior (`optimizer.method = "bayesian"`).
+
+Contract (`demcal.optimizer.Optimizer`, with rounds):
+- `ask_round()` returns the next round's proposals, which may be evaluated concurrently; every one must be told
+  before the next call. The first rounds are a scrambled Sobol design of the bounds (the start point first), of
+  `initial_points` points in all; each later round fits `demcal.surrogate.FeatureSurrogate` to every observation so
+  far, samples the posterior (`demcal.posterior`), and picks q points among the posterior samples: the one of highest
+  posterior density, then, one at a time, the sample where the surrogate is least sure relative to the noise (the
+  sum over lab values of the trend's variance over the noise), each pick's predicted features added to the
+  surrogate as if observed (the kriging believer), so that a round spreads over the posterior instead of piling up.
+- `tell(proposal, r2, status, observation)` records the evaluation; a failed one is an observation without
+  features (the surrogate's failure estimate avoids its region), not a value.
+- The search ends when the posterior's 5th, 50th and 95th percentiles of every parameter have moved by less than
+  `posterior_tolerance` of its bounds' width for `stable_rounds` rounds in a row ("posterior_converged"), at the
+  target R2 or at the evaluation limit. Deterministic for a seed: a round depends only on the observations of the
+  rounds before it, sorted by index, so a calibration resumes by replay whatever order a round's evaluations
+  finished in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.stats import qmc
+
+from demcal.optimizer import Acceptance, OptimizerResult, OptimizerSettings, Proposal
+from demcal.posterior import Posterior, PosteriorDensity, PosteriorSettings, sample_posterior
+from demcal.statuses import EvaluationStatus
+from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation, scale_to_unit, unit_to_bounds
+
+POSTERIOR_CONVERGED = "posterior_converged"
+TRACKED_QUANTILES = (0.05, 0.5, 0.95)
+DEFAULT_BATCH_SIZE = 4
+"""q where nothing sizes it (the worker sizes it by its executor: `demcal.worker.requests`)."""
+
+
+@dataclass(frozen=True)
+class BayesianSettings:
+    """What the batch Bayesian method reads of `OptimizerSettings` (its own fields there: batch_size,
+    initial_points, posterior_tolerance, stable_rounds)."""
+
+    batch_size: int
+    initial_points: int
+    posterior_tolerance: float
+    stable_rounds: int
+
+    @classmethod
+    def of(cls, settings: OptimizerSettings, dimensions: int) -> "BayesianSettings":
+        q = settings.batch_size or DEFAULT_BATCH_SIZE
+        initial = settings.initial_points or 2 * dimensions + 2
+        return cls(q, max(q, math.ceil(initial / q) * q), settings.posterior_tolerance, settings.stable_rounds)
+
+
+class BatchBayesianCalibration:
+    models_features = True
+    """Told each evaluation's `Observation`, and built with the lab tests' `FeatureSpace`."""
+
+    def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings,
+                 start: Sequence[float] | None = None, features: FeatureSpace | None = None):
+        if features is None:
+            raise ValueError("the bayesian method needs the lab tests' features")
+        self.bounds = [(float(low), float(high)) for low, high in bounds]
+        if any(low >= high for low, high in self.bounds):
+            raise ValueError("every lower bound must be below its upper bound")
+        self.settings = settings
+        self.own = BayesianSettings.of(settings, len(self.bounds))
+        self.space = features
+        design = qmc.Sobol(len(self.bounds), scramble=True, seed=np.random.default_rng([settings.seed, 3]))
+        self.design = unit_to_bounds(design.random(self.own.initial_points), self.bounds)
+        if start is not None:
+            self.design[0] = np.asarray(start, dtype=float)
+        self.observations: dict[int, Observation] = {}
+        self.evaluations = 0
+        self.rounds = 0
+        self.best_x: tuple[float, ...] | None = None
+        self.best_r2 = math.inf
+        self.pending: dict[int, Proposal] = {}
+        self._queue: list[Proposal] = []
+        self._stop_reason: str | None = None
+        self.posterior: Posterior | None = None
+        self.surrogate: FeatureSurrogate | None = None
+        self._tracked: list[np.ndarray] = []
+        self._stable = 0
+
+    # -- the protocol --------------------------------------------------------------------------------------------
+    def ask_round(self) -> list[Proposal]:
+        if self.pending:
+            raise RuntimeError(f"evaluations {sorted(self.pending)} were asked and not told")
+        if self._stop_reason is None and self.evaluations >= self.settings.max_evaluations:
+            self._stop_reason = "max_evaluations"
+        if self._stop_reason is not None:
+            return []
+        points = self._next_points()
+        if not points:
+            return []
+        room = self.settings.max_evaluations - self.evaluations
+        proposals = [Proposal(self.evaluations + k, tuple(float(v) for v in x), {"round": float(self.rounds)})
+                     for k, x in enumerate(points[:room])]
+        self.rounds += 1
+        self.pending = {p.evaluation_index: p for p in proposals}
+        return proposals
+
+    def ask(self) -> Proposal | None:
+        """One proposal at a time, for callers that evaluate sequentially: the current round's, in order."""
+        if not self._queue:
+            if self.pending:
+                raise RuntimeError(f"evaluations {sorted(self.pending)} were asked and not told")
+            self._queue = self.ask_round()
+        if not self._queue:
+            return None
+        return self._queue.pop(0)
+
+    def tell(self, proposal: Proposal, r2: float, status: EvaluationStatus = EvaluationStatus.SUCCEEDED,
+             observation: Observation | None = None) -> Acceptance | None:
+        if self.pending.pop(proposal.evaluation_index, None) is None:
+            raise RuntimeError(f"evaluation {proposal.evaluation_index} was not asked")
+        self.evaluations += 1
+        if observation is not None:  # None: nothing known of its curves (stopped early)
+            self.observations[proposal.evaluation_index] = observation
+        improved = status == EvaluationStatus.SUCCEEDED and r2 < self.best_r2
+        if improved:
+            self.best_r2, self.best_x = float(r2), proposal.x
+        if self.best_r2 <= self.settings.target_r2:
+            self._stop_reason = "converged"
+        return Acceptance(proposal.evaluation_index, proposal.x, float(r2), proposal.fields) if improved else None
+
+    def rejection_bound(self, proposal: Proposal) -> float | None:
+        return None
+
+    def stop(self, reason: str) -> None:
+        self._stop_reason = self._stop_reason or reason
+
+    def result(self) -> OptimizerResult:
+        best_x = self.best_x if self.best_x is not None else tuple(math.nan for _ in self.bounds)
+        return OptimizerResult(best_x, float(self.best_r2), self.evaluations, self._stop_reason or "not finished")
+
+    # -- the rounds ----------------------------------------------------------------------------------------------
+    def _next_points(self) -> list[np.ndarray]:
+        if self.evaluations < len(self.design):
+            return list(self.design[self.evaluations:self.evaluations + self.own.batch_size])
+        ordered = [self.observations[i] for i in sorted(self.observations)]
+        surrogate = FeatureSurrogate(self.bounds, self.space, seed=self.settings.seed,
+                                     warm_start=self.surrogate).fit(ordered)
+        self.surrogate = surrogate
+        posterior = sample_posterior(surrogate, PosteriorSettings(seed=self.settings.seed + self.rounds))
+        if posterior is None:  # nothing modelled yet (too many failures): more of a space-filling design
+            extra = qmc.Sobol(len(self.bounds), scramble=True,
+                              seed=np.random.default_rng([self.settings.seed, 5, self.rounds]))
+            return list(unit_to_bounds(extra.random(self.own.batch_size), self.bounds))
+        self.posterior = posterior
+        if self._posterior_settled(posterior):
+            self._stop_reason = POSTERIOR_CONVERGED
+            return []
+        return select_batch(surrogate, posterior, self.own.batch_size)
+
+    def _posterior_settled(self, posterior: Posterior) -> bool:
+        widths = np.array([high - low for low, high in self.bounds])
+        tracked = np.quantile(posterior.samples, TRACKED_QUANTILES, axis=0) / widths
+        if self._tracked:
+            change = float(np.max(np.abs(tracked - self._tracked[-1])))
+            self._stable = self._stable + 1 if change < self.own.posterior_tolerance else 0
+        self._tracked.append(tracked)
+        return self._stable >= self.own.stable_rounds
+
+
+def select_batch(surrogate: FeatureSurrogate, posterior: Posterior, q: int) -> list[np.ndarray]:
+    """q points among the posterior samples: its mode, then the kriging believer on the surrogate's uncertainty."""
+    density = PosteriorDensity(surrogate)
+    density.birge_ratio = posterior.birge_ratio
+    candidates = np.unique(posterior.samples, axis=0)
+    chosen = [np.asarray(posterior.maximum, dtype=float)]
+    believer = _Believer(surrogate, density.features)
+    believer.add(chosen[0])
+    noise = density.birge_ratio * density.noise
+    for _ in range(1, q):
+        variance = believer.variance(candidates)  # n × features
+        information = (variance[:, density.columns] / noise[density.columns]).sum(axis=1)
+        # Ties (a surrogate sure everywhere) go to the candidate farthest from what is chosen already.
+        u = scale_to_unit(candidates, surrogate.bounds)
+        far = np.min(np.linalg.norm(u[:, None, :] - scale_to_unit(np.array(chosen), surrogate.bounds)[None],
+                                    axis=2), axis=1)
+        pick = candidates[int(np.argmax(information + 1e-3 * far))]
+        chosen.append(pick)
+        believer.add(pick)
+    return chosen
+
+
+class _Believer:
+    """The surrogate's Gaussian processes with their fitted kernels, conditioned on pretended observations at their
+    own predicted mean: only the variance changes, which is all the batch's later picks need."""
+
+    def __init__(self, surrogate: FeatureSurrogate, features: list[int]):
+        self.surrogate, self.features = surrogate, features
+        self.models = {j: surrogate.models[j] for j in features}
+        self.extra: list[np.ndarray] = []
+
+    def add(self, x: np.ndarray) -> None:
+        self.extra.append(np.asarray(x, dtype=float))
+        from sklearn.gaussian_process import GaussianProcessRegressor
+
+        u_extra = scale_to_unit(np.array(self.extra), self.surrogate.bounds)
+        for j in self.features:
+            base = self.surrogate.models[j]
+            # In the base model's normalised units, so that its fitted kernel (white noise included) applies as is.
+            y_extra = (base.predict(u_extra) - base._y_train_mean) / base._y_train_std  # type: ignore[attr-defined]
+            model = GaussianProcessRegressor(base.kernel_, optimizer=None, normalize_y=False)  # type: ignore
+            model.fit(np.vstack([base.X_train_, u_extra]),  # type: ignore[attr-defined]
+                      np.concatenate([base.y_train_, y_extra]))  # type: ignore[attr-defined]
+            self.models[j] = model
+
+    def variance(self, x: np.ndarray) -> np.ndarray:
+        u = scale_to_unit(x, self.surrogate.bounds)
+        columns = []
+        for j in self.features:
+            _, std = self.models[j].predict(u, return_std=True)  # type: ignore[attr-defined]
+            scale = float(self.surrogate.models[j]._y_train_std) ** 2  # type: ignore[attr-defined]
+            columns.append(np.maximum(std**2 * scale - self.surrogate.fitted_noise_variance[j], 0.0))
+        return np.array(columns).T

@@ -1,0 +1,96 @@
+"""What the surrogate learns from evaluations, live or stored, and the calibration's posterior from all of them.
+
+Contract:
+- `outcome_curves(outcomes)` gives each replicate's curves per σ3 and each disc's strength, from a live evaluation;
+  the worker rebuilds the same from the stored rows (`demcal.calibration.StoredEvaluation`), so that
+  `observation(...)` is identical for an evaluation met live or on replay.
+- `posterior_uncertainty(...)` is the default interval method ("surrogate posterior"): the surrogate of every
+  successful evaluation, its posterior, and an `Uncertainty` whose intervals are the 95 % credible intervals (the
+  50 % and 90 % ones, the samples, the correlations and the predictive bands in `Uncertainty.posterior`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Sequence
+
+from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.posterior import PosteriorSettings, sample_posterior
+from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
+from demcal.uncertainty import (
+    NOISE_LIKELIHOOD,
+    SURROGATE_POSTERIOR,
+    WIDE_INTERVAL_SHARE,
+    EvaluatedPoint,
+    ParameterInterval,
+    Uncertainty,
+    estimate_uncertainty,
+)
+
+MIN_EFFECTIVE_SAMPLES = 50
+"""Below this, the posterior's importance weights rest on too few draws to trust its tails."""
+
+
+def outcome_curves(outcomes: Sequence) -> tuple[dict[float, list[TriaxialCurves]], tuple[float, ...]]:
+    """(each replicate's curves per σ3, each disc's strength) of one evaluation's `SimulationOutcome`s."""
+    curves: dict[float, list[TriaxialCurves]] = {}
+    for outcome in outcomes:
+        if not outcome.brazilian and isinstance(outcome.curves, TriaxialCurves):
+            curves.setdefault(outcome.confining_pressure_mpa, []).append(outcome.curves)
+    strengths = tuple(o.curves.tensile_strength_mpa for o in outcomes
+                      if o.brazilian and isinstance(o.curves, BrazilianTest))
+    return curves, strengths
+
+
+def observation(space: FeatureSpace, x: tuple[float, ...], failed: bool,
+                curves_by_pressure: dict[float, list[TriaxialCurves]] | None,
+                tensile_strengths_mpa: Sequence[float]) -> Observation | None:
+    """What the surrogate learns from one evaluation: a failure, its features, or nothing when a successful
+    evaluation's curves are not known."""
+    if failed:
+        return Observation(x, None)
+    if curves_by_pressure is None:
+        return None
+    features, variance = space.simulated(curves_by_pressure, tensile_strengths_mpa)
+    return Observation(x, features, variance)
+
+
+def posterior_uncertainty(
+    lab_tests: Sequence[LabTest],
+    brazilian_tests: Sequence[BrazilianTest],
+    bounds: dict[str, tuple[float, float]],
+    observations: Sequence[Observation],
+    points: Sequence[EvaluatedPoint],
+    replicates: int,
+    lab_noise: float | None = None,
+    seed: int = 0,
+) -> Uncertainty:
+    """The surrogate posterior's credible intervals, beside the R2 figures of `estimate_uncertainty`."""
+    base = replace(estimate_uncertainty(points, bounds, replicates, lab_noise, method=NOISE_LIKELIHOOD),
+                   method=SURROGATE_POSTERIOR, intervals={}, warnings=[], threshold=None, indistinguishable=[],
+                   effective_points=None)
+    space = FeatureSpace.of(lab_tests, brazilian_tests)
+    surrogate = FeatureSurrogate(list(bounds.values()), space, seed=seed).fit(observations)
+    posterior = sample_posterior(surrogate, PosteriorSettings(seed=seed), list(bounds))
+    if posterior is None:
+        return replace(base, reason=f"too few successful evaluations for a surrogate "
+                                    f"(at least {surrogate.min_points} per lab feature)")
+    scored = sorted((p for p in points if p.r2 is not None), key=lambda p: p.r2)  # type: ignore[arg-type,return-value]
+    best = scored[0].parameters if scored else dict(zip(bounds, posterior.maximum, strict=True))
+    intervals, warnings = {}, list(posterior.trade_offs)
+    for name in bounds:
+        credible = posterior.intervals[name]["95"]
+        intervals[name] = ParameterInterval(best[name], credible.lower, credible.upper, credible.share_of_bounds)
+        if credible.share_of_bounds > WIDE_INTERVAL_SHARE:
+            warnings.append(f"{name}: the 95 % credible interval spans {100 * credible.share_of_bounds:.0f} % of "
+                            "its bounds; these lab tests barely constrain it")
+    if posterior.birge_ratio > 1.0:
+        warnings.append(f"the best fit misses the lab values by more than their noise: the noise was scaled by "
+                        f"{posterior.birge_ratio:.2g} (a model that cannot match this rock everywhere)")
+    missed = [band.name for band in posterior.bands if not band.covers_lab]
+    if missed:
+        warnings.append(f"lab values outside the posterior's 95 % predictive band: {', '.join(missed)}")
+    if posterior.effective_sample_size < MIN_EFFECTIVE_SAMPLES:
+        warnings.append(f"the posterior rests on {posterior.effective_sample_size:.0f} effective draws: its "
+                        "intervals are rough")
+    return replace(base, intervals=intervals, warnings=warnings, posterior=posterior.to_dict())

@@ -1,0 +1,272 @@
+"""The posterior over the free parameters, from the surrogate and a likelihood whose variance is the learned noise.
+
+Contract: `sample_posterior(surrogate, settings)` returns a `Posterior` (weighted samples within the bounds, their
+credible intervals, correlations and the predictive band of every lab feature), or None when no lab feature is
+modelled yet. Deterministic for `settings.seed`.
+
+The likelihood: every lab value y of a feature j is the model's trend μ_j(θ) plus one specimen's scatter, so
+y ~ N(μ_j(θ), κ·s_j² + v_j(θ)), with s_j² the feature's learned noise (`FeatureSurrogate.noise_variance`) and v_j
+the trend's own variance where the surrogate is unsure. κ ≥ 1 is the Birge ratio: where even the best θ misses the
+lab values by more than their noise (a model that cannot match the rock), the noise is scaled up until it does not,
+so the intervals widen with the misfit instead of shrinking around a wrong answer. The prior is uniform within the
+bounds; the chance that a simulation fails there (`FeatureSurrogate.failure_probability`) multiplies it.
+
+Sampling is adaptive importance sampling: a scrambled Sobol design of the unit cube, then proposals from a
+defensive mixture of the uniform and a Student t fitted to the weighted samples so far. Notes in docs/method.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy import stats
+from scipy.stats import qmc
+
+from demcal.surrogate import FeatureSurrogate, unit_to_bounds
+
+CREDIBLE_LEVELS = (0.5, 0.9, 0.95)
+TRADE_OFF_CORRELATION = 0.7
+"""|correlation| above which two parameters are said to trade off."""
+
+
+@dataclass(frozen=True)
+class PosteriorSettings:
+    samples: int = 1000
+    """Posterior samples kept (resampled from the weighted draws)."""
+    draws_per_stage: int = 4096
+    stages: int = 3
+    """Proposal refinements after the Sobol design."""
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class CredibleInterval:
+    lower: float
+    upper: float
+    share_of_bounds: float
+
+
+@dataclass(frozen=True)
+class FeatureBand:
+    """The posterior-predictive band of one lab value: what a new specimen would show, given the posterior."""
+
+    name: str
+    lab_value: float
+    median: float
+    lower: float
+    upper: float
+    """The 95 % band."""
+
+    @property
+    def covers_lab(self) -> bool:
+        return self.lower <= self.lab_value <= self.upper
+
+
+@dataclass(frozen=True)
+class Posterior:
+    names: tuple[str, ...]
+    samples: np.ndarray
+    """S × D, the calibration's units, equally weighted."""
+    mean: dict[str, float]
+    median: dict[str, float]
+    std: dict[str, float]
+    intervals: dict[str, dict[str, CredibleInterval]]
+    """Per parameter, per level ("50", "90", "95"): the central credible interval."""
+    correlation: np.ndarray
+    effective_sample_size: float
+    birge_ratio: float
+    """κ, the noise's scale factor (1: the best fit is within the learned noise)."""
+    maximum: tuple[float, ...]
+    """The sample of highest posterior density."""
+    bands: list[FeatureBand] = field(default_factory=list)
+    trade_offs: list[str] = field(default_factory=list)
+
+    def to_dict(self, max_samples: int = 400) -> dict:
+        step = max(1, len(self.samples) // max_samples)
+        return {
+            "parameters": list(self.names),
+            "mean": self.mean, "median": self.median, "std": self.std,
+            "intervals": {name: {level: vars(interval) for level, interval in levels.items()}
+                          for name, levels in self.intervals.items()},
+            "correlation": self.correlation.round(4).tolist(),
+            "effective_sample_size": round(self.effective_sample_size, 1),
+            "birge_ratio": self.birge_ratio,
+            "maximum": dict(zip(self.names, self.maximum, strict=True)),
+            "samples": self.samples[::step].tolist(),
+            "bands": [{**vars(band), "covers_lab": band.covers_lab} for band in self.bands],
+            "trade_offs": self.trade_offs,
+        }
+
+
+class PosteriorDensity:
+    """log p(θ | lab) up to a constant, for points in the calibration's units."""
+
+    def __init__(self, surrogate: FeatureSurrogate):
+        self.surrogate = surrogate
+        space = surrogate.space
+        observed = [i for i, j in enumerate(space.lab_feature) if j in surrogate.models]
+        self.lab_values = space.lab_values[observed]
+        self.features = sorted({int(space.lab_feature[i]) for i in observed})
+        column = {j: c for c, j in enumerate(self.features)}
+        self.columns = np.array([column[int(space.lab_feature[i])] for i in observed], dtype=int)
+        self.noise = surrogate.noise_variance[self.features] if self.features else np.empty(0)
+        self.birge_ratio = 1.0
+
+    @property
+    def empty(self) -> bool:
+        return not len(self.lab_values)
+
+    def chi_square(self, x: np.ndarray) -> np.ndarray:
+        mean, variance = self.surrogate.predict(x, self.features)
+        total = self.birge_ratio * self.noise[self.columns] + variance[:, self.columns]
+        return (((self.lab_values - mean[:, self.columns]) ** 2) / total).sum(axis=1)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        mean, variance = self.surrogate.predict(x, self.features)
+        total = self.birge_ratio * self.noise[self.columns] + variance[:, self.columns]
+        log_likelihood = -0.5 * ((((self.lab_values - mean[:, self.columns]) ** 2) / total)
+                                 + np.log(2 * math.pi * total)).sum(axis=1)
+        success = 1.0 - self.surrogate.failure_probability(x)
+        return log_likelihood + np.log(np.maximum(success, 1e-12))
+
+    def calibrate_noise_scale(self, x: np.ndarray) -> float:
+        """Set κ from the best of the points x: 1 unless the best fit's χ² exceeds its 95th percentile."""
+        self.birge_ratio = 1.0
+        dof = len(self.lab_values) - len(self.surrogate.bounds)
+        if dof >= 1:
+            # Scaled only past what chance explains: the best fit's χ² against the 95th percentile of χ²(dof).
+            self.birge_ratio = max(1.0, float(np.min(self.chi_square(x))) / float(stats.chi2.ppf(0.95, dof)))
+        return self.birge_ratio
+
+
+def _weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> float:
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    cumulative /= cumulative[-1]
+    return float(np.interp(q, cumulative - 0.5 * weights[order] / weights.sum(), values[order]))
+
+
+def sample_posterior(surrogate: FeatureSurrogate, settings: PosteriorSettings = PosteriorSettings(),
+                     names: Sequence[str] | None = None) -> Posterior | None:
+    density = PosteriorDensity(surrogate)
+    if density.empty:
+        return None
+    bounds = surrogate.bounds
+    dimensions = len(bounds)
+    names = tuple(names) if names is not None else tuple(f"x{k}" for k in range(dimensions))
+    rng = np.random.default_rng([settings.seed, 11])
+    sobol = qmc.Sobol(dimensions, scramble=True, seed=rng)
+    u = sobol.random(settings.draws_per_stage)
+    density.calibrate_noise_scale(unit_to_bounds(u, bounds))
+    log_weight = density(unit_to_bounds(u, bounds))
+    for _ in range(settings.stages):
+        weight = _normalised(log_weight)
+        centre, covariance = _proposal_moments(u, weight)
+        u, log_proposal = _defensive_t_draws(rng, centre, 1.5**2 * covariance, settings.draws_per_stage)
+        log_weight = density(unit_to_bounds(u, bounds)) - log_proposal
+    weight = _normalised(log_weight)
+    ess = float(1.0 / np.sum(weight**2))
+    x = unit_to_bounds(u, bounds)
+    # Systematic resampling: equally weighted samples, deterministic for the generator.
+    positions = (rng.uniform() + np.arange(settings.samples)) / settings.samples
+    chosen = np.minimum(np.searchsorted(np.cumsum(weight), positions), len(weight) - 1)
+    samples = x[chosen]
+    intervals: dict[str, dict[str, CredibleInterval]] = {}
+    for k, name in enumerate(names):
+        width = bounds[k][1] - bounds[k][0]
+        intervals[name] = {}
+        for level in CREDIBLE_LEVELS:
+            low = _weighted_quantile(x[:, k], weight, 0.5 - level / 2)
+            high = _weighted_quantile(x[:, k], weight, 0.5 + level / 2)
+            intervals[name][f"{round(100 * level)}"] = CredibleInterval(low, high, (high - low) / width)
+    mean = weight @ x
+    deviation = x - mean
+    covariance = (weight[:, None] * deviation).T @ deviation
+    std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        correlation = np.nan_to_num(covariance / np.outer(std, std))
+    log_density = density(samples)
+    maximum = tuple(float(v) for v in samples[int(np.argmax(log_density))])
+    trade_offs = [
+        f"{names[a]} and {names[b]} trade off (posterior correlation {correlation[a, b]:+.2f}): the lab tests pin a "
+        f"combination of the two more than either alone"
+        for a in range(dimensions) for b in range(a + 1, dimensions)
+        if abs(correlation[a, b]) >= TRADE_OFF_CORRELATION]
+    return Posterior(
+        names=names, samples=samples,
+        mean={n: float(v) for n, v in zip(names, mean, strict=True)},
+        median={n: _weighted_quantile(x[:, k], weight, 0.5) for k, n in enumerate(names)},
+        std={n: float(v) for n, v in zip(names, std, strict=True)},
+        intervals=intervals, correlation=correlation, effective_sample_size=ess,
+        birge_ratio=density.birge_ratio, maximum=maximum,
+        bands=predictive_bands(density, samples, rng), trade_offs=trade_offs)
+
+
+def predictive_bands(density: PosteriorDensity, samples: np.ndarray, rng: np.random.Generator) -> list[FeatureBand]:
+    """For every lab value: the 95 % band of trend + a specimen's scatter over the posterior samples."""
+    surrogate = density.surrogate
+    mean, variance = surrogate.predict(samples, density.features)
+    total = density.birge_ratio * density.noise + variance
+    draws = mean + rng.standard_normal(mean.shape) * np.sqrt(total)
+    space = surrogate.space
+    bands = []
+    for value, column in zip(density.lab_values, density.columns, strict=True):
+        feature = density.features[column]
+        low, median, high = np.quantile(draws[:, column], [0.025, 0.5, 0.975])
+        bands.append(FeatureBand(space.names[feature], float(value), float(median), float(low), float(high)))
+    return bands
+
+
+MIN_PROPOSAL_SD = 0.01
+"""The proposal's smallest spread per parameter, as a share of its bounds: a posterior sharper than the draws
+(one draw carrying all the weight) is approached in stages instead of collapsing onto that draw."""
+
+
+def _proposal_moments(u: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    centre = weight @ u
+    deviation = u - centre
+    covariance = (weight[:, None] * deviation).T @ deviation
+    raised = np.maximum(np.diag(covariance), MIN_PROPOSAL_SD**2) - np.diag(covariance)
+    # Weight on fewer draws than dimensions leaves the covariance singular: a small ridge keeps it definite.
+    return centre, covariance + np.diag(raised) + 1e-3 * MIN_PROPOSAL_SD**2 * np.eye(len(centre))
+
+
+def _normalised(log_weight: np.ndarray) -> np.ndarray:
+    finite = np.where(np.isfinite(log_weight), log_weight, -np.inf)
+    weight = np.exp(finite - np.max(finite))
+    return weight / weight.sum()
+
+
+UNIFORM_SHARE = 0.1
+"""The defensive mixture's share of uniform draws: a mode the t misses still gets proposals."""
+T_DEGREES_OF_FREEDOM = 5
+
+
+def _defensive_t_draws(rng: np.random.Generator, centre: np.ndarray, covariance: np.ndarray,
+                       count: int) -> tuple[np.ndarray, np.ndarray]:
+    """`count` draws in the unit cube from 0.1·uniform + 0.9·t(centre, covariance) truncated to the cube, and the
+    mixture's log density at each (the truncation's normaliser estimated from the draws themselves)."""
+    dimensions = len(centre)
+    t = stats.multivariate_t(loc=centre, shape=covariance, df=T_DEGREES_OF_FREEDOM, seed=rng)
+    accepted: list[np.ndarray] = []
+    drawn = inside = 0
+    while sum(len(a) for a in accepted) < count:
+        batch = np.atleast_2d(t.rvs(size=count))
+        keep = np.all((batch >= 0.0) & (batch <= 1.0), axis=1)
+        drawn += len(batch)
+        inside += int(keep.sum())
+        accepted.append(batch[keep])
+        if drawn > 50 * count and inside < count // 10:
+            break  # the t lies almost wholly outside the cube: let uniform draws fill the rest
+    t_draws = np.concatenate(accepted)[:count] if accepted else np.empty((0, dimensions))
+    uniform_count = max(int(round(UNIFORM_SHARE * count)), count - len(t_draws))
+    t_draws = t_draws[:count - uniform_count]
+    u = np.concatenate([rng.uniform(size=(uniform_count, dimensions)), t_draws])
+    inside_share = max(inside / max(drawn, 1), 1e-12)
+    t_share = len(t_draws) / count
+    log_t = t.logpdf(u) - math.log(inside_share)
+    log_mixture = np.logaddexp(math.log(max(1 - t_share, 1e-12)), math.log(max(t_share, 1e-12)) + log_t)
+    return u, log_mixture

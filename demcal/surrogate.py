@@ -1,0 +1,252 @@
+"""A surrogate of the simulator: Gaussian processes of what a rock mechanic reads off each simulated test.
+
+Contract:
+- `FeatureSpace.of(lab_tests, brazilian_tests)` names the features a calibration compares: per distinct σ3, the
+  peak σd, the axial strain at the peak, the tangent modulus at 40–60 % of the peak, and the volumetric strain at
+  the peak; per calibration with Brazilian tests, the discs' tensile strength. It holds the lab's value of each
+  feature for every lab specimen.
+- `FeatureSpace.simulated(...)` turns one evaluation's simulated curves into its feature vector (NaN where a
+  feature cannot be read), from the live record or from the stored curves alike, so that a resumed calibration
+  sees exactly the values an uninterrupted one saw.
+- `FeatureSurrogate.fit(observations, bounds)` fits one Gaussian process per feature (scikit-learn, Matérn 5/2
+  with a length scale per parameter and a learned white-noise term) on parameters scaled to [0, 1], and learns each
+  feature's noise: the largest of the fitted white noise (the residuals about the smooth trend), the replicate
+  packings' scatter and the lab specimens' scatter. `predict` gives the mean and the variance of the trend.
+
+Why features and not R2: R2 is a sum of squared residuals of two curves whose points are strongly correlated
+along the strain, so no variance of it is known; the features are few, nearly independent across packings, and
+each has a scatter that replicates measure directly (docs/method.md, "Bayesian calibration").
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.macro import WINDOW
+
+COMPRESSION_FEATURES = ("peak_deviatoric_stress_mpa", "axial_strain_at_peak_percent", "tangent_modulus_gpa",
+                        "volumetric_strain_at_peak_percent")
+TENSILE_FEATURE = "tensile_strength_mpa"
+RELATIVE_RESOLUTION = 1e-3
+"""No feature is known better than this share of its lab value: a floor for the noise of a deterministic model."""
+
+
+def compression_features(curves: TriaxialCurves) -> np.ndarray:
+    """The four compression features of one curve set (NaN where one cannot be read, e.g. no elastic window)."""
+    stress, axial, volumetric = curves.deviatoric_stress_mpa, curves.axial_strain, curves.volumetric_strain
+    if len(stress) < 2 or not np.all(np.isfinite(stress)):
+        return np.full(len(COMPRESSION_FEATURES), np.nan)
+    peak_index = int(np.argmax(stress))
+    peak = float(stress[peak_index])
+    window = (np.arange(len(stress)) <= peak_index) & (stress >= WINDOW[0] * peak) & (stress <= WINDOW[1] * peak)
+    modulus = math.nan
+    if np.count_nonzero(window) >= 2 and np.ptp(axial[window]) > 0:
+        modulus = float(np.polyfit(axial[window], stress[window], 1)[0]) / 1000.0
+    return np.array([peak, 100.0 * float(axial[peak_index]), modulus, 100.0 * float(volumetric[peak_index])])
+
+
+@dataclass(frozen=True)
+class FeatureSpace:
+    names: tuple[str, ...]
+    """One per simulated feature: "σ3 = 1 MPa: peak_deviatoric_stress_mpa", "Brazilian: tensile_strength_mpa"."""
+    pressures_mpa: tuple[float, ...]
+    """The distinct σ3 of the compression tests, in the order of their features."""
+    brazilian: bool
+    lab_values: np.ndarray
+    """Every lab specimen's value of every feature it has."""
+    lab_feature: np.ndarray
+    """For each lab value, the index of the simulated feature it observes."""
+
+    @classmethod
+    def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = ()) -> "FeatureSpace":
+        pressures = tuple(dict.fromkeys(t.confining_pressure_mpa for t in lab_tests))
+        names = [f"σ3 = {p:g} MPa: {f}" for p in pressures for f in COMPRESSION_FEATURES]
+        values, feature = [], []
+        for test in lab_tests:
+            first = pressures.index(test.confining_pressure_mpa) * len(COMPRESSION_FEATURES)
+            for k, value in enumerate(compression_features(test.curves)):
+                if math.isfinite(value):
+                    values.append(value)
+                    feature.append(first + k)
+        if brazilian_tests:
+            names.append(f"Brazilian: {TENSILE_FEATURE}")
+            for disc in brazilian_tests:
+                values.append(disc.tensile_strength_mpa)
+                feature.append(len(names) - 1)
+        return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
+                   np.array(feature, dtype=int))
+
+    def simulated(self, curves_by_pressure: dict[float, Sequence[TriaxialCurves]],
+                  tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
+        """(features of the replicates' mean, variance across replicates or None with one packing).
+
+        `curves_by_pressure` holds, per σ3, each replicate's curves (missing or empty: a failed test); the mean
+        feature is the mean over replicates of each replicate's feature, so that it does not depend on how
+        replicate curves are averaged."""
+        rows = []
+        for pressure in self.pressures_mpa:
+            runs = list(curves_by_pressure.get(pressure) or [])
+            per_replicate = np.array([compression_features(c) for c in runs]) if runs else \
+                np.full((1, len(COMPRESSION_FEATURES)), np.nan)
+            rows.append(per_replicate)
+        if self.brazilian:
+            strengths = np.array(list(tensile_strengths_mpa) or [np.nan], dtype=float)[:, None]
+            rows.append(strengths)
+        replicates = max(len(r) for r in rows) if rows else 1
+        mean = np.concatenate([r.mean(axis=0) for r in rows]) if rows else np.empty(0)
+        if replicates < 2:
+            return mean, None
+        variance = np.concatenate([r.var(axis=0, ddof=1) if len(r) > 1 else np.full(r.shape[1], np.nan)
+                                   for r in rows])
+        return mean, variance
+
+    def lab_scatter_variance(self) -> np.ndarray:
+        """Per feature: the variance between lab specimens that observe it (NaN with fewer than two)."""
+        variance = np.full(len(self.names), np.nan)
+        for j in range(len(self.names)):
+            values = self.lab_values[self.lab_feature == j]
+            if len(values) > 1:
+                variance[j] = float(np.var(values, ddof=1))
+        return variance
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One evaluation as the surrogate sees it."""
+
+    x: tuple[float, ...]
+    """The free parameters, in the calibration's units and order."""
+    features: np.ndarray | None
+    """The features of the replicates' mean (NaN where unreadable); None for a failed evaluation."""
+    replicate_variance: np.ndarray | None = None
+    """With M ≥ 2 packings: each feature's variance across them."""
+
+    @property
+    def failed(self) -> bool:
+        return self.features is None
+
+
+def scale_to_unit(x: np.ndarray, bounds: Sequence[tuple[float, float]]) -> np.ndarray:
+    lower = np.array([b[0] for b in bounds], dtype=float)
+    upper = np.array([b[1] for b in bounds], dtype=float)
+    return (np.asarray(x, dtype=float) - lower) / (upper - lower)
+
+
+def unit_to_bounds(u: np.ndarray, bounds: Sequence[tuple[float, float]]) -> np.ndarray:
+    lower = np.array([b[0] for b in bounds], dtype=float)
+    upper = np.array([b[1] for b in bounds], dtype=float)
+    return lower + np.asarray(u, dtype=float) * (upper - lower)
+
+
+class FeatureSurrogate:
+    """One Gaussian process per feature over the unit cube, with the noise each feature is known to have.
+
+    `fit` needs at least `min_points` successful observations of a feature to model it; features with fewer are
+    left out (`modelled` says which). Deterministic: the hyperparameter search starts from fixed values and its
+    restarts draw from `seed`."""
+
+    def __init__(self, bounds: Sequence[tuple[float, float]], space: FeatureSpace, seed: int = 0,
+                 min_points: int | None = None, warm_start: "FeatureSurrogate | None" = None):
+        self.warm_start = warm_start
+        """A surrogate of fewer observations of the same problem: its fitted kernels start the hyperparameter
+        search, which then needs no restarts (a round's fit costs a few times less)."""
+        self.bounds = list(bounds)
+        self.space = space
+        self.seed = seed
+        self.min_points = min_points if min_points is not None else len(self.bounds) + 2
+        self.models: dict[int, object] = {}
+        self.noise_variance = np.full(len(space.names), np.nan)
+        """Per feature: the variance of one specimen about the model's trend (original units)."""
+        self.fitted_noise_variance = np.full(len(space.names), np.nan)
+        self.replicate_variance = np.full(len(space.names), np.nan)
+        self.failure_u: np.ndarray = np.empty((0, len(self.bounds)))
+        self.success_u: np.ndarray = np.empty((0, len(self.bounds)))
+
+    @property
+    def modelled(self) -> list[int]:
+        return sorted(self.models)
+
+    def fit(self, observations: Sequence[Observation]) -> "FeatureSurrogate":
+        from sklearn.exceptions import ConvergenceWarning
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+        dimensions = len(self.bounds)
+        succeeded = [o for o in observations if not o.failed]
+        self.failure_u = scale_to_unit(np.array([o.x for o in observations if o.failed]).reshape(-1, dimensions),
+                                       self.bounds)
+        self.success_u = scale_to_unit(np.array([o.x for o in succeeded]).reshape(-1, dimensions), self.bounds)
+        lab_scatter = self.space.lab_scatter_variance()
+        replicate = [o.replicate_variance for o in succeeded if o.replicate_variance is not None]
+        if replicate:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a feature no replicate pair could read
+                self.replicate_variance = np.nanmean(np.array(replicate), axis=0)
+        self.models = {}
+        for j in range(len(self.space.names)):
+            rows = [(o.x, o.features[j]) for o in succeeded
+                    if o.features is not None and math.isfinite(o.features[j])]
+            if len(rows) < self.min_points:
+                continue
+            u = scale_to_unit(np.array([r[0] for r in rows]), self.bounds)
+            y = np.array([r[1] for r in rows], dtype=float)
+            previous = self.warm_start.models.get(j) if self.warm_start is not None else None
+            if previous is not None:
+                kernel, restarts = previous.kernel_, 0  # type: ignore[attr-defined]
+            else:
+                kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+                    length_scale=np.full(dimensions, 0.5), length_scale_bounds=(5e-2, 2e1), nu=2.5) + \
+                    WhiteKernel(1e-2, (1e-6, 1.0))
+                restarts = 2
+            model = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=restarts,
+                                             random_state=self.seed + j)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                model.fit(u, y)
+            self.models[j] = model
+            scale = float(np.std(y)) if len(y) > 1 and np.std(y) > 0 else 1.0
+            white = float(model.kernel_.k2.noise_level) * float(model._y_train_std) ** 2
+            self.fitted_noise_variance[j] = white
+            lab_values = self.space.lab_values[self.space.lab_feature == j]
+            resolution = (RELATIVE_RESOLUTION * (float(np.mean(np.abs(lab_values))) if len(lab_values) else scale))
+            candidates = [white, resolution**2, self.replicate_variance[j], lab_scatter[j]]
+            self.noise_variance[j] = float(np.nanmax(np.array(candidates, dtype=float)))
+        return self
+
+    def predict(self, x: np.ndarray, features: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, variance of the trend) of each modelled feature at points x (n × D, the calibration's units):
+        two n × F arrays, columns in `features` order (default: `modelled`). The variance excludes the noise."""
+        which = self.modelled if features is None else list(features)
+        u = scale_to_unit(np.atleast_2d(x), self.bounds)
+        means, variances = np.empty((len(u), len(which))), np.empty((len(u), len(which)))
+        for column, j in enumerate(which):
+            model = self.models[j]
+            mean, std = model.predict(u, return_std=True)  # type: ignore[attr-defined]
+            # sklearn's std includes the fitted white noise: the trend's own variance is what is left.
+            white = self.fitted_noise_variance[j]
+            means[:, column] = mean
+            variances[:, column] = np.maximum(std**2 - white, 0.0)
+        return means, variances
+
+    def failure_probability(self, x: np.ndarray, bandwidth: float = 0.1) -> np.ndarray:
+        """A kernel estimate of the chance that a simulation at x fails, from the failed and the successful
+        evaluations (Gaussian kernel of `bandwidth` in the unit cube; 0 where nothing failed)."""
+        u = scale_to_unit(np.atleast_2d(x), self.bounds)
+        if not len(self.failure_u):
+            return np.zeros(len(u))
+
+        def density(points: np.ndarray) -> np.ndarray:
+            if not len(points):
+                return np.zeros(len(u))
+            distance2 = ((u[:, None, :] - points[None, :, :]) ** 2).sum(axis=2)
+            return np.exp(-0.5 * distance2 / bandwidth**2).sum(axis=1)
+
+        failed, succeeded = density(self.failure_u), density(self.success_u)
+        # One pseudo-success everywhere: far from every evaluation nothing is known, and failure stays unlikely.
+        return failed / (failed + succeeded + 1.0)
