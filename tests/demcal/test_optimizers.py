@@ -48,7 +48,7 @@ def test_the_same_seed_gives_the_same_search_and_another_seed_another(method):
 
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
 def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(method):
-    settings = OptimizerSettings(method=method, max_evaluations=36, target_r2=0.0)
+    settings = OptimizerSettings(method=method, max_evaluations=36, target_r2=0.0, posterior_tolerance=0.0)
     full, accepted_full = [], []
     uninterrupted = calibrate(problem(), FakeSimulator(), settings, full.append, accepted_full.append)
     full.sort(key=lambda r: r.index)

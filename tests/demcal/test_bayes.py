@@ -1,0 +1,163 @@
+"""The surrogate, its posterior and the batch method, on fakes with a known answer."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from scipy.stats import qmc
+
+from demcal.bayes import POSTERIOR_CONVERGED, BatchBayesianCalibration
+from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
+from demcal.observations import outcome_curves, posterior_uncertainty
+from demcal.optimizer import OptimizerSettings
+from demcal.parameters import complete_microparameters
+from demcal.posterior import PosteriorSettings, sample_posterior
+from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
+from demcal.uncertainty import EvaluatedPoint
+from tests.fakes import FakeSimulator, lab_tests
+
+# A linear-Gaussian problem: 4 features of 2 parameters, each with its own noise. With a flat prior whose bounds
+# lie far from the truth, the exact posterior is Gaussian: mean the weighted least squares fit, covariance
+# (AᵀWA)⁻¹.
+A = np.array([[2.0, 1.0], [1.0, -1.0], [0.0, 0.5], [0.5, 0.5]])
+OFFSET = np.array([1.0, 5.0, 0.0, 2.0])
+NOISE_SD = np.array([0.3, 0.2, 0.1, 0.2])
+LINEAR_BOUNDS = [(0.0, 10.0), (0.0, 10.0)]
+
+
+def linear_problem(seed):
+    rng = np.random.default_rng(seed)
+    truth = np.array([4.0, 6.0])
+    lab = A @ truth + OFFSET + NOISE_SD * rng.standard_normal(4)
+    space = FeatureSpace(tuple(f"f{j}" for j in range(4)), (), False, lab, np.arange(4))
+    design = qmc.scale(qmc.Sobol(2, seed=seed).random(64), [0, 0], [10, 10])
+    observations = [Observation(tuple(x), A @ x + OFFSET + NOISE_SD * rng.standard_normal(4)) for x in design]
+    weight = np.diag(1 / NOISE_SD**2)
+    covariance = np.linalg.inv(A.T @ weight @ A)
+    return space, observations, covariance @ A.T @ weight @ (lab - OFFSET), covariance
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_posterior_of_a_linear_gaussian_problem_is_the_exact_one(seed):
+    space, observations, exact_mean, exact_covariance = linear_problem(seed)
+    surrogate = FeatureSurrogate(LINEAR_BOUNDS, space, seed=0).fit(observations)
+    # The noise is learned from the residuals about the trend, not given.
+    assert np.allclose(surrogate.noise_variance, NOISE_SD**2, rtol=0.6)
+    posterior = sample_posterior(surrogate, PosteriorSettings(seed=seed), ["a", "b"])
+    exact_sd = np.sqrt(np.diag(exact_covariance))
+    mean = np.array(list(posterior.mean.values()))
+    sd = np.array(list(posterior.std.values()))
+    assert np.all(np.abs(mean - exact_mean) < 0.35 * exact_sd)
+    assert np.allclose(sd, exact_sd, rtol=0.3)
+    assert posterior.birge_ratio == 1.0 and posterior.effective_sample_size > 500
+    # The exact 90 % interval's ends, within 30 % of its half-width (the noise is learned from 64 points, so
+    # its variance is known to about ±18 %).
+    for k, name in enumerate("ab"):
+        interval, half_width = posterior.intervals[name]["90"], 1.645 * exact_sd[k]
+        assert abs(interval.lower - (exact_mean[k] - half_width)) < 0.3 * half_width
+        assert abs(interval.upper - (exact_mean[k] + half_width)) < 0.3 * half_width
+    assert all(band.covers_lab for band in posterior.bands)
+
+
+def test_a_model_that_cannot_match_the_lab_widens_its_posterior_instead_of_narrowing_it():
+    space, observations, _, _ = linear_problem(1)
+    # The lab's first feature 30 noise widths off any θ that fits the others: a model discrepancy.
+    shifted = FeatureSpace(space.names, (), False, space.lab_values + np.array([9.0, 0, 0, 0]), space.lab_feature)
+    honest = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, space, seed=0).fit(observations))
+    wrong = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, shifted, seed=0).fit(observations))
+    assert wrong.birge_ratio > 10
+    assert wrong.std["x0"] > 2 * honest.std["x0"]
+
+
+TRUTH = complete_microparameters({})
+BOUNDS = {"em_gpa": (5.0, 120.0), "phi_b_deg": (10.0, 50.0), "t_mpa": (1.0, 15.0)}
+
+
+def fake_problem(**kwargs):
+    return CalibrationProblem(lab_tests(TRUTH), BOUNDS, **kwargs)
+
+
+class ConcurrencyProbe(FakeSimulator):
+    """The fake, slowed down, counting how many calls run at once."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.running = self.most_at_once = 0
+        self.lock = threading.Lock()
+
+    def __call__(self, *args, **kwargs):
+        with self.lock:
+            self.running += 1
+            self.most_at_once = max(self.most_at_once, self.running)
+        time.sleep(0.05)
+        try:
+            return super().__call__(*args, **kwargs)
+        finally:
+            with self.lock:
+                self.running -= 1
+
+
+def test_a_round_of_q_points_is_simulated_at_once_and_the_search_finds_the_truth():
+    simulator, records = ConcurrencyProbe(), []
+    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=40, target_r2=0.0)
+    result = calibrate(fake_problem(), simulator, settings, records.append)
+    assert simulator.most_at_once == 4
+    assert result.stop_reason == POSTERIOR_CONVERGED and result.evaluations % 4 == 0
+    rounds = sorted({r.optimizer_fields["round"] for r in records})
+    assert rounds == list(range(result.evaluations // 4))
+    for name, value in zip(BOUNDS, result.best_x, strict=True):
+        assert value == pytest.approx(TRUTH[name], rel=0.02)
+
+
+def test_a_resumed_round_fills_its_gaps_and_ends_as_an_uninterrupted_run():
+    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=24, target_r2=0.0,
+                                 posterior_tolerance=0.0)
+    full, accepted = [], []
+    uninterrupted = calibrate(fake_problem(), FakeSimulator(), settings, full.append, accepted.append)
+    full.sort(key=lambda r: r.index)
+    # Killed mid-round: of round 3 (evaluations 12–15) only 12 and 14 were stored.
+    kept = [r for r in full if r.index < 12 or r.index in (12, 14)]
+    stored = [StoredEvaluation(tuple(r.parameters.values()), r.r2, None, None, r.index, *outcome_curves(r.outcomes))
+              for r in kept]
+    simulator, resumed_records, resumed_accepted = FakeSimulator(), [], []
+    resumed = calibrate(fake_problem(), simulator, settings, resumed_records.append, resumed_accepted.append,
+                        replay=stored)
+    assert sorted(r.index for r in resumed_records) == [13, 15, *range(16, 24)]
+    by_index = {r.index: r.parameters for r in full}
+    assert all(r.parameters == by_index[r.index] for r in resumed_records)
+    assert resumed == uninterrupted and resumed_accepted == accepted
+
+
+def test_failed_simulations_are_a_region_to_avoid_and_the_search_goes_on():
+    # Every simulation with a bond tensile strength above 12 MPa fails (4/14 of the bounds).
+    simulator, records = FakeSimulator(fail_when=lambda m: "boom" if m["t_mpa"] > 12.0 else None), []
+    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=32, target_r2=0.0)
+    result = calibrate(fake_problem(max_consecutive_failures=100), simulator, settings, records.append)
+    failed = [r for r in records if r.failure]
+    assert failed and result.best_r2 < 1e-3
+    design = [r for r in records if r.optimizer_fields["round"] < 2]
+    later = [r for r in records if r.optimizer_fields["round"] >= 2]
+    # After the design, the posterior (its failure estimate included) keeps the search out of the region.
+    assert sum(r.failure is not None for r in later) <= sum(r.failure is not None for r in design)
+
+
+def test_the_surrogate_posterior_of_a_calibration_covers_the_truth_narrowly():
+    records = []
+    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=40, target_r2=0.0)
+    calibrate(fake_problem(), FakeSimulator(), settings, records.append)
+    observations = [Observation(tuple(r.parameters.values()),
+                                *FeatureSpace.of(lab_tests(TRUTH)).simulated(*outcome_curves(r.outcomes)))
+                    for r in records]
+    points = [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records]
+    uncertainty = posterior_uncertainty(lab_tests(TRUTH), [], BOUNDS, observations, points, replicates=1)
+    assert uncertainty.method == "surrogate posterior" and uncertainty.reason is None
+    for name, interval in uncertainty.intervals.items():
+        assert interval.lower <= TRUTH[name] <= interval.upper
+        assert interval.share_of_bounds < 0.1
+    assert set(uncertainty.posterior["intervals"]["em_gpa"]) == {"50", "90", "95"}
+
+
+def test_the_method_refuses_to_run_without_the_lab_features():
+    with pytest.raises(ValueError, match="features"):
+        BatchBayesianCalibration(list(BOUNDS.values()), OptimizerSettings(method="bayesian"))
