@@ -28,6 +28,7 @@ from pathlib import Path
 
 import httpx
 
+from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS
 from demcal.statuses import FINISHED_JOB_STATUSES
 
@@ -58,10 +59,22 @@ def interval_lines(calibration: dict) -> list[str]:
         return [f"no interval: {uncertainty['reason']}"]
     lines = [f"{name} = {i['best']:.4g} {MICROPARAMETERS[name].unit}, interval {i['lower']:.4g} – {i['upper']:.4g} "
              f"({100 * i['share_of_bounds']:.0f} % of its bounds)" for name, i in uncertainty["intervals"].items()]
-    lines.append(f"{uncertainty['method']} (docs/benchmarks.md), "
-                 f"expected floor R2 {uncertainty['expected_floor']:.3g}, "
-                 f"z = {uncertainty['floor_multiple']:g}: {len(uncertainty['indistinguishable'])} evaluations within "
-                 f"R2 ≤ {uncertainty['threshold']:.3g} of the best {uncertainty['best_r2']:.3g}")
+    posterior = uncertainty.get("posterior")
+    if posterior:
+        lines[0:0] = ["95 % credible intervals of the surrogate posterior (docs/bayesian.md):"]
+        for name, levels in posterior["intervals"].items():
+            lines.append(f"{name}: posterior median {posterior['median'][name]:.4g}, 50 % {levels['50']['lower']:.4g}"
+                         f" – {levels['50']['upper']:.4g}, 90 % {levels['90']['lower']:.4g} – "
+                         f"{levels['90']['upper']:.4g}")
+        covered = sum(band["covers_lab"] for band in posterior["bands"])
+        lines.append(f"{covered} of {len(posterior['bands'])} lab values inside their 95 % predictive band; "
+                     f"{posterior['effective_sample_size']:.0f} effective draws; "
+                     f"noise scale {posterior['birge_ratio']:.3g}")
+    else:
+        lines.append(f"{uncertainty['method']} (docs/benchmarks.md), "
+                     f"expected floor R2 {uncertainty['expected_floor']:.3g}, "
+                     f"z = {uncertainty['floor_multiple']:g}: {len(uncertainty['indistinguishable'])} evaluations "
+                     f"within R2 ≤ {uncertainty['threshold']:.3g} of the best {uncertainty['best_r2']:.3g}")
     return lines + [f"warning: {w}" for w in uncertainty["warnings"]]
 
 
@@ -167,8 +180,10 @@ def main(argv: list[str] | None = None) -> None:
     submit.add_argument("--seed", type=int)
     submit.add_argument("--local-evaluations", type=int, default=0,
                         help="after the search, evaluate this many points around its best, for the intervals")
-    submit.add_argument("--method", choices=["gsa", "tpe"], default="gsa",
-                        help="the optimizer: GSA (the thesis's) or TPE (Optuna's)")
+    submit.add_argument("--method", choices=sorted(OPTIMIZERS), default="gsa",
+                        help="the optimizer: gsa (the thesis's), tpe (Optuna's) or bayesian (rounds of --batch-size "
+                             "points from a surrogate's posterior)")
+    submit.add_argument("--batch-size", type=int, help="bayesian: points per round (default: the executor's)")
     submit.add_argument("--brazilian", type=float, action="append", default=[], metavar="MPA",
                         help="a Brazilian test's tensile strength; repeat per specimen")
     submit.add_argument("--weight", type=test_weight, action="append", default=[], metavar="TYPE=WEIGHT",
@@ -191,7 +206,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("an API key is needed: --api-key or DEMCAL_API_KEY")
     with httpx.Client(base_url=args.url, timeout=60.0, headers={"X-API-Key": args.api_key}) as client:
         if args.command == "submit":
-            optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed)) if v}
+            optimizer = {k: v for k, v in (("max_evaluations", args.max_evaluations), ("seed", args.seed),
+                                           ("batch_size", args.batch_size)) if v}
             optimizer["method"] = args.method
             job = {"parameters": dict(args.free), "fixed": dict(args.fixed), "optimizer": optimizer,
                    "sample": {"preset": args.preset, "replicates": args.replicates},

@@ -90,6 +90,10 @@ def posterior_uncertainty(
     missed = [band.name for band in posterior.bands if not band.covers_lab]
     if missed:
         warnings.append(f"lab values outside the posterior's 95 % predictive band: {', '.join(missed)}")
+    if replicates == 1 and not lab_noise:
+        warnings.append("the noise is learned from the scatter of the evaluations about the surrogate's trend alone: "
+                        "run on sample.replicates ≥ 2 packings, or give two specimens at one σ3, to measure the "
+                        "scatter between specimens")
     if posterior.effective_sample_size < MIN_EFFECTIVE_SAMPLES:
         warnings.append(f"the posterior rests on {posterior.effective_sample_size:.0f} effective draws: its "
                         "intervals are rough")

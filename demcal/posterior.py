@@ -12,7 +12,7 @@ so the intervals widen with the misfit instead of shrinking around a wrong answe
 bounds; the chance that a simulation fails there (`FeatureSurrogate.failure_probability`) multiplies it.
 
 Sampling is adaptive importance sampling: a scrambled Sobol design of the unit cube, then proposals from a
-defensive mixture of the uniform and a Student t fitted to the weighted samples so far. Notes in docs/method.md.
+defensive mixture of the uniform and a Student t fitted to the weighted samples so far. Notes in docs/bayesian.md.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ Contract:
 
 Why features and not R2: R2 is a sum of squared residuals of two curves whose points are strongly correlated
 along the strain, so no variance of it is known; the features are few, nearly independent across packings, and
-each has a scatter that replicates measure directly (docs/method.md, "Bayesian calibration").
+each has a scatter that replicates measure directly (docs/bayesian.md).
 """
 
 from __future__ import annotations

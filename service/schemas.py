@@ -551,6 +551,8 @@ class RunSummary(BaseModel):
     best_evaluation_index: int | None
     stop_reason: str | None
     """None while the run goes on."""
+    batch_size: int | None = None
+    """The bayesian method's points per round, fixed at the run's first start (from the executor, unless given)."""
 
 
 class ParameterStatistics(BaseModel):

@@ -35,7 +35,8 @@ def test_submit_watch_and_download_results(cli, client, sessions, valid_request,
                             "parameter_pairs.png", "parameter_pairs.svg"])
     printed = capsys.readouterr().out
     assert "em_gpa = " in printed and " GPa, interval " in printed and "% of its bounds" in printed
-    assert "noise likelihood (docs/benchmarks.md), expected floor R2 " in printed
+    assert "95 % credible intervals of the surrogate posterior" in printed and "em_gpa: posterior median" in printed
+    assert "inside their 95 % predictive band" in printed
 
 
 def test_bad_input_is_reported_by_field(cli, tmp_path, valid_request):

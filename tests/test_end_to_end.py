@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import signal
 import time
+from datetime import datetime
+from pathlib import Path
 
 import httpx
 import numpy as np
@@ -142,6 +144,7 @@ def test_a_calibration_on_two_replicate_packings_against_a_held_out_specimen(run
                            "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
             "optimizer": {"max_evaluations": 3},
             "sample": {"preset": "tiny", "packing_seed": 2, "replicates": 2},
+            "uncertainty": {"method": "noise likelihood"},
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
@@ -224,3 +227,34 @@ def test_a_calibration_over_unconfined_triaxial_and_brazilian_tests_end_to_end(r
         assert simulated_macro["ucs_mpa"] > 0 and simulated_macro["tensile_strength_mpa"] > 0
         assert simulated_macro["ucs_to_tensile_ratio"] == pytest.approx(
             simulated_macro["ucs_mpa"] / simulated_macro["tensile_strength_mpa"])
+
+
+def run_batch_calibration(url: str, api_key: str, lab_test: dict, log: Path) -> list[dict]:
+    """A bayesian calibration with q = 2 over HTTP; its evaluations, once it has succeeded."""
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
+        location = client.post("/calibrations", json={
+            "tests": [lab_test],
+            "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
+                           "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
+            "optimizer": {"method": "bayesian", "batch_size": 2, "max_evaluations": 4},
+            "sample": {"preset": "tiny"},
+        }).raise_for_status().headers["location"]
+        calibration = wait_until_finished(client, location)
+        assert calibration["status"] == "succeeded", (calibration, log.read_text()[-3000:])
+        assert calibration["runs"][0]["batch_size"] == 2
+        evaluations = client.get(f"{location}/evaluations").json()["items"]
+    assert sorted(e["optimizer_fields"]["round"] for e in evaluations) == [0, 0, 1, 1]
+    assert {"em_gpa": 38.9, "phi_b_deg": 31.4} in [e["parameters"] for e in evaluations]
+    for round_index in (0, 1):
+        first, second = (e for e in evaluations if e["optimizer_fields"]["round"] == round_index)
+        # Simulated at once: the two finished within a fraction of one simulation of each other.
+        finished = [datetime.fromisoformat(e["created_at"]).timestamp() for e in (first, second)]
+        assert abs(finished[0] - finished[1]) < 0.5 * min(first["duration_s"], second["duration_s"])
+        assert all(e["r2"] > 0 and e["tests"][0]["diagnostics"]["bonds_at_loading_start"] > 0
+                   for e in (first, second))
+    return evaluations
+
+
+def test_a_bayesian_calibration_simulates_each_round_at_once_end_to_end(running_service, synthetic_lab_tests):
+    url, api_key, tmp_path = running_service
+    run_batch_calibration(url, api_key, synthetic_lab_tests[5.0], tmp_path / "worker.log")

@@ -154,6 +154,32 @@ def test_a_lost_scheduler_gives_the_calibration_back_and_a_later_worker_resumes_
             process.wait()
 
 
+def test_a_bayesian_calibration_runs_its_rounds_on_the_cluster_over_http(cluster, synthetic_lab_tests, tmp_path):
+    from devtools.processes import create_api_key, service_environment, start, wait_until_healthy
+    from tests.test_end_to_end import run_batch_calibration
+
+    address, _, _, _ = cluster
+    environment = service_environment(tmp_path, tmp_path / "packings", DEMCAL_DASK_SCHEDULER=address)
+    api_key = create_api_key(environment, "dask")
+    port = free_port()
+    api = start("demcal.service", environment, tmp_path / "api.log", "--port", str(port))
+    worker = start("demcal.worker", environment, tmp_path / "worker.log")
+    try:
+        url = f"http://127.0.0.1:{port}"
+        wait_until_healthy(url)
+        evaluations = run_batch_calibration(url, api_key, synthetic_lab_tests[5.0], tmp_path / "worker.log")
+        # Each round's two simulations ran on the two workers.
+        for round_index in (0, 1):
+            hosts = {e["tests"][0]["diagnostics"]["dask_worker"] for e in evaluations
+                     if e["optimizer_fields"]["round"] == round_index}
+            assert len(hosts) == 2
+    finally:
+        api.terminate()
+        worker.terminate()
+        api.wait(timeout=30)
+        worker.wait(timeout=30)
+
+
 def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster):
     from demcal.worker.dask_simulator import DaskSimulator
 

@@ -5,6 +5,7 @@ import pytest
 from sqlalchemy import select
 
 from demcal.calibration import SimulationOutcome
+from demcal.parameters import complete_microparameters
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
 from demcal.worker.runner import CANCEL_POLL_S, WorkerShutdown, run_job
@@ -365,11 +366,17 @@ def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_interva
     summary = client.get(base).json()
     uncertainty = summary["uncertainty"]
     assert uncertainty == best["uncertainty"] and uncertainty["reason"] is None
-    assert uncertainty["method"] == "noise likelihood" and summary["best_evaluation_index"] in \
-        uncertainty["indistinguishable"]
+    # The default: the surrogate posterior, whose noise includes the replicates' scatter.
+    assert uncertainty["method"] == "surrogate posterior" and uncertainty["posterior"]["parameters"] == \
+        ["em_gpa", "phi_b_deg"]
     assert uncertainty["expected_floor"] >= max(uncertainty["model_noise"], uncertainty["best_r2"])
+    truth = complete_microparameters({})  # the lab curves' microparameters (conftest.lab_test_json)
+    bounds = {name: b["upper"] - b["lower"] for name, b in valid_request["parameters"].items()}
     for name, interval in uncertainty["intervals"].items():
-        assert interval["lower"] <= summary["best_parameters"][name] == interval["best"] <= interval["upper"]
+        assert summary["best_parameters"][name] == interval["best"]
+        # At, or within 2 % of the bounds of, the truth: the fake's peak strain moves in steps of its strain grid.
+        assert interval["lower"] - 0.02 * bounds[name] <= truth[name] <= interval["upper"] + 0.02 * bounds[name]
+        assert interval["share_of_bounds"] < 0.25
     rows = client.get(f"{base}/intervals.csv").text.splitlines()
     assert rows[0].startswith("parameter,best,lower,upper") and {r.split(",")[0] for r in rows[1:]} == \
         {"em_gpa", "phi_b_deg"}
@@ -382,6 +389,7 @@ def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_interva
 
 
 def test_on_one_packing_the_interval_rests_on_the_residual_and_says_so(client, sessions, valid_request):
+    valid_request["uncertainty"] = {"method": "noise likelihood"}
     calibration_id = submit(client, valid_request)
     run_next(sessions, FakeSimulator())
     uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
@@ -390,6 +398,20 @@ def test_on_one_packing_the_interval_rests_on_the_residual_and_says_so(client, s
     assert any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
     assert client.get(f"/calibrations/{calibration_id}/intervals.csv").text.splitlines()[0] == \
         "parameter,best,lower,upper,share_of_bounds,method,floor_multiple,expected_floor_r2,threshold_r2"
+
+
+def test_on_one_packing_the_posterior_says_its_noise_rests_on_the_residuals(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 12
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
+    assert uncertainty["method"] == "surrogate posterior" and uncertainty["reason"] is None
+    assert any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
+    valid_request["optimizer"]["max_evaluations"] = 3  # fewer than a surrogate needs
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
+    assert uncertainty["intervals"] == {} and "too few successful evaluations" in uncertainty["reason"]
 
 
 def test_a_calibration_may_stop_within_the_noise_and_says_so(client, sessions, valid_request):
