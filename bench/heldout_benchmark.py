@@ -45,6 +45,7 @@ from bench.heldout import (  # noqa: E402
     truth_microparameters,
 )
 from bench.simulation_cache import CachedSimulations  # noqa: E402
+from demcal.annealing import AnnealingSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import BrazilianTest, LabTest, LabTestType, compression_test_type  # noqa: E402
 from demcal.objective import ObjectiveSettings  # noqa: E402
@@ -92,8 +93,9 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
                                  replicates=args.replicates, local_evaluations=args.local_evaluations,
                                  brazilian_tests=brazilian_tests)
     records = []
+    own = AnnealingSettings(visiting_distribution=args.visiting_distribution) if args.method == "gsa" else None
     settings = OptimizerSettings(method=args.method, seed=args.seed, max_evaluations=args.max_evaluations,
-                                 visiting_distribution=args.visiting_distribution)
+                                 method_settings=own)
     result = calibrate(problem, simulator, settings, records.append)
     best = min((r for r in records if r.r2 is not None), key=lambda r: r.r2)
     truth_free = {name: truth_values[name] for name in FREE_BOUNDS}

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import httpx
 
+from demcal.optimizers import DEFAULT_METHOD, OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS
 from demcal.statuses import FINISHED_JOB_STATUSES
 
@@ -167,8 +168,9 @@ def main(argv: list[str] | None = None) -> None:
     submit.add_argument("--seed", type=int)
     submit.add_argument("--local-evaluations", type=int, default=0,
                         help="after the search, evaluate this many points around its best, for the intervals")
-    submit.add_argument("--method", choices=["gsa", "tpe"], default="gsa",
-                        help="the optimizer: GSA (the thesis's) or TPE (Optuna's)")
+    submit.add_argument("--method", choices=list(OPTIMIZERS), default=DEFAULT_METHOD,
+                        help="the optimizer: " + "; ".join(f"{name}: {method.summary}"
+                                                           for name, method in OPTIMIZERS.items()))
     submit.add_argument("--brazilian", type=float, action="append", default=[], metavar="MPA",
                         help="a Brazilian test's tensile strength; repeat per specimen")
     submit.add_argument("--weight", type=test_weight, action="append", default=[], metavar="TYPE=WEIGHT",

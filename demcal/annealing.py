@@ -25,19 +25,54 @@ rejected. Tests compare it with scipy's own pieces (tests/demcal/test_annealing.
 from __future__ import annotations
 
 import math
-from typing import Generator, Sequence
+from typing import ClassVar, Generator, Literal, Sequence
 
 import numpy as np
+from pydantic import Field
 
-from demcal.optimizer import Acceptance, OptimizerResult, OptimizerSettings, Proposal, SequentialOptimizer, minimize
+from demcal.optimizer import (
+    THESIS_MAX_CHAINS,
+    Acceptance,
+    MethodSettings,
+    OptimizerResult,
+    OptimizerSettings,
+    Proposal,
+    SequentialOptimizer,
+    minimize,
+)
 
 # A visiting step beyond this is replaced by a random fraction of it, as in scipy, to keep the wrap finite.
 _VISITING_TAIL_LIMIT = 1.0e8
 # A visit that lands on a lower bound is nudged inside it, as in scipy.
 _MIN_VISIT_BOUND = 1.0e-10
 
-__all__ = ["Acceptance", "GeneralizedSimulatedAnnealing", "OptimizerResult", "Proposal", "anneal",
+__all__ = ["Acceptance", "AnnealingSettings", "GeneralizedSimulatedAnnealing", "OptimizerResult", "Proposal", "anneal",
            "schedule_temperature", "acceptance_probability", "TsallisVisiting"]
+
+
+class AnnealingSettings(MethodSettings):
+    """GSA's own settings; the defaults are the thesis's (section 4.1)."""
+
+    stored_only: ClassVar[frozenset[str]] = frozenset({"visiting_distribution"})
+    unrequested: ClassVar[frozenset[str]] = frozenset({"restart_temperature_ratio"})
+
+    visiting_q: float = Field(2.2, gt=1.0, lt=3.0)
+    """qv, the visiting distribution's shape"""
+    acceptance_q: float = Field(-5.0, gt=-10_000.0, le=1.0)
+    """qa, the acceptance's shape (1 accepts every finite uphill move)"""
+    initial_temperature: float = Field(10.0, gt=0.01, le=50_000.0)
+    """T0"""
+    max_chains: int = Field(THESIS_MAX_CHAINS, ge=1, le=10_000)
+    """Markov chains (2·D evaluations each)"""
+    restart_temperature_ratio: float = Field(2.0e-5, gt=0.0, lt=1.0)
+    """Below this fraction of T0 the search restarts from a random point, as scipy's does"""
+    visiting_distribution: Literal["tsallis", "student_t_legacy"] = "tsallis"
+    """"tsallis" (scipy's); "student_t_legacy" replays calibrations stored before migration 0005, when demcal
+    drew a Student t"""
+
+    def default_max_evaluations(self, dimensions: int) -> int:
+        """Every chain to its end, after the start point: 2·D·max_chains + 1."""
+        return 2 * dimensions * self.max_chains + 1
 
 
 def schedule_temperature(initial_temperature: float, visiting_q: float, step: int) -> float:
@@ -83,9 +118,10 @@ class GeneralizedSimulatedAnnealing(SequentialOptimizer):
 
     def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings,
                  start: Sequence[float] | None = None):
+        self.annealing = settings.own(AnnealingSettings)
         self.rng = np.random.default_rng(settings.seed)
-        self.visiting = TsallisVisiting(settings.visiting_q, self.rng,
-                                        settings.visiting_distribution == "student_t_legacy")
+        self.visiting = TsallisVisiting(self.annealing.visiting_q, self.rng,
+                                        self.annealing.visiting_distribution == "student_t_legacy")
         self.start = None if start is None else np.asarray(start, dtype=float)
         self._current_value = math.inf
         self._acceptance_temperature: float | None = None
@@ -93,9 +129,9 @@ class GeneralizedSimulatedAnnealing(SequentialOptimizer):
 
     def rejection_bound(self, proposal: Proposal) -> float | None:
         # Start and restart points are accepted whatever they score; qa = 1 accepts any finite Δf.
-        if self._acceptance_temperature is None or self.settings.acceptance_q >= 1.0:
+        if self._acceptance_temperature is None or self.annealing.acceptance_q >= 1.0:
             return None
-        current, temperature, q = self._current_value, self._acceptance_temperature, self.settings.acceptance_q
+        current, temperature, q = self._current_value, self._acceptance_temperature, self.annealing.acceptance_q
         bound = current + temperature / (1.0 - q)
         # Up to the first float whose acceptance probability is exactly 0: the bracket is monotone in the value
         # in floating point too, so every value at or above the bound is rejected, as its final value would be.
@@ -137,7 +173,7 @@ class GeneralizedSimulatedAnnealing(SequentialOptimizer):
         return self.lower + np.mod(moved - self.lower, self.upper - self.lower)
 
     def _search(self) -> Generator[tuple[np.ndarray, dict], float, None]:
-        settings, dim = self.settings, len(self.lower)
+        settings, dim = self.annealing, len(self.lower)
         t0 = settings.initial_temperature
 
         def random_point() -> np.ndarray:

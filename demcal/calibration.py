@@ -1,9 +1,9 @@
 """The calibration loop: an optimizer over microparameters, scored by R2.
 
-It knows a simulator only as a callable from microparameters and confining
-pressures to one outcome per test and replicate, so it runs the same against
-Yade or a fake, and a search method only through the ask-and-tell protocol of
-`demcal.optimizer`.
+It knows a simulator only through the executor protocol of `demcal.executor`
+(microparameters and confining pressures to one outcome per test and
+replicate), so it runs the same against Yade, Dask or a fake, and a search
+method only through the ask-and-tell protocol of `demcal.optimizer`.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import numpy as np
 
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.early_stopping import r2_lower_bound
+from demcal.executor import Simulator
 from demcal.objective import (
     BrazilianScore,
     CurvesDoNotOverlap,
@@ -81,20 +82,6 @@ class SimulationOutcome:
         if not isinstance(self.curves, BrazilianTest):
             raise TypeError(f"not the result of a Brazilian run: {self.curves!r}")
         return self.curves
-
-
-Simulator = Callable[..., list[SimulationOutcome]]
-"""(microparameters, distinct confining pressures, replicates M[, brazilian=True][, stop_early=…]) → one outcome
-per σ3 and replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then with `brazilian` one Brazilian disc outcome
-per replicate. Replicate r runs on the sample's packing seed + r. `brazilian` is passed only when the problem has
-Brazilian tests, so a simulator of triaxials alone may ignore it.
-
-`stop_early` is passed only when the calibration may stop an evaluation early: a simulator that streams its
-curves calls it with the outcomes so far (running ones as `stopped_early` outcomes holding their partial
-curves, finished ones as they are) and, once it returns True, stops every run of the call and returns the
-partial outcomes, marked `stopped_early`. A simulator may ignore it."""
-
-StopEarly = Callable[[list[SimulationOutcome]], bool]
 
 
 def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: int,

@@ -11,35 +11,77 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Generator, Protocol, Sequence
+from typing import Callable, ClassVar, Generator, Protocol, Sequence, TypeVar
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from demcal.statuses import EvaluationStatus
+
+_Settings = TypeVar("_Settings", bound="MethodSettings")
+
+
+THESIS_MAX_CHAINS = 120
+"""The thesis's GSA budget in Markov chains (section 4.1): 2·D evaluations each."""
+
+
+class MethodSettings(BaseModel):
+    """The base of a method's own settings (GSA's temperatures, TPE's none yet): one frozen model per method,
+    registered with it in `demcal.optimizers`, from which the API's `optimizer` object, the stored request and the
+    CLI's choices derive. Each field has a default and a docstring (its description in the API); its constraints are
+    what the API accepts. Unknown fields are refused."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, use_attribute_docstrings=True)
+
+    stored_only: ClassVar[frozenset[str]] = frozenset()
+    """Fields a request may not set but every stored job records, at the value it ran with, so that jobs stored
+    before their value changed replay (GSA's `visiting_distribution`)."""
+    unrequested: ClassVar[frozenset[str]] = frozenset()
+    """Fields neither requested nor stored: every job runs at their default (studies and tests vary them)."""
+
+    @classmethod
+    def requested_fields(cls) -> list[str]:
+        """The fields a request's `optimizer` object may set."""
+        return [name for name in cls.model_fields if name not in cls.stored_only | cls.unrequested]
+
+    @classmethod
+    def stored_fields(cls) -> list[str]:
+        """The fields a stored request records, every one of them required there."""
+        return [name for name in cls.model_fields if name not in cls.unrequested]
+
+    def default_max_evaluations(self, dimensions: int) -> int:
+        """The evaluation limit per run of a request that gives none, for `dimensions` free parameters: the
+        thesis's GSA budget, 2·D·120 + 1, unless the method says otherwise."""
+        return 2 * dimensions * THESIS_MAX_CHAINS + 1
 
 
 @dataclass(frozen=True)
 class OptimizerSettings:
-    """One set of settings for every method; each method reads the fields it knows.
+    """What every method shares, and the method's own settings.
 
     The defaults are the thesis's GSA (section 4.1)."""
 
     method: str = "gsa"
+    """A name in `demcal.optimizers.OPTIMIZERS`."""
     seed: int = 419303
     target_r2: float = 2.0e-4
+    """Stop once the best R2 is at or below it."""
     max_evaluations: int = 1000
     early_stopping: bool = True
     """Stop an evaluation's simulations once their curves prove that the method will certainly reject it and that
     it cannot be a new best (for methods that can say so: GSA); nothing but the cost changes."""
-    # GSA
-    visiting_q: float = 2.2
-    acceptance_q: float = -5.0
-    initial_temperature: float = 10.0
-    max_chains: int = 120
-    restart_temperature_ratio: float = 2.0e-5
-    visiting_distribution: str = "tsallis"
-    """"tsallis" (scipy's); "student_t_legacy" replays calibrations stored before migration 0005, when demcal
-    drew a Student t."""
+    method_settings: MethodSettings | None = None
+    """The method's own settings, of the type its registry entry names; None: that type's defaults."""
+
+    def own(self, kind: type[_Settings]) -> _Settings:
+        """The method's own settings as `kind` (its defaults when none were given); a TypeError if they are another
+        method's."""
+        if self.method_settings is None:
+            return kind()
+        if not isinstance(self.method_settings, kind):
+            raise TypeError(f"optimizer {self.method!r} takes {kind.__name__}, not "
+                            f"{type(self.method_settings).__name__}")
+        return self.method_settings
 
 
 @dataclass(frozen=True)

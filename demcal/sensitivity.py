@@ -19,8 +19,9 @@ import statistics
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
-from demcal.calibration import EvaluationRecord, Simulator, evaluate_microparameters
+from demcal.calibration import EvaluationRecord, evaluate_microparameters
 from demcal.curves import LabTest
+from demcal.executor import Simulator
 from demcal.objective import ObjectiveSettings
 from demcal.parameters import complete_microparameters
 

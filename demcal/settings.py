@@ -33,6 +33,9 @@ class Settings(BaseSettings):
     yade_python: str = "/usr/bin/python3"
     """Debian's interpreter, which imports Yade as a module (no open ports)."""
     poll_interval_s: float = 1.0
+    executor: str | None = None
+    """Where the worker runs simulations: a kind of worker/executors.py's registry ("local", "dask"). Unset: "dask"
+    when `dask_scheduler` is set, else "local"."""
     dask_scheduler: str | None = None
     """`tcp://HOST:PORT` of a Dask scheduler: every simulation becomes a task of its cluster (worker/dask_simulator.py).
     Unset, simulations are local subprocesses."""
@@ -55,6 +58,10 @@ class Settings(BaseSettings):
     """Per key: event streams opened (each holds a connection)."""
     lease_s: float = 60.0
     """A running calibration whose worker stops renewing this lease is taken over."""
+
+    def executor_kind(self) -> str:
+        """The executor the worker runs simulations with (see `executor`)."""
+        return self.executor or ("dask" if self.dask_scheduler else "local")
 
 
 @lru_cache

@@ -10,8 +10,9 @@ deterministic for a seed with Optuna's in-memory storage (so a calibration
 resumes by replay), and Optuna is a maintained, light dependency (SQLAlchemy
 and Alembic, which demcal has already).
 
-Settings it reads: `seed`, `target_r2`, `max_evaluations`; the first
-`TPE_STARTUP_TRIALS` after the start are drawn uniformly, as Optuna advises.
+Settings it reads: the common `seed`, `target_r2`, `max_evaluations`; it has
+none of its own yet (`TpeSettings`). The first `TPE_STARTUP_TRIALS` after the
+start are drawn uniformly, as Optuna advises.
 """
 
 from __future__ import annotations
@@ -22,9 +23,15 @@ from typing import Generator, Sequence
 import numpy as np
 import optuna
 
-from demcal.optimizer import OptimizerSettings, SequentialOptimizer
+from demcal.optimizer import MethodSettings, OptimizerSettings, SequentialOptimizer
 
 TPE_STARTUP_TRIALS = 10
+
+
+class TpeSettings(MethodSettings):
+    """TPE's own settings: none yet. Its default evaluation limit is the thesis's GSA budget, 2·D·120 + 1, so
+    that the two methods compare at equal cost. A setting added here is requested and stored; the jobs stored before
+    it need a migration that writes the value they ran with (storage/stored_requests.py)."""
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -36,6 +43,7 @@ class TreeParzenEstimator(SequentialOptimizer):
 
     def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings,
                  start: Sequence[float] | None = None):
+        settings.own(TpeSettings)  # none of its own yet; refuses another method's
         self.names = [f"x{i}" for i in range(len(bounds))]
         self.distributions: dict[str, optuna.distributions.BaseDistribution] = {
             name: optuna.distributions.FloatDistribution(low, high)

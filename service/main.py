@@ -14,9 +14,10 @@ from pydantic.json_schema import models_json_schema
 
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
+from demcal.service.optimizer_schemas import default_optimizer, optimizer_methods
 from demcal.service.ratelimit import RateLimiter
 from demcal.service.routes import calibrations, events, exports, lab_files, sensitivities
-from demcal.service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
+from demcal.service.schemas import CalibrationRequest, SensitivityRequest
 from demcal.settings import Settings, get_settings
 from demcal.statuses import FINISHED_JOB_STATUSES, EvaluationStatus, JobStatus
 from demcal.storage.database import (
@@ -89,9 +90,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
              summary="Up, the database it uses (503 when that is unreachable) and the executor its settings name")
     def health(response: Response) -> dict:
         database, error = database_health(app.state.sessions.kw["bind"])
-        # What DEMCAL_DASK_SCHEDULER says where the API runs (the API itself never connects to it).
-        executor = ({"kind": "dask", "scheduler": settings.dask_scheduler} if settings.dask_scheduler else
-                    {"kind": "local", "max_parallel_simulations": settings.max_parallel_simulations})
+        # What DEMCAL_EXECUTOR and DEMCAL_DASK_SCHEDULER say where the API runs (the API never connects to it).
+        kind = settings.executor_kind()
+        executor = ({"kind": kind, "scheduler": settings.dask_scheduler} if kind == "dask" else
+                    {"kind": kind, "max_parallel_simulations": settings.max_parallel_simulations})
         if error is not None:
             response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
             return {"status": "database unreachable", "database": database, "error": error, "executor": executor}
@@ -105,7 +107,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                  "default": p.default, "thesis_bounds": p.thesis_bounds}
                 for p in MICROPARAMETERS.values()
             ],
-            "optimizer_defaults": OptimizerIn().model_dump(),
+            "optimizer_defaults": default_optimizer().model_dump(),
+            "optimizer_methods": optimizer_methods(),
             "job_statuses": {"all": list(JobStatus), "finished": sorted(FINISHED_JOB_STATUSES)},
             "evaluation_statuses": list(EvaluationStatus),
             "sample_presets": {name: preset.to_dict() for name, preset in SAMPLE_PRESETS.items()},

@@ -9,8 +9,6 @@ from typing import Literal, Sequence, get_args
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from demcal.calibration import MIN_CURVE_POINTS
-from demcal.optimizer import OptimizerSettings
-from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import (
     LOW_CONFINEMENT_MPA,
@@ -20,6 +18,7 @@ from demcal.presets import (
     LoadingProtocol,
     SampleGeometry,
 )
+from demcal.service.optimizer_schemas import AnyOptimizerIn, default_optimizer
 from demcal.statuses import EvaluationStatus, JobStatus
 from demcal.storage.stored_requests import StoredCalibrationRequest, StoredSample, StoredSensitivityRequest
 from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
@@ -33,7 +32,6 @@ MIN_MEAN_RADIUS_MM = 1e-3
 MAX_DEVIATORIC_STRESS_MPA = 10_000.0
 MAX_REPLICATES = 16
 MAX_LOCAL_EVALUATIONS = 200
-_DEFAULTS = OptimizerSettings()
 
 # Physically admissible values, whatever the search bounds.
 PARAMETER_LIMITS: dict[str, tuple[float, float]] = {
@@ -72,10 +70,8 @@ def _check_distinct_specimens(tests: list["LabTestIn"]) -> None:
         seen[key] = index
 
 
-# Spelt out for the type checker; checked against the core's registries at import.
-OptimizerMethod = Literal["gsa", "tpe"]
+# Spelt out for the type checker; checked against the core's registry at import.
 UncertaintyMethod = Literal["indistinguishable set", "noise likelihood"]
-assert set(get_args(OptimizerMethod)) == set(OPTIMIZERS), "OptimizerMethod must list OPTIMIZERS"
 assert set(get_args(UncertaintyMethod)) == set(UNCERTAINTY_METHODS), "UncertaintyMethod must list the methods"
 
 
@@ -189,44 +185,6 @@ class ObjectiveIn(StrictModel):
         "R2 of the curves only up to the lab's onset of dilatancy (its maximum of εv) and at most that fraction "
         "of its strain at peak σd, plus the squared relative error of the peak σd. Small samples are chaotic from "
         "the onset of dilatancy on (a 1e-6 nudge costs R2 ≈ 1e-2); this variant leaves that stretch out"
-    )
-
-
-class OptimizerIn(StrictModel):
-    """The search method and its settings; the defaults are the thesis's GSA (section 4.1)."""
-
-    method: OptimizerMethod = Field(
-        "gsa", description="gsa: Generalized Simulated Annealing (the thesis's, scipy's dual_annealing without local "
-        "search); tpe: Optuna's tree-structured Parzen estimator, which ranks values instead of comparing them and so "
-        "is less led astray by a noisy one. Settings a method does not use are ignored",
-    )
-
-    visiting_q: float = Field(_DEFAULTS.visiting_q, gt=1.0, lt=3.0, description="qv")
-    acceptance_q: float = Field(_DEFAULTS.acceptance_q, gt=-10_000.0, le=1.0, description="qa")
-    initial_temperature: float = Field(_DEFAULTS.initial_temperature, gt=0.01, le=50_000.0, description="T0")
-    max_chains: int = Field(_DEFAULTS.max_chains, ge=1, le=10_000, description="Markov chains (2·D evaluations each)")
-    seed: int = Field(_DEFAULTS.seed, ge=0, le=2**32 - 1)
-    target_r2: float = Field(_DEFAULTS.target_r2, ge=0.0, description="stop once the best R2 is at or below it")
-    max_evaluations: int | None = Field(
-        None, ge=1, le=100_000, description="objective evaluations per run at most; default 2·D·max_chains + 1"
-    )
-    independent_runs: int = Field(
-        1, ge=1, le=16, description="K independent annealing runs, seeds seed, seed+1, …; they run concurrently "
-        "within the worker's process budget and the result gives each run's best and mean ± std per parameter",
-    )
-    random_starts: bool = Field(
-        False, description="start each run at a random point of the bounds (drawn from its seed) instead of `start`"
-    )
-    stop_within_noise_chains: int | None = Field(
-        None, ge=1, le=10_000, description="stop a run once its best R2 has improved by no more than the expected "
-        "floor (the noise: needs sample.replicates ≥ 2 or two specimens at one σ3) over this many Markov chains; "
-        "null never stops for it",
-    )
-    early_stopping: bool = Field(
-        True, description="stop an evaluation's simulations as soon as their curves so far prove that GSA will "
-        "reject it and that it cannot be a new best (a certain lower bound of its R2, not an estimate): the search "
-        "proposes, accepts and finds exactly what it would without, at less cost. With one packing "
-        "(sample.replicates = 1) and GSA; ignored otherwise",
     )
 
 
@@ -364,7 +322,8 @@ class CalibrationRequest(StrictModel):
         description="microparameters held at a value other than Table 3.2's (same names and units); "
         "φc follows φb unless given",
     )
-    optimizer: OptimizerIn = Field(default_factory=OptimizerIn)
+    optimizer: AnyOptimizerIn = Field(default_factory=default_optimizer, description="the search method "
+                                      "(`method`) and its settings: the common ones and the method's own")
     objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
     uncertainty: UncertaintyIn = Field(default_factory=UncertaintyIn)
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
@@ -403,15 +362,14 @@ class CalibrationRequest(StrictModel):
 
     def max_evaluations(self) -> int:
         """Per run, the local exploration after the search not included."""
-        return self.optimizer.max_evaluations or 2 * len(self.parameters) * self.optimizer.max_chains + 1
+        return self.optimizer.max_evaluations_per_run(len(self.parameters))
 
     def to_stored(self, lab_files: Sequence[dict] = ()) -> dict:
         """The request as it is stored and the worker reads it (storage/stored_requests.py): the sample's sizes,
-        the evaluation limit, GSA's sampler and the strain limit made explicit."""
+        the evaluation limit, the method's stored-only settings (GSA's sampler) and the strain limit made explicit."""
         stored = self.model_dump(mode="json")
         stored["sample"] = self.sample.resolved()
-        stored["optimizer"]["max_evaluations"] = self.max_evaluations()
-        stored["optimizer"]["visiting_distribution"] = _DEFAULTS.visiting_distribution
+        stored["optimizer"] = self.optimizer.to_stored(len(self.parameters))
         stored["loading"] = stored_loading(self.tests)
         stored["lab_files"] = list(lab_files)
         return StoredCalibrationRequest.model_validate(stored).model_dump(mode="json")

@@ -2,9 +2,10 @@
 
 The API checks a submission against its own schemas (service/schemas.py: limits, units, and the field and the
 problem in every 422), then stores it in this form, with all that the worker needs made explicit: the sample's
-sizes, the evaluation limit, GSA's sampler, the strain limit. Both sides go through these models: the API
-builds one to store, the worker reads one back. These models check types and completeness, not the submission's
-limits, so a job stored under older limits still runs.
+sizes, the evaluation limit, the method's stored-only settings (GSA's sampler), the strain limit. Both sides go
+through these models: the API builds one to store, the worker reads one back. These models check types and
+completeness, not the submission's limits, so a job stored under older limits still runs. The optimizer's model is
+its method's, derived from the registry (`demcal.optimizers`): the common settings and the method's own.
 
 Every field is required. Migration 0009 wrote, into the jobs stored before a field existed, the value that
 reproduces how they ran, so that an interrupted job resumes after an upgrade with the same proposals.
@@ -12,7 +13,12 @@ reproduces how they ran, so that an interrupted job resumes after an upgrade wit
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, WrapValidator, create_model
+
+from demcal.optimizer import MethodSettings
+from demcal.optimizers import OPTIMIZERS, optimizer_method
 
 
 class StoredModel(BaseModel):
@@ -50,21 +56,58 @@ class StoredObjective(StoredModel):
 
 
 class StoredOptimizer(StoredModel):
+    """The settings every method shares; each method's stored model adds its own (`STORED_OPTIMIZERS`)."""
+
     method: str
-    visiting_distribution: str
-    """GSA's visit sampler: `tsallis` (scipy's) since it was introduced, `student_t_legacy` before."""
-    visiting_q: float
-    acceptance_q: float
-    initial_temperature: float
-    max_chains: int
     seed: int
     target_r2: float
     max_evaluations: int
-    """Per run: the request's, or 2·D·max_chains + 1."""
+    """Per run: the request's, or the method's default (GSA: 2·D·max_chains + 1)."""
     independent_runs: int
     random_starts: bool
     stop_within_noise_chains: int | None
     early_stopping: bool
+
+    def method_settings(self) -> MethodSettings:
+        """The method's own settings as stored, unchecked against today's limits (they held when it was stored)."""
+        settings = optimizer_method(self.method).settings
+        return settings.model_construct(**{name: getattr(self, name) for name in settings.stored_fields()})
+
+
+def _stored_model(name: str) -> type[StoredOptimizer]:
+    settings = OPTIMIZERS[name].settings
+    # The type of each of the method's stored settings, required, without the limits a request is held to.
+    fields: dict[str, Any] = {"method": (Literal[name], ...)}
+    fields.update({field: (settings.model_fields[field].annotation, ...) for field in settings.stored_fields()})
+    return create_model(f"Stored{name.upper()}Optimizer", __base__=StoredOptimizer, **fields)
+
+
+STORED_OPTIMIZERS: dict[str, type[StoredOptimizer]] = {name: _stored_model(name) for name in OPTIMIZERS}
+
+LEGACY_GSA_FIELDS = ("visiting_distribution", "visiting_q", "acceptance_q", "initial_temperature", "max_chains")
+"""Before each method owned its settings, every job stored GSA's, whatever its method: a job of another method
+that holds them ran without them, and they are dropped when it is read."""
+
+
+def _validate_stored_optimizer(value: Any, _handler: Any) -> StoredOptimizer:
+    if isinstance(value, StoredOptimizer):
+        return value
+    name = value.get("method") if isinstance(value, dict) else None
+    if not isinstance(name, str):
+        return StoredOptimizer.model_validate(value)  # says what is missing or wrong
+    if name not in STORED_OPTIMIZERS:
+        raise ValueError(f"a job of the optimizer method {name!r}, which this version does not know "
+                         f"(known: {', '.join(OPTIMIZERS)})")
+    if name != "gsa":
+        value = {key: item for key, item in value.items() if key not in LEGACY_GSA_FIELDS}
+    return STORED_OPTIMIZERS[name].model_validate(value)
+
+
+if TYPE_CHECKING:
+    AnyStoredOptimizer = StoredOptimizer
+else:
+    AnyStoredOptimizer = Annotated[Union[tuple(STORED_OPTIMIZERS.values())], WrapValidator(_validate_stored_optimizer)]
+    """A stored request's `optimizer`: the model of the method it names."""
 
 
 class StoredUncertainty(StoredModel):
@@ -106,7 +149,7 @@ class StoredCalibrationRequest(StoredModel):
     brazilian_tests: list[StoredBrazilianTest]
     parameters: dict[str, StoredBounds]
     fixed: dict[str, float]
-    optimizer: StoredOptimizer
+    optimizer: AnyStoredOptimizer
     objective: StoredObjective
     uncertainty: StoredUncertainty
     sample: StoredSample

@@ -25,6 +25,10 @@ def analytic_tensile_strength(microparameters, replicate=0):
 
 
 class FakeSimulator:
+    """A `demcal.calibration.Simulator` of analytic curves, run in the caller's thread."""
+
+    max_parallel_simulations = 1
+
     def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100):
         self.calls = []
         self.pressures = []
@@ -32,6 +36,8 @@ class FakeSimulator:
         self.fail_when = fail_when
         self.bonds_intact = bonds_intact
         self.streamed_to_the_end = 0
+        self.terminations = 0
+        """How often `terminate_all` was called (it has no process to kill)."""
 
     def __call__(self, microparameters, pressures, replicates=1, brazilian=False, stop_early=None):
         self.calls.append(dict(microparameters))
@@ -59,6 +65,9 @@ class FakeSimulator:
                 return partial
         self.streamed_to_the_end += 1
         return outcomes
+
+    def terminate_all(self):
+        self.terminations += 1
 
 
 def _first_points(curves, count):

@@ -13,10 +13,8 @@ import os
 import signal
 import socket
 import sys
-from typing import TYPE_CHECKING
 
 from demcal.calibration import SimulatorUnavailable
-from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from demcal.storage.database import (
     SchemaOutdated,
@@ -25,11 +23,8 @@ from demcal.storage.database import (
     engine_from_settings,
 )
 from demcal.storage.queue import claim_next
+from demcal.worker.executors import open_executors
 from demcal.worker.runner import WorkerShutdown, run_job
-from demcal.worker.simulator import YadeSimulator
-
-if TYPE_CHECKING:
-    from demcal.worker.dask_simulator import DaskSimulator
 
 log = logging.getLogger("demcal.worker")
 
@@ -48,28 +43,11 @@ def main(argv: list[str] | None = None) -> None:
     sessions = create_session_factory(engine)
     worker_id = f"{socket.gethostname()}:{os.getpid()}"
     shutdown = WorkerShutdown()
-    dask_client = None
-    if settings.dask_scheduler:
-        from demcal.worker.dask_simulator import connect  # distributed is needed only with a scheduler
-
-        try:
-            dask_client = connect(settings.dask_scheduler)
-        except SimulatorUnavailable as error:
-            sys.exit(f"demcal-worker: {error}")
-        log.info("executor: Dask scheduler %s (%d workers)", settings.dask_scheduler,
-                 len(dask_client.scheduler_info()["workers"]))
-    else:
-        log.info("executor: local Yade processes, %d at once", settings.max_parallel_simulations)
-
-    def make_simulator(sample: SampleGeometry, loading: LoadingProtocol) -> YadeSimulator | DaskSimulator:
-        simulator: YadeSimulator | DaskSimulator
-        if dask_client is not None:
-            from demcal.worker.dask_simulator import DaskSimulator
-
-            simulator = DaskSimulator(sample, loading, settings.dask_scheduler or "", client=dask_client)
-        else:
-            simulator = YadeSimulator.from_settings(sample, settings, loading)
-        return simulator
+    try:
+        executors = open_executors(settings)
+    except (ValueError, SimulatorUnavailable) as error:
+        sys.exit(f"demcal-worker: {error}")
+    log.info("executor: %s", executors.description)
 
     def on_signal(signum, _frame) -> None:
         log.info("%s: stopping", signal.Signals(signum).name)
@@ -86,10 +64,9 @@ def main(argv: list[str] | None = None) -> None:
             shutdown.wait(settings.poll_interval_s)
             continue
         log.info("claimed calibration %s", calibration_id)
-        run_job(sessions, calibration_id, worker_id, make_simulator, settings.lease_s, shutdown)
+        run_job(sessions, calibration_id, worker_id, executors.make_simulator, settings.lease_s, shutdown)
     engine.dispose()
-    if dask_client is not None:
-        dask_client.close()
+    executors.close()
 
 
 if __name__ == "__main__":

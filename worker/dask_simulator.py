@@ -34,7 +34,8 @@ from typing import Mapping, Sequence
 
 from distributed import Client, Event, get_client, get_worker
 
-from demcal.calibration import SimulationOutcome, SimulatorUnavailable, StopEarly, simulation_runs
+from demcal.calibration import SimulationOutcome, SimulatorUnavailable, simulation_runs
+from demcal.executor import StopEarly
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from demcal.worker.simulator import YadeSimulator
@@ -73,7 +74,7 @@ def simulate_on_dask_worker(microparameters: dict[str, float], confining_pressur
 
 
 class DaskSimulator:
-    """A `demcal.calibration.Simulator` whose runs are tasks of a Dask cluster."""
+    """A `demcal.executor.Simulator` whose runs are tasks of a Dask cluster."""
 
     def __init__(self, sample: SampleGeometry, protocol: LoadingProtocol, scheduler_address: str,
                  brazilian_protocol: BrazilianProtocol = BrazilianProtocol(), client: Client | None = None):
@@ -103,6 +104,16 @@ class DaskSimulator:
         finally:
             with self._lock:
                 self._stop_events.discard(stop_event)
+
+    @property
+    def max_parallel_simulations(self) -> int:
+        """The cluster's worker threads now, asked of the scheduler (a task runs one simulation per thread); 1
+        before any worker joins, when the tasks wait for one."""
+        try:
+            threads = sum(self.client.nthreads().values())
+        except (OSError, TimeoutError) as error:
+            raise SimulatorUnavailable(f"Dask scheduler {self.scheduler_address} lost: {error}") from error
+        return max(1, threads)
 
     def terminate_all(self) -> None:
         """Kill every simulation in flight (worker shutdown)."""

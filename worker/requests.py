@@ -71,18 +71,9 @@ def job_from_request(stored: dict) -> CalibrationJob:
         stop_within_noise_chains=optimizer.stop_within_noise_chains,
         local_evaluations=request.uncertainty.local_evaluations,
     )
-    settings = OptimizerSettings(
-        method=optimizer.method,
-        visiting_distribution=optimizer.visiting_distribution,
-        visiting_q=optimizer.visiting_q,
-        acceptance_q=optimizer.acceptance_q,
-        initial_temperature=optimizer.initial_temperature,
-        max_chains=optimizer.max_chains,
-        seed=optimizer.seed,
-        target_r2=optimizer.target_r2,
-        max_evaluations=optimizer.max_evaluations,
-        early_stopping=optimizer.early_stopping,
-    )
+    settings = OptimizerSettings(method=optimizer.method, seed=optimizer.seed, target_r2=optimizer.target_r2,
+                                 max_evaluations=optimizer.max_evaluations, early_stopping=optimizer.early_stopping,
+                                 method_settings=optimizer.method_settings())
     return CalibrationJob(problem, settings, sample_from_request(request), optimizer.independent_runs,
                           optimizer.random_starts, request.uncertainty.model_dump(), loading_from_request(request))
 

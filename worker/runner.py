@@ -28,13 +28,13 @@ from demcal.calibration import (
     WITHIN_NOISE,
     EvaluationRecord,
     ReplayDiverged,
-    Simulator,
     SimulatorUnavailable,
     StoredEvaluation,
     bond_warnings,
     calibrate,
 )
 from demcal.curves import LabTest
+from demcal.executor import Simulator
 from demcal.optimizer import Acceptance
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
@@ -42,6 +42,7 @@ from demcal.storage import queue
 from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
 from demcal.uncertainty import EvaluatedPoint, Uncertainty, estimate_uncertainty
+from demcal.worker.executors import MakeSimulator
 from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
 
 log = logging.getLogger("demcal.worker")
@@ -61,8 +62,6 @@ _SUCCESS_REASONS = {
 
 CANCEL_POLL_S = 2.0
 """How often a running job looks for a cancel request, to kill its simulations in flight."""
-
-MakeSimulator = Callable[[SampleGeometry, LoadingProtocol], Simulator]
 
 
 class WorkerShutdown(threading.Event):
@@ -115,9 +114,7 @@ class JobContext:
     def kill_simulations(self) -> None:
         """Kill the job's simulations in flight (a cancel request, or the worker's shutdown)."""
         for simulator in self._simulators:
-            terminate_all = getattr(simulator, "terminate_all", None)
-            if terminate_all is not None:
-                terminate_all()
+            simulator.terminate_all()
 
     def should_stop(self) -> str | None:
         if self.shutdown.is_set():

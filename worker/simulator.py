@@ -16,8 +16,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from demcal.calibration import SimulationOutcome, StopEarly, simulation_runs
+from demcal.calibration import SimulationOutcome, simulation_runs
 from demcal.curves import BrazilianTest, TriaxialCurves
+from demcal.executor import StopEarly
 from demcal.parameters import to_simulator_microparameters
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import Settings
@@ -100,7 +101,7 @@ def _exit_description(returncode: int) -> str:
 
 
 class YadeSimulator:
-    """A `demcal.calibration.Simulator` running real Yade, with no listening socket.
+    """A `demcal.executor.Simulator` running real Yade, with no listening socket.
 
     Each test runs `yade_scripts/triaxial.py` (or `brazilian.py`) in Debian's
     Python, which imports Yade as a module (the `yade` launcher would open two
@@ -132,7 +133,8 @@ class YadeSimulator:
         self.timeout_s = timeout_s
         self.script = script
         self.niceness = niceness
-        # Shared by every caller: concurrent runs of a calibration stay within the budget.
+        self.max_parallel_simulations = max_parallel
+        """Yade processes at once, whatever the callers: concurrent runs of a calibration share the budget."""
         self._slots = threading.BoundedSemaphore(max_parallel)
         self._running: set[subprocess.Popen] = set()
         self._terminated = False

@@ -111,6 +111,11 @@ async function listView() {
 async function newView() {
   const view = show("tpl-new");
   const meta = await fetch("/parameters").then(r => r.json());
+  // The methods the API knows (its registry), the default first as the page lists it.
+  const methods = view.querySelector("select[name=method]");
+  for (const [name, method] of Object.entries(meta.optimizer_methods))
+    if (![...methods.options].some(o => o.value === name)) methods.add(new Option(name.toUpperCase(), name));
+  for (const option of methods.options) option.title = meta.optimizer_methods[option.value]?.summary || "";
   const table = view.querySelector("#parameters tbody");
   for (const p of meta.parameters) {
     const row = table.insertRow();
@@ -162,7 +167,10 @@ async function newView() {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
       else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);
     }
-    for (const name of ["visiting_q", "acceptance_q", "initial_temperature", "max_chains", "target_r2", "max_evaluations", "seed", "independent_runs", "stop_within_noise_chains"])
+    // The common settings, and those of the chosen method only (GET /parameters lists each method's): the API
+    // refuses another method's settings.
+    const own = Object.keys(meta.optimizer_methods[job.optimizer.method]?.settings || {});
+    for (const name of ["target_r2", "max_evaluations", "seed", "independent_runs", "stop_within_noise_chains", ...own])
       if (number(name) !== undefined) job.optimizer[name] = number(name);
     if (form.get("name")) job.name = form.get("name");
     const body = new FormData();

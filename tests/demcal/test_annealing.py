@@ -4,6 +4,7 @@ from scipy.optimize._dual_annealing import EnergyState, StrategyChain, VisitingD
 from scipy.stats import ks_2samp
 
 from demcal.annealing import (
+    AnnealingSettings,
     GeneralizedSimulatedAnnealing,
     TsallisVisiting,
     acceptance_probability,
@@ -43,7 +44,7 @@ def test_same_seed_same_search_and_every_visit_within_bounds():
 def test_chains_have_2d_steps_and_temperature_follows_the_schedule():
     proposals = []
     anneal(lambda p: proposals.append(p) or sphere(p), BOUNDS,
-           OptimizerSettings(max_chains=3, target_r2=0.0, initial_temperature=10.0))
+           OptimizerSettings(target_r2=0.0, method_settings=AnnealingSettings(max_chains=3, initial_temperature=10.0)))
     assert [p.fields["chain"] for p in proposals] == [0] + [1] * 4 + [2] * 4 + [3] * 4
     qv = 2.2
     expected_t2 = 10.0 * (2 ** (qv - 1) - 1) / (3 ** (qv - 1) - 1)
@@ -136,8 +137,8 @@ def test_the_acceptance_rule_is_scipys():
 
 
 def test_a_restart_resets_the_schedule_as_scipy_does():
-    settings = OptimizerSettings(max_chains=12, target_r2=-1.0, restart_temperature_ratio=0.3,
-                                 initial_temperature=10.0, seed=5, max_evaluations=10_000)
+    settings = OptimizerSettings(target_r2=-1.0, seed=5, max_evaluations=10_000, method_settings=AnnealingSettings(
+        max_chains=12, restart_temperature_ratio=0.3, initial_temperature=10.0))
     proposals = []
     anneal(lambda p: proposals.append(p) or sphere(p), BOUNDS, settings)
     temperatures = {}
@@ -172,7 +173,8 @@ def test_the_whole_search_matches_scipys_dual_annealing_in_distribution():
     ours, theirs = [], []
     for seed in range(40):
         ours.append(anneal(lambda p: bumpy(p.x), BOUNDS, OptimizerSettings(
-            seed=seed, max_evaluations=200, target_r2=-1.0, visiting_q=2.62, initial_temperature=5230.0)
+            seed=seed, max_evaluations=200, target_r2=-1.0,
+            method_settings=AnnealingSettings(visiting_q=2.62, initial_temperature=5230.0))
         ).best_r2)
         theirs.append(dual_annealing(bumpy, BOUNDS, maxfun=200, no_local_search=True, rng=1000 + seed).fun)
     assert ks_2samp(ours, theirs).pvalue > 1e-3

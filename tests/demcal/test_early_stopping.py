@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demcal.annealing import GeneralizedSimulatedAnnealing, acceptance_probability
+from demcal.annealing import AnnealingSettings, GeneralizedSimulatedAnnealing, acceptance_probability
 from demcal.calibration import CalibrationProblem, SimulationOutcome, StoredEvaluation, calibrate
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
 from demcal.early_stopping import r2_curve_lower_bound, r2_lower_bound, score_lower_bound
@@ -131,8 +131,8 @@ def test_gsas_rejection_bound_is_a_tight_value_it_certainly_rejects():
 
 
 def settings(early_stopping, seed=7, evaluations=120):
-    return OptimizerSettings(seed=seed, max_evaluations=evaluations, target_r2=0.0,
-                             initial_temperature=1.0, early_stopping=early_stopping)
+    return OptimizerSettings(seed=seed, max_evaluations=evaluations, target_r2=0.0, early_stopping=early_stopping,
+                             method_settings=AnnealingSettings(initial_temperature=1.0))
 
 
 @pytest.mark.parametrize("seed", [7, 8, 9])

@@ -51,7 +51,7 @@ INVALID = [
     ("unknown parameter", ("parameters", "young"), {"lower": 1, "upper": 2}, "unknown parameter 'young'"),
     ("negative sigma3", ("tests", 0, "confining_pressure_mpa"), -1.0, "greater than or equal to 0"),
     ("no replicate", ("sample", "replicates"), 0, "greater than or equal to 1"),
-    ("unknown optimizer", ("optimizer", "method"), "random", "'gsa' or 'tpe'"),
+    ("unknown optimizer", ("optimizer", "method"), "random", "unknown optimizer method 'random'; known: gsa, tpe"),
     ("unknown interval method", ("uncertainty",), {"method": "bootstrap"},
      "'indistinguishable set' or 'noise likelihood'"),
     ("too many replicates", ("sample", "replicates"), 17, "less than or equal to 16"),

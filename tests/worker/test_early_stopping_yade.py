@@ -8,6 +8,7 @@ import threading
 import numpy as np
 import pytest
 
+from demcal.annealing import AnnealingSettings
 from demcal.calibration import CalibrationProblem, calibrate
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.early_stopping import score_lower_bound
@@ -82,8 +83,8 @@ def test_a_calibration_with_early_stopping_has_the_same_search_and_simulates_les
     def calibration(early_stopping):
         records, accepted = [], []
         # A cool start (T0 = 0.05) puts the certain rejections within a few evaluations.
-        settings = OptimizerSettings(seed=11, max_evaluations=10, target_r2=0.0, initial_temperature=0.05,
-                                     early_stopping=early_stopping)
+        settings = OptimizerSettings(seed=11, max_evaluations=10, target_r2=0.0, early_stopping=early_stopping,
+                                     method_settings=AnnealingSettings(initial_temperature=0.05))
         result = calibrate(problem, YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work",
                                                   packing_cache_dir=packing_cache, max_parallel=1),
                            settings, records.append, accepted.append)

@@ -90,6 +90,8 @@ def test_cancel_while_running_stops_after_the_current_evaluation(client, session
 class SimulatorThatRunsUntilKilled:
     """Each call blocks as a long Yade run would, until `terminate_all` kills it."""
 
+    max_parallel_simulations = 1
+
     def __init__(self):
         self.started, self.killed = threading.Event(), threading.Event()
 
