@@ -1,9 +1,12 @@
 """The command line against the API (in-process transport), from CSV files to downloaded results."""
 
+from dataclasses import replace
+
 import httpx
 import pytest
 
 from demcal.cli.__main__ import main
+from demcal.optimizers import OPTIMIZERS
 from demcal.worker.synthetic import write_curves_csv
 from tests.fakes import FakeSimulator
 from tests.worker.test_runner import run_next
@@ -73,3 +76,15 @@ def test_synthetic_curves_written_as_csv_read_back_as_the_api_reads_lab_files(tm
     test = valid_request["tests"][1]
     write_curves_csv(tmp_path / "lab_5MPa.csv", test)
     assert read_curves_csv(tmp_path / "lab_5MPa.csv", 5.0) == test
+
+
+def test_the_methods_offered_are_the_registrys(monkeypatch, capsys):
+    # A method registered in demcal.optimizers is a choice, with its summary in the help; the CLI lists none itself.
+    monkeypatch.setitem(OPTIMIZERS, "random", replace(OPTIMIZERS["tpe"], summary="uniform draws"))
+    monkeypatch.setenv("COLUMNS", "400")  # the help on one line
+    with pytest.raises(SystemExit):
+        main(["submit", "lab.csv", "--free", "em:1:2", "--method", "bogus"])
+    assert "invalid choice: 'bogus' (choose from 'gsa', 'tpe', 'random')" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["submit", "--help"])
+    assert "random: uniform draws" in capsys.readouterr().out

@@ -252,3 +252,62 @@ def test_the_strain_limit_follows_the_longest_lab_curve(client, valid_request):
 def test_a_plain_submission_has_no_warning(client, valid_request):
     created = client.post("/calibrations", json=valid_request).json()
     assert client.get(created["url"]).json()["warnings"] == []
+
+
+# The optimizer object derives from the registry (demcal.optimizers): each method, its own settings.
+OPTIMIZER_REFUSALS = [
+    ("unknown method", {"method": "bayes"}, "unknown optimizer method 'bayes'; known: gsa, tpe"),
+    ("GSA's setting with TPE", {"method": "tpe", "initial_temperature": 5},
+     "initial_temperature is a setting of gsa, not of tpe"),
+    ("two of GSA's settings with TPE", {"method": "tpe", "visiting_q": 2.5, "max_chains": 3},
+     "visiting_q is a setting of gsa, not of tpe; max_chains is a setting of gsa, not of tpe"),
+    ("a stored-only setting", {"visiting_distribution": "student_t_legacy"}, "Extra inputs are not permitted"),
+    ("no method's setting", {"method": "tpe", "temperature": 5}, "Extra inputs are not permitted"),
+    ("a method that is not a string", {"method": ["gsa"]}, "method must be one of: gsa, tpe"),
+]
+
+
+@pytest.mark.parametrize("case, optimizer, message", OPTIMIZER_REFUSALS, ids=[c[0] for c in OPTIMIZER_REFUSALS])
+def test_an_optimizer_object_is_refused_by_name_and_queues_nothing(client, valid_request, sessions, case, optimizer,
+                                                                     message):
+    response = client.post("/calibrations", json={**valid_request, "optimizer": optimizer})
+    assert response.status_code == 422, response.text
+    details = response.json()["detail"]
+    assert any(message in d["msg"] for d in details), details
+    assert all(d["loc"][:2] == ["body", "optimizer"] for d in details), details
+    assert queued_count(sessions) == 0
+
+
+def test_a_limit_of_a_methods_own_setting_is_reported_at_its_field(client, valid_request):
+    response = client.post("/calibrations", json={**valid_request, "optimizer": {"visiting_q": 3.5}})
+    assert response.status_code == 422
+    assert response.json()["detail"][0]["loc"] == ["body", "optimizer", "visiting_q"]
+
+
+@pytest.mark.parametrize("optimizer, method, max_evaluations", [
+    ({"method": "gsa", "max_evaluations": 3, "initial_temperature": 5}, "gsa", 3),  # as clients send it today
+    ({"max_chains": 7}, "gsa", 2 * 2 * 7 + 1),  # no method: GSA; its default limit follows its chains
+    ({"method": "tpe"}, "tpe", 2 * 2 * 120 + 1),  # TPE's default: the thesis's GSA budget
+])
+def test_each_method_is_queued_with_its_own_settings_and_defaults(client, valid_request, optimizer, method,
+                                                                  max_evaluations):
+    response = client.post("/calibrations", json={**valid_request, "optimizer": optimizer})
+    assert response.status_code == 202, response.text
+    stored = client.get(f"{response.headers['location']}/export").json()["request"]["optimizer"]
+    assert (stored["method"], stored["max_evaluations"]) == (method, max_evaluations)
+    if method == "gsa":
+        assert (stored["visiting_q"], stored["visiting_distribution"]) == (2.2, "tsallis")
+        assert stored["initial_temperature"] == optimizer.get("initial_temperature", 10.0)
+    else:
+        assert "visiting_q" not in stored and "initial_temperature" not in stored
+
+
+def test_the_api_lists_each_methods_own_settings_and_the_schema_each_methods_model(client):
+    methods = client.get("/parameters").json()["optimizer_methods"]
+    assert methods["gsa"]["settings"] == {"visiting_q": 2.2, "acceptance_q": -5.0, "initial_temperature": 10.0,
+                                          "max_chains": 120}
+    assert methods["tpe"]["settings"] == {}
+    schemas = client.get("/openapi.json").json()["components"]["schemas"]
+    gsa = schemas["GSAOptimizerIn"]["properties"]
+    assert gsa["visiting_q"]["exclusiveMaximum"] == 3.0 and gsa["visiting_q"]["description"].startswith("qv")
+    assert "visiting_q" not in schemas["TPEOptimizerIn"]["properties"]
