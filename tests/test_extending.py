@@ -6,7 +6,6 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -21,41 +20,9 @@ from tests.fakes import FakeSimulator
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# The recipe's module, as docs/extending.md gives it.
-RANDOM_SEARCH = '''
-from typing import Generator, Sequence
-
-import numpy as np
-from pydantic import Field
-
-from demcal.optimizer import MethodSettings, OptimizerSettings, SequentialOptimizer
-
-
-class RandomSearchSettings(MethodSettings):
-    """Uniform draws around the start."""
-
-    spread: float = Field(1.0, gt=0.0, le=1.0)
-    """The share of each bound's width the draws span, centred on the start"""
-
-
-class RandomSearch(SequentialOptimizer):
-    """The start, then uniform draws around it; each new best is its accepted point."""
-
-    def __init__(self, bounds: Sequence[tuple[float, float]], settings: OptimizerSettings,
-                 start: Sequence[float] | None = None):
-        self.own = settings.own(RandomSearchSettings)
-        self.rng = np.random.default_rng(settings.seed)
-        self.start = start
-        super().__init__(bounds, settings)
-
-    def _search(self) -> Generator[tuple[np.ndarray, dict], float, None]:
-        centre = (self.lower + self.upper) / 2 if self.start is None else np.asarray(self.start, dtype=float)
-        half = self.own.spread * (self.upper - self.lower) / 2
-        value = yield centre, {}
-        while True:
-            self._accepted = value <= self.best_r2
-            value = yield np.clip(centre + self.rng.uniform(-half, half), self.lower, self.upper), {}
-'''
+# The recipe's module, read from docs/extending.md: the first Python block of its optimizer section.
+RECIPES = (ROOT / "docs" / "extending.md").read_text()
+RANDOM_SEARCH = RECIPES.split("## A new optimizer")[1].split("```python\n")[1].split("```")[0]
 
 # What a process does with the module and its registry entry, before the API's and the storage's models are built.
 CHECKS = '''
@@ -97,7 +64,7 @@ print(json.dumps(out))
 
 
 def test_a_new_optimizer_is_one_module_and_one_registry_entry(tmp_path):
-    (tmp_path / "random_search.py").write_text(textwrap.dedent(RANDOM_SEARCH))
+    (tmp_path / "random_search.py").write_text(RANDOM_SEARCH)
     environment = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)]),
                    "DEMCAL_API_KEY": "unused", "COLUMNS": "400"}
     result = subprocess.run([sys.executable, "-c", CHECKS], capture_output=True, text=True, cwd=tmp_path,
