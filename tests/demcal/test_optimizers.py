@@ -2,11 +2,13 @@
 
 import pytest
 
+from demcal.annealing import AnnealingSettings
 from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
 from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS, create_optimizer
 from demcal.parameters import complete_microparameters
 from demcal.statuses import EvaluationStatus
+from demcal.tpe import TpeSettings
 from tests.fakes import FakeSimulator, lab_tests
 
 TRUTH = complete_microparameters({})
@@ -93,3 +95,38 @@ def test_an_optimizer_must_be_told_the_point_it_asked():
     optimizer.tell(proposal, 1.0, EvaluationStatus.FAILED)
     with pytest.raises(RuntimeError, match="not the one asked"):
         optimizer.tell(proposal, 1.0)
+
+
+@pytest.mark.parametrize("method", sorted(OPTIMIZERS))
+def test_each_method_has_defaults_and_documents_its_own_settings(method):
+    settings = OPTIMIZERS[method].settings
+    defaults = settings()  # every field has a default
+    assert create_optimizer(OptimizerSettings(method=method, method_settings=defaults), list(BOUNDS.values())).ask()
+    for name, field in settings.model_fields.items():
+        assert field.description, f"{method}'s {name} has no docstring"
+    assert set(settings.requested_fields()) <= set(settings.stored_fields()) <= set(settings.model_fields)
+
+
+def test_each_method_has_its_own_default_evaluation_limit():
+    assert AnnealingSettings(max_chains=7).default_max_evaluations(3) == 2 * 3 * 7 + 1
+    assert TpeSettings().default_max_evaluations(3) == 2 * 3 * 120 + 1  # the thesis's GSA budget
+
+
+def test_a_method_refuses_another_methods_settings():
+    with pytest.raises(TypeError, match="optimizer 'tpe' takes TpeSettings, not AnnealingSettings"):
+        create_optimizer(OptimizerSettings(method="tpe", method_settings=AnnealingSettings()), list(BOUNDS.values()))
+
+
+def test_a_method_runs_with_its_own_settings():
+    # GSA's own max_chains, not a shared field, ends its search: 2·D evaluations per chain after the start.
+    settings = OptimizerSettings(max_evaluations=10_000, target_r2=-1.0,
+                                 method_settings=AnnealingSettings(max_chains=2))
+    result = calibrate(problem(), FakeSimulator(), settings)
+    assert (result.stop_reason, result.evaluations) == ("max_chains", 2 * 2 * len(BOUNDS) + 1)
+
+
+def test_own_settings_are_checked_where_they_are_made():
+    with pytest.raises(ValueError, match="less than 3"):
+        AnnealingSettings(visiting_q=3.5)
+    with pytest.raises(ValueError, match="Extra inputs"):
+        TpeSettings(initial_temperature=5.0)
