@@ -33,6 +33,7 @@ class TpeSettings(MethodSettings):
     that the two methods compare at equal cost. A setting added here is requested and stored; the jobs stored before
     it need a migration that writes the value they ran with (storage/stored_requests.py)."""
 
+
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 

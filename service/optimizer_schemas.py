@@ -89,19 +89,18 @@ def _validate_optimizer(value: Any, _handler: Any) -> OptimizerIn:
     method's. Errors inside the method's model keep their plain location (`optimizer.visiting_q`)."""
     if isinstance(value, OptimizerIn):
         return value
-    name = value.get("method", DEFAULT_METHOD) if isinstance(value, dict) else DEFAULT_METHOD
+    if not isinstance(value, dict):  # the default method's model says what is expected
+        return REQUEST_MODELS[DEFAULT_METHOD].model_validate(value)
+    name = value.get("method", DEFAULT_METHOD)
     if not isinstance(name, str):
         raise ValueError(f"method must be one of: {', '.join(OPTIMIZERS)}")
     method = optimizer_method(name)
     own = set(OptimizerIn.model_fields) | set(method.settings.requested_fields())
-    foreign = {field: methods_with_setting(field) for field in value if field not in own} \
-        if isinstance(value, dict) else {}
     problems = [f"{field} is a setting of {' and '.join(others)}, not of {name}"
-                for field, others in foreign.items() if others]
+                for field in value if field not in own and (others := methods_with_setting(field))]
     if problems:
         raise ValueError(f"{'; '.join(problems)} (the settings of {name} beyond the common ones: "
                          f"{', '.join(method.settings.requested_fields()) or 'none'})")
-    # not an object: the default method's model says what is expected
     return REQUEST_MODELS[name].model_validate(value)
 
 
