@@ -119,3 +119,15 @@ def test_a_registered_executor_runs_the_workers_jobs(client, sessions, valid_req
     assert client.get(location).json()["status"] == "succeeded"
     assert len(simulator.calls) == 3 and closed == [1]
 
+
+
+def test_the_dask_executor_runs_as_many_at_once_as_the_cluster_has_threads(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=3, processes=False, dashboard_address=None,
+                                  scheduler_port=0) as cluster:
+        dask = open_executors(Settings(dask_scheduler=cluster.scheduler_address, work_dir=tmp_path / "work"))
+        try:
+            assert dask.description == f"Dask scheduler {cluster.scheduler_address} (2 workers)"
+            assert dask.make_simulator(SAMPLE_PRESETS["tiny"], LoadingProtocol()).max_parallel_simulations == 6
+        finally:
+            dask.close()
