@@ -4,7 +4,9 @@ In the style of Optuna's ask-and-tell interface. The loop (`demcal.calibration`)
 knows a search method only through `Optimizer`; GSA (`demcal.annealing`) and
 TPE (`demcal.tpe`) implement it. Both are deterministic for a seed, so an
 interrupted calibration rebuilds its optimizer by replay: told the stored
-values in order, it asks the same points again.
+values in order, it asks the same points again. `OptimizerSettings` holds what
+every method shares and the method's own settings (a `MethodSettings` of the
+type `demcal.optimizers` registers with it).
 """
 
 from __future__ import annotations

@@ -92,8 +92,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         database, error = database_health(app.state.sessions.kw["bind"])
         # What DEMCAL_EXECUTOR and DEMCAL_DASK_SCHEDULER say where the API runs (the API never connects to it).
         kind = settings.executor_kind()
-        executor = ({"kind": kind, "scheduler": settings.dask_scheduler} if kind == "dask" else
-                    {"kind": kind, "max_parallel_simulations": settings.max_parallel_simulations})
+        executor: dict = {"kind": kind}
+        if kind == "dask":
+            executor["scheduler"] = settings.dask_scheduler
+        elif kind == "local":
+            executor["max_parallel_simulations"] = settings.max_parallel_simulations
         if error is not None:
             response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
             return {"status": "database unreachable", "database": database, "error": error, "executor": executor}
