@@ -28,7 +28,7 @@ from pathlib import Path
 
 import httpx
 
-from demcal.optimizers import OPTIMIZERS
+from demcal.optimizers import DEFAULT_METHOD, OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS
 from demcal.statuses import FINISHED_JOB_STATUSES
 
@@ -180,10 +180,9 @@ def main(argv: list[str] | None = None) -> None:
     submit.add_argument("--seed", type=int)
     submit.add_argument("--local-evaluations", type=int, default=0,
                         help="after the search, evaluate this many points around its best, for the intervals")
-    submit.add_argument("--method", choices=sorted(OPTIMIZERS), default="gsa",
-                        help="the optimizer: gsa (the thesis's), tpe (Optuna's) or bayesian (rounds of --batch-size "
-                             "points from a surrogate's posterior)")
-    submit.add_argument("--batch-size", type=int, help="bayesian: points per round (default: the executor's)")
+    submit.add_argument("--method", choices=list(OPTIMIZERS), default=DEFAULT_METHOD,
+                        help="the optimizer: " + "; ".join(f"{name}: {method.summary}"
+                                                           for name, method in OPTIMIZERS.items()))
     submit.add_argument("--brazilian", type=float, action="append", default=[], metavar="MPA",
                         help="a Brazilian test's tensile strength; repeat per specimen")
     submit.add_argument("--weight", type=test_weight, action="append", default=[], metavar="TYPE=WEIGHT",

@@ -20,13 +20,13 @@ Contract (`demcal.optimizer.Optimizer`, with rounds):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from pydantic import Field
 from scipy.stats import qmc
 
-from demcal.optimizer import Acceptance, OptimizerResult, OptimizerSettings, Proposal
+from demcal.optimizer import Acceptance, MethodSettings, OptimizerResult, OptimizerSettings, Proposal
 from demcal.posterior import Posterior, PosteriorDensity, PosteriorSettings, sample_posterior
 from demcal.statuses import EvaluationStatus
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation, scale_to_unit, unit_to_bounds
@@ -37,21 +37,35 @@ DEFAULT_BATCH_SIZE = 4
 """q where nothing sizes it (the worker sizes it by its executor: `demcal.worker.requests`)."""
 
 
-@dataclass(frozen=True)
-class BayesianSettings:
-    """What the batch Bayesian method reads of `OptimizerSettings` (its own fields there: batch_size,
-    initial_points, posterior_tolerance, stable_rounds)."""
+class BayesianSettings(MethodSettings):
+    """The batch Bayesian method's own settings."""
 
-    batch_size: int
-    initial_points: int
-    posterior_tolerance: float
-    stable_rounds: int
+    batch_size: int | None = Field(None, ge=1, le=256)
+    """q, the points of one round, simulated at once; default: what the executor runs at once (the local process
+    budget or the Dask cluster's threads) over the simulations per point, fixed at the job's first start"""
+    initial_points: int | None = Field(None, ge=1, le=1000)
+    """The space-filling design before the first surrogate; default 2·D + 2, rounded up to whole rounds"""
+    posterior_tolerance: float = Field(0.02, ge=0.0, le=1.0)
+    """The search ends once no parameter's 5th, 50th or 95th posterior percentile moves by more than this share of
+    its bounds for stable_rounds rounds in a row; 0 never ends for it"""
+    stable_rounds: int = Field(2, ge=1, le=100)
+    """Rounds in a row the posterior must stay within posterior_tolerance"""
 
-    @classmethod
-    def of(cls, settings: OptimizerSettings, dimensions: int) -> "BayesianSettings":
-        q = settings.batch_size or DEFAULT_BATCH_SIZE
-        initial = settings.initial_points or 2 * dimensions + 2
-        return cls(q, max(q, math.ceil(initial / q) * q), settings.posterior_tolerance, settings.stable_rounds)
+    def default_max_evaluations(self, dimensions: int) -> int:
+        """The design and 20 points per parameter after it (the posterior usually settles well before)."""
+        return (self.initial_points or 2 * dimensions + 2) + 20 * dimensions
+
+    def sized_for(self, parallel_simulations: int, simulations_per_point: int) -> "BayesianSettings":
+        if self.batch_size is not None:
+            return self
+        return self.model_copy(update={"batch_size": max(1, parallel_simulations // simulations_per_point)})
+
+    def round_size(self) -> int:
+        return self.batch_size or DEFAULT_BATCH_SIZE
+
+    def design_size(self, dimensions: int) -> int:
+        q = self.round_size()
+        return max(q, math.ceil((self.initial_points or 2 * dimensions + 2) / q) * q)
 
 
 class BatchBayesianCalibration:
@@ -66,10 +80,11 @@ class BatchBayesianCalibration:
         if any(low >= high for low, high in self.bounds):
             raise ValueError("every lower bound must be below its upper bound")
         self.settings = settings
-        self.own = BayesianSettings.of(settings, len(self.bounds))
+        self.own = settings.own(BayesianSettings)
+        self.batch_size = self.own.round_size()
         self.space = features
         design = qmc.Sobol(len(self.bounds), scramble=True, seed=np.random.default_rng([settings.seed, 3]))
-        self.design = unit_to_bounds(design.random(self.own.initial_points), self.bounds)
+        self.design = unit_to_bounds(design.random(self.own.design_size(len(self.bounds))), self.bounds)
         if start is not None:
             self.design[0] = np.asarray(start, dtype=float)
         self.observations: dict[int, Observation] = {}
@@ -140,7 +155,7 @@ class BatchBayesianCalibration:
     # -- the rounds ----------------------------------------------------------------------------------------------
     def _next_points(self) -> list[np.ndarray]:
         if self.evaluations < len(self.design):
-            return list(self.design[self.evaluations:self.evaluations + self.own.batch_size])
+            return list(self.design[self.evaluations:self.evaluations + self.batch_size])
         ordered = [self.observations[i] for i in sorted(self.observations)]
         surrogate = FeatureSurrogate(self.bounds, self.space, seed=self.settings.seed,
                                      warm_start=self.surrogate).fit(ordered)
@@ -149,12 +164,12 @@ class BatchBayesianCalibration:
         if posterior is None:  # nothing modelled yet (too many failures): more of a space-filling design
             extra = qmc.Sobol(len(self.bounds), scramble=True,
                               seed=np.random.default_rng([self.settings.seed, 5, self.rounds]))
-            return list(unit_to_bounds(extra.random(self.own.batch_size), self.bounds))
+            return list(unit_to_bounds(extra.random(self.batch_size), self.bounds))
         self.posterior = posterior
         if self._posterior_settled(posterior):
             self._stop_reason = POSTERIOR_CONVERGED
             return []
-        return select_batch(surrogate, posterior, self.own.batch_size)
+        return select_batch(surrogate, posterior, self.batch_size)
 
     def _posterior_settled(self, posterior: Posterior) -> bool:
         widths = np.array([high - low for low, high in self.bounds])

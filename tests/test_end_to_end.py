@@ -241,7 +241,7 @@ def run_batch_calibration(url: str, api_key: str, lab_test: dict, log: Path) -> 
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, log.read_text()[-3000:])
-        assert calibration["runs"][0]["batch_size"] == 2
+        assert calibration["runs"][0]["method_settings"]["batch_size"] == 2
         evaluations = client.get(f"{location}/evaluations").json()["items"]
     assert sorted(e["optimizer_fields"]["round"] for e in evaluations) == [0, 0, 1, 1]
     assert {"em_gpa": 38.9, "phi_b_deg": 31.4} in [e["parameters"] for e in evaluations]

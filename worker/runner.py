@@ -28,16 +28,16 @@ from demcal.calibration import (
     WITHIN_NOISE,
     EvaluationRecord,
     ReplayDiverged,
-    Simulator,
     SimulatorUnavailable,
     StoredEvaluation,
     bond_warnings,
     calibrate,
 )
 from demcal.curves import LabTest, TriaxialCurves
+from demcal.executor import Simulator
 from demcal.observations import observation, posterior_uncertainty
 from demcal.optimizer import Acceptance
-from demcal.optimizers import OPTIMIZERS
+from demcal.optimizers import optimizer_method
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
 from demcal.storage import queue
@@ -45,6 +45,7 @@ from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
 from demcal.surrogate import FeatureSpace
 from demcal.uncertainty import SURROGATE_POSTERIOR, EvaluatedPoint, Uncertainty, estimate_uncertainty
+from demcal.worker.executors import MakeSimulator
 from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
 
 log = logging.getLogger("demcal.worker")
@@ -64,8 +65,6 @@ _SUCCESS_REASONS = {
 
 CANCEL_POLL_S = 2.0
 """How often a running job looks for a cancel request, to kill its simulations in flight."""
-
-MakeSimulator = Callable[[SampleGeometry, LoadingProtocol], Simulator]
 
 
 class WorkerShutdown(threading.Event):
@@ -118,9 +117,7 @@ class JobContext:
     def kill_simulations(self) -> None:
         """Kill the job's simulations in flight (a cancel request, or the worker's shutdown)."""
         for simulator in self._simulators:
-            terminate_all = getattr(simulator, "terminate_all", None)
-            if terminate_all is not None:
-                terminate_all()
+            simulator.terminate_all()
 
     def should_stop(self) -> str | None:
         if self.shutdown.is_set():
@@ -190,20 +187,23 @@ def run_calibration(context: JobContext) -> Ending | str:
     job = job_from_request(context.stored.request)
     names = job.problem.names
     evaluations = context.stored.evaluations
-    models_features = getattr(OPTIMIZERS[job.settings.method], "models_features", False)
+    method = optimizer_method(job.settings.method)
+    models_features = getattr(method.optimizer, "models_features", False)
     curves = queue.evaluation_curves(context.sessions, context.job_id) if models_features and evaluations else []
     replays = {run: stored_evaluations(job, [e for e in evaluations if e.run == run], curves)
                for run in range(job.independent_runs)}
     simulator = context.make_simulator(job.sample, job.loading)
-    # The round size is fixed at the job's first start, from the executor of that moment: a resumed job replays
-    # the same rounds on whatever executor it meets.
-    batch_size = job.settings.batch_size or max(1, simulator_capacity(simulator) // job.simulations_per_point)
+    # A method that sizes itself by the executor (the bayesian round) is sized at the job's first start and the
+    # result recorded in its runs: a resumed job replays the same rounds on whatever executor it meets.
+    sized = job.settings.own(method.settings).sized_for(simulator.max_parallel_simulations,
+                                                        job.simulations_per_point)
     queue.start_runs(context.sessions, context.job_id, [
         {"run": run, "seed": job.run_settings(run).seed, "start": dict(zip(names, job.run_start(run), strict=True)),
-         **run_totals([e for e in evaluations if e.run == run]), "stop_reason": None, "batch_size": batch_size}
+         **run_totals([e for e in evaluations if e.run == run]), "stop_reason": None,
+         "method_settings": sized.model_dump(mode="json")}
         for run in range(job.independent_runs)
     ])
-    recorded = {r["run"]: r.get("batch_size") for r in context.stored.runs}
+    recorded = {r["run"]: r.get("method_settings") for r in context.stored.runs}
     if evaluations:
         log.info("calibration %s: resuming after %d stored evaluations", context.job_id, len(evaluations))
 
@@ -228,7 +228,8 @@ def run_calibration(context: JobContext) -> Ending | str:
                                            point.r2, dict(zip(names, point.x, strict=True)), point.fields)
 
         try:
-            settings = replace(job.run_settings(run), batch_size=recorded.get(run) or batch_size)
+            own = method.settings.model_validate(recorded[run]) if recorded.get(run) else sized
+            settings = replace(job.run_settings(run), method_settings=own)
             result = calibrate(job.problem, simulator, settings, on_evaluation, on_accept,
                                context.should_stop, replays[run], job.run_start(run))
             reason = result.stop_reason
@@ -287,11 +288,6 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
                                      problem.lab_noise, job.settings.seed)
     return estimate_uncertainty(points, problem.bounds, problem.replicates, problem.lab_noise,
                                 **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
-
-
-def simulator_capacity(simulator: Simulator) -> int:
-    """How many simulations the executor runs at once (1 where it does not say)."""
-    return int(getattr(simulator, "parallel_simulations", 1))
 
 
 def stored_evaluations(job: CalibrationJob, evaluations: list, curves: list[queue.StoredCurves]) \

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import qmc
 
-from demcal.bayes import POSTERIOR_CONVERGED, BatchBayesianCalibration
+from demcal.bayes import POSTERIOR_CONVERGED, BatchBayesianCalibration, BayesianSettings
 from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
 from demcal.observations import outcome_curves, posterior_uncertainty
 from demcal.optimizer import OptimizerSettings
@@ -100,7 +100,8 @@ class ConcurrencyProbe(FakeSimulator):
 
 def test_a_round_of_q_points_is_simulated_at_once_and_the_search_finds_the_truth():
     simulator, records = ConcurrencyProbe(), []
-    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=40, target_r2=0.0)
+    settings = OptimizerSettings(method="bayesian", max_evaluations=40, target_r2=0.0,
+                                 method_settings=BayesianSettings(batch_size=4))
     result = calibrate(fake_problem(), simulator, settings, records.append)
     assert simulator.most_at_once == 4
     assert result.stop_reason == POSTERIOR_CONVERGED and result.evaluations % 4 == 0
@@ -111,8 +112,8 @@ def test_a_round_of_q_points_is_simulated_at_once_and_the_search_finds_the_truth
 
 
 def test_a_resumed_round_fills_its_gaps_and_ends_as_an_uninterrupted_run():
-    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=24, target_r2=0.0,
-                                 posterior_tolerance=0.0)
+    settings = OptimizerSettings(method="bayesian", max_evaluations=24, target_r2=0.0,
+                                 method_settings=BayesianSettings(batch_size=4, posterior_tolerance=0.0))
     full, accepted = [], []
     uninterrupted = calibrate(fake_problem(), FakeSimulator(), settings, full.append, accepted.append)
     full.sort(key=lambda r: r.index)
@@ -132,7 +133,8 @@ def test_a_resumed_round_fills_its_gaps_and_ends_as_an_uninterrupted_run():
 def test_failed_simulations_are_a_region_to_avoid_and_the_search_goes_on():
     # Every simulation with a bond tensile strength above 12 MPa fails (4/14 of the bounds).
     simulator, records = FakeSimulator(fail_when=lambda m: "boom" if m["t_mpa"] > 12.0 else None), []
-    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=32, target_r2=0.0)
+    settings = OptimizerSettings(method="bayesian", max_evaluations=32, target_r2=0.0,
+                                 method_settings=BayesianSettings(batch_size=4))
     result = calibrate(fake_problem(max_consecutive_failures=100), simulator, settings, records.append)
     failed = [r for r in records if r.failure]
     assert failed and result.best_r2 < 1e-3
@@ -144,7 +146,8 @@ def test_failed_simulations_are_a_region_to_avoid_and_the_search_goes_on():
 
 def test_the_surrogate_posterior_of_a_calibration_covers_the_truth_narrowly():
     records = []
-    settings = OptimizerSettings(method="bayesian", batch_size=4, max_evaluations=40, target_r2=0.0)
+    settings = OptimizerSettings(method="bayesian", max_evaluations=40, target_r2=0.0,
+                                 method_settings=BayesianSettings(batch_size=4))
     calibrate(fake_problem(), FakeSimulator(), settings, records.append)
     observations = [Observation(tuple(r.parameters.values()),
                                 *FeatureSpace.of(lab_tests(TRUTH)).simulated(*outcome_curves(r.outcomes)))
@@ -161,3 +164,11 @@ def test_the_surrogate_posterior_of_a_calibration_covers_the_truth_narrowly():
 def test_the_method_refuses_to_run_without_the_lab_features():
     with pytest.raises(ValueError, match="features"):
         BatchBayesianCalibration(list(BOUNDS.values()), OptimizerSettings(method="bayesian"))
+
+
+def test_the_round_is_sized_by_the_executor_unless_given():
+    assert BayesianSettings().sized_for(8, 3).batch_size == 2
+    assert BayesianSettings().sized_for(2, 3).batch_size == 1
+    assert BayesianSettings(batch_size=5).sized_for(8, 3).batch_size == 5
+    assert BayesianSettings(batch_size=4).design_size(3) == 8  # 2·D + 2, in whole rounds
+    assert BayesianSettings(batch_size=3, initial_points=4).design_size(3) == 6
