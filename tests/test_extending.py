@@ -82,7 +82,8 @@ def test_a_new_optimizer_is_one_module_and_one_registry_entry(tmp_path):
                                    "beyond the common ones: visiting_q, acceptance_q, initial_temperature, "
                                    "max_chains)"]
     assert out["out of range"] == ["Input should be less than or equal to 1"]
-    assert "(choose from 'gsa', 'tpe', 'random')" in result.stderr
+    known = ", ".join(f"'{name}'" for name in [*OPTIMIZERS, "random"])
+    assert f"(choose from {known})" in result.stderr
 
 
 def test_the_executor_kind_is_the_settings_and_local_runs_within_its_process_budget(tmp_path):

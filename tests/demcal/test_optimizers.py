@@ -47,7 +47,8 @@ def test_starts_where_told_stays_in_bounds_and_stops_at_the_limit(method):
 def test_the_same_seed_gives_the_same_search_and_another_seed_another(method):
     def visits(seed):
         records = []
-        calibrate(problem(), FakeSimulator(), settings_of(method, seed=seed, max_evaluations=25, target_r2=0.0), records.append)
+        calibrate(problem(), FakeSimulator(), settings_of(method, seed=seed, max_evaluations=25, target_r2=0.0),
+                  records.append)
         return [tuple(r.parameters.values()) for r in sorted(records, key=lambda r: r.index)]
 
     assert visits(4) == visits(4) != visits(5)
