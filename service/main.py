@@ -14,6 +14,7 @@ from pydantic.json_schema import models_json_schema
 
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
+from demcal.service import errors
 from demcal.service.ratelimit import RateLimiter
 from demcal.service.routes import calibrations, events, exports, lab_files, sensitivities
 from demcal.service.schemas import CalibrationRequest, OptimizerIn, SensitivityRequest
@@ -58,6 +59,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         lifespan=lifespan,
     )
+    errors.install(app)
+
     @app.middleware("http")
     async def security_headers(request, call_next):
         response = await call_next(request)
