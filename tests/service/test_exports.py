@@ -1,3 +1,4 @@
+import copy
 import csv
 import io
 import json
@@ -72,3 +73,44 @@ def test_the_api_key_also_works_as_a_cookie_for_the_web_page(client, finished, a
     assert client.get(f"/calibrations/{finished}").status_code == 401
     client.cookies.set("demcal_api_key", key)
     assert client.get(f"/calibrations/{finished}").status_code == 200
+
+
+def _degenerate(kind, n):
+    strain = [i * 1e-4 for i in range(n)]
+    return {
+        "constant": {"axial_strain": strain, "deviatoric_stress_mpa": [5.0] * n, "volumetric_strain": [1e-4] * n},
+        "vertical": {"axial_strain": [i * 1e-300 for i in range(n)],
+                     "deviatoric_stress_mpa": [i * 1e10 for i in range(n)], "volumetric_strain": [1e-4] * n},
+        "zero stress": {"axial_strain": strain, "deviatoric_stress_mpa": [0.0] * n, "volumetric_strain": [0.0] * n},
+        "two points": {"axial_strain": [0.0, 1e-3], "deviatoric_stress_mpa": [0.0, 5.0],
+                       "volumetric_strain": [0.0, 1e-4]},
+    }[kind]
+
+
+@pytest.mark.parametrize("where, kind", [("lab", "vertical"), ("lab", "constant"), ("dem", "zero stress"),
+                                         ("dem", "two points")])
+def test_degenerate_curves_are_not_computable_in_best_export_plots_and_csvs(client, sessions, finished, where, kind):
+    """Curves the API now refuses may be in jobs stored before, and Yade may return them: every download still
+    answers, with the properties those curves cannot give null and the reason said."""
+    from demcal.storage.models import Evaluation, Job
+
+    with sessions.begin() as session:
+        job = session.get(Job, finished)
+        if where == "lab":
+            request = copy.deepcopy(job.request)
+            request["tests"][0].update(_degenerate(kind, len(request["tests"][0]["axial_strain"])))
+            job.request = request
+        else:
+            best = session.query(Evaluation).filter_by(job_id=finished, index=job.best_evaluation_index).one()
+            curves = copy.deepcopy(best.simulated_curves)
+            curves[0] = _degenerate(kind, len(curves[0]["axial_strain"]))
+            best.simulated_curves = curves
+    best = client.get(f"/calibrations/{finished}/best")
+    assert best.status_code == 200, best.text[:300]
+    side = best.json()["macro_properties"]["experimental" if where == "lab" else "simulated"]
+    assert side["tests"][0]["youngs_modulus_gpa"] is None
+    assert side["tests"][0]["not_computable"]["youngs_modulus_gpa"].startswith("not computable")
+    assert client.get(f"/calibrations/{finished}/export").status_code == 200
+    for path in ("plots/curves.png", "plots/curves.svg", "plots/r2.png", "plots/pairs.png", "best/curves.csv",
+                 "evaluations.csv", "accepted.csv", "intervals.csv"):
+        assert client.get(f"/calibrations/{finished}/{path}").status_code == 200, path
