@@ -19,11 +19,28 @@ router = APIRouter(prefix="/calibrations", tags=["downloads"])
 ImageFormat = Literal["png", "svg"]
 
 
+FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
+"""What makes a spreadsheet read a cell as a formula (OWASP, "CSV injection")."""
+
+
+def neutralised(cell):
+    """A text cell that a spreadsheet would run as a formula, prefixed with ' so that it is shown as text; numbers,
+    negative ones and text that reads as one ("-1.5e-3") included, stay numbers."""
+    if not isinstance(cell, str) or not cell.startswith(FORMULA_PREFIXES):
+        return cell
+    try:
+        float(cell)
+    except ValueError:
+        return "'" + cell
+    return cell
+
+
 def _csv(filename: str, header: list[str], rows: list[list]) -> Response:
+    """Every CSV download: formulas neutralised in the header and the rows."""
     buffer = io.StringIO()
     writer = csv.writer(buffer)
-    writer.writerow(header)
-    writer.writerows(rows)
+    writer.writerow([neutralised(cell) for cell in header])
+    writer.writerows([neutralised(cell) for cell in row] for row in rows)
     return Response(buffer.getvalue(), media_type="text/csv",
                     headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 

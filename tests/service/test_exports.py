@@ -1,10 +1,13 @@
 import copy
 import csv
+import inspect
 import io
 import json
 
 import pytest
 
+from demcal.service.routes import exports
+from demcal.service.routes.exports import _csv, neutralised
 from tests.fakes import FakeSimulator
 from tests.worker.test_runner import run_next, submit
 
@@ -114,3 +117,25 @@ def test_degenerate_curves_are_not_computable_in_best_export_plots_and_csvs(clie
     for path in ("plots/curves.png", "plots/curves.svg", "plots/r2.png", "plots/pairs.png", "best/curves.csv",
                  "evaluations.csv", "accepted.csv", "intervals.csv"):
         assert client.get(f"/calibrations/{finished}/{path}").status_code == 200, path
+
+
+@pytest.mark.parametrize("cell, sent", [
+    ("=1+2", "'=1+2"), ("+1+2", "'+1+2"), ("-1+2", "'-1+2"), ("@SUM(A1)", "'@SUM(A1)"), ("\t=1", "'\t=1"),
+    ("\r=1", "'\r=1"), ("-1.5e-3", "-1.5e-3"), ("+2", "+2"), ("plain", "plain"), (-0.25, -0.25), (None, None),
+])
+def test_a_cell_a_spreadsheet_would_run_is_text_and_a_negative_number_stays_a_number(cell, sent):
+    assert neutralised(cell) == sent
+
+
+def test_every_download_goes_through_the_neutralising_writer(client, finished):
+    """No CSV route writes its own: each one's text is what `_csv` makes of its cells (a formula in the failure
+    reason of a job, which Yade's log feeds, would go out as text)."""
+    response = _csv("x.csv", ["=name", "value"], [['=HYPERLINK("http://evil.example","open")', -0.5], ["-1+2", "-2"]])
+    assert response.headers["content-disposition"] == 'attachment; filename="x.csv"'
+    rows = list(csv.reader(io.StringIO(response.body.decode())))
+    assert rows == [["'=name", "value"], ['\'=HYPERLINK("http://evil.example","open")', "-0.5"], ["'-1+2", "-2"]]
+    source = inspect.getsource(exports)
+    assert source.count("csv.writer(") == 1 and source.count("return _csv(") == 4
+    curves = list(csv.DictReader(io.StringIO(client.get(f"/calibrations/{finished}/best/curves.csv").text)))
+    negative = [row["volumetric_strain"] for row in curves if row["volumetric_strain"].startswith("-")]
+    assert negative and all(float(value) < 0 for value in negative)  # numbers stay numbers, unprefixed
