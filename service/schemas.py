@@ -13,13 +13,11 @@ from demcal.optimizer import OptimizerSettings
 from demcal.optimizers import OPTIMIZERS
 from demcal.parameters import MICROPARAMETERS, PARAMETER_NAMES
 from demcal.presets import (
-    LOW_CONFINEMENT_MPA,
-    POST_PEAK_RATIO,
-    POST_PEAK_RATIO_LOW_CONFINEMENT,
     SAMPLE_PRESETS,
     LoadingProtocol,
     SampleGeometry,
 )
+from demcal.service import plausibility
 from demcal.statuses import EvaluationStatus, JobStatus
 from demcal.storage.stored_requests import StoredCalibrationRequest, StoredSample, StoredSensitivityRequest
 from demcal.uncertainty import DEFAULT_FLOOR_MULTIPLE
@@ -58,6 +56,7 @@ def check_parameter_values(name: str, values: list[float]) -> None:
     for value in values:
         if not (low <= value <= high) or not math.isfinite(value):
             raise ValueError(f"{name} = {value:g} is outside its admissible range [{low:g}, {high:g}]")
+        plausibility.check_modulus(name, value)
 
 
 def _check_distinct_specimens(tests: list["LabTestIn"]) -> None:
@@ -106,6 +105,7 @@ class LabTestIn(StrictModel):
             raise ValueError(f"a test needs at least {MIN_CURVE_POINTS} points, got {points}")
         if points > MAX_POINTS_PER_TEST:
             raise ValueError(f"a test may have at most {MAX_POINTS_PER_TEST} points, got {points}")
+        plausibility.check_signs(self)
         for i in range(1, points):
             if not self.axial_strain[i] > self.axial_strain[i - 1]:
                 raise ValueError(
@@ -123,6 +123,7 @@ class LabTestIn(StrictModel):
                 f"deviatoric_stress_mpa must be at most {MAX_DEVIATORIC_STRESS_MPA:g} MPa in magnitude: "
                 "is it in Pa or kPa?"
             )
+        plausibility.check_compression_test(self)
         return self
 
 
@@ -304,35 +305,6 @@ class SampleIn(StrictModel):
         return SampleGeometry(self.width_mm, self.height_mm, self.mean_radius_mm, self.radius_fuzz, self.packing_seed)
 
 
-PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA = 1000.0
-"""Above what rocks reach even at high confinement; a value there is most likely kPa in an MPa column."""
-
-
-def lab_value_warnings(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn]) -> list[str]:
-    warnings = []
-    for index, test in enumerate(tests):
-        where = f"tests[{index}] (σ3 = {test.confining_pressure_mpa:g} MPa)"
-        peak = max(test.deviatoric_stress_mpa)
-        ratio = POST_PEAK_RATIO_LOW_CONFINEMENT if test.confining_pressure_mpa <= LOW_CONFINEMENT_MPA \
-            else POST_PEAK_RATIO
-        if test.deviatoric_stress_mpa[-1] < ratio * peak:
-            warnings.append(
-                f"{where}: the lab curve goes on past its peak down to "
-                f"{100 * test.deviatoric_stress_mpa[-1] / peak:.0f} "
-                f"% of it; the simulation stops below {100 * ratio:.0f} % of its own peak, so R2 compares the curves "
-                "up to there only")
-        if peak > PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:
-            warnings.append(f"{where}: peak deviatoric stress {peak:.4g} MPa is above what rocks reach "
-                            f"({PLAUSIBLE_MAX_DEVIATORIC_STRESS_MPA:g} MPa): is it in kPa?")
-    unconfined = [max(t.deviatoric_stress_mpa) for t in tests if t.confining_pressure_mpa == 0]
-    for index, brazilian in enumerate(brazilian_tests):
-        if unconfined and brazilian.tensile_strength_mpa > min(unconfined):
-            warnings.append(f"brazilian_tests[{index}]: tensile strength {brazilian.tensile_strength_mpa:g} MPa is "
-                            f"above the UCS ({min(unconfined):.4g} MPa); rocks have UCS/σt of about 10–20: "
-                            "check the units")
-    return warnings
-
-
 def stored_loading(tests: list[LabTestIn]) -> dict:
     """The simulation's loading as the worker reads it: the strain limit follows the lab's longest curve."""
     return {"max_axial_strain": LoadingProtocol.for_lab_strain(max(t.axial_strain[-1] for t in tests))
@@ -376,12 +348,15 @@ class CalibrationRequest(StrictModel):
             check_parameter_values(
                 name, [value.lower, value.upper] if isinstance(value, ParameterBoundsIn) else [value]
             )
+            if isinstance(value, ParameterBoundsIn):
+                plausibility.check_bounds_width(name, value.lower, value.upper)
         return values
 
     @model_validator(mode="after")
     def _consistent(self) -> "CalibrationRequest":
         _check_distinct_specimens(self.tests)
         _check_test_weights(self.tests, self.brazilian_tests, self.objective)
+        plausibility.check_tensile_strengths(self.tests, self.brazilian_tests)
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
@@ -389,7 +364,9 @@ class CalibrationRequest(StrictModel):
 
     def warnings(self) -> list[str]:
         """What is plausible enough to queue but likely a mistake, said with the job."""
-        return lab_value_warnings(self.tests, self.brazilian_tests)
+        geometry = self.sample.geometry()
+        return plausibility.lab_value_warnings(self.tests, self.brazilian_tests) \
+            + plausibility.specimen_warnings(geometry.height_mm, geometry.width_mm)
 
     def simulations_per_evaluation(self) -> int:
         """One per distinct σ3 and replicate, and one disc per replicate with Brazilian tests."""

@@ -148,6 +148,41 @@ for short in range(0, 10):
 FIELD_CASES.append((("tests",), [GOOD_TEST, GOOD_TEST], "tests 0 and 1 are the same specimen"))
 
 
+def scaled(name, factor, test=GOOD_TEST):
+    return [factor * v for v in test[name]]
+
+
+PEAK = max(GOOD_TEST["deviatoric_stress_mpa"])
+# Physics with a name: finite values no rock test gives, each refused with the likely mistake.
+PHYSICS_CASES = [
+    (("tests", 0, "axial_strain"), scaled("axial_strain", 100), "percent numbers given as fractions"),
+    (("tests", 0, "volumetric_strain"), [0.95 * v / max(GOOD_TEST["volumetric_strain"])
+                                         for v in GOOD_TEST["volumetric_strain"]], "volume changes by a few percent"),
+    (("tests", 0), {**GOOD_TEST, "axial_strain": scaled("axial_strain", 1e-300),
+                    "volumetric_strain": scaled("volumetric_strain", 1e-300)}, "never exceeds"),
+    (("tests", 0, "volumetric_strain"), scaled("volumetric_strain", 1e-300), "zero in effect"),
+    (("tests", 0, "volumetric_strain"), scaled("volumetric_strain", 100), "different units"),
+    (("tests", 0), {**GOOD_TEST, **{k: scaled(k, -1) for k in ("axial_strain", "deviatoric_stress_mpa",
+                                                                 "volumetric_strain")}}, "compression-negative"),
+    (("tests", 0, "deviatoric_stress_mpa"), scaled("deviatoric_stress_mpa", -1), "compression-negative"),
+    (("tests", 0, "deviatoric_stress_mpa"), sorted(GOOD_TEST["deviatoric_stress_mpa"], reverse=True),
+     "no loading part"),
+    (("tests", 0, "confining_pressure_mpa"), 1000.0, "is σ3 in kPa (1 MPa)?"),
+    (("tests", 0), {**GOOD_TEST, "axial_strain": scaled("axial_strain", 0.01), "volumetric_strain":
+                    scaled("volumetric_strain", 0.01), "deviatoric_stress_mpa": scaled("deviatoric_stress_mpa", 100)},
+     "stiffer than diamond"),
+    (("fixed",), {"em_gpa": 0}, "at or near zero"),
+    (("fixed",), {"em_gpa": 1e-9}, "at or near zero"),
+    (("parameters", "em_gpa"), {"lower": 0, "upper": 120}, "at or near zero"),
+    (("parameters", "em_gpa"), {"lower": 38.9, "upper": 38.9 + 1e-13}, "too narrow to search"),
+    (("parameters", "phi_b_deg"), {"lower": 30, "upper": 30 * (1 + 1e-9)}, "too narrow to search"),
+    (("brazilian_tests",), [{"tensile_strength_mpa": 100.0}], "at or above the lowest triaxial peak σ1"),
+    (("tests", 0, "confining_pressure_mpa"), 0.0, None),  # placeholder, replaced below
+]
+PHYSICS_CASES[-1] = (("brazilian_tests",), [{"tensile_strength_mpa": 2 * PEAK}], "at or above the lowest triaxial")
+FIELD_CASES += PHYSICS_CASES
+
+
 def csv_cases():
     text = good_csv()
     lines = text.splitlines()
@@ -343,8 +378,92 @@ def test_a_chunked_body_over_the_size_limit_is_413_and_not_read_whole(live, path
     assert count_calibrations(sessions) == 0
 
 
+def _starting_high(test):
+    """The curve from where σd first passes 60 % of its peak: its loading part cut off."""
+    first = next(i for i, v in enumerate(test["deviatoric_stress_mpa"]) if v > 0.6 * PEAK)
+    return {**test, **{k: v[first:] for k, v in test.items() if k != "confining_pressure_mpa"}}
+
+
+UNCONFINED = {**GOOD_TEST, "confining_pressure_mpa": 0.0}
+# Plausible enough to run but likely a mistake: queued, with a warning that names it.
+WARNING_CASES = [
+    ("percent below 10 given as fractions", {"tests": [{**GOOD_TEST, "axial_strain": scaled("axial_strain", 25)}]},
+     "are these percent numbers given as fractions?"),
+    ("σ3 in kPa beside σd in MPa", {"tests": [{**GOOD_TEST, "confining_pressure_mpa": 1.5 * PEAK}]},
+     "is σ3 in kPa?"),
+    ("εv dilation-positive", {"tests": [{**GOOD_TEST, "volumetric_strain": scaled("volumetric_strain", -1)}]},
+     "is εv given dilation-positive?"),
+    ("compaction above the axial strain", {"tests": [{**GOOD_TEST, "volumetric_strain":
+                                                      scaled("volumetric_strain", 15)}]}, "negative Poisson's ratio"),
+    ("loading part missing", {"tests": [_starting_high(GOOD_TEST)]}, "the lab's loading part is missing"),
+    ("stress in GPa", {"tests": [{**UNCONFINED, "deviatoric_stress_mpa": scaled("deviatoric_stress_mpa", 1e-3)}]},
+     "is it in GPa?"),
+    ("modulus below rocks'", {"tests": [{**UNCONFINED, "deviatoric_stress_mpa":
+                                          scaled("deviatoric_stress_mpa", 1e-3)}]}, "outside rocks' 0.05–150 GPa"),
+    ("σt a third of the UCS", {"tests": [UNCONFINED], "brazilian_tests": [{"tensile_strength_mpa": PEAK / 3}]},
+     "UCS/σt = 3"),
+    ("squat specimen", {"sample": {"width_mm": 20, "height_mm": 10, "mean_radius_mm": 0.8}}, "height/width = 0.5"),
+]
+
+
+@pytest.mark.parametrize("case, change, message", WARNING_CASES, ids=[c for c, _, _ in WARNING_CASES])
+def test_suspect_physics_is_queued_with_a_warning_that_names_it(client, sessions, case, change, message):
+    before = count_calibrations(sessions)
+    response = client.post("/calibrations", json={**GOOD_REQUEST, **change})
+    assert response.status_code == 202, (case, response.text[:500])
+    warnings = client.get(response.json()["url"]).json()["warnings"]
+    assert any(message in w for w in warnings), (case, warnings)
+    assert client.post(f"{response.json()['url']}/cancel").status_code == 202  # the team's quota stays free
+    assert count_calibrations(sessions) == before + 1
+
+
+def test_a_tensile_strength_above_the_ucs_is_refused(client, sessions):
+    before = count_calibrations(sessions)
+    response = client.post("/calibrations", json={**GOOD_REQUEST, "tests": [UNCONFINED],
+                                                  "brazilian_tests": [{"tensile_strength_mpa": 1.2 * PEAK}]})
+    assert response.status_code == 422 and "at or above the UCS" in response.json()["detail"][0]["msg"]
+    assert count_calibrations(sessions) == before
+
+
+NOISE_FLOOR = "/calibrations/1/noise-floor"
+# Bodies whose echo in a 422 is not JSON as it stands (JSON has no NaN; UTF-8 has no lone surrogate).
+UNSENDABLE_ECHOES = [
+    (NOISE_FLOOR, '{"repeats": NaN}'),
+    (NOISE_FLOOR, '{"repeats": Infinity}'),
+    (NOISE_FLOOR, '{"repeat_nudge_relative": -Infinity}'),
+    (NOISE_FLOOR, '{"\\ud800": 1}'),
+    (NOISE_FLOOR, '{"repeats": "\\udfff"}'),
+    (NOISE_FLOOR, '{"repeats": [NaN, "\\ud800", {"\\udc00": Infinity}]}'),
+    ("/calibrations", json.dumps({**GOOD_REQUEST, "name": "\ud800"})),
+    ("/calibrations", json.dumps({**GOOD_REQUEST, "fixed": {"\ud800": 1.0}})),
+    ("/calibrations", json.dumps({**GOOD_REQUEST, "\udbff": float("nan")})),
+    ("/sensitivities", json.dumps({"tests": [GOOD_TEST], "sweeps": {"\ud800": [1.0]}, "sample": {"preset": "tiny"}})),
+]
+
+
+@pytest.mark.parametrize("path, body", UNSENDABLE_ECHOES, ids=[f"{p}-{b[:40]}" for p, b in UNSENDABLE_ECHOES])
+def test_an_error_answer_is_json_whatever_the_input_held(client, sessions, path, body):
+    before = count_calibrations(sessions)
+    response = client.post(path, content=body.encode("utf-8", "surrogatepass"),
+                           headers={"content-type": "application/json"})
+    assert response.status_code == 422, (body, response.text[:300])
+    assert json.loads(response.content.decode("utf-8"))["detail"]  # strict UTF-8, and JSON without NaN
+    assert "NaN" not in response.text and "Infinity" not in response.text
+    assert count_calibrations(sessions) == before
+
+
+def test_the_trailing_slash_redirect_trusts_no_host_header(client):
+    response = client.get("/calibrations/?page=2", headers={"host": "evil.example"}, follow_redirects=False)
+    assert response.status_code == 307 and response.headers["location"] == "/calibrations?page=2"
+    assert client.get("/calibrations//", follow_redirects=False).headers["location"] == "/calibrations"
+    assert client.get("/ui", headers={"host": "evil.example"}, follow_redirects=False).headers["location"] == "/ui/"
+    assert client.get("/calibrations/", follow_redirects=True).status_code == 200  # followed, on this host
+    assert client.get("/no-such-route/", follow_redirects=False).status_code == 404
+
+
 def test_the_corpus_has_at_least_200_cases():
-    size = len(JSON_CASES) + len(FIELD_CASES) + len(CSV_CASES) + len(MULTIPART_CASES) + 3 + 1 + 6 + 1
+    size = len(JSON_CASES) + len(FIELD_CASES) + len(CSV_CASES) + len(MULTIPART_CASES) + 3 + 1 + 6 + 1 \
+        + len(WARNING_CASES) + 1 + len(UNSENDABLE_ECHOES) + 1
     assert size >= 200, size
 
 

@@ -231,14 +231,15 @@ def test_plausible_but_suspect_lab_values_are_queued_with_a_warning(client, vali
     kpa_test["deviatoric_stress_mpa"] = [100 * v for v in kpa_test["deviatoric_stress_mpa"]]
     unconfined = {**copy.deepcopy(valid_request["tests"][0]), "confining_pressure_mpa": 0.0}
     valid_request["tests"] = [softening, kpa_test, unconfined]
-    valid_request["brazilian_tests"] = [{"tensile_strength_mpa": 400.0}]
+    # 10 MPa against a 26 MPa UCS: a rock 2.6 times weaker in tension, where rocks are 10–20 (400 MPa is refused).
+    valid_request["brazilian_tests"] = [{"tensile_strength_mpa": 10.0}]
     created = client.post("/calibrations", json=valid_request)
     assert created.status_code == 202, created.text
     warnings = client.get(created.json()["url"]).json()["warnings"]
     assert any(w.startswith("tests[0] (σ3 = 5 MPa): the lab curve goes on past its peak down to 50 %") and
                "below 90 %" in w for w in warnings), warnings
     assert any(w.startswith("tests[1] (σ3 = 1 MPa)") and "is it in kPa?" in w for w in warnings), warnings
-    assert any(w.startswith("brazilian_tests[0]") and "above the UCS" in w for w in warnings), warnings
+    assert any(w.startswith("brazilian_tests[0]: UCS/σt = 2.6") and "check the units" in w for w in warnings), warnings
 
 
 def test_the_strain_limit_follows_the_longest_lab_curve(client, valid_request):
