@@ -29,7 +29,8 @@ from demcal.storage.models import AcceptedPoint, Evaluation, Job, utcnow
 
 
 def summary(calibration: Job) -> JobSummary:
-    request = calibration.request
+    """The job's status and progress, from its own columns: its request (the lab curves) is not read."""
+    request = calibration.summary
     elapsed_s = rate_per_hour = time_left_s = None
     if calibration.started_at is not None:
         elapsed_s = ((calibration.finished_at or utcnow()) - calibration.started_at).total_seconds()
@@ -48,8 +49,8 @@ def summary(calibration: Job) -> JobSummary:
         status_reason=calibration.status_reason,
         warnings=calibration.warnings,
         sample=request["sample"],
-        free_parameters=list(request.get("parameters", {})),  # a sensitivity analysis has none
-        confining_pressures_mpa=[t["confining_pressure_mpa"] for t in request["tests"]],
+        free_parameters=request["free_parameters"],
+        confining_pressures_mpa=request["confining_pressures_mpa"],
         evaluations_done=calibration.evaluations_done,
         failed_evaluations=calibration.failed_evaluations,
         stopped_early_evaluations=calibration.stopped_early_evaluations,

@@ -26,12 +26,11 @@ def find_job(session: Session, job_id: int) -> Job | None:
 
 
 def team_jobs(session: Session, team_id: int, kind: str, offset: int, limit: int) -> tuple[int, list[Job]]:
-    """How many jobs of that kind the team has, and one page of them, newest first (requests loaded)."""
+    """How many jobs of that kind the team has, and one page of them, newest first, without their requests (a
+    list row shows `Job.summary`)."""
     mine = (Job.team_id == team_id, Job.kind == kind)
     total = session.scalar(select(func.count(Job.id)).where(*mine)) or 0
-    jobs = session.scalars(
-        select(Job).options(undefer(Job.request)).where(*mine).order_by(Job.id.desc())
-        .offset(offset).limit(limit))
+    jobs = session.scalars(select(Job).where(*mine).order_by(Job.id.desc()).offset(offset).limit(limit))
     return total, list(jobs)
 
 

@@ -57,6 +57,18 @@ class JobKind:
     SENSITIVITY = "sensitivity"
 
 
+def request_summary(request: dict) -> dict:
+    """What a status or a list row shows of a stored request: its name, sample, free parameters and σ3 per test;
+    a few hundred bytes, where the request holds the lab curves (up to 12 tests × 20,000 points)."""
+    return {"name": request.get("name"), "sample": request.get("sample", {}),
+            "free_parameters": list(request.get("parameters", {})),  # a sensitivity analysis has none
+            "confining_pressures_mpa": [test["confining_pressure_mpa"] for test in request.get("tests", [])]}
+
+
+def _summary_of_inserted_request(context) -> dict:
+    return request_summary(context.get_current_parameters()["request"])
+
+
 class Job(Base):
     """A calibration, a sensitivity analysis or a noise floor (`kind`): its request, progress, lease and result."""
 
@@ -73,6 +85,9 @@ class Job(Base):
     request: Mapped[dict] = deferred(mapped_column(JSON, nullable=False))
     """The validated submission as the worker reads it (storage/stored_requests.py). Loaded when read: it holds the
     lab curves, which a status poll or an authorisation check does not need."""
+    summary: Mapped[dict] = mapped_column(JSON, default=_summary_of_inserted_request)
+    """`request_summary(request)`, written with the request (which never changes after submission): a status poll
+    and a list page read it instead of the request (migration 0010)."""
     max_evaluations: Mapped[int] = mapped_column(Integer)
     evaluations_done: Mapped[int] = mapped_column(Integer, default=0)
     failed_evaluations: Mapped[int] = mapped_column(Integer, default=0)

@@ -4,7 +4,8 @@ import json
 import math
 
 import pytest
-from sqlalchemy import func, select
+from sqlalchemy import event, func, select
+from sqlalchemy.engine import Engine
 
 from demcal.storage.models import Job
 
@@ -253,3 +254,23 @@ def test_the_strain_limit_follows_the_longest_lab_curve(client, valid_request):
 def test_a_plain_submission_has_no_warning(client, valid_request):
     created = client.post("/calibrations", json=valid_request).json()
     assert client.get(created["url"]).json()["warnings"] == []
+
+
+def test_the_list_and_the_status_poll_read_no_request(client, valid_request):
+    """Their rows come from the jobs' own columns (the summary): the request, with its lab curves, is not read."""
+    created = client.post("/calibrations", json=valid_request).json()
+    statements = []
+
+    def record(connection, cursor, statement, parameters, context, executemany):
+        statements.append(statement)
+
+    event.listen(Engine, "before_cursor_execute", record)
+    try:
+        listed = client.get("/calibrations?page_size=100").json()
+        polled = client.get(created["url"]).json()
+    finally:
+        event.remove(Engine, "before_cursor_execute", record)
+    assert listed["items"][0]["confining_pressures_mpa"] == [1.0, 5.0] == polled["confining_pressures_mpa"]
+    assert polled["free_parameters"] == ["em_gpa", "phi_b_deg"] and polled["sample"]["preset"] == "tiny"
+    jobs_reads = [s for s in statements if "FROM jobs" in s]
+    assert jobs_reads and not any("jobs.request" in s for s in jobs_reads), jobs_reads

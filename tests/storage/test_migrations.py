@@ -11,8 +11,8 @@ from alembic.runtime.migration import MigrationContext
 
 from demcal.objective import ObjectiveSettings
 from demcal.service.schemas import CalibrationRequest, SensitivityRequest
-from demcal.storage.database import MIGRATIONS_DIR, _alembic_config, create_database_engine
-from demcal.storage.models import Base
+from demcal.storage.database import MIGRATIONS_DIR, _alembic_config, create_database_engine, create_session_factory
+from demcal.storage.models import Base, Job, request_summary
 from demcal.worker.requests import job_from_request, sensitivity_job_from_request
 
 # The revision's module name starts with a digit: imported by path.
@@ -149,4 +149,28 @@ def test_every_migration_goes_down_and_up_again(database_url):
     engine = create_database_engine(database_url)
     with engine.connect() as connection:
         assert compare_metadata(MigrationContext.configure(connection), Base.metadata) == []
+    engine.dispose()
+
+
+def test_jobs_stored_before_summaries_get_theirs_and_a_new_job_writes_its_own(tmp_path, valid_request):
+    """0010 fills the summary of every job from its request, as the models write it for a new job."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    stored = CalibrationRequest.model_validate({**valid_request, "name": "before 0010"}).to_stored()
+    _store_at_0008(url, "calibration", stored)
+    engine = create_database_engine(url)
+    with engine.connect() as connection:
+        (summary,) = connection.execute(sa.text("SELECT summary FROM jobs")).one()
+    assert json.loads(summary) == request_summary(stored) == {
+        "name": "before 0010", "sample": stored["sample"], "free_parameters": ["em_gpa", "phi_b_deg"],
+        "confining_pressures_mpa": [1.0, 5.0]}
+    with create_session_factory(engine).begin() as session:
+        session.add(Job(request=stored, max_evaluations=1, warnings=[]))
+    with engine.connect() as connection:
+        assert [json.loads(s) for s in connection.execute(sa.text("SELECT summary FROM jobs")).scalars()] == \
+            [request_summary(stored)] * 2
+    engine.dispose()
+    command.downgrade(_alembic_config(url), "0009")
+    engine = create_database_engine(url)
+    with engine.connect() as connection:
+        assert "summary" not in {c["name"] for c in sa.inspect(connection).get_columns("jobs")}
     engine.dispose()
