@@ -31,7 +31,13 @@ def upgrade() -> None:
     for job_id in connection.execute(sa.select(jobs.c.id)).scalars().all():
         request = connection.execute(sa.select(jobs.c.request).where(jobs.c.id == job_id)).scalar_one()
         connection.execute(jobs.update().where(jobs.c.id == job_id).values(summary=request_summary(request or {})))
-    with op.batch_alter_table('jobs', schema=None) as batch_op:
+    # SQLite reads a row's columns in order, and a column after the request only through the request's overflow
+    # pages (megabytes of lab curves): rebuilt there with the request last, a list row reads none of them.
+    # PostgreSQL keeps large values out of line (TOAST) whatever the order.
+    sqlite = connection.dialect.name == 'sqlite'
+    order = [c['name'] for c in sa.inspect(connection).get_columns('jobs') if c['name'] != 'request'] + ['request']
+    with op.batch_alter_table('jobs', schema=None, recreate='always' if sqlite else 'auto',
+                              partial_reordering=[tuple(order)] if sqlite else None) as batch_op:
         batch_op.alter_column('summary', existing_type=sa.JSON(), nullable=False)
 
 
