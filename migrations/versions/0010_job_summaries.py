@@ -31,14 +31,25 @@ def upgrade() -> None:
     for job_id in connection.execute(sa.select(jobs.c.id)).scalars().all():
         request = connection.execute(sa.select(jobs.c.request).where(jobs.c.id == job_id)).scalar_one()
         connection.execute(jobs.update().where(jobs.c.id == job_id).values(summary=request_summary(request or {})))
-    # SQLite reads a row's columns in order, and a column after the request only through the request's overflow
-    # pages (megabytes of lab curves): rebuilt there with the request last, a list row reads none of them.
-    # PostgreSQL keeps large values out of line (TOAST) whatever the order.
+    # SQLite reads a row's columns in order, and a column after a large one only through that one's overflow pages
+    # (megabytes of curves): rebuilt there with the curves last, a list row, a status poll and an evaluation page
+    # read none of them. PostgreSQL keeps large values out of line (TOAST) whatever the order.
     sqlite = connection.dialect.name == 'sqlite'
-    order = [c['name'] for c in sa.inspect(connection).get_columns('jobs') if c['name'] != 'request'] + ['request']
     with op.batch_alter_table('jobs', schema=None, recreate='always' if sqlite else 'auto',
-                              partial_reordering=[tuple(order)] if sqlite else None) as batch_op:
+                              partial_reordering=_last(connection, 'jobs', ['request'])) as batch_op:
         batch_op.alter_column('summary', existing_type=sa.JSON(), nullable=False)
+    if sqlite:
+        with op.batch_alter_table('evaluations', schema=None, recreate='always', partial_reordering=_last(
+                connection, 'evaluations', ['simulated_curves', 'replicate_curves'])):
+            pass
+
+
+def _last(connection, table: str, large: list[str]) -> list[tuple[str, ...]] | None:
+    """SQLite: the table's columns in their order, `large` moved to the end (for batch_alter_table)."""
+    if connection.dialect.name != 'sqlite':
+        return None
+    names = [c['name'] for c in sa.inspect(connection).get_columns(table) if c['name'] not in large]
+    return [tuple(names + large)]
 
 
 def downgrade() -> None:
