@@ -1,12 +1,12 @@
-"""What a list page and a status poll cost when the listed jobs hold large lab data.
+"""What a list page, a status poll and an evaluation page cost when the jobs hold large lab data.
 
     .venv/bin/python bench/list_route.py [--jobs 20] [--tests 3] [--points 20000] [--evaluations 100] [--repeats 5]
 
 Fills a fresh SQLite file with `--jobs` calibrations of one team, each holding `--tests` lab tests of `--points`
 points (MAX_POINTS_PER_TEST is 20,000), the last one with `--evaluations` evaluations whose simulated curves have
-a tenth as many (a Yade run records some thousands), then times in-process (Starlette's TestClient, no network) `GET /calibrations?page_size=100`,
-`GET /calibrations/{id}` and `GET /calibrations/{id}/evaluations?limit=100`, median of `--repeats`. Prints one
-Markdown row.
+a tenth as many (a Yade run records some thousands), then times in-process (Starlette's TestClient, no network)
+`GET /calibrations?page_size=100`, `GET /calibrations/{id}` and `GET /calibrations/{id}/evaluations?limit=100`,
+median of `--repeats`. Prints one Markdown row.
 """
 
 from __future__ import annotations
