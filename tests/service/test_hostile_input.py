@@ -431,6 +431,7 @@ UNSENDABLE_ECHOES = [
     (NOISE_FLOOR, '{"repeats": NaN}'),
     (NOISE_FLOOR, '{"repeats": Infinity}'),
     (NOISE_FLOOR, '{"repeat_nudge_relative": -Infinity}'),
+    (NOISE_FLOOR, '{"repeats": 1e999}'),  # beyond floating point: json.loads gives inf
     (NOISE_FLOOR, '{"\\ud800": 1}'),
     (NOISE_FLOOR, '{"repeats": "\\udfff"}'),
     (NOISE_FLOOR, '{"repeats": [NaN, "\\ud800", {"\\udc00": Infinity}]}'),
