@@ -158,15 +158,22 @@ def noise_floor_analysis(session: Session, calibration: Job, options: NoiseFloor
     """The sensitivity job that reruns a calibration's best point nudged, against the same lab tests."""
     best = best_evaluation(session, calibration)
     stored = StoredCalibrationRequest.model_validate(calibration.request)
-    return SensitivityRequest(
-        name=f"noise floor of calibration {calibration.id}",
-        tests=[test.model_dump() for test in stored.tests],
-        base=best.microparameters,
-        repeats=options.repeats,
-        repeat_nudge_relative=options.repeat_nudge_relative,
-        objective=stored.objective.model_dump(),
-        sample=SampleIn.from_resolved(stored.sample),
-    )
+    try:
+        return SensitivityRequest(
+            name=f"noise floor of calibration {calibration.id}",
+            tests=[test.model_dump() for test in stored.tests],
+            base=best.microparameters,
+            repeats=options.repeats,
+            repeat_nudge_relative=options.repeat_nudge_relative,
+            objective=stored.objective.model_dump(),
+            sample=SampleIn.from_resolved(stored.sample),
+        )
+    except ValidationError as error:
+        # A calibration stored before a check existed may hold what a submission is refused for now.
+        raise RequestValidationError([
+            {"loc": ("calibration", calibration.id, *e["loc"]), "type": e["type"],
+             "msg": f"calibration {calibration.id}'s stored request is refused by today's checks: {e['msg']}"}
+            for e in error.errors()]) from None
 
 
 def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> JobPage:

@@ -139,3 +139,17 @@ def test_every_download_goes_through_the_neutralising_writer(client, finished):
     curves = list(csv.DictReader(io.StringIO(client.get(f"/calibrations/{finished}/best/curves.csv").text)))
     negative = [row["volumetric_strain"] for row in curves if row["volumetric_strain"].startswith("-")]
     assert negative and all(float(value) < 0 for value in negative)  # numbers stay numbers, unprefixed
+
+
+def test_a_noise_floor_of_a_calibration_stored_before_todays_checks_is_422_not_500(client, sessions, finished):
+    from demcal.storage.models import Job
+
+    with sessions.begin() as session:
+        job = session.get(Job, finished)
+        request = copy.deepcopy(job.request)
+        request["tests"][0]["axial_strain"] = [100 * v for v in request["tests"][0]["axial_strain"]]  # percent
+        job.request = request
+    response = client.post(f"/calibrations/{finished}/noise-floor", json={"repeats": 2})
+    assert response.status_code == 422, response.text[:300]
+    (error,) = response.json()["detail"]
+    assert "stored request is refused" in error["msg"] and "percent numbers given as fractions" in error["msg"]
