@@ -14,6 +14,7 @@ from pydantic.json_schema import models_json_schema
 
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
+from demcal.service import errors
 from demcal.service.optimizer_schemas import default_optimizer, optimizer_methods
 from demcal.service.ratelimit import RateLimiter
 from demcal.service.routes import calibrations, events, exports, lab_files, sensitivities
@@ -59,6 +60,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         lifespan=lifespan,
     )
+    errors.install(app)
+
     @app.middleware("http")
     async def security_headers(request, call_next):
         response = await call_next(request)

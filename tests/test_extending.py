@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from demcal.calibration import SimulatorUnavailable
+from demcal.optimizers import OPTIMIZERS
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol
 from demcal.settings import Settings
 from demcal.worker.__main__ import main as worker_main

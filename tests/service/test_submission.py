@@ -4,7 +4,8 @@ import json
 import math
 
 import pytest
-from sqlalchemy import func, select
+from sqlalchemy import event, func, select
+from sqlalchemy.engine import Engine
 
 from demcal.storage.models import Job
 
@@ -231,14 +232,15 @@ def test_plausible_but_suspect_lab_values_are_queued_with_a_warning(client, vali
     kpa_test["deviatoric_stress_mpa"] = [100 * v for v in kpa_test["deviatoric_stress_mpa"]]
     unconfined = {**copy.deepcopy(valid_request["tests"][0]), "confining_pressure_mpa": 0.0}
     valid_request["tests"] = [softening, kpa_test, unconfined]
-    valid_request["brazilian_tests"] = [{"tensile_strength_mpa": 400.0}]
+    # 10 MPa against a 26 MPa UCS: a rock 2.6 times weaker in tension, where rocks are 10–20 (400 MPa is refused).
+    valid_request["brazilian_tests"] = [{"tensile_strength_mpa": 10.0}]
     created = client.post("/calibrations", json=valid_request)
     assert created.status_code == 202, created.text
     warnings = client.get(created.json()["url"]).json()["warnings"]
     assert any(w.startswith("tests[0] (σ3 = 5 MPa): the lab curve goes on past its peak down to 50 %") and
                "below 90 %" in w for w in warnings), warnings
     assert any(w.startswith("tests[1] (σ3 = 1 MPa)") and "is it in kPa?" in w for w in warnings), warnings
-    assert any(w.startswith("brazilian_tests[0]") and "above the UCS" in w for w in warnings), warnings
+    assert any(w.startswith("brazilian_tests[0]: UCS/σt = 2.6") and "check the units" in w for w in warnings), warnings
 
 
 def test_the_strain_limit_follows_the_longest_lab_curve(client, valid_request):
@@ -311,3 +313,21 @@ def test_the_api_lists_each_methods_own_settings_and_the_schema_each_methods_mod
     gsa = schemas["GSAOptimizerIn"]["properties"]
     assert gsa["visiting_q"]["exclusiveMaximum"] == 3.0 and gsa["visiting_q"]["description"].startswith("qv")
     assert "visiting_q" not in schemas["TPEOptimizerIn"]["properties"]
+def test_the_list_and_the_status_poll_read_no_request(client, valid_request):
+    """Their rows come from the jobs' own columns (the summary): the request, with its lab curves, is not read."""
+    created = client.post("/calibrations", json=valid_request).json()
+    statements = []
+
+    def record(connection, cursor, statement, parameters, context, executemany):
+        statements.append(statement)
+
+    event.listen(Engine, "before_cursor_execute", record)
+    try:
+        listed = client.get("/calibrations?page_size=100").json()
+        polled = client.get(created["url"]).json()
+    finally:
+        event.remove(Engine, "before_cursor_execute", record)
+    assert listed["items"][0]["confining_pressures_mpa"] == [1.0, 5.0] == polled["confining_pressures_mpa"]
+    assert polled["free_parameters"] == ["em_gpa", "phi_b_deg"] and polled["sample"]["preset"] == "tiny"
+    jobs_reads = [s for s in statements if "FROM jobs" in s]
+    assert jobs_reads and not any("jobs.request" in s for s in jobs_reads), jobs_reads
