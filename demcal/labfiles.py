@@ -1,30 +1,40 @@
 """Lab files as rigs and spreadsheets export them, read into triaxial curves in demcal's units.
 
-A lab file is text: optional metadata lines (`Key: value`, `Key;value`), then a
-row of column names, then numbers. What is read, and every conversion made on
-the way, is stated (`LabFile.conversions`), so that a user sees "read 'Axial
-Strain (%)' as percent, divided by 100" before anything runs:
+A lab file is text or an Excel workbook (`demcal.labsources`: encodings, one sheet per test): optional metadata
+lines (`Key: value`, `Key;value`), then a row of column names, then numbers. What is read, and every conversion
+made on the way, is stated (`LabFile.conversions`), so that a user sees "read 'Axial Strain (%)' as percent,
+divided by 100" before anything runs:
 
-- encodings: UTF-8 with or without BOM, UTF-16 with its BOM, else Windows-1252
-  (a superset of the printable Latin-1 that European spreadsheets write);
-- delimiters `,` `;` tab, and the decimal comma where the delimiter is not a comma;
-- column names in their common variants (axial strain, deviator(ic) stress,
-  volumetric strain, or lateral/radial strain from which εv = εa + 2·εr), with the
-  unit in brackets or parentheses or as a suffix: strain as a fraction, `%`, `‰`,
-  `µε`; stress in `MPa`, `kPa`, `Pa`, `psi`, `GPa`;
-- compression negative (most stresses below zero): every sign is flipped;
+- delimiters `,` `;` tab, or runs of spaces (a `.txt` of two aligned columns), and the decimal comma where the
+  delimiter is not a comma; numbers such as `1.5e+000`;
+- column names in their common variants (axial strain, deviator(ic) stress or axial stress σ1, from which
+  σd = σ1 − σ3, volumetric strain, or lateral/radial strain from which εv = εa + 2·εr), with the unit in brackets
+  or parentheses or as a suffix: strain as a fraction, `%`, `‰`, `µε`; stress in `MPa`, `kPa`, `Pa`, `psi`, `GPa`;
+- a file without a row of column names, when the form field `columns` names each column's role and unit
+  (`axial_strain[%],axial_stress[MPa]`); without it, the error asks for them;
+- compression negative (most stresses below zero): every sign is flipped; rows in reverse order (the axial
+  strain falling): read from the last up;
 - σ3, specimen name and size from the metadata lines, when they are there.
 
-What stays ambiguous is refused with the column and the way out: a strain with
-no unit whose values reach 10 % (percent written as a bare number), a stress
-with no unit (MPa or kPa?).
+What stays ambiguous is refused with the column and the way out: a strain with no unit whose values reach 10 %
+(percent written as a bare number), a stress with no unit (MPa or kPa?), a number that is not one (`1_0`,
+`3.8.1`, in a data row or a metadata line).
+
+Every pattern over the file's text is linear in its length (bounded quantifiers, no nested repetition), and a
+file is read in one pass into floats: a 5 MiB file takes about a second and a few times its size in memory.
 """
 
 from __future__ import annotations
 
 import csv
+import math
 import re
 from dataclasses import dataclass, field
+
+from demcal.labsources import LabFileError, LabSheet, Line, is_blank, lab_sheets
+
+__all__ = ["CURVE_COLUMNS", "PRESSURE_COLUMN", "LabFile", "LabFileError", "LabSheet", "lab_sheets",
+           "pressure_from_name", "read_lab_file", "read_sheet", "parse_column_roles"]
 
 CURVE_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
 PRESSURE_COLUMN = "confining_pressure_mpa"
@@ -35,6 +45,7 @@ MAX_BARE_STRAIN_FRACTION = 0.1
 STRAIN_UNITS = {"": 1.0, "-": 1.0, "1": 1.0, "fraction": 1.0, "%": 1e-2, "‰": 1e-3, "permil": 1e-3,
                 "µε": 1e-6, "με": 1e-6, "ue": 1e-6, "microstrain": 1e-6}
 STRESS_UNITS = {"mpa": 1.0, "kpa": 1e-3, "pa": 1e-6, "psi": 0.006894757, "gpa": 1e3, "n/mm2": 1.0, "n/mm²": 1.0}
+LENGTH_UNITS_MM = {"": 1.0, "mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 
 _QUANTITIES = {
     # English as rigs and papers write it, then German and French spreadsheets.
@@ -43,8 +54,8 @@ _QUANTITIES = {
                      "deformation axiale"),
     "deviatoric_stress": ("deviatoric stress", "deviator stress", "deviatoric_stress", "deviator_stress", "q",
                           "σ1-σ3", "sigma1-sigma3", "s1-s3", "differential stress", "deviator", "deviatorspannung",
-                          "differenzspannung", "contrainte déviatorique", "déviateur", "deviateur"),
-    # σ1, as an unconfined test reports it; σd = σ1 − σ3 needs σ3 (metadata, file name or 0 for a UCS file).
+                          "differenzspannung", "contrainte déviatorique", "déviateur", "deviateur", "σd"),
+    # σ1, as an unconfined test reports it; σd = σ1 − σ3 needs σ3 (form, metadata, file name or 0 for a UCS file).
     "axial_stress": ("axial stress", "axial_stress", "σ1", "sigma1", "s1", "major principal stress",
                      "uniaxial stress", "compressive stress", "axialspannung", "contrainte axiale"),
     "volumetric_strain": ("volumetric strain", "volumetric_strain", "ev", "εv", "eps_v", "epsilon_v", "vol strain",
@@ -57,10 +68,13 @@ _QUANTITIES = {
                            "confinement", "radial stress", "manteldruck", "zelldruck", "seitendruck",
                            "pression de confinement"),
 }
+SKIPPED_COLUMN_ROLES = ("skip", "-", "")
+"""Roles in the `columns` field for a column to leave out (a time, a displacement)."""
 _SUFFIX_UNITS = {"_mpa": "mpa", "_kpa": "kpa", "_pa": "pa", "_psi": "psi", "_percent": "%", "_pct": "%"}
-_NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
-_PRESSURE_IN_NAME = re.compile(r"(\d+(?:[.,]\d+)?)\s*(mpa|kpa)", re.IGNORECASE)
-_UNCONFINED_IN_NAME = re.compile(r"(?<![a-z])(ucs|unconfined)(?![a-z])", re.IGNORECASE)
+# Bounded, and starting only where a run of digits starts: linear in the length of the name.
+_PRESSURE_IN_NAME = re.compile(r"(?<![\d.,])(\d{1,9}(?:[.,]\d{1,9})?)[ _-]{0,3}(mpa|kpa)", re.IGNORECASE)
+_UNCONFINED_IN_NAME = re.compile(r"(?<![a-z])(?:ucs|unconfined)(?![a-z])", re.IGNORECASE)
+_METADATA_SEPARATOR = re.compile(r"[:;,=\t]")
 _METADATA_KEYS = {
     "confining_pressure": _QUANTITIES["confining_pressure"] + ("sigma 3", "σ3 (confining)"),
     "specimen": ("specimen", "sample", "specimen name", "sample name", "specimen id", "sample id", "name", "probe",
@@ -68,10 +82,9 @@ _METADATA_KEYS = {
     "diameter_mm": ("diameter", "specimen diameter", "sample diameter"),
     "height_mm": ("height", "length", "specimen height", "sample height", "specimen length"),
 }
-
-
-class LabFileError(ValueError):
-    """The file cannot be read without guessing; the message names the place and the way out."""
+_NUMBER_CHARACTERS = frozenset("0123456789.,eE+-_")
+MAX_QUOTED_CHARACTERS = 60
+"""How much of a cell or line an error message quotes."""
 
 
 @dataclass
@@ -82,25 +95,41 @@ class LabFile:
     conversions: list[str] = field(default_factory=list)
     metadata: dict[str, str | float] = field(default_factory=dict)
     """What the metadata lines gave: confining_pressure_mpa, specimen, diameter_mm, height_mm."""
+    confining_pressure_mpa: float | None = None
+    """σ3 of a one-test file: from the form, else its metadata, else its name; None when none gives it (and for a
+    series file, whose σ3 is a column)."""
 
 
-def _decode(content: bytes, conversions: list[str]) -> str:
-    if content.startswith((b"\xff\xfe", b"\xfe\xff")):
-        conversions.append("read as UTF-16 text (a spreadsheet's 'Unicode text' export)")
-        return content.decode("utf-16")
+def quoted(text: str) -> str:
+    """`text` for an error message: repr, cut to MAX_QUOTED_CHARACTERS."""
+    return repr(text if len(text) <= MAX_QUOTED_CHARACTERS else text[:MAX_QUOTED_CHARACTERS] + "…")
+
+
+def parse_number(text: str, decimal_comma: bool = False) -> float | None:
+    r"""The finite float that `text` spells (`1.5`, `-2e+000`, `0,5` with `decimal_comma`), else None.
+
+    Stricter than float(): no underscores (`1_0` is not 10), no `nan` or `inf`, no thousands separators, ASCII
+    digits only: the numbers of `[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?`, read by float() at a fraction of a
+    regular expression's cost per cell."""
+    if decimal_comma:
+        text = text.replace(",", ".")
+    if "_" in text or not text.isascii():
+        return None
     try:
-        return content.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        conversions.append("read as Windows-1252 (Latin-1) text: the file is not UTF-8")
-        return content.decode("cp1252", errors="replace")
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
 
 
 def _split_unit(cell: str) -> tuple[str, str | None]:
     """('Axial Strain', '%') from 'Axial Strain (%)', 'axial_strain [%]' or 'deviatoric_stress_mpa'."""
     text = cell.strip().strip('"').strip()
-    match = re.match(r"^(.*?)\s*[\[(]\s*([^\])]*)\s*[\])]\s*$", text)
-    if match:
-        return match.group(1).strip(), match.group(2).strip()
+    if text.endswith((")", "]")):
+        start = max(text.rfind("("), text.rfind("["))
+        unit = text[start + 1:-1]
+        if start >= 0 and ")" not in unit and "]" not in unit:
+            return text[:start].strip(), unit.strip()
     lowered = text.lower()
     for suffix, unit in _SUFFIX_UNITS.items():
         if lowered.endswith(suffix):
@@ -109,98 +138,221 @@ def _split_unit(cell: str) -> tuple[str, str | None]:
 
 
 def _quantity(name: str) -> str | None:
-    key = re.sub(r"\s+", " ", name.lower().replace("−", "-").strip())
+    key = " ".join(name.lower().replace("−", "-").split())
     for quantity, variants in _QUANTITIES.items():
         if key in variants or key.replace("_", " ") in variants:
             return quantity
     return None
 
 
-def _cells(line: str, delimiter: str) -> list[str]:
+def _delimiter(line: Line) -> str | None:
+    """The delimiter of a text line (`,` `;` tab), None for runs of spaces; '' for a worksheet row."""
+    if isinstance(line, list):
+        return ""
+    counts = {d: line.count(d) for d in (";", "\t", ",")}
+    best = max(counts, key=lambda d: (counts[d], d != ","))
+    return best if counts[best] else None
+
+
+def _cells(line: Line, delimiter: str | None) -> list[str]:
+    if isinstance(line, list):
+        return line
+    if delimiter is None:
+        return line.split()
+    if '"' not in line:
+        return line.split(delimiter)
     return next(csv.reader([line], delimiter=delimiter))
 
 
-def _delimiter(line: str) -> str:
-    counts = {d: line.count(d) for d in (";", "\t", ",")}
-    return max(counts, key=lambda d: (counts[d], d != ","))
+def _is_data_row(cells: list[str]) -> bool:
+    filled = [cell for cell in cells if cell.strip()]
+    return len(filled) >= 2 and all(parse_number(cell, decimal_comma=True) is not None for cell in filled)
 
 
-def _header_index(lines: list[str]) -> tuple[int, str]:
+def _header_index(lines: list[Line]) -> tuple[int | None, int | None, str | None]:
+    """(index of the row of column names or None, index of the first data row or None, delimiter)."""
     for index, line in enumerate(lines):
+        if is_blank(line):
+            continue
         delimiter = _delimiter(line)
-        names = [_quantity(_split_unit(cell)[0]) for cell in _cells(line, delimiter)]
+        cells = _cells(line, delimiter)
+        if _is_data_row(cells):
+            return None, index, delimiter
+        names = [_quantity(_split_unit(cell)[0]) for cell in cells]
         if sum(name is not None for name in names) >= 2 and "axial_strain" in names:
-            return index, delimiter
-    raise LabFileError("no row of column names: expected columns such as axial_strain, deviatoric_stress_mpa and "
-                       "volumetric_strain (or lateral strain), e.g. 'Axial Strain (%); Deviator Stress (MPa); "
-                       "Volumetric Strain (%)'")
+            return index, index + 1, delimiter
+    return None, None, None
 
 
-def _metadata(lines: list[str], conversions: list[str]) -> dict:
+def parse_column_roles(columns: str) -> list[str]:
+    """The `columns` form field, 'axial_strain[%],axial_stress[MPa]', as header cells; refused with the role that
+    is not one."""
+    roles = [role.strip() for role in columns.split(",")]
+    for role in roles:
+        name = _split_unit(role)[0]
+        if name.lower() not in SKIPPED_COLUMN_ROLES and _quantity(name) is None:
+            raise LabFileError(f"{quoted(role)} is not a column role: use axial_strain, deviatoric_stress, "
+                               "axial_stress, volumetric_strain, lateral_strain or confining_pressure, each with its "
+                               "unit in brackets (axial_strain[%]), or skip for a column to leave out", "columns")
+    if sum(_quantity(_split_unit(role)[0]) is not None for role in roles) < 2:
+        raise LabFileError(f"{quoted(columns)} names fewer than two columns: give at least axial_strain and a stress, "
+                           "e.g. 'axial_strain[%],axial_stress[MPa]'", "columns")
+    return roles
+
+
+def _metadata_pair(line: Line) -> tuple[str, str] | None:
+    if isinstance(line, list):
+        filled = [cell.strip() for cell in line if cell.strip()]
+        return (filled[0].rstrip(":="), filled[1]) if len(filled) >= 2 else None
+    separator = _METADATA_SEPARATOR.search(line)
+    if separator is None or not line[:separator.start()].strip():
+        return None
+    value = line[separator.end():].lstrip(" \t:;,=").rstrip(" \t;,").strip().strip('"')
+    return line[:separator.start()].strip(), value
+
+
+def _metadata_number(value: str, line: str) -> tuple[float, str] | None:
+    """(number, unit text) of a metadata value such as '5000 kPa' or '38,1'; None if it does not start with a
+    number; LabFileError if it starts with one that is malformed."""
+    if not value or value[0] not in "+-.,0123456789":
+        return None
+    end = 0
+    while end < len(value) and value[end] in _NUMBER_CHARACTERS:
+        end += 1
+    token = value[:end]
+    if not any(character.isdigit() for character in token):
+        return None  # '-', 'n/a': nothing given
+    if "_" in token:
+        raise LabFileError(f"metadata line {quoted(line)}: {quoted(token)} is not a number (an underscore is "
+                           "neither a decimal point nor a thousands separator here)")
+    number = parse_number(token, decimal_comma=True)
+    if number is None:
+        raise LabFileError(f"metadata line {quoted(line)}: {quoted(token)} is not a number")
+    return number, value[end:].strip()
+
+
+def _metadata(lines: list[Line], conversions: list[str]) -> dict[str, str | float]:
     found: dict[str, str | float] = {}
     for line in lines:
-        match = re.match(r"^\s*([^:;,=\t]+?)\s*[:;,=\t][\s:;,=\t]*(.+?)\s*[;,]*\s*$", line)
-        if not match:
+        pair = _metadata_pair(line)
+        if pair is None:
             continue
-        key, unit = _split_unit(match.group(1))
-        value = match.group(2).strip().strip('"')
+        text = line if isinstance(line, str) else "\t".join(line).strip()
+        key, unit = _split_unit(pair[0])
         for name, variants in _METADATA_KEYS.items():
             if key.lower() not in variants:
                 continue
             if name == "specimen":
-                found[name] = value
+                found[name] = pair[1]
                 break
-            number_match = re.match(r"^([+-]?[\d.,]+)\s*([^\d\s].*)?$", value)
-            if not number_match:
+            read = _metadata_number(pair[1], text)
+            if read is None:
                 break
-            number = float(number_match.group(1).replace(",", "."))
-            unit = (unit or number_match.group(2) or "").strip().lower()
+            number, unit_after = read
+            unit = (unit or unit_after or "").strip().lower()
             if name == "confining_pressure":
                 if unit not in STRESS_UNITS:
-                    raise LabFileError(f"metadata line {line.strip()!r}: give the unit of the confining pressure "
-                                       "(MPa, kPa, Pa or psi)")
+                    raise LabFileError(f"metadata line {quoted(text.strip())}: give the unit of the confining "
+                                       "pressure (MPa, kPa, Pa or psi)")
                 found[PRESSURE_COLUMN] = abs(number) * STRESS_UNITS[unit]
-                conversions.append(f"σ3 = {found[PRESSURE_COLUMN]:g} MPa from the metadata line {line.strip()!r}")
+                conversions.append(f"σ3 = {found[PRESSURE_COLUMN]:g} MPa from the metadata line {quoted(text.strip())}")
             else:
-                found[name] = number * {"": 1.0, "mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}.get(unit, 1.0)
+                if unit not in LENGTH_UNITS_MM:
+                    raise LabFileError(f"metadata line {quoted(text.strip())}: unknown length unit {quoted(unit)}; "
+                                       "use mm, cm, m or in")
+                found[name] = number * LENGTH_UNITS_MM[unit]
             break
     return found
 
 
-def deviatoric_from_axial_stress(axial_stress: list[float], label: str, metadata: dict, file_name: str,
+def pressure_from_name(file_name: str) -> float | None:
+    """σ3 written in a file name: `sandstone_5MPa.csv`, `t_0,5MPa.csv` (decimal comma), `s3-500kPa.csv`; 0 for an
+    unconfined test, `sandstone_UCS.csv`."""
+    match = _PRESSURE_IN_NAME.search(file_name)
+    if not match:
+        return 0.0 if _UNCONFINED_IN_NAME.search(file_name) else None
+    return float(match.group(1).replace(",", ".")) * STRESS_UNITS[match.group(2).lower()]
+
+
+def _resolved_pressure(given: float | None, metadata: dict, file_name: str, conversions: list[str]) -> float | None:
+    """σ3 of a one-test file: the form's value, else the metadata's, else the file name's; the source stated."""
+    stated = metadata.get(PRESSURE_COLUMN)
+    if given is not None:
+        disagrees = f" (its metadata line says {stated:g} MPa)" if stated is not None and stated != given else ""
+        conversions.append(f"σ3 = {given:g} MPa from the form field confining_pressures_mpa{disagrees}")
+        return given
+    if stated is not None:
+        return float(stated)
+    from_name = pressure_from_name(file_name)
+    if from_name is not None:
+        conversions.append(f"σ3 = {from_name:g} MPa from the file name {quoted(file_name)}")
+    return from_name
+
+
+def deviatoric_from_axial_stress(axial_stress: list[float], label: str, pressure: float | None,
                                  conversions: list[str]) -> list[float]:
-    """σ1 − σ3 from a σ1 column, with σ3 from the metadata or the file name (a UCS file: 0)."""
-    pressure = metadata.get(PRESSURE_COLUMN, pressure_from_name(file_name))
+    """σ1 − σ3 from a σ1 column, with σ3 as resolved for the file (a UCS file: 0)."""
     if pressure is None:
-        raise LabFileError(f"column {label!r} is the axial stress σ1; σ1 − σ3 needs σ3: add a metadata line such as "
-                           "'Confining pressure: 5 MPa' above the column names, put it in the file name (e.g. "
-                           "'_5MPa', or 'UCS' for an unconfined test), or give a deviator stress column")
+        raise LabFileError(f"column {quoted(label)} is the axial stress σ1; σ1 − σ3 needs σ3: give the form field "
+                           "confining_pressures_mpa, add a metadata line such as 'Confining pressure: 5 MPa' above "
+                           "the column names, put it in the file name (e.g. '_5MPa', or 'UCS' for an unconfined test), "
+                           "or give a deviator stress column")
     # Compression-negative files keep their sign here; the sign check below flips the whole file.
     sign = -1.0 if sum(v < 0 for v in axial_stress) > len(axial_stress) / 2 else 1.0
-    conversions.append(f"deviatoric stress computed as σ1 − σ3 from {label!r} with σ3 = {pressure:g} MPa")
+    conversions.append(f"deviatoric stress computed as σ1 − σ3 from {quoted(label)} with σ3 = {pressure:g} MPa")
     return [v - sign * pressure for v in axial_stress]
 
 
-def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
-    conversions: list[str] = []
-    text = _decode(content, conversions)
-    lines = [line for line in text.splitlines() if line.strip()]
-    if not lines:
-        raise LabFileError("the file is empty")
-    header_index, delimiter = _header_index(lines)
-    metadata = _metadata(lines[:header_index], conversions)
-    header = _cells(lines[header_index], delimiter)
-    rows = [_cells(line, delimiter) for line in lines[header_index + 1:]]
-    if not rows:
+def read_lab_file(content: bytes, file_name: str = "", columns: str | None = None,
+                  confining_pressure_mpa: float | None = None) -> LabFile:
+    """The test in a text lab file or a one-sheet workbook (see `read_sheet`); LabFileError for anything else."""
+    sheets = lab_sheets(content, file_name)
+    if len(sheets) != 1:
+        raise LabFileError(f"the workbook has {len(sheets)} sheets with data: upload it as a lab file of the API, "
+                           "which reads one test per sheet")
+    return read_sheet(sheets[0], columns, confining_pressure_mpa)
+
+
+def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_mpa: float | None = None) -> LabFile:
+    """The curves of one sheet in demcal's units and signs, with every conversion stated.
+
+    `columns`: the roles of the columns when the sheet has no row of column names (`parse_column_roles`);
+    `confining_pressure_mpa`: σ3 as the form gives it, over the metadata's and the file name's.
+    Raises LabFileError (field "columns" when the roles are missing or wrong); no other exception for any input."""
+    conversions = list(sheet.conversions)
+    lines = sheet.lines
+    header_index, data_index, delimiter = _header_index(lines)
+    if header_index is not None:
+        header = _cells(lines[header_index], delimiter)
+        metadata_lines = lines[:header_index]
+        if columns:
+            conversions.append("the form field columns was not used: the file names its columns")
+    elif data_index is not None and columns:
+        header = parse_column_roles(columns)
+        metadata_lines = lines[:data_index]
+        conversions.append(f"no row of column names: the columns read as {', '.join(map(quoted, header))} (the form "
+                           "field columns)")
+    elif data_index is not None:
+        number, first = data_index + 1, lines[data_index]
+        count = len([cell for cell in _cells(first, delimiter) if cell.strip()])
+        first_text = first if isinstance(first, str) else "\t".join(first)
+        raise LabFileError(f"no row of column names: the numbers start at line {number} with {count} columns "
+                           f"({quoted(first_text.strip())}); name each column's role and unit in the form field "
+                           "columns, e.g. 'axial_strain[%],axial_stress[MPa]' (skip for a column to leave out), or "
+                           "add a row of column names", "columns")
+    else:
+        raise LabFileError("no row of column names: expected columns such as axial_strain, deviatoric_stress_mpa "
+                           "and volumetric_strain (or lateral strain), e.g. 'Axial Strain (%); Deviator Stress (MPa); "
+                           "Volumetric Strain (%)'")
+    assert data_index is not None  # each branch above that goes on has found where the data start
+    metadata = _metadata(metadata_lines, conversions)
+    first_rows = [line for line in lines[data_index:data_index + 1000] if not is_blank(line)][:50]
+    if not first_rows:
         raise LabFileError("the file has a row of column names but no data rows")
-    for line_number, row in enumerate(rows, start=header_index + 2):
-        if len([cell for cell in row if cell.strip()]) > len(header):
-            hint = (": decimal commas in a comma-separated file? Export with ';' as the delimiter"
-                    if delimiter == "," else "")
-            raise LabFileError(f"line {line_number} has {len(row)} cells for {len(header)} columns{hint}")
-    decimal_comma = delimiter != "," and any("," in cell for row in rows[:50] for cell in row)
+    decimal_comma = delimiter != "," and any("," in cell for line in first_rows for cell in _cells(line, delimiter))
     if decimal_comma:
-        conversions.append(f"{'tab' if delimiter == chr(9) else repr(delimiter)} separated with decimal commas")
+        separated = {"\t": "tab", None: "space", "": "cell"}.get(delimiter, repr(delimiter))
+        conversions.append(f"{separated} separated with decimal commas")
 
     positions: dict[str, tuple[int, str, str | None]] = {}
     for position, cell in enumerate(header):
@@ -208,64 +360,53 @@ def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
         quantity = _quantity(name)
         if quantity and quantity not in positions:
             positions[quantity] = (position, cell.strip(), unit)
-
-    def column(quantity: str) -> list[float]:
-        position, label, _ = positions[quantity]
-        values = []
-        for line_number, row in enumerate(rows, start=header_index + 2):
-            cell = row[position].strip() if position < len(row) else ""
-            if decimal_comma:
-                cell = cell.replace(",", ".")
-            if not _NUMBER.match(cell):
-                raise LabFileError(f"line {line_number}, column {label!r}: "
-                                   f"{row[position] if position < len(row) else ''!r} is not a number")
-            values.append(float(cell))
-        return values
+    for needed in ("axial_strain", "deviatoric_stress"):
+        if needed not in positions and not (needed == "deviatoric_stress" and "axial_stress" in positions):
+            found = [label for _, label, _ in positions.values()]
+            raise LabFileError(f"no {needed.replace('_', ' ')} column; recognised {found or 'none'} in "
+                               f"{quoted(', '.join(header))}")
+    values = _read_rows(lines, data_index, header, delimiter, decimal_comma, positions)
 
     def strain(quantity: str) -> list[float]:
         _, label, unit = positions[quantity]
         key = (unit or "").lower()
         if key not in STRAIN_UNITS:
-            raise LabFileError(f"column {label!r}: unknown strain unit {unit!r}; use a fraction, %, ‰ or µε")
-        values = column(quantity)
-        if unit is None and max(abs(v) for v in values) >= MAX_BARE_STRAIN_FRACTION:
-            raise LabFileError(f"column {label!r} reaches {max(abs(v) for v in values):g} with no unit: as a fraction "
-                               "that is a strain of 10 % or more, more than a rock takes in compression. If it is in "
-                               f"percent, name the unit in the header: '{label} [%]'")
+            raise LabFileError(f"column {quoted(label)}: unknown strain unit {quoted(unit or '')}; use a fraction, "
+                               "%, ‰ or µε")
+        read = values.pop(quantity)  # each column is converted once; the unconverted copy goes
+        largest = max(map(abs, read))
+        if unit is None and largest >= MAX_BARE_STRAIN_FRACTION:
+            raise LabFileError(f"column {quoted(label)} reaches {largest:g} with no unit: as a "
+                               "fraction that is a strain of 10 % or more, more than a rock takes in compression. If "
+                               f"it is in percent, name the unit in the header: '{label} [%]'")
         if STRAIN_UNITS[key] != 1.0:
-            conversions.append(f"read {label!r} as {quantity.replace('_', ' ')} in {unit}, multiplied by "
+            conversions.append(f"read {quoted(label)} as {quantity.replace('_', ' ')} in {unit}, multiplied by "
                                f"{STRAIN_UNITS[key]:g}")
-        return [v * STRAIN_UNITS[key] for v in values]
+        return read if STRAIN_UNITS[key] == 1.0 else [v * STRAIN_UNITS[key] for v in read]
 
     def stress(quantity: str) -> list[float]:
         _, label, unit = positions[quantity]
         if unit is None:
-            raise LabFileError(f"column {label!r} has no unit: name it in the header, '{label} (MPa)' or "
+            raise LabFileError(f"column {quoted(label)} has no unit: name it in the header, '{label} (MPa)' or "
                                f"'{label} (kPa)'")
         key = unit.lower()
         if key not in STRESS_UNITS:
-            raise LabFileError(f"column {label!r}: unknown stress unit {unit!r}; use MPa, kPa, Pa, psi or GPa")
+            raise LabFileError(f"column {quoted(label)}: unknown stress unit {quoted(unit)}; use MPa, kPa, Pa, psi "
+                               "or GPa")
         if STRESS_UNITS[key] != 1.0:
-            conversions.append(f"read {label!r} in {unit}, multiplied by {STRESS_UNITS[key]:g} to MPa")
-        return [v * STRESS_UNITS[key] for v in column(quantity)]
+            conversions.append(f"read {quoted(label)} in {unit}, multiplied by {STRESS_UNITS[key]:g} to MPa")
+        read = values.pop(quantity)
+        return read if STRESS_UNITS[key] == 1.0 else [v * STRESS_UNITS[key] for v in read]
 
-    for needed in ("axial_strain", "deviatoric_stress"):
-        if needed not in positions and not (needed == "deviatoric_stress" and "axial_stress" in positions):
-            found = [label for _, label, _ in positions.values()]
-            raise LabFileError(f"no {needed.replace('_', ' ')} column; recognised {found or 'none'} in {header}")
-    if "volumetric_strain" not in positions and "lateral_strain" not in positions:
-        raise LabFileError("no volumetric strain column, and no lateral (radial) strain to compute it from")
-
+    series = "confining_pressure" in positions
+    pressure = None if series else _resolved_pressure(confining_pressure_mpa, metadata, sheet.name, conversions)
     axial = strain("axial_strain")
     deviatoric = stress("deviatoric_stress") if "deviatoric_stress" in positions else \
-        deviatoric_from_axial_stress(stress("axial_stress"), positions["axial_stress"][1], metadata, file_name,
-                                     conversions)
-    if "volumetric_strain" in positions:
-        volumetric = strain("volumetric_strain")
-        lateral = None
-    else:
-        lateral = strain("lateral_strain")
-        volumetric = None
+        deviatoric_from_axial_stress(stress("axial_stress"), positions["axial_stress"][1], pressure, conversions)
+    volumetric = strain("volumetric_strain") if "volumetric_strain" in positions else None
+    lateral = strain("lateral_strain") if volumetric is None and "lateral_strain" in positions else None
+    if volumetric is None and lateral is None:
+        raise LabFileError("no volumetric strain column, and no lateral (radial) strain to compute it from")
     if sum(v < 0 for v in deviatoric) > len(deviatoric) / 2:
         conversions.append("compression was negative in this file: the signs of stresses and strains were flipped "
                            "(demcal: compression and compaction positive)")
@@ -278,18 +419,76 @@ def read_lab_file(content: bytes, file_name: str = "") -> LabFile:
         # Compression positive: a specimen that bulges has negative lateral strain, whatever sign the file used.
         lateral_sign = -1.0 if sum(v > 0 for v in lateral) > len(lateral) / 2 else 1.0
         volumetric = [a + 2.0 * lateral_sign * r for a, r in zip(axial, lateral, strict=True)]
-        conversions.append(f"volumetric strain computed as εv = εa + 2·εr from {positions['lateral_strain'][1]!r}"
+        conversions.append(f"volumetric strain computed as εv = εa + 2·εr from {quoted(positions['lateral_strain'][1])}"
                            + (" (its positive values taken as extension)" if lateral_sign < 0 else ""))
-    columns = {"axial_strain": axial, "deviatoric_stress_mpa": deviatoric, "volumetric_strain": volumetric}
-    if "confining_pressure" in positions:
-        columns[PRESSURE_COLUMN] = [abs(v) for v in stress("confining_pressure")]
-    return LabFile(columns, conversions, metadata)
+    curves = {"axial_strain": axial, "deviatoric_stress_mpa": deviatoric, "volumetric_strain": volumetric}
+    if series:
+        curves[PRESSURE_COLUMN] = [abs(v) for v in stress("confining_pressure")]
+    elif _falling(axial):
+        # A rig that logs from the end, or a sheet sorted the wrong way; a post-peak snap-back (class II) is a
+        # minority of falling steps and stays as it is.
+        conversions.append(f"rows in reverse order (the axial strain falls from {axial[0]:g} to {axial[-1]:g}): "
+                           "read from the last row up")
+        curves = {name: column[::-1] for name, column in curves.items()}
+    return LabFile(curves, conversions, metadata, pressure)
 
 
-def pressure_from_name(file_name: str) -> float | None:
-    """σ3 written in a file name: `sandstone_5MPa.csv`, `t_0,5MPa.csv` (decimal comma), `s3-500kPa.csv`; 0 for an
-    unconfined test, `sandstone_UCS.csv`."""
-    match = _PRESSURE_IN_NAME.search(file_name)
-    if not match:
-        return 0.0 if _UNCONFINED_IN_NAME.search(file_name) else None
-    return float(match.group(1).replace(",", ".")) * STRESS_UNITS[match.group(2).lower()]
+def _falling(values: list[float]) -> bool:
+    """More steps down than up."""
+    steps = [b - a for a, b in zip(values, values[1:], strict=False)]
+    return sum(step < 0 for step in steps) > sum(step > 0 for step in steps)
+
+
+ROWS_PER_CHUNK = 4096
+
+
+def _read_rows(lines: list[Line], first: int, header: list[str], delimiter: str | None, decimal_comma: bool,
+               positions: dict[str, tuple[int, str, str | None]]) -> dict[str, list[float]]:
+    """The recognised columns of the non-blank lines from lines[first] on, as floats, a chunk of rows at a time (a
+    chunk's cells are dropped once read).
+
+    A chunk's column is read by float() in one go and checked as parse_number checks a cell (no underscore,
+    ASCII, finite); a chunk that fails is read cell by cell, to name the first bad cell."""
+    values: dict[str, list[float]] = {quantity: [] for quantity in positions}
+    for start in range(first, len(lines), ROWS_PER_CHUNK):
+        chunk = [(number, line) for number, line in enumerate(lines[start:start + ROWS_PER_CHUNK], start=start + 1)
+                 if not is_blank(line)]
+        if not chunk:
+            continue
+        cells = [_cells(line, delimiter) for _, line in chunk]
+        if max(map(len, cells)) > len(header):
+            _check_row_lengths(chunk, cells, header, delimiter)
+        for quantity, (position, label, _) in positions.items():
+            column = [row[position] if position < len(row) else "" for row in cells]
+            if decimal_comma:
+                column = [cell.replace(",", ".") for cell in column]
+            values[quantity] += _floats(column, chunk, label)
+    return values
+
+
+def _floats(column: list[str], chunk: list[tuple[int, Line]], label: str) -> list[float]:
+    joined = "".join(column)
+    if "_" not in joined and joined.isascii():
+        try:
+            floats = list(map(float, column))
+            if math.isfinite(math.fsum(floats)):
+                return floats
+        except (ValueError, OverflowError):  # fsum overflows on finite values near the float limit
+            pass
+    floats = []
+    for (number, _), cell in zip(chunk, column, strict=True):
+        value = parse_number(cell)
+        if value is None:
+            underscore = " (an underscore is not a decimal point)" if "_" in cell else ""
+            raise LabFileError(f"line {number}, column {quoted(label)}: {quoted(cell)} is not a number{underscore}")
+        floats.append(value)
+    return floats
+
+
+def _check_row_lengths(chunk: list[tuple[int, Line]], cells: list[list[str]], header: list[str],
+                       delimiter: str | None) -> None:
+    for (number, _), row in zip(chunk, cells, strict=True):
+        if len(row) > len(header) and len([cell for cell in row if cell.strip()]) > len(header):
+            hint = (": decimal commas in a comma-separated file? Export with ';' as the delimiter"
+                    if delimiter == "," else "")
+            raise LabFileError(f"line {number} has {len(row)} cells for {len(header)} columns{hint}")

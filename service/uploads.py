@@ -1,22 +1,27 @@
-"""The multipart form of a submission: one CSV file per lab test plus a JSON part.
+"""The multipart form of a submission (and of a preview): lab files, one test per file or per worksheet.
 
-- `job`: a JSON object with every field of the JSON submission except `tests`.
-- `tests`: one lab file per test, as rigs and spreadsheets export them
-  (`demcal.labfiles`: encodings, delimiters, decimal commas, units in the
-  headers, metadata lines, sign conventions); every conversion is reported.
-- σ3 of each file: the form field `confining_pressures_mpa` ("1,5,10", in the
-  order of the files), or else a metadata line of the file ("Cell pressure: 5000
-  kPa"), or else a number followed by "MPa" or "kPa" in the file name
-  (`sandstone_5MPa.csv`, `t_0,5MPa.csv`, `s3-500kPa.csv`).
-- Or a single CSV holding the whole series with a fourth column
-  `confining_pressure_mpa`: its rows are split into one test per σ3 value, in
-  order of first appearance (such a file needs no σ3 from the form or its name).
+- `job`: a JSON object with every field of the JSON submission except `tests` (a submission only).
+- `tests`: one lab file per test, as rigs and spreadsheets export them (`demcal.labfiles`: encodings,
+  delimiters, decimal commas, units in the headers, metadata lines, sign conventions, reversed rows), or an
+  `.xlsx` workbook with one test per sheet; every conversion is reported.
+- `columns`: the role and unit of each column, for files without a row of column names
+  (`axial_strain[%],axial_stress[MPa]`; `skip` leaves a column out). Files that name their columns are read by
+  their names.
+- σ3 of each test: the form field `confining_pressures_mpa` ("1,5,10", in the order of the files and of a
+  workbook's sheets), or else a metadata line of the file ("Cell pressure: 5000 kPa"), or else a number followed
+  by "MPa" or "kPa" in the file (or sheet) name (`sandstone_5MPa.csv`, `t_0,5MPa.csv`, `s3-500kPa.csv`).
+- Or a single file holding the whole series with a fourth column `confining_pressure_mpa`: its rows are split
+  into one test per σ3 value, in order of first appearance (such a file takes no σ3 from the form or its name).
+
+The files are read off the event loop (a thread of the pool), so that parsing a large upload never holds /health
+or any other request.
 """
 
 from __future__ import annotations
 
 import json
 
+from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from demcal.labfiles import (
@@ -24,24 +29,20 @@ from demcal.labfiles import (
     PRESSURE_COLUMN,
     LabFile,
     LabFileError,
-    pressure_from_name,
-    read_lab_file,
+    lab_sheets,
+    parse_number,
+    read_sheet,
 )
 
 MAX_FILE_BYTES = 5 * 1024 * 1024
+MAX_FIELD_CHARACTERS = 10_000
+"""Of the form fields columns and confining_pressures_mpa."""
 
 
 class UploadError(ValueError):
     def __init__(self, location: tuple, message: str):
         super().__init__(message)
         self.location = location
-
-
-def parse_curves_csv(content: bytes, file_name: str) -> LabFile:
-    try:
-        return read_lab_file(content, file_name)
-    except LabFileError as error:
-        raise UploadError(("body", "tests", file_name), str(error)) from None
 
 
 def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
@@ -54,78 +55,121 @@ def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
     return [{PRESSURE_COLUMN: pressure, **curves} for pressure, curves in tests.items()]
 
 
-def known_pressure(file_name: str, lab_file: LabFile) -> float | None:
-    """σ3 of a one-test file as the file tells it: from its metadata lines, else from its name; None if neither."""
-    stated = lab_file.metadata.get(PRESSURE_COLUMN)
-    return float(stated) if stated is not None else pressure_from_name(file_name)
-
-
 def pressure_for(file_name: str, lab_file: LabFile) -> float:
-    """σ3 of a one-test file without the form field, or an error that says where to give it."""
-    pressure = known_pressure(file_name, lab_file)
-    if pressure is None:
+    """σ3 of a one-test file as the form, its metadata or its name gave it, or an error that says where to give
+    it."""
+    if lab_file.confining_pressure_mpa is None:
         raise UploadError(
             ("body", "confining_pressures_mpa"),
             f"no confining pressure for {file_name!r}: give the form field confining_pressures_mpa, a metadata line "
             "such as 'Confining pressure: 5 MPa' above the column names, or put it in the file name, e.g. "
             "test_5MPa.csv",
         )
-    if PRESSURE_COLUMN not in lab_file.metadata:
-        lab_file.conversions.append(f"σ3 = {pressure:g} MPa from the file name {file_name!r}")
-    return pressure
+    return lab_file.confining_pressure_mpa
 
 
-async def read_lab_files(form) -> list[tuple[str, LabFile]]:
-    """(file name, what was read) for each 'tests' part of the form, in order."""
-    files = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
-    if not files:
-        raise UploadError(("body", "tests"), "attach at least one CSV file as 'tests'")
-    parsed = []
-    for i, upload in enumerate(files):
-        name = upload.filename or f"file {i + 1}"
-        content = await upload.read(MAX_FILE_BYTES + 1)
-        if len(content) > MAX_FILE_BYTES:
-            raise UploadError(("body", "tests", name), f"file larger than {MAX_FILE_BYTES // 1024 // 1024} MiB")
-        parsed.append((name, parse_curves_csv(content, name)))
+def form_text(form, name: str) -> str | None:
+    """A short text field of the form; None when absent or empty."""
+    value = form.get(name)
+    if value is None:
+        return None
+    if isinstance(value, UploadFile):
+        raise UploadError(("body", name), "must be a text field, not a file")
+    if len(value) > MAX_FIELD_CHARACTERS:
+        raise UploadError(("body", name), f"longer than {MAX_FIELD_CHARACTERS} characters")
+    return value.strip() or None
+
+
+def confining_pressures(field: str | None) -> list[float] | None:
+    """The form field confining_pressures_mpa ('1,5,10' or '1;5;10'), refused unless every value is a number."""
+    if field is None:
+        return None
+    pressures = []
+    for text in field.replace(";", ",").split(","):
+        if not text.strip():
+            continue
+        value = parse_number(text)
+        if value is None or value < 0:
+            raise UploadError(("body", "confining_pressures_mpa"),
+                              f"{text.strip()[:60]!r} is not a pressure in MPa: give numbers ≥ 0 separated by commas")
+        pressures.append(value)
+    return pressures
+
+
+def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None,
+                    pressures: list[float] | None) -> list[tuple[str, LabFile]]:
+    """(name, what was read) per test: one per text file, one per worksheet of a workbook, in order; the given
+    pressures go to the one-test files in order. Blocking: the routes call it in a thread."""
+    parsed: list[tuple[str, LabFile]] = []
+    given = 0
+    for file_name, content in files:
+        try:
+            sheets = lab_sheets(content, file_name)
+        except LabFileError as error:
+            raise UploadError(("body", "tests", file_name), f"{file_name}: {error}") from None
+        for sheet in sheets:
+            pressure = pressures[given] if pressures is not None and given < len(pressures) else None
+            try:
+                lab_file = read_sheet(sheet, columns, pressure)
+            except LabFileError as error:
+                if pressures is not None and pressure is None:
+                    raise UploadError(("body", "confining_pressures_mpa"),
+                                      f"{len(pressures)} pressures for more tests than that") from None
+                location = ("body", "columns") if error.field == "columns" else ("body", "tests", sheet.name)
+                raise UploadError(location, f"{sheet.name}: {error}") from None
+            if PRESSURE_COLUMN not in lab_file.columns:
+                given += 1
+            parsed.append((sheet.name, lab_file))
+    if pressures is not None and given != len(pressures):
+        raise UploadError(("body", "confining_pressures_mpa"), f"{len(pressures)} pressures for {given} tests")
     return parsed
 
 
+async def read_lab_files(form) -> list[tuple[str, LabFile]]:
+    """(test name, what was read) for each test in the 'tests' parts of the form, in order."""
+    uploads = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
+    if not uploads:
+        raise UploadError(("body", "tests"), "attach at least one lab file (CSV, text or .xlsx) as 'tests'")
+    columns = form_text(form, "columns")
+    pressures = confining_pressures(form_text(form, "confining_pressures_mpa"))
+    files = []
+    for i, upload in enumerate(uploads):
+        name = upload.filename or f"file {i + 1}"
+        content = await upload.read(MAX_FILE_BYTES + 1)
+        if len(content) > MAX_FILE_BYTES:
+            raise UploadError(("body", "tests", name), f"{name}: file larger than {MAX_FILE_BYTES // 2**20} MiB")
+        files.append((name, content))
+    return await run_in_threadpool(parse_lab_files, files, columns, pressures)
+
+
+def lab_tests(parsed: list[tuple[str, LabFile]]) -> list[dict]:
+    """The tests of the JSON submission that the parsed files stand for."""
+    tests = []
+    for name, lab_file in parsed:
+        if PRESSURE_COLUMN in lab_file.columns:
+            tests += split_by_pressure(lab_file.columns)
+        else:
+            tests.append({PRESSURE_COLUMN: pressure_for(name, lab_file), **lab_file.columns})
+    return tests
+
+
 async def read_multipart(form) -> tuple[dict, list[dict]]:
-    """The JSON submission that the multipart form stands for, and per file what was read and converted."""
+    """The JSON submission that the multipart form stands for, and per test what was read and converted."""
     job_text = form.get("job")
     if job_text is None:
         raise UploadError(("body", "job"), "the multipart form needs a 'job' part with the JSON settings")
     if isinstance(job_text, UploadFile):
         job_text = (await job_text.read()).decode("utf-8", errors="replace")
     try:
-        job = json.loads(job_text)
+        job = await run_in_threadpool(json.loads, job_text)
     except (ValueError, RecursionError) as error:  # ValueError: also an integer of more than 4,300 digits
         reason = "nested too deeply" if isinstance(error, RecursionError) else str(error)
         raise UploadError(("body", "job"), f"not valid JSON: {reason}") from None
     if not isinstance(job, dict):
         raise UploadError(("body", "job"), "must be a JSON object")
     if "tests" in job:
-        raise UploadError(("body", "job", "tests"), "tests come as CSV files in a multipart submission")
+        raise UploadError(("body", "job", "tests"), "tests come as lab files in a multipart submission")
     parsed = await read_lab_files(form)
-    single = [(name, lab_file) for name, lab_file in parsed if PRESSURE_COLUMN not in lab_file.columns]
-    pressure_field = form.get("confining_pressures_mpa")
-    if pressure_field:
-        try:
-            pressures = [float(v) for v in str(pressure_field).replace(";", ",").split(",") if v.strip()]
-        except ValueError:
-            raise UploadError(("body", "confining_pressures_mpa"), "must be numbers separated by commas") from None
-        if len(pressures) != len(single):
-            raise UploadError(
-                ("body", "confining_pressures_mpa"), f"{len(pressures)} pressures for {len(single)} files"
-            )
-    else:
-        pressures = [pressure_for(name, lab_file) for name, lab_file in single]
-    given = iter(pressures)
-    tests, reports = [], []
-    for name, lab_file in parsed:
-        if PRESSURE_COLUMN in lab_file.columns:
-            tests += split_by_pressure(lab_file.columns)
-        else:
-            tests.append({PRESSURE_COLUMN: next(given), **lab_file.columns})
-        reports.append({"file": name, "conversions": lab_file.conversions, "metadata": lab_file.metadata})
-    return {**job, "tests": tests}, reports
+    reports = [{"file": name, "conversions": lab_file.conversions, "metadata": lab_file.metadata}
+               for name, lab_file in parsed]
+    return {**job, "tests": lab_tests(parsed)}, reports

@@ -7,19 +7,14 @@ from fastapi import APIRouter, Request
 from demcal.service import jobs
 from demcal.service.deps import TeamDep, rate_limit
 from demcal.service.schemas import LabFilePreview
-from demcal.service.uploads import (
-    PRESSURE_COLUMN,
-    UploadError,
-    known_pressure,
-    read_lab_files,
-    split_by_pressure,
-)
+from demcal.service.uploads import PRESSURE_COLUMN, UploadError, read_lab_files, split_by_pressure
 
 router = APIRouter(prefix="/lab-files", tags=["lab files"])
 
 
 @router.post("/preview", response_model=list[LabFilePreview],
-             summary="Read lab files (multipart, one or more 'tests' parts) and say what was read and converted",
+             summary="Read lab files (multipart: one or more 'tests' parts, optionally 'columns' and "
+             "'confining_pressures_mpa') and say what was read and converted",
              dependencies=[rate_limit("submissions")])
 async def preview(request: Request, team: TeamDep) -> list[LabFilePreview]:
     await jobs.read_body(request)
@@ -32,7 +27,7 @@ async def preview(request: Request, team: TeamDep) -> list[LabFilePreview]:
         LabFilePreview(
             file=name, conversions=lab_file.conversions, metadata=lab_file.metadata,
             tests=split_by_pressure(lab_file.columns) if PRESSURE_COLUMN in lab_file.columns else
-            [{PRESSURE_COLUMN: known_pressure(name, lab_file), **lab_file.columns}],
+            [{PRESSURE_COLUMN: lab_file.confining_pressure_mpa, **lab_file.columns}],
         )
         for name, lab_file in parsed
     ]

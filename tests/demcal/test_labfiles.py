@@ -137,7 +137,7 @@ def test_an_unconfined_test_as_its_rig_exports_it():
     np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], STRESS, rtol=1e-6)
     np.testing.assert_allclose(lab_file.columns["volumetric_strain"], VOLUMETRIC, rtol=1e-6, atol=1e-12)
     assert pressure_for("sandstone_UCS.csv", lab_file) == 0.0
-    with pytest.raises(LabFileError, match="σ1 − σ3 needs σ3: add a metadata line"):
+    with pytest.raises(LabFileError, match="σ1 − σ3 needs σ3: give the form field confining_pressures_mpa"):
         read_lab_file(ucs, "sandstone.csv")
 
 
