@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from demcal.labsources import LabFileError, LabSheet, Line, is_blank, lab_sheets
 
 __all__ = ["CURVE_COLUMNS", "PRESSURE_COLUMN", "LabFile", "LabFileError", "LabSheet", "lab_sheets",
-           "pressure_from_name", "read_lab_file", "read_sheet", "parse_column_roles"]
+           "NO_VOLUMETRIC_STRAIN", "pressure_from_name", "read_lab_file", "read_sheet", "parse_column_roles"]
 
 CURVE_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
 PRESSURE_COLUMN = "confining_pressure_mpa"
@@ -68,6 +68,7 @@ _QUANTITIES = {
                            "confinement", "radial stress", "manteldruck", "zelldruck", "seitendruck",
                            "pression de confinement"),
 }
+NO_VOLUMETRIC_STRAIN = "no volumetric strain column, and no lateral (radial) strain to compute it from: read σd–εa only"
 SKIPPED_COLUMN_ROLES = ("skip", "-", "")
 """Roles in the `columns` field for a column to leave out (a time, a displacement)."""
 _SUFFIX_UNITS = {"_mpa": "mpa", "_kpa": "kpa", "_pa": "pa", "_psi": "psi", "_percent": "%", "_pct": "%"}
@@ -83,6 +84,8 @@ _METADATA_KEYS = {
     "height_mm": ("height", "length", "specimen height", "sample height", "specimen length"),
 }
 _NUMBER_CHARACTERS = frozenset("0123456789.,eE+-_")
+MAX_NAME_CHARACTERS = 120
+"""A longer cell is not a column name."""
 MAX_QUOTED_CHARACTERS = 60
 """How much of a cell or line an error message quotes."""
 
@@ -90,8 +93,9 @@ MAX_QUOTED_CHARACTERS = 60
 @dataclass
 class LabFile:
     columns: dict[str, list[float]]
-    """axial_strain, deviatoric_stress_mpa, volumetric_strain (and confining_pressure_mpa for a series file),
-    in demcal's units and signs."""
+    """axial_strain, deviatoric_stress_mpa, volumetric_strain (absent when the file has neither it nor a lateral
+    strain: NO_VOLUMETRIC_STRAIN is then among the conversions), and confining_pressure_mpa for a series file; in
+    demcal's units and signs."""
     conversions: list[str] = field(default_factory=list)
     metadata: dict[str, str | float] = field(default_factory=dict)
     """What the metadata lines gave: confining_pressure_mpa, specimen, diameter_mm, height_mm."""
@@ -178,7 +182,7 @@ def _header_index(lines: list[Line]) -> tuple[int | None, int | None, str | None
         cells = _cells(line, delimiter)
         if _is_data_row(cells):
             return None, index, delimiter
-        names = [_quantity(_split_unit(cell)[0]) for cell in cells]
+        names = [_quantity(_split_unit(cell)[0]) for cell in cells if cell.strip() and len(cell) <= MAX_NAME_CHARACTERS]
         if sum(name is not None for name in names) >= 2 and "axial_strain" in names:
             return index, index + 1, delimiter
     return None, None, None
@@ -405,8 +409,6 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
         deviatoric_from_axial_stress(stress("axial_stress"), positions["axial_stress"][1], pressure, conversions)
     volumetric = strain("volumetric_strain") if "volumetric_strain" in positions else None
     lateral = strain("lateral_strain") if volumetric is None and "lateral_strain" in positions else None
-    if volumetric is None and lateral is None:
-        raise LabFileError("no volumetric strain column, and no lateral (radial) strain to compute it from")
     if sum(v < 0 for v in deviatoric) > len(deviatoric) / 2:
         conversions.append("compression was negative in this file: the signs of stresses and strains were flipped "
                            "(demcal: compression and compaction positive)")
@@ -414,14 +416,17 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
         axial = [-v for v in axial]
         volumetric = None if volumetric is None else [-v for v in volumetric]
         lateral = None if lateral is None else [-v for v in lateral]
-    if volumetric is None:
-        assert lateral is not None  # one of the two columns was found above
+    if volumetric is None and lateral is None:
+        conversions.append(NO_VOLUMETRIC_STRAIN)
+    elif volumetric is None and lateral is not None:
         # Compression positive: a specimen that bulges has negative lateral strain, whatever sign the file used.
         lateral_sign = -1.0 if sum(v > 0 for v in lateral) > len(lateral) / 2 else 1.0
         volumetric = [a + 2.0 * lateral_sign * r for a, r in zip(axial, lateral, strict=True)]
         conversions.append(f"volumetric strain computed as εv = εa + 2·εr from {quoted(positions['lateral_strain'][1])}"
                            + (" (its positive values taken as extension)" if lateral_sign < 0 else ""))
-    curves = {"axial_strain": axial, "deviatoric_stress_mpa": deviatoric, "volumetric_strain": volumetric}
+    curves = {"axial_strain": axial, "deviatoric_stress_mpa": deviatoric}
+    if volumetric is not None:
+        curves["volumetric_strain"] = volumetric
     if series:
         curves[PRESSURE_COLUMN] = [abs(v) for v in stress("confining_pressure")]
     elif _falling(axial):
@@ -435,8 +440,9 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
 
 def _falling(values: list[float]) -> bool:
     """More steps down than up."""
-    steps = [b - a for a, b in zip(values, values[1:], strict=False)]
-    return sum(step < 0 for step in steps) > sum(step > 0 for step in steps)
+    down = sum(b < a for a, b in zip(values, values[1:], strict=False))
+    up = sum(b > a for a, b in zip(values, values[1:], strict=False))
+    return down > up
 
 
 ROWS_PER_CHUNK = 4096

@@ -8,8 +8,9 @@ one per non-empty worksheet.
 - Workbooks: read with openpyxl (read-only, the values Excel last computed), each cell as text, so that a sheet
   goes through the same reading as a text file. An Excel 97–2003 `.xls` is refused with the way out.
 
-Memory is bounded: a text sheet keeps the decoded text and its lines; a workbook's unpacked XML may not exceed
-`MAX_WORKBOOK_XML_BYTES` (a zip bomb is refused before it is unpacked).
+Memory and time are bounded: a text sheet keeps the decoded text and its lines; a workbook's unpacked XML may not
+exceed `MAX_WORKBOOK_XML_BYTES` (a zip bomb is refused before it is unpacked) and its reading stops past
+`MAX_WORKBOOK_CELLS`.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from dataclasses import dataclass, field
 from datetime import date, datetime, time
 
 MAX_WORKBOOK_XML_BYTES = 64 * 1024 * 1024
+MAX_WORKBOOK_CELLS = 150_000
+"""openpyxl reads a cell in tens of µs: a workbook's reading is stopped past this many cells (a test of 20,000
+points with three columns is 60,000), so that one upload costs seconds at most."""
 XLSX_MAGIC = b"PK\x03\x04"
 XLS_MAGIC = b"\xd0\xcf\x11\xe0"
 
@@ -83,8 +87,9 @@ def decode(content: bytes, conversions: list[str]) -> str:
         if max(odd_nuls, even_nuls) >= 0.9 * (len(sample) // 2):
             encoding = "utf-16-le" if odd_nuls > even_nuls else "utf-16-be"
             return _decode_utf16(content, encoding, "without a byte-order mark", conversions)
-        raise LabFileError(f"not a text file: {sample.count(0)} of its first {len(sample)} bytes are NUL (a binary "
-                           "file?); export the test as CSV, text or .xlsx")
+    if 0 in content:
+        raise LabFileError(f"not a text file: a NUL byte at offset {content.index(0)} (a binary file?); export the "
+                           "test as CSV, text or .xlsx")
     try:
         text = content.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -95,9 +100,6 @@ def decode(content: bytes, conversions: list[str]) -> str:
             raise LabFileError(f"neither UTF-8 nor Windows-1252 text: byte {content[position]:#04x} at offset "
                                f"{position} decodes in neither; save the file as UTF-8") from None
         conversions.append("read as Windows-1252 (Latin-1) text: the file is not UTF-8")
-    if "\x00" in text:
-        raise LabFileError(f"not a text file: a NUL character at offset {text.index(chr(0))}; export the test as "
-                           "CSV, text or .xlsx")
     return text
 
 
@@ -129,9 +131,16 @@ def workbook_sheets(content: bytes, file_name: str) -> list[LabSheet]:
     try:
         book = openpyxl.load_workbook(io.BytesIO(content), read_only=True, data_only=True)
         try:
+            cells = 0
             for worksheet in book.worksheets:
+                # Rows as long as their cells, not padded to the sheet's declared (and forgeable) dimensions.
+                worksheet.reset_dimensions()
                 lines: list[Line] = []
                 for values in worksheet.iter_rows(values_only=True):  # every row from 1, empty ones too
+                    cells += len(values) + 1
+                    if cells > MAX_WORKBOOK_CELLS:
+                        raise LabFileError(f"the workbook has more than {MAX_WORKBOOK_CELLS:,} cells: send fewer "
+                                           "points (a test has at most 20,000), or one CSV per test")
                     lines.append([_cell_text(value) for value in values])
                 if not all(is_blank(line) for line in lines):
                     sheets.append(LabSheet(f"{file_name} [{worksheet.title}]", lines,

@@ -26,6 +26,7 @@ from starlette.datastructures import UploadFile
 
 from demcal.labfiles import (
     CURVE_COLUMNS,
+    NO_VOLUMETRIC_STRAIN,
     PRESSURE_COLUMN,
     LabFile,
     LabFileError,
@@ -49,8 +50,8 @@ def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
     """Tests from a series file with a σ3 column, one per value, in order of first appearance."""
     tests: dict[float, dict[str, list[float]]] = {}
     for i, pressure in enumerate(columns[PRESSURE_COLUMN]):
-        test = tests.setdefault(pressure, {column: [] for column in CURVE_COLUMNS})
-        for column in CURVE_COLUMNS:
+        test = tests.setdefault(pressure, {column: [] for column in CURVE_COLUMNS if column in columns})
+        for column in test:
             test[column].append(columns[column][i])
     return [{PRESSURE_COLUMN: pressure, **curves} for pressure, curves in tests.items()]
 
@@ -146,6 +147,10 @@ def lab_tests(parsed: list[tuple[str, LabFile]]) -> list[dict]:
     """The tests of the JSON submission that the parsed files stand for."""
     tests = []
     for name, lab_file in parsed:
+        if "volumetric_strain" not in lab_file.columns:
+            # The preview shows such a file; a calibration scores εv–εa as well as σd–εa.
+            raise UploadError(("body", "tests", name), f"{name}: {NO_VOLUMETRIC_STRAIN.split(': read')[0]}: a "
+                              "calibration needs the volumetric strain (tests of σd–εa alone are not scored yet)")
         if PRESSURE_COLUMN in lab_file.columns:
             tests += split_by_pressure(lab_file.columns)
         else:

@@ -4,10 +4,28 @@ Every readable file holds the same test (σ3 = 5 MPa; strains as fractions, stre
 another dress, so each must come back as the same curves.
 """
 
+import io
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from demcal.labfiles import LabFileError, pressure_from_name, read_lab_file
+from demcal.labfiles import (
+    NO_VOLUMETRIC_STRAIN,
+    LabFileError,
+    lab_sheets,
+    parse_number,
+    pressure_from_name,
+    read_lab_file,
+    read_sheet,
+)
 
 AXIAL = np.linspace(0.0, 0.006, 25)
 STRESS = 30000.0 * AXIAL * np.exp(-AXIAL / 0.004)  # MPa, peaks near 0.4 %
@@ -15,10 +33,18 @@ LATERAL = -0.3 * AXIAL - 30.0 * AXIAL**2  # extension
 VOLUMETRIC = AXIAL + 2.0 * LATERAL
 
 
+def fortran(value):
+    """1.50000000000000e+000, as Fortran and MATLAB write numbers (a three-digit exponent)."""
+    mantissa, exponent = f"{value:.14e}".split("e")
+    return f" {mantissa}e{int(exponent):+04d}"
+
+
 def table(header, columns, delimiter=",", decimal=".", fmt="{:.10g}"):
-    lines = [delimiter.join(header)]
+    """A lab file's text: a row of column names (none if header is None), then the columns; fmt None: `fortran`."""
+    lines = [] if header is None else [delimiter.join(header)]
     for row in zip(*columns, strict=True):
-        lines.append(delimiter.join(fmt.format(v).replace(".", decimal) for v in row))
+        cells = (fortran(v) if fmt is None else fmt.format(float(v)) for v in row)
+        lines.append(delimiter.join(cell.replace(".", decimal) for cell in cells))
     return "\n".join(lines) + "\n"
 
 
@@ -77,6 +103,15 @@ READABLE = [
     ("axial stress σ1 in kPa, compression negative, σ3 from the name", table(
         ["axial strain", "sigma1 [kPa]", "volumetric strain"],
         [-AXIAL, -(STRESS + 5.0) * 1000, -VOLUMETRIC]).encode(), "s_5MPa.csv", "signs of stresses and strains", {}),
+    ("whitespace-separated .txt, scientific notation with e+000", table(
+        ["axial_strain[%]", "deviatoric_stress[MPa]", "volumetric_strain[%]"], [AXIAL * 100, STRESS, VOLUMETRIC * 100],
+        "    ", fmt=None).encode(), "lab_5MPa.txt", "multiplied by 0.01", {}),
+    ("rows in reverse order", table(["axial_strain", "deviatoric_stress_mpa", "volumetric_strain"],
+                                    [AXIAL[::-1], STRESS[::-1], VOLUMETRIC[::-1]]).encode(), "lab_5MPa.csv",
+     "rows in reverse order", {}),
+    ("reversed and compression negative", table(["Axial strain (%)", "Axial stress (MPa)", "Volumetric strain (%)"],
+                                                [-AXIAL[::-1] * 100, -(STRESS[::-1] + 5.0), -VOLUMETRIC[::-1] * 100]
+                                                ).encode(), "lab_5MPa.csv", "rows in reverse order", {}),
 ]
 
 BROKEN = [
@@ -89,8 +124,6 @@ BROKEN = [
     ("an unknown strain unit", table(["Axial strain (mm)", "q (MPa)", "Volumetric strain (%)"],
                                      [AXIAL * 76, STRESS, VOLUMETRIC * 100]).encode(), "unknown strain unit 'mm'"),
     ("no column names", table(["a", "b", "c"], [AXIAL, STRESS, VOLUMETRIC]).encode(), "no row of column names"),
-    ("no volumetric or lateral strain", table(["axial_strain", "deviatoric_stress_mpa", "time"],
-                                              [AXIAL, STRESS, AXIAL]).encode(), "no volumetric strain column"),
     ("decimal commas with comma delimiters", table(["axial_strain", "deviatoric_stress_mpa", "volumetric_strain"],
                                                    [AXIAL, STRESS, VOLUMETRIC], ",", ",").encode(),
      "decimal commas in a comma-separated file"),
@@ -98,6 +131,27 @@ BROKEN = [
     ("metadata σ3 without a unit", ("Cell pressure: 5\n" + canonical()).encode(), "give the unit of the confining"),
     ("empty", b"", "the file is empty"),
     ("column names only", b"axial_strain,deviatoric_stress_mpa,volumetric_strain\n", "no data rows"),
+    ("UTF-16 cut in the middle of a character", canonical().encode("utf-16")[:-1],
+     "UTF-16 text with its byte-order mark that does not decode: an odd number of bytes"),
+    ("UTF-16 with a lone surrogate", b"\xff\xfe" + "axial".encode("utf-16-le") + b"\x00\xd8" + b"a\x00",
+     "UTF-16 text with its byte-order mark that does not decode"),
+    ("a binary file", bytes(range(256)) * 8, "not a text file"),
+    ("a byte that is neither UTF-8 nor Windows-1252", b"axial_strain,q (MPa),ev\n0,1,\x81\n",
+     "neither UTF-8 nor Windows-1252 text: byte 0x81 at offset 28"),
+    ("a malformed number in a metadata line", ("Cell pressure: 5.0.0 MPa\n" + canonical()).encode(),
+     "metadata line 'Cell pressure: 5.0.0 MPa': '5.0.0' is not a number"),
+    ("an underscore in a metadata number", ("Diameter: 1_0 mm\n" + canonical()).encode(),
+     "'1_0' is not a number (an underscore"),
+    ("an unknown length unit", ("Diameter: 38 furlongs\n" + canonical()).encode(), "unknown length unit 'furlongs'"),
+    ("an underscore in a number", canonical().replace("\n0.00025,", "\n0.000_25,", 1).encode(),
+     "line 3, column 'axial_strain': '0.000_25' is not a number (an underscore is not a decimal point)"),
+    ("a number beyond a float", canonical().replace("\n0.00025,", "\n1e999,", 1).encode(),
+     "line 3, column 'axial_strain': '1e999' is not a number"),
+    ("no row of column names and no columns field", table(None, [AXIAL * 100, STRESS + 5.0], " ").encode(),
+     "no row of column names: the numbers start at line 1 with 2 columns ('0 5'); name each column's role and unit "
+     "in the form field columns"),
+    ("an Excel 97–2003 workbook", b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(500), "save it as .xlsx"),
+    ("a damaged workbook", b"PK\x03\x04" + bytes(100), "not a readable .xlsx workbook"),
 ]
 
 
@@ -160,3 +214,213 @@ def test_the_readmes_example_files_are_read(name, pressure):
     assert lab_file.metadata["confining_pressure_mpa"] == pressure
     assert len(lab_file.columns["axial_strain"]) == 32 and max(lab_file.columns["deviatoric_stress_mpa"]) > 30
     assert max(lab_file.columns["axial_strain"]) == pytest.approx(0.0062)
+
+
+def test_a_headerless_file_is_read_with_the_column_roles_of_the_form():
+    # As the granite's files come: axial strain in %, σ1 in MPa, two whitespace-separated columns, e+000 numbers.
+    content = table(None, [AXIAL * 100, STRESS + 5.0], "    ", fmt=None).encode()
+    lab_file = read_lab_file(content, "p_5.txt", columns="axial_strain[%], axial_stress[MPa]",
+                             confining_pressure_mpa=5.0)
+    np.testing.assert_allclose(lab_file.columns["axial_strain"], AXIAL, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], STRESS, rtol=1e-9, atol=1e-9)
+    assert "volumetric_strain" not in lab_file.columns and NO_VOLUMETRIC_STRAIN in lab_file.conversions
+    assert lab_file.confining_pressure_mpa == 5.0
+    stated = "\n".join(lab_file.conversions)
+    assert "the columns read as 'axial_strain[%]', 'axial_stress[MPa]' (the form field columns)" in stated
+    assert "σ1 − σ3 from 'axial_stress[MPa]' with σ3 = 5 MPa" in stated and "multiplied by 0.01" in stated
+    assert "σ3 = 5 MPa from the form field confining_pressures_mpa" in stated
+    # A skipped column, and a file that names its own columns keeps its names (the field is said to be unused).
+    skipped = read_lab_file(table(None, [AXIAL * 1e4, AXIAL, STRESS, VOLUMETRIC], ";").encode(), "a_5MPa.csv",
+                            columns="skip,axial_strain,q[MPa],volumetric_strain")
+    np.testing.assert_allclose(skipped.columns["volumetric_strain"], VOLUMETRIC, rtol=1e-9)
+    named = read_lab_file(canonical().encode(), "a_5MPa.csv", columns="axial_strain[%],axial_stress[MPa]")
+    np.testing.assert_allclose(named.columns["deviatoric_stress_mpa"], STRESS, rtol=1e-9)
+    assert "the form field columns was not used: the file names its columns" in named.conversions
+
+
+@pytest.mark.parametrize("columns, message", [
+    ("axial_strian[%],axial_stress[MPa]", "'axial_strian[%]' is not a column role"),
+    ("axial_strain[%]", "names fewer than two columns"),
+    ("axial_strain[%],axial_stress[furlongs]", "unknown stress unit 'furlongs'"),
+])
+def test_wrong_column_roles_are_named(columns, message):
+    content = table(None, [AXIAL * 100, STRESS + 5.0], " ").encode()
+    with pytest.raises(LabFileError, match=re.escape(message)) as error:
+        read_lab_file(content, "p_5MPa.txt", columns=columns)
+    assert error.value.field == ("tests" if "furlongs" in columns else "columns")
+
+
+def test_a_file_with_no_volumetric_strain_is_read_as_sigma_d_against_axial_strain():
+    lab_file = read_lab_file(table(["axial_strain", "deviatoric_stress_mpa", "time"], [AXIAL, STRESS, AXIAL]).encode(),
+                             "lab_5MPa.csv")
+    assert set(lab_file.columns) == {"axial_strain", "deviatoric_stress_mpa"}
+    assert NO_VOLUMETRIC_STRAIN in lab_file.conversions
+
+
+def test_a_post_peak_snap_back_is_not_taken_for_reversed_rows():
+    # Class II granite: the axial strain falls for a few points after the peak; the rows stay as they are.
+    axial = np.concatenate([AXIAL, AXIAL[-1] - 0.0001 * np.arange(1, 6)])
+    stress = np.concatenate([STRESS, STRESS[-1] * np.linspace(0.9, 0.5, 5)])
+    lab_file = read_lab_file(table(["axial_strain", "q (MPa)", "ev"], [axial, stress, 0.3 * axial]).encode(),
+                             "g_5MPa.csv")
+    np.testing.assert_allclose(lab_file.columns["axial_strain"], axial)
+    assert not any("reverse order" in line for line in lab_file.conversions)
+
+
+def workbook(sheets):
+    """An .xlsx workbook: {sheet title: rows of cell values}."""
+    openpyxl = pytest.importorskip("openpyxl")
+    book = openpyxl.Workbook()
+    book.remove(book.active)
+    for title, rows in sheets.items():
+        sheet = book.create_sheet(title)
+        for row in rows:
+            sheet.append(list(row))
+    buffer = io.BytesIO()
+    book.save(buffer)
+    return buffer.getvalue()
+
+
+def test_an_excel_workbook_gives_one_test_per_sheet():
+    header = ["Axial strain (%)", "Deviator stress (kPa)", "Volumetric strain (%)"]
+    rows = [[float(a) * 100, float(q) * 1000, float(v) * 100] for a, q, v in zip(AXIAL, STRESS, VOLUMETRIC,
+                                                                                   strict=True)]
+    content = workbook({"5MPa": [header, *rows], "notes": [], "FB-4": [["Specimen", "FB-4"],
+                                                                       ["Cell pressure (MPa)", 10], [], header,
+                                                                       *rows[::-1]]})
+    sheets = lab_sheets(content, "sandstone.xlsx")
+    assert [sheet.name for sheet in sheets] == ["sandstone.xlsx [5MPa]", "sandstone.xlsx [FB-4]"]  # empty: skipped
+    first, second = (read_sheet(sheet) for sheet in sheets)
+    for lab_file in (first, second):
+        np.testing.assert_allclose(lab_file.columns["axial_strain"], AXIAL, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], STRESS, rtol=1e-12)
+        np.testing.assert_allclose(lab_file.columns["volumetric_strain"], VOLUMETRIC, rtol=1e-12, atol=1e-15)
+    assert first.confining_pressure_mpa == 5.0 and second.confining_pressure_mpa == 10.0
+    assert second.metadata == {"specimen": "FB-4", "confining_pressure_mpa": 10.0}
+    assert "sheet 'FB-4' of the workbook 'sandstone.xlsx'" in second.conversions
+    assert any("rows in reverse order" in line for line in second.conversions)
+    # A bad cell is named by its sheet and Excel's row number.
+    broken = workbook({"5MPa": [header, *rows[:3], ["0.1_0", 1.0, 1.0]]})
+    with pytest.raises(LabFileError, match="line 5, column 'Axial strain \\(%\\)': '0.1_0' is not a number"):
+        read_sheet(lab_sheets(broken, "b.xlsx")[0])
+
+
+def test_a_workbook_too_large_to_read_quickly_is_refused(monkeypatch):
+    from demcal import labsources
+
+    monkeypatch.setattr(labsources, "MAX_WORKBOOK_CELLS", 100)
+    content = workbook({"5MPa": [["axial_strain", "q (MPa)", "ev"], *([0.001, 1.0, 0.001] for _ in range(40))]})
+    with pytest.raises(LabFileError, match="the workbook has more than 100 cells"):
+        lab_sheets(content, "big.xlsx")
+
+
+CRAFTED = 100_000
+
+
+@pytest.mark.parametrize("case, content, name", [
+    # Each took seconds to minutes (quadratic or worse) in the reader's earlier patterns.
+    ("a header cell of opening brackets", ("axial strain " + "(" * CRAFTED + ",q (MPa)\n1,2\n").encode(), "a.csv"),
+    ("a unit that never closes", ("axial_strain [" + "%" * CRAFTED + "],q (MPa)\n1,2\n").encode(), "a.csv"),
+    ("a metadata line of separators", ("Specimen:" + " ;" * CRAFTED + "x\n" + canonical()).encode(), "a_5MPa.csv"),
+    ("a metadata key of spaces", ("a" + " " * CRAFTED + "\n" + canonical()).encode(), "a_5MPa.csv"),
+    ("a metadata number of digits", ("Cell pressure: " + "1" * CRAFTED + "x MPa\n" + canonical()).encode(), "a.csv"),
+    ("a file name of digits", canonical().encode(), "1" * CRAFTED + ".csv"),
+    ("a file name of digits and spaces", canonical().encode(), "1 " * CRAFTED + "MPx.csv"),
+    ("a data line of one long cell", (canonical() + "1" * CRAFTED + "x,1,1\n").encode(), "a_5MPa.csv"),
+])
+def test_a_crafted_100_kb_line_is_read_in_well_under_a_second(case, content, name):
+    started = time.process_time()
+    try:
+        read_lab_file(content, name)
+    except LabFileError:
+        pass
+    assert time.process_time() - started < 0.5, case  # the earlier patterns took minutes
+
+
+PEAK_MEMORY_OF_A_PARSE = """
+import resource, sys
+from demcal.labfiles import read_lab_file
+content = open(sys.argv[1], "rb").read()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+points = len(read_lab_file(content, "big_5MPa.csv").columns["axial_strain"])
+print(points, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+"""
+
+
+def test_a_5_mib_file_is_read_in_bounded_memory(tmp_path):
+    lines = ["axial_strain,deviatoric_stress_mpa,volumetric_strain"]
+    lines += [f"{i * 1e-7:.10g},{3e-3 * i:.10g},{4e-8 * i:.10g}" for i in range(1, 185_000)]
+    path = tmp_path / "big_5MPa.csv"
+    path.write_text("\n".join(lines) + "\n")
+    assert path.stat().st_size > 5_000_000
+    # In a process of its own, so that its peak resident memory is the parse's (tracemalloc would triple the time).
+    run = subprocess.run([sys.executable, "-c", PEAK_MEMORY_OF_A_PARSE, str(path)], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    points, growth = map(int, run.stdout.split())
+    assert points == len(lines) - 1
+    # The floats read are 3 columns × 32 bytes per point (18 MB here); the earlier reader grew by 18× the file.
+    assert growth < 10 * path.stat().st_size, f"{growth / 1e6:.0f} MB for a {path.stat().st_size / 1e6:.1f} MB file"
+
+
+def test_numbers_are_read_strictly():
+    assert [parse_number(t) for t in ("1", " -2.5e+000 ", ".5", "5.", "1E-3")] == [1.0, -2.5, 0.5, 5.0, 0.001]
+    assert [parse_number(t) for t in ("1_0", "nan", "inf", "1e999", "1,5", "0x10", "١٢", "", "1 2")] == [None] * 9
+    assert parse_number("1,5", decimal_comma=True) == 1.5
+
+
+# Property-based: no bytes and no text make the reader fail other than with a LabFileError, and every table that a
+# rig could write comes back as the numbers written.
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=400))
+def test_any_bytes_are_read_or_refused_with_a_lab_file_error(content):
+    read_or_refuse(content)
+
+
+LAB_TOKENS = st.sampled_from(["axial_strain", "Axial Strain (%)", "q (MPa)", "σ1 [kPa]", "volumetric_strain",
+                              "er [µε]", "confining_pressure_mpa", "Cell pressure:", "Specimen", "5 MPa", "1_0",
+                              "1e999", "-0.5", "0,25", "1.5e+000", "(", "[", '"', "", " ", "nan", "skip", "ev (%)"])
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.lists(st.one_of(LAB_TOKENS, st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                                   st.text(max_size=8)), max_size=5), max_size=12),
+       st.sampled_from([",", ";", "\t", "  "]), st.sampled_from(["utf-8", "utf-16", "cp1252"]),
+       st.one_of(st.none(), st.just("axial_strain[%],axial_stress[MPa]"), LAB_TOKENS))
+def test_any_lab_like_text_is_read_or_refused_with_a_lab_file_error(rows, delimiter, encoding, columns):
+    text = "\n".join(delimiter.join(row) for row in rows)
+    read_or_refuse(text.encode(encoding, errors="replace"), columns)
+
+
+def read_or_refuse(content, columns=None):
+    try:
+        lab_file = read_lab_file(content, "h_5MPa.csv", columns=columns)
+    except LabFileError as error:
+        assert str(error)
+        return
+    for values in lab_file.columns.values():
+        assert all(math.isfinite(v) for v in values)
+        assert len(values) == len(lab_file.columns["axial_strain"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(1e-6, 0.05), st.floats(0.01, 500.0), st.floats(-0.05, 0.05)), min_size=2,
+                max_size=40, unique_by=lambda row: row[0]),
+       st.sampled_from([",", ";", "\t", " "]), st.sampled_from([("", 1.0), (" [%]", 100.0), (" (µε)", 1e6)]),
+       st.sampled_from([(" (MPa)", 1.0), (" [kPa]", 1000.0)]), st.booleans(), st.booleans())
+def test_a_table_as_a_rig_writes_it_comes_back_as_written(rows, delimiter, strain_unit, stress_unit, negative,
+                                                          reversed_rows):
+    rows = sorted(rows)
+    axial, stress, volumetric = (np.array(column) for column in zip(*rows, strict=True))
+    sign = -1.0 if negative else 1.0
+    order = slice(None, None, -1) if reversed_rows else slice(None)
+    header = [f"axial_strain{strain_unit[0]}", f"q{stress_unit[0]}", f"ev{strain_unit[0]}"]
+    if delimiter == " ":
+        header = [name.replace(" ", "") for name in header]
+    if not strain_unit[0]:
+        axial, volumetric = axial / 10, volumetric / 10  # a bare fraction stays below 10 %
+    content = table(header, [sign * axial[order] * strain_unit[1], sign * stress[order] * stress_unit[1],
+                             sign * volumetric[order] * strain_unit[1]], delimiter, fmt="{!r}").encode()
+    lab_file = read_lab_file(content, "r_5MPa.csv")
+    np.testing.assert_allclose(lab_file.columns["axial_strain"], axial, rtol=1e-12)
+    np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], stress, rtol=1e-12)
+    np.testing.assert_allclose(lab_file.columns["volumetric_strain"], volumetric, rtol=1e-12, atol=1e-18)
