@@ -1,0 +1,150 @@
+"""Lab files through the API: the preview and the multipart submission read them as they come (headerless with the
+`columns` field, workbooks, broken encodings), off the event loop; a real granite's five files among them."""
+
+import asyncio
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demcal.service import uploads
+
+GRANITE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "lac_du_bonnet_granite"
+GRANITE_PRESSURES_MPA = (4, 10, 15, 20, 30)
+GRANITE_COLUMNS = "axial_strain[%],axial_stress[MPa]"
+
+
+def granite_files():
+    return [("tests", (f"p_{p}.txt", (GRANITE / f"p_{p}.txt").read_bytes(), "text/plain"))
+            for p in GRANITE_PRESSURES_MPA]
+
+
+def test_the_granites_five_files_are_previewed_with_the_column_roles_and_pressures_of_the_form(client):
+    fields = {"columns": GRANITE_COLUMNS, "confining_pressures_mpa": ",".join(map(str, GRANITE_PRESSURES_MPA))}
+    response = client.post("/lab-files/preview", files=granite_files(), data=fields)
+    assert response.status_code == 200, response.text
+    previews = response.json()
+    assert [p["file"] for p in previews] == [f"p_{p}.txt" for p in GRANITE_PRESSURES_MPA]
+    for pressure, preview in zip(GRANITE_PRESSURES_MPA, previews, strict=True):
+        raw = np.loadtxt(GRANITE / f"p_{pressure}.txt")  # axial strain in %, σ1 in MPa
+        (test,) = preview["tests"]
+        assert test["confining_pressure_mpa"] == pressure
+        np.testing.assert_allclose(test["axial_strain"], raw[:, 0] / 100, rtol=1e-12)
+        np.testing.assert_allclose(test["deviatoric_stress_mpa"], raw[:, 1] - pressure, rtol=1e-12, atol=1e-9)
+        assert "volumetric_strain" not in test
+        stated = "\n".join(preview["conversions"])
+        assert "the columns read as 'axial_strain[%]', 'axial_stress[MPa]' (the form field columns)" in stated
+        assert f"σ1 − σ3 from 'axial_stress[MPa]' with σ3 = {pressure} MPa" in stated
+        assert "multiplied by 0.01" in stated and "read σd–εa only" in stated
+    # Martin's (1997) peaks: σ1 = 250 MPa at σ3 = 4 MPa up to 489 MPa at 30 MPa.
+    peaks = [max(p["tests"][0]["deviatoric_stress_mpa"]) for p in previews]
+    assert peaks == sorted(peaks) and 240 < peaks[0] < 250 and 455 < peaks[-1] < 462
+
+
+def test_a_headerless_file_without_the_columns_field_is_answered_with_the_question(client):
+    response = client.post("/lab-files/preview", files=granite_files()[:1])
+    assert response.status_code == 422
+    (detail,) = response.json()["detail"]
+    assert detail["loc"] == ["body", "columns"]
+    assert detail["msg"].startswith("p_4.txt: no row of column names: the numbers start at line 1 with 2 columns")
+    assert "name each column's role and unit in the form field columns, e.g. 'axial_strain[%],axial_stress[MPa]'" \
+        in detail["msg"]
+    wrong = client.post("/lab-files/preview", files=granite_files()[:1], data={"columns": "strain,stress[MPa]"})
+    assert wrong.status_code == 422 and wrong.json()["detail"][0]["loc"] == ["body", "columns"]
+    assert "'strain' is not a column role" in wrong.json()["detail"][0]["msg"]
+
+
+def test_the_granite_submitted_is_refused_by_name_until_tests_of_sigma_d_alone_are_scored(client, valid_request,
+                                                                                        sessions):
+    valid_request.pop("tests")
+    fields = {"job": json.dumps(valid_request), "columns": GRANITE_COLUMNS,
+              "confining_pressures_mpa": "4,10,15,20,30"}
+    response = client.post("/calibrations", files=granite_files(), data=fields)
+    assert response.status_code == 422
+    (detail,) = response.json()["detail"]
+    assert detail["loc"] == ["body", "tests", "p_4.txt"]
+    assert "no volumetric strain column" in detail["msg"] and "not scored yet" in detail["msg"]
+    assert client.get("/calibrations").json()["items"] == []
+
+
+def test_a_headerless_file_with_volumetric_strain_is_submitted_with_the_columns_field(client, valid_request):
+    lab = valid_request.pop("tests")[1]
+    text = "\n".join(f"{a * 100:.14e}    {q + 5.0:.14e}    {v * 100:.14e}"
+                     for a, q, v in zip(lab["axial_strain"], lab["deviatoric_stress_mpa"], lab["volumetric_strain"],
+                                        strict=True))
+    fields = {"job": json.dumps(valid_request), "columns": "axial_strain[%],axial_stress[MPa],volumetric_strain[%]",
+              "confining_pressures_mpa": "5"}
+    response = client.post("/calibrations", files=[("tests", ("t.txt", text.encode(), "text/plain"))], data=fields)
+    assert response.status_code == 202, response.text
+    stored = client.get(f"{response.headers['location']}/export").json()["request"]["tests"][0]
+    assert stored["confining_pressure_mpa"] == 5.0
+    np.testing.assert_allclose(stored["deviatoric_stress_mpa"], lab["deviatoric_stress_mpa"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(stored["volumetric_strain"], lab["volumetric_strain"], rtol=1e-9, atol=1e-15)
+
+
+def test_a_workbook_is_previewed_one_test_per_sheet(client):
+    openpyxl = pytest.importorskip("openpyxl")
+    book = openpyxl.Workbook()
+    book.remove(book.active)
+    for title, pressure in (("s3 1MPa", 1.0), ("s3 5MPa", 5.0)):
+        sheet = book.create_sheet(title)
+        sheet.append(["Axial strain (%)", "Axial stress (MPa)", "Volumetric strain (%)"])
+        for i in range(1, 12):
+            sheet.append([0.05 * i, 20.0 * i + pressure, 0.01 * i])
+    buffer = io.BytesIO()
+    book.save(buffer)
+    files = [("tests", ("sandstone.xlsx", buffer.getvalue(), "application/vnd.ms-excel"))]
+    previews = client.post("/lab-files/preview", files=files).json()
+    assert [p["file"] for p in previews] == ["sandstone.xlsx [s3 1MPa]", "sandstone.xlsx [s3 5MPa]"]
+    assert [p["tests"][0]["confining_pressure_mpa"] for p in previews] == [1.0, 5.0]
+    assert previews[1]["tests"][0]["deviatoric_stress_mpa"][0] == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("name, content, message", [
+    ("u16.txt", "axial_strain,q (MPa),ev\n0.001,1,0.001\n".encode("utf-16")[:-1],
+     "u16.txt: UTF-16 text with its byte-order mark that does not decode: an odd number of bytes"),
+    ("bin.dat", bytes(range(256)), "bin.dat: not a text file: a NUL byte at offset 0"),
+    ("m.csv", b"Cell pressure: 5.0.0 MPa\naxial_strain,q (MPa),ev\n0.001,1,0.001\n0.002,2,0.002\n",
+     "m.csv: metadata line 'Cell pressure: 5.0.0 MPa': '5.0.0' is not a number"),
+])
+def test_an_unreadable_file_is_a_422_that_names_the_file_and_the_problem(client, name, content, message):
+    response = client.post("/lab-files/preview", files=[("tests", (name, content, "text/plain"))])
+    assert response.status_code == 422
+    (detail,) = response.json()["detail"]
+    assert detail["loc"] == ["body", "tests", name] and detail["msg"].startswith(message)
+
+
+@pytest.mark.parametrize("pressures, files, message", [("1_0", 1, "'1_0' is not a pressure in MPa"),
+                                                       ("5,abc", 1, "'abc' is not a pressure"),
+                                                       ("5", 2, "1 pressures for more tests than that"),
+                                                       ("5,10,15", 2, "3 pressures for 2 tests")])
+def test_the_pressures_field_is_read_strictly(client, pressures, files, message):
+    content = b"axial_strain,sigma1 [MPa],ev\n0.001,6,0.001\n0.002,7,0.002\n"
+    response = client.post("/lab-files/preview", data={"confining_pressures_mpa": pressures},
+                           files=[("tests", (f"{i}.csv", content, "text/csv")) for i in range(files)])
+    assert response.status_code == 422
+    (detail,) = response.json()["detail"]
+    assert detail["loc"] == ["body", "confining_pressures_mpa"] and message in detail["msg"]
+
+
+def test_lab_files_are_parsed_off_the_event_loop(client, monkeypatch, valid_request):
+    """A thread of the pool reads them: a large upload never holds /health or any other request."""
+    threads_with_a_loop = []
+    read_sheet = uploads.read_sheet
+
+    def watched(*args, **kwargs):
+        try:
+            asyncio.get_running_loop()
+            threads_with_a_loop.append(True)
+        except RuntimeError:
+            threads_with_a_loop.append(False)
+        return read_sheet(*args, **kwargs)
+
+    monkeypatch.setattr(uploads, "read_sheet", watched)
+    files = [("tests", ("a_5MPa.csv", b"axial_strain,q (MPa),ev\n0.001,1,0.001\n0.002,2,0.002\n", "text/csv"))]
+    assert client.post("/lab-files/preview", files=files).status_code == 200
+    valid_request.pop("tests")
+    client.post("/calibrations", files=files, data={"job": json.dumps(valid_request)})
+    assert threads_with_a_loop == [False, False]
