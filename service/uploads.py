@@ -92,7 +92,8 @@ def confining_pressures(field: str | None) -> list[float] | None:
         value = parse_number(text)
         if value is None or value < 0:
             raise UploadError(("body", "confining_pressures_mpa"),
-                              f"{text.strip()[:60]!r} is not a pressure in MPa: give numbers ≥ 0 separated by commas")
+                              f"{text.strip()[:60]!r} is not a pressure in MPa: give numbers separated by commas, "
+                              "each ≥ 0")
         pressures.append(value)
     return pressures
 
@@ -115,14 +116,16 @@ def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None,
             except LabFileError as error:
                 if pressures is not None and pressure is None:
                     raise UploadError(("body", "confining_pressures_mpa"),
-                                      f"{len(pressures)} pressures for more tests than that") from None
+                                      f"{len(pressures)} pressures for more files (or workbook sheets) than "
+                                      "that") from None
                 location = ("body", "columns") if error.field == "columns" else ("body", "tests", sheet.name)
                 raise UploadError(location, f"{sheet.name}: {error}") from None
             if PRESSURE_COLUMN not in lab_file.columns:
                 given += 1
             parsed.append((sheet.name, lab_file))
     if pressures is not None and given != len(pressures):
-        raise UploadError(("body", "confining_pressures_mpa"), f"{len(pressures)} pressures for {given} tests")
+        raise UploadError(("body", "confining_pressures_mpa"),
+                          f"{len(pressures)} pressures for {given} files (or workbook sheets)")
     return parsed
 
 
@@ -130,7 +133,7 @@ async def read_lab_files(form) -> list[tuple[str, LabFile]]:
     """(test name, what was read) for each test in the 'tests' parts of the form, in order."""
     uploads = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
     if not uploads:
-        raise UploadError(("body", "tests"), "attach at least one lab file (CSV, text or .xlsx) as 'tests'")
+        raise UploadError(("body", "tests"), "attach at least one CSV file (or a text or .xlsx lab file) as 'tests'")
     columns = form_text(form, "columns")
     pressures = confining_pressures(form_text(form, "confining_pressures_mpa"))
     files = []
@@ -173,7 +176,8 @@ async def read_multipart(form) -> tuple[dict, list[dict]]:
     if not isinstance(job, dict):
         raise UploadError(("body", "job"), "must be a JSON object")
     if "tests" in job:
-        raise UploadError(("body", "job", "tests"), "tests come as lab files in a multipart submission")
+        raise UploadError(("body", "job", "tests"),
+                          "tests come as CSV files (or text or .xlsx lab files) in a multipart submission")
     parsed = await read_lab_files(form)
     reports = [{"file": name, "conversions": lab_file.conversions, "metadata": lab_file.metadata}
                for name, lab_file in parsed]

@@ -77,7 +77,8 @@ function replicateBand(mean, replicates, pick, scale) {
   return { x: mean.axial_strain.map(v => 100 * v), lo: values.map(v => Math.min(...v)), hi: values.map(v => Math.max(...v)) };
 }
 function curveCharts(stressEl, volumeEl, tests) {
-  const series = (pick, scale) => tests.flatMap((t, n) => t.curves.flatMap(c => [
+  // A test without εv (σd–εa only) has no volumetric curve to draw.
+  const series = (pick, scale) => tests.flatMap((t, n) => t.curves.filter(c => c.data[pick]).flatMap(c => [
     ...(c.replicates && c.replicates.length ? [{ band: true, colour: COLOURS[n % COLOURS.length], ...replicateBand(c.data, c.replicates, pick, scale) }] : []),
     { x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v),
       label: `${t.sigma3 === 0 ? "UCS" : `σ3 ${t.sigma3} MPa`} ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" }]));
@@ -121,15 +122,25 @@ async function newView() {
       row.insertCell().innerHTML = `<input type="number" step="any" name="${field}-${p.name}" value="${value}" placeholder="${field === "fixed" ? p.default : ""}">`;
   }
   const uploaded = [];
-  view.querySelector("#csv-files").addEventListener("change", async event => {
+  // Column roles (for files without a row of column names) and σ3 per file, when the files do not say.
+  const readingFields = form => {
+    for (const [field, id] of [["columns", "#columns"], ["confining_pressures_mpa", "#file-pressures"]]) {
+      const value = view.querySelector(id).value.trim();
+      if (value) form.append(field, value);
+    }
+  };
+  const preview = async () => {
     // The server reads the files as the submission will, and says what it converted.
+    const files = [...view.querySelector("#csv-files").files];
     uploaded.length = 0;
     const body = view.querySelector("#uploaded tbody");
     body.replaceChildren();
     const errors = view.querySelector("#submit-errors");
     errors.textContent = "";
+    if (!files.length) return;
     const form = new FormData();
-    for (const file of event.target.files) { form.append("tests", file, file.name); uploaded.push({ file }); }
+    for (const file of files) { form.append("tests", file, file.name); uploaded.push({ file }); }
+    readingFields(form);
     let read = [];
     try { read = await api("/lab-files/preview", { method: "POST", body: form }); }
     catch (error) { errors.textContent = error.message; return; }
@@ -145,7 +156,8 @@ async function newView() {
       for (const t of lab.tests) previews.push({ sigma3: t.confining_pressure_mpa ?? lab.file, curves: [{ kind: "lab", data: t }] });
     }
     curveCharts(view.querySelector("#preview-stress"), view.querySelector("#preview-volume"), previews);
-  });
+  };
+  for (const id of ["#csv-files", "#columns", "#file-pressures"]) view.querySelector(id).addEventListener("change", preview);
   view.querySelector("#submit-form").addEventListener("submit", async event => {
     event.preventDefault();
     const form = new FormData(event.target);
@@ -168,6 +180,8 @@ async function newView() {
     const body = new FormData();
     body.append("job", JSON.stringify(job));
     body.append("confining_pressures_mpa", [...view.querySelectorAll(".sigma3")].map(i => i.value).join(","));
+    const columns = view.querySelector("#columns").value.trim();
+    if (columns) body.append("columns", columns);
     for (const u of uploaded) body.append("tests", u.file, u.file.name);
     try {
       const created = await api("/calibrations", { method: "POST", body });

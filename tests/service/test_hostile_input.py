@@ -157,11 +157,13 @@ def csv_cases():
     yield "no header", "\n".join(lines[1:]).encode(), "no row of column names"
     yield "stress with no unit", text.replace("deviatoric_stress_mpa", "q").encode(), "'q' has no unit"
     yield "unknown stress unit", text.replace("deviatoric_stress_mpa", "q [bar]").encode(), "unknown stress unit"
-    yield "space delimited", text.replace(",", " ").encode(), "no row of column names"
+    # Space-separated files are read (a .txt of aligned columns); names with spaces in them cannot be told apart.
+    spaced = text.replace(",", " ").replace("axial_strain", "axial strain")
+    yield "space delimited, names with spaces", spaced.encode(), "no row of column names"
     yield "pipe delimited", text.replace(",", "|").encode(), "no row of column names"
-    yield "UTF-16 without its BOM", text.encode("utf-16-le"), "no row of column names"
+    yield "UTF-16 without its BOM, cut short", text.encode("utf-16-le")[:-1], "UTF-16 text without a byte-order mark"
     yield "latin-1 garbage in a number", (HEADER + "\n0,1,\xb5\n").encode("latin-1"), "'µ' is not a number"
-    yield "binary garbage", bytes(range(256)) * 4, "no row of column names"
+    yield "binary garbage", bytes(range(256)) * 4, "not a text file"
     yield "no volumetric strain", text.replace("volumetric_strain", "temperature").encode(), "no volumetric strain"
     yield "truncated row", "\n".join(lines[:20] + ["0.0021,3"]).encode(), "not a number"
     yield "text in a number", "\n".join(lines[:5] + ["0.0005,abc,0.0001"] + lines[6:]).encode(), "not a number"
@@ -171,7 +173,8 @@ def csv_cases():
     yield "nan in file", "\n".join(lines[:5] + ["0.0005,nan,0.0001"] + lines[6:]).encode(), "'nan' is not a number"
     yield "inf in file", "\n".join(lines[:5] + ["0.0005,inf,0.0001"] + lines[6:]).encode(), "'inf' is not a number"
     yield "duplicated strain", "\n".join(lines[:5] + [lines[4]] + lines[5:]).encode(), "strictly increasing"
-    yield "decreasing strain", "\n".join([lines[0]] + lines[1:][::-1]).encode(), "strictly increasing"
+    # A whole file in reverse order is read from the last row up; two rows swapped are not.
+    yield "decreasing strain", "\n".join(lines[:5] + [lines[6], lines[5]] + lines[7:]).encode(), "strictly increasing"
     yield "percent strain", "\n".join([lines[0]] + [
         ",".join([str(float(a) * 1000), s, v]) for a, s, v in (line.split(",") for line in lines[1:])]).encode(), \
         "name the unit in the header: 'axial_strain [%]'"

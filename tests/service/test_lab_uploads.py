@@ -116,10 +116,11 @@ def test_an_unreadable_file_is_a_422_that_names_the_file_and_the_problem(client,
     assert detail["loc"] == ["body", "tests", name] and detail["msg"].startswith(message)
 
 
-@pytest.mark.parametrize("pressures, files, message", [("1_0", 1, "'1_0' is not a pressure in MPa"),
-                                                       ("5,abc", 1, "'abc' is not a pressure"),
-                                                       ("5", 2, "1 pressures for more tests than that"),
-                                                       ("5,10,15", 2, "3 pressures for 2 tests")])
+@pytest.mark.parametrize("pressures, files, message", [
+    ("1_0", 1, "'1_0' is not a pressure in MPa"), ("5,abc", 1, "'abc' is not a pressure"),
+    ("5", 2, "1 pressures for more files (or workbook sheets) than that"),
+    ("5,10,15", 2, "3 pressures for 2 files (or workbook sheets)"),
+])
 def test_the_pressures_field_is_read_strictly(client, pressures, files, message):
     content = b"axial_strain,sigma1 [MPa],ev\n0.001,6,0.001\n0.002,7,0.002\n"
     response = client.post("/lab-files/preview", data={"confining_pressures_mpa": pressures},
