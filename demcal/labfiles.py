@@ -21,20 +21,30 @@ What stays ambiguous is refused with the column and the way out: a strain with n
 `3.8.1`, in a data row or a metadata line).
 
 Every pattern over the file's text is linear in its length (bounded quantifiers, no nested repetition), and a
-file is read in one pass into floats: a 5 MiB file takes about a second and a few times its size in memory.
+file is read in one pass into floats: a 5 MiB file takes about two seconds and 9× its size in memory
+(docs/lab_tests.md).
 """
 
 from __future__ import annotations
 
-import csv
-import math
 import re
 from dataclasses import dataclass, field
 
-from demcal.labsources import LabFileError, LabSheet, Line, is_blank, lab_sheets
+from demcal.labsources import (
+    LabFileError,
+    LabSheet,
+    Line,
+    cells_of,
+    delimiter_of,
+    is_blank,
+    lab_sheets,
+    parse_number,
+    quoted,
+    read_columns,
+)
 
-__all__ = ["CURVE_COLUMNS", "PRESSURE_COLUMN", "LabFile", "LabFileError", "LabSheet", "lab_sheets",
-           "NO_VOLUMETRIC_STRAIN", "pressure_from_name", "read_lab_file", "read_sheet", "parse_column_roles"]
+__all__ = ["CURVE_COLUMNS", "NO_VOLUMETRIC_STRAIN", "PRESSURE_COLUMN", "LabFile", "LabFileError", "LabSheet",
+           "lab_sheets", "parse_column_roles", "parse_number", "pressure_from_name", "read_lab_file", "read_sheet"]
 
 CURVE_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
 PRESSURE_COLUMN = "confining_pressure_mpa"
@@ -86,8 +96,6 @@ _METADATA_KEYS = {
 _NUMBER_CHARACTERS = frozenset("0123456789.,eE+-_")
 MAX_NAME_CHARACTERS = 120
 """A longer cell is not a column name."""
-MAX_QUOTED_CHARACTERS = 60
-"""How much of a cell or line an error message quotes."""
 
 
 @dataclass
@@ -102,28 +110,6 @@ class LabFile:
     confining_pressure_mpa: float | None = None
     """σ3 of a one-test file: from the form, else its metadata, else its name; None when none gives it (and for a
     series file, whose σ3 is a column)."""
-
-
-def quoted(text: str) -> str:
-    """`text` for an error message: repr, cut to MAX_QUOTED_CHARACTERS."""
-    return repr(text if len(text) <= MAX_QUOTED_CHARACTERS else text[:MAX_QUOTED_CHARACTERS] + "…")
-
-
-def parse_number(text: str, decimal_comma: bool = False) -> float | None:
-    r"""The finite float that `text` spells (`1.5`, `-2e+000`, `0,5` with `decimal_comma`), else None.
-
-    Stricter than float(): no underscores (`1_0` is not 10), no `nan` or `inf`, no thousands separators, ASCII
-    digits only: the numbers of `[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?`, read by float() at a fraction of a
-    regular expression's cost per cell."""
-    if decimal_comma:
-        text = text.replace(",", ".")
-    if "_" in text or not text.isascii():
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        return None
-    return value if math.isfinite(value) else None
 
 
 def _split_unit(cell: str) -> tuple[str, str | None]:
@@ -149,25 +135,6 @@ def _quantity(name: str) -> str | None:
     return None
 
 
-def _delimiter(line: Line) -> str | None:
-    """The delimiter of a text line (`,` `;` tab), None for runs of spaces; '' for a worksheet row."""
-    if isinstance(line, list):
-        return ""
-    counts = {d: line.count(d) for d in (";", "\t", ",")}
-    best = max(counts, key=lambda d: (counts[d], d != ","))
-    return best if counts[best] else None
-
-
-def _cells(line: Line, delimiter: str | None) -> list[str]:
-    if isinstance(line, list):
-        return line
-    if delimiter is None:
-        return line.split()
-    if '"' not in line:
-        return line.split(delimiter)
-    return next(csv.reader([line], delimiter=delimiter))
-
-
 def _is_data_row(cells: list[str]) -> bool:
     filled = [cell for cell in cells if cell.strip()]
     return len(filled) >= 2 and all(parse_number(cell, decimal_comma=True) is not None for cell in filled)
@@ -178,8 +145,8 @@ def _header_index(lines: list[Line]) -> tuple[int | None, int | None, str | None
     for index, line in enumerate(lines):
         if is_blank(line):
             continue
-        delimiter = _delimiter(line)
-        cells = _cells(line, delimiter)
+        delimiter = delimiter_of(line)
+        cells = cells_of(line, delimiter)
         if _is_data_row(cells):
             return None, index, delimiter
         names = [_quantity(_split_unit(cell)[0]) for cell in cells if cell.strip() and len(cell) <= MAX_NAME_CHARACTERS]
@@ -293,9 +260,10 @@ def _resolved_pressure(given: float | None, metadata: dict, file_name: str, conv
     return from_name
 
 
-def deviatoric_from_axial_stress(axial_stress: list[float], label: str, pressure: float | None,
+def deviatoric_from_axial_stress(axial_stress: list[float], label: str, pressure: float | list[float] | None,
                                  conversions: list[str]) -> list[float]:
-    """σ1 − σ3 from a σ1 column, with σ3 as resolved for the file (a UCS file: 0)."""
+    """σ1 − σ3 from a σ1 column, with σ3 as resolved for the file (a UCS file: 0), or row by row from a series
+    file's σ3 column."""
     if pressure is None:
         raise LabFileError(f"column {quoted(label)} is the axial stress σ1; σ1 − σ3 needs σ3: give the form field "
                            "confining_pressures_mpa, add a metadata line such as 'Confining pressure: 5 MPa' above "
@@ -303,6 +271,9 @@ def deviatoric_from_axial_stress(axial_stress: list[float], label: str, pressure
                            "or give a deviator stress column")
     # Compression-negative files keep their sign here; the sign check below flips the whole file.
     sign = -1.0 if sum(v < 0 for v in axial_stress) > len(axial_stress) / 2 else 1.0
+    if isinstance(pressure, list):
+        conversions.append(f"deviatoric stress computed as σ1 − σ3 from {quoted(label)} with each row's σ3")
+        return [v - sign * p for v, p in zip(axial_stress, pressure, strict=True)]
     conversions.append(f"deviatoric stress computed as σ1 − σ3 from {quoted(label)} with σ3 = {pressure:g} MPa")
     return [v - sign * pressure for v in axial_stress]
 
@@ -327,7 +298,7 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
     lines = sheet.lines
     header_index, data_index, delimiter = _header_index(lines)
     if header_index is not None:
-        header = _cells(lines[header_index], delimiter)
+        header = cells_of(lines[header_index], delimiter)
         metadata_lines = lines[:header_index]
         if columns:
             conversions.append("the form field columns was not used: the file names its columns")
@@ -338,7 +309,7 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
                            "field columns)")
     elif data_index is not None:
         number, first = data_index + 1, lines[data_index]
-        count = len([cell for cell in _cells(first, delimiter) if cell.strip()])
+        count = len([cell for cell in cells_of(first, delimiter) if cell.strip()])
         first_text = first if isinstance(first, str) else "\t".join(first)
         raise LabFileError(f"no row of column names: the numbers start at line {number} with {count} columns "
                            f"({quoted(first_text.strip())}); name each column's role and unit in the form field "
@@ -353,7 +324,7 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
     first_rows = [line for line in lines[data_index:data_index + 1000] if not is_blank(line)][:50]
     if not first_rows:
         raise LabFileError("the file has a row of column names but no data rows")
-    decimal_comma = delimiter != "," and any("," in cell for line in first_rows for cell in _cells(line, delimiter))
+    decimal_comma = delimiter != "," and any("," in cell for line in first_rows for cell in cells_of(line, delimiter))
     if decimal_comma:
         separated = {"\t": "tab", None: "space", "": "cell"}.get(delimiter, repr(delimiter))
         conversions.append(f"{separated} separated with decimal commas")
@@ -369,7 +340,7 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
             found = [label for _, label, _ in positions.values()]
             raise LabFileError(f"no {needed.replace('_', ' ')} column; recognised {found or 'none'} in "
                                f"{quoted(', '.join(header))}")
-    values = _read_rows(lines, data_index, header, delimiter, decimal_comma, positions)
+    values = read_columns(lines, data_index, header, delimiter, decimal_comma, positions)
 
     def strain(quantity: str) -> list[float]:
         _, label, unit = positions[quantity]
@@ -402,11 +373,13 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
         read = values.pop(quantity)
         return read if STRESS_UNITS[key] == 1.0 else [v * STRESS_UNITS[key] for v in read]
 
-    series = "confining_pressure" in positions
-    pressure = None if series else _resolved_pressure(confining_pressure_mpa, metadata, sheet.name, conversions)
+    series = [abs(v) for v in stress("confining_pressure")] if "confining_pressure" in positions else None
+    pressure = None if series is not None else \
+        _resolved_pressure(confining_pressure_mpa, metadata, sheet.name, conversions)
     axial = strain("axial_strain")
     deviatoric = stress("deviatoric_stress") if "deviatoric_stress" in positions else \
-        deviatoric_from_axial_stress(stress("axial_stress"), positions["axial_stress"][1], pressure, conversions)
+        deviatoric_from_axial_stress(stress("axial_stress"), positions["axial_stress"][1],
+                                     pressure if series is None else series, conversions)
     volumetric = strain("volumetric_strain") if "volumetric_strain" in positions else None
     lateral = strain("lateral_strain") if volumetric is None and "lateral_strain" in positions else None
     if sum(v < 0 for v in deviatoric) > len(deviatoric) / 2:
@@ -427,8 +400,8 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
     curves = {"axial_strain": axial, "deviatoric_stress_mpa": deviatoric}
     if volumetric is not None:
         curves["volumetric_strain"] = volumetric
-    if series:
-        curves[PRESSURE_COLUMN] = [abs(v) for v in stress("confining_pressure")]
+    if series is not None:
+        curves[PRESSURE_COLUMN] = series
     elif _falling(axial):
         # A rig that logs from the end, or a sheet sorted the wrong way; a post-peak snap-back (class II) is a
         # minority of falling steps and stays as it is.
@@ -443,58 +416,3 @@ def _falling(values: list[float]) -> bool:
     down = sum(b < a for a, b in zip(values, values[1:], strict=False))
     up = sum(b > a for a, b in zip(values, values[1:], strict=False))
     return down > up
-
-
-ROWS_PER_CHUNK = 4096
-
-
-def _read_rows(lines: list[Line], first: int, header: list[str], delimiter: str | None, decimal_comma: bool,
-               positions: dict[str, tuple[int, str, str | None]]) -> dict[str, list[float]]:
-    """The recognised columns of the non-blank lines from lines[first] on, as floats, a chunk of rows at a time (a
-    chunk's cells are dropped once read).
-
-    A chunk's column is read by float() in one go and checked as parse_number checks a cell (no underscore,
-    ASCII, finite); a chunk that fails is read cell by cell, to name the first bad cell."""
-    values: dict[str, list[float]] = {quantity: [] for quantity in positions}
-    for start in range(first, len(lines), ROWS_PER_CHUNK):
-        chunk = [(number, line) for number, line in enumerate(lines[start:start + ROWS_PER_CHUNK], start=start + 1)
-                 if not is_blank(line)]
-        if not chunk:
-            continue
-        cells = [_cells(line, delimiter) for _, line in chunk]
-        if max(map(len, cells)) > len(header):
-            _check_row_lengths(chunk, cells, header, delimiter)
-        for quantity, (position, label, _) in positions.items():
-            column = [row[position] if position < len(row) else "" for row in cells]
-            if decimal_comma:
-                column = [cell.replace(",", ".") for cell in column]
-            values[quantity] += _floats(column, chunk, label)
-    return values
-
-
-def _floats(column: list[str], chunk: list[tuple[int, Line]], label: str) -> list[float]:
-    joined = "".join(column)
-    if "_" not in joined and joined.isascii():
-        try:
-            floats = list(map(float, column))
-            if math.isfinite(math.fsum(floats)):
-                return floats
-        except (ValueError, OverflowError):  # fsum overflows on finite values near the float limit
-            pass
-    floats = []
-    for (number, _), cell in zip(chunk, column, strict=True):
-        value = parse_number(cell)
-        if value is None:
-            underscore = " (an underscore is not a decimal point)" if "_" in cell else ""
-            raise LabFileError(f"line {number}, column {quoted(label)}: {quoted(cell)} is not a number{underscore}")
-        floats.append(value)
-    return floats
-
-
-def _check_row_lengths(chunk: list[tuple[int, Line]], cells: list[list[str]], header: list[str],
-                       delimiter: str | None) -> None:
-    for (number, _), row in zip(chunk, cells, strict=True):
-        if len(row) > len(header) and len([cell for cell in row if cell.strip()]) > len(header):
-            hint = (": decimal commas in a comma-separated file? Export with ';' as the delimiter"
-                    if delimiter == "," else "")
-            raise LabFileError(f"line {number} has {len(row)} cells for {len(header)} columns{hint}")

@@ -8,6 +8,9 @@ one per non-empty worksheet.
 - Workbooks: read with openpyxl (read-only, the values Excel last computed), each cell as text, so that a sheet
   goes through the same reading as a text file. An Excel 97–2003 `.xls` is refused with the way out.
 
+Then a sheet's lines are split into cells (`delimiter_of`, `cells_of`) and its columns read as floats
+(`read_columns`, strictly: `parse_number`); what the columns mean is `demcal.labfiles`'s business.
+
 Memory and time are bounded: a text sheet keeps the decoded text and its lines; a workbook's unpacked XML may not
 exceed `MAX_WORKBOOK_XML_BYTES` (a zip bomb is refused before it is unpacked) and its reading stops past
 `MAX_WORKBOOK_CELLS`.
@@ -15,6 +18,7 @@ exceed `MAX_WORKBOOK_XML_BYTES` (a zip bomb is refused before it is unpacked) an
 
 from __future__ import annotations
 
+import csv
 import io
 import math
 import zipfile
@@ -171,3 +175,105 @@ def _cell_text(value: object) -> str:
     if isinstance(value, (datetime, date, time)):
         return value.isoformat()
     return str(value)
+
+
+# ---------------------------------------------------------------- a sheet's lines as cells, its cells as numbers
+
+MAX_QUOTED_CHARACTERS = 60
+"""How much of a cell or line an error message quotes."""
+
+
+def quoted(text: str) -> str:
+    """`text` for an error message: repr, cut to MAX_QUOTED_CHARACTERS."""
+    return repr(text if len(text) <= MAX_QUOTED_CHARACTERS else text[:MAX_QUOTED_CHARACTERS] + "…")
+
+
+def parse_number(text: str, decimal_comma: bool = False) -> float | None:
+    r"""The finite float that `text` spells (`1.5`, `-2e+000`, `0,5` with `decimal_comma`), else None.
+
+    Stricter than float(): no underscores (`1_0` is not 10), no `nan` or `inf`, no thousands separators, ASCII
+    digits only: the numbers of `[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?`, read by float() at a fraction of a
+    regular expression's cost per cell."""
+    if decimal_comma:
+        text = text.replace(",", ".")
+    if "_" in text or not text.isascii():
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
+
+
+def delimiter_of(line: Line) -> str | None:
+    """The delimiter of a text line (`,` `;` tab), None for runs of spaces; '' for a worksheet row."""
+    if isinstance(line, list):
+        return ""
+    counts = {d: line.count(d) for d in (";", "\t", ",")}
+    best = max(counts, key=lambda d: (counts[d], d != ","))
+    return best if counts[best] else None
+
+
+def cells_of(line: Line, delimiter: str | None) -> list[str]:
+    if isinstance(line, list):
+        return line
+    if delimiter is None:
+        return line.split()
+    if '"' not in line:
+        return line.split(delimiter)
+    return next(csv.reader([line], delimiter=delimiter))
+
+
+ROWS_PER_CHUNK = 4096
+
+
+def read_columns(lines: list[Line], first: int, header: list[str], delimiter: str | None, decimal_comma: bool,
+                 positions: dict[str, tuple[int, str, str | None]]) -> dict[str, list[float]]:
+    """The recognised columns of the non-blank lines from lines[first] on, as floats, a chunk of rows at a time (a
+    chunk's cells are dropped once read).
+
+    A chunk's column is read by float() in one go and checked as parse_number checks a cell (no underscore,
+    ASCII, finite); a chunk that fails is read cell by cell, to name the first bad cell."""
+    values: dict[str, list[float]] = {quantity: [] for quantity in positions}
+    for start in range(first, len(lines), ROWS_PER_CHUNK):
+        chunk = [(number, line) for number, line in enumerate(lines[start:start + ROWS_PER_CHUNK], start=start + 1)
+                 if not is_blank(line)]
+        if not chunk:
+            continue
+        cells = [cells_of(line, delimiter) for _, line in chunk]
+        if max(map(len, cells)) > len(header):
+            _check_row_lengths(chunk, cells, header, delimiter)
+        for quantity, (position, label, _) in positions.items():
+            column = [row[position] if position < len(row) else "" for row in cells]
+            if decimal_comma:
+                column = [cell.replace(",", ".") for cell in column]
+            values[quantity] += _floats(column, chunk, label)
+    return values
+
+
+def _floats(column: list[str], chunk: list[tuple[int, Line]], label: str) -> list[float]:
+    joined = "".join(column)
+    if "_" not in joined and joined.isascii():
+        try:
+            floats = list(map(float, column))
+            if math.isfinite(math.fsum(floats)):
+                return floats
+        except (ValueError, OverflowError):  # fsum overflows on finite values near the float limit
+            pass
+    floats = []
+    for (number, _), cell in zip(chunk, column, strict=True):
+        value = parse_number(cell)
+        if value is None:
+            underscore = " (an underscore is not a decimal point)" if "_" in cell else ""
+            raise LabFileError(f"line {number}, column {quoted(label)}: {quoted(cell)} is not a number{underscore}")
+        floats.append(value)
+    return floats
+
+
+def _check_row_lengths(chunk: list[tuple[int, Line]], cells: list[list[str]], header: list[str],
+                       delimiter: str | None) -> None:
+    for (number, _), row in zip(chunk, cells, strict=True):
+        if len(row) > len(header) and len([cell for cell in row if cell.strip()]) > len(header):
+            hint = (": decimal commas in a comma-separated file? Export with ';' as the delimiter"
+                    if delimiter == "," else "")
+            raise LabFileError(f"line {number} has {len(row)} cells for {len(header)} columns{hint}")

@@ -40,6 +40,11 @@ MAX_FIELD_CHARACTERS = 10_000
 """Of the form fields columns and confining_pressures_mpa."""
 
 
+def short(name: str) -> str:
+    """A file name as a message starts with it (the error's location holds it whole)."""
+    return name if len(name) <= 80 else name[:80] + "…"
+
+
 class UploadError(ValueError):
     def __init__(self, location: tuple, message: str):
         super().__init__(message)
@@ -108,7 +113,7 @@ def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None,
         try:
             sheets = lab_sheets(content, file_name)
         except LabFileError as error:
-            raise UploadError(("body", "tests", file_name), f"{file_name}: {error}") from None
+            raise UploadError(("body", "tests", file_name), f"{short(file_name)}: {error}") from None
         for sheet in sheets:
             pressure = pressures[given] if pressures is not None and given < len(pressures) else None
             try:
@@ -119,7 +124,7 @@ def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None,
                                       f"{len(pressures)} pressures for more files (or workbook sheets) than "
                                       "that") from None
                 location = ("body", "columns") if error.field == "columns" else ("body", "tests", sheet.name)
-                raise UploadError(location, f"{sheet.name}: {error}") from None
+                raise UploadError(location, f"{short(sheet.name)}: {error}") from None
             if PRESSURE_COLUMN not in lab_file.columns:
                 given += 1
             parsed.append((sheet.name, lab_file))
@@ -141,7 +146,7 @@ async def read_lab_files(form) -> list[tuple[str, LabFile]]:
         name = upload.filename or f"file {i + 1}"
         content = await upload.read(MAX_FILE_BYTES + 1)
         if len(content) > MAX_FILE_BYTES:
-            raise UploadError(("body", "tests", name), f"{name}: file larger than {MAX_FILE_BYTES // 2**20} MiB")
+            raise UploadError(("body", "tests", name), f"{short(name)}: file larger than {MAX_FILE_BYTES // 2**20} MiB")
         files.append((name, content))
     return await run_in_threadpool(parse_lab_files, files, columns, pressures)
 
@@ -152,7 +157,7 @@ def lab_tests(parsed: list[tuple[str, LabFile]]) -> list[dict]:
     for name, lab_file in parsed:
         if "volumetric_strain" not in lab_file.columns:
             # The preview shows such a file; a calibration scores εv–εa as well as σd–εa.
-            raise UploadError(("body", "tests", name), f"{name}: {NO_VOLUMETRIC_STRAIN.split(': read')[0]}: a "
+            raise UploadError(("body", "tests", name), f"{short(name)}: {NO_VOLUMETRIC_STRAIN.split(': read')[0]}: a "
                               "calibration needs the volumetric strain (tests of σd–εa alone are not scored yet)")
         if PRESSURE_COLUMN in lab_file.columns:
             tests += split_by_pressure(lab_file.columns)

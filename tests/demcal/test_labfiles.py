@@ -424,3 +424,13 @@ def test_a_table_as_a_rig_writes_it_comes_back_as_written(rows, delimiter, strai
     np.testing.assert_allclose(lab_file.columns["axial_strain"], axial, rtol=1e-12)
     np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], stress, rtol=1e-12)
     np.testing.assert_allclose(lab_file.columns["volumetric_strain"], volumetric, rtol=1e-12, atol=1e-18)
+
+
+def test_a_series_file_with_sigma1_takes_each_rows_sigma3():
+    pressures = np.repeat([1.0, 5.0], len(AXIAL))
+    content = table(["axial_strain", "sigma1 [MPa]", "ev", "confining_pressure [kPa]"],
+                    [np.tile(AXIAL, 2), np.tile(STRESS, 2) + pressures, np.tile(VOLUMETRIC, 2), pressures * 1000])
+    lab_file = read_lab_file(content.encode(), "series.csv")
+    np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], np.tile(STRESS, 2), atol=1e-9)
+    np.testing.assert_allclose(lab_file.columns["confining_pressure_mpa"], pressures)
+    assert "deviatoric stress computed as σ1 − σ3 from 'sigma1 [MPa]' with each row's σ3" in lab_file.conversions
