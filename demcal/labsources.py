@@ -124,8 +124,9 @@ def workbook_sheets(content: bytes, file_name: str) -> list[LabSheet]:
     try:
         archive = zipfile.ZipFile(io.BytesIO(content))
         unpacked = sum(member.file_size for member in archive.infolist())
-    except (zipfile.BadZipFile, ValueError, OSError) as error:
-        raise LabFileError(f"not a readable .xlsx workbook ({error}); save it again as .xlsx or CSV") from None
+    except Exception as error:  # zipfile raises BadZipFile, NotImplementedError, OSError, … on a damaged archive
+        raise LabFileError(f"not a readable .xlsx workbook ({type(error).__name__}: {error}); save it again as "
+                           ".xlsx or CSV") from None
     if unpacked > MAX_WORKBOOK_XML_BYTES:
         raise LabFileError(f"the workbook unpacks to {unpacked / 2**20:.0f} MiB, more than "
                            f"{MAX_WORKBOOK_XML_BYTES // 2**20} MiB: send fewer points, or one CSV per test")

@@ -305,6 +305,14 @@ def test_an_excel_workbook_gives_one_test_per_sheet():
         read_sheet(lab_sheets(broken, "b.xlsx")[0])
 
 
+def test_a_damaged_workbook_is_refused_by_name():
+    content = bytearray(workbook({"5MPa": [["axial_strain", "q (MPa)", "ev"], [0.001, 1.0, 0.001]]}))
+    directory = content.index(b"PK\x01\x02")
+    content[directory + 6:directory + 8] = (99).to_bytes(2, "little")  # "version needed to extract": 9.9
+    with pytest.raises(LabFileError, match=r"not a readable \.xlsx workbook \(NotImplementedError: zip file version"):
+        lab_sheets(bytes(content), "damaged.xlsx")
+
+
 def test_a_workbook_too_large_to_read_quickly_is_refused(monkeypatch):
     from demcal import labsources
 
