@@ -20,6 +20,7 @@ or any other request.
 from __future__ import annotations
 
 import json
+from collections import Counter
 
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
@@ -34,6 +35,7 @@ from demcal.labfiles import (
     parse_number,
     read_sheet,
 )
+from demcal.service.schemas import MAX_POINTS_PER_TEST
 
 MAX_FILE_BYTES = 5 * 1024 * 1024
 MAX_FIELD_CHARACTERS = 10_000
@@ -127,11 +129,23 @@ def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None,
                 raise UploadError(location, f"{short(sheet.name)}: {error}") from None
             if PRESSURE_COLUMN not in lab_file.columns:
                 given += 1
+            _check_points(sheet.name, lab_file)
             parsed.append((sheet.name, lab_file))
     if pressures is not None and given != len(pressures):
         raise UploadError(("body", "confining_pressures_mpa"),
                           f"{len(pressures)} pressures for {given} files (or workbook sheets)")
     return parsed
+
+
+def _check_points(name: str, lab_file: LabFile) -> None:
+    """No test over the points a submission takes: the preview's answer stays bounded (about 1 MB a test)."""
+    per_test = Counter(lab_file.columns[PRESSURE_COLUMN]) if PRESSURE_COLUMN in lab_file.columns else \
+        Counter({None: len(lab_file.columns["axial_strain"])})
+    pressure, points = per_test.most_common(1)[0]
+    if points > MAX_POINTS_PER_TEST:
+        at = "" if pressure is None else f" at σ3 = {pressure:g} MPa"
+        raise UploadError(("body", "tests", name), f"{short(name)}: {points:,} points{at}, more than a test may have "
+                          f"({MAX_POINTS_PER_TEST:,}): keep every k-th row, or send fewer points")
 
 
 async def read_lab_files(form) -> list[tuple[str, LabFile]]:

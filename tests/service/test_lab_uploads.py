@@ -149,3 +149,19 @@ def test_lab_files_are_parsed_off_the_event_loop(client, monkeypatch, valid_requ
     valid_request.pop("tests")
     client.post("/calibrations", files=files, data={"job": json.dumps(valid_request)})
     assert threads_with_a_loop == [False, False]
+
+
+def test_a_file_with_more_points_than_a_test_may_have_is_refused_before_its_curves_are_sent_back(client):
+    from demcal.service.schemas import MAX_POINTS_PER_TEST
+
+    rows = "\n".join(f"{i * 1e-6:.8g},{i * 1e-3:.8g},{i * 1e-7:.8g}" for i in range(1, MAX_POINTS_PER_TEST + 2))
+    content = ("axial_strain,q (MPa),ev\n" + rows).encode()
+    response = client.post("/lab-files/preview", files=[("tests", ("long_5MPa.csv", content, "text/csv"))])
+    assert response.status_code == 422
+    (detail,) = response.json()["detail"]
+    assert detail["loc"] == ["body", "tests", "long_5MPa.csv"]
+    assert f"{MAX_POINTS_PER_TEST + 1:,} points, more than a test may have ({MAX_POINTS_PER_TEST:,})" in detail["msg"]
+    # A series file counts its points per σ3.
+    series = ("axial_strain,q (MPa),ev,confining_pressure_mpa\n"
+              + "\n".join(f"{(i % 15000 + 1) * 1e-6:.8g},1,0.001,{1 + i // 15000}" for i in range(30000))).encode()
+    assert client.post("/lab-files/preview", files=[("tests", ("s.csv", series, "text/csv"))]).status_code == 200
