@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -82,7 +82,7 @@ class FeatureSpace:
         return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
                    np.array(feature, dtype=int))
 
-    def simulated(self, curves_by_pressure: dict[float, Sequence[TriaxialCurves]],
+    def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
                   tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
         """(features of the replicates' mean, variance across replicates or None with one packing).
 
