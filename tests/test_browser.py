@@ -58,6 +58,8 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
             page.fill("input[name=replicates]", "2")
             page.fill("input[name=brazilian]", "5,8")  # a decimal comma, as a European lab types it
             page.fill("input[name=name]", "browser test")
+            # Three evaluations are too few for a surrogate: this page test reads the R2 intervals.
+            page.select_option("select[name=uncertainty_method]", "noise likelihood")
             page.click("#submit-button")
             page.wait_for_url(re.compile(r"#/calibrations/\d+$"))
 

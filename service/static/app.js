@@ -174,7 +174,7 @@ async function newView() {
                                test_weights: { triaxial: number("weight_triaxial") ?? 1, ucs: number("weight_ucs") ?? 1, brazilian: number("weight_brazilian") ?? 0.5 } },
                   brazilian_tests: brazilian.map(strength => ({ tensile_strength_mpa: strength })),
                   sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 },
-                  uncertainty: { method: form.get("uncertainty_method") || "noise likelihood", local_evaluations: number("local_evaluations") ?? 0 } };
+                  uncertainty: { method: form.get("uncertainty_method") || "surrogate posterior", local_evaluations: number("local_evaluations") ?? 0 } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };
       else if (number(`fixed-${p.name}`) !== undefined) job.fixed[p.name] = number(`fixed-${p.name}`);
@@ -269,7 +269,12 @@ async function calibrationView(id) {
     const how = uncertainty.method === "noise likelihood"
       ? `every evaluated point weighs exp(−ΔR2 / (${uncertainty.floor_multiple} × ${fmt(uncertainty.expected_floor)})), the interval is the weighted mean ± 2 sd`
       : `the interval spans the evaluated points with R2 ≤ ${fmt(uncertainty.threshold)}`;
+    const posterior = uncertainty.posterior;
     section.querySelector("#uncertainty-method").textContent = uncertainty.reason ? `No interval: ${uncertainty.reason}.` :
+      posterior ? `surrogate posterior: 95 % credible intervals of a Gaussian-process surrogate's posterior; ` +
+        `${posterior.bands.filter(b => b.covers_lab).length} of ${posterior.bands.length} lab values inside their 95 % predictive band; ` +
+        `${fmt(posterior.effective_sample_size)} effective draws.` +
+        (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "") :
       `${uncertainty.method}: the expected floor, what the truth itself scores against a specimen, is R2 ${fmt(uncertainty.expected_floor)}; ` +
       `${how}; ${uncertainty.indistinguishable.length} evaluation(s) lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_r2)}.` +
       (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "");
