@@ -1,0 +1,164 @@
+"""Credible intervals on held-out problems: the bayesian method against GSA and TPE, one budget each.
+
+    .venv/bin/python bench/bayesian_benchmark.py                   # 3 truths × 3 lab packings × 3 methods, tiny
+    .venv/bin/python bench/bayesian_benchmark.py --report          # the table from what is stored
+    .venv/bin/python bench/bayesian_benchmark.py --truths soft --lab-seeds 201 --methods bayesian   # one problem
+
+The problems are new: truths and lab packings that no default was tuned on (the early-stopping, peers and
+held-out benchmarks used bench/heldout.py's truths on lab packings 101–103). Each problem's lab tests are made
+by Yade at the truth on a lab packing (201, 202, 203): triaxials at σ3 = 1 and 10 MPa, a UCS test and a
+Brazilian disc's strength; the model runs on packing 1. (φb, t, Em) are free within the thesis's bounds.
+
+For every run, every method's evaluations feed the same surrogate posterior (the default interval method), so
+the columns compare where each search put its simulations:
+- simulations and (bayesian) rounds to the honest floor, the truth's own R2 on the model's packing;
+- the best point's relative errors;
+- per parameter, whether the 50 % and 90 % credible intervals cover the truth, and their widths as shares of
+  the bounds (coverage and width are reported together: an interval that covers by spanning the bounds fails
+  the width column).
+
+Every simulation is cached by content (bench/simulation_cache.py), every method is deterministic for its seed,
+and each finished run is kept in var/bench-bayesian/: an interrupted benchmark resumes where it stopped.
+Results: docs/data/bayesian_<preset>_evals<N>.json. Cost at tiny: about 4 simulations of ~25 s per evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bench.heldout import FREE_BOUNDS, THESIS_START  # noqa: E402
+from bench.simulation_cache import CachedSimulations  # noqa: E402
+from demcal.bayes import BayesianSettings  # noqa: E402
+from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
+from demcal.curves import BrazilianTest, LabTest  # noqa: E402
+from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
+from demcal.optimizer import OptimizerSettings  # noqa: E402
+from demcal.parameters import complete_microparameters  # noqa: E402
+from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.surrogate import FeatureSpace  # noqa: E402
+from demcal.uncertainty import EvaluatedPoint  # noqa: E402
+
+TRUTHS = {
+    "soft": {"phi_b_deg": 15.0, "t_mpa": 7.0, "em_gpa": 30.0},
+    "dense": {"phi_b_deg": 30.0, "t_mpa": 12.0, "em_gpa": 95.0},
+    "brittle": {"phi_b_deg": 35.0, "t_mpa": 2.5, "em_gpa": 60.0},
+}
+LAB_PACKING_SEEDS = (201, 202, 203)
+MODEL_PACKING_SEED = 1
+PRESSURES_MPA = (0.0, 1.0, 10.0)
+METHODS = ("bayesian", "gsa", "tpe")
+LEVELS = ("50", "90")
+
+
+def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int) -> CalibrationProblem:
+    values = complete_microparameters(TRUTHS[truth])
+    *compressions, disc = cache.run_many([(values, p, lab_seed) for p in PRESSURES_MPA] + [(values, None, lab_seed)])
+    lab_tests = [LabTest(p, run.curves) for p, run in zip(PRESSURES_MPA, compressions, strict=True)]
+    return CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), max_consecutive_failures=1000,
+                              brazilian_tests=[BrazilianTest(disc.curves.tensile_strength_mpa)])
+
+
+def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
+    kept = ROOT / "var" / "bench-bayesian" / f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}.json"
+    if kept.exists():
+        return json.loads(kept.read_text())
+    problem = lab_problem(cache, truth, lab_seed)
+    simulator = cache.simulator(MODEL_PACKING_SEED)
+    floor = evaluate_microparameters(problem.lab_tests, simulator, complete_microparameters(TRUTHS[truth]), {}, 0,
+                                     brazilian_tests=problem.brazilian_tests).r2
+    own = BayesianSettings(batch_size=args.batch_size) if method == "bayesian" else None
+    settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations, target_r2=0.0,
+                                 early_stopping=False, method_settings=own)
+    records: list[EvaluationRecord] = []
+    result = calibrate(problem, simulator, settings, records.append)
+    records.sort(key=lambda r: r.index)
+    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
+    seen = [observation(space, tuple(r.parameters.values()), r.r2 is None, *outcome_curves(r.outcomes))
+            for r in records]
+    uncertainty = posterior_uncertainty(problem.lab_tests, problem.brazilian_tests, problem.bounds,
+                                        [o for o in seen if o is not None],
+                                        [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
+                                        seed=lab_seed)
+    truth_values = TRUTHS[truth]
+    reached = next((k + 1 for k, r in enumerate(records)
+                    if r.r2 is not None and r.r2 <= floor), None)
+    best = min((r for r in records if r.r2 is not None), key=lambda r: r.r2, default=None)
+    posterior = uncertainty.posterior or {"intervals": {}}
+    report = {
+        "method": method, "truth": truth, "lab_seed": lab_seed, "floor": floor, "stop_reason": result.stop_reason,
+        "evaluations": len(records), "evaluations_to_floor": reached,
+        "rounds_to_floor": int(records[reached - 1].optimizer_fields.get("round", -1)) + 1
+        if reached and method == "bayesian" else None,
+        "best_r2": best.r2 if best else None,
+        "relative_errors": {n: abs(best.parameters[n] - v) / v for n, v in truth_values.items()} if best else None,
+        "coverage": {n: {level: levels[level]["lower"] <= truth_values[n] <= levels[level]["upper"]
+                         for level in LEVELS} for n, levels in posterior["intervals"].items()},
+        "width": {n: {level: levels[level]["share_of_bounds"] for level in LEVELS}
+                  for n, levels in posterior["intervals"].items()},
+        "bands_covering_lab": [band["covers_lab"] for band in posterior.get("bands", [])],
+        "uncertainty": uncertainty.to_dict(),
+        "cpu_seconds": sum(r.cpu_seconds or 0.0 for r in records),
+    }
+    kept.parent.mkdir(parents=True, exist_ok=True)
+    kept.write_text(json.dumps(report))
+    print(f"{method} {truth} lab {lab_seed}: best {report['best_r2']} (floor {floor:.4f}) at {reached}", flush=True)
+    return report
+
+
+def markdown(runs: list[dict]) -> str:
+    lines = ["| method | problems | median simulations to the floor | median rounds | median errors φb, t, Em | "
+             "90 % coverage φb, t, Em | 50 % coverage φb, t, Em | median 90 % width φb, t, Em |",
+             "|---|---|---|---|---|---|---|---|"]
+    for method in METHODS:
+        mine = [r for r in runs if r["method"] == method and r["coverage"]]
+        if not mine:
+            continue
+        names = list(FREE_BOUNDS)
+
+        def share(level: str, name: str, rows: list[dict] = mine) -> str:
+            return f"{sum(r['coverage'][name][level] for r in rows)}/{len(rows)}"
+
+        to_floor = statistics.median(r["evaluations_to_floor"] or r["evaluations"] + 1 for r in mine)
+        rounds = [r["rounds_to_floor"] for r in mine if r["rounds_to_floor"]]
+        lines.append(
+            f"| {method} | {len(mine)} | {to_floor:g} | {statistics.median(rounds) if rounds else '–'} | "
+            + ", ".join(f"{100 * statistics.median(r['relative_errors'][n] for r in mine):.0f} %" for n in names)
+            + " | " + ", ".join(share("90", n) for n in names) + " | " + ", ".join(share("50", n) for n in names)
+            + " | " + ", ".join(f"{100 * statistics.median(r['width'][n]['90'] for r in mine):.0f} %" for n in names)
+            + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
+    parser.add_argument("--max-evaluations", type=int, default=48, help="every method's budget of evaluations")
+    parser.add_argument("--batch-size", type=int, default=6, help="the bayesian method's q")
+    parser.add_argument("--truths", nargs="+", choices=sorted(TRUTHS), default=list(TRUTHS))
+    parser.add_argument("--lab-seeds", nargs="+", type=int, default=list(LAB_PACKING_SEEDS))
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    parser.add_argument("--parallel", type=int, default=2, help="simulations at once")
+    parser.add_argument("--report", action="store_true", help="print the table of the stored results")
+    args = parser.parse_args()
+    out = ROOT / "docs" / "data" / f"bayesian_{args.preset}_evals{args.max_evaluations}.json"
+    if args.report:
+        runs = json.loads(out.read_text())["runs"]
+    else:
+        cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset],
+                                  parallel=args.parallel)
+        runs = [run_one(cache, method, truth, seed, args)
+                for truth in args.truths for seed in args.lab_seeds for method in args.methods]
+        out.write_text(json.dumps({"preset": args.preset, "max_evaluations": args.max_evaluations,
+                                   "batch_size": args.batch_size, "runs": runs}, indent=1))
+    print(markdown(runs))
+
+
+if __name__ == "__main__":
+    main()
