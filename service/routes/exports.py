@@ -6,7 +6,7 @@ import csv
 import io
 from typing import Literal
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, HTTPException, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from demcal.parameters import MICROPARAMETERS
@@ -98,6 +98,19 @@ def intervals_csv(calibration_id: CalibrationId, session: SessionDep, team: Team
     return _csv(f"calibration-{calibration_id}-intervals.csv",
                 ["parameter", "best", "lower", "upper", "share_of_bounds", "method", "floor_multiple",
                  "expected_floor_r2", "threshold_r2"], rows)
+
+
+@router.get("/{calibration_id}/posterior.csv", summary="The surrogate posterior's samples, as CSV",
+            response_class=Response)
+def posterior_csv(calibration_id: CalibrationId, session: SessionDep, team: TeamDep) -> Response:
+    """Up to 400 equally weighted posterior samples of the free parameters (uncertainty.method "surrogate
+    posterior"); 404 while there is none."""
+    calibration = jobs.get_calibration(session, team, calibration_id)
+    posterior = (calibration.uncertainty or {}).get("posterior")
+    if not posterior:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "this calibration has no posterior (yet): it is given by "
+                            "uncertainty.method \"surrogate posterior\" once the calibration has finished")
+    return _csv(f"calibration-{calibration_id}-posterior.csv", posterior["parameters"], posterior["samples"])
 
 
 @router.get("/{calibration_id}/evaluations.csv", summary="Every evaluation as CSV", response_class=Response)

@@ -379,6 +379,9 @@ def test_a_calibration_on_replicate_packings_stores_each_one_and_reports_interva
         # At, or within 2 % of the bounds of, the truth: the fake's peak strain moves in steps of its strain grid.
         assert interval["lower"] - 0.02 * bounds[name] <= truth[name] <= interval["upper"] + 0.02 * bounds[name]
         assert interval["share_of_bounds"] < 0.25
+    samples = client.get(f"{base}/posterior.csv").text.splitlines()
+    assert samples[0] == "em_gpa,phi_b_deg" and len(samples) > 100
+    assert all(len(row.split(",")) == 2 for row in samples[1:])
     rows = client.get(f"{base}/intervals.csv").text.splitlines()
     assert rows[0].startswith("parameter,best,lower,upper") and {r.split(",")[0] for r in rows[1:]} == \
         {"em_gpa", "phi_b_deg"}
@@ -400,6 +403,7 @@ def test_on_one_packing_the_interval_rests_on_the_residual_and_says_so(client, s
     assert any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
     assert client.get(f"/calibrations/{calibration_id}/intervals.csv").text.splitlines()[0] == \
         "parameter,best,lower,upper,share_of_bounds,method,floor_multiple,expected_floor_r2,threshold_r2"
+    assert client.get(f"/calibrations/{calibration_id}/posterior.csv").status_code == 404  # no posterior asked
 
 
 def test_on_one_packing_the_posterior_says_its_noise_rests_on_the_residuals(client, sessions, valid_request):
