@@ -24,7 +24,6 @@ from typing import Sequence
 
 import numpy as np
 from pydantic import Field
-from scipy.stats import qmc
 
 from demcal.optimizer import Acceptance, MethodSettings, OptimizerResult, OptimizerSettings, Proposal
 from demcal.posterior import Posterior, PosteriorDensity, PosteriorSettings, sample_posterior
@@ -83,6 +82,8 @@ class BatchBayesianCalibration:
         self.own = settings.own(BayesianSettings)
         self.batch_size = self.own.round_size()
         self.space = features
+        from scipy.stats import qmc  # here, not at import: scipy.stats costs the API a second at start
+
         design = qmc.Sobol(len(self.bounds), scramble=True, seed=np.random.default_rng([settings.seed, 3]))
         self.design = unit_to_bounds(design.random(self.own.design_size(len(self.bounds))), self.bounds)
         if start is not None:
@@ -162,6 +163,8 @@ class BatchBayesianCalibration:
         self.surrogate = surrogate
         posterior = sample_posterior(surrogate, PosteriorSettings(seed=self.settings.seed + self.rounds))
         if posterior is None:  # nothing modelled yet (too many failures): more of a space-filling design
+            from scipy.stats import qmc
+
             extra = qmc.Sobol(len(self.bounds), scramble=True,
                               seed=np.random.default_rng([self.settings.seed, 5, self.rounds]))
             return list(unit_to_bounds(extra.random(self.batch_size), self.bounds))

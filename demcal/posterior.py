@@ -22,8 +22,6 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy import stats
-from scipy.stats import qmc
 
 from demcal.surrogate import FeatureSurrogate, unit_to_bounds
 
@@ -138,7 +136,9 @@ class PosteriorDensity:
         dof = len(self.lab_values) - len(self.surrogate.bounds)
         if dof >= 1:
             # Scaled only past what chance explains: the best fit's χ² against the 95th percentile of χ²(dof).
-            self.birge_ratio = max(1.0, float(np.min(self.chi_square(x))) / float(stats.chi2.ppf(0.95, dof)))
+            from scipy.stats import chi2
+
+            self.birge_ratio = max(1.0, float(np.min(self.chi_square(x))) / float(chi2.ppf(0.95, dof)))
         return self.birge_ratio
 
 
@@ -158,6 +158,8 @@ def sample_posterior(surrogate: FeatureSurrogate, settings: PosteriorSettings = 
     dimensions = len(bounds)
     names = tuple(names) if names is not None else tuple(f"x{k}" for k in range(dimensions))
     rng = np.random.default_rng([settings.seed, 11])
+    from scipy.stats import qmc  # here, not at import: scipy.stats costs the API a second at start
+
     sobol = qmc.Sobol(dimensions, scramble=True, seed=rng)
     u = sobol.random(settings.draws_per_stage)
     density.calibrate_noise_scale(unit_to_bounds(u, bounds))
@@ -250,7 +252,9 @@ def _defensive_t_draws(rng: np.random.Generator, centre: np.ndarray, covariance:
     """`count` draws in the unit cube from 0.1·uniform + 0.9·t(centre, covariance) truncated to the cube, and the
     mixture's log density at each (the truncation's normaliser estimated from the draws themselves)."""
     dimensions = len(centre)
-    t = stats.multivariate_t(loc=centre, shape=covariance, df=T_DEGREES_OF_FREEDOM, seed=rng)
+    from scipy.stats import multivariate_t
+
+    t = multivariate_t(loc=centre, shape=covariance, df=T_DEGREES_OF_FREEDOM, seed=rng)
     accepted: list[np.ndarray] = []
     drawn = inside = 0
     while sum(len(a) for a in accepted) < count:
