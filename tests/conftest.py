@@ -1,3 +1,6 @@
+import shutil
+from pathlib import Path
+
 import pytest
 from fastapi.testclient import TestClient
 
@@ -38,16 +41,42 @@ def postgres_server():
     server.stop()
 
 
+# Running the nine migrations takes 1.5-2.2 s a database; copying a migrated one takes milliseconds. So each session
+# migrates one template per backend for real and every test gets a copy of it. The migrations themselves are
+# tested in tests/storage/test_migrations.py, which migrates its own databases.
+
+
+@pytest.fixture(scope="session")
+def sqlite_template(tmp_path_factory) -> Path:
+    """A SQLite file migrated to head once per session; tests copy it and never open it."""
+    path = tmp_path_factory.mktemp("sqlite-template") / "demcal.db"
+    url = f"sqlite:///{path}"
+    create_database_engine(url).dispose()
+    upgrade_database(url)
+    # Every connection is closed, so WAL has been checkpointed into the file: the one file is the whole database.
+    assert not path.with_name(path.name + "-wal").exists()
+    return path
+
+
+@pytest.fixture(scope="session")
+def postgres_template(postgres_server) -> str:
+    """The name of a database on the session's server migrated to head once; tests copy it and never open it."""
+    name = "demcal_template"
+    # upgrade_database disposes of its engine: no connection to the template stays open.
+    upgrade_database(postgres_server.create_database(name))
+    return name
+
+
 @pytest.fixture
 def database_url(tmp_path, database_backend, request):
-    """A migrated, empty database: a SQLite file under tmp_path, or a fresh database on the session's server."""
+    """A migrated, empty database of the test's own: a SQLite file under tmp_path, or a database on the session's
+    server, each a copy of the session's template."""
     if database_backend == "postgresql":
-        url = request.getfixturevalue("postgres_server").new_database_url()
-    else:
-        url = f"sqlite:///{tmp_path / 'demcal.db'}"
-        create_database_engine(url).dispose()
-    upgrade_database(url)
-    return url
+        return request.getfixturevalue("postgres_server").new_database_url(
+            template=request.getfixturevalue("postgres_template"))
+    path = tmp_path / "demcal.db"
+    shutil.copyfile(request.getfixturevalue("sqlite_template"), path)
+    return f"sqlite:///{path}"
 
 
 @pytest.fixture

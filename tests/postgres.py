@@ -3,7 +3,9 @@
 The server binaries (`initdb`, `pg_ctl`) come from PATH or Debian's `postgresql`
 package (/usr/lib/postgresql/N/bin). PostgreSQL refuses to run as root, so under
 root the cluster belongs to `nobody` and the binaries run through
-`setpriv --reuid` (util-linux). Each test gets a database of its own.
+`setpriv --reuid` (util-linux). Each test gets a database of its own, empty or
+copied from a template database (`CREATE DATABASE … TEMPLATE`, a file copy on the
+server: milliseconds, where running the migrations takes seconds).
 
 The server is the test session's child (not daemonized by `pg_ctl`) with a
 parent-death signal, so a session killed from outside takes it along instead of
@@ -78,14 +80,19 @@ class PostgresServer:
                     raise
                 time.sleep(0.1)
 
-    def new_database_url(self) -> str:
-        """A fresh, empty database's SQLAlchemy URL."""
+    def new_database_url(self, template: str | None = None) -> str:
+        """A fresh database's SQLAlchemy URL: empty, or a copy of the database named `template`."""
+        return self.create_database(f"test_{uuid.uuid4().hex[:16]}", template)
+
+    def create_database(self, name: str, template: str | None = None) -> str:
+        """Creates the database `name`, empty or a copy of `template` (which must have no open connection:
+        PostgreSQL refuses to copy a database in use), and returns its SQLAlchemy URL."""
         import psycopg
 
-        name = f"test_{uuid.uuid4().hex[:16]}"
+        copy_of = f' TEMPLATE "{template}"' if template else ""
         with psycopg.connect(f"host=127.0.0.1 port={self.port} user={USER} dbname=postgres",
                              autocommit=True) as connection:
-            connection.execute(f'CREATE DATABASE "{name}"')
+            connection.execute(f'CREATE DATABASE "{name}"{copy_of}')
         return f"postgresql+psycopg://{USER}@127.0.0.1:{self.port}/{name}"
 
     def stop(self) -> None:

@@ -4,6 +4,7 @@ database is what storage/models.py says, on SQLite and on PostgreSQL."""
 import importlib.util
 import json
 
+import pytest
 import sqlalchemy as sa
 from alembic import command
 from alembic.autogenerate import compare_metadata
@@ -11,7 +12,7 @@ from alembic.runtime.migration import MigrationContext
 
 from demcal.objective import ObjectiveSettings
 from demcal.service.schemas import CalibrationRequest, SensitivityRequest
-from demcal.storage.database import MIGRATIONS_DIR, _alembic_config, create_database_engine
+from demcal.storage.database import MIGRATIONS_DIR, _alembic_config, create_database_engine, upgrade_database
 from demcal.storage.models import Base
 from demcal.worker.requests import job_from_request, sensitivity_job_from_request
 
@@ -22,6 +23,17 @@ assert _spec and _spec.loader
 _revision_0009 = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_revision_0009)
 complete_calibration, complete_sensitivity = _revision_0009.complete_calibration, _revision_0009.complete_sensitivity
+
+
+@pytest.fixture
+def database_url(tmp_path, database_backend, request):
+    """Unlike conftest's copies of a session's template, this database is migrated here, from empty to head."""
+    if database_backend == "postgresql":
+        url = request.getfixturevalue("postgres_server").new_database_url()
+    else:
+        url = f"sqlite:///{tmp_path / 'demcal.db'}"
+    upgrade_database(url)
+    return url
 
 
 def test_gsa_chain_and_temperature_move_into_the_optimizer_fields_and_back(tmp_path):
