@@ -14,6 +14,9 @@ def test_ruff_finds_nothing():
 
 
 def test_mypy_finds_nothing():
-    # The files come from [tool.mypy]: the packages that get installed.
-    result = subprocess.run([str(BIN / "mypy"), "--no-incremental"], capture_output=True, text=True, cwd=ROOT)
+    # The files come from [tool.mypy]: the packages that get installed. Incremental, with the checkout's own cache
+    # (.mypy_cache, ignored by git): mypy rechecks what changed and what depends on it, and drops a cache made by
+    # another mypy version or other options, so a clean clone checks everything (about 75 s) and a rerun a few.
+    result = subprocess.run([str(BIN / "mypy"), "--cache-dir", str(ROOT / ".mypy_cache")], capture_output=True,
+                            text=True, cwd=ROOT)
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
