@@ -25,13 +25,18 @@ def analytic_tensile_strength(microparameters, replicate=0):
 
 
 class FakeSimulator:
-    def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100):
+    def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100, stream_every_points=6):
         self.calls = []
         self.pressures = []
         """The σ3 each call simulated."""
         self.fail_when = fail_when
         self.bonds_intact = bonds_intact
         self.streamed_to_the_end = 0
+        # Yade streams every recorded point; the fake offers its curves so far to the stop rule every few points,
+        # ending with all but the last one, where the bound is tightest and (measured: 38 of 120 evaluations either
+        # way) the stops fall. Each offer costs the loop a bound per test: every 6th point costs a sixth of the
+        # CPU. The bound at every prefix is tested on its own (tests/demcal/test_early_stopping.py).
+        self.stream_every_points = stream_every_points
 
     def __call__(self, microparameters, pressures, replicates=1, brazilian=False, stop_early=None):
         self.calls.append(dict(microparameters))
@@ -51,8 +56,8 @@ class FakeSimulator:
         ]
         if stop_early is None or failure:
             return outcomes
-        # Streams every compression run point by point in step, the discs finishing last, as Yade would.
-        for points in range(1, len(STRAIN)):
+        # Streams every compression run in step, the discs finishing last, as Yade would.
+        for points in sorted(range(len(STRAIN) - 1, 0, -self.stream_every_points)):
             partial = [replace(o, curves=None if o.brazilian else _first_points(o.curves, points), stopped_early=True,
                                cpu_seconds=0.0 if o.brazilian else float(points)) for o in outcomes]
             if stop_early(partial):
