@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 
@@ -13,6 +15,7 @@ def test_ruff_finds_nothing():
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-2000:]
 
 
+@pytest.mark.slow  # 75-180 s from an empty cache on 2 cores; seconds once .mypy_cache holds a run
 def test_mypy_finds_nothing():
     # The files come from [tool.mypy]: the packages that get installed. Incremental, with the checkout's own cache
     # (.mypy_cache, ignored by git): mypy rechecks what changed and what depends on it, and drops a cache made by
