@@ -55,6 +55,7 @@ def test_the_bound_is_never_above_the_final_r2_of_random_curves(seed):
         assert r2_curve_lower_bound(lab_x, lab_y, partial_x, partial_y, end_at) <= final
 
 
+@pytest.mark.slow  # about 32 CPU s each: the bound at every prefix of six Yade curves of 344-962 points
 @pytest.mark.parametrize("variant", [None, 0.8])
 def test_the_bound_is_never_above_the_final_score_of_real_yade_curves_and_closes_in_on_it(variant):
     curves, settings = real_yade_curves(), ObjectiveSettings(pre_peak_fraction=variant)

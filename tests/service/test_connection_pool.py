@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 
 import httpx
+import pytest
 
 from devtools.polling import poll
 from devtools.processes import create_api_key, free_port, service_environment, start, wait_until_healthy
@@ -17,6 +18,7 @@ from tests.conftest import lab_test_json
 CLIENTS, SECONDS, INTERVAL_S = 100, 6.0, 0.5
 
 
+@pytest.mark.slow  # a real API process polled by 100 clients for 6 s, on each backend
 def test_a_hundred_clients_share_two_connections_without_a_timeout(tmp_path, database_url):
     environment = service_environment(tmp_path, tmp_path / "packings", database_url, DEMCAL_DATABASE_POOL_SIZE="2",
                                       DEMCAL_DATABASE_MAX_OVERFLOW="0", DEMCAL_DATABASE_POOL_TIMEOUT_S="5")

@@ -32,6 +32,7 @@ def live_api(tmp_path_factory):
     api.wait(timeout=30)
 
 
+@pytest.mark.slow  # 60 generated requests per operation against a live API process
 def test_no_server_error_on_any_operation(live_api):
     # Driven by hand: schemathesis's pytest plugin does not load under this pytest version.
     url, key = live_api
