@@ -18,13 +18,15 @@ from demcal.worker.simulator import YadeSimulator
 from tests.fakes import analytic_curves
 from tests.postgres import PostgresServer
 
-# Tests of these folders that use a database run on SQLite and on a real PostgreSQL server.
+# Tests of these folders that use a database run on SQLite and on a real PostgreSQL server. The PostgreSQL variant
+# is marked `postgresql` and `slow`: the fast subset runs each such test once, on SQLite; the full suite runs both.
 BOTH_DATABASES_IN = {"storage", "service", "worker"}
+POSTGRESQL = pytest.param("postgresql", marks=(pytest.mark.postgresql, pytest.mark.slow))
 
 
 def pytest_generate_tests(metafunc):
     if "database_backend" in metafunc.fixturenames:
-        backends = ["sqlite", "postgresql"] if metafunc.definition.path.parent.name in BOTH_DATABASES_IN \
+        backends = ["sqlite", POSTGRESQL] if metafunc.definition.path.parent.name in BOTH_DATABASES_IN \
             else ["sqlite"]
         metafunc.parametrize("database_backend", backends, indirect=True)
 
