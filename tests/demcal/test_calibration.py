@@ -22,6 +22,7 @@ def problem(**overrides):
     )
 
 
+@pytest.mark.slow  # GSA with the thesis's settings until R2 ≤ 2e-4: about 14 CPU s
 def test_recovers_known_parameters_and_reports_every_evaluation_first():
     records, accepted = [], []
     result = calibrate(problem(), FakeSimulator(), OptimizerSettings(target_r2=2e-4),
