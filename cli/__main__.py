@@ -183,6 +183,7 @@ def main(argv: list[str] | None = None) -> None:
     submit.add_argument("--method", choices=list(OPTIMIZERS), default=DEFAULT_METHOD,
                         help="the optimizer: " + "; ".join(f"{name}: {method.summary}"
                                                            for name, method in OPTIMIZERS.items()))
+    submit.add_argument("--batch-size", type=int, help="bayesian: points per round (default: the executor's)")
     submit.add_argument("--brazilian", type=float, action="append", default=[], metavar="MPA",
                         help="a Brazilian test's tensile strength; repeat per specimen")
     submit.add_argument("--weight", type=test_weight, action="append", default=[], metavar="TYPE=WEIGHT",

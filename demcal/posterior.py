@@ -124,7 +124,7 @@ class PosteriorDensity:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         mean, variance = self.surrogate.predict(x, self.features)
-        total = self.birge_ratio * self.noise[self.columns] + variance[:, self.columns]
+        total = np.maximum(self.birge_ratio * self.noise[self.columns] + variance[:, self.columns], 1e-300)
         log_likelihood = -0.5 * ((((self.lab_values - mean[:, self.columns]) ** 2) / total)
                                  + np.log(2 * math.pi * total)).sum(axis=1)
         success = 1.0 - self.surrogate.failure_probability(x)
@@ -237,7 +237,10 @@ def _proposal_moments(u: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _normalised(log_weight: np.ndarray) -> np.ndarray:
+    """exp(log_weight), summing to 1; equal weights where no value is finite (nothing to tell the draws apart)."""
     finite = np.where(np.isfinite(log_weight), log_weight, -np.inf)
+    if not np.isfinite(finite).any():
+        return np.full(len(log_weight), 1.0 / len(log_weight))
     weight = np.exp(finite - np.max(finite))
     return weight / weight.sum()
 
@@ -245,6 +248,7 @@ def _normalised(log_weight: np.ndarray) -> np.ndarray:
 UNIFORM_SHARE = 0.1
 """The defensive mixture's share of uniform draws: a mode the t misses still gets proposals."""
 T_DEGREES_OF_FREEDOM = 5
+MAX_T_BATCHES = 20
 
 
 def _defensive_t_draws(rng: np.random.Generator, centre: np.ndarray, covariance: np.ndarray,
@@ -257,14 +261,15 @@ def _defensive_t_draws(rng: np.random.Generator, centre: np.ndarray, covariance:
     t = multivariate_t(loc=centre, shape=covariance, df=T_DEGREES_OF_FREEDOM, seed=rng)
     accepted: list[np.ndarray] = []
     drawn = inside = 0
-    while sum(len(a) for a in accepted) < count:
-        batch = np.atleast_2d(t.rvs(size=count))
+    # A t lying mostly outside the cube (a posterior against a bound) gets a few batches; uniform draws fill the rest.
+    for _ in range(MAX_T_BATCHES):
+        batch = np.asarray(t.rvs(size=count)).reshape(-1, dimensions)  # one parameter: rvs gives a flat array
         keep = np.all((batch >= 0.0) & (batch <= 1.0), axis=1)
         drawn += len(batch)
         inside += int(keep.sum())
         accepted.append(batch[keep])
-        if drawn > 50 * count and inside < count // 10:
-            break  # the t lies almost wholly outside the cube: let uniform draws fill the rest
+        if inside >= count:
+            break
     t_draws = np.concatenate(accepted)[:count] if accepted else np.empty((0, dimensions))
     uniform_count = max(int(round(UNIFORM_SHARE * count)), count - len(t_draws))
     t_draws = t_draws[:count - uniform_count]

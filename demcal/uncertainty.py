@@ -52,7 +52,9 @@ INDISTINGUISHABLE_SET: Final = "indistinguishable set"
 NOISE_LIKELIHOOD: Final = "noise likelihood"
 SURROGATE_POSTERIOR: Final = "surrogate posterior"
 """The default: credible intervals of a surrogate's posterior (`demcal.observations.posterior_uncertainty`)."""
-METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD, SURROGATE_POSTERIOR)
+R2_METHODS = (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD)
+"""The methods that weigh the evaluated points by their R2 (`estimate_uncertainty`)."""
+METHODS = (*R2_METHODS, SURROGATE_POSTERIOR)
 # Chosen on the held-out benchmark (docs/benchmarks.md: 3 truths × 2 specimens, tiny, M = 2, 30 GSA + 12 local
 # evaluations): the only setting that covered the truth on t and Em in 6 of 6 problems; φb in 4 of 6. On a
 # specimen it was not chosen on (seed 103) it covered all three parameters of the three truths.
@@ -171,8 +173,8 @@ def estimate_uncertainty(
     method: str = DEFAULT_R2_METHOD,
     residual_floor: bool = DEFAULT_RESIDUAL_FLOOR,
 ) -> Uncertainty:
-    if method not in (INDISTINGUISHABLE_SET, NOISE_LIKELIHOOD):
-        raise ValueError(f"unknown interval method {method!r}; known: {', '.join(METHODS)}")
+    if method not in R2_METHODS:
+        raise ValueError(f"unknown interval method {method!r}; known: {', '.join(R2_METHODS)}")
     scored = _scored(points)
     model_noise, floor = noise_floor(points, lab_noise, residual_floor)
     empty = Uncertainty(method, floor_multiple, replicates, model_noise, lab_noise, floor,

@@ -85,7 +85,8 @@ def test_the_methods_offered_are_the_registrys(monkeypatch, capsys):
     monkeypatch.setenv("COLUMNS", "400")  # the help on one line
     with pytest.raises(SystemExit):
         main(["submit", "lab.csv", "--free", "em:1:2", "--method", "bogus"])
-    assert "invalid choice: 'bogus' (choose from 'gsa', 'tpe', 'random')" in capsys.readouterr().err
+    known = ", ".join(f"'{name}'" for name in OPTIMIZERS)  # "random" included
+    assert f"invalid choice: 'bogus' (choose from {known})" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["submit", "--help"])
     assert "random: uniform draws" in capsys.readouterr().out

@@ -172,3 +172,19 @@ def test_the_round_is_sized_by_the_executor_unless_given():
     assert BayesianSettings(batch_size=5).sized_for(8, 3).batch_size == 5
     assert BayesianSettings(batch_size=4).design_size(3) == 8  # 2·D + 2, in whole rounds
     assert BayesianSettings(batch_size=3, initial_points=4).design_size(3) == 6
+
+
+def test_one_free_parameter_has_a_posterior_too():
+    """The proposal's draws of one parameter come back flat from scipy: they must still be read as points."""
+    records = []
+    problem = CalibrationProblem(lab_tests(TRUTH), {"em_gpa": (5.0, 120.0)})
+    settings = OptimizerSettings(method="bayesian", max_evaluations=12, target_r2=0.0,
+                                 method_settings=BayesianSettings(batch_size=4))
+    calibrate(problem, FakeSimulator(), settings, records.append)
+    observations = [Observation(tuple(r.parameters.values()),
+                                *FeatureSpace.of(lab_tests(TRUTH)).simulated(*outcome_curves(r.outcomes)))
+                    for r in records]
+    uncertainty = posterior_uncertainty(lab_tests(TRUTH), [], {"em_gpa": (5.0, 120.0)}, observations,
+                                        [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1)
+    interval = uncertainty.intervals["em_gpa"]
+    assert interval.lower <= TRUTH["em_gpa"] <= interval.upper and interval.share_of_bounds < 0.1

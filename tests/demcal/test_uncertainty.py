@@ -15,8 +15,8 @@ from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
 from demcal.uncertainty import (
     INDISTINGUISHABLE_SET,
-    METHODS,
     NOISE_LIKELIHOOD,
+    R2_METHODS,
     EvaluatedPoint,
     estimate_uncertainty,
     lab_specimen_noise,
@@ -122,7 +122,7 @@ def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
     records = []
     calibrate(problem, FakeSimulator(), OptimizerSettings(max_evaluations=120, target_r2=0.0), records.append)
     points = [EvaluatedPoint(r.index, r.parameters, r.r2, r.replicate_noise) for r in records]
-    for method in METHODS:
+    for method in R2_METHODS:
         widths = []
         for z in (1.0, 3.0, 10.0):
             uncertainty = estimate_uncertainty(points, problem.bounds, 2, problem.lab_noise, z, method,
@@ -134,7 +134,7 @@ def test_on_a_fake_calibration_with_replicates_the_interval_widens_with_z():
             widths.append(uncertainty.intervals["em_gpa"].upper - uncertainty.intervals["em_gpa"].lower)
         # The set only grows with z; the weighted spread need not, but a wider likelihood reaches further.
         assert widths[-1] > widths[0], (method, widths)
-        assert method != METHODS[0] or widths == sorted(widths), widths
+        assert method != R2_METHODS[0] or widths == sorted(widths), widths
 
 
 def test_a_calibration_may_stop_once_its_best_stays_within_the_noise():

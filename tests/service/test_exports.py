@@ -135,7 +135,7 @@ def test_every_download_goes_through_the_neutralising_writer(client, finished):
     rows = list(csv.reader(io.StringIO(response.body.decode())))
     assert rows == [["'=name", "value"], ['\'=HYPERLINK("http://evil.example","open")', "-0.5"], ["'-1+2", "-2"]]
     source = inspect.getsource(exports)
-    assert source.count("csv.writer(") == 1 and source.count("return _csv(") == 4
+    assert source.count("csv.writer(") == 1 and source.count("return _csv(") == 5
     curves = list(csv.DictReader(io.StringIO(client.get(f"/calibrations/{finished}/best/curves.csv").text)))
     negative = [row["volumetric_strain"] for row in curves if row["volumetric_strain"].startswith("-")]
     assert negative and all(float(value) < 0 for value in negative)  # numbers stay numbers, unprefixed
