@@ -3,7 +3,6 @@ sent, and what is accepted can be stored, costed and warned about without an err
 
 from __future__ import annotations
 
-import copy
 import json
 
 from fastapi.encoders import jsonable_encoder
@@ -15,15 +14,8 @@ from hypothesis import strategies as st
 from demcal.service.errors import json_safe
 from demcal.service.jobs import validated
 from demcal.service.schemas import CalibrationRequest, LabTestIn, SensitivityRequest
-from tests.conftest import lab_test_json
+from tests.service.test_hostile_input import GOOD_REQUEST, mutated
 
-GOOD_TEST = lab_test_json(5.0)
-GOOD_REQUEST = {
-    "tests": [GOOD_TEST],
-    "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9}, "phi_b_deg": {"lower": 10, "upper": 50}},
-    "optimizer": {"max_evaluations": 3},
-    "sample": {"preset": "tiny"},
-}
 # What json.loads gives for any body: NaN and ±Infinity included, and strings with lone surrogates ("\ud800").
 SCALARS = (st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats()
            | st.text(st.characters(codec=None, exclude_categories=()), max_size=20)
@@ -38,15 +30,6 @@ PATHS = st.sampled_from([
     ("parameters", "em_gpa", "start"), ("fixed",), ("optimizer",), ("optimizer", "visiting_q"),
     ("optimizer", "seed"), ("objective",), ("uncertainty",), ("sample",), ("sample", "mean_radius_mm"), ("extra",),
 ])
-
-
-def mutated(path, value):
-    request = copy.deepcopy(GOOD_REQUEST)
-    target = request
-    for key in path[:-1]:
-        target = target[key]
-    target[path[-1]] = value
-    return request
 
 
 def sendable(error: RequestValidationError) -> list:
