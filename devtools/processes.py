@@ -67,7 +67,9 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-def wait_until_healthy(url: str, timeout_s: float = 20.0) -> None:
+def wait_until_healthy(url: str, timeout_s: float = 60.0) -> None:
+    # 60 s: the API imports in about 4 s of CPU, but on two cores shared with Yade runs its start was measured at
+    # over 20 s, which failed real-process tests for the machine's load, not for the code.
     deadline = time.monotonic() + timeout_s
     while True:
         try:
