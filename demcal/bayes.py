@@ -52,7 +52,7 @@ class BayesianSettings(MethodSettings):
 
     def default_max_evaluations(self, dimensions: int) -> int:
         """The design and 20 points per parameter after it (the posterior usually settles well before)."""
-        return (self.initial_points or 2 * dimensions + 2) + 20 * dimensions
+        return self.initial_design(dimensions) + 20 * dimensions
 
     def sized_for(self, parallel_simulations: int, simulations_per_point: int) -> "BayesianSettings":
         if self.batch_size is not None:
@@ -64,7 +64,11 @@ class BayesianSettings(MethodSettings):
 
     def design_size(self, dimensions: int) -> int:
         q = self.round_size()
-        return max(q, math.ceil((self.initial_points or 2 * dimensions + 2) / q) * q)
+        return max(q, math.ceil(self.initial_design(dimensions) / q) * q)
+
+    def initial_design(self, dimensions: int) -> int:
+        """The design's points as asked: `initial_points`, or 2·D + 2."""
+        return self.initial_points or 2 * dimensions + 2
 
 
 class BatchBayesianCalibration:

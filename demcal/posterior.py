@@ -117,16 +117,19 @@ class PosteriorDensity:
     def empty(self) -> bool:
         return not len(self.lab_values)
 
-    def chi_square(self, x: np.ndarray) -> np.ndarray:
-        mean, variance = self.surrogate.predict(x, self.features)
-        total = self.birge_ratio * self.noise[self.columns] + variance[:, self.columns]
-        return (((self.lab_values - mean[:, self.columns]) ** 2) / total).sum(axis=1)
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def _misfit(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(squared residual, its variance) of every lab value at points x: n × lab values each."""
         mean, variance = self.surrogate.predict(x, self.features)
         total = np.maximum(self.birge_ratio * self.noise[self.columns] + variance[:, self.columns], 1e-300)
-        log_likelihood = -0.5 * ((((self.lab_values - mean[:, self.columns]) ** 2) / total)
-                                 + np.log(2 * math.pi * total)).sum(axis=1)
+        return (self.lab_values - mean[:, self.columns]) ** 2, total
+
+    def chi_square(self, x: np.ndarray) -> np.ndarray:
+        squared, total = self._misfit(x)
+        return (squared / total).sum(axis=1)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        squared, total = self._misfit(x)
+        log_likelihood = -0.5 * (squared / total + np.log(2 * math.pi * total)).sum(axis=1)
         success = 1.0 - self.surrogate.failure_probability(x)
         return log_likelihood + np.log(np.maximum(success, 1e-12))
 
