@@ -24,8 +24,11 @@ strain gauge's noise) is in the wrong unit or scaled by mistake (1e-300)."""
 MAX_VOLUMETRIC_STRAIN = 0.25
 """A rock's volume changes by a few percent; εv near 1 would be a specimen compacted to nothing."""
 MAX_VOLUMETRIC_TO_AXIAL = 5.0
-"""Dilatancy after the peak can make |εv| two or three times εa, not five: the two columns are in different units
-(percent beside fractions)."""
+"""Up to the peak, |εv| stays below εa (elastic compaction is εa·(1 − 2ν); dilatancy starts near the peak): five
+times is percent beside fractions. After the peak it is no test: an unconfined specimen that splits dilates to 7
+times εa (a tiny Yade UCS curve, measured), so the post-peak part is only warned about."""
+WARN_VOLUMETRIC_TO_AXIAL = 5.0
+"""Confined rock dilates to |εv| two or three times εa after its peak; beyond five, look at the units."""
 MIN_VOLUMETRIC_TO_AXIAL = 1e-4
 """A volumetric curve below 1e-4 of the axial strain is zero in effect (R2 divides by its magnitude)."""
 MIN_STRESS_SIGN_RATIO = 1.0
@@ -94,14 +97,16 @@ def check_compression_test(test: CompressionTest) -> None:
         raise ValueError(f"volumetric_strain reaches {largest_volumetric:.4g} ({100 * largest_volumetric:.4g} %): "
                          "a rock's volume changes by a few percent at most; are these percent numbers given as "
                          "fractions? Strains are fractions: 0.5 % is 0.005")
-    if largest_volumetric > MAX_VOLUMETRIC_TO_AXIAL * largest_axial:
-        raise ValueError(f"volumetric_strain reaches {largest_volumetric:.3g}, {largest_volumetric / largest_axial:.0f}"
-                         f" times the axial strain ({largest_axial:.3g}): are the two columns in different units "
-                         "(percent beside fractions)?")
+    peak_index = max(range(len(stress)), key=stress.__getitem__)
+    pre_peak_volumetric = max(abs(v) for v in volumetric[:peak_index + 1])
+    if pre_peak_volumetric > MAX_VOLUMETRIC_TO_AXIAL * axial[peak_index] > 0:
+        raise ValueError(f"volumetric_strain reaches {pre_peak_volumetric:.3g} before the peak, "
+                         f"{pre_peak_volumetric / axial[peak_index]:.0f} times the axial strain there "
+                         f"({axial[peak_index]:.3g}): are the two columns in different units (percent beside "
+                         "fractions)?")
     if largest_volumetric < MIN_VOLUMETRIC_TO_AXIAL * largest_axial:
         raise ValueError(f"volumetric_strain is at most {largest_volumetric:.3g}, below {MIN_VOLUMETRIC_TO_AXIAL:g} "
                          "of the axial strain: zero in effect, it cannot be scored; is it in the wrong unit?")
-    peak_index = max(range(len(stress)), key=stress.__getitem__)
     peak = stress[peak_index]
     if peak_index == 0:
         raise ValueError(f"the deviatoric stress peaks at the first point ({peak:.4g} MPa) and only falls after: the "
@@ -143,6 +148,11 @@ def compression_warnings(where: str, test: CompressionTest) -> list[str]:
     if largest_axial > WARN_AXIAL_STRAIN:
         warnings.append(f"{where}: axial strain reaches {100 * largest_axial:.3g} %, which only soft rock at high "
                         "confinement does: are these percent numbers given as fractions? (0.5 % is 0.005)")
+    largest_volumetric = max(abs(v) for v in volumetric)
+    if largest_volumetric > WARN_VOLUMETRIC_TO_AXIAL * largest_axial:
+        warnings.append(f"{where}: |εv| reaches {largest_volumetric:.3g}, {largest_volumetric / largest_axial:.0f} "
+                        f"times the axial strain ({largest_axial:.3g}); a specimen that splits can do that, but are "
+                        "the two columns in the same unit (fractions)?")
     if max(volumetric) > 1.05 * largest_axial:
         warnings.append(f"{where}: the compaction εv = {max(volumetric):.3g} exceeds the axial strain "
                         f"({largest_axial:.3g}), which needs a negative Poisson's ratio: are the columns in different "

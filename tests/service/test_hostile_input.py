@@ -388,6 +388,16 @@ def _starting_high(test):
 
 
 UNCONFINED = {**GOOD_TEST, "confining_pressure_mpa": 0.0}
+
+
+def _splitting_after_the_peak(test):
+    """A specimen that splits after its peak: |εv| grows to 7 times εa (a tiny Yade UCS curve does)."""
+    peak_index = max(range(len(test["deviatoric_stress_mpa"])), key=test["deviatoric_stress_mpa"].__getitem__)
+    volumetric = [v if i <= peak_index else -7.0 * a * (i - peak_index) / (len(test["axial_strain"]) - peak_index)
+                  for i, (v, a) in enumerate(zip(test["volumetric_strain"], test["axial_strain"], strict=True))]
+    return {**test, "volumetric_strain": volumetric}
+
+
 # Plausible enough to run but likely a mistake: queued, with a warning that names it.
 WARNING_CASES = [
     ("percent below 10 given as fractions", {"tests": [{**GOOD_TEST, "axial_strain": scaled("axial_strain", 25)}]},
@@ -398,6 +408,8 @@ WARNING_CASES = [
      "is εv given dilation-positive?"),
     ("compaction above the axial strain", {"tests": [{**GOOD_TEST, "volumetric_strain":
                                                       scaled("volumetric_strain", 15)}]}, "negative Poisson's ratio"),
+    ("dilation 7 times εa after the peak", {"tests": [_splitting_after_the_peak(UNCONFINED)]},
+     "a specimen that splits can do that"),
     ("loading part missing", {"tests": [_starting_high(GOOD_TEST)]}, "the lab's loading part is missing"),
     ("stress in GPa", {"tests": [{**UNCONFINED, "deviatoric_stress_mpa": scaled("deviatoric_stress_mpa", 1e-3)}]},
      "is it in GPa?"),
