@@ -3,6 +3,8 @@
     .venv/bin/python bench/bayesian_benchmark.py                   # 3 truths × 3 lab packings × 3 methods, tiny
     .venv/bin/python bench/bayesian_benchmark.py --report          # the table from what is stored
     .venv/bin/python bench/bayesian_benchmark.py --truths soft --lab-seeds 201 --methods bayesian   # one problem
+    .venv/bin/python bench/bayesian_benchmark.py --methods bayesian --lab-seeds 201 --pressures 1 10 \
+        --no-brazilian --max-evaluations 30 --batch-size 4 --predict-pressure 5     # the session's cheaper run
 
 The problems are new: truths and lab packings that no default was tuned on (the early-stopping, peers and
 held-out benchmarks used bench/heldout.py's truths on lab packings 101–103). Each problem's lab tests are made
@@ -19,7 +21,14 @@ the columns compare where each search put its simulations:
 
 Every simulation is cached by content (bench/simulation_cache.py), every method is deterministic for its seed,
 and each finished run is kept in var/bench-bayesian/: an interrupted benchmark resumes where it stopped.
-Results: docs/data/bayesian_<preset>_evals<N>.json. Cost at tiny: about 4 simulations of ~25 s per evaluation.
+With `--predict-pressure P`, a lab test the fit did not see (a triaxial at σ3 = P, made at the truth on the lab
+packing) is predicted: the model simulates it at 8 of the posterior's equally weighted draws, and the report
+gives the lab's peak σd and E50 beside the draws' mean and spread, and whether the lab value lies within the
+draws' range widened by the packings' own scatter (the sd across the model's replicate runs is not measured
+here: the range of 8 draws is the band).
+
+Results: docs/data/bayesian_<preset>_evals<N>[_<tests>].json. Cost at tiny: about 4 simulations of ~25 s per
+evaluation with the default tests.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import json
 import statistics
 import sys
 from pathlib import Path
+from typing import Sequence
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -38,6 +48,7 @@ from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import BrazilianTest, LabTest  # noqa: E402
+from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
@@ -57,19 +68,43 @@ METHODS = ("bayesian", "gsa", "tpe")
 LEVELS = ("50", "90")
 
 
-def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int) -> CalibrationProblem:
+def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: Sequence[float] = PRESSURES_MPA,
+                brazilian: bool = True) -> CalibrationProblem:
     values = complete_microparameters(TRUTHS[truth])
-    *compressions, disc = cache.run_many([(values, p, lab_seed) for p in PRESSURES_MPA] + [(values, None, lab_seed)])
-    lab_tests = [LabTest(p, run.curves) for p, run in zip(PRESSURES_MPA, compressions, strict=True)]
+    discs_asked = [(values, None, lab_seed)] if brazilian else []
+    runs = cache.run_many([(values, p, lab_seed) for p in pressures] + discs_asked)
+    lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, runs, strict=False)]
+    discs = [BrazilianTest(runs[-1].curves.tensile_strength_mpa)] if brazilian else []
     return CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), max_consecutive_failures=1000,
-                              brazilian_tests=[BrazilianTest(disc.curves.tensile_strength_mpa)])
+                              brazilian_tests=discs)
+
+
+def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure: float, samples: list,
+                   names: list[str], draws: int = 8) -> dict:
+    """The posterior's prediction of a triaxial at σ3 = `pressure` that the fit did not see, by simulation."""
+    lab = cache.run(complete_microparameters(TRUTHS[truth]), pressure, lab_seed)
+    step = max(1, len(samples) // draws)
+    chosen = [dict(zip(names, sample, strict=True)) for sample in samples[::step][:draws]]
+    outcomes = cache.run_many([(complete_microparameters(point), pressure, MODEL_PACKING_SEED) for point in chosen])
+    lab_macro = properties_of_test(pressure, lab.curves)
+    predicted = [properties_of_test(pressure, o.curves) for o in outcomes if o.failure is None]
+    report = {"confining_pressure_mpa": pressure, "draws": len(chosen), "failed": len(chosen) - len(predicted)}
+    for key in ("peak_deviatoric_stress_mpa", "youngs_modulus_gpa"):
+        values = [getattr(m, key) for m in predicted if getattr(m, key) is not None]
+        lab_value = getattr(lab_macro, key)
+        report[key] = {"lab": lab_value, "mean": statistics.mean(values) if values else None,
+                       "sd": statistics.stdev(values) if len(values) > 1 else None,
+                       "range": [min(values), max(values)] if values else None,
+                       "within_range": bool(values) and min(values) <= lab_value <= max(values)}
+    return report
 
 
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
-    kept = ROOT / "var" / "bench-bayesian" / f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}.json"
+    kept = ROOT / "var" / "bench-bayesian" / \
+        f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}.json"
     if kept.exists():
         return json.loads(kept.read_text())
-    problem = lab_problem(cache, truth, lab_seed)
+    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian)
     simulator = cache.simulator(MODEL_PACKING_SEED)
     floor = evaluate_microparameters(problem.lab_tests, simulator, complete_microparameters(TRUTHS[truth]), {}, 0,
                                      brazilian_tests=problem.brazilian_tests).r2
@@ -106,10 +141,44 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
         "uncertainty": uncertainty.to_dict(),
         "cpu_seconds": sum(r.cpu_seconds or 0.0 for r in records),
     }
+    if args.predict_pressure is not None and posterior.get("samples"):
+        report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure, posterior["samples"],
+                                               posterior["parameters"])
     kept.parent.mkdir(parents=True, exist_ok=True)
     kept.write_text(json.dumps(report))
     print(f"{method} {truth} lab {lab_seed}: best {report['best_r2']} (floor {floor:.4f}) at {reached}", flush=True)
     return report
+
+
+def tests_label(args) -> str:
+    """'' for the default tests, else the σ3 list and whether a Brazilian disc is fitted."""
+    if tuple(args.pressures) == PRESSURES_MPA and args.brazilian and args.predict_pressure is None:
+        return ""
+    return "_s" + "-".join(f"{p:g}" for p in args.pressures) + ("_br" if args.brazilian else "") + \
+        (f"_predict{args.predict_pressure:g}" if args.predict_pressure is not None else "")
+
+
+def unseen_markdown(runs: list[dict]) -> str:
+    rows = [r for r in runs if r.get("unseen_test")]
+    if not rows:
+        return ""
+    lines = ["", "| method | truth | lab seed | unseen σ3 | lab peak σd | predicted (mean ± sd, range) | "
+             "lab E50 | predicted E50 |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        u = r["unseen_test"]
+
+        def cell(key: str, entry: dict = u) -> str:
+            e = entry[key]
+            if e["mean"] is None:
+                return "–"
+            sd = f" ± {e['sd']:.3g}" if e["sd"] is not None else ""
+            inside = "inside" if e["within_range"] else "outside"
+            return f"{e['mean']:.3g}{sd} ({e['range'][0]:.3g}–{e['range'][1]:.3g}, lab {inside})"
+
+        lines.append(f"| {r['method']} | {r['truth']} | {r['lab_seed']} | {u['confining_pressure_mpa']:g} | "
+                     f"{u['peak_deviatoric_stress_mpa']['lab']:.3g} | {cell('peak_deviatoric_stress_mpa')} | "
+                     f"{u['youngs_modulus_gpa']['lab']:.3g} | {cell('youngs_modulus_gpa')} |")
+    return "\n".join(lines)
 
 
 def markdown(runs: list[dict]) -> str:
@@ -145,9 +214,14 @@ def main() -> None:
     parser.add_argument("--lab-seeds", nargs="+", type=int, default=list(LAB_PACKING_SEEDS))
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--parallel", type=int, default=2, help="simulations at once")
+    parser.add_argument("--pressures", nargs="+", type=float, default=list(PRESSURES_MPA),
+                        help="the lab's compression tests, by σ3 (MPa; 0 is a UCS test)")
+    parser.add_argument("--no-brazilian", dest="brazilian", action="store_false", help="fit no Brazilian disc")
+    parser.add_argument("--predict-pressure", type=float, default=None,
+                        help="predict a triaxial at this σ3 that the fit did not see")
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
-    out = ROOT / "docs" / "data" / f"bayesian_{args.preset}_evals{args.max_evaluations}.json"
+    out = ROOT / "docs" / "data" / f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}.json"
     if args.report:
         runs = json.loads(out.read_text())["runs"]
     else:
@@ -157,7 +231,7 @@ def main() -> None:
                 for truth in args.truths for seed in args.lab_seeds for method in args.methods]
         out.write_text(json.dumps({"preset": args.preset, "max_evaluations": args.max_evaluations,
                                    "batch_size": args.batch_size, "runs": runs}, indent=1))
-    print(markdown(runs))
+    print(markdown(runs) + unseen_markdown(runs))
 
 
 if __name__ == "__main__":

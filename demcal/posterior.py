@@ -23,7 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
-from demcal.surrogate import FeatureSurrogate, unit_to_bounds
+from demcal.surrogate import FeatureEmulator, unit_to_bounds
 
 CREDIBLE_LEVELS = (0.5, 0.9, 0.95)
 TRADE_OFF_CORRELATION = 0.7
@@ -102,7 +102,7 @@ class Posterior:
 class PosteriorDensity:
     """log p(θ | lab) up to a constant, for points in the calibration's units."""
 
-    def __init__(self, surrogate: FeatureSurrogate):
+    def __init__(self, surrogate: FeatureEmulator):
         self.surrogate = surrogate
         space = surrogate.space
         observed = [i for i, j in enumerate(space.lab_feature) if j in surrogate.models]
@@ -152,8 +152,16 @@ def _weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> flo
     return float(np.interp(q, cumulative - 0.5 * weights[order] / weights.sum(), values[order]))
 
 
-def sample_posterior(surrogate: FeatureSurrogate, settings: PosteriorSettings = PosteriorSettings(),
+def sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings = PosteriorSettings(),
                      names: Sequence[str] | None = None) -> Posterior | None:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):  # as `FeatureSurrogate.fit`: small matrices, and the cores are Yade's
+        return _sample_posterior(surrogate, settings, names)
+
+
+def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
+                      names: Sequence[str] | None) -> Posterior | None:
     density = PosteriorDensity(surrogate)
     if density.empty:
         return None

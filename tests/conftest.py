@@ -5,7 +5,6 @@ import pytest
 from fastapi.testclient import TestClient
 
 from demcal.parameters import complete_microparameters
-from demcal.presets import SAMPLE_PRESETS
 from demcal.service.main import create_app
 from demcal.settings import Settings
 from demcal.storage.database import (
@@ -17,6 +16,7 @@ from demcal.storage.keys import create_key
 from demcal.worker.simulator import YadeSimulator
 from tests.fakes import analytic_curves
 from tests.postgres import PostgresServer
+from tests.samples import PIPELINE_SAMPLE
 
 # Tests of these folders that use a database run on SQLite and on a real PostgreSQL server. The PostgreSQL variant
 # is marked `postgresql` and `slow`: the fast subset runs each such test once, on SQLite; the full suite runs both.
@@ -131,8 +131,8 @@ def packing_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def synthetic_lab_tests(packing_cache):
-    """Real Yade curves at the tiny preset with Table 3.2's microparameters, by σ3 (MPa; 0 is unconfined)."""
-    simulator = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
+    """Real Yade curves of the pipeline's sample with Table 3.2's microparameters, by σ3 (MPa; 0 is unconfined)."""
+    simulator = YadeSimulator(PIPELINE_SAMPLE, work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
     tests = {}
     for outcome in simulator(complete_microparameters({}), [0.0, 1.0, 5.0]):
         assert outcome.failure is None, outcome.log_tail

@@ -19,6 +19,7 @@ from devtools.processes import (
     start,
     wait_until_healthy,
 )
+from tests.samples import PIPELINE_SAMPLE_REQUEST
 
 pytestmark = pytest.mark.yade
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,8 +32,8 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-
 
 
 def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> str:
-    """Upload a CSV and a Brazilian strength, see the curves, submit, watch a tiny calibration on two packings
-    finish live, check the plots, the test terms and the intervals, measure the noise floor, save a screenshot.
+    """Upload a CSV and a Brazilian strength, see the curves, submit, watch a calibration of a custom sample on two
+    packings finish live, check the plots, the test terms and the intervals, measure the noise floor, save a screenshot.
     Returns the final status line."""
     from playwright.sync_api import sync_playwright
 
@@ -54,7 +55,9 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
             assert page.input_value(".sigma3") == "1", "σ3 read from the file name"
             page.uncheck("input[name=free-t_mpa]")
             page.fill("input[name=max_evaluations]", "3")
-            page.select_option("select[name=preset]", "tiny")
+            page.select_option("select[name=preset]", "custom")
+            for name, size in PIPELINE_SAMPLE_REQUEST.items():
+                page.fill(f"input[name={name}]", str(size))
             page.fill("input[name=replicates]", "2")
             page.fill("input[name=brazilian]", "5,8")  # a decimal comma, as a European lab types it
             page.fill("input[name=name]", "browser test")

@@ -22,6 +22,7 @@ from devtools.processes import (
     start,
     wait_until_healthy,
 )
+from tests.samples import PIPELINE_SAMPLE_REQUEST
 
 pytestmark = pytest.mark.yade
 EVALUATIONS = 4
@@ -65,7 +66,7 @@ def test_a_calibration_runs_end_to_end_over_http(running_service, synthetic_lab_
             "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
                            "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
             "optimizer": {"max_evaluations": EVALUATIONS},
-            "sample": {"preset": "tiny"},
+            "sample": PIPELINE_SAMPLE_REQUEST,
         })
         assert response.status_code == 202, response.text
         location = response.headers["location"]
@@ -108,10 +109,10 @@ def test_independent_runs_and_a_sensitivity_job_end_to_end(running_service, synt
             "tests": [lab_test],
             "parameters": {"em_gpa": {"lower": 5, "upper": 120}, "phi_b_deg": {"lower": 10, "upper": 50}},
             "optimizer": {"max_evaluations": 2, "independent_runs": 2, "random_starts": True},
-            "sample": {"preset": "tiny"},
+            "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().headers["location"]
         sensitivity = client.post("/sensitivities", json={
-            "tests": [lab_test], "sweeps": {"em_gpa": [28.0, 74.0]}, "repeats": 1, "sample": {"preset": "tiny"},
+            "tests": [lab_test], "sweeps": {"em_gpa": [28.0, 74.0]}, "repeats": 1, "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().headers["location"]
         deadline = time.monotonic() + 600
         while client.get(calibration).json()["status"] in ("queued", "running") or \
@@ -143,7 +144,7 @@ def test_a_calibration_on_two_replicate_packings_against_a_held_out_specimen(run
             "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
                            "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
             "optimizer": {"max_evaluations": 3},
-            "sample": {"preset": "tiny", "packing_seed": 2, "replicates": 2},
+            "sample": {**PIPELINE_SAMPLE_REQUEST, "packing_seed": 2, "replicates": 2},
             "uncertainty": {"method": "noise likelihood"},
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)
@@ -183,7 +184,7 @@ def test_a_tpe_calibration_end_to_end(running_service, synthetic_lab_tests):
             "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
                            "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
             "optimizer": {"method": "tpe", "max_evaluations": 3},
-            "sample": {"preset": "tiny"},
+            "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
@@ -203,7 +204,7 @@ def test_a_calibration_over_unconfined_triaxial_and_brazilian_tests_end_to_end(r
             "parameters": {"t_mpa": {"lower": 1, "upper": 13, "start": 9.0},
                            "em_gpa": {"lower": 5, "upper": 120, "start": 38.9}},
             "optimizer": {"max_evaluations": 2},
-            "sample": {"preset": "tiny"},
+            "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
@@ -237,7 +238,7 @@ def run_batch_calibration(url: str, api_key: str, lab_test: dict, log: Path) -> 
             "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
                            "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
             "optimizer": {"method": "bayesian", "batch_size": 2, "max_evaluations": 4},
-            "sample": {"preset": "tiny"},
+            "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)
         assert calibration["status"] == "succeeded", (calibration, log.read_text()[-3000:])

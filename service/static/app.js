@@ -173,7 +173,10 @@ async function newView() {
                   objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null,
                                test_weights: { triaxial: number("weight_triaxial") ?? 1, ucs: number("weight_ucs") ?? 1, brazilian: number("weight_brazilian") ?? 0.5 } },
                   brazilian_tests: brazilian.map(strength => ({ tensile_strength_mpa: strength })),
-                  sample: { preset: form.get("preset"), replicates: number("replicates") ?? 1 },
+                  sample: { ...(form.get("preset") === "custom"
+                                 ? { width_mm: number("width_mm"), height_mm: number("height_mm"), mean_radius_mm: number("mean_radius_mm") }
+                                 : { preset: form.get("preset") }),
+                            replicates: number("replicates") ?? 1 },
                   uncertainty: { method: form.get("uncertainty_method") || "surrogate posterior", local_evaluations: number("local_evaluations") ?? 0 } };
     for (const p of meta.parameters) {
       if (form.get(`free-${p.name}`)) job.parameters[p.name] = { lower: number(`lower-${p.name}`), upper: number(`upper-${p.name}`), start: number(`start-${p.name}`) };

@@ -17,6 +17,7 @@ from devtools.processes import (
     start,
     wait_until_healthy,
 )
+from tests.samples import PIPELINE_SAMPLE_REQUEST
 
 pytestmark = pytest.mark.yade
 CLIENTS, SECONDS, INTERVAL_S = 100, 20.0, 1.0
@@ -37,7 +38,7 @@ def test_hundred_pollers_get_no_error_while_the_worker_commits(tmp_path, packing
         created = httpx.post(f"{url}/calibrations", headers={"X-API-Key": key}, json={
             "tests": [synthetic_lab_tests[1.0]],
             "parameters": {"em_gpa": {"lower": 5, "upper": 120}},
-            "optimizer": {"max_evaluations": 100}, "sample": {"preset": "tiny"},
+            "optimizer": {"max_evaluations": 100}, "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().json()
         paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
                  "/calibrations"]

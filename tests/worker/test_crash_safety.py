@@ -13,6 +13,7 @@ from demcal.service.schemas import CalibrationRequest
 from demcal.storage.database import create_database_engine, create_session_factory
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from devtools.processes import service_environment, start, yade_processes_under
+from tests.samples import PIPELINE_SAMPLE_REQUEST
 
 pytestmark = pytest.mark.yade
 
@@ -22,7 +23,7 @@ def submit(sessions, lab_test, evaluations) -> int:
         "tests": [lab_test],
         "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9}, "phi_b_deg": {"lower": 10, "upper": 50}},
         "optimizer": {"max_evaluations": evaluations, "seed": 20261213},
-        "sample": {"preset": "tiny"},
+        "sample": PIPELINE_SAMPLE_REQUEST,
     })
     with sessions.begin() as session:
         calibration = Job(request=request.to_stored(), max_evaluations=evaluations, warnings=[])

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from demcal.parameters import complete_microparameters
-from demcal.presets import SAMPLE_PRESETS
 from demcal.worker.simulator import YadeSimulator
 from devtools.processes import free_port, yade_processes_under
+from tests.samples import PIPELINE_SAMPLE
 
 pytestmark = pytest.mark.yade
 distributed = pytest.importorskip("distributed")
@@ -72,7 +72,7 @@ def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synt
     from demcal.worker.dask_simulator import DaskSimulator
 
     address, client, _, tmp_path = cluster
-    sample = SAMPLE_PRESETS["tiny"]
+    sample = PIPELINE_SAMPLE
     outcomes = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)(TABLE_3_2, [1.0, 5.0])
     assert [o.failure for o in outcomes] == [None, None]
     # Both workers packed the sample themselves, in their own folders: the tasks ran there.
@@ -97,7 +97,7 @@ def test_terminate_all_kills_the_tasks_in_flight_on_the_workers(cluster):
     from demcal.worker.dask_simulator import DaskSimulator
 
     address, client, _, tmp_path = cluster
-    sample = SAMPLE_PRESETS["tiny"]
+    sample = PIPELINE_SAMPLE
     simulator = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)
     result = {}
     call = threading.Thread(target=lambda: result.update(outcomes=simulator(TABLE_3_2, [1.0, 5.0])))
@@ -184,7 +184,7 @@ def test_a_worker_killed_during_a_simulation_costs_nothing_but_time(cluster):
     from demcal.worker.dask_simulator import DaskSimulator
 
     address, client, workers, tmp_path = cluster
-    sample = SAMPLE_PRESETS["tiny"]
+    sample = PIPELINE_SAMPLE
     simulator = DaskSimulator(sample, YadeSimulator(sample).protocol, address, client=client)
     result = {}
     call = threading.Thread(target=lambda: result.update(outcomes=simulator(TABLE_3_2, [1.0, 5.0])))

@@ -15,8 +15,8 @@ from demcal.early_stopping import score_lower_bound
 from demcal.objective import score_test
 from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
-from demcal.presets import SAMPLE_PRESETS
 from demcal.worker.simulator import YadeSimulator
+from tests.samples import PIPELINE_SAMPLE
 
 pytestmark = pytest.mark.yade
 TABLE_3_2 = complete_microparameters({})
@@ -24,7 +24,7 @@ TABLE_3_2 = complete_microparameters({})
 
 @pytest.fixture(scope="module")
 def simulator(packing_cache):
-    return YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
+    return YadeSimulator(PIPELINE_SAMPLE, work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
 
 
 def lengths(outcomes):
@@ -85,7 +85,7 @@ def test_a_calibration_with_early_stopping_has_the_same_search_and_simulates_les
         # A cool start (T0 = 0.05) puts the certain rejections within a few evaluations.
         settings = OptimizerSettings(seed=11, max_evaluations=10, target_r2=0.0, early_stopping=early_stopping,
                                      method_settings=AnnealingSettings(initial_temperature=0.05))
-        result = calibrate(problem, YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=packing_cache / "work",
+        result = calibrate(problem, YadeSimulator(PIPELINE_SAMPLE, work_dir=packing_cache / "work",
                                                   packing_cache_dir=packing_cache, max_parallel=1),
                            settings, records.append, accepted.append)
         runs[early_stopping] = records, accepted, result
