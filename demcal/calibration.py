@@ -26,6 +26,7 @@ from demcal.objective import (
     CurvesDoNotOverlap,
     ObjectiveSettings,
     TestScore,
+    lab_test_weight,
     objective_value,
     pairwise_r2,
     pairwise_strength_term,
@@ -179,6 +180,8 @@ def unscorable_reason(curves: TriaxialCurves) -> str | None:
     if len(curves.axial_strain) < MIN_CURVE_POINTS:
         return f"simulated curve too short to score: {len(curves.axial_strain)} points (< {MIN_CURVE_POINTS})"
     for name, values in curves.to_lists().items():
+        if values is None:
+            return f"simulated {name} missing"
         if not all(math.isfinite(v) for v in values):
             return f"simulated {name} contains NaN or infinite values"
     return None
@@ -259,12 +262,14 @@ def evaluate_microparameters(
     failure = "; ".join(failures.values()) or None
     replicate_noise = None
     if replicates > 1 and not failure:
+        # Each test's noise on the curve pairs it is scored on: σd–εa alone for a lab test without εv.
         terms = [pairwise_r2([o.triaxial for o in triaxial[test.confining_pressure_mpa]],
-                             test.confining_pressure_mpa, objective) for test in lab_tests]
+                             test.confining_pressure_mpa, objective, test.curves.has_volumetric_strain)
+                 for test in lab_tests]
         if brazilian_tests:
             terms += [pairwise_strength_term([o.disc.tensile_strength_mpa for o in discs])] * len(brazilian_tests)
-        weights = [objective.test_weights.of(test.test_type) for test in lab_tests] + \
-            [objective.test_weights.brazilian] * len(brazilian_tests)
+        weights = [lab_test_weight(objective.test_weights, test.test_type, test.curve_pairs) for test in lab_tests] \
+            + [objective.test_weights.brazilian] * len(brazilian_tests)
         replicate_noise = float(np.average(terms, weights=weights))
     return EvaluationRecord(
         index=index,

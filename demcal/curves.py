@@ -29,26 +29,40 @@ class TriaxialCurves:
     """One triaxial compression test, compression positive.
 
     axial_strain and volumetric_strain are fractions (engineering strains,
-    compaction positive); deviatoric_stress_mpa is σ1 − σ3.
+    compaction positive); deviatoric_stress_mpa is σ1 − σ3. volumetric_strain
+    is None for a lab test that measured σd–εa alone (published curves often
+    give no εv); a simulation always gives it.
     """
 
     axial_strain: np.ndarray
     deviatoric_stress_mpa: np.ndarray
-    volumetric_strain: np.ndarray
+    volumetric_strain: np.ndarray | None
 
     @classmethod
-    def from_lists(cls, axial_strain, deviatoric_stress_mpa, volumetric_strain) -> "TriaxialCurves":
+    def from_lists(cls, axial_strain, deviatoric_stress_mpa, volumetric_strain=None) -> "TriaxialCurves":
         return cls(
             np.asarray(axial_strain, dtype=float),
             np.asarray(deviatoric_stress_mpa, dtype=float),
-            np.asarray(volumetric_strain, dtype=float),
+            None if volumetric_strain is None else np.asarray(volumetric_strain, dtype=float),
         )
 
-    def to_lists(self) -> dict[str, list[float]]:
+    @property
+    def has_volumetric_strain(self) -> bool:
+        return self.volumetric_strain is not None
+
+    @property
+    def simulated_volumetric_strain(self) -> np.ndarray:
+        """εv of curves that must have it (a simulation's); TypeError for a lab test of σd–εa alone."""
+        if self.volumetric_strain is None:
+            raise TypeError("these curves have no volumetric strain (a lab test of σd–εa alone)")
+        return self.volumetric_strain
+
+    def to_lists(self) -> dict[str, list[float] | None]:
+        """The three curves as lists; volumetric_strain None where the test has none."""
         return {
             "axial_strain": self.axial_strain.tolist(),
             "deviatoric_stress_mpa": self.deviatoric_stress_mpa.tolist(),
-            "volumetric_strain": self.volumetric_strain.tolist(),
+            "volumetric_strain": None if self.volumetric_strain is None else self.volumetric_strain.tolist(),
         }
 
 
@@ -62,6 +76,11 @@ class LabTest:
     @property
     def test_type(self) -> LabTestType:
         return compression_test_type(self.confining_pressure_mpa)
+
+    @property
+    def curve_pairs(self) -> int:
+        """How many curve pairs R2 scores: σd–εa and εv–εa, or σd–εa alone for a test without εv."""
+        return 2 if self.curves.has_volumetric_strain else 1
 
 
 @dataclass(frozen=True)
@@ -102,5 +121,5 @@ def mean_curves(replicates: "list[TriaxialCurves]") -> TriaxialCurves:
     return TriaxialCurves(
         strain,
         np.mean([np.interp(strain, c.axial_strain, c.deviatoric_stress_mpa) for c in replicates], axis=0),
-        np.mean([np.interp(strain, c.axial_strain, c.volumetric_strain) for c in replicates], axis=0),
+        np.mean([np.interp(strain, c.axial_strain, c.simulated_volumetric_strain) for c in replicates], axis=0),
     )

@@ -30,7 +30,8 @@ linear between their merged points):
 
     R ≥ (∫_s^{x_k − h_max} (Ie − Ic)² − h_max²/8·ΣJ⁻) / (∫_s^E Ie² + h_max²/4·∫_s^E Ie'² + h_max²/8·ΣJ⁺)
 
-clipped at 0. A test's score is 0.5·R(σd) + 0.5·R(εv), plus with the pre-peak
+clipped at 0. A test's score is 0.5·R(σd) + 0.5·R(εv) (R(σd) for a lab test
+without εv), plus with the pre-peak
 variant ((max σd − lab peak)/lab peak)², bounded by the partial maximum when it
 already exceeds the lab's peak (the final maximum can only be larger), and by 0
 otherwise. The objective is a weighted mean with fixed non-negative weights, so
@@ -54,6 +55,7 @@ import numpy as np
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
 from demcal.objective import (
     ObjectiveSettings,
+    lab_test_weight,
     pre_peak_end,
     score_brazilian,
     score_test,
@@ -134,10 +136,14 @@ def score_lower_bound(experimental: TriaxialCurves, partial: TriaxialCurves,
                            settings: ObjectiveSettings = ObjectiveSettings()) -> float:
     """A lower bound of `score_test(experimental, final, …).r2` for any final curve that begins with `partial`."""
     end_at = np.inf if settings.pre_peak_fraction is None else pre_peak_end(experimental, settings.pre_peak_fraction)
-    bound = 0.5 * r2_curve_lower_bound(experimental.axial_strain, experimental.deviatoric_stress_mpa,
-                                       partial.axial_strain, partial.deviatoric_stress_mpa, end_at) \
-        + 0.5 * r2_curve_lower_bound(experimental.axial_strain, experimental.volumetric_strain,
-                                     partial.axial_strain, partial.volumetric_strain, end_at)
+    stress_bound = r2_curve_lower_bound(experimental.axial_strain, experimental.deviatoric_stress_mpa,
+                                        partial.axial_strain, partial.deviatoric_stress_mpa, end_at)
+    if experimental.volumetric_strain is None or partial.volumetric_strain is None:
+        bound = stress_bound  # scored on σd–εa alone, as `score_test` scores it
+    else:
+        bound = 0.5 * stress_bound + 0.5 * r2_curve_lower_bound(
+            experimental.axial_strain, experimental.volumetric_strain, partial.axial_strain,
+            partial.volumetric_strain, end_at)
     if settings.pre_peak_fraction is not None and len(partial.deviatoric_stress_mpa):
         lab_peak = float(np.max(experimental.deviatoric_stress_mpa))
         peak_so_far = float(np.max(partial.deviatoric_stress_mpa))
@@ -168,7 +174,7 @@ def r2_lower_bound(
             elif len(outcome.curves.axial_strain) >= 2:
                 term = score_test(test.curves, outcome.curves, test.confining_pressure_mpa, settings).r2
         terms.append(term)
-        weights.append(settings.test_weights.of(test.test_type))
+        weights.append(lab_test_weight(settings.test_weights, test.test_type, test.curve_pairs))
     finished_disc = disc.curves if disc is not None and not disc.stopped_early and not disc.failure and \
         isinstance(disc.curves, BrazilianTest) else None
     for lab in brazilian_tests:

@@ -32,6 +32,7 @@ WINDOW = (0.4, 0.6)
 NOT_COMPUTABLE = "not computable"
 """How a reason in `not_computable` begins: the value is null because the curves cannot give it, not because it
 was not asked for."""
+NO_VOLUMETRIC_STRAIN = "the test has no volumetric strain (σd–εa alone)"
 
 
 @dataclass(frozen=True)
@@ -127,14 +128,16 @@ def properties_of_test(confining_pressure_mpa: float, curves: TriaxialCurves) ->
         reasons = {"youngs_modulus_gpa": reason, "poissons_ratio": reason}
     else:
         stress_fit = line_fit(axial[window], stress[window])
-        lateral = 0.5 * (curves.volumetric_strain[window] - axial[window])
-        lateral_fit = line_fit(axial[window], lateral)
         if isinstance(stress_fit, str):
             reasons["youngs_modulus_gpa"] = f"{NOT_COMPUTABLE}: the elastic window's σd–εa line: {stress_fit}"
         else:
             modulus = stress_fit[0] / 1000.0
+        lateral_fit = NO_VOLUMETRIC_STRAIN if curves.volumetric_strain is None else \
+            line_fit(axial[window], 0.5 * (curves.volumetric_strain[window] - axial[window]))
         if isinstance(lateral_fit, str):
-            reasons["poissons_ratio"] = f"{NOT_COMPUTABLE}: the elastic window's lateral strain line: {lateral_fit}"
+            reasons["poissons_ratio"] = f"{NOT_COMPUTABLE}: " + (
+                lateral_fit if curves.volumetric_strain is None else
+                f"the elastic window's lateral strain line: {lateral_fit}")
         else:
             poisson = -lateral_fit[0]
     return TestProperties(confining_pressure_mpa, peak, float(axial[peak_index]), modulus, poisson, reasons)

@@ -5,14 +5,24 @@ common range, resampled on 2·max(len) evenly spaced points by linear
 interpolation, R = ∫(Ie − Ic)² dx / ∫Ie² dx by the trapezoid rule. A test
 scores 0.5·R(σd–εa) + 0.5·R(εv–εa); the objective is the mean over tests.
 
+A lab test without a volumetric strain (published curves often give σd–εa
+alone) scores R(σd–εa), and weighs half its type's weight in the mean: a
+test's weight is its type's weight × its curve pairs / 2 (`lab_test_weight`). So
+every curve pair weighs the same whatever else its test measured: a test of
+σd alone adds one curve pair, as much as the σd–εa pair of a test with εv,
+and its σ3's strength does not weigh twice the others'. A set of σd-only
+tests is the plain mean of their R(σd–εa); where the thesis's tests all have
+εv, nothing changes.
+
 Unconfined (UCS) tests score the same way. A Brazilian test scores the
 squared relative error of its tensile strength, ((σt,sim − σt,lab)/σt,lab)²:
 R of one curve pair is a relative squared error too (the squared misfit over
 the curve's own square), so the two are on one scale. With tests of several
 types the objective is the weighted mean of the tests' scores, with a weight
 per type (`LabTestWeights`). By default a triaxial or UCS test weighs 1 (its two
-curve pairs 0.5 each) and a Brazilian strength 0.5: every curve pair and every
-strength counts the same, and triaxial-only objectives are the thesis's mean.
+curve pairs 0.5 each; a test of σd alone 0.5) and a Brazilian strength 0.5:
+every curve pair and every strength counts the same, and triaxial-only
+objectives are the thesis's mean.
 
 `ObjectiveSettings(pre_peak_fraction=f)` is demcal's variant for samples
 small enough to be chaotic. Nudging the microparameters by one part in a
@@ -22,12 +32,15 @@ unstably (the crack-damage threshold), and the last stretch before the peak.
 The curves before that, and the peak stress itself, barely move. So the
 variant scores the curves up to the lab's onset of dilatancy (its maximum of
 εv), and at most up to f × the lab's strain at peak σd. It then adds the
-squared relative error of the peak σd, so that strength is still fitted.
+squared relative error of the peak σd, so that strength is still fitted. A
+lab test without εv has no onset to read: its curves count up to f × its peak
+strain; its peak term is part of its score and so weighs, like its curve,
+half what a test with εv gives it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -52,6 +65,14 @@ class LabTestWeights:
         return getattr(self, test_type.value)
 
 
+def lab_test_weight(weights: LabTestWeights, test_type: LabTestType, curve_pairs: int = 2) -> float:
+    """A test's weight in the objective's mean: its type's weight; a compression test's × its curve pairs / 2
+    (2 with εv, 1 for σd–εa alone), so that every curve pair weighs the same."""
+    if test_type == LabTestType.BRAZILIAN:
+        return weights.brazilian
+    return weights.of(test_type) * curve_pairs / 2
+
+
 @dataclass(frozen=True)
 class ObjectiveSettings:
     pre_peak_fraction: float | None = None
@@ -64,6 +85,8 @@ class ObjectiveSettings:
 def pre_peak_end(experimental: TriaxialCurves, pre_peak_fraction: float) -> float:
     """Where the variant stops comparing curves: the lab's onset of dilatancy, at most f × its peak strain."""
     end = pre_peak_fraction * experimental.axial_strain[int(np.argmax(experimental.deviatoric_stress_mpa))]
+    if experimental.volumetric_strain is None:
+        return end  # σd–εa alone: no onset of dilatancy to stop at
     onset_index = int(np.argmax(experimental.volumetric_strain))
     # A lab curve that dilates from its first point has no compaction stage to stop at.
     return min(end, experimental.axial_strain[onset_index]) if onset_index > 0 else end
@@ -97,7 +120,8 @@ class TestScore:
     confining_pressure_mpa: float
     r2: float
     r2_deviatoric_stress: float
-    r2_volumetric_strain: float
+    r2_volumetric_strain: float | None
+    """None for a lab test without εv: its r2 is then R(σd–εa) alone."""
     peak_stress_term: float | None = None
     """((peak σd simulated − lab) / lab)², with `pre_peak_fraction` only."""
     replicate_r2: tuple[float, ...] = ()
@@ -106,6 +130,10 @@ class TestScore:
     @property
     def test_type(self) -> LabTestType:
         return compression_test_type(self.confining_pressure_mpa)
+
+    @property
+    def curve_pairs(self) -> int:
+        return 1 if self.r2_volumetric_strain is None else 2
 
 
 @dataclass(frozen=True)
@@ -117,6 +145,8 @@ class BrazilianScore:
     """((simulated − lab) / lab)², the test's term in the objective."""
     replicate_r2: tuple[float, ...] = ()
     test_type = LabTestType.BRAZILIAN
+    curve_pairs = 1
+    """Not a curve: one strength; `lab_test_weight` gives it its type's weight."""
 
 
 def strength_term(lab_mpa: float, simulated_mpa: float) -> float:
@@ -139,16 +169,20 @@ def score_test(
     confining_pressure_mpa: float,
     settings: ObjectiveSettings = ObjectiveSettings(),
 ) -> TestScore:
+    """R2 of one test: 0.5·R(σd–εa) + 0.5·R(εv–εa), or R(σd–εa) alone where either curve set has no εv (a lab
+    test of σd alone); with `pre_peak_fraction`, plus the peak term."""
     end_at = np.inf if settings.pre_peak_fraction is None else pre_peak_end(experimental, settings.pre_peak_fraction)
     r_stress = r2_curve(
         experimental.axial_strain, experimental.deviatoric_stress_mpa,
         simulated.axial_strain, simulated.deviatoric_stress_mpa, end_at,
     )
-    r_volume = r2_curve(
-        experimental.axial_strain, experimental.volumetric_strain,
-        simulated.axial_strain, simulated.volumetric_strain, end_at,
-    )
-    r2 = 0.5 * r_stress + 0.5 * r_volume
+    r_volume = None
+    if experimental.volumetric_strain is not None and simulated.volumetric_strain is not None:
+        r_volume = r2_curve(
+            experimental.axial_strain, experimental.volumetric_strain,
+            simulated.axial_strain, simulated.volumetric_strain, end_at,
+        )
+    r2 = r_stress if r_volume is None else 0.5 * r_stress + 0.5 * r_volume
     if settings.pre_peak_fraction is None:
         return TestScore(confining_pressure_mpa, r2, r_stress, r_volume)
     lab_peak = float(np.max(experimental.deviatoric_stress_mpa))
@@ -157,9 +191,9 @@ def score_test(
 
 
 def objective_value(scores: Sequence[TestScore | BrazilianScore], weights: LabTestWeights = LabTestWeights()) -> float:
-    """The weighted mean of the tests' scores, a weight per test type."""
-    test_weights = [weights.of(score.test_type) for score in scores]
-    return float(np.average([score.r2 for score in scores], weights=test_weights))
+    """The weighted mean of the tests' scores, each weighing `lab_test_weight`."""
+    return float(np.average([score.r2 for score in scores],
+                            weights=[lab_test_weight(weights, score.test_type, score.curve_pairs) for score in scores]))
 
 
 def score_tests(
@@ -172,11 +206,14 @@ def score_tests(
 
 
 def pairwise_r2(curves: Sequence[TriaxialCurves], confining_pressure_mpa: float,
-                settings: ObjectiveSettings = ObjectiveSettings()) -> float:
+                settings: ObjectiveSettings = ObjectiveSettings(), volumetric_strain: bool = True) -> float:
     """Mean R2 of each curve scored against each other one, as if one were the lab's and the other the model's.
 
     For replicate simulations it is what the truth would score against a specimen made on another packing;
-    for several lab specimens at one σ3, how far the specimens themselves scatter."""
+    for several lab specimens at one σ3, how far the specimens themselves scatter. `volumetric_strain` False
+    scores σd–εa alone, as a lab test without εv is scored (a pair in which one has no εv is scored so anyway)."""
+    if not volumetric_strain:
+        curves = [replace(c, volumetric_strain=None) for c in curves]
     return float(np.mean([score_test(a, b, confining_pressure_mpa, settings).r2
                           for i, a in enumerate(curves) for j, b in enumerate(curves) if i != j]))
 

@@ -4,7 +4,9 @@ Contract:
 - `FeatureSpace.of(lab_tests, brazilian_tests)` names the features a calibration compares: per distinct σ3, the
   peak σd, the axial strain at the peak, the tangent modulus at 40–60 % of the peak, and the volumetric strain at
   the peak; per calibration with Brazilian tests, the discs' tensile strength. It holds the lab's value of each
-  feature for every lab specimen.
+  feature for every lab specimen. A feature no lab specimen at its σ3 gives is not one of them (the volumetric
+  strain at the peak of a σ3 whose tests are σd–εa alone): nothing could be compared with it, so no Gaussian
+  process is fitted to it.
 - `FeatureSpace.simulated(...)` turns one evaluation's simulated curves into its feature vector (NaN where a
   feature cannot be read), from the live record or from the stored curves alike, so that a resumed calibration
   sees exactly the values an uninterrupted one saw.
@@ -38,7 +40,8 @@ RELATIVE_RESOLUTION = 1e-3
 
 
 def compression_features(curves: TriaxialCurves) -> np.ndarray:
-    """The four compression features of one curve set (NaN where one cannot be read, e.g. no elastic window)."""
+    """The four compression features of one curve set (NaN where one cannot be read: no elastic window, no
+    volumetric strain)."""
     stress, axial, volumetric = curves.deviatoric_stress_mpa, curves.axial_strain, curves.volumetric_strain
     if len(stress) < 2 or not np.all(np.isfinite(stress)):
         return np.full(len(COMPRESSION_FEATURES), np.nan)
@@ -48,7 +51,8 @@ def compression_features(curves: TriaxialCurves) -> np.ndarray:
     modulus = math.nan
     if np.count_nonzero(window) >= 2 and np.ptp(axial[window]) > 0:
         modulus = float(np.polyfit(axial[window], stress[window], 1)[0]) / 1000.0
-    return np.array([peak, 100.0 * float(axial[peak_index]), modulus, 100.0 * float(volumetric[peak_index])])
+    volumetric_at_peak = math.nan if volumetric is None else 100.0 * float(volumetric[peak_index])
+    return np.array([peak, 100.0 * float(axial[peak_index]), modulus, volumetric_at_peak])
 
 
 @dataclass(frozen=True)
@@ -62,25 +66,35 @@ class FeatureSpace:
     """Every lab specimen's value of every feature it has."""
     lab_feature: np.ndarray
     """For each lab value, the index of the simulated feature it observes."""
+    compression_columns: tuple[tuple[int, ...], ...]
+    """For each σ3, in `pressures_mpa` order: which of `COMPRESSION_FEATURES` (their indices) its lab specimens
+    give, and so which its features are."""
 
     @classmethod
     def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = ()) -> "FeatureSpace":
         pressures = tuple(dict.fromkeys(t.confining_pressure_mpa for t in lab_tests))
-        names = [f"σ3 = {p:g} MPa: {f}" for p in pressures for f in COMPRESSION_FEATURES]
+        lab = [(test.confining_pressure_mpa, compression_features(test.curves)) for test in lab_tests]
+        columns = tuple(tuple(k for k in range(len(COMPRESSION_FEATURES))
+                              if any(p == pressure and math.isfinite(f[k]) for p, f in lab))
+                        for pressure in pressures)
+        names, index = [], {}
+        for pressure, kept in zip(pressures, columns, strict=True):
+            for k in kept:
+                index[pressure, k] = len(names)
+                names.append(f"σ3 = {pressure:g} MPa: {COMPRESSION_FEATURES[k]}")
         values, feature = [], []
-        for test in lab_tests:
-            first = pressures.index(test.confining_pressure_mpa) * len(COMPRESSION_FEATURES)
-            for k, value in enumerate(compression_features(test.curves)):
+        for pressure, features in lab:
+            for k, value in enumerate(features):
                 if math.isfinite(value):
                     values.append(value)
-                    feature.append(first + k)
+                    feature.append(index[pressure, k])
         if brazilian_tests:
             names.append(f"Brazilian: {TENSILE_FEATURE}")
             for disc in brazilian_tests:
                 values.append(disc.tensile_strength_mpa)
                 feature.append(len(names) - 1)
         return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
-                   np.array(feature, dtype=int))
+                   np.array(feature, dtype=int), columns)
 
     def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
                   tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
@@ -90,10 +104,10 @@ class FeatureSpace:
         feature is the mean over replicates of each replicate's feature, so that it does not depend on how
         replicate curves are averaged."""
         rows = []
-        for pressure in self.pressures_mpa:
+        for pressure, kept in zip(self.pressures_mpa, self.compression_columns, strict=True):
             runs = list(curves_by_pressure.get(pressure) or [])
-            per_replicate = np.array([compression_features(c) for c in runs]) if runs else \
-                np.full((1, len(COMPRESSION_FEATURES)), np.nan)
+            per_replicate = np.array([compression_features(c)[list(kept)] for c in runs]) if runs else \
+                np.full((1, len(kept)), np.nan)
             rows.append(per_replicate)
         if self.brazilian:
             strengths = np.array(list(tensile_strengths_mpa) or [np.nan], dtype=float)[:, None]
