@@ -14,6 +14,11 @@ divided by 100" before anything runs:
   (`axial_strain[%],axial_stress[MPa]`); without it, the error asks for them;
 - compression negative (most stresses below zero): every sign is flipped; rows in reverse order (the axial
   strain falling): read from the last up;
+- a curve whose axial strain falls back for some points (`LabFile.warnings` names how many and which rows): after
+  the peak, a class II snap-back (a brittle rock on a servo-controlled rig); at its start, within 1 % of the peak
+  strain of zero, a digitising artefact. Their points are dropped, so that the strain increases, as a
+  strain-controlled simulation's does. A fall anywhere else before the peak is a garbled curve: left as it is
+  and warned about (a calibration refuses it);
 - σ3, specimen name and size from the metadata lines, when they are there.
 
 What stays ambiguous is refused with the column and the way out: a strain with no unit whose values reach 10 %
@@ -27,6 +32,7 @@ file is read in one pass into floats: a 5 MiB file takes about two seconds and 9
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -110,6 +116,9 @@ class LabFile:
     confining_pressure_mpa: float | None = None
     """σ3 of a one-test file: from the form, else its metadata, else its name; None when none gives it (and for a
     series file, whose σ3 is a column)."""
+    warnings: list[str] = field(default_factory=list)
+    """What was dropped from the data, or looks garbled, with the rows it concerns (data rows, counted from the
+    file's first row of numbers)."""
 
 
 def _split_unit(cell: str) -> tuple[str, str | None]:
@@ -400,15 +409,96 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
     curves = {"axial_strain": axial, "deviatoric_stress_mpa": deviatoric}
     if volumetric is not None:
         curves["volumetric_strain"] = volumetric
+    data_rows = list(range(1, len(axial) + 1))
     if series is not None:
         curves[PRESSURE_COLUMN] = series
     elif _falling(axial):
         # A rig that logs from the end, or a sheet sorted the wrong way; a post-peak snap-back (class II) is a
-        # minority of falling steps and stays as it is.
+        # minority of falling steps, and is dropped below.
         conversions.append(f"rows in reverse order (the axial strain falls from {axial[0]:g} to {axial[-1]:g}): "
                            "read from the last row up")
         curves = {name: column[::-1] for name, column in curves.items()}
-    return LabFile(curves, conversions, metadata, pressure)
+        data_rows = data_rows[::-1]
+    warnings: list[str] = []
+    curves = _increasing_strain(curves, data_rows, warnings)
+    return LabFile(curves, conversions, metadata, pressure, warnings)
+
+
+ORIGIN_ARTEFACT_SHARE = 0.01
+"""A fall of the axial strain before the peak within this share of the peak's strain of zero is an artefact at the
+curve's start (a digitiser's click below the origin, a gauge zeroed late), not a garbled curve."""
+
+
+def _increasing_strain(curves: dict[str, list[float]], data_rows: list[int],
+                       warnings: list[str]) -> dict[str, list[float]]:
+    """The curves without the points where the axial strain falls back below what it had reached (each test of a
+    series file on its own): after the peak (a class II snap-back) and near the origin; each drop, and each fall
+    elsewhere before the peak (kept: a garbled curve the submission refuses), stated in `warnings`."""
+    if PRESSURE_COLUMN in curves:
+        tests: dict[float, list[int]] = {}
+        for index, pressure in enumerate(curves[PRESSURE_COLUMN]):
+            tests.setdefault(pressure, []).append(index)
+    else:
+        tests = {math.nan: list(range(len(curves["axial_strain"])))}
+    dropped: set[int] = set()
+    for pressure, indices in tests.items():
+        where = "" if math.isnan(pressure) else f"σ3 = {pressure:g} MPa: "
+        axial = [curves["axial_strain"][i] for i in indices]
+        stress = [curves["deviatoric_stress_mpa"][i] for i in indices]
+        peak = max(range(len(stress)), key=stress.__getitem__)
+        near_origin = ORIGIN_ARTEFACT_SHARE * abs(axial[peak])
+        snap_back, artefact, garbled = [], [], []
+        reached = axial[0]
+        for k in range(1, len(axial)):
+            if axial[k] > reached:
+                reached = axial[k]
+            elif k > peak:
+                snap_back.append(k)
+            elif max(abs(axial[k]), abs(reached)) <= near_origin:
+                artefact.append(k)
+            else:
+                garbled.append(k)
+                reached = axial[k]  # kept: the next points are compared with it, as the submission compares them
+        rows = [data_rows[indices[k]] for k in range(len(indices))]
+        if artefact:
+            warnings.append(
+                f"{where}dropped {_points(artefact)} at the start ({_rows(artefact, rows)}, εa = "
+                f"{', '.join(f'{100 * axial[k]:.3g} %' for k in artefact[:5])}): the axial strain falls back there, "
+                f"within {100 * ORIGIN_ARTEFACT_SHARE:g} % of the peak's strain from zero, an artefact of the curve's "
+                "start (a digitised point below the origin, a gauge zeroed late)")
+        if snap_back:
+            warnings.append(
+                f"{where}dropped {_points(snap_back)} after the peak ({_rows(snap_back, rows)}), where the axial "
+                f"strain falls back below the {100 * max(axial[:snap_back[0]]):.4g} % it had reached (to "
+                f"{100 * min(axial[k] for k in snap_back):.4g} % at the least): a class II snap-back, which a "
+                "strain-controlled simulation cannot follow; R2 compares the points left")
+        if garbled:
+            k = garbled[0]
+            warnings.append(
+                f"{where}the axial strain falls before the peak at {_points(garbled)} ({_rows(garbled, rows)}; "
+                f"first at data row {rows[k]}: {100 * axial[k]:.4g} % after {100 * axial[k - 1]:.4g} %): a garbled "
+                "curve, or columns mixed up? It is kept as it is, and a calibration refuses it")
+        dropped.update(indices[k] for k in (*snap_back, *artefact))
+    if not dropped:
+        return curves
+    return {name: [v for i, v in enumerate(column) if i not in dropped] for name, column in curves.items()}
+
+
+def _points(indices: list[int]) -> str:
+    return f"{len(indices)} point{'s' if len(indices) != 1 else ''}"
+
+
+def _rows(indices: list[int], rows: list[int]) -> str:
+    """'data rows 35–40, 43' from the indices' rows, runs of consecutive rows joined."""
+    numbers = sorted(rows[k] for k in indices)
+    runs: list[list[int]] = []
+    for number in numbers:
+        if runs and number == runs[-1][-1] + 1:
+            runs[-1].append(number)
+        else:
+            runs.append([number])
+    text = ", ".join(f"{run[0]}–{run[-1]}" if len(run) > 1 else f"{run[0]}" for run in runs)
+    return f"data row{'s' if len(numbers) != 1 else ''} {text}"
 
 
 def _falling(values: list[float]) -> bool:

@@ -60,7 +60,8 @@ class CompressionTest(Protocol):
     confining_pressure_mpa: float
     axial_strain: list[float]
     deviatoric_stress_mpa: list[float]
-    volumetric_strain: list[float]
+    volumetric_strain: list[float] | None
+    """None for a test of σd–εa alone: every check of εv is skipped."""
 
 
 class BrazilianTest(Protocol):
@@ -84,7 +85,6 @@ def check_compression_test(test: CompressionTest) -> None:
     and magnitudes up to 1 (the request model's own checks)."""
     axial, stress, volumetric = test.axial_strain, test.deviatoric_stress_mpa, test.volumetric_strain
     largest_axial = max(abs(v) for v in axial)
-    largest_volumetric = max(abs(v) for v in volumetric)
     if largest_axial > MAX_AXIAL_STRAIN:
         raise ValueError(f"axial_strain reaches {largest_axial:.4g} ({100 * largest_axial:.4g} %): rock tests end "
                          f"below {100 * MAX_AXIAL_STRAIN:.0f} %; are these percent numbers given as fractions? "
@@ -93,20 +93,9 @@ def check_compression_test(test: CompressionTest) -> None:
         raise ValueError(f"axial_strain never exceeds {largest_axial:.3g}: a rock specimen strains 1e-4 to 1e-1 to "
                          "its peak; are the strains scaled by mistake or in the wrong unit? Strains are fractions: "
                          "0.5 % is 0.005")
-    if largest_volumetric > MAX_VOLUMETRIC_STRAIN:
-        raise ValueError(f"volumetric_strain reaches {largest_volumetric:.4g} ({100 * largest_volumetric:.4g} %): "
-                         "a rock's volume changes by a few percent at most; are these percent numbers given as "
-                         "fractions? Strains are fractions: 0.5 % is 0.005")
     peak_index = max(range(len(stress)), key=stress.__getitem__)
-    pre_peak_volumetric = max(abs(v) for v in volumetric[:peak_index + 1])
-    if pre_peak_volumetric > MAX_VOLUMETRIC_TO_AXIAL * axial[peak_index] > 0:
-        raise ValueError(f"volumetric_strain reaches {pre_peak_volumetric:.3g} before the peak, "
-                         f"{pre_peak_volumetric / axial[peak_index]:.0f} times the axial strain there "
-                         f"({axial[peak_index]:.3g}): are the two columns in different units (percent beside "
-                         "fractions)?")
-    if largest_volumetric < MIN_VOLUMETRIC_TO_AXIAL * largest_axial:
-        raise ValueError(f"volumetric_strain is at most {largest_volumetric:.3g}, below {MIN_VOLUMETRIC_TO_AXIAL:g} "
-                         "of the axial strain: zero in effect, it cannot be scored; is it in the wrong unit?")
+    if volumetric is not None:
+        _check_volumetric_strain(axial, volumetric, peak_index)
     peak = stress[peak_index]
     if peak_index == 0:
         raise ValueError(f"the deviatoric stress peaks at the first point ({peak:.4g} MPa) and only falls after: the "
@@ -121,6 +110,25 @@ def check_compression_test(test: CompressionTest) -> None:
         raise ValueError(f"the secant modulus at peak is {modulus_gpa:.3g} GPa ({peak:.4g} MPa at εa = "
                          f"{axial[peak_index]:.3g}), stiffer than diamond: are the strains or the stresses in the "
                          "wrong unit?")
+
+
+def _check_volumetric_strain(axial: list[float], volumetric: list[float], peak_index: int) -> None:
+    largest_axial = max(abs(v) for v in axial)
+    largest_volumetric = max(abs(v) for v in volumetric)
+    if largest_volumetric > MAX_VOLUMETRIC_STRAIN:
+        raise ValueError(f"volumetric_strain reaches {largest_volumetric:.4g} ({100 * largest_volumetric:.4g} %): "
+                         "a rock's volume changes by a few percent at most; are these percent numbers given as "
+                         "fractions? Strains are fractions: 0.5 % is 0.005")
+    pre_peak_volumetric = max(abs(v) for v in volumetric[:peak_index + 1])
+    if pre_peak_volumetric > MAX_VOLUMETRIC_TO_AXIAL * axial[peak_index] > 0:
+        raise ValueError(f"volumetric_strain reaches {pre_peak_volumetric:.3g} before the peak, "
+                         f"{pre_peak_volumetric / axial[peak_index]:.0f} times the axial strain there "
+                         f"({axial[peak_index]:.3g}): are the two columns in different units (percent beside "
+                         "fractions)?")
+    if largest_volumetric < MIN_VOLUMETRIC_TO_AXIAL * largest_axial:
+        raise ValueError(f"volumetric_strain is at most {largest_volumetric:.3g}, below {MIN_VOLUMETRIC_TO_AXIAL:g} "
+                         "of the axial strain: zero in effect, it cannot be scored; is it in the wrong unit? For a "
+                         "test without εv, omit volumetric_strain (or give it null)")
 
 
 def compression_warnings(where: str, test: CompressionTest) -> list[str]:
@@ -148,6 +156,31 @@ def compression_warnings(where: str, test: CompressionTest) -> list[str]:
     if largest_axial > WARN_AXIAL_STRAIN:
         warnings.append(f"{where}: axial strain reaches {100 * largest_axial:.3g} %, which only soft rock at high "
                         "confinement does: are these percent numbers given as fractions? (0.5 % is 0.005)")
+    if volumetric is not None:
+        warnings += _volumetric_warnings(where, stress, volumetric, peak_index, largest_axial)
+    if stress[0] > 0.5 * peak:
+        warnings.append(f"{where}: the curve starts at {100 * stress[0] / peak:.0f} % of its peak: the simulation "
+                        "loads from σd = 0, so the lab's loading part is missing from R2")
+    pressure = test.confining_pressure_mpa
+    if pressure > 0 and stress[0] <= -0.5 * pressure:
+        # Digitised figures of σ1 from zero: the strain then counts from before the confinement, or the column
+        # is σ1 − σ3 already. The simulation loads from σd = 0 at εa = 0.
+        warnings.append(f"{where}: the curve starts at σd = {stress[0]:.3g} MPa, near −σ3: its σ1 starts at 0, "
+                        "where a triaxial test's starts at σ3 once confined. Is the stress column σ1 − σ3 already, "
+                        "or does the axial strain count from before the confinement? The simulation loads from "
+                        "σd = 0 at εa = 0")
+    modulus_gpa = peak / axial[peak_index] / 1000.0 if axial[peak_index] > 0 else None
+    low, high = WARN_SECANT_MODULUS_GPA
+    if modulus_gpa is not None and not low <= modulus_gpa <= high:
+        warnings.append(f"{where}: the secant modulus at peak is {modulus_gpa:.3g} GPa, outside rocks' "
+                        f"{low:g}–{high:g} GPa: are the strains (fractions) or the stresses (MPa) in another unit?")
+    return warnings
+
+
+def _volumetric_warnings(where: str, stress: list[float], volumetric: list[float], peak_index: int,
+                         largest_axial: float) -> list[str]:
+    warnings = []
+    peak = stress[peak_index]
     largest_volumetric = max(abs(v) for v in volumetric)
     if largest_volumetric > WARN_VOLUMETRIC_TO_AXIAL * largest_axial:
         warnings.append(f"{where}: |εv| reaches {largest_volumetric:.3g}, {largest_volumetric / largest_axial:.0f} "
@@ -161,14 +194,6 @@ def compression_warnings(where: str, test: CompressionTest) -> list[str]:
     if elastic[1:] and sum(elastic[1:]) < 0 < max(abs(v) for v in elastic[1:]):
         warnings.append(f"{where}: the volumetric strain is negative (dilatant) from the start of loading, where a "
                         "rock compacts: compaction is positive here; is εv given dilation-positive? (negate it)")
-    if stress[0] > 0.5 * peak:
-        warnings.append(f"{where}: the curve starts at {100 * stress[0] / peak:.0f} % of its peak: the simulation "
-                        "loads from σd = 0, so the lab's loading part is missing from R2")
-    modulus_gpa = peak / axial[peak_index] / 1000.0 if axial[peak_index] > 0 else None
-    low, high = WARN_SECANT_MODULUS_GPA
-    if modulus_gpa is not None and not low <= modulus_gpa <= high:
-        warnings.append(f"{where}: the secant modulus at peak is {modulus_gpa:.3g} GPa, outside rocks' "
-                        f"{low:g}–{high:g} GPa: are the strains (fractions) or the stresses (MPa) in another unit?")
     return warnings
 
 

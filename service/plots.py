@@ -39,8 +39,8 @@ def r2_history(evaluations: list[tuple[int, float | None]], title: str, image_fo
 
 
 def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian_tests: Sequence[dict] = ()) -> bytes:
-    """Measured against best simulated σd–εa and εv–εa, one colour per σ3; with Brazilian tests, a third panel of
-    the discs' load curves."""
+    """Measured against best simulated σd–εa and εv–εa (the lab's where it has εv), one colour per σ3; with
+    Brazilian tests, a third panel of the discs' load curves."""
     figure, axes = plt.subplots(1, 3 if brazilian_tests else 2, figsize=(16 if brazilian_tests else 11, 4.2))
     stress_axis, volume_axis = axes[:2]
     for colour, test in enumerate(tests):
@@ -51,8 +51,9 @@ def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian
             strain = 100 * np.asarray(curves["axial_strain"])
             stress_axis.plot(strain, curves["deviatoric_stress_mpa"], style, color=f"C{colour}",
                              label=f"{label}, {kind}")
-            volume_axis.plot(strain, 100 * np.asarray(curves["volumetric_strain"]), style, color=f"C{colour}",
-                             label=f"{label}, {kind}")
+            if curves.get("volumetric_strain") is not None:  # a lab test of σd–εa alone has none
+                volume_axis.plot(strain, 100 * np.asarray(curves["volumetric_strain"]), style, color=f"C{colour}",
+                                 label=f"{label}, {kind}")
         if test.get("replicates"):
             strain, stress_band, volume_band = replicate_band(test["simulated"]["axial_strain"], test["replicates"])
             stress_axis.fill_between(100 * strain, *stress_band, color=f"C{colour}", alpha=0.2, linewidth=0,

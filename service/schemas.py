@@ -62,7 +62,7 @@ def _check_distinct_specimens(tests: list["LabTestIn"]) -> None:
     seen: dict[tuple, int] = {}
     for index, test in enumerate(tests):
         key = (test.confining_pressure_mpa, tuple(test.axial_strain), tuple(test.deviatoric_stress_mpa),
-               tuple(test.volumetric_strain))
+               tuple(test.volumetric_strain or ()))
         if key in seen:
             raise ValueError(f"tests {seen[key]} and {index} are the same specimen (identical curves at σ3 = "
                              f"{test.confining_pressure_mpa:g} MPa): give each specimen once")
@@ -80,21 +80,29 @@ class StrictModel(BaseModel):
 
 class LabTestIn(StrictModel):
     """One triaxial test; at σ3 = 0, an unconfined compression (UCS) test. Compression is positive for stress and
-    strain."""
+    strain. Without volumetric_strain (null or absent), R2 scores its σd–εa curve alone, at half a test's weight
+    (one curve pair instead of two)."""
 
     confining_pressure_mpa: float = Field(ge=0, le=1000, description="σ3 = σ2, MPa; 0 for an unconfined "
                                           "compression (UCS) test, whose deviatoric stress is σ1")
     axial_strain: list[float] = Field(description="axial engineering strain, fraction (0.005 = 0.5 %), increasing")
     deviatoric_stress_mpa: list[float] = Field(description="σ1 − σ3, MPa")
-    volumetric_strain: list[float] = Field(description="volumetric strain, fraction, compaction positive")
+    volumetric_strain: list[float] | None = Field(
+        None, description="volumetric strain, fraction, compaction positive, one value per point; null or absent "
+        "for a test of σd–εa alone, which is then scored on σd–εa only")
 
     @model_validator(mode="after")
     def _curves_are_scorable(self) -> "LabTestIn":
-        lengths = {len(self.axial_strain), len(self.deviatoric_stress_mpa), len(self.volumetric_strain)}
+        volumetric = self.volumetric_strain
+        lengths = {len(self.axial_strain), len(self.deviatoric_stress_mpa)}
+        if volumetric is not None:
+            lengths.add(len(volumetric))
         if len(lengths) != 1:
+            given = "" if volumetric is None else f", {len(volumetric)}"
             raise ValueError(
-                "axial_strain, deviatoric_stress_mpa and volumetric_strain must have equal lengths, got "
-                f"{len(self.axial_strain)}, {len(self.deviatoric_stress_mpa)}, {len(self.volumetric_strain)}"
+                f"axial_strain, deviatoric_stress_mpa{'' if volumetric is None else ' and volumetric_strain'} must "
+                f"have equal lengths, got {len(self.axial_strain)}, {len(self.deviatoric_stress_mpa)}{given}"
+                + (" (a test without εv: omit volumetric_strain, or give it null)" if volumetric == [] else "")
             )
         points = len(self.axial_strain)
         if points < MIN_CURVE_POINTS:
@@ -102,17 +110,13 @@ class LabTestIn(StrictModel):
         if points > MAX_POINTS_PER_TEST:
             raise ValueError(f"a test may have at most {MAX_POINTS_PER_TEST} points, got {points}")
         plausibility.check_signs(self)
-        for i in range(1, points):
-            if not self.axial_strain[i] > self.axial_strain[i - 1]:
-                raise ValueError(
-                    f"axial_strain must be strictly increasing: point {i} ({self.axial_strain[i]:g}) "
-                    f"is not above point {i - 1} ({self.axial_strain[i - 1]:g})"
-                )
+        check_increasing_strain(self.axial_strain, self.deviatoric_stress_mpa)
         if not any(self.deviatoric_stress_mpa):
             raise ValueError("deviatoric_stress_mpa is zero everywhere")
-        if not any(self.volumetric_strain):
-            raise ValueError("volumetric_strain is zero everywhere")
-        if max(abs(v) for v in self.axial_strain) > 1.0 or max(abs(v) for v in self.volumetric_strain) > 1.0:
+        if volumetric is not None and not any(volumetric):
+            raise ValueError("volumetric_strain is zero everywhere: for a test without εv, omit volumetric_strain "
+                             "(or give it null)")
+        if max(abs(v) for v in self.axial_strain) > 1.0 or max(map(abs, volumetric or [0.0])) > 1.0:
             raise ValueError("strains are fractions: a magnitude above 1 (100 %) is not a triaxial test")
         if max(abs(v) for v in self.deviatoric_stress_mpa) > MAX_DEVIATORIC_STRESS_MPA:
             raise ValueError(
@@ -121,6 +125,19 @@ class LabTestIn(StrictModel):
             )
         plausibility.check_compression_test(self)
         return self
+
+
+def check_increasing_strain(axial_strain: list[float], deviatoric_stress_mpa: list[float]) -> None:
+    """Strictly increasing axial strain, as a strain-controlled simulation's; a fall is named with where it is
+    (after the peak: a class II snap-back, whose points a lab-file upload drops)."""
+    peak = max(range(len(deviatoric_stress_mpa)), key=deviatoric_stress_mpa.__getitem__)
+    for i in range(1, len(axial_strain)):
+        if not axial_strain[i] > axial_strain[i - 1]:
+            where = ("after the peak: a class II snap-back? Leave out the points where the strain falls back (an "
+                     "uploaded lab file has them dropped, with a warning)" if i > peak else
+                     f"before the peak (point {peak}): is the curve garbled, or are the columns mixed up?")
+            raise ValueError(f"axial_strain must be strictly increasing: point {i} ({axial_strain[i]:g}) is not "
+                             f"above point {i - 1} ({axial_strain[i - 1]:g}), {where}")
 
 
 MAX_TENSILE_STRENGTH_MPA = 500.0
@@ -441,6 +458,9 @@ class LabFileReport(BaseModel):
     file: str
     conversions: list[str]
     metadata: dict[str, str | float]
+    warnings: list[str] = []
+    """What was dropped from the data (the points of a post-peak snap-back, an artefact at the curve's start), or
+    looks garbled, with its data rows."""
 
 
 class LabFilePreview(LabFileReport):
@@ -666,7 +686,8 @@ class AcceptedPointOut(BaseModel):
 class CurvesOut(BaseModel):
     axial_strain: list[float]
     deviatoric_stress_mpa: list[float]
-    volumetric_strain: list[float]
+    volumetric_strain: list[float] | None
+    """Null for a lab test of σd–εa alone."""
 
 
 class BrazilianCurveOut(BaseModel):

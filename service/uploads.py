@@ -12,6 +12,9 @@
   by "MPa" or "kPa" in the file (or sheet) name (`sandstone_5MPa.csv`, `t_0,5MPa.csv`, `s3-500kPa.csv`).
 - Or a single file holding the whole series with a fourth column `confining_pressure_mpa`: its rows are split
   into one test per σ3 value, in order of first appearance (such a file takes no σ3 from the form or its name).
+- A file without volumetric (or lateral) strain is a test of σd–εa alone, scored on that curve only. Points where
+  the axial strain falls back after the peak (a class II snap-back) or at the curve's start are dropped, each
+  drop in the file's `warnings` (and the job's).
 
 The files are read off the event loop (a thread of the pool), so that parsing a large upload never holds /health
 or any other request.
@@ -27,7 +30,6 @@ from starlette.datastructures import UploadFile
 
 from demcal.labfiles import (
     CURVE_COLUMNS,
-    NO_VOLUMETRIC_STRAIN,
     PRESSURE_COLUMN,
     LabFile,
     LabFileError,
@@ -169,15 +171,16 @@ def lab_tests(parsed: list[tuple[str, LabFile]]) -> list[dict]:
     """The tests of the JSON submission that the parsed files stand for."""
     tests = []
     for name, lab_file in parsed:
-        if "volumetric_strain" not in lab_file.columns:
-            # The preview shows such a file; a calibration scores εv–εa as well as σd–εa.
-            raise UploadError(("body", "tests", name), f"{short(name)}: {NO_VOLUMETRIC_STRAIN.split(': read')[0]}: a "
-                              "calibration needs the volumetric strain (tests of σd–εa alone are not scored yet)")
         if PRESSURE_COLUMN in lab_file.columns:
             tests += split_by_pressure(lab_file.columns)
         else:
             tests.append({PRESSURE_COLUMN: pressure_for(name, lab_file), **lab_file.columns})
     return tests
+
+
+def lab_file_warnings(reports: list[dict]) -> list[str]:
+    """Each uploaded file's warnings as the job's, named by the file."""
+    return [f"{short(report['file'])}: {warning}" for report in reports for warning in report["warnings"]]
 
 
 async def read_multipart(form) -> tuple[dict, list[dict]]:
@@ -198,6 +201,6 @@ async def read_multipart(form) -> tuple[dict, list[dict]]:
         raise UploadError(("body", "job", "tests"),
                           "tests come as CSV files (or text or .xlsx lab files) in a multipart submission")
     parsed = await read_lab_files(form)
-    reports = [{"file": name, "conversions": lab_file.conversions, "metadata": lab_file.metadata}
-               for name, lab_file in parsed]
+    reports = [{"file": name, "conversions": lab_file.conversions, "metadata": lab_file.metadata,
+                "warnings": lab_file.warnings} for name, lab_file in parsed]
     return {**job, "tests": lab_tests(parsed)}, reports

@@ -157,7 +157,7 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
                 experimental=CurvesOut(
                     axial_strain=lab_test["axial_strain"],
                     deviatoric_stress_mpa=lab_test["deviatoric_stress_mpa"],
-                    volumetric_strain=lab_test["volumetric_strain"],
+                    volumetric_strain=lab_test.get("volumetric_strain"),
                 ),
                 simulated=CurvesOut(**simulated),
                 replicates=[CurvesOut(**curves) for curves in replicates if curves is not None],

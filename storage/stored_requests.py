@@ -29,7 +29,8 @@ class StoredLabTest(StoredModel):
     confining_pressure_mpa: float
     axial_strain: list[float]
     deviatoric_stress_mpa: list[float]
-    volumetric_strain: list[float]
+    volumetric_strain: list[float] | None
+    """None for a test of σd–εa alone (every request stored before it could be holds a list)."""
 
 
 class StoredBrazilianTest(StoredModel):
@@ -139,6 +140,9 @@ class StoredLabFile(StoredModel):
     file: str
     conversions: list[str]
     metadata: dict[str, str | float]
+    warnings: list[str]
+    """What the reader dropped from the data, or found garbled (migration 0011 gave the files stored before it
+    none)."""
 
 
 class StoredCalibrationRequest(StoredModel):

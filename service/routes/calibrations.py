@@ -18,6 +18,7 @@ from demcal.service.schemas import (
     JobSummary,
     NoiseFloorRequest,
 )
+from demcal.service.uploads import lab_file_warnings
 from demcal.storage import jobs as stored_jobs
 from demcal.storage.models import Job, JobKind
 
@@ -41,7 +42,7 @@ _SUBMISSION_BODY = {
                             "type": "array",
                             "items": {"type": "string", "format": "binary"},
                             "description": "one CSV per lab test, header axial_strain,deviatoric_stress_mpa,"
-                            "volumetric_strain",
+                            "volumetric_strain (volumetric_strain may be left out: a test of σd–εa alone)",
                         },
                         "confining_pressures_mpa": {
                             "type": "string",
@@ -70,7 +71,7 @@ async def submit_calibration(
     payload, lab_files = await jobs.read_submission(request)
     job = await jobs.validated_off_the_loop(CalibrationRequest, payload)
     jobs.check_quota(session, team, settings, job.sphere_simulations())
-    warnings = job.warnings() + jobs.process_budget_warnings(
+    warnings = lab_file_warnings(lab_files) + job.warnings() + jobs.process_budget_warnings(
         job.simulations_per_evaluation(), job.optimizer.independent_runs, settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(lab_files),
                                  (job.max_evaluations() + job.uncertainty.local_evaluations)

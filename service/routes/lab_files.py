@@ -25,7 +25,7 @@ async def preview(request: Request, team: TeamDep) -> list[LabFilePreview]:
         raise jobs.invalid(error.location, str(error)) from None
     return [
         LabFilePreview(
-            file=name, conversions=lab_file.conversions, metadata=lab_file.metadata,
+            file=name, conversions=lab_file.conversions, metadata=lab_file.metadata, warnings=lab_file.warnings,
             tests=split_by_pressure(lab_file.columns) if PRESSURE_COLUMN in lab_file.columns else
             [{PRESSURE_COLUMN: lab_file.confining_pressure_mpa, **lab_file.columns}],
         )

@@ -17,6 +17,7 @@ from demcal.service.schemas import (
     SensitivityOut,
     SensitivityRequest,
 )
+from demcal.service.uploads import lab_file_warnings
 from demcal.storage import jobs as stored_jobs
 from demcal.storage.models import Job, JobKind
 
@@ -37,7 +38,8 @@ async def submit_sensitivity(request: Request, response: Response, session: Sess
     payload, lab_files = await jobs.read_submission(request)
     analysis = await jobs.validated_off_the_loop(SensitivityRequest, payload)
     jobs.check_quota(session, team, settings, analysis.sphere_simulations())
-    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(lab_files), analysis.points())
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(lab_files), analysis.points(),
+                         lab_file_warnings(lab_files))
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url
     return JobCreated(id=job.id, status=job.status, url=url, lab_files=lab_files)

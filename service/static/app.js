@@ -158,6 +158,12 @@ async function newView() {
       cell(row, lab.tests.reduce((n, t) => n + t.axial_strain.length, 0));
       cell(row, Math.max(...lab.tests.flatMap(t => t.deviatoric_stress_mpa)).toFixed(1));
       cell(row, lab.conversions.join("; ") || "read as it is").className = "conversions";
+      // What the reader dropped (a snap-back after the peak, an artefact at the start) is said, never silent.
+      if (lab.warnings && lab.warnings.length) {
+        const warned = row.cells[row.cells.length - 1].appendChild(document.createElement("div"));
+        warned.className = "lab-file-warnings";
+        warned.textContent = lab.warnings.map(w => `warning: ${w}`).join("; ");
+      }
       for (const t of lab.tests) previews.push({ sigma3: t.confining_pressure_mpa ?? lab.file, curves: [{ kind: "lab", data: t }] });
     }
     curveCharts(view.querySelector("#preview-stress"), view.querySelector("#preview-volume"), previews);
