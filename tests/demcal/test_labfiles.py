@@ -257,14 +257,54 @@ def test_a_file_with_no_volumetric_strain_is_read_as_sigma_d_against_axial_strai
     assert NO_VOLUMETRIC_STRAIN in lab_file.conversions
 
 
-def test_a_post_peak_snap_back_is_not_taken_for_reversed_rows():
-    # Class II granite: the axial strain falls for a few points after the peak; the rows stay as they are.
-    axial = np.concatenate([AXIAL, AXIAL[-1] - 0.0001 * np.arange(1, 6)])
-    stress = np.concatenate([STRESS, STRESS[-1] * np.linspace(0.9, 0.5, 5)])
+def test_a_post_peak_snap_back_is_dropped_with_a_warning_and_not_taken_for_reversed_rows():
+    # Class II granite: the axial strain falls back for a few points after the peak, then rises again.
+    axial = np.concatenate([AXIAL, AXIAL[-1] - 0.0001 * np.arange(1, 6), AXIAL[-1] + 0.0002 * np.arange(1, 3)])
+    stress = np.concatenate([STRESS, STRESS[-1] * np.linspace(0.9, 0.5, 5), STRESS[-1] * np.array([0.45, 0.4])])
     lab_file = read_lab_file(table(["axial_strain", "q (MPa)", "ev"], [axial, stress, 0.3 * axial]).encode(),
                              "g_5MPa.csv")
-    np.testing.assert_allclose(lab_file.columns["axial_strain"], axial)
+    kept = np.r_[0:25, 30:32]  # the five points of the snap-back (data rows 26–30) go, the two after it stay
+    for column, values in (("axial_strain", axial), ("deviatoric_stress_mpa", stress),
+                           ("volumetric_strain", 0.3 * axial)):
+        np.testing.assert_allclose(lab_file.columns[column], values[kept])
     assert not any("reverse order" in line for line in lab_file.conversions)
+    (warning,) = lab_file.warnings
+    assert warning.startswith("dropped 5 points after the peak (data rows 26–30), where the axial strain falls "
+                              "back below the 0.6 % it had reached (to 0.55 % at the least): a class II snap-back")
+
+
+def test_a_point_below_the_origin_at_the_start_is_dropped_as_an_artefact():
+    # As the granite's p_20.txt starts: (0, 0), then a digitised point just below zero.
+    axial = np.concatenate([[0.0, -8.5e-6], AXIAL[1:]])
+    stress = np.concatenate([[0.0, -0.3], STRESS[1:]])
+    lab_file = read_lab_file(table(["axial_strain", "q (MPa)"], [axial, stress]).encode(), "g_5MPa.csv")
+    np.testing.assert_allclose(lab_file.columns["axial_strain"], AXIAL)
+    np.testing.assert_allclose(lab_file.columns["deviatoric_stress_mpa"], STRESS)
+    (warning,) = lab_file.warnings
+    assert warning.startswith("dropped 1 point at the start (data row 2, εa = -0.00085 %)")
+
+
+def test_a_strain_that_falls_well_before_the_peak_is_kept_and_named_as_garbled():
+    axial = AXIAL.copy()
+    axial[8] = axial[5]  # far from the origin, before the peak (near εa = 0.4 %)
+    lab_file = read_lab_file(table(["axial_strain", "q (MPa)"], [axial, STRESS]).encode(), "g_5MPa.csv")
+    np.testing.assert_allclose(lab_file.columns["axial_strain"], axial)  # nothing dropped: it is not ours to guess
+    (warning,) = lab_file.warnings
+    assert "the axial strain falls before the peak at 1 point (data row 9; first at data row 9: 0.125 % after " \
+        "0.175 %)" in warning and "a calibration refuses it" in warning
+
+
+def test_each_test_of_a_series_file_drops_its_own_snap_back():
+    snap_axial = np.concatenate([AXIAL, AXIAL[-1] - 0.0001 * np.arange(1, 4)])
+    snap_stress = np.concatenate([STRESS, STRESS[-1] * np.array([0.9, 0.8, 0.7])])
+    content = table(["axial_strain", "q (MPa)", "confining_pressure (MPa)"],
+                    [np.concatenate([AXIAL, snap_axial]), np.concatenate([STRESS, snap_stress]),
+                     np.r_[np.full(25, 1.0), np.full(28, 5.0)]])
+    lab_file = read_lab_file(content.encode(), "series.csv")
+    assert lab_file.columns["confining_pressure_mpa"] == [1.0] * 25 + [5.0] * 25
+    np.testing.assert_allclose(lab_file.columns["axial_strain"], np.concatenate([AXIAL, AXIAL]))
+    (warning,) = lab_file.warnings
+    assert warning.startswith("σ3 = 5 MPa: dropped 3 points after the peak (data rows 51–53)")
 
 
 def workbook(sheets):

@@ -16,6 +16,11 @@ GRANITE_PRESSURES_MPA = (4, 10, 15, 20, 30)
 GRANITE_COLUMNS = "axial_strain[%],axial_stress[MPa]"
 
 
+def granite_rows_kept(axial_strain):
+    """The rows whose strain is above every earlier one's: the points the reader keeps, found here by hand."""
+    return [k for k in range(len(axial_strain)) if k == 0 or axial_strain[k] > max(axial_strain[:k])]
+
+
 def granite_files():
     return [("tests", (f"p_{p}.txt", (GRANITE / f"p_{p}.txt").read_bytes(), "text/plain"))
             for p in GRANITE_PRESSURES_MPA]
@@ -29,15 +34,21 @@ def test_the_granites_five_files_are_previewed_with_the_column_roles_and_pressur
     assert [p["file"] for p in previews] == [f"p_{p}.txt" for p in GRANITE_PRESSURES_MPA]
     for pressure, preview in zip(GRANITE_PRESSURES_MPA, previews, strict=True):
         raw = np.loadtxt(GRANITE / f"p_{pressure}.txt")  # axial strain in %, σ1 in MPa
+        kept = granite_rows_kept(raw[:, 0])
         (test,) = preview["tests"]
         assert test["confining_pressure_mpa"] == pressure
-        np.testing.assert_allclose(test["axial_strain"], raw[:, 0] / 100, rtol=1e-12)
-        np.testing.assert_allclose(test["deviatoric_stress_mpa"], raw[:, 1] - pressure, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(test["axial_strain"], raw[kept, 0] / 100, rtol=1e-12)
+        np.testing.assert_allclose(test["deviatoric_stress_mpa"], raw[kept, 1] - pressure, rtol=1e-12, atol=1e-9)
         assert "volumetric_strain" not in test
         stated = "\n".join(preview["conversions"])
         assert "the columns read as 'axial_strain[%]', 'axial_stress[MPa]' (the form field columns)" in stated
         assert f"σ1 − σ3 from 'axial_stress[MPa]' with σ3 = {pressure} MPa" in stated
         assert "multiplied by 0.01" in stated and "read σd–εa only" in stated
+        # Every file snaps back after its peak; p_20.txt also starts with a point below the origin.
+        *start, snap_back = preview["warnings"]
+        dropped = len(raw) - len(kept)
+        assert snap_back.startswith(f"dropped {dropped - len(start)} points after the peak (data rows ")
+        assert [w.split(" (")[0] for w in start] == (["dropped 1 point at the start"] if pressure == 20 else [])
     # Martin's (1997) peaks: σ1 = 250 MPa at σ3 = 4 MPa up to 489 MPa at 30 MPa.
     peaks = [max(p["tests"][0]["deviatoric_stress_mpa"]) for p in previews]
     assert peaks == sorted(peaks) and 240 < peaks[0] < 250 and 455 < peaks[-1] < 462
@@ -56,17 +67,26 @@ def test_a_headerless_file_without_the_columns_field_is_answered_with_the_questi
     assert "'strain' is not a column role" in wrong.json()["detail"][0]["msg"]
 
 
-def test_the_granite_submitted_is_refused_by_name_until_tests_of_sigma_d_alone_are_scored(client, valid_request,
-                                                                                        sessions):
+def test_the_granite_is_calibrated_on_sigma_d_alone_with_its_dropped_points_said(client, valid_request, sessions):
     valid_request.pop("tests")
     fields = {"job": json.dumps(valid_request), "columns": GRANITE_COLUMNS,
               "confining_pressures_mpa": "4,10,15,20,30"}
     response = client.post("/calibrations", files=granite_files(), data=fields)
-    assert response.status_code == 422
-    (detail,) = response.json()["detail"]
-    assert detail["loc"] == ["body", "tests", "p_4.txt"]
-    assert "no volumetric strain column" in detail["msg"] and "not scored yet" in detail["msg"]
-    assert client.get("/calibrations").json()["items"] == []
+    assert response.status_code == 202, response.text
+    reports = response.json()["lab_files"]
+    assert [len(r["warnings"]) for r in reports] == [1, 1, 1, 2, 1]
+    calibration = client.get(response.headers["location"]).json()
+    assert calibration["status"] == "queued" and calibration["confining_pressures_mpa"] == [4, 10, 15, 20, 30]
+    # Each dropped stretch is the job's warning too, named by its file; so is each curve's start at σd = −σ3.
+    dropped = [w for w in calibration["warnings"] if ": dropped " in w]
+    assert len(dropped) == 6 and dropped[3].startswith("p_20.txt: dropped 1 point at the start (data row 2")
+    assert sum("near −σ3" in w for w in calibration["warnings"]) == 5
+    stored = client.get(f"{response.headers['location']}/export").json()["request"]
+    assert [t["volumetric_strain"] for t in stored["tests"]] == [None] * 5
+    assert stored["lab_files"][3]["warnings"] == reports[3]["warnings"]
+    for pressure, test in zip(GRANITE_PRESSURES_MPA, stored["tests"], strict=True):
+        raw = np.loadtxt(GRANITE / f"p_{pressure}.txt")
+        assert len(test["axial_strain"]) == len(granite_rows_kept(raw[:, 0]))
 
 
 def test_a_headerless_file_with_volumetric_strain_is_submitted_with_the_columns_field(client, valid_request):
