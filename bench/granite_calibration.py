@@ -1,0 +1,182 @@
+"""A calibration of real rock: the Lac du Bonnet granite's σd–εa curves (docs/examples/lac_du_bonnet_granite).
+
+    .venv/bin/python bench/granite_calibration.py                       # five σ3, tiny, bayesian: hours of CPU
+    .venv/bin/python bench/granite_calibration.py --pressures 10 --max-evaluations 2     # a trial: minutes
+    .venv/bin/python bench/granite_calibration.py --report              # the report from what is stored
+
+The five digitised curves (σ3 = 4, 10, 15, 20 and 30 MPa; percent axial strain and σ1 in MPa, no εv) are read as
+the API reads an upload (`demcal.labfiles`: the class II snap-back after each peak and p_20.txt's point below the
+origin are dropped, and said) and checked by the API's request model (`LabTestIn`, with its plausibility
+warnings). R2 scores σd–εa alone for each (docs/reliability.md's weighting: every curve pair weighs the same).
+
+The granite is about three times as strong as Table 3.2's model (σd peaks of about 245 MPa at σ3 = 4 MPa to
+460 MPa at 30 MPa, against 74–156 MPa at 1–10 MPa) and stiffer (E ≈ 60–70 GPa from the curves' slopes, against
+24.7 GPa), so the bounds are wider than the thesis's: E ≈ Em / 2 for these packings (Table 3.3) gives Em 40–250
+GPa; the bond strengths, which set the peaks, t 5–60 MPa and c 50–400 MPa (the thesis's own search of a real rock
+went to c 500 and t 500 MPa, docs/method.md); φb 10–60°, the slope of the peaks against σ3. ks/kn, φc (following
+φb) and λd keep Table 3.2's values.
+
+Every simulation is cached by content (bench/simulation_cache.py) and the bayesian method is deterministic for its
+seed, so an interrupted run resumes where it stopped: run the same command again. What it writes, under --out
+(var/granite): simulations/, result.json (every evaluation) and report.md (the best point, the posterior's
+credible intervals, the fitted against the lab's peak per σ3 and R2 per test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bench.simulation_cache import CachedSimulations  # noqa: E402
+from demcal.bayes import BayesianSettings  # noqa: E402
+from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate  # noqa: E402
+from demcal.curves import LabTest, TriaxialCurves  # noqa: E402
+from demcal.labfiles import read_lab_file  # noqa: E402
+from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
+from demcal.optimizer import OptimizerSettings  # noqa: E402
+from demcal.presets import SAMPLE_PRESETS, LoadingProtocol  # noqa: E402
+from demcal.service import plausibility  # noqa: E402
+from demcal.service.schemas import LabTestIn  # noqa: E402
+from demcal.surrogate import FeatureSpace  # noqa: E402
+from demcal.uncertainty import EvaluatedPoint  # noqa: E402
+
+GRANITE = ROOT / "docs" / "examples" / "lac_du_bonnet_granite"
+PRESSURES_MPA = (4.0, 10.0, 15.0, 20.0, 30.0)
+COLUMNS = "axial_strain[%],axial_stress[MPa]"
+BOUNDS = {"em_gpa": (40.0, 250.0), "t_mpa": (5.0, 60.0), "c_mpa": (50.0, 400.0), "phi_b_deg": (10.0, 60.0)}
+METHODS = ("bayesian", "gsa", "tpe")
+
+
+def granite_tests(pressures: tuple[float, ...], columns: str) -> tuple[list[LabTest], list[str]]:
+    """The lab tests at `pressures`, read and checked as an upload is; every warning of the reader and of the
+    plausibility checks."""
+    tests, warnings = [], []
+    for pressure in pressures:
+        name = f"p_{pressure:g}.txt"
+        lab_file = read_lab_file((GRANITE / name).read_bytes(), name, columns=columns, confining_pressure_mpa=pressure)
+        checked = LabTestIn.model_validate({"confining_pressure_mpa": pressure, **lab_file.columns})
+        warnings += [f"{name}: {w}" for w in lab_file.warnings]
+        warnings += plausibility.compression_warnings(name, checked)
+        tests.append(LabTest(pressure, TriaxialCurves.from_lists(checked.axial_strain, checked.deviatoric_stress_mpa,
+                                                                 checked.volumetric_strain)))
+    return tests, warnings
+
+
+def run(args) -> dict:
+    out = Path(args.out)
+    tests, warnings = granite_tests(tuple(args.pressures), args.columns)
+    problem = CalibrationProblem(tests, dict(BOUNDS), max_consecutive_failures=1000)
+    loading = LoadingProtocol.for_lab_strain(max(float(t.curves.axial_strain[-1]) for t in tests))
+    cache = CachedSimulations(out / "simulations", SAMPLE_PRESETS[args.preset], loading, parallel=args.parallel)
+    own = BayesianSettings(batch_size=args.batch_size) if args.method == "bayesian" else None
+    settings = OptimizerSettings(method=args.method, seed=args.seed, max_evaluations=args.max_evaluations,
+                                 target_r2=0.0, early_stopping=False, method_settings=own)
+    records: list[EvaluationRecord] = []
+    started = time.monotonic()
+
+    def seen(record: EvaluationRecord) -> None:
+        records.append(record)
+        print(f"evaluation {record.index}: R2 {record.r2} at "
+              + ", ".join(f"{n} {v:.4g}" for n, v in record.parameters.items()), flush=True)
+
+    result = calibrate(problem, cache.simulator(args.packing_seed), settings, seen)
+    records.sort(key=lambda r: r.index)
+    space = FeatureSpace.of(problem.lab_tests)
+    observations = [observation(space, tuple(r.parameters.values()), r.r2 is None, *outcome_curves(r.outcomes))
+                    for r in records]
+    uncertainty = posterior_uncertainty(problem.lab_tests, [], problem.bounds, [o for o in observations if o],
+                                        [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
+                                        seed=args.seed)
+    best = min((r for r in records if r.r2 is not None), key=lambda r: r.r2, default=None)
+    peaks = []
+    if best is not None:
+        simulated = {o.confining_pressure_mpa: o.triaxial for o in best.outcomes if o.curves is not None}
+        for test, score in zip(tests, best.scores, strict=True):
+            curves = simulated.get(test.confining_pressure_mpa)
+            peaks.append({"confining_pressure_mpa": test.confining_pressure_mpa,
+                          "lab_peak_mpa": float(test.curves.deviatoric_stress_mpa.max()),
+                          "fitted_peak_mpa": None if curves is None else float(curves.deviatoric_stress_mpa.max()),
+                          "r2": None if score is None else score.r2})
+    return {
+        "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
+        "settings": {k: v for k, v in vars(args).items() if k != "report"}, "bounds": BOUNDS,
+        "loading_max_axial_strain": loading.max_axial_strain, "lab_warnings": warnings,
+        "stop_reason": result.stop_reason, "wall_s": time.monotonic() - started,
+        "cpu_seconds": sum(r.cpu_seconds or 0.0 for r in records),
+        "evaluations": [{"index": r.index, "parameters": r.parameters, "r2": r.r2, "failure": r.failure}
+                        for r in records],
+        "best": None if best is None else {"index": best.index, "parameters": best.parameters, "r2": best.r2},
+        "peaks": peaks, "uncertainty": uncertainty.to_dict(),
+    }
+
+
+def markdown(result: dict) -> str:
+    lines = ["# Lac du Bonnet granite: a calibration of σd–εa", "",
+             f"Command: `{result['command']}`", "",
+             f"Settings: {json.dumps(result['settings'])}; bounds {json.dumps(result['bounds'])}; the simulations "
+             f"load to εa = {100 * result['loading_max_axial_strain']:.3g} %.", "",
+             f"{len(result['evaluations'])} evaluations ({sum(e['failure'] is not None for e in result['evaluations'])}"
+             f" failed), stop: {result['stop_reason']}; {result['cpu_seconds'] / 3600:.2f} CPU hours, "
+             f"{result['wall_s'] / 60:.1f} min.", ""]
+    best = result["best"]
+    if best is None:
+        lines.append("No evaluation succeeded.")
+        return "\n".join(lines) + "\n"
+    lines += [f"Best: evaluation {best['index']}, R2 = {best['r2']:.4g}, "
+              + ", ".join(f"{n} = {v:.4g}" for n, v in best["parameters"].items()), "",
+              "| σ3 (MPa) | lab peak σd (MPa) | fitted peak σd (MPa) | R2 (σd–εa) |", "|---|---|---|---|"]
+    for peak in result["peaks"]:
+        fitted = "–" if peak["fitted_peak_mpa"] is None else f"{peak['fitted_peak_mpa']:.1f}"
+        r2 = "–" if peak["r2"] is None else f"{peak['r2']:.4g}"
+        lines.append(f"| {peak['confining_pressure_mpa']:g} | {peak['lab_peak_mpa']:.1f} | {fitted} | {r2} |")
+    posterior = result["uncertainty"].get("posterior")
+    lines.append("")
+    if posterior:
+        lines += ["Posterior credible intervals (surrogate posterior):", "",
+                  "| parameter | median | 50 % | 90 % | 95 % |", "|---|---|---|---|---|"]
+        for name, levels in posterior["intervals"].items():
+            cells = [f"{levels[level]['lower']:.4g}–{levels[level]['upper']:.4g}" for level in ("50", "90", "95")]
+            lines.append(f"| {name} | {posterior['median'][name]:.4g} | " + " | ".join(cells) + " |")
+    else:
+        lines.append(f"No posterior: {result['uncertainty'].get('reason')}")
+    lines += ["", "Warnings:", ""] + [f"- {w}" for w in result["lab_warnings"] + result["uncertainty"]["warnings"]]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--pressures", nargs="+", type=float, default=list(PRESSURES_MPA), choices=PRESSURES_MPA,
+                        help="the σ3 whose files are calibrated against")
+    parser.add_argument("--columns", default=COLUMNS, help="the files' column roles, as the upload's form field")
+    parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
+    parser.add_argument("--method", choices=METHODS, default="bayesian")
+    parser.add_argument("--max-evaluations", type=int, default=90,
+                        help="the budget (bayesian default: its 2·D + 2 design and 20 points per parameter)")
+    parser.add_argument("--batch-size", type=int, default=2, help="the bayesian method's q, points per round")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--packing-seed", type=int, default=1)
+    parser.add_argument("--parallel", type=int, default=2, help="simulations at once")
+    parser.add_argument("--out", default=str(ROOT / "var" / "granite"))
+    parser.add_argument("--report", action="store_true", help="write the report from the stored result.json")
+    args = parser.parse_args()
+    out = Path(args.out)
+    if args.report:
+        result = json.loads((out / "result.json").read_text())
+    else:
+        result = run(args)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "result.json").write_text(json.dumps(result, indent=1))
+    (out / "report.md").write_text(markdown(result))
+    print(f"ran: {result['command']}")
+    print(markdown(result))
+
+
+if __name__ == "__main__":
+    main()
