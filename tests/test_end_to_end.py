@@ -6,6 +6,7 @@ microparameters, Em and φb free, a handful of evaluations.
 
 from __future__ import annotations
 
+import json
 import signal
 import time
 from datetime import datetime
@@ -258,3 +259,33 @@ def run_batch_calibration(url: str, api_key: str, lab_test: dict, log: Path) -> 
 def test_a_bayesian_calibration_simulates_each_round_at_once_end_to_end(running_service, synthetic_lab_tests):
     url, api_key, tmp_path = running_service
     run_batch_calibration(url, api_key, synthetic_lab_tests[5.0], tmp_path / "worker.log")
+
+
+GRANITE = Path(__file__).resolve().parent.parent / "docs" / "examples" / "lac_du_bonnet_granite"
+
+
+def test_a_granite_file_of_sigma_d_alone_is_calibrated_end_to_end(running_service):
+    # One σ3 of real rock without εv, uploaded as it comes; about 164 spheres, two evaluations of one round.
+    url, api_key, tmp_path = running_service
+    started = time.monotonic()
+    job = {"name": "granite σd–εa", "parameters": {"em_gpa": {"lower": 40, "upper": 120},
+                                                    "phi_b_deg": {"lower": 10, "upper": 50}},
+           "optimizer": {"method": "bayesian", "max_evaluations": 2, "batch_size": 2},
+           "sample": {"width_mm": 7, "height_mm": 14, "mean_radius_mm": 0.8}}
+    with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
+        response = client.post("/calibrations", files=[("tests", ("p_10.txt", (GRANITE / "p_10.txt").read_bytes()))],
+                               data={"job": json.dumps(job), "columns": "axial_strain[%],axial_stress[MPa]",
+                                     "confining_pressures_mpa": "10"})
+        assert response.status_code == 202, response.text
+        location = response.headers["location"]
+        calibration = wait_until_finished(client, location)
+        assert calibration["status"] == "succeeded", (calibration, (tmp_path / "worker.log").read_text()[-3000:])
+        assert calibration["evaluations_done"] == 2 and calibration["failed_evaluations"] == 0
+        assert any("p_10.txt: dropped 31 points after the peak" in w for w in calibration["warnings"])
+        for evaluation in client.get(f"{location}/evaluations").json()["items"]:
+            (test,) = evaluation["tests"]
+            assert test["r2_volumetric_strain"] is None and test["r2"] == test["r2_deviatoric_stress"] > 0
+        (best_test,) = client.get(f"{location}/best").json()["tests"]
+        assert best_test["experimental"]["volumetric_strain"] is None
+        assert len(best_test["simulated"]["volumetric_strain"]) == len(best_test["simulated"]["axial_strain"]) > 10
+    print(f"granite end to end: {time.monotonic() - started:.1f} s for 2 evaluations")
