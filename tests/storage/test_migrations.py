@@ -192,3 +192,31 @@ def test_jobs_stored_before_summaries_get_theirs_and_a_new_job_writes_its_own(tm
     with engine.connect() as connection:
         assert "summary" not in {c["name"] for c in sa.inspect(connection).get_columns("jobs")}
     engine.dispose()
+
+
+def test_lab_files_stored_before_their_warnings_get_none_and_lose_the_key_going_down(tmp_path, valid_request):
+    """0011 gives each stored lab file `warnings: []` (nothing was dropped before it); a test without εv needed no
+    column: its null is a value of the request's JSON."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    lab_file = {"file": "lab_5MPa.csv", "conversions": ["σ3 = 5 MPa from the file name"], "metadata": {}}
+    stored = CalibrationRequest.model_validate(valid_request).to_stored()
+    before = {**stored, "lab_files": [lab_file]}
+    command.upgrade(_alembic_config(url), "0010")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        connection.execute(sa.text(
+            "INSERT INTO jobs (id, kind, status, request, summary, max_evaluations, evaluations_done, "
+            "failed_evaluations, stopped_early_evaluations, simulation_cpu_seconds, accepted_points, warnings, runs, "
+            "cancel_requested, created_at) VALUES (1, 'calibration', 'queued', :request, '{}', 3, 0, 0, 0, 0, 0, "
+            "'[]', '[]', 0, '2026-01-01')"), {"request": json.dumps(before)})
+    engine.dispose()
+    command.upgrade(_alembic_config(url), "head")
+    upgraded = _stored_request(url)
+    assert upgraded == {**stored, "lab_files": [{**lab_file, "warnings": []}]}
+    assert job_from_request(upgraded).problem.lab_tests[0].curves.has_volumetric_strain
+    command.downgrade(_alembic_config(url), "0010")
+    assert _stored_request(url) == before
+    # A request stored now with a test of σd–εa alone is read back by the worker as such.
+    del valid_request["tests"][0]["volumetric_strain"]
+    alone = CalibrationRequest.model_validate(valid_request).to_stored()
+    assert [t.curve_pairs for t in job_from_request(alone).problem.lab_tests] == [1, 2]
