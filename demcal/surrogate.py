@@ -77,7 +77,8 @@ class FeatureSpace:
         columns = tuple(tuple(k for k in range(len(COMPRESSION_FEATURES))
                               if any(p == pressure and math.isfinite(f[k]) for p, f in lab))
                         for pressure in pressures)
-        names, index = [], {}
+        names: list[str] = []
+        index: dict[tuple[float, int], int] = {}
         for pressure, kept in zip(pressures, columns, strict=True):
             for k in kept:
                 index[pressure, k] = len(names)

@@ -23,18 +23,21 @@ from demcal.worker.simulator import YadeSimulator
 CSV_COLUMNS = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain")
 
 
-def write_curves_csv(path: Path, curves: dict[str, list[float]]) -> None:
+def write_curves_csv(path: Path, curves: dict[str, list[float] | None]) -> None:
+    """The curves' columns, volumetric_strain left out where it is None (a test of σd–εa alone)."""
+    columns = [column for column in CSV_COLUMNS if curves.get(column) is not None]
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(CSV_COLUMNS)
-        writer.writerows(zip(*(curves[column] for column in CSV_COLUMNS), strict=True))
+        writer.writerow(columns)
+        writer.writerows(zip(*(curves[column] or [] for column in columns), strict=True))
 
 
 def read_curves_csv(path: Path, confining_pressure_mpa: float) -> dict:
     """A lab test as the JSON submission holds it, from a CSV that `write_curves_csv` wrote (read as the API reads
     lab files)."""
     columns = read_lab_file(path.read_bytes(), path.name).columns
-    return {"confining_pressure_mpa": confining_pressure_mpa, **{column: columns[column] for column in CSV_COLUMNS}}
+    return {"confining_pressure_mpa": confining_pressure_mpa,
+            **{column: columns[column] for column in CSV_COLUMNS if column in columns}}
 
 
 def main(argv: list[str] | None = None) -> None:

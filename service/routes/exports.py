@@ -178,7 +178,8 @@ def best_curves_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
     for test in best.tests:
         for source, curves in (("lab", test.experimental), ("dem", test.simulated)):
             # A lab test of σd–εa alone: its volumetric_strain cells are empty.
-            volumetric = curves.volumetric_strain or [None] * len(curves.axial_strain)
+            volumetric: list[float | None] = [*curves.volumetric_strain] if curves.volumetric_strain is not None \
+                else [None] * len(curves.axial_strain)
             rows += [[test.confining_pressure_mpa, source, a, s, v] for a, s, v in
                      zip(curves.axial_strain, curves.deviatoric_stress_mpa, volumetric, strict=True)]
     return _csv(f"calibration-{calibration_id}-best-curves.csv",
