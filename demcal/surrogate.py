@@ -66,9 +66,9 @@ class FeatureSpace:
     """Every lab specimen's value of every feature it has."""
     lab_feature: np.ndarray
     """For each lab value, the index of the simulated feature it observes."""
-    compression_columns: tuple[tuple[int, ...], ...]
+    compression_columns: tuple[tuple[int, ...], ...] = ()
     """For each σ3, in `pressures_mpa` order: which of `COMPRESSION_FEATURES` (their indices) its lab specimens
-    give, and so which its features are."""
+    give, and so which its features are (none without compression tests)."""
 
     @classmethod
     def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = ()) -> "FeatureSpace":

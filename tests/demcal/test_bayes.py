@@ -30,7 +30,7 @@ def linear_problem(seed):
     rng = np.random.default_rng(seed)
     truth = np.array([4.0, 6.0])
     lab = A @ truth + OFFSET + NOISE_SD * rng.standard_normal(4)
-    space = FeatureSpace(tuple(f"f{j}" for j in range(4)), (), False, lab, np.arange(4), ())
+    space = FeatureSpace(tuple(f"f{j}" for j in range(4)), (), False, lab, np.arange(4))
     design = qmc.scale(qmc.Sobol(2, seed=seed).random(64), [0, 0], [10, 10])
     observations = [Observation(tuple(x), A @ x + OFFSET + NOISE_SD * rng.standard_normal(4)) for x in design]
     weight = np.diag(1 / NOISE_SD**2)
@@ -63,7 +63,7 @@ def test_the_posterior_of_a_linear_gaussian_problem_is_the_exact_one(seed):
 def test_a_model_that_cannot_match_the_lab_widens_its_posterior_instead_of_narrowing_it():
     space, observations, _, _ = linear_problem(1)
     # The lab's first feature 30 noise widths off any θ that fits the others: a model discrepancy.
-    shifted = FeatureSpace(space.names, (), False, space.lab_values + np.array([9.0, 0, 0, 0]), space.lab_feature, ())
+    shifted = FeatureSpace(space.names, (), False, space.lab_values + np.array([9.0, 0, 0, 0]), space.lab_feature)
     honest = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, space, seed=0).fit(observations))
     wrong = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, shifted, seed=0).fit(observations))
     assert wrong.birge_ratio > 10
