@@ -5,6 +5,8 @@
   demcal watch 3
   demcal submit lab/*.csv --free em:5:120 --free phi_b:10:50 --preset tiny --replicates 2
   demcal submit lab/*.csv --brazilian 4.4 --brazilian 4.9 --free t:1:13 --free em:5:120 --preset tiny
+  demcal submit p_4.txt p_10.txt --columns 'axial_strain[%],axial_stress[MPa]' --sigma3 4,10 --free em:40:250 \
+      --preset tiny    # headerless files; what the reader dropped (a post-peak snap-back) is printed
   demcal results 3 --out report/     # also prints each test's term and each parameter's interval
   demcal noise-floor 3 --wait
 
@@ -173,6 +175,8 @@ def main(argv: list[str] | None = None) -> None:
                         metavar="NAME:LOWER:UPPER[:START]")
     submit.add_argument("--fixed", type=fixed_parameter, action="append", default=[], metavar="NAME=VALUE")
     submit.add_argument("--sigma3", help="confining pressures in MPa, in file order: 1,5,10")
+    submit.add_argument("--columns", help="for files without a row of column names: each column's role and unit, "
+                        "'axial_strain[%%],axial_stress[MPa]' (docs/lab_files.md)")
     submit.add_argument("--preset", choices=["tiny", "small", "paper"], default="small")
     submit.add_argument("--replicates", type=int, default=1,
                         help="simulate every test on this many packings (≥ 2 gives intervals)")
@@ -219,9 +223,14 @@ def main(argv: list[str] | None = None) -> None:
             form = {"job": json.dumps(job)}
             if args.sigma3:
                 form["confining_pressures_mpa"] = args.sigma3
+            if args.columns:
+                form["columns"] = args.columns
             files = [("tests", (path.name, path.read_bytes(), "text/csv")) for path in args.files]
             created = _check(client.post("/calibrations", data=form, files=files))
             print(f"calibration {created['id']} queued: {args.url}{created['url']}")
+            for lab_file in created["lab_files"]:  # what the reader dropped is said, never silent
+                for warning in lab_file["warnings"]:
+                    print(f"warning: {lab_file['file']}: {warning}")
         elif args.command == "results":
             args.out.mkdir(parents=True, exist_ok=True)
             base = f"/calibrations/{args.id}"

@@ -1,6 +1,7 @@
 """The command line against the API (in-process transport), from CSV files to downloaded results."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import httpx
 import pytest
@@ -40,6 +41,17 @@ def test_submit_watch_and_download_results(cli, client, sessions, valid_request,
     assert "em_gpa = " in printed and " GPa, interval " in printed and "% of its bounds" in printed
     assert "95 % credible intervals of the surrogate posterior" in printed and "em_gpa: posterior median" in printed
     assert "inside their 95 % predictive band" in printed
+
+
+def test_headerless_files_of_sigma_d_alone_are_submitted_with_their_drops_printed(cli, capsys):
+    granite = Path(__file__).resolve().parent.parent / "docs" / "examples" / "lac_du_bonnet_granite"
+    cli(["submit", str(granite / "p_4.txt"), str(granite / "p_20.txt"), "--columns",
+         "axial_strain[%],axial_stress[MPa]", "--sigma3", "4,20", "--free", "em:40:250", "--preset", "tiny"])
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].startswith("calibration 1 queued")
+    assert [line.split(" (")[0] for line in printed[1:]] == [
+        "warning: p_4.txt: dropped 16 points after the peak", "warning: p_20.txt: dropped 1 point at the start",
+        "warning: p_20.txt: dropped 30 points after the peak"]
 
 
 def test_bad_input_is_reported_by_field(cli, tmp_path, valid_request):
