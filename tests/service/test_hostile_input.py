@@ -199,7 +199,9 @@ def csv_cases():
     yield "UTF-16 without its BOM, cut short", text.encode("utf-16-le")[:-1], "UTF-16 text without a byte-order mark"
     yield "latin-1 garbage in a number", (HEADER + "\n0,1,\xb5\n").encode("latin-1"), "'µ' is not a number"
     yield "binary garbage", bytes(range(256)) * 4, "not a text file"
-    yield "no volumetric strain", text.replace("volumetric_strain", "temperature").encode(), "no volumetric strain"
+    # A file without εv is a test of σd–εa alone (tests/service/test_sigma_d_only.py); a column of zeros is not one.
+    zeros = [lines[0]] + [",".join(line.split(",")[:2] + ["0"]) for line in lines[1:]]
+    yield "volumetric strain all zeros", "\n".join(zeros).encode(), "for a test without εv, omit volumetric_strain"
     yield "truncated row", "\n".join(lines[:20] + ["0.0021,3"]).encode(), "not a number"
     yield "text in a number", "\n".join(lines[:5] + ["0.0005,abc,0.0001"] + lines[6:]).encode(), "not a number"
     commas = [line.replace(".", ",") for line in lines[1:]]
