@@ -86,10 +86,8 @@ class BatchBayesianCalibration:
         self.own = settings.own(BayesianSettings)
         self.batch_size = self.own.round_size()
         self.space = features
-        from scipy.stats import qmc  # here, not at import: scipy.stats costs the API a second at start
-
-        design = qmc.Sobol(len(self.bounds), scramble=True, seed=np.random.default_rng([settings.seed, 3]))
-        self.design = unit_to_bounds(design.random(self.own.design_size(len(self.bounds))), self.bounds)
+        design = sobol_points(len(self.bounds), self.own.design_size(len(self.bounds)), [settings.seed, 3])
+        self.design = unit_to_bounds(design, self.bounds)
         if start is not None:
             self.design[0] = np.asarray(start, dtype=float)
         self.observations: dict[int, Observation] = {}
@@ -167,11 +165,8 @@ class BatchBayesianCalibration:
         self.surrogate = surrogate
         posterior = sample_posterior(surrogate, PosteriorSettings(seed=self.settings.seed + self.rounds))
         if posterior is None:  # nothing modelled yet (too many failures): more of a space-filling design
-            from scipy.stats import qmc
-
-            extra = qmc.Sobol(len(self.bounds), scramble=True,
-                              seed=np.random.default_rng([self.settings.seed, 5, self.rounds]))
-            return list(unit_to_bounds(extra.random(self.batch_size), self.bounds))
+            extra = sobol_points(len(self.bounds), self.batch_size, [self.settings.seed, 5, self.rounds])
+            return list(unit_to_bounds(extra, self.bounds))
         self.posterior = posterior
         if self._posterior_settled(posterior):
             self._stop_reason = POSTERIOR_CONVERGED
@@ -241,3 +236,12 @@ class _Believer:
             scale = float(self.surrogate.models[j]._y_train_std) ** 2  # type: ignore[attr-defined]
             columns.append(np.maximum(std**2 * scale - self.surrogate.fitted_noise_variance[j], 0.0))
         return np.array(columns).T
+
+
+def sobol_points(dimensions: int, count: int, seed: list[int]) -> np.ndarray:
+    """The first `count` points of a scrambled Sobol sequence in the unit cube (drawn as the next power of two,
+    which is what SciPy's balance properties ask for, so that no warning is printed at every start)."""
+    from scipy.stats import qmc  # here, not at import: scipy.stats costs the API a second at start
+
+    sobol = qmc.Sobol(dimensions, scramble=True, seed=np.random.default_rng(seed))
+    return sobol.random_base2(max(0, math.ceil(math.log2(max(count, 1)))))[:count]
