@@ -1,6 +1,7 @@
 """What a sample's size costs and what it changes: four prism sizes, three packings each, Table 3.2's microparameters.
 
     .venv/bin/python bench/size_effect.py                       # 4 sizes × 3 packings × (UCS, σ3 = 5 MPa)
+    .venv/bin/python bench/size_effect.py --sizes "7 × 14 mm" tiny "12.5 × 25 mm"   # the three cheaper sizes
     .venv/bin/python bench/size_effect.py --report              # the tables from what is stored
 
 Sizes: the pipeline tests' 7 × 14 mm (about 160 spheres), the tiny preset (10 × 20 mm, 478), 12.5 × 25 mm (about
@@ -56,7 +57,8 @@ RESULTS = ROOT / "docs" / "data" / "size_effect.json"
 def measure(args) -> list[dict]:
     table32 = complete_microparameters({})
     rows = []
-    for name, sample in SIZES.items():
+    for name in args.sizes:
+        sample = SIZES[name]
         cache = CachedSimulations(ROOT / "var" / "bench-size" / "simulations", sample, parallel=args.parallel)
         # Each packing is built once, by a first run whose CPU then includes the packing: that run is made twice
         # (the second from the packing cache) only where it must be timed, by removing its cached result.
@@ -86,13 +88,17 @@ def measure(args) -> list[dict]:
     return rows
 
 
+def measured_sizes(rows: list[dict]) -> list[str]:
+    return [name for name in SIZES if any(r["size"] == name for r in rows)]
+
+
 def cost_law(rows: list[dict]) -> dict:
     """c (CPU s per sphere-iteration) and iterations per mm of height, per size and σ3; the paper's extrapolation
     from the largest size."""
     laws = {}
     for pressure in PRESSURES_MPA:
         per_size = {}
-        for name in SIZES:
+        for name in measured_sizes(rows):
             mine = [r for r in rows if r["size"] == name and r["confining_pressure_mpa"] == pressure]
             per_size[name] = {
                 "spheres": statistics.mean(r["spheres"] for r in mine),
@@ -101,7 +107,7 @@ def cost_law(rows: list[dict]) -> dict:
                     r["cpu_seconds"] / (r["spheres"] * r["iterations"]) for r in mine),
                 "iterations_per_mm": statistics.mean(r["iterations"] / r["height_mm"] for r in mine),
             }
-        largest = per_size[list(SIZES)[-1]]
+        largest = per_size[measured_sizes(rows)[-1]]
         paper_spheres = PAPER.estimated_spheres()
         paper_iterations = largest["iterations_per_mm"] * PAPER.height_mm
         laws[str(pressure)] = {
@@ -115,7 +121,7 @@ def cost_law(rows: list[dict]) -> dict:
 
 def size_effect(rows: list[dict]) -> dict:
     effect = {}
-    for name in SIZES:
+    for name in measured_sizes(rows):
         for pressure in PRESSURES_MPA:
             mine = [r for r in rows if r["size"] == name and r["confining_pressure_mpa"] == pressure]
             entry = {}
@@ -152,6 +158,7 @@ def report(document: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--parallel", type=int, default=2, help="simulations at once")
+    parser.add_argument("--sizes", nargs="+", choices=list(SIZES), default=list(SIZES))
     parser.add_argument("--report", action="store_true", help="print the tables of the stored results")
     args = parser.parse_args()
     if args.report:
