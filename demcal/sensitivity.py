@@ -34,18 +34,22 @@ class SensitivityPoint:
 
 
 def plan(
-    base: Mapping[str, float], sweeps: Mapping[str, Sequence[float]], repeats: int, repeat_nudge_relative: float = 0.0
+    base: Mapping[str, float], sweeps: Mapping[str, Sequence[float]], repeats: int, repeat_nudge_relative: float = 0.0,
+    points: Sequence[Mapping[str, float]] = (),
 ) -> list[SensitivityPoint]:
-    """`base` holds the values given for the base point; Table 3.2 completes it, φc following φb if not given."""
+    """`base` holds the values given for the base point; Table 3.2 completes it, φc following φb if not given.
+    After the sweeps and the repeats come `points`, each completed by the base (their `varied` is the point)."""
     base_microparameters = complete_microparameters({}, base)
-    points = [SensitivityPoint(base_microparameters, {})]
+    planned = [SensitivityPoint(base_microparameters, {})]
     for name, values in sweeps.items():
         for value in values:
-            points.append(SensitivityPoint(complete_microparameters({name: value}, base), {name: value}))
+            planned.append(SensitivityPoint(complete_microparameters({name: value}, base), {name: value}))
     for k in range(1, repeats + 1):
         factor = 1.0 + k * repeat_nudge_relative
-        points.append(SensitivityPoint({name: value * factor for name, value in base_microparameters.items()}, {}))
-    return points
+        planned.append(SensitivityPoint({name: value * factor for name, value in base_microparameters.items()}, {}))
+    for point in points:
+        planned.append(SensitivityPoint(complete_microparameters(dict(point), base), dict(point)))
+    return planned
 
 
 def run_sensitivity(

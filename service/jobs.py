@@ -18,6 +18,7 @@ from demcal.service.schemas import (
     JobPage,
     JobSummary,
     NoiseFloorRequest,
+    PredictionRequest,
     SampleIn,
     SensitivityRequest,
 )
@@ -174,6 +175,31 @@ def noise_floor_analysis(session: Session, calibration: Job, options: NoiseFloor
             {"loc": ("calibration", calibration.id, *e["loc"]), "type": e["type"],
              "msg": f"calibration {calibration.id}'s stored request is refused by today's checks: {e['msg']}"}
             for e in error.errors()]) from None
+
+
+def prediction_analysis(session: Session, calibration: Job, options: PredictionRequest) -> SensitivityRequest:
+    """The sensitivity job that simulates lab tests the calibration did not fit at draws of its posterior: the
+    best point first (the base), then `options.draws` of the posterior's equally weighted samples, evenly spaced,
+    with the calibration's fixed microparameters, objective and sample."""
+    best = best_evaluation(session, calibration)
+    posterior = (calibration.uncertainty or {}).get("posterior") or {}
+    samples = posterior.get("samples") or []
+    if len(samples) < options.draws:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"calibration {calibration.id} has no posterior of "
+                            f"{options.draws} samples (it has {len(samples)}): a prediction needs the surrogate "
+                            "posterior, computed when a calibration with uncertainty.method 'surrogate posterior' "
+                            "ends")
+    step = len(samples) / options.draws
+    draws = [dict(zip(posterior["parameters"], samples[int(k * step)], strict=True)) for k in range(options.draws)]
+    stored = StoredCalibrationRequest.model_validate(calibration.request)
+    return SensitivityRequest(
+        name=f"prediction by calibration {calibration.id}",
+        tests=[test.model_dump() for test in options.tests],
+        base=best.microparameters,
+        points=draws,
+        objective=stored.objective.model_dump(),
+        sample=SampleIn.from_resolved(stored.sample),
+    )
 
 
 def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> JobPage:

@@ -374,6 +374,7 @@ class CalibrationRequest(StrictModel):
 
 MAX_SWEEP_VALUES = 50
 MAX_REPEATS = 50
+MAX_POINTS = 32
 MAX_REPEAT_NUDGE = 1e-2
 
 
@@ -385,8 +386,18 @@ class NoiseFloorRequest(StrictModel):
                                          "point scaled by (1 + k·nudge)")
 
 
+class PredictionRequest(StrictModel):
+    """Lab tests a calibration did not fit, to be simulated at draws of its posterior."""
+
+    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS, description="the unseen lab tests: their "
+                                   "curves are what the draws' simulations are compared with")
+    draws: int = Field(8, ge=2, le=MAX_POINTS, description="posterior draws to simulate, evenly spaced through its "
+                       "equally weighted samples")
+
+
 class SensitivityRequest(StrictModel):
-    """One-at-a-time sweeps around a base point (thesis Table 3.5), and repeats of the base for determinism."""
+    """One-at-a-time sweeps around a base point (thesis Table 3.5), repeats of the base for determinism, and points
+    evaluated as given (a calibration's posterior draws, for a prediction)."""
 
     name: str | None = Field(None, max_length=200)
     tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS)
@@ -404,8 +415,22 @@ class SensitivityRequest(StrictModel):
         "1e-6 scales every base microparameter by (1 + k·nudge) on repeat k, as round-off would, and the spread "
         "of R2 is then the objective's noise floor"
     )
+    points: list[dict[str, float]] = Field(
+        default_factory=list, max_length=MAX_POINTS, description="microparameter points evaluated as given, after "
+        "the sweeps and repeats, each completed by `base` and Table 3.2"
+    )
     objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
+
+    @field_validator("points")
+    @classmethod
+    def _point_values(cls, points: list[dict[str, float]]) -> list[dict[str, float]]:
+        for point in points:
+            if not point:
+                raise ValueError("a point needs at least one microparameter (the base point is run anyway)")
+            for name, value in point.items():
+                check_parameter_values(name, [value])
+        return points
 
     @field_validator("base")
     @classmethod
@@ -426,18 +451,18 @@ class SensitivityRequest(StrictModel):
     @model_validator(mode="after")
     def _something_to_do(self) -> "SensitivityRequest":
         _check_distinct_specimens(self.tests)
-        if not self.sweeps and not self.repeats:
-            raise ValueError("give at least one sweep or repeats > 0")
+        if not self.sweeps and not self.repeats and not self.points:
+            raise ValueError("give at least one sweep, repeats > 0 or points")
         if self.repeat_nudge_relative and not self.repeats:
             raise ValueError("repeat_nudge_relative needs repeats > 0")
         return self
 
-    def points(self) -> int:
-        return 1 + sum(len(v) for v in self.sweeps.values()) + self.repeats
+    def points_count(self) -> int:
+        return 1 + sum(len(v) for v in self.sweeps.values()) + self.repeats + len(self.points)
 
     def sphere_simulations(self) -> float:
         """What the job costs: points × simulations per point × spheres."""
-        return float(self.points() * len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
+        return float(self.points_count() * len({t.confining_pressure_mpa for t in self.tests}) * self.sample.replicates
                      * self.sample.geometry().estimated_spheres())
 
     def to_stored(self, lab_files: Sequence[dict] = ()) -> dict:
@@ -762,9 +787,33 @@ class DeterminismOut(BaseModel):
     """Exact repeats: True when the spread is exactly 0. None with fewer than two successful runs or nudged repeats."""
 
 
+class PredictedTestOut(BaseModel):
+    """One unseen lab test against the simulations at the posterior's draws."""
+
+    confining_pressure_mpa: float
+    lab_peak_deviatoric_stress_mpa: float
+    simulated_peaks_mpa: list[float]
+    """One per draw whose simulation succeeded."""
+    mean_mpa: float | None
+    sd_mpa: float | None
+    lab_within_range: bool | None
+    """Whether the lab's peak lies between the smallest and the largest simulated one (None before two draws)."""
+    r2: list[float | None]
+    """Each draw's R2 of this test's curves against the lab's."""
+
+
+class PredictionOut(BaseModel):
+    draws: int
+    done: int
+    failed: int
+    tests: list[PredictedTestOut]
+
+
 class SensitivityOut(BaseModel):
     job: JobSummary
     base_microparameters: dict[str, float]
     base_r2: float | None
     table: list[SensitivityRowOut]
     determinism: DeterminismOut
+    prediction: PredictionOut | None = None
+    """With `points`: how the simulations at them compare with the lab tests (a calibration's prediction)."""

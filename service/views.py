@@ -21,10 +21,13 @@ from demcal.service.schemas import (
     JobSummary,
     MacroComparisonOut,
     ParameterStatistics,
+    PredictedTestOut,
+    PredictionOut,
     SensitivityOut,
     SensitivityRowOut,
     TestResultOut,
 )
+from demcal.statuses import EvaluationStatus
 from demcal.storage.models import AcceptedPoint, Evaluation, Job, utcnow
 
 
@@ -198,20 +201,47 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
 
 
 def sensitivity(job: Job, evaluations: list[Evaluation]) -> SensitivityOut:
-    """Evaluations that varied nothing are the base point and its repeats; the others are table rows."""
-    base = complete_microparameters({}, job.request["base"])
-    base_runs = [e for e in evaluations if not e.parameters]
+    """Evaluations that varied nothing are the base point and its repeats; the sweeps' are table rows; those from
+    the first point on (after the sweeps and the repeats, as `demcal.sensitivity.plan` orders them) make the
+    prediction."""
+    request = job.request
+    base = complete_microparameters({}, request["base"])
+    first_point = 1 + sum(len(values) for values in request["sweeps"].values()) + request["repeats"]
+    planned = [e for e in evaluations if e.index < first_point]
+    base_runs = [e for e in planned if not e.parameters]
     rows = [
         SensitivityRowOut(
             parameter=name, value=value, r2=e.r2, r2_per_test=[t["r2"] for t in e.tests],
             status=e.status, failure_reason=e.failure_reason,
         )
-        for e in evaluations for name, value in e.parameters.items()
+        for e in planned for name, value in e.parameters.items()
     ]
     return SensitivityOut(
         job=summary(job),
         base_microparameters=base,
         base_r2=base_runs[0].r2 if base_runs else None,
         table=rows,
-        determinism=determinism([e.r2 for e in base_runs], job.request["repeat_nudge_relative"]),
+        determinism=determinism([e.r2 for e in base_runs], request["repeat_nudge_relative"]),
+        prediction=prediction(request, [e for e in evaluations if e.index >= first_point])
+        if request.get("points") else None,
     )
+
+
+def prediction(request: dict, evaluations: list[Evaluation]) -> PredictionOut:
+    """Each unseen lab test's peak against the peaks simulated at the points (the mean curve of a point's
+    replicates), and each point's R2 of it."""
+    succeeded = [e for e in evaluations if e.status == EvaluationStatus.SUCCEEDED and e.simulated_curves]
+    tests = []
+    for i, test in enumerate(request["tests"]):
+        peaks = [max(e.simulated_curves[i]["deviatoric_stress_mpa"]) for e in succeeded
+                 if e.simulated_curves[i] is not None]
+        lab_peak = max(test["deviatoric_stress_mpa"])
+        tests.append(PredictedTestOut(
+            confining_pressure_mpa=test["confining_pressure_mpa"], lab_peak_deviatoric_stress_mpa=lab_peak,
+            simulated_peaks_mpa=peaks, mean_mpa=statistics.mean(peaks) if peaks else None,
+            sd_mpa=statistics.stdev(peaks) if len(peaks) > 1 else None,
+            lab_within_range=min(peaks) <= lab_peak <= max(peaks) if len(peaks) > 1 else None,
+            r2=[e.tests[i]["r2"] for e in evaluations],
+        ))
+    return PredictionOut(draws=len(request["points"]), done=len(evaluations),
+                         failed=sum(e.status == EvaluationStatus.FAILED for e in evaluations), tests=tests)

@@ -161,7 +161,8 @@ class StoredCalibrationRequest(StoredModel):
 
 
 class StoredSensitivityRequest(StoredModel):
-    """A one-at-a-time sweep, or a calibration's noise floor (repeats of its best point)."""
+    """A one-at-a-time sweep, a calibration's noise floor (repeats of its best point) or its prediction of unseen
+    lab tests (its posterior's draws as `points`)."""
 
     name: str | None
     lab_files: list[StoredLabFile]
@@ -170,6 +171,7 @@ class StoredSensitivityRequest(StoredModel):
     sweeps: dict[str, list[float]]
     repeats: int
     repeat_nudge_relative: float
+    points: list[dict[str, float]]
     objective: StoredObjective
     sample: StoredSample
     loading: StoredLoading

@@ -100,6 +100,7 @@ def sensitivity_job_from_request(stored: dict) -> SensitivityJob:
     request = StoredSensitivityRequest.model_validate(stored)
     return SensitivityJob(
         lab_tests_from_request(request), sample_from_request(request), loading_from_request(request),
-        sensitivity.plan(request.base, request.sweeps, request.repeats, request.repeat_nudge_relative),
+        sensitivity.plan(request.base, request.sweeps, request.repeats, request.repeat_nudge_relative,
+                         request.points),
         objective_from_request(request), request.sample.replicates,
     )

@@ -17,6 +17,7 @@ from demcal.service.schemas import (
     JobPage,
     JobSummary,
     NoiseFloorRequest,
+    PredictionRequest,
 )
 from demcal.service.uploads import lab_file_warnings
 from demcal.storage import jobs as stored_jobs
@@ -158,7 +159,28 @@ def measure_noise_floor(
     calibration = _get_calibration(session, team, calibration_id)
     analysis = jobs.noise_floor_analysis(session, calibration, options or NoiseFloorRequest())
     jobs.check_quota(session, team, settings, analysis.sphere_simulations())
-    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points())
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points_count())
+    url = f"/sensitivities/{job.id}"
+    response.headers["Location"] = url
+    return JobCreated(id=job.id, status=job.status, url=url)
+
+
+@router.post(
+    "/{calibration_id}/predictions",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=JobCreated,
+    summary="Queue the prediction of lab tests the calibration did not fit: a sensitivity job that simulates them "
+            "at draws of its posterior and compares them with the lab's",
+    dependencies=[rate_limit("submissions")],
+)
+def predict_unseen_tests(
+    calibration_id: CalibrationId, options: PredictionRequest, response: Response, session: SessionDep,
+    team: TeamDep, settings: SettingsDep,
+) -> JobCreated:
+    calibration = _get_calibration(session, team, calibration_id)
+    analysis = jobs.prediction_analysis(session, calibration, options)
+    jobs.check_quota(session, team, settings, analysis.sphere_simulations())
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points_count())
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url
     return JobCreated(id=job.id, status=job.status, url=url)

@@ -38,7 +38,7 @@ async def submit_sensitivity(request: Request, response: Response, session: Sess
     payload, lab_files = await jobs.read_submission(request)
     analysis = await jobs.validated_off_the_loop(SensitivityRequest, payload)
     jobs.check_quota(session, team, settings, analysis.sphere_simulations())
-    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(lab_files), analysis.points(),
+    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(lab_files), analysis.points_count(),
                          lab_file_warnings(lab_files))
     url = f"/sensitivities/{job.id}"
     response.headers["Location"] = url

@@ -9,6 +9,7 @@ from demcal.parameters import complete_microparameters
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
 from demcal.worker.runner import CANCEL_POLL_S, WorkerShutdown, run_job
+from tests.conftest import lab_test_json
 from tests.fakes import FakeSimulator
 
 
@@ -473,3 +474,44 @@ def test_the_simulator_gets_the_jobs_strain_limit(client, sessions, valid_reques
     longest = max(t["axial_strain"][-1] for t in valid_request["tests"])
     assert calibration_id == claimed and asked[0].max_axial_strain == pytest.approx(1.05 * longest)
     assert job_from_request(client.get(f"/calibrations/{claimed}/export").json()["request"]).loading == asked[0]
+
+
+def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_posterior(client, sessions, valid_request):
+    valid_request["optimizer"]["max_evaluations"] = 12
+    calibration_id = submit(client, valid_request)
+    unseen = lab_test_json(10.0)
+    assert client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [unseen]}).status_code == 404
+    run_next(sessions, FakeSimulator())
+    calibration = client.get(f"/calibrations/{calibration_id}").json()
+    posterior = calibration["uncertainty"]["posterior"]
+    response = client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [unseen], "draws": 4})
+    assert response.status_code == 202, response.text
+    simulator = FakeSimulator()
+    assert run_next(sessions, simulator)[1] == "succeeded"
+    best = client.get(f"/calibrations/{calibration_id}/best").json()
+    # The best point, then 4 of the posterior's samples evenly spaced, with the calibration's fixed values.
+    samples = posterior["samples"]
+    draws = [dict(zip(posterior["parameters"], samples[k * len(samples) // 4], strict=True)) for k in range(4)]
+    assert simulator.calls == [best["microparameters"]] + [{**best["microparameters"], **d} for d in draws]
+    job = client.get(response.json()["url"]).json()
+    assert job["job"]["confining_pressures_mpa"] == [10.0] and job["job"]["sample"] == calibration["sample"]
+    (predicted,) = job["prediction"]["tests"]
+    assert job["prediction"]["draws"] == job["prediction"]["done"] == 4 and job["prediction"]["failed"] == 0
+    assert predicted["lab_peak_deviatoric_stress_mpa"] == max(unseen["deviatoric_stress_mpa"])
+    assert len(predicted["simulated_peaks_mpa"]) == 4 and len(predicted["r2"]) == 4
+    inside = min(predicted["simulated_peaks_mpa"]) <= predicted["lab_peak_deviatoric_stress_mpa"] <= \
+        max(predicted["simulated_peaks_mpa"])
+    assert predicted["lab_within_range"] is inside
+    assert job["table"] == [] and job["base_r2"] is not None
+
+
+def test_a_prediction_needs_a_posterior_and_a_draws_count_within_limits(client, sessions, valid_request):
+    valid_request["uncertainty"] = {"method": "noise likelihood"}
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    response = client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [lab_test_json(10.0)]})
+    assert response.status_code == 409 and "surrogate posterior" in response.text
+    for body, problem in (({"tests": []}, "tests"), ({"tests": [lab_test_json(10.0)], "draws": 1}, "draws"),
+                          ({"tests": [lab_test_json(10.0)], "draws": 33}, "draws")):
+        response = client.post(f"/calibrations/{calibration_id}/predictions", json=body)
+        assert response.status_code == 422 and problem in response.text, response.text
