@@ -220,3 +220,37 @@ def test_lab_files_stored_before_their_warnings_get_none_and_lose_the_key_going_
     del valid_request["tests"][0]["volumetric_strain"]
     alone = CalibrationRequest.model_validate(valid_request).to_stored()
     assert [t.curve_pairs for t in job_from_request(alone).problem.lab_tests] == [1, 2]
+
+
+def test_sensitivity_requests_stored_before_points_get_none_and_lose_them_going_down(tmp_path, valid_request):
+    """0012 gives each stored sensitivity request `points: []`; going down drops a prediction's points, and the
+    calibration requests are left as they are."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    stored = SensitivityRequest.model_validate({"tests": valid_request["tests"], "repeats": 1}).to_stored()
+    before = {key: value for key, value in stored.items() if key != "points"}
+    calibration = CalibrationRequest.model_validate(valid_request).to_stored()
+    command.upgrade(_alembic_config(url), "0011")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        for job_id, kind, request in ((1, "sensitivity", before), (2, "calibration", calibration)):
+            connection.execute(sa.text(
+                "INSERT INTO jobs (id, kind, status, request, summary, max_evaluations, evaluations_done, "
+                "failed_evaluations, stopped_early_evaluations, simulation_cpu_seconds, accepted_points, warnings, "
+                "runs, cancel_requested, created_at) VALUES (:id, :kind, 'queued', :request, '{}', 2, 0, 0, 0, 0, 0, "
+                "'[]', '[]', 0, '2026-01-01')"), {"id": job_id, "kind": kind, "request": json.dumps(request)})
+    engine.dispose()
+    command.upgrade(_alembic_config(url), "head")
+
+    def requests() -> list[dict]:
+        engine = create_database_engine(url)
+        with engine.connect() as connection:
+            found = [json.loads(r) for r in connection.execute(sa.text("SELECT request FROM jobs ORDER BY id"))
+                     .scalars()]
+        engine.dispose()
+        return found
+
+    upgraded, untouched = requests()
+    assert upgraded == stored and untouched == calibration
+    assert len(sensitivity_job_from_request(upgraded).points) == 2  # the base point and its repeat
+    command.downgrade(_alembic_config(url), "0011")
+    assert requests() == [before, calibration]
