@@ -18,6 +18,7 @@ from demcal.service.schemas import (
     JobSummary,
     NoiseFloorRequest,
     PredictionRequest,
+    SensitivityRequest,
 )
 from demcal.service.uploads import lab_file_warnings
 from demcal.storage import jobs as stored_jobs
@@ -158,11 +159,7 @@ def measure_noise_floor(
 ) -> JobCreated:
     calibration = _get_calibration(session, team, calibration_id)
     analysis = jobs.noise_floor_analysis(session, calibration, options or NoiseFloorRequest())
-    jobs.check_quota(session, team, settings, analysis.sphere_simulations())
-    job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points_count())
-    url = f"/sensitivities/{job.id}"
-    response.headers["Location"] = url
-    return JobCreated(id=job.id, status=job.status, url=url)
+    return _queue_analysis(analysis, response, session, team, settings)
 
 
 @router.post(
@@ -179,6 +176,12 @@ def predict_unseen_tests(
 ) -> JobCreated:
     calibration = _get_calibration(session, team, calibration_id)
     analysis = jobs.prediction_analysis(session, calibration, options)
+    return _queue_analysis(analysis, response, session, team, settings)
+
+
+def _queue_analysis(analysis: SensitivityRequest, response: Response, session: SessionDep, team: TeamDep,
+                    settings: SettingsDep) -> JobCreated:
+    """A calibration's follow-up sensitivity job, within the team's quota, at /sensitivities/{id}."""
     jobs.check_quota(session, team, settings, analysis.sphere_simulations())
     job = jobs.queue_job(session, team, JobKind.SENSITIVITY, analysis.to_stored(), analysis.points_count())
     url = f"/sensitivities/{job.id}"

@@ -194,6 +194,15 @@ def test_jobs_stored_before_summaries_get_theirs_and_a_new_job_writes_its_own(tm
     engine.dispose()
 
 
+def _insert_job_since_0010(connection, job_id: int, kind: str, request: dict) -> None:
+    """A queued job as revisions 0010 on store it (with its summary column)."""
+    connection.execute(sa.text(
+        "INSERT INTO jobs (id, kind, status, request, summary, max_evaluations, evaluations_done, failed_evaluations, "
+        "stopped_early_evaluations, simulation_cpu_seconds, accepted_points, warnings, runs, cancel_requested, "
+        "created_at) VALUES (:id, :kind, 'queued', :request, '{}', 3, 0, 0, 0, 0, 0, '[]', '[]', 0, '2026-01-01')"),
+        {"id": job_id, "kind": kind, "request": json.dumps(request)})
+
+
 def test_lab_files_stored_before_their_warnings_get_none_and_lose_the_key_going_down(tmp_path, valid_request):
     """0011 gives each stored lab file `warnings: []` (nothing was dropped before it); a test without εv needed no
     column: its null is a value of the request's JSON."""
@@ -204,11 +213,7 @@ def test_lab_files_stored_before_their_warnings_get_none_and_lose_the_key_going_
     command.upgrade(_alembic_config(url), "0010")
     engine = create_database_engine(url)
     with engine.begin() as connection:
-        connection.execute(sa.text(
-            "INSERT INTO jobs (id, kind, status, request, summary, max_evaluations, evaluations_done, "
-            "failed_evaluations, stopped_early_evaluations, simulation_cpu_seconds, accepted_points, warnings, runs, "
-            "cancel_requested, created_at) VALUES (1, 'calibration', 'queued', :request, '{}', 3, 0, 0, 0, 0, 0, "
-            "'[]', '[]', 0, '2026-01-01')"), {"request": json.dumps(before)})
+        _insert_job_since_0010(connection, 1, "calibration", before)
     engine.dispose()
     command.upgrade(_alembic_config(url), "head")
     upgraded = _stored_request(url)
@@ -233,11 +238,7 @@ def test_sensitivity_requests_stored_before_points_get_none_and_lose_them_going_
     engine = create_database_engine(url)
     with engine.begin() as connection:
         for job_id, kind, request in ((1, "sensitivity", before), (2, "calibration", calibration)):
-            connection.execute(sa.text(
-                "INSERT INTO jobs (id, kind, status, request, summary, max_evaluations, evaluations_done, "
-                "failed_evaluations, stopped_early_evaluations, simulation_cpu_seconds, accepted_points, warnings, "
-                "runs, cancel_requested, created_at) VALUES (:id, :kind, 'queued', :request, '{}', 2, 0, 0, 0, 0, 0, "
-                "'[]', '[]', 0, '2026-01-01')"), {"id": job_id, "kind": kind, "request": json.dumps(request)})
+            _insert_job_since_0010(connection, job_id, kind, request)
     engine.dispose()
     command.upgrade(_alembic_config(url), "head")
 
