@@ -74,7 +74,10 @@ def test_a_resumed_search_replays_and_ends_exactly_as_an_uninterrupted_one(metho
 @pytest.mark.parametrize("method", sorted(OPTIMIZERS))
 def test_finds_its_way_down_on_the_fake(method):
     records = []
-    calibrate(problem(), FakeSimulator(), settings_of(method, max_evaluations=80, target_r2=0.0),
+    # The surrogate's method needs a few rounds where the others need many evaluations (and its rounds cost a
+    # second of CPU each): 24 evaluations, 4 rounds after the design, against 80.
+    budget = 24 if method == "bayesian" else 80
+    calibrate(problem(), FakeSimulator(), settings_of(method, max_evaluations=budget, target_r2=0.0),
               records.append)
     assert min(r.r2 for r in records if r.r2 is not None) < records[0].r2 / 10
 
