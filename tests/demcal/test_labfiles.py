@@ -451,8 +451,10 @@ def read_or_refuse(content, columns=None):
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(1e-6, 0.05), st.floats(0.01, 500.0), st.floats(-0.05, 0.05)), min_size=2,
-                max_size=40, unique_by=lambda row: row[0]),
+# Strains on a 1e-8 grid: a rig's strains differ by far more than a unit's round-off, which could otherwise make two
+# neighbours equal once read (and the reader drops a point whose strain does not advance after the peak).
+@given(st.lists(st.tuples(st.floats(1e-6, 0.05).map(lambda v: round(v, 8)), st.floats(0.01, 500.0),
+                          st.floats(-0.05, 0.05)), min_size=2, max_size=40, unique_by=lambda row: row[0]),
        st.sampled_from([",", ";", "\t", " "]), st.sampled_from([("", 1.0), (" [%]", 100.0), (" (µε)", 1e6)]),
        st.sampled_from([(" (MPa)", 1.0), (" [kPa]", 1000.0)]), st.booleans(), st.booleans())
 def test_a_table_as_a_rig_writes_it_comes_back_as_written(rows, delimiter, strain_unit, stress_unit, negative,
