@@ -52,6 +52,7 @@ from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
+from demcal.posterior import evenly_spaced_draws  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.surrogate import FeatureSpace  # noqa: E402
 from demcal.uncertainty import EvaluatedPoint  # noqa: E402
@@ -79,12 +80,12 @@ def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: 
                               brazilian_tests=discs)
 
 
-def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure: float, samples: list,
-                   names: list[str], draws: int = 8) -> dict:
-    """The posterior's prediction of a triaxial at σ3 = `pressure` that the fit did not see, by simulation."""
+def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure: float, posterior: dict,
+                   draws: int = 8) -> dict:
+    """The posterior's prediction of a triaxial at σ3 = `pressure` that the fit did not see, by simulation at
+    `draws` of its samples (chosen as `POST /calibrations/{id}/predictions` chooses them)."""
     lab = cache.run(complete_microparameters(TRUTHS[truth]), pressure, lab_seed)
-    step = max(1, len(samples) // draws)
-    chosen = [dict(zip(names, sample, strict=True)) for sample in samples[::step][:draws]]
+    chosen = evenly_spaced_draws(posterior, draws)
     outcomes = cache.run_many([(complete_microparameters(point), pressure, MODEL_PACKING_SEED) for point in chosen])
     lab_macro = properties_of_test(pressure, lab.curves)
     predicted = [properties_of_test(pressure, o.curves) for o in outcomes if o.failure is None]
@@ -142,8 +143,7 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
         "cpu_seconds": sum(r.cpu_seconds or 0.0 for r in records),
     }
     if args.predict_pressure is not None and posterior.get("samples"):
-        report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure, posterior["samples"],
-                                               posterior["parameters"])
+        report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure, posterior)
     kept.parent.mkdir(parents=True, exist_ok=True)
     kept.write_text(json.dumps(report))
     print(f"{method} {truth} lab {lab_seed}: best {report['best_r2']} (floor {floor:.4f}) at {reached}", flush=True)

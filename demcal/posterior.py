@@ -99,6 +99,14 @@ class Posterior:
         }
 
 
+def evenly_spaced_draws(served: dict, count: int) -> list[dict[str, float]]:
+    """`count` of a posterior's equally weighted samples as `Posterior.to_dict` serves them, evenly spaced through
+    them, each as a point by parameter name (at most as many as it has)."""
+    samples, names = served["samples"], served["parameters"]
+    step = len(samples) / count
+    return [dict(zip(names, samples[int(k * step)], strict=True)) for k in range(min(count, len(samples)))]
+
+
 class PosteriorDensity:
     """log p(θ | lab) up to a constant, for points in the calibration's units."""
 

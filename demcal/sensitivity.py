@@ -52,6 +52,11 @@ def plan(
     return planned
 
 
+def first_given_point(sweeps: Mapping[str, Sequence[float]], repeats: int) -> int:
+    """The index of the first of `plan`'s given `points`: after the base point, the sweeps and the repeats."""
+    return 1 + sum(len(values) for values in sweeps.values()) + repeats
+
+
 def run_sensitivity(
     lab_tests: Sequence[LabTest],
     simulator: Simulator,

@@ -12,6 +12,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 from sqlalchemy.orm import Session
 
+from demcal.posterior import evenly_spaced_draws
 from demcal.service import views
 from demcal.service.schemas import (
     EvaluationPage,
@@ -159,22 +160,10 @@ def noise_floor_analysis(session: Session, calibration: Job, options: NoiseFloor
     """The sensitivity job that reruns a calibration's best point nudged, against the same lab tests."""
     best = best_evaluation(session, calibration)
     stored = StoredCalibrationRequest.model_validate(calibration.request)
-    try:
-        return SensitivityRequest(
-            name=f"noise floor of calibration {calibration.id}",
-            tests=[test.model_dump() for test in stored.tests],
-            base=best.microparameters,
-            repeats=options.repeats,
-            repeat_nudge_relative=options.repeat_nudge_relative,
-            objective=stored.objective.model_dump(),
-            sample=SampleIn.from_resolved(stored.sample),
-        )
-    except ValidationError as error:
-        # A calibration stored before a check existed may hold what a submission is refused for now.
-        raise RequestValidationError([
-            {"loc": ("calibration", calibration.id, *e["loc"]), "type": e["type"],
-             "msg": f"calibration {calibration.id}'s stored request is refused by today's checks: {e['msg']}"}
-            for e in error.errors()]) from None
+    return _follow_up_analysis(
+        calibration, stored, name=f"noise floor of calibration {calibration.id}",
+        tests=[test.model_dump() for test in stored.tests], base=best.microparameters, repeats=options.repeats,
+        repeat_nudge_relative=options.repeat_nudge_relative)
 
 
 def prediction_analysis(session: Session, calibration: Job, options: PredictionRequest) -> SensitivityRequest:
@@ -189,17 +178,23 @@ def prediction_analysis(session: Session, calibration: Job, options: PredictionR
                             f"{options.draws} samples (it has {len(samples)}): a prediction needs the surrogate "
                             "posterior, computed when a calibration with uncertainty.method 'surrogate posterior' "
                             "ends")
-    step = len(samples) / options.draws
-    draws = [dict(zip(posterior["parameters"], samples[int(k * step)], strict=True)) for k in range(options.draws)]
-    stored = StoredCalibrationRequest.model_validate(calibration.request)
-    return SensitivityRequest(
-        name=f"prediction by calibration {calibration.id}",
-        tests=[test.model_dump() for test in options.tests],
-        base=best.microparameters,
-        points=draws,
-        objective=stored.objective.model_dump(),
-        sample=SampleIn.from_resolved(stored.sample),
-    )
+    return _follow_up_analysis(
+        calibration, StoredCalibrationRequest.model_validate(calibration.request),
+        name=f"prediction by calibration {calibration.id}", tests=[test.model_dump() for test in options.tests],
+        base=best.microparameters, points=evenly_spaced_draws(posterior, options.draws))
+
+
+def _follow_up_analysis(calibration: Job, stored: StoredCalibrationRequest, **fields) -> SensitivityRequest:
+    """A sensitivity job on the calibration's objective and sample, with `fields`."""
+    try:
+        return SensitivityRequest(**fields, objective=stored.objective.model_dump(),
+                                  sample=SampleIn.from_resolved(stored.sample))
+    except ValidationError as error:
+        # A calibration stored before a check existed may hold what a submission is refused for now.
+        raise RequestValidationError([
+            {"loc": ("calibration", calibration.id, *e["loc"]), "type": e["type"],
+             "msg": f"calibration {calibration.id}'s stored request is refused by today's checks: {e['msg']}"}
+            for e in error.errors()]) from None
 
 
 def job_page(session: Session, team: Team, kind: str, page: int, page_size: int) -> JobPage:

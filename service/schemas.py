@@ -15,6 +15,7 @@ from demcal.presets import (
     LoadingProtocol,
     SampleGeometry,
 )
+from demcal.sensitivity import first_given_point
 from demcal.service import plausibility
 from demcal.service.optimizer_schemas import AnyOptimizerIn, default_optimizer
 from demcal.statuses import EvaluationStatus, JobStatus
@@ -458,7 +459,7 @@ class SensitivityRequest(StrictModel):
         return self
 
     def points_count(self) -> int:
-        return 1 + sum(len(v) for v in self.sweeps.values()) + self.repeats + len(self.points)
+        return first_given_point(self.sweeps, self.repeats) + len(self.points)
 
     def sphere_simulations(self) -> float:
         """What the job costs: points × simulations per point × spheres."""

@@ -8,7 +8,7 @@ from typing import Sequence
 from demcal.curves import LabTest, TriaxialCurves, compression_test_type
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
-from demcal.sensitivity import determinism
+from demcal.sensitivity import determinism, first_given_point
 from demcal.service.schemas import (
     AcceptedPointOut,
     BestBrazilianOut,
@@ -206,7 +206,7 @@ def sensitivity(job: Job, evaluations: list[Evaluation]) -> SensitivityOut:
     prediction."""
     request = job.request
     base = complete_microparameters({}, request["base"])
-    first_point = 1 + sum(len(values) for values in request["sweeps"].values()) + request["repeats"]
+    first_point = first_given_point(request["sweeps"], request["repeats"])
     planned = [e for e in evaluations if e.index < first_point]
     base_runs = [e for e in planned if not e.parameters]
     rows = [
