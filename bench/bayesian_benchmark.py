@@ -8,8 +8,10 @@
 
 The problems are new: truths and lab packings that no default was tuned on (the early-stopping, peers and
 held-out benchmarks used bench/heldout.py's truths on lab packings 101–103). Each problem's lab tests are made
-by Yade at the truth on a lab packing (201, 202, 203): triaxials at σ3 = 1 and 10 MPa, a UCS test and a
-Brazilian disc's strength; the model runs on packing 1. (φb, t, Em) are free within the thesis's bounds.
+by Yade at the truth, each test on its own packing as a lab's specimens are (lab seed 201, 202 or 203, plus 10
+for each test after the first): triaxials at σ3 = 1 and 10 MPa, a UCS test and a Brazilian disc's strength; the
+model runs on packing 1 (and the bayesian design's scatter points on 1, 2 and 3). (φb, t, Em) are free within
+the thesis's bounds.
 
 For every run, every method's evaluations feed the same surrogate posterior (the default interval method), so
 the columns compare where each search put its simulations:
@@ -69,11 +71,16 @@ METHODS = ("bayesian", "gsa", "tpe")
 LEVELS = ("50", "90")
 
 
+SPECIMEN_SEED_STEP = 10
+"""The lab's k-th test is made on packing lab_seed + 10·k: every lab test is its own specimen, as in a lab."""
+
+
 def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: Sequence[float] = PRESSURES_MPA,
                 brazilian: bool = True) -> CalibrationProblem:
     values = complete_microparameters(TRUTHS[truth])
-    discs_asked = [(values, None, lab_seed)] if brazilian else []
-    runs = cache.run_many([(values, p, lab_seed) for p in pressures] + discs_asked)
+    discs_asked = [(values, None, lab_seed + SPECIMEN_SEED_STEP * len(pressures))] if brazilian else []
+    runs = cache.run_many([(values, p, lab_seed + SPECIMEN_SEED_STEP * k) for k, p in enumerate(pressures)]
+                          + discs_asked)
     lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, runs, strict=False)]
     discs = [BrazilianTest(runs[-1].curves.tensile_strength_mpa)] if brazilian else []
     return CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), max_consecutive_failures=1000,
@@ -84,7 +91,7 @@ def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure
                    draws: int = 8) -> dict:
     """The posterior's prediction of a triaxial at σ3 = `pressure` that the fit did not see, by simulation at
     `draws` of its samples (chosen as `POST /calibrations/{id}/predictions` chooses them)."""
-    lab = cache.run(complete_microparameters(TRUTHS[truth]), pressure, lab_seed)
+    lab = cache.run(complete_microparameters(TRUTHS[truth]), pressure, lab_seed + SPECIMEN_SEED_STEP * 9)
     chosen = evenly_spaced_draws(posterior, draws)
     outcomes = cache.run_many([(complete_microparameters(point), pressure, MODEL_PACKING_SEED) for point in chosen])
     lab_macro = properties_of_test(pressure, lab.curves)
@@ -102,14 +109,16 @@ def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure
 
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
     kept = ROOT / "var" / "bench-bayesian" / \
-        f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}.json"
+        f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}" \
+        f"{f'_scatter{args.scatter_points}' if method == 'bayesian' else ''}.json"
     if kept.exists():
         return json.loads(kept.read_text())
     problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian)
     simulator = cache.simulator(MODEL_PACKING_SEED)
     floor = evaluate_microparameters(problem.lab_tests, simulator, complete_microparameters(TRUTHS[truth]), {}, 0,
                                      brazilian_tests=problem.brazilian_tests).r2
-    own = BayesianSettings(batch_size=args.batch_size) if method == "bayesian" else None
+    own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points) \
+        if method == "bayesian" else None
     settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations, target_r2=0.0,
                                  early_stopping=False, method_settings=own)
     records: list[EvaluationRecord] = []
@@ -219,9 +228,12 @@ def main() -> None:
     parser.add_argument("--no-brazilian", dest="brazilian", action="store_false", help="fit no Brazilian disc")
     parser.add_argument("--predict-pressure", type=float, default=None,
                         help="predict a triaxial at this σ3 that the fit did not see")
+    parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points,
+                        help="the bayesian design's points simulated on several packings (0: none)")
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
-    out = ROOT / "docs" / "data" / f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}.json"
+    out = ROOT / "docs" / "data" / (f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}"
+                                    f"_scatter{args.scatter_points}.json")
     if args.report:
         runs = json.loads(out.read_text())["runs"]
     else:

@@ -3,11 +3,13 @@
 Contract (`demcal.optimizer.Optimizer`, with rounds):
 - `ask_round()` returns the next round's proposals, which may be evaluated concurrently; every one must be told
   before the next call. The first rounds are a scrambled Sobol design of the bounds (the start point first), of
-  `initial_points` points in all; each later round fits `demcal.surrogate.FeatureSurrogate` to every observation so
-  far, samples the posterior (`demcal.posterior`), and picks q points among the posterior samples: the one of highest
-  posterior density, then, one at a time, the sample where the surrogate is least sure relative to the noise (the
-  sum over lab values of the trend's variance over the noise), each pick's predicted features added to the
-  surrogate as if observed (the kriging believer), so that a round spreads over the posterior instead of piling up.
+  `initial_points` points in all, the first `scatter_points` of them on `scatter_packings` packings
+  (`Proposal.packings`), whose spread the surrogate takes as the scatter between specimens; each later round
+  fits `demcal.surrogate.FeatureSurrogate` to every observation so far, samples the posterior
+  (`demcal.posterior`), and picks q points among the posterior samples: the one of highest posterior density,
+  then, one at a time, the sample where the surrogate is least sure relative to the noise (the sum over lab
+  values of the trend's variance over the noise), each pick's predicted features added to the surrogate as if
+  observed (the kriging believer), so that a round spreads over the posterior instead of piling up.
 - `tell(proposal, r2, status, observation)` records the evaluation; a failed one is an observation without
   features (the surrogate's failure estimate avoids its region), not a value.
 - The search ends when the posterior's 5th, 50th and 95th percentiles of every parameter have moved by less than
@@ -49,6 +51,12 @@ class BayesianSettings(MethodSettings):
     its bounds for stable_rounds rounds in a row; 0 never ends for it"""
     stable_rounds: int = Field(2, ge=1, le=100)
     """Rounds in a row the posterior must stay within posterior_tolerance"""
+    scatter_points: int = Field(2, ge=0, le=64)
+    """How many of the design's first points are simulated on scatter_packings packings: their spread is how much
+    another specimen moves each feature, the noise a lab specimen has about the model and which one packing per
+    point cannot measure (0: none; with sample.replicates ≥ scatter_packings every point measures it anyway)"""
+    scatter_packings: int = Field(3, ge=2, le=16)
+    """The packings of each scatter point"""
 
     def default_max_evaluations(self, dimensions: int) -> int:
         """The design and 20 points per parameter after it (the posterior usually settles well before)."""
@@ -115,8 +123,9 @@ class BatchBayesianCalibration:
         if not points:
             return []
         room = self.settings.max_evaluations - self.evaluations
-        proposals = [Proposal(self.evaluations + k, tuple(float(v) for v in x), {"round": float(self.rounds)})
-                     for k, x in enumerate(points[:room])]
+        proposals = [Proposal(index, tuple(float(v) for v in x), {"round": float(self.rounds)},
+                              self.own.scatter_packings if index < self.own.scatter_points else 0)
+                     for index, x in enumerate(points[:room], start=self.evaluations)]
         self.rounds += 1
         self.pending = {p.evaluation_index: p for p in proposals}
         return proposals

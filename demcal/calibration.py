@@ -294,8 +294,8 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     parameters = dict(zip(problem.names, proposal.x, strict=True))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
-        proposal.evaluation_index, proposal.fields, problem.objective, problem.replicates, problem.brazilian_tests,
-        stop_at,
+        proposal.evaluation_index, proposal.fields, problem.objective, max(problem.replicates, proposal.packings),
+        problem.brazilian_tests, stop_at,
     )
 
 

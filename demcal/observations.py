@@ -52,7 +52,9 @@ def observation(space: FeatureSpace, x: tuple[float, ...], failed: bool,
     if curves_by_pressure is None:
         return None
     features, variance = space.simulated(curves_by_pressure, tensile_strengths_mpa)
-    return Observation(x, features, variance)
+    packings = max([len(runs) for runs in curves_by_pressure.values()] + [len(tensile_strengths_mpa), 1])
+    return Observation(x, features, variance, packings,
+                       space.simulated_packings(curves_by_pressure, tensile_strengths_mpa))
 
 
 def posterior_uncertainty(
@@ -90,7 +92,7 @@ def posterior_uncertainty(
     missed = [band.name for band in posterior.bands if not band.covers_lab]
     if missed:
         warnings.append(f"lab values outside the posterior's 95 % predictive band: {', '.join(missed)}")
-    if replicates == 1 and not lab_noise:
+    if replicates == 1 and not lab_noise and not any(o.replicate_variance is not None for o in observations):
         warnings.append("the noise is learned from the scatter of the evaluations about the surrogate's trend alone: "
                         "run on sample.replicates ≥ 2 packings, or give two specimens at one σ3, to measure the "
                         "scatter between specimens")

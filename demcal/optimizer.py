@@ -101,6 +101,9 @@ class Proposal:
     x: tuple[float, ...]
     fields: dict[str, float] = field(default_factory=dict)
     """The optimizer's own bookkeeping, stored with the evaluation: GSA's chain and temperature."""
+    packings: int = 0
+    """At least this many packings for this point (0: the sample's replicates). The bayesian method asks for a
+    few points on several packings, whose spread measures the scatter between specimens."""
 
 
 @dataclass(frozen=True)

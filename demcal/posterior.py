@@ -4,8 +4,9 @@ Contract: `sample_posterior(surrogate, settings)` returns a `Posterior` (weighte
 credible intervals, correlations and the predictive band of every lab feature), or None when no lab feature is
 modelled yet. Deterministic for `settings.seed`.
 
-The likelihood: every lab value y of a feature j is the model's trend μ_j(θ) plus one specimen's scatter, so
-y ~ N(μ_j(θ), κ·s_j² + v_j(θ)), with s_j² the feature's learned noise (`FeatureSurrogate.noise_variance`) and v_j
+The likelihood: the lab values y are the model's trend μ(θ) plus their noise, y ~ N(μ(θ), κ·Σ + diag v(θ)), with
+Σ the learned noise (`FeatureSurrogate.noise_variance` on its diagonal; where the packing scatter is measured, its
+share correlated between the values of one lab specimen and, through the model's own packings, between all) and v
 the trend's own variance where the surrogate is unsure. κ ≥ 1 is the Birge ratio: where even the best θ misses the
 lab values by more than their noise (a model that cannot match the rock), the noise is scaled up until it does not,
 so the intervals widen with the misfit instead of shrinking around a wrong answer. The prior is uniform within the
@@ -119,27 +120,54 @@ class PosteriorDensity:
         column = {j: c for c, j in enumerate(self.features)}
         self.columns = np.array([column[int(space.lab_feature[i])] for i in observed], dtype=int)
         self.noise = surrogate.noise_variance[self.features] if self.features else np.empty(0)
+        """Per modelled feature: one lab value's noise variance (the diagonal of `noise_covariance`)."""
+        self.noise_covariance = self._noise_covariance(np.array(observed, dtype=int))
+        """Lab values × lab values, or None where the noise is independent between lab values."""
         self.birge_ratio = 1.0
+
+    def _noise_covariance(self, observed: np.ndarray) -> np.ndarray | None:
+        """The packing scatter's share of the noise, correlated: two values of one lab specimen share its packing,
+        and every lab value shares the model's M packings, whose bias is 1/M of a specimen's variance."""
+        surrogate, space = self.surrogate, self.surrogate.space
+        scatter = np.nan_to_num(np.asarray(surrogate.replicate_variance, dtype=float), nan=0.0)
+        if not len(observed) or not np.any(scatter > 0):
+            return None
+        feature = space.lab_feature[observed]
+        specimen = space.lab_specimen[observed] if space.lab_specimen is not None else np.arange(len(observed))
+        sd = np.sqrt(scatter[feature])
+        shared = 1.0 / surrogate.model_packings + (specimen[:, None] == specimen[None, :])
+        covariance = np.outer(sd, sd) * surrogate.packing_correlation[np.ix_(feature, feature)] * shared
+        # The other noise (the residuals about the trend, the lab's own scatter, the resolution) where it is larger.
+        diagonal = surrogate.noise_variance[feature]
+        return covariance + np.diag(np.maximum(diagonal - np.diag(covariance), 0.0))
 
     @property
     def empty(self) -> bool:
         return not len(self.lab_values)
 
-    def _misfit(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(squared residual, its variance) of every lab value at points x: n × lab values each."""
+    def _residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(residual, the trend's variance) of every lab value at points x: n × lab values each."""
         mean, variance = self.surrogate.predict(x, self.features)
-        total = np.maximum(self.birge_ratio * self.noise[self.columns] + variance[:, self.columns], 1e-300)
-        return (self.lab_values - mean[:, self.columns]) ** 2, total
+        return self.lab_values - mean[:, self.columns], variance[:, self.columns]
+
+    def _chi_square_and_log_determinant(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        residual, trend_variance = self._residuals(x)
+        if self.noise_covariance is None:
+            total = np.maximum(self.birge_ratio * self.noise[self.columns] + trend_variance, 1e-300)
+            return (residual**2 / total).sum(axis=1), np.log(2 * math.pi * total).sum(axis=1)
+        covariance = self.birge_ratio * self.noise_covariance[None] + \
+            trend_variance[:, :, None] * np.eye(len(self.lab_values))[None]
+        solved = np.linalg.solve(covariance, residual[:, :, None])[:, :, 0]
+        _, log_determinant = np.linalg.slogdet(2 * math.pi * covariance)
+        return (residual * solved).sum(axis=1), log_determinant
 
     def chi_square(self, x: np.ndarray) -> np.ndarray:
-        squared, total = self._misfit(x)
-        return (squared / total).sum(axis=1)
+        return self._chi_square_and_log_determinant(x)[0]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        squared, total = self._misfit(x)
-        log_likelihood = -0.5 * (squared / total + np.log(2 * math.pi * total)).sum(axis=1)
+        chi_square, log_determinant = self._chi_square_and_log_determinant(x)
         success = 1.0 - self.surrogate.failure_probability(x)
-        return log_likelihood + np.log(np.maximum(success, 1e-12))
+        return -0.5 * (chi_square + log_determinant) + np.log(np.maximum(success, 1e-12))
 
     def calibrate_noise_scale(self, x: np.ndarray) -> float:
         """Set κ from the best of the points x: 1 unless the best fit's χ² exceeds its 95th percentile."""

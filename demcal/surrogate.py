@@ -12,8 +12,9 @@ Contract:
   sees exactly the values an uninterrupted one saw.
 - `FeatureSurrogate.fit(observations, bounds)` fits one Gaussian process per feature (scikit-learn, Matérn 5/2
   with a length scale per parameter and a learned white-noise term) on parameters scaled to [0, 1], and learns each
-  feature's noise: the largest of the fitted white noise (the residuals about the smooth trend), the replicate
-  packings' scatter and the lab specimens' scatter. `predict` gives the mean and the variance of the trend.
+  feature's noise: the largest of the fitted white noise (the residuals about the smooth trend), the packing
+  scatter (1 + 1/M)·s² where some evaluations ran on several packings, and the lab specimens' scatter; and the
+  correlation of the packing scatter between features. `predict` gives the mean and the variance of the trend.
 
 Why features and not R2: R2 is a sum of squared residuals of two curves whose points are strongly correlated
 along the strain, so no variance of it is known; the features are few, nearly independent across packings, and
@@ -69,6 +70,9 @@ class FeatureSpace:
     compression_columns: tuple[tuple[int, ...], ...] = ()
     """For each σ3, in `pressures_mpa` order: which of `COMPRESSION_FEATURES` (their indices) its lab specimens
     give, and so which its features are (none without compression tests)."""
+    lab_specimen: np.ndarray | None = None
+    """For each lab value, the specimen it was read off (a lab test, or a Brazilian disc): the values of one
+    specimen share its scatter. None: every value its own specimen."""
 
     @classmethod
     def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = ()) -> "FeatureSpace":
@@ -83,19 +87,35 @@ class FeatureSpace:
             for k in kept:
                 index[pressure, k] = len(names)
                 names.append(f"σ3 = {pressure:g} MPa: {COMPRESSION_FEATURES[k]}")
-        values, feature = [], []
-        for pressure, features in lab:
+        values, feature, specimen = [], [], []
+        for test_index, (pressure, features) in enumerate(lab):
             for k, value in enumerate(features):
                 if math.isfinite(value):
                     values.append(value)
                     feature.append(index[pressure, k])
+                    specimen.append(test_index)
         if brazilian_tests:
             names.append(f"Brazilian: {TENSILE_FEATURE}")
-            for disc in brazilian_tests:
+            for disc_index, disc in enumerate(brazilian_tests):
                 values.append(disc.tensile_strength_mpa)
                 feature.append(len(names) - 1)
+                specimen.append(len(lab) + disc_index)
         return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
-                   np.array(feature, dtype=int), columns)
+                   np.array(feature, dtype=int), columns, np.array(specimen, dtype=int))
+
+    def simulated_packings(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
+                           tensile_strengths_mpa: Sequence[float] = ()) -> np.ndarray | None:
+        """Each packing's features (K × features, K ≥ 2), or None with one packing or where a packing's run of
+        some test is missing (its rows would not be one packing's)."""
+        groups = [list(curves_by_pressure.get(pressure) or []) for pressure in self.pressures_mpa]
+        counts = {len(g) for g in groups} | ({len(tensile_strengths_mpa)} if self.brazilian else set())
+        if len(counts) != 1 or (packings := counts.pop()) < 2:
+            return None
+        blocks = [np.array([compression_features(c)[list(kept)] for c in runs]).reshape(packings, len(kept))
+                  for runs, kept in zip(groups, self.compression_columns, strict=True)]
+        if self.brazilian:
+            blocks.append(np.array(tensile_strengths_mpa, dtype=float)[:, None])
+        return np.concatenate(blocks, axis=1)
 
     def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
                   tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
@@ -121,6 +141,70 @@ class FeatureSpace:
                                    for r in rows])
         return mean, variance
 
+    def packing_scatter(self, observations: Sequence["Observation"]) -> tuple[np.ndarray, np.ndarray]:
+        """(per feature: one specimen's variance between packings, NaN where no observation simulated several;
+        features × features: the correlation of one specimen's deviations), pooled over the observations that
+        simulated several packings.
+
+        A feature that keeps one sign (a strength, a modulus, a strain at the peak) pools its relative deviations
+        and scales them to the lab's value: a packing moves a strength by a share of it, so points far from the
+        lab's strength still measure the scatter near it. A feature that changes sign across the observations
+        (the volumetric strain at the peak, near the turn from compaction to dilation) pools the deviations
+        themselves. The correlation is the pooled one, shrunk halfway to its mean off-diagonal value (a few
+        packings are few degrees of freedom for many features) and kept positive definite."""
+        count = len(self.names)
+        rows = [o for o in observations if o.features is not None and o.replicate_variance is not None]
+        levels = np.array([float(np.mean(self.lab_values[self.lab_feature == j])) if np.any(self.lab_feature == j)
+                           else math.nan for j in range(count)])
+        relative = np.zeros(count, dtype=bool)
+        variance = np.full(count, np.nan)
+        for j in range(count):
+            pairs = [(float(o.features[j]), float(o.replicate_variance[j])) for o in rows  # type: ignore[index]
+                     if math.isfinite(o.features[j]) and math.isfinite(o.replicate_variance[j])]  # type: ignore
+            if not pairs:
+                continue
+            means, variances = np.array(pairs).T
+            relative[j] = bool(math.isfinite(levels[j]) and levels[j] != 0
+                               and np.all(np.sign(means) == np.sign(levels[j])))
+            variance[j] = float(np.mean(variances / means**2)) * levels[j] ** 2 if relative[j] else \
+                float(np.mean(variances))
+        return variance, self._packing_correlation(rows, relative)
+
+    def _packing_correlation(self, rows: Sequence["Observation"], relative: np.ndarray) -> np.ndarray:
+        count = len(self.names)
+        deviations = []
+        for o in rows:
+            if o.replicate_features is None or len(o.replicate_features) < 2:
+                continue
+            mean = np.nanmean(o.replicate_features, axis=0) if np.isfinite(o.replicate_features).any() else None
+            if mean is None:
+                continue
+            scale = np.where(relative, np.abs(mean), 1.0)
+            deviations.append((o.replicate_features - mean) / np.where(scale > 0, scale, np.nan)
+                              * math.sqrt(len(o.replicate_features) / (len(o.replicate_features) - 1)))
+        if not deviations:
+            return np.eye(count)
+        z = np.concatenate(deviations)
+        finite = np.isfinite(z)
+        z0 = np.where(finite, z, 0.0)
+        both = finite.T.astype(float) @ finite.astype(float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            covariance = (z0.T @ z0) / both
+            sd = np.sqrt(np.diag(covariance))
+            correlation = covariance / np.outer(sd, sd)
+        known = np.isfinite(correlation) & (both >= 3)
+        correlation = np.where(known, correlation, 0.0)
+        np.fill_diagonal(correlation, 1.0)
+        off = known & ~np.eye(count, dtype=bool)
+        mean_off = float(np.mean(correlation[off])) if off.any() else 0.0
+        target = np.where(off, mean_off, 0.0)
+        np.fill_diagonal(target, 1.0)
+        shrunk = np.where(off, 0.5 * correlation + 0.5 * target, correlation)
+        values, vectors = np.linalg.eigh(shrunk)
+        shrunk = (vectors * np.maximum(values, 1e-3)) @ vectors.T
+        d = np.sqrt(np.diag(shrunk))
+        return shrunk / np.outer(d, d)
+
     def lab_scatter_variance(self) -> np.ndarray:
         """Per feature: the variance between lab specimens that observe it (NaN with fewer than two)."""
         variance = np.full(len(self.names), np.nan)
@@ -141,6 +225,11 @@ class Observation:
     """The features of the replicates' mean (NaN where unreadable); None for a failed evaluation."""
     replicate_variance: np.ndarray | None = None
     """With M ≥ 2 packings: each feature's variance across them."""
+    packings: int = 1
+    """How many packings its features are the mean of."""
+    replicate_features: np.ndarray | None = None
+    """With M ≥ 2 packings: each packing's features (M × features), whose deviations say how the features of one
+    specimen move together."""
 
     @property
     def failed(self) -> bool:
@@ -175,6 +264,21 @@ class FeatureEmulator(Protocol):
         """Per feature: the variance of one specimen about the trend (original units)."""
         ...
 
+    @property
+    def replicate_variance(self) -> np.ndarray:
+        """Per feature: one specimen's variance between packings (NaN: not measured)."""
+        ...
+
+    @property
+    def packing_correlation(self) -> np.ndarray:
+        """Features × features: how one specimen's deviations move together."""
+        ...
+
+    @property
+    def model_packings(self) -> int:
+        """The packings the trend averages."""
+        ...
+
     def predict(self, x: np.ndarray, features: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(mean, variance of the trend) at points x (n × D, the calibration's units), columns in `features`
         order."""
@@ -206,6 +310,12 @@ class FeatureSurrogate:
         """Per feature: the variance of one specimen about the model's trend (original units)."""
         self.fitted_noise_variance = np.full(len(space.names), np.nan)
         self.replicate_variance = np.full(len(space.names), np.nan)
+        """Per feature: one specimen's variance between packings, scaled to the lab's value (NaN: not measured)."""
+        self.packing_correlation = np.eye(len(space.names))
+        """The correlation of one specimen's deviations between features (a stiffer packing is stiffer at every σ3)."""
+        self.model_packings = 1
+        """The packings most evaluations averaged (M): the trend carries their shared bias, of variance 1/M of a
+        specimen's."""
         self.failure_u: np.ndarray = np.empty((0, len(self.bounds)))
         self.success_u: np.ndarray = np.empty((0, len(self.bounds)))
 
@@ -233,11 +343,13 @@ class FeatureSurrogate:
                                        self.bounds)
         self.success_u = scale_to_unit(np.array([o.x for o in succeeded]).reshape(-1, dimensions), self.bounds)
         lab_scatter = self.space.lab_scatter_variance()
-        replicate = [o.replicate_variance for o in succeeded if o.replicate_variance is not None]
-        if replicate:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # a feature no replicate pair could read
-                self.replicate_variance = np.nanmean(np.array(replicate), axis=0)
+        self.replicate_variance, self.packing_correlation = self.space.packing_scatter(succeeded)
+        typical = [o.packings for o in succeeded] or [1]
+        self.model_packings = max(set(typical), key=lambda m: (typical.count(m), -m))
+        # The trend is fitted to means of M packings, each of them biased alike at every θ by its own geometry: a lab
+        # specimen (another packing) differs from the trend by one specimen's scatter plus that bias, whose variance
+        # is the scatter over M (docs/bayesian.md, "The noise of a feature").
+        packing_noise = (1.0 + 1.0 / self.model_packings) * self.replicate_variance
         self.models = {}
         for j in range(len(self.space.names)):
             rows = [(o.x, o.features[j]) for o in succeeded
@@ -265,7 +377,7 @@ class FeatureSurrogate:
             self.fitted_noise_variance[j] = white
             lab_values = self.space.lab_values[self.space.lab_feature == j]
             resolution = (RELATIVE_RESOLUTION * (float(np.mean(np.abs(lab_values))) if len(lab_values) else scale))
-            candidates = [white, resolution**2, self.replicate_variance[j], lab_scatter[j]]
+            candidates = [white, resolution**2, packing_noise[j], lab_scatter[j]]
             self.noise_variance[j] = float(np.nanmax(np.array(candidates, dtype=float)))
         return self
 
@@ -342,6 +454,18 @@ class TwoFidelitySurrogate:
     def fitted_noise_variance(self) -> np.ndarray:
         return self.discrepancy.fitted_noise_variance
 
+    @property
+    def replicate_variance(self) -> np.ndarray:
+        return self.discrepancy.replicate_variance
+
+    @property
+    def packing_correlation(self) -> np.ndarray:
+        return self.discrepancy.packing_correlation
+
+    @property
+    def model_packings(self) -> int:
+        return self.discrepancy.model_packings
+
     def fit(self, low: Sequence[Observation], high: Sequence[Observation]) -> "TwoFidelitySurrogate":
         self.low.fit(low)
         residuals = []
@@ -359,7 +483,7 @@ class TwoFidelitySurrogate:
             for j, predicted in low_mean.items():
                 if math.isfinite(self.scale[j]):
                     features[j] = o.features[j] - self.scale[j] * predicted[k]  # type: ignore[index]
-            residuals.append(Observation(o.x, features, o.replicate_variance))
+            residuals.append(Observation(o.x, features, o.replicate_variance, o.packings))
         self.discrepancy.fit([*residuals, *(o for o in high if o.failed)])
         return self
 

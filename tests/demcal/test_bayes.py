@@ -9,13 +9,14 @@ from scipy.stats import qmc
 
 from demcal.bayes import POSTERIOR_CONVERGED, BatchBayesianCalibration, BayesianSettings
 from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
-from demcal.observations import outcome_curves, posterior_uncertainty
+from demcal.curves import LabTest
+from demcal.observations import observation, outcome_curves, posterior_uncertainty
 from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
 from demcal.posterior import PosteriorSettings, sample_posterior
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 from demcal.uncertainty import EvaluatedPoint
-from tests.fakes import FakeSimulator, lab_tests
+from tests.fakes import FakeSimulator, analytic_curves, lab_tests
 
 # A linear-Gaussian problem: 4 features of 2 parameters, each with its own noise. With a flat prior whose bounds
 # lie far from the truth, the exact posterior is Gaussian: mean the weighted least squares fit, covariance
@@ -188,3 +189,60 @@ def test_one_free_parameter_has_a_posterior_too():
                                         [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1)
     interval = uncertainty.intervals["em_gpa"]
     assert interval.lower <= TRUTH["em_gpa"] <= interval.upper and interval.share_of_bounds < 0.1
+
+
+def held_out_calibration(scatter_points):
+    """The fake's lab tests made on packing 4 (2 % stiffer than packing 0, which the model runs on; its packings
+    scatter by 1 %): the same curves on another specimen."""
+    lab = [LabTest(p, analytic_curves(TRUTH, p, replicate=4)) for p in (1.0, 5.0)]
+    problem = CalibrationProblem(lab, BOUNDS)
+    settings = OptimizerSettings(method="bayesian", max_evaluations=32, target_r2=0.0, method_settings=BayesianSettings(
+        batch_size=4, scatter_points=scatter_points, posterior_tolerance=0.0))
+    records = []
+    calibrate(problem, FakeSimulator(), settings, records.append)
+    space = FeatureSpace.of(lab)
+    seen = [observation(space, tuple(r.parameters.values()), False, *outcome_curves(r.outcomes)) for r in records]
+    points = [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records]
+    return records, posterior_uncertainty(lab, [], BOUNDS, seen, points, replicates=1)
+
+
+def test_the_design_measures_the_packing_scatter_and_the_interval_covers_a_held_out_specimen():
+    records, measured = held_out_calibration(scatter_points=2)
+    # The design's first two points ran on 3 packings, the rest on the sample's one.
+    assert [r.replicates for r in sorted(records, key=lambda r: r.index)][:3] == [3, 3, 1]
+    em = measured.posterior["intervals"]["em_gpa"]["90"]
+    assert em["lower"] <= TRUTH["em_gpa"] <= em["upper"] and em["share_of_bounds"] < 0.1
+    assert not any("sample.replicates" in w for w in measured.warnings)
+    # Without it the noise is the trend's residuals alone, and only the Birge ratio's inflation (the misfit
+    # read as noise after the fact) keeps the interval from shrinking around packing 0's own answer.
+    _, blind = held_out_calibration(scatter_points=0)
+    assert blind.posterior["birge_ratio"] > 3 * measured.posterior["birge_ratio"]
+    assert any("sample.replicates" in w for w in blind.warnings)
+
+
+def test_the_packing_scatter_is_pooled_relative_to_the_lab_and_correlated_between_features():
+    """Two points on 3 packings whose every feature moves by the same share: the surrogate's scatter is that share
+    of the lab's values, and the features are correlated; the noise of a lab value is the scatter of its specimen
+    plus the model packing's bias (M = 1: twice the variance)."""
+    space = FeatureSpace(("f0", "f1", "f2"), (), False, np.array([100.0, 10.0, 50.0]), np.arange(3))
+    rng = np.random.default_rng(0)
+    observations = []
+    for k, x in enumerate(qmc.Sobol(2, seed=1).random(16) * 10):
+        base = np.array([50.0 + 5 * x[0], 5.0 + x[1], 20.0 + 3 * x[0] + 2 * x[1]])
+        if k < 2:  # on 3 packings: −3 %, 0, +3 % of every feature, together
+            packings = base * np.array([[0.97], [1.0], [1.03]])
+            observations.append(Observation(tuple(x), packings.mean(axis=0), packings.var(axis=0, ddof=1), 3,
+                                            packings))
+        else:
+            observations.append(Observation(tuple(x), base * (1 + 0.001 * rng.standard_normal(3))))
+    surrogate = FeatureSurrogate(LINEAR_BOUNDS, space, seed=0).fit(observations)
+    assert np.allclose(surrogate.replicate_variance, (0.03 * space.lab_values) ** 2, rtol=1e-6)
+    assert surrogate.model_packings == 1
+    assert np.allclose(surrogate.noise_variance, 2 * (0.03 * space.lab_values) ** 2, rtol=1e-6)
+    assert np.all(surrogate.packing_correlation > 0.99)
+    from demcal.posterior import PosteriorDensity
+
+    covariance = PosteriorDensity(surrogate).noise_covariance
+    # Each lab value its own specimen: the values share only the model's packing (1/M of the scatter).
+    assert np.allclose(np.diag(covariance), surrogate.noise_variance)
+    assert covariance[0, 1] == pytest.approx(0.03**2 * 100 * 10, rel=1e-2)

@@ -255,3 +255,41 @@ def test_sensitivity_requests_stored_before_points_get_none_and_lose_them_going_
     assert len(sensitivity_job_from_request(upgraded).points) == 2  # the base point and its repeat
     command.downgrade(_alembic_config(url), "0011")
     assert requests() == [before, calibration]
+
+
+def test_bayesian_jobs_stored_before_scatter_points_replay_without_them_and_lose_them_going_down(
+        tmp_path, valid_request):
+    """0013 gives each stored bayesian calibration, and each of its recorded runs, `scatter_points: 0`: it resumes
+    with the rounds it started with. Other methods' jobs are left as they are."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    bayesian = CalibrationRequest.model_validate(
+        {**valid_request, "optimizer": {"method": "bayesian", "max_evaluations": 12}}).to_stored()
+    new_keys = ("scatter_points", "scatter_packings")
+    before = {**bayesian, "optimizer": {k: v for k, v in bayesian["optimizer"].items() if k not in new_keys}}
+    run = {"run": 0, "seed": 1, "method_settings": {"batch_size": 2, "initial_points": None,
+                                                    "posterior_tolerance": 0.02, "stable_rounds": 2}}
+    gsa = CalibrationRequest.model_validate(valid_request).to_stored()
+    command.upgrade(_alembic_config(url), "0012")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        for job_id, request in ((1, before), (2, gsa)):
+            _insert_job_since_0010(connection, job_id, "calibration", request)
+        connection.execute(sa.text("UPDATE jobs SET runs = :runs WHERE id = 1"), {"runs": json.dumps([run])})
+    engine.dispose()
+
+    def stored() -> list[tuple[dict, list]]:
+        engine = create_database_engine(url)
+        with engine.connect() as connection:
+            rows = [(json.loads(r), json.loads(u)) for r, u in
+                    connection.execute(sa.text("SELECT request, runs FROM jobs ORDER BY id"))]
+        engine.dispose()
+        return rows
+
+    command.upgrade(_alembic_config(url), "head")
+    (upgraded, runs), (untouched, _) = stored()
+    assert upgraded["optimizer"]["scatter_points"] == 0 and runs[0]["method_settings"]["scatter_points"] == 0
+    assert untouched == gsa
+    assert job_from_request(upgraded).settings.method_settings.scatter_points == 0
+    assert bayesian["optimizer"]["scatter_points"] == 2  # what a job submitted now runs with
+    command.downgrade(_alembic_config(url), "0012")
+    assert stored() == [(before, [run]), (gsa, [])]
