@@ -36,6 +36,8 @@ from demcal.macro import WINDOW
 COMPRESSION_FEATURES = ("peak_deviatoric_stress_mpa", "axial_strain_at_peak_percent", "tangent_modulus_gpa",
                         "volumetric_strain_at_peak_percent")
 TENSILE_FEATURE = "tensile_strength_mpa"
+MIN_CORRELATION_EIGENVALUE = 0.1
+"""The packing scatter's correlation matrix keeps every eigenvalue at or above this (then its diagonal at 1)."""
 RELATIVE_RESOLUTION = 1e-3
 """No feature is known better than this share of its lab value: a floor for the noise of a deterministic model."""
 
@@ -200,8 +202,11 @@ class FeatureSpace:
         target = np.where(off, mean_off, 0.0)
         np.fill_diagonal(target, 1.0)
         shrunk = np.where(off, 0.5 * correlation + 0.5 * target, correlation)
+        # No direction of the features gets less than a tenth of a specimen's scatter: a few packings cannot show
+        # that two features never move apart, and a near-singular noise would read the surrogate's own small
+        # errors in such a direction as decisive evidence.
         values, vectors = np.linalg.eigh(shrunk)
-        shrunk = (vectors * np.maximum(values, 1e-3)) @ vectors.T
+        shrunk = (vectors * np.maximum(values, MIN_CORRELATION_EIGENVALUE)) @ vectors.T
         d = np.sqrt(np.diag(shrunk))
         return shrunk / np.outer(d, d)
 

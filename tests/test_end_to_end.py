@@ -238,7 +238,9 @@ def run_batch_calibration(url: str, api_key: str, lab_test: dict, log: Path) -> 
             "tests": [lab_test],
             "parameters": {"em_gpa": {"lower": 5, "upper": 120, "start": 38.9},
                            "phi_b_deg": {"lower": 10, "upper": 50, "start": 31.4}},
-            "optimizer": {"method": "bayesian", "batch_size": 2, "max_evaluations": 4},
+            # scatter_points 0: each round's two points on one packing each, so that they take alike and the
+            # test can see them run at once (the scatter points are tested on the fake, tests/demcal/test_bayes.py).
+            "optimizer": {"method": "bayesian", "batch_size": 2, "max_evaluations": 4, "scatter_points": 0},
             "sample": PIPELINE_SAMPLE_REQUEST,
         }).raise_for_status().headers["location"]
         calibration = wait_until_finished(client, location)

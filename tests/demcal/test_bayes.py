@@ -239,10 +239,11 @@ def test_the_packing_scatter_is_pooled_relative_to_the_lab_and_correlated_betwee
     assert np.allclose(surrogate.replicate_variance, (0.03 * space.lab_values) ** 2, rtol=1e-6)
     assert surrogate.model_packings == 1
     assert np.allclose(surrogate.noise_variance, 2 * (0.03 * space.lab_values) ** 2, rtol=1e-6)
-    assert np.all(surrogate.packing_correlation > 0.99)
+    # As one as a few packings can show: every direction keeps a tenth of the scatter (MIN_CORRELATION_EIGENVALUE).
+    assert np.all(surrogate.packing_correlation > 0.9)
     from demcal.posterior import PosteriorDensity
 
     covariance = PosteriorDensity(surrogate).noise_covariance
     # Each lab value its own specimen: the values share only the model's packing (1/M of the scatter).
     assert np.allclose(np.diag(covariance), surrogate.noise_variance)
-    assert covariance[0, 1] == pytest.approx(0.03**2 * 100 * 10, rel=1e-2)
+    assert covariance[0, 1] == pytest.approx(0.03**2 * 100 * 10 * surrogate.packing_correlation[0, 1], rel=1e-6)

@@ -132,9 +132,9 @@ def test_the_surrogate_leaves_out_the_volumetric_strain_at_the_peak_where_no_spe
 def test_a_bayesian_calibration_runs_on_tests_of_sigma_d_alone():
     problem = CalibrationProblem([lab(1.0, False), lab(5.0, False)], {"em_gpa": (20.0, 100.0)})
     records = []
-    result = calibrate(problem, FakeSimulator(), OptimizerSettings(method="bayesian", max_evaluations=8, seed=3),
+    result = calibrate(problem, FakeSimulator(), OptimizerSettings(method="bayesian", max_evaluations=12, seed=3),
                        records.append)
-    assert len(records) == 8 and all(r.failure is None for r in records)
+    assert len(records) == 12 and all(r.failure is None for r in records)
     assert all(s.r2_volumetric_strain is None for r in records for s in r.scores)
     best = min(records, key=lambda r: r.r2)
     assert result.best_r2 == best.r2 < records[0].r2
