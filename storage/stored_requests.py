@@ -1,6 +1,6 @@
 """The stored form of a job's request (the `jobs.request` JSON column): what the API writes and the worker reads.
 
-The API checks a submission against its own schemas (service/schemas.py: limits, units, and the field and the
+The API checks a submission against its own schemas (service/schemas/: limits, units, and the field and the
 problem in every 422), then stores it in this form, with all that the worker needs made explicit: the sample's
 sizes, the evaluation limit, the method's stored-only settings (GSA's sampler), the strain limit. Both sides go
 through these models: the API builds one to store, the worker reads one back. These models check types and

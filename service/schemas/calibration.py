@@ -1,0 +1,114 @@
+"""The body of a calibration submission (CalibrationRequest): its parts checked together (no parameter both free and
+fixed, a positive weight for a test present, distinct specimens, consistent tensile strengths); the warnings said
+with the job; what the job costs in sphere-simulations; and the request as stored for the worker (`to_stored`,
+valid as storage's StoredCalibrationRequest)."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from pydantic import Field, field_validator, model_validator
+
+from demcal.parameters import MICROPARAMETERS
+from demcal.service import plausibility
+from demcal.service.optimizer_schemas import AnyOptimizerIn, default_optimizer
+from demcal.service.schemas.base import StrictModel
+from demcal.service.schemas.lab_tests import (
+    MAX_TESTS,
+    BrazilianTestIn,
+    LabTestIn,
+    check_distinct_specimens,
+    stored_loading,
+)
+from demcal.service.schemas.objective import ObjectiveIn
+from demcal.service.schemas.parameters import ParameterBoundsIn, check_parameter_values
+from demcal.service.schemas.sample import SampleIn
+from demcal.service.schemas.uncertainty import UncertaintyIn
+from demcal.storage.stored_requests import StoredCalibrationRequest
+
+_PARAMETER_DOC = "; ".join(
+    f"`{p.name}`: {p.symbol}, {p.description} [{p.unit}] (Table 3.2: {p.default:g})" for p in MICROPARAMETERS.values()
+)
+
+
+def _check_test_weights(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn],
+                        objective: ObjectiveIn) -> None:
+    weights = objective.test_weights
+    present = {"triaxial": any(t.confining_pressure_mpa > 0 for t in tests),
+               "ucs": any(t.confining_pressure_mpa == 0 for t in tests), "brazilian": bool(brazilian_tests)}
+    if not any(getattr(weights, name) > 0 for name, there in present.items() if there):
+        raise ValueError("objective.test_weights: every test present has weight 0; give one of "
+                         f"{', '.join(name for name, there in present.items() if there)} a positive weight")
+
+
+class CalibrationRequest(StrictModel):
+    name: str | None = Field(None, max_length=200)
+    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS,
+                                   description="triaxial tests, and unconfined ones at σ3 = 0")
+    brazilian_tests: list[BrazilianTestIn] = Field(
+        default_factory=list, max_length=MAX_TESTS, description="Brazilian tests of the same rock: each scores the "
+        "squared relative error of its tensile strength; they share one simulated disc per replicate")
+    parameters: dict[str, ParameterBoundsIn] = Field(
+        min_length=1, description=f"the microparameters to calibrate, with bounds in their units. {_PARAMETER_DOC}"
+    )
+    fixed: dict[str, float] = Field(
+        default_factory=dict,
+        description="microparameters held at a value other than Table 3.2's (same names and units); "
+        "φc follows φb unless given",
+    )
+    optimizer: AnyOptimizerIn = Field(default_factory=default_optimizer, description="the search method "
+                                      "(`method`) and its settings: the common ones and the method's own")
+    objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
+    uncertainty: UncertaintyIn = Field(default_factory=UncertaintyIn)
+    sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
+
+    @field_validator("parameters", "fixed")
+    @classmethod
+    def _known_names(cls, values: dict) -> dict:
+        for name, value in values.items():
+            check_parameter_values(
+                name, [value.lower, value.upper] if isinstance(value, ParameterBoundsIn) else [value]
+            )
+            if isinstance(value, ParameterBoundsIn):
+                plausibility.check_bounds_width(name, value.lower, value.upper)
+        return values
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "CalibrationRequest":
+        check_distinct_specimens(self.tests)
+        _check_test_weights(self.tests, self.brazilian_tests, self.objective)
+        plausibility.check_tensile_strengths(self.tests, self.brazilian_tests)
+        both = sorted(set(self.parameters) & set(self.fixed))
+        if both:
+            raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
+        return self
+
+    def warnings(self) -> list[str]:
+        """What is plausible enough to queue but likely a mistake, said with the job."""
+        geometry = self.sample.geometry()
+        return plausibility.lab_value_warnings(self.tests, self.brazilian_tests) \
+            + plausibility.specimen_warnings(geometry.height_mm, geometry.width_mm)
+
+    def simulations_per_evaluation(self) -> int:
+        """One per distinct σ3 and replicate, and one disc per replicate with Brazilian tests."""
+        return (len({t.confining_pressure_mpa for t in self.tests}) + bool(self.brazilian_tests)) \
+            * self.sample.replicates
+
+    def sphere_simulations(self) -> float:
+        """What the job costs at most: evaluations × runs × simulations per evaluation × spheres."""
+        return float((self.max_evaluations() + self.uncertainty.local_evaluations) * self.optimizer.independent_runs
+                     * self.simulations_per_evaluation() * self.sample.geometry().estimated_spheres())
+
+    def max_evaluations(self) -> int:
+        """Per run, the local exploration after the search not included."""
+        return self.optimizer.max_evaluations_per_run(len(self.parameters))
+
+    def to_stored(self, lab_files: Sequence[dict] = ()) -> dict:
+        """The request as it is stored and the worker reads it (storage/stored_requests.py): the sample's sizes,
+        the evaluation limit, the method's stored-only settings (GSA's sampler) and the strain limit made explicit."""
+        stored = self.model_dump(mode="json")
+        stored["sample"] = self.sample.resolved()
+        stored["optimizer"] = self.optimizer.to_stored(len(self.parameters))
+        stored["loading"] = stored_loading(self.tests)
+        stored["lab_files"] = list(lab_files)
+        return StoredCalibrationRequest.model_validate(stored).model_dump(mode="json")
