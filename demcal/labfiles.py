@@ -9,7 +9,8 @@ divided by 100" before anything runs:
   delimiter is not a comma; numbers such as `1.5e+000`;
 - column names in their common variants (axial strain, deviator(ic) stress or axial stress σ1, from which
   σd = σ1 − σ3, volumetric strain, or lateral/radial strain from which εv = εa + 2·εr), with the unit in brackets
-  or parentheses or as a suffix: strain as a fraction, `%`, `‰`, `µε`; stress in `MPa`, `kPa`, `Pa`, `psi`, `GPa`;
+  or parentheses or as a suffix: strain as a fraction, `%`, `‰`, `µε`; stress in `MPa`, `kPa`, `Pa`, `psi`, `GPa`
+  (the names, the units and the row of column names: `demcal.labcolumns`);
 - a file without a row of column names, when the form field `columns` names each column's role and unit
   (`axial_strain[%],axial_stress[MPa]`); without it, the error asks for them;
 - compression negative (most stresses below zero): every sign is flipped; rows in reverse order (the axial
@@ -36,12 +37,21 @@ import math
 import re
 from dataclasses import dataclass, field
 
+from demcal.labcolumns import (
+    LENGTH_UNITS_MM,
+    QUANTITIES,
+    STRAIN_UNITS,
+    STRESS_UNITS,
+    find_header,
+    parse_column_roles,
+    quantity_of,
+    split_unit,
+)
 from demcal.labsources import (
     LabFileError,
     LabSheet,
     Line,
     cells_of,
-    delimiter_of,
     is_blank,
     lab_sheets,
     parse_number,
@@ -58,50 +68,19 @@ PRESSURE_COLUMN = "confining_pressure_mpa"
 # A bare strain this large is not a fraction for a rock in triaxial compression: it is percent without its unit.
 MAX_BARE_STRAIN_FRACTION = 0.1
 
-STRAIN_UNITS = {"": 1.0, "-": 1.0, "1": 1.0, "fraction": 1.0, "%": 1e-2, "‰": 1e-3, "permil": 1e-3,
-                "µε": 1e-6, "με": 1e-6, "ue": 1e-6, "microstrain": 1e-6}
-STRESS_UNITS = {"mpa": 1.0, "kpa": 1e-3, "pa": 1e-6, "psi": 0.006894757, "gpa": 1e3, "n/mm2": 1.0, "n/mm²": 1.0}
-LENGTH_UNITS_MM = {"": 1.0, "mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
-
-_QUANTITIES = {
-    # English as rigs and papers write it, then German and French spreadsheets.
-    "axial_strain": ("axial strain", "axial_strain", "strain axial", "ea", "εa", "eps_a", "epsilon_a", "eax",
-                     "axial strain ea", "e_a", "axialdehnung", "axiale dehnung", "déformation axiale",
-                     "deformation axiale"),
-    "deviatoric_stress": ("deviatoric stress", "deviator stress", "deviatoric_stress", "deviator_stress", "q",
-                          "σ1-σ3", "sigma1-sigma3", "s1-s3", "differential stress", "deviator", "deviatorspannung",
-                          "differenzspannung", "contrainte déviatorique", "déviateur", "deviateur", "σd"),
-    # σ1, as an unconfined test reports it; σd = σ1 − σ3 needs σ3 (form, metadata, file name or 0 for a UCS file).
-    "axial_stress": ("axial stress", "axial_stress", "σ1", "sigma1", "s1", "major principal stress",
-                     "uniaxial stress", "compressive stress", "axialspannung", "contrainte axiale"),
-    "volumetric_strain": ("volumetric strain", "volumetric_strain", "ev", "εv", "eps_v", "epsilon_v", "vol strain",
-                          "volume strain", "e_v", "volumendehnung", "volumetrische dehnung",
-                          "déformation volumique", "deformation volumique"),
-    "lateral_strain": ("lateral strain", "radial strain", "lateral_strain", "radial_strain", "er", "εr", "el",
-                       "eps_r", "e_r", "circumferential strain", "radialdehnung", "querdehnung",
-                       "déformation radiale", "deformation radiale"),
-    "confining_pressure": ("confining pressure", "confining_pressure", "cell pressure", "σ3", "sigma3", "s3",
-                           "confinement", "radial stress", "manteldruck", "zelldruck", "seitendruck",
-                           "pression de confinement"),
-}
 NO_VOLUMETRIC_STRAIN = "no volumetric strain column, and no lateral (radial) strain to compute it from: read σd–εa only"
-SKIPPED_COLUMN_ROLES = ("skip", "-", "")
-"""Roles in the `columns` field for a column to leave out (a time, a displacement)."""
-_SUFFIX_UNITS = {"_mpa": "mpa", "_kpa": "kpa", "_pa": "pa", "_psi": "psi", "_percent": "%", "_pct": "%"}
 # Bounded, and starting only where a run of digits starts: linear in the length of the name.
 _PRESSURE_IN_NAME = re.compile(r"(?<![\d.,])(\d{1,9}(?:[.,]\d{1,9})?)[ _-]{0,3}(mpa|kpa)", re.IGNORECASE)
 _UNCONFINED_IN_NAME = re.compile(r"(?<![a-z])(?:ucs|unconfined)(?![a-z])", re.IGNORECASE)
 _METADATA_SEPARATOR = re.compile(r"[:;,=\t]")
 _METADATA_KEYS = {
-    "confining_pressure": _QUANTITIES["confining_pressure"] + ("sigma 3", "σ3 (confining)"),
+    "confining_pressure": QUANTITIES["confining_pressure"] + ("sigma 3", "σ3 (confining)"),
     "specimen": ("specimen", "sample", "specimen name", "sample name", "specimen id", "sample id", "name", "probe",
                  "probenbezeichnung", "échantillon", "echantillon"),
     "diameter_mm": ("diameter", "specimen diameter", "sample diameter"),
     "height_mm": ("height", "length", "specimen height", "sample height", "specimen length"),
 }
 _NUMBER_CHARACTERS = frozenset("0123456789.,eE+-_")
-MAX_NAME_CHARACTERS = 120
-"""A longer cell is not a column name."""
 
 
 @dataclass
@@ -119,65 +98,6 @@ class LabFile:
     warnings: list[str] = field(default_factory=list)
     """What was dropped from the data, or looks garbled, with the rows it concerns (data rows, counted from the
     file's first row of numbers)."""
-
-
-def _split_unit(cell: str) -> tuple[str, str | None]:
-    """('Axial Strain', '%') from 'Axial Strain (%)', 'axial_strain [%]' or 'deviatoric_stress_mpa'."""
-    text = cell.strip().strip('"').strip()
-    if text.endswith((")", "]")):
-        start = max(text.rfind("("), text.rfind("["))
-        unit = text[start + 1:-1]
-        if start >= 0 and ")" not in unit and "]" not in unit:
-            return text[:start].strip(), unit.strip()
-    lowered = text.lower()
-    for suffix, unit in _SUFFIX_UNITS.items():
-        if lowered.endswith(suffix):
-            return text[: -len(suffix)], unit
-    return text, None
-
-
-def _quantity(name: str) -> str | None:
-    key = " ".join(name.lower().replace("−", "-").split())
-    for quantity, variants in _QUANTITIES.items():
-        if key in variants or key.replace("_", " ") in variants:
-            return quantity
-    return None
-
-
-def _is_data_row(cells: list[str]) -> bool:
-    filled = [cell for cell in cells if cell.strip()]
-    return len(filled) >= 2 and all(parse_number(cell, decimal_comma=True) is not None for cell in filled)
-
-
-def _header_index(lines: list[Line]) -> tuple[int | None, int | None, str | None]:
-    """(index of the row of column names or None, index of the first data row or None, delimiter)."""
-    for index, line in enumerate(lines):
-        if is_blank(line):
-            continue
-        delimiter = delimiter_of(line)
-        cells = cells_of(line, delimiter)
-        if _is_data_row(cells):
-            return None, index, delimiter
-        names = [_quantity(_split_unit(cell)[0]) for cell in cells if cell.strip() and len(cell) <= MAX_NAME_CHARACTERS]
-        if sum(name is not None for name in names) >= 2 and "axial_strain" in names:
-            return index, index + 1, delimiter
-    return None, None, None
-
-
-def parse_column_roles(columns: str) -> list[str]:
-    """The `columns` form field, 'axial_strain[%],axial_stress[MPa]', as header cells; refused with the role that
-    is not one."""
-    roles = [role.strip() for role in columns.split(",")]
-    for role in roles:
-        name = _split_unit(role)[0]
-        if name.lower() not in SKIPPED_COLUMN_ROLES and _quantity(name) is None:
-            raise LabFileError(f"{quoted(role)} is not a column role: use axial_strain, deviatoric_stress, "
-                               "axial_stress, volumetric_strain, lateral_strain or confining_pressure, each with its "
-                               "unit in brackets (axial_strain[%]), or skip for a column to leave out", "columns")
-    if sum(_quantity(_split_unit(role)[0]) is not None for role in roles) < 2:
-        raise LabFileError(f"{quoted(columns)} names fewer than two columns: give at least axial_strain and a stress, "
-                           "e.g. 'axial_strain[%],axial_stress[MPa]'", "columns")
-    return roles
 
 
 def _metadata_pair(line: Line) -> tuple[str, str] | None:
@@ -218,7 +138,7 @@ def _metadata(lines: list[Line], conversions: list[str]) -> dict[str, str | floa
         if pair is None:
             continue
         text = line if isinstance(line, str) else "\t".join(line).strip()
-        key, unit = _split_unit(pair[0])
+        key, unit = split_unit(pair[0])
         for name, variants in _METADATA_KEYS.items():
             if key.lower() not in variants:
                 continue
@@ -305,7 +225,7 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
     Raises LabFileError (field "columns" when the roles are missing or wrong); no other exception for any input."""
     conversions = list(sheet.conversions)
     lines = sheet.lines
-    header_index, data_index, delimiter = _header_index(lines)
+    header_index, data_index, delimiter = find_header(lines)
     if header_index is not None:
         header = cells_of(lines[header_index], delimiter)
         metadata_lines = lines[:header_index]
@@ -340,8 +260,8 @@ def read_sheet(sheet: LabSheet, columns: str | None = None, confining_pressure_m
 
     positions: dict[str, tuple[int, str, str | None]] = {}
     for position, cell in enumerate(header):
-        name, unit = _split_unit(cell)
-        quantity = _quantity(name)
+        name, unit = split_unit(cell)
+        quantity = quantity_of(name)
         if quantity and quantity not in positions:
             positions[quantity] = (position, cell.strip(), unit)
     for needed in ("axial_strain", "deviatoric_stress"):
