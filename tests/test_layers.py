@@ -62,3 +62,21 @@ def test_the_subpackages_are_links_to_the_top_level_folders():
     for name in SUBPACKAGES:
         link = ROOT / "demcal" / name
         assert link.is_symlink() and link.resolve() == ROOT / name, link
+
+
+MAX_MODULE_LINES = 500
+"""No production module is longer (issue 26, item 6): a module that grows past it holds more than one thing and is
+split at a seam. Production: the installed package (demcal/ and its subpackages, migrations included) and
+devtools/."""
+LONGER_FOR_NOW = {"yade_scripts/triaxial.py": 608}
+"""Modules still over MAX_MODULE_LINES, each at most its length here. triaxial.py runs inside Yade (Debian's
+/usr/bin/python3) and only the Yade tests exercise it; it is split in a session that runs them."""
+
+
+def test_no_production_module_is_over_500_lines():
+    lengths = {str(path.relative_to(ROOT)): len(path.read_text().splitlines())
+               for folder in ("demcal", *SUBPACKAGES, "devtools") for path in modules_of(folder)}
+    too_long = [f"{name}: {count} lines" for name, count in sorted(lengths.items())
+                if count > LONGER_FOR_NOW.get(name, MAX_MODULE_LINES)]
+    no_longer_long = [name for name in LONGER_FOR_NOW if lengths.get(name, 0) <= MAX_MODULE_LINES]
+    assert lengths and not too_long and not no_longer_long, (too_long, no_longer_long)
