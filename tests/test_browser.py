@@ -3,12 +3,15 @@ Yade."""
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import re
 import shutil
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from demcal.worker.synthetic import write_curves_csv
@@ -21,7 +24,6 @@ from devtools.processes import (
 )
 from tests.samples import PIPELINE_SAMPLE_REQUEST
 
-pytestmark = pytest.mark.yade
 ROOT = Path(__file__).resolve().parent.parent
 SCREENSHOT = ROOT / "docs" / "calibration_page.png"
 
@@ -91,6 +93,7 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
     return status
 
 
+@pytest.mark.yade
 def test_upload_submit_watch_see_the_plots_and_measure_the_noise_floor(tmp_path, packing_cache, synthetic_lab_tests):
     assert Path(CHROMIUM).exists(), "scripts/install.sh installs Debian's chromium"
     lab = synthetic_lab_tests[1.0]
@@ -117,3 +120,241 @@ def test_upload_submit_watch_see_the_plots_and_measure_the_noise_floor(tmp_path,
     assert (tmp_path / "page.png").stat().st_size > 10_000
     if os.environ.get("DEMCAL_UPDATE_SCREENSHOT"):  # refreshes docs/calibration_page.png
         shutil.copy(tmp_path / "page.png", SCREENSHOT)
+
+
+# ---------------------------------------------------------------- the charts against a served API of fixed answers
+
+CHART_REPORT = """element => {
+  const u = element.chart;
+  const box = r => [r.left, r.top, r.right, r.bottom];
+  const canvas = u.root.querySelector('canvas');
+  const rows = [...u.root.querySelectorAll('.u-legend .u-series')].filter(row => row.offsetParent !== null);
+  return {
+    canvas: [canvas.width, canvas.height],
+    plot: box(u.over.getBoundingClientRect()),
+    legend: rows.map(row => box(row.getBoundingClientRect())),
+    legend_labels: rows.map(row => row.textContent.trim()),
+    ticks: JSON.parse(u.root.dataset.ticks),
+    log_y: u.scales.y.distr === 3,
+    series: u.series.slice(1).map((s, i) => ({label: s.label, dash: s.dash || null, stroke: s.stroke(u, i + 1)})),
+    bands: (u.bands || []).length,
+  };
+}"""
+
+
+def round_step(step: float) -> bool:
+    """1, 2 or 5 × 10^k."""
+    mantissa = step / 10 ** math.floor(math.log10(step) + 1e-9)
+    return any(math.isclose(mantissa, m, rel_tol=1e-6) for m in (1, 2, 5))
+
+
+def assert_round_ticks(labels: list[str], log: bool = False) -> None:
+    """Linear: equally spaced ticks, a step of 1, 2 or 5 × 10^k, each tick a whole multiple of it. Log: every labelled
+    tick is 1, 2 or 5 × 10^k."""
+    values = [float(label) for label in labels]
+    assert len(values) >= 2, labels
+    if log:
+        assert all(v > 0 and round_step(v) for v in values), labels
+        return
+    steps = [b - a for a, b in zip(values, values[1:])]
+    assert all(math.isclose(s, steps[0], rel_tol=1e-6) for s in steps) and round_step(steps[0]), labels
+    assert all(abs(v / steps[0] - round(v / steps[0])) < 1e-6 for v in values), labels
+
+
+def overlaps(a: list[float], b: list[float]) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def check_chart(page, selector: str, legend: bool = True) -> dict:
+    """The chart drew a canvas, its ticks are round, its legend (if it has one) is outside the plotting area."""
+    report = page.eval_on_selector(selector, CHART_REPORT)
+    assert min(report["canvas"]) > 0, report["canvas"]
+    assert set(report["ticks"]) == {"0", "1"}, report["ticks"]
+    assert_round_ticks(report["ticks"]["0"])
+    assert_round_ticks(report["ticks"]["1"], log=report["log_y"])
+    assert bool(report["legend"]) == legend, report["legend_labels"]
+    for row in report["legend"]:
+        assert not overlaps(row, report["plot"]), (selector, row, report["plot"])
+    return report
+
+
+def fixed_calibration(running: bool) -> dict:
+    """What the API answers for a calibration of two tests (a UCS test and σ3 = 5 MPa on two packings), through
+    its own schemas; the finished one has a surrogate posterior."""
+    from demcal.posterior import CredibleInterval, FeatureBand, Posterior
+    from demcal.service.schemas import BestOut, EvaluationOut, JobSummary
+
+    names = ("em_gpa", "phi_b_deg")
+    rng = np.random.default_rng(3)
+    samples = rng.multivariate_normal([31.0, 22.0], [[4.0, 1.5], [1.5, 2.0]], size=400)
+    posterior = Posterior(
+        names=names, samples=samples,
+        mean={n: float(v) for n, v in zip(names, samples.mean(0), strict=True)},
+        median={n: float(v) for n, v in zip(names, np.median(samples, 0), strict=True)},
+        std={n: float(v) for n, v in zip(names, samples.std(0), strict=True)},
+        intervals={n: {"95": CredibleInterval(float(np.quantile(samples[:, k], 0.025)),
+                                              float(np.quantile(samples[:, k], 0.975)), 0.2)}
+                   for k, n in enumerate(names)},
+        correlation=np.corrcoef(samples.T), effective_sample_size=350.0, birge_ratio=1.0, maximum=(31.2, 22.1),
+        bands=[FeatureBand("σ3 = 5 MPa: peak_deviatoric_stress_mpa", 61.0, 60.0, 55.0, 66.0),
+               FeatureBand("σ3 = 5 MPa: axial_strain_at_peak_percent", 0.62, 0.6, 0.52, 0.7),
+               FeatureBand("σ3 = 5 MPa: volumetric_strain_at_peak_percent", 0.1, 0.08, 0.02, 0.14)],
+        trade_offs=["em_gpa and phi_b_deg trade off (posterior correlation +0.53): the lab tests pin a combination"])
+    strain = np.linspace(0.0, 0.009, 60)
+
+    def curves(peak: float, at: float) -> dict:
+        stress = peak * (strain / at) * np.exp(1 - strain / at)
+        return {"axial_strain": strain.tolist(), "deviatoric_stress_mpa": stress.tolist(),
+                "volumetric_strain": (0.4 * strain - 0.3 * strain ** 2 / at).tolist()}
+
+    def result(sigma3: float) -> dict:
+        return {"test_type": "ucs" if sigma3 == 0 else "triaxial", "confining_pressure_mpa": sigma3, "r2": 0.01,
+                "r2_deviatoric_stress": 0.01, "r2_volumetric_strain": 0.01, "status": "succeeded",
+                "failure_reason": None, "duration_s": 2.0, "diagnostics": {}, "log_tail": ""}
+
+    evaluations = [EvaluationOut.model_validate({
+        "index": i, "run": 0, "run_index": i, "optimizer_fields": {}, "parameters": {"em_gpa": 30 + i, "phi_b_deg": 21},
+        "microparameters": {}, "r2": r2, "status": "succeeded", "failure_reason": None, "duration_s": 2.0,
+        "created_at": "2025-01-01T00:00:00Z", "tests": [result(0.0), result(5.0)]}).model_dump(mode="json")
+        for i, r2 in enumerate([0.031, 0.012, 0.0184, 0.0062, 0.0071, 0.0049])]
+    uncertainty = {
+        "method": "surrogate posterior", "floor_multiple": 2.0, "replicates": 2, "model_noise": 0.002,
+        "lab_noise": None, "expected_floor": 0.002, "best_r2": 0.0049, "threshold": None, "indistinguishable": [],
+        "intervals": {n: {"best": posterior.maximum[k], "lower": posterior.intervals[n]["95"].lower,
+                          "upper": posterior.intervals[n]["95"].upper, "share_of_bounds": 0.2}
+                      for k, n in enumerate(names)},
+        "warnings": [*posterior.trade_offs, "phi_b_deg: the 95 % credible interval spans 41 % of its bounds",
+                     "the posterior rests on 350 effective draws"],
+        "reason": None, "posterior": posterior.to_dict()}
+    summary = JobSummary.model_validate({
+        "id": 7, "kind": "calibration", "name": "fixed", "status": "running" if running else "succeeded",
+        "status_reason": None, "sample": {"preset": "tiny"}, "free_parameters": list(names),
+        "warnings": ["tests[1] (σ3 = 5 MPa): the curve starts at 4 % of its peak",
+                     "tests[1] (σ3 = 5 MPa): axial strain reaches 0.9 %", "sample: height/width = 2.6"],
+        "confining_pressures_mpa": [0.0, 5.0], "evaluations_done": 6, "failed_evaluations": 0,
+        "stopped_early_evaluations": 0, "simulation_cpu_seconds": 60.0, "max_evaluations": 6, "best_r2": 0.0049,
+        "best_parameters": {"em_gpa": 35, "phi_b_deg": 21}, "best_evaluation_index": 5,
+        "created_at": "2025-01-01T00:00:00Z", "started_at": None, "finished_at": None, "elapsed_s": None,
+        "evaluations_per_hour": None, "estimated_time_left_s": None, "runs": [], "parameter_statistics": {},
+        "uncertainty": None if running else uncertainty}).model_dump(mode="json")
+    lab = [curves(40.0, 0.004), curves(61.0, 0.0062)]
+    best = BestOut.model_validate({
+        "calibration_id": 7, "evaluation_index": 5, "r2": 0.0049, "parameters": {"em_gpa": 35, "phi_b_deg": 21},
+        "microparameters": {},
+        "tests": [{"test_type": "ucs", "confining_pressure_mpa": 0.0, "r2": 0.004, "experimental": lab[0],
+                   "simulated": curves(38.0, 0.0042), "diagnostics": {}},
+                  {"test_type": "triaxial", "confining_pressure_mpa": 5.0, "r2": 0.006, "experimental": lab[1],
+                   "simulated": curves(59.0, 0.006), "replicates": [curves(57.0, 0.0058), curves(62.0, 0.0061)],
+                   "diagnostics": {}}],
+        "macro_properties": {"experimental": {"tests": []}, "simulated": {"tests": []}, "relative_difference": {}},
+        "uncertainty": summary["uncertainty"]}).model_dump(mode="json")
+    events = "retry: 600000\n\n" + "".join(f"id: {e['index']}\nevent: evaluation\ndata: {json.dumps(e)}\n\n"
+                                           for e in evaluations)
+    events += f"event: progress\ndata: {json.dumps(summary)}\n\n" + ("" if running else "event: end\ndata: {}\n\n")
+    return {"summary": summary, "best": best, "events": events}
+
+
+def serve_fixed_api(route, calibrations: dict[int, dict]) -> None:
+    """The page's own files with the service's security headers, and the API's answers for the fixed calibrations."""
+    from demcal.parameters import MICROPARAMETERS
+    from demcal.service.main import SECURITY_HEADERS, STATIC_DIR
+    from demcal.statuses import FINISHED_JOB_STATUSES
+
+    path = re.sub(r"^https?://[^/]+", "", route.request.url).split("?")[0]
+    calibration = re.match(r"^/calibrations/(\d+)/?(.*)$", path)
+    if path == "/" or path.startswith("/ui/"):
+        file = STATIC_DIR / ("index.html" if path == "/" else path.removeprefix("/ui/"))
+        types = {".html": "text/html", ".js": "text/javascript", ".css": "text/css"}
+        route.fulfill(status=200, headers={**SECURITY_HEADERS, "content-type": types[file.suffix]}, body=file.read_bytes())
+    elif path == "/parameters":
+        route.fulfill(json={"parameters": [{"name": p.name, "symbol": p.symbol, "description": p.description,
+                                            "unit": p.unit, "default": p.default, "thesis_bounds": p.thesis_bounds}
+                                           for p in MICROPARAMETERS.values()],
+                            "job_statuses": {"finished": sorted(FINISHED_JOB_STATUSES)}, "optimizer_methods": {}})
+    elif calibration and int(calibration.group(1)) in calibrations:
+        answers, rest = calibrations[int(calibration.group(1))], calibration.group(2)
+        if rest == "events":
+            route.fulfill(status=200, headers={"content-type": "text/event-stream"}, body=answers["events"])
+        elif rest == "best":
+            route.fulfill(json=answers["best"])
+        elif rest == "plots/pairs.svg":
+            route.fulfill(status=200, headers={"content-type": "image/svg+xml"},
+                          body='<svg xmlns="http://www.w3.org/2000/svg" width="300" height="200"><rect width="300" '
+                               'height="200" fill="#ddd"/></svg>')
+        else:
+            route.fulfill(json=answers["summary"])
+    else:
+        route.fulfill(status=404, json={"detail": f"not served in this test: {path}"})
+
+
+@pytest.mark.slow
+def test_charts_corner_plot_and_warnings_against_fixed_answers():
+    """A running and a finished calibration as the API would serve them: uPlot charts with round ticks and legends
+    off the plotting area, the posterior's corner plot and predictive boxes, grouped warnings, a placeholder for
+    the pair plot, all under the service's Content-Security-Policy."""
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), "scripts/install.sh installs Debian's chromium"
+    calibrations = {7: fixed_calibration(running=False), 8: fixed_calibration(running=True)}
+    problems: list[str] = []
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1100})
+            page.on("pageerror", lambda error: problems.append(str(error)))
+            page.on("console", lambda message: problems.append(message.text) if message.type == "error" else None)
+            page.route("**/*", lambda route: serve_fixed_api(route, calibrations))
+            page.add_init_script("document.addEventListener('securitypolicyviolation', event => "
+                                 "(window.cspViolations ||= []).push(event.effectiveDirective))")
+
+            page.goto("http://demcal.test/#/calibrations/8")
+            page.wait_for_selector("#r2-chart canvas")
+            assert page.locator("#pairs").count() == 0, "no image before the pair plot exists"
+            assert page.text_content("#pairs-placeholder").startswith("The pair plot comes when")
+            assert page.locator("#posterior").is_hidden()
+
+            page.goto("http://demcal.test/#/calibrations/7")
+            page.wait_for_selector("body[data-finished=true]")
+            page.wait_for_selector("#corner .scatter canvas")
+
+            r2 = check_chart(page, "#r2-chart")
+            assert r2["log_y"] and r2["ticks"]["1"] == ["0.005", "0.01", "0.02", "0.05", "0.1"], r2["ticks"]
+            stress = check_chart(page, "#stress-chart")
+            check_chart(page, "#volume-chart")
+            by_label = {s["label"]: s for s in stress["series"]}
+            assert by_label["UCS lab"]["dash"] is None and by_label["UCS DEM"]["dash"], "lab solid, DEM dashed"
+            assert by_label["σ3 5 MPa DEM mean of 2"]["dash"]
+            assert by_label["UCS lab"]["stroke"] == by_label["UCS DEM"]["stroke"] != by_label["σ3 5 MPa lab"]["stroke"]
+            assert stress["bands"] == 1, "the σ3 = 5 MPa test's range of 2 packings"
+            assert stress["legend_labels"] == ["UCS lab", "UCS DEM", "σ3 5 MPa lab", "σ3 5 MPa range of 2 packings",
+                                               "σ3 5 MPa DEM mean of 2"], stress["legend_labels"]
+            assert "predictive range" in page.text_content("#stress-chart .chart-note")
+
+            # The corner plot: a histogram per parameter, a scatter below the diagonal, the correlation above.
+            assert page.locator("#corner .histogram canvas").count() == 2
+            assert page.locator("#corner .scatter canvas").count() == 1
+            assert page.text_content("#corner .correlation").startswith("em_gpa · phi_b_deg: ρ = 0.")
+            for cell in ["#corner .histogram >> nth=0", "#corner .histogram >> nth=1"]:
+                check_chart(page, cell, legend=False)
+            check_chart(page, "#corner .scatter")
+            assert page.locator("#predictive tbody tr").count() == 3
+
+            # Grouped warnings: one <details> per source and subject, closed until opened.
+            summaries = page.locator("#warnings summary").all_text_contents()
+            assert summaries == ["lab data and request: tests[1] (σ3 = 5 MPa) (2)", "lab data and request: sample (1)",
+                                 "intervals: general (2)", "intervals: phi_b_deg (1)"], summaries
+            assert not page.locator("#warnings li").first.is_visible()
+            page.click("#warnings summary >> nth=0")
+            assert page.locator("#warnings li").first.is_visible()
+            assert "warning" not in page.text_content("#status-line")
+            page.wait_for_function("document.querySelector('#pairs')?.naturalWidth > 0")
+
+            # Nothing the page did broke its Content-Security-Policy, which is in force: an inline script is refused.
+            assert page.evaluate("window.cspViolations || []") == []
+            page.evaluate("document.head.appendChild(document.createElement('script')).textContent = 'window.ran = 1'")
+            page.wait_for_function("(window.cspViolations || []).length === 1")
+            assert page.evaluate("[window.ran, window.cspViolations]") == [None, ["script-src-elem"]]
+            problems = [p for p in problems if "Content Security Policy" not in p or "inline script" not in p]
+        finally:
+            browser.close()
+    assert not problems, problems

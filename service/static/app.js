@@ -1,9 +1,11 @@
-// demcal's web page: plain JavaScript, no build step, charts drawn as SVG.
+// demcal's web page: plain JavaScript, no build step; charts by uPlot (vendored, service/static/vendor/).
 "use strict";
 
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"];
 // The job statuses that are final, as the API names them (GET /parameters), read before the first view.
 let FINISHED = [];
+// Each microparameter's unit (GET /parameters), for the axes.
+let PARAMETER_UNITS = {};
 let currentEvents = null;
 
 // ---------------------------------------------------------------- API access
@@ -25,46 +27,109 @@ function describeError(body) {
   return typeof detail === "string" ? detail : JSON.stringify(body);
 }
 
-// ---------------------------------------------------------------- SVG charts
-function escapeXml(text) {
-  return String(text).replace(/[&<>"']/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
+// ---------------------------------------------------------------- charts
+// uPlot (service/static/vendor/, docs/usage.md says why this library): canvas charts, no eval, so the page's
+// Content-Security-Policy needs no exception.
+const CHART_WIDTH = 440, CHART_HEIGHT = 280;
+// Tick steps of 1, 2 or 5 × 10^k only: uPlot's own list also has 2.5, whose ticks read 0.25, 0.75.
+const ROUND_STEPS = Array.from({ length: 31 }, (_, i) => i - 15).flatMap(e => [1, 2, 5].map(m => Number(`${m}e${e}`)));
+const WHOLE_STEPS = ROUND_STEPS.filter(step => step >= 1);
+
+function placeholder(container, text) {
+  container.chart?.destroy();
+  container.chart = null;
+  const p = document.createElement("p");
+  p.className = "placeholder";
+  p.textContent = text;
+  container.replaceChildren(p);
 }
-function lineChart(container, series, { xlabel, ylabel, logY = false, width = 420, height = 300 }) {
-  const margin = { left: 62, right: 12, top: 12, bottom: 44 };
-  // A band series ({band: true, x, lo, hi}) is drawn as a filled range under the lines.
-  const points = series.flatMap(s => (s.band ? s.x.flatMap((x, i) => [[x, s.lo[i]], [x, s.hi[i]]]) : s.x.map((x, i) => [x, s.y[i]]))).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0));
-  const svg = [`<svg xmlns="http://www.w3.org/2000/svg" width="${width}" height="${height}" role="img" aria-label="${ylabel} against ${xlabel}">`];
-  if (points.length) {
-    const ty = v => (logY ? Math.log10(v) : v);
-    let [x0, x1] = [Math.min(...points.map(p => p[0])), Math.max(...points.map(p => p[0]))];
-    let [y0, y1] = [Math.min(...points.map(p => ty(p[1]))), Math.max(...points.map(p => ty(p[1])))];
-    if (x1 === x0) x1 = x0 + 1;
-    if (y1 === y0) { y0 -= 0.5; y1 += 0.5; }
-    const sx = x => margin.left + (x - x0) / (x1 - x0) * (width - margin.left - margin.right);
-    const sy = y => height - margin.bottom - (ty(y) - y0) / (y1 - y0) * (height - margin.top - margin.bottom);
-    for (let k = 0; k <= 4; k++) {
-      const xv = x0 + k * (x1 - x0) / 4, yv = y0 + k * (y1 - y0) / 4;
-      const ylab = logY ? (10 ** yv).toExponential(1) : yv.toPrecision(3);
-      svg.push(`<text x="${sx(xv)}" y="${height - margin.bottom + 14}" font-size="10" text-anchor="middle">${xv.toPrecision(3)}</text>`);
-      svg.push(`<text x="${margin.left - 4}" y="${sy(logY ? 10 ** yv : yv) + 3}" font-size="10" text-anchor="end">${ylab}</text>`);
-    }
-    series.filter(s => s.band).forEach(s => {
-      const upper = s.x.map((x, i) => `${i ? "L" : "M"}${sx(x).toFixed(1)},${sy(s.hi[i]).toFixed(1)}`).join("");
-      const lower = s.x.map((x, i) => `L${sx(x).toFixed(1)},${sy(s.lo[i]).toFixed(1)}`).reverse().join("");
-      svg.push(`<path class="band" d="${upper}${lower}Z" fill="${s.colour}" fill-opacity="0.18" stroke="none"/>`);
-    });
-    series.filter(s => !s.band).forEach((s, n) => {
-      const path = s.x.map((x, i) => [x, s.y[i]]).filter(([x, y]) => isFinite(x) && isFinite(y) && (!logY || y > 0))
-        .map(([x, y], i) => `${i ? "L" : "M"}${sx(x).toFixed(1)},${sy(y).toFixed(1)}`).join("");
-      const colour = s.colour || COLOURS[n % COLOURS.length];
-      svg.push(`<path d="${path}" fill="none" stroke="${colour}" stroke-width="1.6"${s.dashed ? ' stroke-dasharray="5,3"' : ""}/>`);
-      svg.push(`<text x="${width - margin.right - 4}" y="${margin.top + 12 + 12 * n}" font-size="10" text-anchor="end" fill="${colour}">${escapeXml(s.label)}</text>`);
-    });
+function translucent(hex, alpha) {
+  const [r, g, b] = [1, 3, 5].map(i => parseInt(hex.slice(i, i + 2), 16));
+  return `rgba(${r},${g},${b},${alpha})`;
+}
+// A tick's label with as many decimals as its step has: 0.1, 0.2, 0.3, never 0.30000000000000004 or "-0".
+function linearTickLabels(u, splits, axisIndex, space, step) {
+  const decimals = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
+  return splits.map(v => (Math.abs(v) < step / 2 ? "0" : v.toFixed(decimals)));
+}
+// On a log axis uPlot places a tick at every 1…9 × 10^k; only 1, 2 and 5 are labelled, or only 1 where a
+// decade is too short for three labels.
+function logTickLabels(u, splits, axisIndex) {
+  const decade = Math.abs(u.valToPos(10, u.axes[axisIndex].scale) - u.valToPos(1, u.axes[axisIndex].scale));
+  const labelled = decade >= 60 ? [1, 2, 5] : [1];
+  return splits.map(v => {
+    const mantissa = Math.round(v / 10 ** Math.floor(Math.log10(v) + 1e-9));
+    return labelled.includes(mantissa) ? String(Number(v.toPrecision(1))) : "";
+  });
+}
+// The labels uPlot draws on its canvas, kept on the chart's element (data-ticks, by axis) for the page's tests.
+function recordingTicks(format) {
+  return (u, splits, axisIndex, space, step) => {
+    const labels = format(u, splits, axisIndex, space, step);
+    (u.tickLabels ||= {})[axisIndex] = labels.filter(label => label !== "");
+    return labels;
+  };
+}
+function lineSeries(line) {
+  const series = { label: line.label, stroke: line.colour, width: line.width ?? 1.6, spanGaps: true,
+                   points: { show: false } };
+  if (line.dashed) series.dash = [6, 4];
+  if (line.markers) Object.assign(series, { paths: () => null, points: { show: true, size: 4, fill: line.colour, stroke: line.colour } });
+  if (line.bars) Object.assign(series, { paths: uPlot.paths.bars({ size: [0.9, Infinity] }), fill: translucent(line.colour, 0.5) });
+  if (line.hidden) Object.assign(series, { class: "legend-hidden", paths: () => null });
+  return series;
+}
+/**
+ * A chart of lines on shared axes. Each line: {label, colour, x, y, dashed?, markers?, hidden?} or a band
+ * {band: true, label, colour, x, lo, hi}. uPlot wants one x array for all series: each line keeps its own
+ * x values, joined into one (uPlot.join), and the gaps are spanned. `draw(u)` adds marks of its own on the canvas.
+ */
+function lineChart(container, lines, { xLabel, yLabel, logY = false, xSteps = ROUND_STEPS, ySteps = ROUND_STEPS,
+                                       width = CHART_WIDTH, height = CHART_HEIGHT, legend = true, xSpace = 50,
+                                       draw = null, empty = "No data." }) {
+  if (!lines.length) return placeholder(container, empty);
+  const tables = lines.map(line => (line.band ? [line.x, line.hi, line.lo] : [line.x, line.y]));
+  const data = uPlot.join(tables);
+  if (logY) for (const ys of data.slice(1)) ys.forEach((y, i) => { if (!(y > 0)) ys[i] = undefined; });
+  const series = [{ label: xLabel }], bands = [];
+  for (const line of lines) {
+    if (line.band) {
+      series.push(lineSeries({ label: line.label, colour: translucent(line.colour, 0.5), width: 0.8 }));
+      series.push({ ...lineSeries({ label: `${line.label} (lower edge)`, colour: translucent(line.colour, 0.5), width: 0.8 }), class: "legend-hidden" });
+      bands.push({ series: [series.length - 2, series.length - 1], fill: translucent(line.colour, 0.18) });
+    } else series.push(lineSeries(line));
   }
-  svg.push(`<text x="${(width + margin.left) / 2}" y="${height - 8}" font-size="11" text-anchor="middle">${xlabel}</text>`);
-  svg.push(`<text transform="translate(14,${(height - margin.bottom) / 2}) rotate(-90)" font-size="11" text-anchor="middle">${ylabel}</text>`);
-  container.innerHTML = svg.join("") + "</svg>";
+  const options = {
+    width, height, series, bands,
+    scales: { x: { time: false }, y: logY ? { distr: 3 } : {} },
+    axes: [{ label: xLabel, incrs: xSteps, space: xSpace, values: recordingTicks(linearTickLabels) },
+           // A log axis: every split reaches logTickLabels, which chooses the labels (uPlot's filter would drop them).
+           { label: yLabel, size: 62, ...(logY ? { filter: (u, splits) => splits, values: recordingTicks(logTickLabels) }
+                                               : { incrs: ySteps, values: recordingTicks(linearTickLabels) }) }],
+    // Drag a box to zoom (both axes), double-click to zoom back out. The legend is a key under the plot.
+    cursor: { drag: { x: true, y: true, uni: 20 } },
+    legend: { show: legend, live: false },
+    hooks: { draw: [u => { if (draw) draw(u); u.root.dataset.ticks = JSON.stringify(u.tickLabels || {}); }],
+             setSelect: [u => { if (u.select.width > 0) container.zoomed = true; }] },
+  };
+  // New data on the same series (a new evaluation) keeps a zoom the user chose.
+  const same = container.chart && container.chart.series.length === series.length &&
+               container.chart.series.every((s, i) => s.label === series[i].label);
+  if (same) return container.chart.setData(data, !container.zoomed);
+  container.chart?.destroy();
+  container.replaceChildren();
+  container.zoomed = false;
+  container.chart = new uPlot(options, data, container);
+  container.chart.over.addEventListener("dblclick", () => (container.zoomed = false));
+  return container.chart;
 }
+function chartNote(container, text) {
+  const note = container.appendChild(document.createElement("p"));
+  note.className = "chart-note";
+  note.textContent = text;
+}
+
+// ---------------------------------------------------------------- the lab and DEM curves
 function replicateBand(mean, replicates, pick, scale) {
   // The range of the replicate packings' curves, on the mean curve's strains.
   const at = (curve, x) => {
@@ -76,14 +141,154 @@ function replicateBand(mean, replicates, pick, scale) {
   const values = mean.axial_strain.map(x => replicates.map(r => scale * at(r, x)));
   return { x: mean.axial_strain.map(v => 100 * v), lo: values.map(v => Math.min(...v)), hi: values.map(v => Math.max(...v)) };
 }
-function curveCharts(stressEl, volumeEl, tests) {
-  // A test without εv (σd–εa only) has no volumetric curve to draw.
-  const series = (pick, scale) => tests.flatMap((t, n) => t.curves.filter(c => c.data[pick]).flatMap(c => [
-    ...(c.replicates && c.replicates.length ? [{ band: true, colour: COLOURS[n % COLOURS.length], ...replicateBand(c.data, c.replicates, pick, scale) }] : []),
-    { x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v),
-      label: `${t.sigma3 === 0 ? "UCS" : `σ3 ${t.sigma3} MPa`} ${c.kind}`, colour: COLOURS[n % COLOURS.length], dashed: c.kind === "DEM" }]));
-  lineChart(stressEl, series("deviatoric_stress_mpa", 1), { xlabel: "axial strain εa (%)", ylabel: "σ1 − σ3 (MPa)" });
-  lineChart(volumeEl, series("volumetric_strain", 100), { xlabel: "axial strain εa (%)", ylabel: "εv (%, compaction +)" });
+const testName = sigma3 => (sigma3 === 0 ? "UCS" : typeof sigma3 === "number" ? `σ3 ${sigma3} MPa` : String(sigma3));
+const testColour = n => COLOURS[n % COLOURS.length];
+function curveLines(test, n, pick, scale) {
+  // One colour per test; the lab solid, DEM dashed, the replicate packings' range a band behind it.
+  return test.curves.filter(c => c.data[pick]).flatMap(c => [
+    ...(c.replicates && c.replicates.length
+      ? [{ band: true, label: `${testName(test.sigma3)} range of ${c.replicates.length} packings`, colour: testColour(n),
+           ...replicateBand(c.data, c.replicates, pick, scale) }] : []),
+    { label: `${testName(test.sigma3)} ${c.kind}`, colour: testColour(n), dashed: c.kind !== "lab",
+      x: c.data.axial_strain.map(v => 100 * v), y: c.data[pick].map(v => scale * v) }]);
+}
+/** Per test, the posterior's 95 % predictive box of its peak: {n, x: band of εa at peak, y: band of `feature`}. */
+function peakBoxes(tests, bands, feature) {
+  const byTest = new Map();
+  for (const band of bands || []) {
+    const match = band.name.match(/^σ3 = (.+) MPa: (\w+)$/);
+    if (match) byTest.set(`${Number(match[1])} ${match[2]}`, band);
+  }
+  return tests.flatMap((t, n) => {
+    const x = byTest.get(`${t.sigma3} axial_strain_at_peak_percent`), y = byTest.get(`${t.sigma3} ${feature}`);
+    return x && y ? [{ n, sigma3: t.sigma3, x, y }] : [];
+  });
+}
+function drawBoxes(boxes) {
+  return u => {
+    const ctx = u.ctx;
+    ctx.save();
+    ctx.lineWidth = 1.5 * devicePixelRatio;
+    for (const box of boxes) {
+      const [x0, x1, xm] = [box.x.lower, box.x.upper, box.x.median].map(v => u.valToPos(v, "x", true));
+      const [y0, y1, ym] = [box.y.lower, box.y.upper, box.y.median].map(v => u.valToPos(v, "y", true));
+      ctx.strokeStyle = testColour(box.n);
+      ctx.strokeRect(Math.min(x0, x1), Math.min(y0, y1), Math.abs(x1 - x0), Math.abs(y1 - y0));
+      ctx.beginPath();
+      ctx.moveTo(xm - 5, ym); ctx.lineTo(xm + 5, ym); ctx.moveTo(xm, ym - 5); ctx.lineTo(xm, ym + 5);
+      ctx.stroke();
+    }
+    ctx.restore();
+  };
+}
+// The boxes' corners as an invisible series, so that the axes' ranges take them in.
+const boxCorners = boxes => (boxes.length ? [{ hidden: true, label: "predictive boxes", colour: "#000000",
+  x: boxes.flatMap(b => [b.x.lower, b.x.upper]), y: boxes.flatMap(b => [b.y.lower, b.y.upper]) }] : []);
+
+function curveChart(container, tests, pick, scale, yLabel, feature, bands) {
+  const lines = tests.flatMap((t, n) => curveLines(t, n, pick, scale));
+  if (!lines.length) return placeholder(container, pick === "volumetric_strain" ? "No volumetric strain in these tests." : "No curves.");
+  const boxes = peakBoxes(tests, bands, feature);
+  container.chart?.destroy();
+  container.chart = null;  // another set of series: drawn afresh
+  lineChart(container, [...lines, ...boxCorners(boxes)], { xLabel: "axial strain εa (%)", yLabel, draw: drawBoxes(boxes) });
+  if (boxes.length) chartNote(container, "Boxes: the posterior's 95 % predictive range of each test's peak (strain at peak × value at peak), a cross at its median.");
+}
+function curveCharts(stressEl, volumeEl, tests, bands = []) {
+  curveChart(stressEl, tests, "deviatoric_stress_mpa", 1, "σ1 − σ3 (MPa)", "peak_deviatoric_stress_mpa", bands);
+  curveChart(volumeEl, tests, "volumetric_strain", 100, "εv (%, compaction +)", "volumetric_strain_at_peak_percent", bands);
+}
+
+// ---------------------------------------------------------------- R2 against evaluation
+function r2Chart(container, evaluations) {
+  const ordered = [...evaluations].sort((a, b) => a.index - b.index);
+  let best = Infinity;
+  const bestSoFar = ordered.map(e => (best = Math.min(best, e.r2 ?? Infinity), isFinite(best) ? best : null));
+  const x = ordered.map(e => e.index + 1);
+  lineChart(container, [
+    { label: "R2 of each evaluation", colour: "#7f7f7f", markers: true, x, y: ordered.map(e => e.r2) },
+    { label: "best R2 so far", colour: COLOURS[0], x, y: bestSoFar }],
+  { xLabel: "evaluation", yLabel: "R2 (log scale)", logY: true, xSteps: WHOLE_STEPS, empty: "Waiting for the first evaluation…" });
+}
+
+// ---------------------------------------------------------------- the posterior's corner plot
+const CORNER_CELL = 230;
+function histogram(values, bins = 20) {
+  const low = Math.min(...values), high = Math.max(...values), width = (high - low) / bins || 1;
+  const counts = new Array(bins).fill(0);
+  for (const v of values) counts[Math.min(bins - 1, Math.floor((v - low) / width))]++;
+  return { x: counts.map((_, i) => low + (i + 0.5) * width), counts };
+}
+function histogramCell(cell, values, interval, label) {
+  const { x, counts } = histogram(values);
+  lineChart(cell, [{ label: "draws", colour: COLOURS[0], bars: true, x, y: counts }],
+    { xLabel: label, yLabel: "draws", ySteps: WHOLE_STEPS, width: CORNER_CELL, height: CORNER_CELL, legend: false, xSpace: 35, draw: u => {
+      // The 95 % credible interval's ends.
+      if (!interval) return;
+      u.ctx.save();
+      u.ctx.strokeStyle = "#d62728"; u.ctx.setLineDash([4, 3]);
+      for (const v of [interval.lower, interval.upper]) {
+        const px = u.valToPos(v, "x", true);
+        u.ctx.beginPath(); u.ctx.moveTo(px, u.bbox.top); u.ctx.lineTo(px, u.bbox.top + u.bbox.height); u.ctx.stroke();
+      }
+      u.ctx.restore();
+    } });
+}
+function scatterCell(cell, xs, ys, xLabel, yLabel, maximum) {
+  // uPlot's x values must ascend: the draws are sorted by their x.
+  const order = xs.map((_, i) => i).sort((a, b) => xs[a] - xs[b]);
+  lineChart(cell, [{ label: "posterior draws", colour: translucent(COLOURS[0], 0.45), markers: true, x: order.map(i => xs[i]), y: order.map(i => ys[i]) },
+                   { label: "maximum", colour: "#d62728", markers: true, x: [maximum[0]], y: [maximum[1]] }],
+    { xLabel, yLabel, width: CORNER_CELL, height: CORNER_CELL, xSpace: 35 });
+}
+function cornerPlot(container, posterior, units) {
+  const names = posterior.parameters, samples = posterior.samples || [];
+  if (!samples.length) return placeholder(container, "The posterior has no draws to plot.");
+  const column = k => samples.map(s => s[k]);
+  const label = name => (units[name] ? `${name} (${units[name]})` : name);
+  container.replaceChildren();
+  container.style.gridTemplateColumns = `repeat(${names.length}, auto)`;
+  names.forEach((rowName, i) => names.forEach((colName, j) => {
+    const cell = container.appendChild(document.createElement("div"));
+    cell.className = i === j ? "histogram" : i > j ? "scatter" : "correlation";
+    if (i === j) histogramCell(cell, column(i), posterior.intervals[rowName]?.["95"], label(rowName));
+    else if (i > j) scatterCell(cell, column(j), column(i), label(colName), label(rowName),
+                                [posterior.maximum[colName], posterior.maximum[rowName]]);
+    // Above the diagonal, the pair's posterior correlation (the same pairs as below it).
+    else cell.textContent = `${rowName} · ${colName}: ρ = ${posterior.correlation[i][j].toFixed(2)}`;
+  }));
+}
+
+// ---------------------------------------------------------------- warnings
+// A warning that starts with what it is about ("tests[0] (σ3 = 1 MPa): …", "em_gpa: …", "sample: …") joins
+// that subject's group; the others form their source's general group.
+function warningSubject(warning) {
+  const match = warning.match(/^(tests\[\d+\][^:]*|brazilian_tests\[\d+\]|[A-Za-z]\w*): (.+)$/s);
+  return match ? [match[1], match[2]] : ["general", warning];
+}
+function showWarnings(container, sources) {
+  const groups = [];
+  for (const [source, warnings] of sources) {
+    const bySubject = new Map();
+    for (const warning of warnings || []) {
+      const [subject, text] = warningSubject(warning);
+      if (!bySubject.has(subject)) bySubject.set(subject, []);
+      bySubject.get(subject).push(text);
+    }
+    for (const [subject, texts] of bySubject) groups.push({ source, subject, texts });
+  }
+  if (!groups.length) return placeholder(container, "No warnings.");
+  const heading = document.createElement("h3");
+  heading.textContent = `Warnings (${groups.reduce((n, g) => n + g.texts.length, 0)})`;
+  container.replaceChildren(heading, ...groups.map(({ source, subject, texts }) => {
+    const details = document.createElement("details");
+    details.dataset.source = source;
+    const summary = details.appendChild(document.createElement("summary"));
+    summary.textContent = `${source}: ${subject} (${texts.length})`;
+    const list = details.appendChild(document.createElement("ul"));
+    for (const text of texts) list.appendChild(document.createElement("li")).textContent = text;
+    return details;
+  }));
 }
 
 // ---------------------------------------------------------------- views
@@ -216,12 +421,9 @@ async function calibrationView(id) {
   const evaluationsBody = view.querySelector("#evaluations tbody");
   let bestShownFor = null;
 
-  const drawHistory = () => {
-    let best = Infinity;
-    const bestSoFar = history.map(e => (best = Math.min(best, e.r2 ?? Infinity)));
-    lineChart(view.querySelector("#r2-chart"), [{ x: history.map(e => e.index + 1), y: bestSoFar, label: "best R2" }],
-      { xlabel: "evaluation number", ylabel: "best R2 so far", logY: true });
-  };
+  let bestTests = null, posteriorBands = [];
+  const drawHistory = () => r2Chart(view.querySelector("#r2-chart"), history);
+  const drawCurves = () => curveCharts(view.querySelector("#stress-chart"), view.querySelector("#volume-chart"), bestTests, posteriorBands);
   const addEvaluation = e => {
     history.push(e);
     const row = evaluationsBody.insertRow(0);
@@ -239,17 +441,18 @@ async function calibrationView(id) {
     const left = summary.estimated_time_left_s ? `, ≤ ${(summary.estimated_time_left_s / 60).toFixed(0)} min left` : "";
     line.textContent = `${summary.status}${summary.status_reason ? ` (${summary.status_reason})` : ""}: ${summary.evaluations_done} / ${summary.max_evaluations} evaluations` +
       (summary.stopped_early_evaluations ? ` (${summary.stopped_early_evaluations} stopped early)` : "") +
-      `, best R2 ${fmt(summary.best_r2)}, simulations ${(summary.simulation_cpu_seconds / 60).toFixed(1)} CPU min${left}` +
-      (summary.warnings.length ? ` — ${summary.warnings.join("; ")}` : "");
+      `, best R2 ${fmt(summary.best_r2)}, simulations ${(summary.simulation_cpu_seconds / 60).toFixed(1)} CPU min${left}`;
+    updateWarnings(summary);
     view.querySelector("#cancel").disabled = FINISHED.includes(summary.status);
     if (FINISHED.includes(summary.status) && summary.best_r2 !== null && !view.querySelector("#noise-floor-result").textContent)
       view.querySelector("#noise-floor").disabled = false;
     if (summary.best_evaluation_index !== null && summary.best_evaluation_index !== bestShownFor) {
       bestShownFor = summary.best_evaluation_index;
       const best = await api(`/calibrations/${id}/best`);
-      curveCharts(view.querySelector("#stress-chart"), view.querySelector("#volume-chart"), best.tests.map(t => ({
+      bestTests = best.tests.map(t => ({
         sigma3: t.confining_pressure_mpa, curves: [{ kind: "lab", data: t.experimental },
-          { kind: t.replicates.length ? `DEM mean of ${t.replicates.length}` : "DEM", data: t.simulated, replicates: t.replicates }] })));
+          { kind: t.replicates.length ? `DEM mean of ${t.replicates.length}` : "DEM", data: t.simulated, replicates: t.replicates }] }));
+      drawCurves();
       const body = view.querySelector("#best tbody");
       body.replaceChildren();
       const macro = best.macro_properties;
@@ -265,6 +468,38 @@ async function calibrationView(id) {
       for (const [name, value, note] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, note && !/^(interval|R2|term)/.test(String(note)) ? `rel. diff ${note}` : note); }
     }
     if (summary.uncertainty && !view.querySelector("#uncertainty").dataset.shown) showUncertainty(summary.uncertainty);
+  };
+  const updateWarnings = summary => {
+    // Rebuilt only when they change, so that a group the user opened stays open.
+    // The intervals' warnings include the posterior's trade-offs (demcal/observations.py).
+    const sources = [["lab data and request", summary.warnings], ["intervals", summary.uncertainty?.warnings]];
+    const container = view.querySelector("#warnings"), key = JSON.stringify(sources);
+    if (container.dataset.key !== key) { container.dataset.key = key; showWarnings(container, sources); }
+  };
+  const showPairPlot = () => {
+    // The server draws it (service/plots.py): the placeholder stays until the image has loaded.
+    const box = view.querySelector("#pairs-box"), text = box.querySelector("#pairs-placeholder");
+    text.textContent = "Drawing the pair plot…";
+    const image = new Image();
+    image.id = "pairs";
+    image.alt = "evaluated points pair by pair, coloured by R2, the set indistinguishable from the best ringed";
+    image.addEventListener("load", () => box.replaceChildren(image));
+    image.addEventListener("error", () => (text.textContent = "No pair plot could be drawn for this calibration."));
+    image.src = `/calibrations/${id}/plots/pairs.svg`;
+  };
+  const showPosterior = posterior => {
+    const section = view.querySelector("#posterior");
+    section.hidden = false;
+    cornerPlot(section.querySelector("#corner"), posterior, PARAMETER_UNITS);
+    const body = section.querySelector("#predictive tbody");
+    body.replaceChildren();
+    for (const band of posterior.bands) {
+      const r = body.insertRow();
+      cell(r, band.name); cell(r, fmt(band.lab_value)); cell(r, fmt(band.median));
+      cell(r, `${fmt(band.lower)} – ${fmt(band.upper)}`); cell(r, band.covers_lab ? "yes" : "no");
+    }
+    posteriorBands = posterior.bands;
+    if (bestTests) drawCurves();
   };
   const showUncertainty = uncertainty => {
     const section = view.querySelector("#uncertainty");
@@ -282,12 +517,11 @@ async function calibrationView(id) {
     section.querySelector("#uncertainty-method").textContent = uncertainty.reason ? `No interval: ${uncertainty.reason}.` :
       posterior ? `surrogate posterior: 95 % credible intervals of a Gaussian-process surrogate's posterior; ` +
         `${posterior.bands.filter(b => b.covers_lab).length} of ${posterior.bands.length} lab values inside their 95 % predictive band; ` +
-        `${fmt(posterior.effective_sample_size)} effective draws.` +
-        (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "") :
+        `${fmt(posterior.effective_sample_size)} effective draws.` :
       `${uncertainty.method}: the expected floor, what the truth itself scores against a specimen, is R2 ${fmt(uncertainty.expected_floor)}; ` +
-      `${how}; ${uncertainty.indistinguishable.length} evaluation(s) lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_r2)}.` +
-      (uncertainty.warnings.length ? ` Warnings: ${uncertainty.warnings.join("; ")}.` : "");
-    section.querySelector("#pairs").src = `/calibrations/${id}/plots/pairs.svg`;
+      `${how}; ${uncertainty.indistinguishable.length} evaluation(s) lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_r2)}.`;
+    if (posterior) showPosterior(posterior);
+    showPairPlot();
   };
 
   const noiseFloorButton = view.querySelector("#noise-floor");
@@ -329,4 +563,7 @@ keyInput.value = apiKey();
 keyInput.addEventListener("change", () => { setApiKey(keyInput.value.trim()); route(); });
 if (apiKey()) setApiKey(apiKey());
 window.addEventListener("hashchange", route);
-fetch("/parameters").then(r => r.json()).then(meta => { FINISHED = meta.job_statuses.finished; }).finally(route);
+fetch("/parameters").then(r => r.json()).then(meta => {
+  FINISHED = meta.job_statuses.finished;
+  PARAMETER_UNITS = Object.fromEntries(meta.parameters.map(p => [p.name, p.unit]));
+}).finally(route);
