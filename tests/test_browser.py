@@ -1,8 +1,10 @@
-"""The web page in a real browser: headless Chromium (Debian's) driven by Python's Playwright, real API, worker and
-Yade."""
+"""The web page in a real browser: headless Chromium (Debian's) driven by Python's Playwright, once against the real
+API, worker and Yade, once against fixed API answers (a surrogate posterior, warnings of every kind) served under
+the service's own security headers."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -53,7 +55,8 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
             page.click("#nav-new")
             page.wait_for_selector("#parameters input[name=free-em_gpa]")
             page.set_input_files("#csv-files", str(csv_file))
-            page.wait_for_selector("#preview-stress svg path")
+            page.wait_for_selector("#preview-stress canvas")
+            check_chart(page, "#preview-stress")
             assert page.input_value(".sigma3") == "1", "σ3 read from the file name"
             page.uncheck("input[name=free-t_mpa]")
             page.fill("input[name=max_evaluations]", "3")
@@ -67,21 +70,29 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
             page.select_option("select[name=uncertainty_method]", "noise likelihood")
             page.click("#submit-button")
             page.wait_for_url(re.compile(r"#/calibrations/\d+$"))
+            page.wait_for_selector("#pairs-placeholder")
+            assert page.locator("#pairs").count() == 0, "a placeholder, not a broken image, while it runs"
 
             page.wait_for_selector("body[data-finished=true]", timeout=300_000)
-            page.wait_for_selector("#stress-chart svg path")
+            page.wait_for_selector("#stress-chart canvas")
             status = page.text_content("#status-line")
             assert status.startswith("succeeded"), status
             assert page.locator("#evaluations tbody tr").count() == 3
-            assert page.locator("#r2-chart svg path").count() >= 1
-            assert page.locator("#stress-chart svg path").count() >= 2
+            assert check_chart(page, "#r2-chart")["log_y"]
+            stress = check_chart(page, "#stress-chart")
+            check_chart(page, "#volume-chart")
+            dashes = {s["label"]: s["dash"] for s in stress["series"] if "range of" not in s["label"]}
+            assert dashes.keys() == {"σ3 1 MPa lab", "σ3 1 MPa DEM mean of 2"}, dashes
+            assert dashes["σ3 1 MPa lab"] is None and dashes["σ3 1 MPa DEM mean of 2"], "lab solid, DEM dashed"
+            assert stress["bands"] == 1, "one replicate band"
             best = page.text_content("#best")
             assert "E (GPa)" in best and "Brazilian 1: σt lab / DEM (MPa)5.800 / " in best, best
-            assert page.locator("#stress-chart svg path.band").count() == 1, "one replicate band"
             page.wait_for_selector("#uncertainty[data-shown=true]")
             assert page.locator("#uncertainty tbody tr").count() == 2, "intervals of em_gpa and phi_b_deg"
             assert page.text_content("#uncertainty-method").startswith("noise likelihood: the expected floor")
-            page.wait_for_function("document.querySelector('#pairs').naturalWidth > 0", timeout=30_000)
+            # Predicates as functions: Playwright polls an expression through eval, which the page's CSP refuses.
+            page.wait_for_function("() => document.querySelector('#pairs')?.naturalWidth > 0", timeout=30_000)
+            check_grouped_warnings(page, status)
             page.click("#noise-floor")
             page.wait_for_selector("#noise-floor-result[data-finished=true]", timeout=300_000)
             floor = page.text_content("#noise-floor-result")
@@ -91,6 +102,22 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
             browser.close()
     assert not errors, errors
     return status
+
+
+def check_grouped_warnings(page, status: str) -> None:
+    """Every warning the API gives (the request's, the intervals') is in one <details> group whose summary counts
+    it, none of them in the status line."""
+    warnings = page.evaluate("async () => { const c = await api(location.hash.slice(1)); "
+                             "return [...c.warnings, ...(c.uncertainty ? c.uncertainty.warnings : [])] }")
+    listed = page.locator("#warnings li").all_text_contents()
+    assert len(listed) == len(warnings) and all(any(w.endswith(text) for w in warnings) for text in listed), \
+        (warnings, listed)
+    for group in page.locator("#warnings details").all():
+        count = re.search(r"\((\d+)\)$", group.locator("summary").text_content()).group(1)
+        assert group.locator("li").count() == int(count)
+    assert not any(w in status for w in warnings), status
+    if not warnings:
+        assert page.text_content("#warnings") == "No warnings."
 
 
 @pytest.mark.yade
@@ -156,7 +183,7 @@ def assert_round_ticks(labels: list[str], log: bool = False) -> None:
     if log:
         assert all(v > 0 and round_step(v) for v in values), labels
         return
-    steps = [b - a for a, b in zip(values, values[1:])]
+    steps = [b - a for a, b in itertools.pairwise(values)]
     assert all(math.isclose(s, steps[0], rel_tol=1e-6) for s in steps) and round_step(steps[0]), labels
     assert all(abs(v / steps[0] - round(v / steps[0])) < 1e-6 for v in values), labels
 
@@ -265,7 +292,8 @@ def serve_fixed_api(route, calibrations: dict[int, dict]) -> None:
     if path == "/" or path.startswith("/ui/"):
         file = STATIC_DIR / ("index.html" if path == "/" else path.removeprefix("/ui/"))
         types = {".html": "text/html", ".js": "text/javascript", ".css": "text/css"}
-        route.fulfill(status=200, headers={**SECURITY_HEADERS, "content-type": types[file.suffix]}, body=file.read_bytes())
+        route.fulfill(status=200, headers={**SECURITY_HEADERS, "content-type": types[file.suffix]},
+                      body=file.read_bytes())
     elif path == "/parameters":
         route.fulfill(json={"parameters": [{"name": p.name, "symbol": p.symbol, "description": p.description,
                                             "unit": p.unit, "default": p.default, "thesis_bounds": p.thesis_bounds}
@@ -347,12 +375,12 @@ def test_charts_corner_plot_and_warnings_against_fixed_answers():
             page.click("#warnings summary >> nth=0")
             assert page.locator("#warnings li").first.is_visible()
             assert "warning" not in page.text_content("#status-line")
-            page.wait_for_function("document.querySelector('#pairs')?.naturalWidth > 0")
+            page.wait_for_function("() => document.querySelector('#pairs')?.naturalWidth > 0")
 
             # Nothing the page did broke its Content-Security-Policy, which is in force: an inline script is refused.
             assert page.evaluate("window.cspViolations || []") == []
             page.evaluate("document.head.appendChild(document.createElement('script')).textContent = 'window.ran = 1'")
-            page.wait_for_function("(window.cspViolations || []).length === 1")
+            page.wait_for_function("() => (window.cspViolations || []).length === 1")
             assert page.evaluate("[window.ran, window.cspViolations]") == [None, ["script-src-elem"]]
             problems = [p for p in problems if "Content Security Policy" not in p or "inline script" not in p]
         finally:
