@@ -3,8 +3,9 @@
 import numpy as np
 from scipy.stats import qmc
 
+from demcal.multifidelity import TwoFidelitySurrogate
 from demcal.posterior import sample_posterior
-from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation, TwoFidelitySurrogate
+from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 
 BOUNDS = [(0.0, 10.0), (0.0, 10.0)]
 TRUTH = np.array([3.0, 7.0])
