@@ -228,6 +228,8 @@ def main(argv: list[str] | None = None) -> None:
             files = [("tests", (path.name, path.read_bytes(), "text/csv")) for path in args.files]
             created = _check(client.post("/calibrations", data=form, files=files))
             print(f"calibration {created['id']} queued: {args.url}{created['url']}")
+            if created.get("cost_estimate"):
+                print(f"estimated cost: {created['cost_estimate']['summary']}")
             for lab_file in created["lab_files"]:  # what the reader dropped is said, never silent
                 for warning in lab_file["warnings"]:
                     print(f"warning: {lab_file['file']}: {warning}")

@@ -67,6 +67,12 @@ class BayesianSettings(MethodSettings):
             return self
         return self.model_copy(update={"batch_size": max(1, parallel_simulations // simulations_per_point)})
 
+    def points_per_round(self) -> int:
+        return self.round_size()
+
+    def extra_point_packings(self, replicates: int) -> int:
+        return self.scatter_points * max(0, self.scatter_packings - replicates)
+
     def round_size(self) -> int:
         return self.batch_size or DEFAULT_BATCH_SIZE
 

@@ -57,6 +57,15 @@ class MethodSettings(BaseModel):
         thesis's GSA budget, 2·D·120 + 1, unless the method says otherwise."""
         return 2 * dimensions * THESIS_MAX_CHAINS + 1
 
+    def points_per_round(self) -> int:
+        """The points one run evaluates at once (1 but for the bayesian method's rounds): for the cost estimate."""
+        return 1
+
+    def extra_point_packings(self, replicates: int) -> int:
+        """Packings a run simulates beyond its points × `replicates` (the bayesian scatter points): for the cost
+        estimate."""
+        return 0
+
     def sized_for(self, parallel_simulations: int, simulations_per_point: int) -> "MethodSettings":
         """These settings for an executor that runs `parallel_simulations` at once, an evaluation being
         `simulations_per_point` simulations: unchanged unless the method sizes itself by it (the bayesian

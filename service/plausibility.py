@@ -262,3 +262,36 @@ def specimen_warnings(height_mm: float, width_mm: float) -> list[str]:
         return []
     return [f"sample: height/width = {ratio:.2g}, outside the {low:g}–{high:g} of standard rock specimens (ISRM, ASTM "
             "D7012): the end platens' friction changes the strength of a squat specimen, and a slender one buckles"]
+
+
+RESOLUTION_SIZE_RATIO = 0.9
+"""A sample narrower than this share of the lab specimen's diameter is calibrated at another resolution."""
+RESOLUTION_SHAPE_TOLERANCE = 0.1
+"""Height/width ratios of sample and specimen further apart than this share differ in shape."""
+
+
+def resolution_warnings(height_mm: float, width_mm: float, lab_files: Sequence[dict]) -> list[str]:
+    """The sample against each lab specimen whose file states its size (metadata `diameter_mm`, `height_mm`): a
+    bonded-particle model's microparameters hold at the resolution they were calibrated at, so a sample smaller
+    than the specimen, or of another shape, gives an answer about itself (docs/scale.md)."""
+    warnings = []
+    for report in lab_files:
+        metadata = report.get("metadata") or {}
+        diameter, height = metadata.get("diameter_mm"), metadata.get("height_mm")
+        if not isinstance(diameter, (int, float)) or diameter <= 0:
+            continue
+        name = report.get("file", "a lab file")
+        size = width_mm / diameter
+        if size < RESOLUTION_SIZE_RATIO:
+            warnings.append(
+                f"{name}: the sample is {width_mm:g} × {height_mm:g} mm, the specimen {diameter:g} mm across "
+                f"({size:.2g} of its size): microparameters calibrated on a smaller sample give another strength at "
+                "the specimen's size (measured: the UCS grows from 24 to 40 MPa between 164 and 934 spheres at the "
+                "same microparameters, docs/scale.md); choose a sample nearer the specimen, or read the answer as "
+                "the small sample's")
+        if isinstance(height, (int, float)) and height > 0:
+            shape, lab_shape = height_mm / width_mm, height / diameter
+            if abs(shape - lab_shape) > RESOLUTION_SHAPE_TOLERANCE * lab_shape:
+                warnings.append(f"{name}: the sample's height/width is {shape:.2g}, the specimen's {lab_shape:.2g}: "
+                                "the end platens' friction weighs differently on the two shapes")
+    return warnings

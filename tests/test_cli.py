@@ -27,7 +27,10 @@ def test_submit_watch_and_download_results(cli, client, sessions, valid_request,
     cli(["submit", str(tmp_path / "lab_1MPa.csv"), str(tmp_path / "lab_5MPa.csv"), "--free", "em:5:120:38.9",
          "--free", "phi_b:10:50", "--fixed", "c=40", "--preset", "tiny", "--max-evaluations", "4",
          "--replicates", "2", "--method", "tpe"])
-    assert "calibration 1 queued" in capsys.readouterr().out
+    submitted = capsys.readouterr().out
+    assert "calibration 1 queued" in submitted
+    # 4 TPE evaluations of 2 σ3 on 2 packings, one point at a time.
+    assert "estimated cost: about" in submitted and "in 16 simulations" in submitted
     run_next(sessions, FakeSimulator())
     assert "trial" in client.get("/calibrations/1/evaluations").json()["items"][0]["optimizer_fields"]  # TPE ran
     cli(["watch", "1"])

@@ -6,12 +6,13 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response, status
 
-from demcal.service import jobs, views
+from demcal.service import jobs, plausibility, views
 from demcal.service.deps import SessionDep, SettingsDep, TeamDep, rate_limit
 from demcal.service.schemas import (
     AcceptedPointOut,
     BestOut,
     CalibrationRequest,
+    CostEstimateOut,
     EvaluationPage,
     JobCreated,
     JobPage,
@@ -73,14 +74,19 @@ async def submit_calibration(
     payload, lab_files = await jobs.read_submission(request)
     job = await jobs.validated_off_the_loop(CalibrationRequest, payload)
     jobs.check_quota(session, team, settings, job.sphere_simulations())
-    warnings = lab_file_warnings(lab_files) + job.warnings() + jobs.process_budget_warnings(
+    geometry = job.sample.geometry()
+    warnings = lab_file_warnings(lab_files) + job.warnings() \
+        + plausibility.resolution_warnings(geometry.height_mm, geometry.width_mm, lab_files) \
+        + jobs.process_budget_warnings(
         job.simulations_per_evaluation(), job.optimizer.independent_runs, settings.max_parallel_simulations)
     calibration = jobs.queue_job(session, team, JobKind.CALIBRATION, job.to_stored(lab_files),
                                  (job.max_evaluations() + job.uncertainty.local_evaluations)
                                  * job.optimizer.independent_runs, warnings)
     url = f"/calibrations/{calibration.id}"
     response.headers["Location"] = url
-    return JobCreated(id=calibration.id, status=calibration.status, url=url, lab_files=lab_files)
+    cost = job.cost_estimate(settings.max_parallel_simulations)
+    return JobCreated(id=calibration.id, status=calibration.status, url=url, lab_files=lab_files,
+                      cost_estimate=CostEstimateOut(**vars(cost), summary=cost.sentence()))
 
 
 @router.get("", response_model=JobPage, summary="List calibrations, newest first")

@@ -29,7 +29,15 @@ from demcal.service.schemas.evaluations import (
     ReplicateResultOut,
     TestResultOut,
 )
-from demcal.service.schemas.jobs import JobCreated, JobPage, JobSummary, ParameterStatistics, RunSummary, Status
+from demcal.service.schemas.jobs import (
+    CostEstimateOut,
+    JobCreated,
+    JobPage,
+    JobSummary,
+    ParameterStatistics,
+    RunSummary,
+    Status,
+)
 from demcal.service.schemas.lab_files import LabFilePreview, LabFileReport
 from demcal.service.schemas.lab_tests import (
     MAX_DEVIATORIC_STRESS_MPA,
@@ -72,7 +80,8 @@ from demcal.service.schemas.uncertainty import (
 __all__ = [
     "AcceptedPointOut", "BestBrazilianOut", "BestOut", "BestTestOut", "BrazilianCurveOut", "BrazilianReplicateOut",
     "BrazilianResultOut", "BrazilianTestIn", "CalibrationRequest", "CurvesOut", "DeterminismOut", "EvaluationOut",
-    "EvaluationPage", "JobCreated", "JobPage", "JobSummary", "LabFilePreview", "LabFileReport", "LabTestIn",
+    "CostEstimateOut", "EvaluationPage", "JobCreated", "JobPage", "JobSummary", "LabFilePreview", "LabFileReport",
+    "LabTestIn",
     "LabTestWeightsIn", "MAX_DEVIATORIC_STRESS_MPA", "MAX_LOCAL_EVALUATIONS", "MAX_POINTS", "MAX_POINTS_PER_TEST",
     "MAX_REPEATS", "MAX_REPEAT_NUDGE", "MAX_REPLICATES", "MAX_SPHERES", "MAX_SWEEP_VALUES", "MAX_TENSILE_STRENGTH_MPA",
     "MAX_TESTS", "MIN_MEAN_RADIUS_MM", "MacroComparisonOut", "NoiseFloorRequest", "ObjectiveIn", "PARAMETER_LIMITS",

@@ -9,6 +9,7 @@ from typing import Sequence
 
 from pydantic import Field, field_validator, model_validator
 
+from demcal.cost import CostEstimate, calibration_cost
 from demcal.parameters import MICROPARAMETERS
 from demcal.service import plausibility
 from demcal.service.optimizer_schemas import AnyOptimizerIn, default_optimizer
@@ -98,6 +99,18 @@ class CalibrationRequest(StrictModel):
         """What the job costs at most: evaluations × runs × simulations per evaluation × spheres."""
         return float((self.max_evaluations() + self.uncertainty.local_evaluations) * self.optimizer.independent_runs
                      * self.simulations_per_evaluation() * self.sample.geometry().estimated_spheres())
+
+    def cost_estimate(self, parallel_simulations: int) -> CostEstimate:
+        """The job's core-hours and wall time from the measured cost law (demcal.cost), with
+        `parallel_simulations` at once (the worker's budget): every evaluation of every run, the local exploration
+        and the bayesian scatter points included."""
+        runs = self.optimizer.independent_runs
+        own = self.optimizer.method_settings().sized_for(parallel_simulations, self.simulations_per_evaluation())
+        return calibration_cost(
+            self.sample.geometry(), [t.confining_pressure_mpa for t in self.tests], bool(self.brazilian_tests),
+            self.sample.replicates, (self.max_evaluations() + self.uncertainty.local_evaluations) * runs,
+            own.points_per_round() * runs, parallel_simulations,
+            own.extra_point_packings(self.sample.replicates) * runs)
 
     def max_evaluations(self) -> int:
         """Per run, the local exploration after the search not included."""

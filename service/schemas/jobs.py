@@ -16,12 +16,27 @@ from demcal.statuses import JobStatus
 Status = JobStatus
 
 
+class CostEstimateOut(BaseModel):
+    """What the job should cost, from the measured cost of one simulation per sphere, height and σ3
+    (docs/scale.md): an estimate, not a limit."""
+
+    simulations: int
+    core_hours: float
+    wall_hours: float
+    """With `parallel_simulations` at once; a cluster with more runs a bayesian round, or GSA's runs, faster."""
+    parallel_simulations: int
+    slowest_simulation_hours: float
+    summary: str
+
+
 class JobCreated(BaseModel):
     id: int
     status: Status
     url: str
     lab_files: list[LabFileReport] = []
     """For a multipart submission: per file, what was read and converted."""
+    cost_estimate: CostEstimateOut | None = None
+    """For a calibration: its estimated cost with the worker's budget of simulations at once."""
 
 
 class RunSummary(BaseModel):

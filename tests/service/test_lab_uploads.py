@@ -185,3 +185,24 @@ def test_a_file_with_more_points_than_a_test_may_have_is_refused_before_its_curv
     series = ("axial_strain,q (MPa),ev,confining_pressure_mpa\n"
               + "\n".join(f"{(i % 15000 + 1) * 1e-6:.8g},1,0.001,{1 + i // 15000}" for i in range(30000))).encode()
     assert client.post("/lab-files/preview", files=[("tests", ("s.csv", series, "text/csv"))]).status_code == 200
+
+
+def test_a_submission_states_its_cost_and_warns_when_the_specimen_is_larger_than_the_sample(client, valid_request):
+    lab = valid_request.pop("tests")[1]
+    rows = "\n".join(f"{a},{q},{v}" for a, q, v in zip(lab["axial_strain"], lab["deviatoric_stress_mpa"],
+                                                      lab["volumetric_strain"], strict=True))
+    text = f"Diameter (mm): 44.3\nHeight (mm): 88.6\naxial_strain,deviatoric_stress_mpa,volumetric_strain\n{rows}"
+    response = client.post("/calibrations", data={"job": json.dumps(valid_request), "confining_pressures_mpa": "5"},
+                           files=[("tests", ("specimen.csv", text.encode(), "text/csv"))])
+    assert response.status_code == 202, response.text
+    cost = response.json()["cost_estimate"]
+    assert cost["simulations"] > 0 and 0 < cost["wall_hours"] and cost["core_hours"] > 0
+    assert f"{cost['simulations']} simulations" in cost["summary"]
+    warnings = client.get(response.headers["location"]).json()["warnings"]
+    assert any("specimen.csv" in w and "44.3 mm across" in w for w in warnings), warnings
+    # The same file, its specimen the sample's size: no resolution warning.
+    geometry = client.get(f"{response.headers['location']}/export").json()["request"]["sample"]
+    same = text.replace("44.3", f"{geometry['width_mm']:g}").replace("88.6", f"{geometry['height_mm']:g}")
+    again = client.post("/calibrations", data={"job": json.dumps(valid_request), "confining_pressures_mpa": "5"},
+                        files=[("tests", ("specimen.csv", same.encode(), "text/csv"))])
+    assert not any("mm across" in w for w in client.get(again.headers["location"]).json()["warnings"])

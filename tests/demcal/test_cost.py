@@ -1,0 +1,42 @@
+"""The cost law against the measured simulations, and the estimate's arithmetic on toy schedules."""
+
+import pytest
+
+from demcal.cost import calibration_cost, simulation_core_seconds
+from demcal.presets import SAMPLE_PRESETS, SampleGeometry
+
+TINY, SMALL = SAMPLE_PRESETS["tiny"], SAMPLE_PRESETS["small"]
+
+
+@pytest.mark.parametrize("geometry, pressure, measured_s, tolerance", [
+    (TINY, 5.0, 24.6, 0.05), (SMALL, 5.0, 164.5, 0.1),  # where c was measured: the iteration count agrees
+    (TINY, 0.0, 9.2, 0.35), (SMALL, 0.0, 72.1, 0.25),   # UCS: c of the triaxial, a looser estimate
+    (TINY, None, 5.6, 0.15),                             # the 15 mm disc
+])
+def test_the_law_gives_back_the_measured_yade_cpu(geometry, pressure, measured_s, tolerance):
+    assert simulation_core_seconds(geometry, pressure) == pytest.approx(measured_s, rel=tolerance)
+
+
+def test_a_higher_confinement_and_a_bigger_sample_cost_more():
+    assert simulation_core_seconds(TINY, 1.0) < simulation_core_seconds(TINY, 5.0) < simulation_core_seconds(TINY, 10.0) \
+        < simulation_core_seconds(TINY, 20.0)
+    assert simulation_core_seconds(TINY, 5.0) < simulation_core_seconds(SMALL, 5.0) < simulation_core_seconds(SAMPLE_PRESETS["paper"],
+                                                                                           5.0)
+
+
+def test_rounds_of_points_share_the_wall_time_and_not_the_core_hours():
+    one = SampleGeometry(10.0, 20.0, 0.4)
+    seconds = simulation_core_seconds(one, 5.0)
+    sequential = calibration_cost(one, [5.0], False, 1, evaluations=12, points_per_round=1, parallel_simulations=4)
+    assert sequential.simulations == 12
+    assert sequential.core_hours == pytest.approx(12 * seconds / 3600)
+    assert sequential.wall_hours == pytest.approx(12 * seconds / 3600)  # one simulation at a time: no gain from 4
+    batched = calibration_cost(one, [5.0], False, 1, evaluations=12, points_per_round=4, parallel_simulations=4)
+    assert batched.core_hours == pytest.approx(sequential.core_hours)
+    assert batched.wall_hours == pytest.approx(3 * seconds / 3600)  # 3 rounds of 4 at once
+    crowded = calibration_cost(one, [5.0], False, 1, evaluations=12, points_per_round=4, parallel_simulations=2)
+    assert crowded.wall_hours == pytest.approx(6 * seconds / 3600)  # each round in two waves
+    scattered = calibration_cost(one, [5.0], False, 1, evaluations=12, points_per_round=4, parallel_simulations=4,
+                                 extra_point_packings=4)
+    assert scattered.simulations == 16 and scattered.core_hours == pytest.approx(16 * seconds / 3600)
+    assert "core-hours in 16 simulations" in scattered.sentence()
