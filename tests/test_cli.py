@@ -51,8 +51,8 @@ def test_headerless_files_of_sigma_d_alone_are_submitted_with_their_drops_printe
     cli(["submit", str(granite / "p_4.txt"), str(granite / "p_20.txt"), "--columns",
          "axial_strain[%],axial_stress[MPa]", "--sigma3", "4,20", "--free", "em:40:250", "--preset", "tiny"])
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0].startswith("calibration 1 queued")
-    assert [line.split(" (")[0] for line in printed[1:]] == [
+    assert printed[0].startswith("calibration 1 queued") and printed[1].startswith("estimated cost: about")
+    assert [line.split(" (")[0] for line in printed[2:]] == [
         "warning: p_4.txt: dropped 16 points after the peak", "warning: p_20.txt: dropped 1 point at the start",
         "warning: p_20.txt: dropped 30 points after the peak"]
 

@@ -18,10 +18,9 @@ def test_the_law_gives_back_the_measured_yade_cpu(geometry, pressure, measured_s
 
 
 def test_a_higher_confinement_and_a_bigger_sample_cost_more():
-    assert simulation_core_seconds(TINY, 1.0) < simulation_core_seconds(TINY, 5.0) < simulation_core_seconds(TINY, 10.0) \
-        < simulation_core_seconds(TINY, 20.0)
-    assert simulation_core_seconds(TINY, 5.0) < simulation_core_seconds(SMALL, 5.0) < simulation_core_seconds(SAMPLE_PRESETS["paper"],
-                                                                                           5.0)
+    seconds = simulation_core_seconds
+    assert seconds(TINY, 1.0) < seconds(TINY, 5.0) < seconds(TINY, 10.0) < seconds(TINY, 20.0)
+    assert seconds(TINY, 5.0) < seconds(SMALL, 5.0) < seconds(SAMPLE_PRESETS["paper"], 5.0)
 
 
 def test_rounds_of_points_share_the_wall_time_and_not_the_core_hours():
