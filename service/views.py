@@ -8,6 +8,7 @@ from typing import Sequence
 from demcal.curves import LabTest, TriaxialCurves, compression_test_type
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
+from demcal.presets import SampleGeometry
 from demcal.sensitivity import determinism, first_given_point
 from demcal.service.schemas import (
     AcceptedPointOut,
@@ -23,6 +24,7 @@ from demcal.service.schemas import (
     ParameterStatistics,
     PredictedTestOut,
     PredictionOut,
+    ResolutionOut,
     SensitivityOut,
     SensitivityRowOut,
     TestResultOut,
@@ -196,8 +198,23 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
         macro_properties=macro_comparison(experimental, simulated,
                                           [t.lab_tensile_strength_mpa for t in brazilian],
                                           [t.simulated_tensile_strength_mpa for t in brazilian]),
+        resolution=resolution(calibration.request["sample"]),
         uncertainty=calibration.uncertainty,
     )
+
+
+def resolution(sample: dict) -> ResolutionOut:
+    """The stored sample (`SampleIn.resolved()`) as the resolution an answer holds for."""
+    geometry = SampleGeometry(**{k: sample[k] for k in ("width_mm", "height_mm", "mean_radius_mm", "radius_fuzz",
+                                                          "packing_seed")})
+    spheres = geometry.estimated_spheres()
+    name = f"the {sample['preset']} preset's " if sample.get("preset") else "a "
+    return ResolutionOut(
+        preset=sample.get("preset"), width_mm=geometry.width_mm, height_mm=geometry.height_mm,
+        mean_radius_mm=geometry.mean_radius_mm, estimated_spheres=spheres, replicates=sample["replicates"],
+        statement=f"these microparameters hold for {name}{geometry.width_mm:g} × {geometry.height_mm:g} mm prism of "
+                  f"about {spheres} spheres (mean radius {geometry.mean_radius_mm:g} mm); at another size the same "
+                  "microparameters give another strength (docs/scale.md)")
 
 
 def sensitivity(job: Job, evaluations: list[Evaluation]) -> SensitivityOut:

@@ -18,6 +18,7 @@ from demcal.service.schemas.best import (
     BrazilianCurveOut,
     CurvesOut,
     MacroComparisonOut,
+    ResolutionOut,
 )
 from demcal.service.schemas.calibration import CalibrationRequest
 from demcal.service.schemas.evaluations import (
@@ -86,7 +87,8 @@ __all__ = [
     "MAX_REPEATS", "MAX_REPEAT_NUDGE", "MAX_REPLICATES", "MAX_SPHERES", "MAX_SWEEP_VALUES", "MAX_TENSILE_STRENGTH_MPA",
     "MAX_TESTS", "MIN_MEAN_RADIUS_MM", "MacroComparisonOut", "NoiseFloorRequest", "ObjectiveIn", "PARAMETER_LIMITS",
     "ParameterBoundsIn", "ParameterIntervalOut", "ParameterStatistics", "PredictedTestOut", "PredictionOut",
-    "PredictionRequest", "ReplicateResultOut", "RunSummary", "SampleIn", "SensitivityOut", "SensitivityRequest",
+    "PredictionRequest", "ReplicateResultOut", "ResolutionOut", "RunSummary", "SampleIn", "SensitivityOut",
+    "SensitivityRequest",
     "SensitivityRowOut", "Status", "StrictModel", "TestResultOut", "UncertaintyIn", "UncertaintyMethod",
     "UncertaintyOut", "check_distinct_specimens", "check_increasing_strain", "check_parameter_values", "stored_loading",
 ]

@@ -55,6 +55,18 @@ class MacroComparisonOut(BaseModel):
     them, the UCS, the tensile strength and their ratio."""
 
 
+class ResolutionOut(BaseModel):
+    """The sample the answer holds for: bonded-particle microparameters are calibrated at a resolution."""
+
+    preset: str | None
+    width_mm: float
+    height_mm: float
+    mean_radius_mm: float
+    estimated_spheres: int
+    replicates: int
+    statement: str
+
+
 class BestOut(BaseModel):
     calibration_id: int
     evaluation_index: int
@@ -64,4 +76,5 @@ class BestOut(BaseModel):
     tests: list[BestTestOut]
     brazilian_tests: list[BestBrazilianOut] = []
     macro_properties: MacroComparisonOut
+    resolution: ResolutionOut
     uncertainty: UncertaintyOut | None = None

@@ -110,6 +110,8 @@ def test_degenerate_curves_are_not_computable_in_best_export_plots_and_csvs(clie
             best.simulated_curves = curves
     best = client.get(f"/calibrations/{finished}/best")
     assert best.status_code == 200, best.text[:300]
+    resolution = best.json()["resolution"]  # the sample the answer holds for, beside it
+    assert resolution["estimated_spheres"] > 0 and f"{resolution['width_mm']:g} × " in resolution["statement"]
     side = best.json()["macro_properties"]["experimental" if where == "lab" else "simulated"]
     assert side["tests"][0]["youngs_modulus_gpa"] is None
     assert side["tests"][0]["not_computable"]["youngs_modulus_gpa"].startswith("not computable")
