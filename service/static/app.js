@@ -86,7 +86,7 @@ function lineSeries(line) {
  */
 function lineChart(container, lines, { xLabel, yLabel, logY = false, xSteps = ROUND_STEPS, ySteps = ROUND_STEPS,
                                        width = CHART_WIDTH, height = CHART_HEIGHT, legend = true, xSpace = 50,
-                                       draw = null, empty = "No data." }) {
+                                       draw = null, empty = "No data.", xRange = null, yRange = null }) {
   if (!lines.length) return placeholder(container, empty);
   const tables = lines.map(line => (line.band ? [line.x, line.hi, line.lo] : [line.x, line.y]));
   const data = uPlot.join(tables);
@@ -101,7 +101,9 @@ function lineChart(container, lines, { xLabel, yLabel, logY = false, xSteps = RO
   }
   const options = {
     width, height, series, bands,
-    scales: { x: { time: false }, y: logY ? { distr: 3 } : {} },
+    // A fixed range (xRange, yRange: [min, max]) puts charts side by side on the same axes.
+    scales: { x: { time: false, ...(xRange ? { range: xRange } : {}) },
+              y: logY ? { distr: 3 } : yRange ? { range: yRange } : {} },
     axes: [{ label: xLabel, incrs: xSteps, space: xSpace, values: recordingTicks(linearTickLabels) },
            // A log axis: every split reaches logTickLabels, which chooses the labels (uPlot's filter would drop them).
            { label: yLabel, size: 62, ...(logY ? { filter: (u, splits) => splits, values: recordingTicks(logTickLabels) }
@@ -185,18 +187,47 @@ function drawBoxes(boxes) {
 const boxCorners = boxes => (boxes.length ? [{ hidden: true, label: "predictive boxes", colour: "#000000",
   x: boxes.flatMap(b => [b.x.lower, b.x.upper]), y: boxes.flatMap(b => [b.y.lower, b.y.upper]) }] : []);
 
-function curveChart(container, tests, pick, scale, yLabel, feature, bands) {
+function curveChart(container, tests, pick, scale, yLabel, feature, bands, ranges = {}) {
   const lines = tests.flatMap((t, n) => curveLines(t, n, pick, scale));
   if (!lines.length) return placeholder(container, pick === "volumetric_strain" ? "No volumetric strain in these tests." : "No curves.");
   const boxes = peakBoxes(tests, bands, feature);
   container.chart?.destroy();
   container.chart = null;  // another set of series: drawn afresh
-  lineChart(container, [...lines, ...boxCorners(boxes)], { xLabel: "axial strain εa (%)", yLabel, draw: drawBoxes(boxes) });
+  lineChart(container, [...lines, ...boxCorners(boxes)], { xLabel: "axial strain εa (%)", yLabel, draw: drawBoxes(boxes), ...ranges });
   if (boxes.length) chartNote(container, "Boxes: the posterior's 95 % predictive range of each test's peak (strain at peak × value at peak), a cross at its median.");
 }
-function curveCharts(stressEl, volumeEl, tests, bands = []) {
-  curveChart(stressEl, tests, "deviatoric_stress_mpa", 1, "σ1 − σ3 (MPa)", "peak_deviatoric_stress_mpa", bands);
-  curveChart(volumeEl, tests, "volumetric_strain", 100, "εv (%, compaction +)", "volumetric_strain_at_peak_percent", bands);
+const CURVE_PICKS = { stress: ["deviatoric_stress_mpa", 1], volume: ["volumetric_strain", 100] };
+function curveCharts(stressEl, volumeEl, tests, bands = [], ranges = {}) {
+  curveChart(stressEl, tests, "deviatoric_stress_mpa", 1, "σ1 − σ3 (MPa)", "peak_deviatoric_stress_mpa", bands, ranges.stress);
+  curveChart(volumeEl, tests, "volumetric_strain", 100, "εv (%, compaction +)", "volumetric_strain_at_peak_percent", bands, ranges.volume);
+}
+/** The tests of GET /calibrations/{id}/best as curveCharts draws them: the lab's curves and the best fit's. */
+function bestCurveTests(best) {
+  return best.tests.map(t => ({
+    sigma3: t.confining_pressure_mpa, curves: [{ kind: "lab", data: t.experimental },
+      { kind: t.replicates.length ? `DEM mean of ${t.replicates.length}` : "DEM", data: t.simulated, replicates: t.replicates }] }));
+}
+/** One x and one y range over the curves of several sets of tests, so that their charts share axes. */
+function sharedRanges(testSets) {
+  const ranges = {};
+  for (const [name, [pick, scale]] of Object.entries(CURVE_PICKS)) {
+    const xs = [0], ys = [0];
+    for (const tests of testSets) for (const t of tests) for (const c of t.curves) {
+      if (!c.data[pick]) continue;
+      for (const curve of [c.data, ...(c.replicates || [])]) {
+        curve.axial_strain.forEach(v => xs.push(100 * v));
+        (curve[pick] || []).forEach(v => ys.push(scale * v));
+      }
+    }
+    // A loop, not Math.min(...values): a lab curve may have 20,000 points, too many for a call's arguments.
+    const span = (values, pad) => {
+      let lo = Infinity, hi = -Infinity;
+      for (const v of values) if (Number.isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+      return [lo < 0 ? lo - pad * (hi - lo) : lo, hi + pad * (hi - lo) || 1];
+    };
+    ranges[name] = { xRange: span(xs, 0.02), yRange: span(ys, 0.05) };
+  }
+  return ranges;
 }
 
 // ---------------------------------------------------------------- R2 against evaluation
@@ -303,10 +334,17 @@ const fmt = v => (v === null || v === undefined ? "—" : typeof v === "number" 
 async function listView() {
   const view = show("tpl-list");
   const body = view.querySelector("#calibrations tbody");
+  const compare = view.querySelector("#compare-button");
+  const chosen = () => [...body.querySelectorAll("input.compare:checked")].map(box => box.value);
+  body.addEventListener("change", () => { compare.disabled = chosen().length < 2; });
+  compare.addEventListener("click", () => { location.hash = `#/compare/${chosen().join(",")}`; });
   try {
     const page = await api("/calibrations?page_size=100");
     for (const c of page.items) {
       const row = body.insertRow();
+      const box = Object.assign(document.createElement("input"), { type: "checkbox", className: "compare", value: c.id,
+                                                                   title: `compare calibration ${c.id}` });
+      row.insertCell().appendChild(box);
       row.insertCell().innerHTML = `<a href="#/calibrations/${c.id}">${c.id}</a>`;
       cell(row, c.name || ""); cell(row, c.status).className = `status-${c.status}`;
       cell(row, `${c.evaluations_done} / ${c.max_evaluations}`); cell(row, fmt(c.best_r2)); cell(row, c.created_at);
@@ -407,9 +445,225 @@ async function newView() {
     for (const u of uploaded) body.append("tests", u.file, u.file.name);
     try {
       const created = await api("/calibrations", { method: "POST", body });
+      // What it should cost (core-hours, hours of waiting), shown on its page until it has finished.
+      if (created.cost_estimate) sessionStorage.setItem(`demcal_cost_${created.id}`, JSON.stringify(created.cost_estimate));
       location.hash = `#/calibrations/${created.id}`;
     } catch (error) { view.querySelector("#submit-errors").textContent = error.message; }
   });
+}
+
+// ---------------------------------------------------------------- a lab test the fit did not see
+/** The prediction form of a finished calibration's page: one lab file, read as a submission's (POST
+ * /lab-files/preview), simulated at draws of the posterior (POST /calibrations/{id}/predictions), followed until
+ * its sensitivity job has finished, then the lab's peak against the draws'. */
+function predictionForm(view, id) {
+  const form = view.querySelector("#prediction-form"), submit = view.querySelector("#prediction-submit");
+  const sigma3 = view.querySelector("#prediction-sigma3"), read = view.querySelector("#prediction-file-read");
+  const statusLine = view.querySelector("#prediction-status");
+  let tests = [];
+  view.querySelector("#prediction-file").addEventListener("change", async event => {
+    const file = event.target.files[0];
+    tests = [];
+    submit.disabled = true;
+    read.textContent = "";
+    if (!file) return;
+    const body = new FormData();
+    body.append("tests", file, file.name);
+    try {
+      const [lab] = await api("/lab-files/preview", { method: "POST", body });
+      // The fields of a lab test in a request (LabTestIn), no others: the API refuses an unknown field.
+      tests = lab.tests.map(t => ({ confining_pressure_mpa: t.confining_pressure_mpa, axial_strain: t.axial_strain,
+                                    deviatoric_stress_mpa: t.deviatoric_stress_mpa,
+                                    ...(t.volumetric_strain ? { volumetric_strain: t.volumetric_strain } : {}) }));
+      // One test: its σ3 as read, to correct; a series file's tests have theirs from its σ3 column.
+      sigma3.disabled = tests.length !== 1;
+      sigma3.value = tests.length === 1 ? tests[0].confining_pressure_mpa ?? "" : "";
+      sigma3.placeholder = tests.length === 1 ? "" : "from the file";
+      const peak = Math.max(...tests.map(t => t.deviatoric_stress_mpa.reduce((a, b) => Math.max(a, b), -Infinity)));
+      read.textContent = `${lab.file}: ${tests.length} test(s), ${tests.reduce((n, t) => n + t.axial_strain.length, 0)} points, ` +
+        `peak σd ${fmt(peak)} MPa; ${lab.conversions.join("; ") || "read as it is"}` +
+        (lab.warnings.length ? `; ${lab.warnings.map(w => `warning: ${w}`).join("; ")}` : "");
+      submit.disabled = false;
+    } catch (error) { read.textContent = error.message; }
+  });
+  form.addEventListener("submit", async event => {
+    event.preventDefault();
+    if (tests.length === 1) {
+      if (sigma3.value === "") { statusLine.textContent = "Give the test's σ3 (0 for a UCS test)."; return; }
+      tests[0] = { ...tests[0], confining_pressure_mpa: Number(sigma3.value) };
+    }
+    submit.disabled = true;
+    delete statusLine.dataset.finished;
+    view.querySelector("#prediction-result").hidden = true;
+    try {
+      const created = await api(`/calibrations/${id}/predictions`, {
+        method: "POST", headers: { "content-type": "application/json" },
+        body: JSON.stringify({ tests, draws: Number(view.querySelector("#prediction-draws").value) }) });
+      for (;;) {
+        const analysis = await api(created.url);
+        const prediction = analysis.prediction, job = analysis.job;
+        statusLine.textContent = `prediction ${created.id} ${job.status}${job.status_reason ? ` (${job.status_reason})` : ""}` +
+          (prediction ? `: ${prediction.done} of ${prediction.draws} draws simulated${prediction.failed ? `, ${prediction.failed} failed` : ""}` : "");
+        if (FINISHED.includes(job.status)) { if (prediction) showPrediction(view.querySelector("#prediction-result"), prediction); break; }
+        if (!statusLine.isConnected) return;  // the user has left the page
+        await new Promise(resolve => setTimeout(resolve, 2000));
+      }
+      statusLine.dataset.finished = "true";
+    } catch (error) { statusLine.textContent = error.message; }
+    submit.disabled = false;
+  });
+}
+function showPrediction(table, prediction) {
+  const body = table.querySelector("tbody");
+  body.replaceChildren();
+  for (const t of prediction.tests) {
+    const row = body.insertRow();
+    const peaks = t.simulated_peaks_mpa, r2 = t.r2.filter(v => v !== null).sort((a, b) => a - b);
+    cell(row, testName(t.confining_pressure_mpa));
+    cell(row, fmt(t.lab_peak_deviatoric_stress_mpa));
+    cell(row, t.mean_mpa === null ? "—" : `${fmt(t.mean_mpa)} ± ${fmt(t.sd_mpa)}`);
+    cell(row, peaks.length ? `${fmt(Math.min(...peaks))} – ${fmt(Math.max(...peaks))} (${peaks.length} draws)` : "no draw succeeded");
+    const verdict = t.lab_within_range === null ? "undecided: fewer than two draws succeeded"
+      : t.lab_within_range ? "inside the draws' range" : "outside the draws' range";
+    const judged = cell(row, verdict);
+    judged.className = t.lab_within_range === null ? "" : t.lab_within_range ? "status-succeeded" : "status-failed";
+    judged.dataset.within = String(t.lab_within_range);
+    cell(row, r2.length ? `median ${fmt(r2[Math.floor(r2.length / 2)])}, best ${fmt(r2[0])}` : "—");
+  }
+  table.hidden = false;
+}
+
+// ---------------------------------------------------------------- calibrations side by side
+const sampleText = s => `${s.preset ?? "custom"} (${fmt(s.width_mm)} × ${fmt(s.height_mm)} mm, r ${fmt(s.mean_radius_mm)} mm)`;
+const range = i => (i ? `${fmt(i.lower)} – ${fmt(i.upper)}` : "—");
+const percent = v => (v === null || v === undefined ? "" : ` (${v > 0 ? "+" : ""}${(100 * v).toFixed(1)} %)`);
+// The macro properties the page compares, as GET /calibrations/{id}/best's macro_properties names them:
+// [label, the value from a MacroProperties dict, the key of relative_difference].
+const MACRO_ROWS = [
+  ["E (GPa)", m => m.youngs_modulus_gpa, "youngs_modulus"],
+  ["ν", m => m.poissons_ratio, "poissons_ratio"],
+  ["φ, Mohr–Coulomb (°)", m => m.mohr_coulomb?.friction_angle_deg, "friction_angle"],
+  ["C0, Mohr–Coulomb (MPa)", m => m.mohr_coulomb?.ucs_mpa, "ucs"],
+  ["UCS of the unconfined tests (MPa)", m => m.ucs_mpa, "ucs_test"],
+  ["σt, Brazilian (MPa)", m => m.tensile_strength_mpa, "tensile_strength"],
+  ["UCS/σt", m => m.ucs_to_tensile_ratio, "ucs_to_tensile_ratio"]];
+
+function headerRow(table, labels) {
+  const row = table.createTHead().insertRow();
+  for (const label of labels) row.appendChild(document.createElement("th")).textContent = label;
+}
+function compareSettings(table, items) {
+  headerRow(table, ["", ...items.map(c => `#${c.summary.id}`)]);
+  const firstLab = JSON.stringify(items[0].best?.tests.map(t => t.experimental) ?? null);
+  const rows = [
+    ["name", c => c.summary.name || ""],
+    ["status", c => c.summary.status],
+    ["sample", c => sampleText(c.summary.sample)],
+    ["replicate packings", c => String(c.summary.sample.replicates ?? 1)],
+    ["intervals by", c => c.summary.uncertainty?.method ?? "— (not finished)"],
+    ["free parameters", c => c.summary.free_parameters.join(", ")],
+    ["σ3 of the tests (MPa)", c => c.summary.confining_pressures_mpa.join(", ")],
+    ["evaluations", c => `${c.summary.evaluations_done} / ${c.summary.max_evaluations}`],
+    ["best R2", c => fmt(c.summary.best_r2)],
+    ["lab curves", (c, k) => (!c.best ? "—" : k === 0 ? "as given" :
+      JSON.stringify(c.best.tests.map(t => t.experimental)) === firstLab ? `the same as #${items[0].summary.id}'s` :
+      `other than #${items[0].summary.id}'s`)]];
+  const body = table.createTBody();
+  for (const [label, value] of rows) {
+    const row = body.insertRow();
+    cell(row, label);
+    items.forEach((c, k) => cell(row, value(c, k)));
+  }
+}
+function compareParameters(table, items) {
+  const names = [...new Set(items.flatMap(c => c.summary.free_parameters))];
+  headerRow(table, ["parameter", ...items.flatMap(c => [`#${c.summary.id} best`, `#${c.summary.id} 95 % interval`,
+                                                       `#${c.summary.id} 50 % / 90 % credible`]), "95 % intervals overlap"]);
+  const body = table.createTBody();
+  for (const name of names) {
+    const row = body.insertRow();
+    row.dataset.parameter = name;
+    cell(row, PARAMETER_UNITS[name] ? `${name} (${PARAMETER_UNITS[name]})` : name);
+    const intervals = [];
+    for (const c of items) {
+      const free = c.summary.free_parameters.includes(name);
+      const best = c.best ? (free ? c.best.parameters[name] : c.best.microparameters[name]) : c.summary.best_parameters?.[name];
+      const interval = free ? c.summary.uncertainty?.intervals?.[name] : null;
+      const credible = free ? c.summary.uncertainty?.posterior?.intervals?.[name] : null;
+      if (interval) intervals.push(interval);
+      cell(row, free ? fmt(best) : `${fmt(best)} (fixed)`).dataset.calibration = c.summary.id;
+      cell(row, range(interval)).dataset.calibration = c.summary.id;
+      cell(row, credible ? `${range(credible["50"])} / ${range(credible["90"])}` : "—").dataset.calibration = c.summary.id;
+    }
+    const overlap = Math.max(...intervals.map(i => i.lower)) <= Math.min(...intervals.map(i => i.upper));
+    cell(row, intervals.length < 2 ? "—" : overlap ? "yes" : "no").className = "overlap";
+  }
+}
+function compareMacro(table, items) {
+  headerRow(table, ["property", ...items.map(c => `#${c.summary.id} lab / DEM (DEM − lab)`)]);
+  const body = table.createTBody();
+  const addRow = (label, values) => {
+    if (values.every(v => v === null)) return;
+    const row = body.insertRow();
+    cell(row, label);
+    for (const v of values) cell(row, v ?? "—");
+  };
+  const macro = items.map(c => c.best?.macro_properties);
+  for (const [label, value, key] of MACRO_ROWS)
+    addRow(label, macro.map(m => (m && (value(m.experimental) ?? value(m.simulated)) != null
+      ? `${fmt(value(m.experimental))} / ${fmt(value(m.simulated))}${percent(m.relative_difference[key])}` : null)));
+  // A peak per test, by σ3 (the n-th test at a σ3 against the n-th of the others).
+  const keys = [...new Set(macro.flatMap(m => (m ? testKeys(m.experimental.tests) : [])))];
+  for (const key of keys) {
+    const [sigma3, n] = key.split("#").map(Number);
+    addRow(`peak σd ${sigma3 === 0 ? "in UCS" : `at σ3 ${sigma3} MPa`}${n ? ` (specimen ${n + 1})` : ""} (MPa)`, macro.map(m => {
+      const i = m ? testKeys(m.experimental.tests).indexOf(key) : -1;
+      if (i < 0) return null;
+      const lab = m.experimental.tests[i].peak_deviatoric_stress_mpa, dem = m.simulated.tests[i].peak_deviatoric_stress_mpa;
+      return `${fmt(lab)} / ${fmt(dem)}${lab && dem !== null ? percent((dem - lab) / Math.abs(lab)) : ""}`;
+    }));
+  }
+}
+function testKeys(tests) {
+  const seen = {};
+  return tests.map(t => `${t.confining_pressure_mpa}#${(seen[t.confining_pressure_mpa] = (seen[t.confining_pressure_mpa] ?? -1) + 1)}`);
+}
+async function compareView(ids) {
+  const view = show("tpl-compare");
+  view.querySelector("#compare-title").textContent = `Calibrations ${ids.join(", ")} side by side`;
+  const status = view.querySelector("#compare-status");
+  if (ids.length < 2) { status.textContent = "Choose two or more calibrations to compare (#/compare/3,5)."; return; }
+  let items;
+  try {
+    items = await Promise.all(ids.map(async id => {
+      const summary = await api(`/calibrations/${id}`);
+      // Without an evaluation yet there is no best: the calibration is compared by its settings alone.
+      const best = summary.best_evaluation_index === null ? null : await api(`/calibrations/${id}/best`);
+      return { summary, best };
+    }));
+  } catch (error) { status.textContent = error.message; return; }
+  status.textContent = items.some(c => !FINISHED.includes(c.summary.status))
+    ? "Some of these calibrations have not finished: their intervals come when they do." : "";
+  compareSettings(view.querySelector("#compare-settings"), items);
+  compareParameters(view.querySelector("#compare-parameters"), items);
+  compareMacro(view.querySelector("#compare-macro"), items);
+  const curves = view.querySelector("#compare-curves");
+  const tests = items.map(c => (c.best ? bestCurveTests(c.best) : []));
+  const ranges = sharedRanges(tests);
+  items.forEach((c, k) => {
+    const column = curves.appendChild(document.createElement("div"));
+    column.dataset.calibration = c.summary.id;
+    const heading = column.appendChild(document.createElement("h4"));
+    heading.textContent = `#${c.summary.id}${c.summary.name ? ` ${c.summary.name}` : ""}: ${sampleText(c.summary.sample)}, best R2 ${fmt(c.summary.best_r2)}`;
+    const [stress, volume] = ["stress", "volume"].map(name => {
+      const chart = column.appendChild(document.createElement("div"));
+      chart.className = `chart ${name}`;
+      return chart;
+    });
+    if (!c.best) { placeholder(stress, "No evaluation yet."); return; }
+    curveCharts(stress, volume, tests[k], [], ranges);
+  });
+  curves.dataset.drawn = "true";
 }
 
 async function calibrationView(id) {
@@ -417,6 +671,9 @@ async function calibrationView(id) {
   view.querySelector("#title").textContent = `Calibration ${id}`;
   view.querySelectorAll("a[data-href]").forEach(a => (a.href = `/calibrations/${id}/${a.dataset.href}`));
   view.querySelector("#cancel").addEventListener("click", () => api(`/calibrations/${id}/cancel`, { method: "POST" }).catch(e => alert(e.message)));
+  const costKey = `demcal_cost_${id}`, cost = JSON.parse(sessionStorage.getItem(costKey) || "null");
+  const costLine = view.querySelector("#cost-estimate");
+  if (cost) { costLine.hidden = false; costLine.textContent = `Estimated cost: ${cost.summary}`; }
   const history = [];
   const evaluationsBody = view.querySelector("#evaluations tbody");
   let bestShownFor = null;
@@ -444,14 +701,13 @@ async function calibrationView(id) {
       `, best R2 ${fmt(summary.best_r2)}, simulations ${(summary.simulation_cpu_seconds / 60).toFixed(1)} CPU min${left}`;
     updateWarnings(summary);
     view.querySelector("#cancel").disabled = FINISHED.includes(summary.status);
+    if (FINISHED.includes(summary.status)) { costLine.hidden = true; sessionStorage.removeItem(costKey); }
     if (FINISHED.includes(summary.status) && summary.best_r2 !== null && !view.querySelector("#noise-floor-result").textContent)
       view.querySelector("#noise-floor").disabled = false;
     if (summary.best_evaluation_index !== null && summary.best_evaluation_index !== bestShownFor) {
       bestShownFor = summary.best_evaluation_index;
       const best = await api(`/calibrations/${id}/best`);
-      bestTests = best.tests.map(t => ({
-        sigma3: t.confining_pressure_mpa, curves: [{ kind: "lab", data: t.experimental },
-          { kind: t.replicates.length ? `DEM mean of ${t.replicates.length}` : "DEM", data: t.simulated, replicates: t.replicates }] }));
+      bestTests = bestCurveTests(best);
       drawCurves();
       const body = view.querySelector("#best tbody");
       body.replaceChildren();
@@ -521,6 +777,12 @@ async function calibrationView(id) {
       `${uncertainty.method}: the expected floor, what the truth itself scores against a specimen, is R2 ${fmt(uncertainty.expected_floor)}; ` +
       `${how}; ${uncertainty.indistinguishable.length} evaluation(s) lie within ${uncertainty.floor_multiple} floors of the best ${fmt(uncertainty.best_r2)}.`;
     if (posterior) showPosterior(posterior);
+    // A prediction simulates draws of the posterior (POST /calibrations/{id}/predictions: 409 without one).
+    const draws = posterior?.samples?.length || 0;
+    if (draws >= 2) {
+      view.querySelector("#prediction").hidden = false;
+      view.querySelector("#prediction-draws").max = Math.min(32, draws);
+    }
     showPairPlot();
   };
 
@@ -543,6 +805,8 @@ async function calibrationView(id) {
     } catch (error) { result.textContent = error.message; noiseFloorButton.disabled = false; }
   });
 
+  predictionForm(view, id);
+
   currentEvents = new EventSource(`/calibrations/${id}/events`);
   currentEvents.addEventListener("evaluation", message => { addEvaluation(JSON.parse(message.data)); drawHistory(); });
   currentEvents.addEventListener("progress", message => showProgress(JSON.parse(message.data)));
@@ -554,6 +818,8 @@ function route() {
   delete document.body.dataset.finished;
   const match = location.hash.match(/^#\/calibrations\/(\d+)/);
   if (match) return calibrationView(match[1]);
+  const compared = location.hash.match(/^#\/compare\/([\d,]*)$/);
+  if (compared) return compareView([...new Set(compared[1].split(",").filter(Boolean))]);
   if (location.hash === "#/new") return newView();
   return listView();
 }
