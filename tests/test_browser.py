@@ -104,6 +104,101 @@ def drive_the_page(url: str, api_key: str, csv_file: Path, screenshot: Path) -> 
     return status
 
 
+def js_fmt(value: float) -> str:
+    """A number as the page's fmt writes it (toPrecision(4)), for values between 1e-3 and 1e4."""
+    return f"{value:#.4g}"
+
+
+def check_prediction(page, posted: dict[str, list]) -> None:
+    """A finished calibration with a posterior offers the prediction: one lab file read as a submission's, its σ3
+    given, posted to /calibrations/7/predictions, followed until its job has finished, the lab's peak judged."""
+    assert page.locator("#prediction").is_visible()
+    assert page.get_attribute("#prediction-submit", "disabled") is not None, "nothing to predict before a file"
+    page.set_input_files("#prediction-file", files=[{"name": "unseen.csv", "mimeType": "text/csv",
+                                                     "buffer": UNSEEN_CSV.encode()}])
+    page.wait_for_function("() => !document.querySelector('#prediction-submit').disabled")
+    lab_peak = js_fmt(max(unseen_test()["deviatoric_stress_mpa"]))
+    read = page.text_content("#prediction-file-read")
+    assert read.startswith(f"unseen.csv: 1 test(s), 40 points, peak σd {lab_peak} MPa"), read
+    page.fill("#prediction-sigma3", "10")
+    page.fill("#prediction-draws", "4")
+    page.click("#prediction-submit")
+    page.wait_for_selector("#prediction-status[data-finished=true]", timeout=15_000)
+    [request] = posted["prediction request"]
+    assert request["draws"] == 4 and len(request["tests"]) == 1, request
+    sent, read = request["tests"][0], unseen_test()
+    assert sent["confining_pressure_mpa"] == 10.0
+    assert sent["axial_strain"] == read["axial_strain"] and sent["volumetric_strain"] == read["volumetric_strain"]
+    assert len(posted["prediction looks"]) == 2, "followed until its job had finished"
+    assert page.text_content("#prediction-status") == "prediction 31 succeeded: 4 of 4 draws simulated"
+    cells = page.locator("#prediction-result tbody tr").first.locator("td").all_text_contents()
+    assert cells[:5] == ["σ3 10 MPa", lab_peak, "61.88 ± 1.750", "60.00 – 64.00 (4 draws)",
+                         "outside the draws' range"], cells
+
+
+def check_comparison(page, calibrations: dict[int, dict]) -> None:
+    """Two calibrations of the same lab tests at two presets, chosen from the list and by the URL: their settings,
+    their parameters' intervals, their macro properties and their curves side by side."""
+    page.goto("http://demcal.test/#/")
+    page.wait_for_selector("#calibrations input.compare")
+    assert page.is_disabled("#compare-button")
+    page.check("#calibrations input.compare[value='9']")
+    assert page.is_disabled("#compare-button"), "one calibration is no comparison"
+    page.check("#calibrations input.compare[value='7']")
+    page.click("#compare-button")
+    page.wait_for_url("http://demcal.test/#/compare/9,7")
+    page.wait_for_selector("#compare-curves[data-drawn=true]")
+    rows = page.locator("#compare-parameters tbody tr")
+    assert rows.count() == 2 and rows.nth(0).get_attribute("data-parameter") == "em_gpa"
+    for row, name in zip(rows.all(), ("em_gpa", "phi_b_deg"), strict=True):
+        cells = row.locator("td").all_text_contents()
+        assert cells[0].startswith(name) and len(cells) == 1 + 3 * 2 + 1, cells
+        for k, calibration_id in enumerate((9, 7)):
+            uncertainty = calibrations[calibration_id]["summary"]["uncertainty"]
+            interval, credible = uncertainty["intervals"][name], uncertainty["posterior"]["intervals"][name]
+            best = calibrations[calibration_id]["best"]["parameters"][name]
+            assert cells[1 + 3 * k: 4 + 3 * k] == [
+                js_fmt(best), f"{js_fmt(interval['lower'])} – {js_fmt(interval['upper'])}",
+                f"{js_fmt(credible['50']['lower'])} – {js_fmt(credible['50']['upper'])} / "
+                f"{js_fmt(credible['90']['lower'])} – {js_fmt(credible['90']['upper'])}"], (calibration_id, cells)
+    settings = {r.locator("td").first.text_content(): r.locator("td").all_text_contents()[1:]
+                for r in page.locator("#compare-settings tbody tr").all()}
+    assert settings["sample"][0].startswith("small (") and settings["sample"][1].startswith("tiny ("), settings
+    assert settings["lab curves"] == ["as given", "the same as #9's"], settings
+    macro = {r.locator("td").first.text_content(): r.locator("td").all_text_contents()[1:]
+             for r in page.locator("#compare-macro tbody tr").all()}
+    assert {"E (GPa)", "ν", "peak σd in UCS (MPa)", "peak σd at σ3 5 MPa (MPa)"} <= macro.keys(), macro
+    assert "σt, Brazilian (MPa)" not in macro, "no row of what neither calibration has"
+    peaks = []
+    for calibration_id in (9, 7):
+        properties = calibrations[calibration_id]["best"]["macro_properties"]
+        lab, dem = (properties[side]["tests"][0]["peak_deviatoric_stress_mpa"]
+                    for side in ("experimental", "simulated"))
+        peaks.append(f"{js_fmt(lab)} / {js_fmt(dem)} ({'+' if dem > lab else ''}{100 * (dem - lab) / lab:.1f} %)")
+    assert macro["peak σd in UCS (MPa)"] == peaks and peaks[0] != peaks[1], (macro, peaks)
+    charts = {}
+    for calibration_id in (9, 7):
+        for kind in ("stress", "volume"):
+            charts[calibration_id, kind] = check_chart(
+                page, f"#compare-curves [data-calibration='{calibration_id}'] .{kind}")
+    scales = {key: page.eval_on_selector(f"#compare-curves [data-calibration='{key[0]}'] .{key[1]}",
+                                         "e => ['x', 'y'].map(s => [e.chart.scales[s].min, e.chart.scales[s].max])")
+              for key in charts}
+    for kind in ("stress", "volume"):
+        assert scales[9, kind] == scales[7, kind], ("side by side on the same axes", scales)
+    highest = max(calibrations[9]["best"]["tests"][1]["replicates"][1]["deviatoric_stress_mpa"])
+    assert scales[7, "stress"][1][1] >= highest, "calibration 7's chart reaches up to 9's highest curve"
+    assert charts[9, "stress"]["legend_labels"][:2] == ["UCS lab", "UCS DEM"]
+    # The same view from its address alone.
+    page.goto("http://demcal.test/#/")
+    page.wait_for_selector("#calibrations input.compare")
+    page.goto("http://demcal.test/#/compare/7,9")
+    page.wait_for_selector("#compare-curves[data-drawn=true]")
+    assert page.locator("#compare-curves > div").evaluate_all("columns => columns.map(c => c.dataset.calibration)") \
+        == ["7", "9"]
+    assert page.locator("#compare-parameters tbody tr").count() == 2
+
+
 def check_grouped_warnings(page, status: str) -> None:
     """Every warning the API gives (the request's, the intervals') is in one <details> group whose summary counts
     it, none of them in the status line."""
@@ -205,24 +300,31 @@ def check_chart(page, selector: str, legend: bool = True) -> dict:
     return report
 
 
-def fixed_calibration(running: bool) -> dict:
+def fixed_calibration(running: bool, calibration_id: int = 7, preset: str = "tiny", centre=(31.0, 22.0),
+                      name: str = "fixed") -> dict:
     """What the API answers for a calibration of two tests (a UCS test and σ3 = 5 MPa on two packings), through
-    its own schemas; the finished one has a surrogate posterior."""
+    its own schemas; the finished one has a surrogate posterior centred on `centre`."""
+    from demcal.curves import LabTest, TriaxialCurves
     from demcal.posterior import CredibleInterval, FeatureBand, Posterior
     from demcal.service.schemas import BestOut, EvaluationOut, JobSummary
+    from demcal.service.schemas.sample import SampleIn
+    from demcal.service.views import macro_comparison
 
     names = ("em_gpa", "phi_b_deg")
     rng = np.random.default_rng(3)
-    samples = rng.multivariate_normal([31.0, 22.0], [[4.0, 1.5], [1.5, 2.0]], size=400)
+    samples = rng.multivariate_normal(centre, [[4.0, 1.5], [1.5, 2.0]], size=400)
+    best_point = {"em_gpa": centre[0] + 4, "phi_b_deg": centre[1] - 1}
     posterior = Posterior(
         names=names, samples=samples,
         mean={n: float(v) for n, v in zip(names, samples.mean(0), strict=True)},
         median={n: float(v) for n, v in zip(names, np.median(samples, 0), strict=True)},
         std={n: float(v) for n, v in zip(names, samples.std(0), strict=True)},
-        intervals={n: {"95": CredibleInterval(float(np.quantile(samples[:, k], 0.025)),
-                                              float(np.quantile(samples[:, k], 0.975)), 0.2)}
+        intervals={n: {str(level): CredibleInterval(float(np.quantile(samples[:, k], (1 - level / 100) / 2)),
+                                                    float(np.quantile(samples[:, k], (1 + level / 100) / 2)), 0.2)
+                       for level in (50, 90, 95)}
                    for k, n in enumerate(names)},
-        correlation=np.corrcoef(samples.T), effective_sample_size=350.0, birge_ratio=1.0, maximum=(31.2, 22.1),
+        correlation=np.corrcoef(samples.T), effective_sample_size=350.0, birge_ratio=1.0,
+        maximum=(centre[0] + 0.2, centre[1] + 0.1),
         bands=[FeatureBand("σ3 = 5 MPa: peak_deviatoric_stress_mpa", 61.0, 60.0, 55.0, 66.0),
                FeatureBand("σ3 = 5 MPa: axial_strain_at_peak_percent", 0.62, 0.6, 0.52, 0.7),
                FeatureBand("σ3 = 5 MPa: volumetric_strain_at_peak_percent", 0.1, 0.08, 0.02, 0.14)],
@@ -254,26 +356,35 @@ def fixed_calibration(running: bool) -> dict:
                      "the posterior rests on 350 effective draws"],
         "reason": None, "posterior": posterior.to_dict()}
     summary = JobSummary.model_validate({
-        "id": 7, "kind": "calibration", "name": "fixed", "status": "running" if running else "succeeded",
-        "status_reason": None, "sample": {"preset": "tiny"}, "free_parameters": list(names),
+        "id": calibration_id, "kind": "calibration", "name": name, "status": "running" if running else "succeeded",
+        "status_reason": None, "sample": SampleIn(preset=preset, replicates=2).resolved(),
+        "free_parameters": list(names),
         "warnings": ["tests[1] (σ3 = 5 MPa): the curve starts at 4 % of its peak",
                      "tests[1] (σ3 = 5 MPa): axial strain reaches 0.9 %", "sample: height/width = 2.6"],
         "confining_pressures_mpa": [0.0, 5.0], "evaluations_done": 6, "failed_evaluations": 0,
         "stopped_early_evaluations": 0, "simulation_cpu_seconds": 60.0, "max_evaluations": 6, "best_r2": 0.0049,
-        "best_parameters": {"em_gpa": 35, "phi_b_deg": 21}, "best_evaluation_index": 5,
+        "best_parameters": best_point, "best_evaluation_index": 5,
         "created_at": "2025-01-01T00:00:00Z", "started_at": None, "finished_at": None, "elapsed_s": None,
         "evaluations_per_hour": None, "estimated_time_left_s": None, "runs": [], "parameter_statistics": {},
         "uncertainty": None if running else uncertainty}).model_dump(mode="json")
     lab = [curves(40.0, 0.004), curves(61.0, 0.0062)]
+    # The DEM's peaks follow E, so that two calibrations' curves differ.
+    simulated = [curves(centre[0] + 7, 0.0042), curves(centre[0] + 28, 0.006)]
+
+    def lab_tests(tests: list[dict]) -> list:
+        return [LabTest(sigma3, TriaxialCurves.from_lists(**test))
+                for sigma3, test in zip((0.0, 5.0), tests, strict=True)]
+
     best = BestOut.model_validate({
-        "calibration_id": 7, "evaluation_index": 5, "r2": 0.0049, "parameters": {"em_gpa": 35, "phi_b_deg": 21},
-        "microparameters": {},
+        "calibration_id": calibration_id, "evaluation_index": 5, "r2": 0.0049, "parameters": best_point,
+        "microparameters": {**best_point, "t_mpa": 30.0},
         "tests": [{"test_type": "ucs", "confining_pressure_mpa": 0.0, "r2": 0.004, "experimental": lab[0],
-                   "simulated": curves(38.0, 0.0042), "diagnostics": {}},
+                   "simulated": simulated[0], "diagnostics": {}},
                   {"test_type": "triaxial", "confining_pressure_mpa": 5.0, "r2": 0.006, "experimental": lab[1],
-                   "simulated": curves(59.0, 0.006), "replicates": [curves(57.0, 0.0058), curves(62.0, 0.0061)],
+                   "simulated": simulated[1], "replicates": [curves(centre[0] + 26, 0.0058),
+                                                             curves(centre[0] + 31, 0.0061)],
                    "diagnostics": {}}],
-        "macro_properties": {"experimental": {"tests": []}, "simulated": {"tests": []}, "relative_difference": {}},
+        "macro_properties": macro_comparison(lab_tests(lab), lab_tests(simulated)).model_dump(mode="json"),
         "uncertainty": summary["uncertainty"]}).model_dump(mode="json")
     events = "retry: 600000\n\n" + "".join(f"id: {e['index']}\nevent: evaluation\ndata: {json.dumps(e)}\n\n"
                                            for e in evaluations)
@@ -281,14 +392,55 @@ def fixed_calibration(running: bool) -> dict:
     return {"summary": summary, "best": best, "events": events}
 
 
-def serve_fixed_api(route, calibrations: dict[int, dict]) -> None:
-    """The page's own files with the service's security headers, and the API's answers for the fixed calibrations."""
+UNSEEN_CSV = "axial_strain,deviatoric_stress_mpa,volumetric_strain\n"  # the file's bytes: the fake reader ignores them
+
+
+def unseen_test(peak: float = 72.0) -> dict:
+    """The unseen lab test of the prediction, as POST /lab-files/preview reads it: σ3 not given by the file."""
+    strain = np.linspace(0.0, 0.009, 40)
+    stress = peak * (strain / 0.007) * np.exp(1 - strain / 0.007)
+    return {"confining_pressure_mpa": None, "axial_strain": strain.tolist(), "deviatoric_stress_mpa": stress.tolist(),
+            "volumetric_strain": (0.4 * strain - 0.3 * strain ** 2 / 0.007).tolist()}
+
+
+def fixed_prediction(summary: dict, request: dict, finished: bool) -> dict:
+    """GET /sensitivities/{id} of a prediction job (through SensitivityOut) whose draws' peaks all stay below the
+    lab's: the lab's peak is outside their range."""
+    from demcal.service.schemas import SensitivityOut
+
+    peaks = [60.0, 62.5, 64.0, 61.0] if finished else [60.0]
+    tests = [{"confining_pressure_mpa": t["confining_pressure_mpa"],
+              "lab_peak_deviatoric_stress_mpa": max(t["deviatoric_stress_mpa"]), "simulated_peaks_mpa": peaks,
+              "mean_mpa": float(np.mean(peaks)), "sd_mpa": float(np.std(peaks, ddof=1)) if len(peaks) > 1 else None,
+              "lab_within_range": min(peaks) <= max(t["deviatoric_stress_mpa"]) <= max(peaks) if len(peaks) > 1
+              else None, "r2": [0.03, 0.02, 0.025, 0.04][:len(peaks)]} for t in request["tests"]]
+    job = {**summary, "id": 31, "kind": "sensitivity", "name": "prediction by calibration 7", "free_parameters": [],
+           "status": "succeeded" if finished else "running", "uncertainty": None, "warnings": []}
+    return SensitivityOut.model_validate({
+        "job": job, "base_microparameters": {"em_gpa": 35.0}, "base_r2": 0.01, "table": [],
+        "determinism": {"runs": 1, "repeat_nudge_relative": 0.0, "r2_values": [0.01], "spread": None,
+                        "standard_deviation": None, "deterministic": None},
+        "prediction": {"draws": request["draws"], "done": len(peaks), "failed": 0, "tests": tests},
+    }).model_dump(mode="json")
+
+
+def serve_fixed_api(route, calibrations: dict[int, dict], posted: dict[str, list]) -> None:
+    """The page's own files with the service's security headers, and the API's answers for the fixed calibrations:
+    their list, a submission (answered as calibration 8 with its cost), a lab file's preview, and a prediction by
+    calibration 7 (its request checked by the API's schema) whose job is running at its first look and finished at
+    the next. What was posted is kept in `posted`, by route."""
+    from demcal.cost import calibration_cost
     from demcal.parameters import MICROPARAMETERS
     from demcal.service.main import SECURITY_HEADERS, STATIC_DIR
+    from demcal.service.schemas import CostEstimateOut, JobCreated, JobPage, LabFilePreview, PredictionRequest
+    from demcal.service.schemas.sample import SampleIn
     from demcal.statuses import FINISHED_JOB_STATUSES
 
     path = re.sub(r"^https?://[^/]+", "", route.request.url).split("?")[0]
+    method = route.request.method
     calibration = re.match(r"^/calibrations/(\d+)/?(.*)$", path)
+    if method == "POST":
+        posted.setdefault(path, []).append(route.request.post_data_buffer)
     if path == "/" or path.startswith("/ui/"):
         file = STATIC_DIR / ("index.html" if path == "/" else path.removeprefix("/ui/"))
         types = {".html": "text/html", ".js": "text/javascript", ".css": "text/css"}
@@ -299,6 +451,29 @@ def serve_fixed_api(route, calibrations: dict[int, dict]) -> None:
                                             "unit": p.unit, "default": p.default, "thesis_bounds": p.thesis_bounds}
                                            for p in MICROPARAMETERS.values()],
                             "job_statuses": {"finished": sorted(FINISHED_JOB_STATUSES)}, "optimizer_methods": {}})
+    elif path == "/calibrations" and method == "GET":
+        route.fulfill(json=JobPage(items=[calibrations[i]["summary"] for i in sorted(calibrations, reverse=True)],
+                                   total=len(calibrations), page=1, page_size=100).model_dump(mode="json"))
+    elif path == "/calibrations" and method == "POST":
+        cost = calibration_cost(SampleIn(preset="tiny").geometry(), [0.0, 5.0], False, 2, 6, 1, 4)
+        posted["cost summary"] = [cost.sentence()]
+        route.fulfill(status=202, json=JobCreated(
+            id=8, status="queued", url="/calibrations/8",
+            cost_estimate=CostEstimateOut(**vars(cost), summary=cost.sentence())).model_dump(mode="json"))
+    elif path == "/lab-files/preview":
+        test = unseen_test()
+        route.fulfill(json=[LabFilePreview(file="unseen.csv", conversions=["axial strain from % to a fraction"],
+                                           metadata={}, tests=[test]).model_dump(mode="json")])
+    elif path == "/calibrations/7/predictions":
+        request = PredictionRequest.model_validate_json(route.request.post_data_buffer).model_dump(mode="json")
+        created = JobCreated(id=31, status="queued", url="/sensitivities/31")
+        route.fulfill(status=202, json=created.model_dump(mode="json"))
+        posted["prediction request"] = [request]
+    elif path == "/sensitivities/31":
+        looks = posted.setdefault("prediction looks", [])
+        looks.append(path)
+        route.fulfill(json=fixed_prediction(calibrations[7]["summary"], posted["prediction request"][0],
+                                            finished=len(looks) > 1))
     elif calibration and int(calibration.group(1)) in calibrations:
         answers, rest = calibrations[int(calibration.group(1))], calibration.group(2)
         if rest == "events":
@@ -317,13 +492,17 @@ def serve_fixed_api(route, calibrations: dict[int, dict]) -> None:
 
 @pytest.mark.slow
 def test_charts_corner_plot_and_warnings_against_fixed_answers():
-    """A running and a finished calibration as the API would serve them: uPlot charts with round ticks and legends
-    off the plotting area, the posterior's corner plot and predictive boxes, grouped warnings, a placeholder for
-    the pair plot, all under the service's Content-Security-Policy."""
+    """A submission and the calibrations as the API would serve them: the submission's cost on the new
+    calibration's page until it finishes, uPlot charts with round ticks and legends off the plotting area, the
+    posterior's corner plot and predictive boxes, grouped warnings, a placeholder for the pair plot, a prediction of
+    an unseen lab test, two calibrations side by side, all under the service's Content-Security-Policy."""
     from playwright.sync_api import sync_playwright
 
     assert Path(CHROMIUM).exists(), "scripts/install.sh installs Debian's chromium"
-    calibrations = {7: fixed_calibration(running=False), 8: fixed_calibration(running=True)}
+    calibrations = {7: fixed_calibration(running=False), 8: fixed_calibration(running=True),
+                    9: fixed_calibration(running=False, calibration_id=9, preset="small", centre=(40.0, 26.0),
+                                         name="at small")}
+    posted: dict[str, list] = {}
     problems: list[str] = []
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -331,19 +510,37 @@ def test_charts_corner_plot_and_warnings_against_fixed_answers():
             page = browser.new_page(viewport={"width": 1400, "height": 1100})
             page.on("pageerror", lambda error: problems.append(str(error)))
             page.on("console", lambda message: problems.append(message.text) if message.type == "error" else None)
-            page.route("**/*", lambda route: serve_fixed_api(route, calibrations))
+            page.route("**/*", lambda route: serve_fixed_api(route, calibrations, posted))
             page.add_init_script("document.addEventListener('securitypolicyviolation', event => "
                                  "(window.cspViolations ||= []).push(event.effectiveDirective))")
 
-            page.goto("http://demcal.test/#/calibrations/8")
+            # A submission: its cost (POST /calibrations's cost_estimate) heads the new calibration's page.
+            page.goto("http://demcal.test/#/new")
+            page.wait_for_selector("#parameters input[name=free-em_gpa]")
+            page.set_input_files("#csv-files", files=[{"name": "lab.csv", "mimeType": "text/csv",
+                                                       "buffer": UNSEEN_CSV.encode()}])
+            page.wait_for_selector("#preview-stress canvas")
+            page.click("#submit-button")
+            page.wait_for_url("http://demcal.test/#/calibrations/8")
+            assert b'name="job"' in posted["/calibrations"][0]
+            cost = page.locator("#cost-estimate")
+            cost.wait_for(timeout=5_000)
+            assert posted["cost summary"][0].startswith("about ") and "core-hours in 24 simulations" in \
+                posted["cost summary"][0]
+            assert cost.text_content() == f"Estimated cost: {posted['cost summary'][0]}"
             page.wait_for_selector("#r2-chart canvas")
+            assert page.locator("#prediction").is_hidden(), "no prediction without a posterior"
             assert page.locator("#pairs").count() == 0, "no image before the pair plot exists"
             assert page.text_content("#pairs-placeholder").startswith("The pair plot comes when")
             assert page.locator("#posterior").is_hidden()
 
+            # A cost kept for calibration 7 goes once it is seen finished.
+            page.evaluate("sessionStorage.setItem('demcal_cost_7', JSON.stringify({summary: 'about 1 core-hour'}))")
             page.goto("http://demcal.test/#/calibrations/7")
             page.wait_for_selector("body[data-finished=true]")
             page.wait_for_selector("#corner .scatter canvas")
+            assert page.locator("#cost-estimate").is_hidden()
+            assert page.evaluate("sessionStorage.getItem('demcal_cost_7')") is None
 
             r2 = check_chart(page, "#r2-chart")
             assert r2["log_y"] and r2["ticks"]["1"] == ["0.005", "0.01", "0.02", "0.05", "0.1"], r2["ticks"]
@@ -376,6 +573,9 @@ def test_charts_corner_plot_and_warnings_against_fixed_answers():
             assert page.locator("#warnings li").first.is_visible()
             assert "warning" not in page.text_content("#status-line")
             page.wait_for_function("() => document.querySelector('#pairs')?.naturalWidth > 0")
+
+            check_prediction(page, posted)
+            check_comparison(page, calibrations)
 
             # Nothing the page did broke its Content-Security-Policy, which is in force: an inline script is refused.
             assert page.evaluate("window.cspViolations || []") == []
