@@ -781,7 +781,9 @@ async function calibrationView(id) {
     const draws = posterior?.samples?.length || 0;
     if (draws >= 2) {
       view.querySelector("#prediction").hidden = false;
-      view.querySelector("#prediction-draws").max = Math.min(32, draws);
+      const input = view.querySelector("#prediction-draws");
+      input.max = Math.min(32, draws);
+      input.value = Math.min(Number(input.value), Number(input.max));
     }
     showPairPlot();
   };
