@@ -308,7 +308,7 @@ def fixed_calibration(running: bool, calibration_id: int = 7, preset: str = "tin
     from demcal.posterior import CredibleInterval, FeatureBand, Posterior
     from demcal.service.schemas import BestOut, EvaluationOut, JobSummary
     from demcal.service.schemas.sample import SampleIn
-    from demcal.service.views import macro_comparison
+    from demcal.service.views import macro_comparison, resolution
 
     names = ("em_gpa", "phi_b_deg")
     rng = np.random.default_rng(3)
@@ -385,6 +385,7 @@ def fixed_calibration(running: bool, calibration_id: int = 7, preset: str = "tin
                                                              curves(centre[0] + 31, 0.0061)],
                    "diagnostics": {}}],
         "macro_properties": macro_comparison(lab_tests(lab), lab_tests(simulated)).model_dump(mode="json"),
+        "resolution": resolution(SampleIn(preset=preset, replicates=2).resolved()).model_dump(mode="json"),
         "uncertainty": summary["uncertainty"]}).model_dump(mode="json")
     events = "retry: 600000\n\n" + "".join(f"id: {e['index']}\nevent: evaluation\ndata: {json.dumps(e)}\n\n"
                                            for e in evaluations)
@@ -554,6 +555,8 @@ def test_charts_corner_plot_and_warnings_against_fixed_answers():
             assert stress["legend_labels"] == ["UCS lab", "UCS DEM", "σ3 5 MPa lab", "σ3 5 MPa range of 2 packings",
                                                "σ3 5 MPa DEM mean of 2"], stress["legend_labels"]
             assert "predictive range" in page.text_content("#stress-chart .chart-note")
+            page.wait_for_function("() => document.querySelector('#resolution').textContent.length > 0")
+            assert "mm prism of about" in page.text_content("#resolution"), "the resolution beside the answer"
 
             # The corner plot: a histogram per parameter, a scatter below the diagonal, the correlation above.
             assert page.locator("#corner .histogram canvas").count() == 2

@@ -722,6 +722,8 @@ async function calibrationView(id) {
         ...best.brazilian_tests.map((t, i) => [`Brazilian ${i + 1}: σt lab / DEM (MPa)`, `${fmt(t.lab_tensile_strength_mpa)} / ${fmt(t.simulated_tensile_strength_mpa)}`, `term ${fmt(t.r2)}`]),
         ...(macro.simulated.ucs_to_tensile_ratio !== null ? [["UCS/σt: lab / DEM", `${fmt(macro.experimental.ucs_to_tensile_ratio)} / ${fmt(macro.simulated.ucs_to_tensile_ratio)}`, ""]] : [])];
       for (const [name, value, note] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, note && !/^(interval|R2|term)/.test(String(note)) ? `rel. diff ${note}` : note); }
+      // The resolution beside the answer: the microparameters hold for this sample (docs/scale.md).
+      view.querySelector("#resolution").textContent = best.resolution ? best.resolution.statement : "";
     }
     if (summary.uncertainty && !view.querySelector("#uncertainty").dataset.shown) showUncertainty(summary.uncertainty);
   };
