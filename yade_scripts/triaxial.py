@@ -278,14 +278,28 @@ def get_packing(sample, cache_dir):
     with open(path + ".lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if os.path.exists(path):
-            with open(path) as f:
-                cached = json.load(f)
-            spheres = [(tuple(s[:3]), s[3]) for s in cached["spheres"]]
-            return spheres, True, time.time() - start
+            spheres = read_cached_packing(path, geometry)
+            if spheres is not None:
+                return spheres, True, time.time() - start
         spheres = generate_packing(sample)
         write_json_atomically(path, {"geometry": geometry,
                                      "spheres": [list(c) + [r] for c, r in spheres]})
     return spheres, False, time.time() - start
+
+
+def read_cached_packing(path, geometry):
+    """The cached spheres, or None (said on stderr) where the file is not a
+    packing of this geometry: a truncated write, a disk error or a hand edit
+    is built again instead of failing every simulation that meets it."""
+    try:
+        with open(path) as f:
+            cached = json.load(f)
+        if cached["geometry"] != geometry:
+            raise ValueError("it holds another geometry")
+        return [(tuple(float(v) for v in s[:3]), float(s[3])) for s in cached["spheres"]]
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+        print("packing cache %s unreadable (%s): building it again" % (path, exc), file=sys.stderr, flush=True)
+        return None
 
 
 # ------------------------------------------------------------------- model

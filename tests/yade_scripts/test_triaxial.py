@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS
 from demcal.worker.simulator import YadeSimulator
+from tests.samples import PIPELINE_SAMPLE
 
 pytestmark = pytest.mark.yade
 TABLE_3_2 = complete_microparameters({})
@@ -61,11 +64,22 @@ def test_single_threaded_runs_are_deterministic(simulator, table32_runs):
         assert getattr(again.curves, name).tolist() == values
 
 
-def test_parallel_runs_build_a_missing_packing_once(tmp_path):
-    fresh = YadeSimulator(SAMPLE_PRESETS["tiny"], work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings")
+def test_parallel_runs_build_a_missing_packing_once_and_a_corrupted_one_again(tmp_path):
+    # The pipeline's 164-sphere prism: this is about the cache, not the rock.
+    fresh = YadeSimulator(PIPELINE_SAMPLE, work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings")
     outcomes = fresh(TABLE_3_2, [1.0, 2.0])
     assert sorted(o.diagnostics["packing_cache_hit"] for o in outcomes) == [False, True]
     assert outcomes[0].diagnostics["spheres"] == outcomes[1].diagnostics["spheres"]
+    (cached,) = (tmp_path / "packings").glob("packing-*.json")
+    cached.write_text(cached.read_text()[:1000])  # a write cut short
+    (rebuilt,) = fresh(TABLE_3_2, [1.0])
+    assert rebuilt.failure is None and not rebuilt.diagnostics["packing_cache_hit"]
+    assert json.loads(cached.read_text())["spheres"]  # written whole again
+    # The same packing again: the same curves as the first run on it.
+    first = next(o for o in outcomes if o.confining_pressure_mpa == 1.0)
+    assert rebuilt.curves.to_lists() == first.curves.to_lists()
+    (again,) = fresh(TABLE_3_2, [1.0])
+    assert again.diagnostics["packing_cache_hit"]
 
 
 @pytest.fixture(scope="module")
