@@ -107,10 +107,13 @@ class SimulatorThatRunsUntilKilled:
         self.killed.set()
 
 
-@pytest.mark.parametrize("kind", ["calibration", "sensitivity"])
+@pytest.mark.parametrize("kind", ["calibration", "bayesian round", "sensitivity"])
 def test_cancel_reaches_the_simulation_in_flight(client, sessions, valid_request, kind):
     if kind == "calibration":
         job_id = submit(client, valid_request)
+    elif kind == "bayesian round":  # a round of 2 points simulated at once: cancel reaches both
+        job_id = submit(client, {**valid_request, "optimizer": {"method": "bayesian", "batch_size": 2,
+                                                                "max_evaluations": 4}})
     else:
         response = client.post("/sensitivities", json={
             "tests": valid_request["tests"], "sample": valid_request["sample"], "base": {},
@@ -123,14 +126,14 @@ def test_cancel_reaches_the_simulation_in_flight(client, sessions, valid_request
     worker.start()
     assert simulator.started.wait(30)
     cancel_sent = time.monotonic()
-    assert client.post(f"/{'calibrations' if kind == 'calibration' else 'sensitivities'}/{job_id}/cancel"
+    assert client.post(f"/{'sensitivities' if kind == 'sensitivity' else 'calibrations'}/{job_id}/cancel"
                        ).status_code == 202
     worker.join(30)
     assert not worker.is_alive() and simulator.killed.is_set()
     assert time.monotonic() - cancel_sent < CANCEL_POLL_S + 5
     assert result["status"] == "cancelled"
-    summary = client.get(f"/calibrations/{job_id}").json() if kind == "calibration" else \
-        client.get(f"/sensitivities/{job_id}").json()["job"]
+    summary = client.get(f"/sensitivities/{job_id}").json()["job"] if kind == "sensitivity" else \
+        client.get(f"/calibrations/{job_id}").json()
     # The killed evaluation is not a result: nothing is stored for it.
     assert summary["status"] == "cancelled" and summary["evaluations_done"] == 0
 
