@@ -87,24 +87,65 @@ def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: 
                               brazilian_tests=discs)
 
 
+MACRO_KEYS = ("peak_deviatoric_stress_mpa", "youngs_modulus_gpa")
+
+
+def specimen_scatter(records: Sequence[EvaluationRecord]) -> dict[str, float | None]:
+    """Per macro property: one specimen's relative sd between packings, pooled (as a mean variance) over the
+    evaluations that ran on several packings and over their compression tests; None where none did."""
+    shares: dict[str, list[float]] = {key: [] for key in MACRO_KEYS}
+    for record in records:
+        if record.replicates < 2 or record.failure:
+            continue
+        for pressure, runs in outcome_curves(record.outcomes)[0].items():
+            macros = [properties_of_test(pressure, curves) for curves in runs]
+            for key in MACRO_KEYS:
+                values = [getattr(m, key) for m in macros if getattr(m, key) is not None]
+                if len(values) > 1 and statistics.mean(values) != 0:
+                    shares[key].append((statistics.stdev(values) / statistics.mean(values)) ** 2)
+    return {key: statistics.mean(v) ** 0.5 if v else None for key, v in shares.items()}
+
+
 def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure: float, posterior: dict,
-                   draws: int = 8) -> dict:
+                   scatter: dict[str, float | None], draws: int = 8) -> dict:
     """The posterior's prediction of a triaxial at σ3 = `pressure` that the fit did not see, by simulation at
-    `draws` of its samples (chosen as `POST /calibrations/{id}/predictions` chooses them)."""
+    `draws` of its samples (chosen as `POST /calibrations/{id}/predictions` chooses them). Its 95 % band: the draws'
+    mean ± 1.96 times the root of their variance plus a lab specimen's noise about the model on one packing,
+    2·(relative scatter × mean)² (`scatter`, from the calibration's own scatter points)."""
     lab = cache.run(complete_microparameters(TRUTHS[truth]), pressure, lab_seed + SPECIMEN_SEED_STEP * 9)
     chosen = evenly_spaced_draws(posterior, draws)
     outcomes = cache.run_many([(complete_microparameters(point), pressure, MODEL_PACKING_SEED) for point in chosen])
     lab_macro = properties_of_test(pressure, lab.curves)
     predicted = [properties_of_test(pressure, o.curves) for o in outcomes if o.failure is None]
     report = {"confining_pressure_mpa": pressure, "draws": len(chosen), "failed": len(chosen) - len(predicted)}
-    for key in ("peak_deviatoric_stress_mpa", "youngs_modulus_gpa"):
+    for key in MACRO_KEYS:
         values = [getattr(m, key) for m in predicted if getattr(m, key) is not None]
         lab_value = getattr(lab_macro, key)
-        report[key] = {"lab": lab_value, "mean": statistics.mean(values) if values else None,
-                       "sd": statistics.stdev(values) if len(values) > 1 else None,
+        mean = statistics.mean(values) if values else None
+        sd = statistics.stdev(values) if len(values) > 1 else None
+        band = None
+        if mean is not None and sd is not None and scatter.get(key) is not None:
+            half = 1.96 * (sd**2 + 2 * (scatter[key] * mean) ** 2) ** 0.5  # type: ignore[operator]
+            band = [mean - half, mean + half]
+        report[key] = {"lab": lab_value, "mean": mean, "sd": sd,
                        "range": [min(values), max(values)] if values else None,
-                       "within_range": bool(values) and min(values) <= lab_value <= max(values)}
+                       "within_range": bool(values) and min(values) <= lab_value <= max(values),
+                       "specimen_scatter": scatter.get(key), "band": band,
+                       "within_band": None if band is None else band[0] <= lab_value <= band[1]}
     return report
+
+
+def search(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args):
+    """(the problem, its evaluations in index order, the optimizer's result)."""
+    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian)
+    own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points) \
+        if method == "bayesian" else None
+    settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations, target_r2=0.0,
+                                 early_stopping=False, method_settings=own)
+    records: list[EvaluationRecord] = []
+    result = calibrate(problem, cache.simulator(MODEL_PACKING_SEED), settings, records.append)
+    records.sort(key=lambda r: r.index)
+    return problem, records, result
 
 
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
@@ -112,18 +153,18 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
         f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}" \
         f"{f'_scatter{args.scatter_points}' if method == 'bayesian' else ''}.json"
     if kept.exists():
-        return json.loads(kept.read_text())
-    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian)
-    simulator = cache.simulator(MODEL_PACKING_SEED)
-    floor = evaluate_microparameters(problem.lab_tests, simulator, complete_microparameters(TRUTHS[truth]), {}, 0,
+        report = json.loads(kept.read_text())
+        if "unseen_test" in report and "band" not in report["unseen_test"]["peak_deviatoric_stress_mpa"]:
+            # Kept before the band was reported: its simulations are cached, the band costs none.
+            records = search(cache, method, truth, lab_seed, args)[1]  # every simulation cached
+            report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure,
+                                                   report["uncertainty"]["posterior"], specimen_scatter(records))
+            kept.write_text(json.dumps(report))
+        return report
+    problem, records, result = search(cache, method, truth, lab_seed, args)
+    floor = evaluate_microparameters(problem.lab_tests, cache.simulator(MODEL_PACKING_SEED),
+                                     complete_microparameters(TRUTHS[truth]), {}, 0,
                                      brazilian_tests=problem.brazilian_tests).r2
-    own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points) \
-        if method == "bayesian" else None
-    settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations, target_r2=0.0,
-                                 early_stopping=False, method_settings=own)
-    records: list[EvaluationRecord] = []
-    result = calibrate(problem, simulator, settings, records.append)
-    records.sort(key=lambda r: r.index)
     space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
     seen = [observation(space, tuple(r.parameters.values()), r.r2 is None, *outcome_curves(r.outcomes))
             for r in records]
@@ -152,7 +193,8 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
         "cpu_seconds": sum(r.cpu_seconds or 0.0 for r in records),
     }
     if args.predict_pressure is not None and posterior.get("samples"):
-        report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure, posterior)
+        report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure, posterior,
+                                               specimen_scatter(records))
     kept.parent.mkdir(parents=True, exist_ok=True)
     kept.write_text(json.dumps(report))
     print(f"{method} {truth} lab {lab_seed}: best {report['best_r2']} (floor {floor:.4f}) at {reached}", flush=True)
@@ -182,7 +224,11 @@ def unseen_markdown(runs: list[dict]) -> str:
                 return "–"
             sd = f" ± {e['sd']:.3g}" if e["sd"] is not None else ""
             inside = "inside" if e["within_range"] else "outside"
-            return f"{e['mean']:.3g}{sd} ({e['range'][0]:.3g}–{e['range'][1]:.3g}, lab {inside})"
+            band = ""
+            if e.get("band"):
+                band = f"; 95 % band with the specimen scatter ({100 * e['specimen_scatter']:.1f} %): " \
+                       f"{e['band'][0]:.3g}–{e['band'][1]:.3g}, lab {'inside' if e['within_band'] else 'outside'}"
+            return f"{e['mean']:.3g}{sd} (draws {e['range'][0]:.3g}–{e['range'][1]:.3g}, lab {inside}{band})"
 
         lines.append(f"| {r['method']} | {r['truth']} | {r['lab_seed']} | {u['confining_pressure_mpa']:g} | "
                      f"{u['peak_deviatoric_stress_mpa']['lab']:.3g} | {cell('peak_deviatoric_stress_mpa')} | "
