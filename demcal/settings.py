@@ -5,6 +5,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
+from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -22,6 +23,12 @@ class Settings(BaseSettings):
     once (service/deps.py): keep that, times the API and worker processes, below the server's max_connections."""
     database_pool_timeout_s: float = 30.0
     """How long a request waits for a connection before it fails (it never should: see database_max_overflow)."""
+
+    # API
+    api_key_cache_s: float = Field(5.0, ge=0)
+    """How long an API process trusts a key it has found valid (key → team, in memory, by the key's SHA-256) before
+    it reads the database again; 0 reads it on every request. The trade-off: a key revoked with `demcal-admin
+    revoke-key` goes on working for up to this long in each API process."""
 
     # Worker
     work_dir: Path = Path("var/work")

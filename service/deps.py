@@ -55,7 +55,7 @@ def get_team(
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"the key cookie opens GET requests only: send the key in "
                             f"the {API_KEY_HEADER} header", headers={"WWW-Authenticate": API_KEY_HEADER})
     key = key or cookie_key
-    team = team_for_key(session, key) if key else None
+    team = request.app.state.key_cache.team(key, lambda checked: team_for_key(session, checked)) if key else None
     if team is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED,
                             f"missing, unknown or revoked API key (header {API_KEY_HEADER})",

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import time
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Callable
 
 from fastapi import FastAPI, Response, status
 from fastapi.openapi.utils import get_openapi
@@ -15,6 +17,7 @@ from pydantic.json_schema import models_json_schema
 from demcal.parameters import MICROPARAMETERS
 from demcal.presets import SAMPLE_PRESETS
 from demcal.service import errors
+from demcal.service.keycache import KeyCache
 from demcal.service.optimizer_schemas import default_optimizer, optimizer_methods
 from demcal.service.ratelimit import RateLimiter
 from demcal.service.routes import calibrations, events, exports, lab_files, sensitivities
@@ -39,7 +42,8 @@ SECURITY_HEADERS = {
 }
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, clock: Callable[[], float] = time.monotonic) -> FastAPI:
+    """The app; `clock` (seconds) times its rate limits and its key cache (tests pass their own)."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -47,7 +51,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine = engine_from_settings(settings)
         check_schema(engine)
         app.state.settings = settings
-        app.state.rate_limiter = RateLimiter()
+        app.state.rate_limiter = RateLimiter(clock)
+        app.state.key_cache = KeyCache(settings.api_key_cache_s, clock)
         app.state.sessions = create_session_factory(engine)
         app.state.session_slots = asyncio.Semaphore(settings.database_pool_size + settings.database_max_overflow)
         yield

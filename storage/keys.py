@@ -15,7 +15,8 @@ from demcal.storage.models import ApiKey, Team, utcnow
 KEY_PREFIX = "dmc"
 
 
-def _digest(key: str) -> str:
+def key_digest(key: str) -> str:
+    """What is stored of a key, and all of it that the API's key cache keeps (service/keycache.py)."""
     return hashlib.sha256(key.encode()).hexdigest()
 
 
@@ -28,7 +29,7 @@ def create_key(session: Session, team_name: str) -> str:
         session.flush()
     prefix = secrets.token_hex(6)
     key = f"{KEY_PREFIX}_{prefix}_{secrets.token_urlsafe(32)}"
-    session.add(ApiKey(team_id=team.id, prefix=prefix, key_sha256=_digest(key)))
+    session.add(ApiKey(team_id=team.id, prefix=prefix, key_sha256=key_digest(key)))
     return key
 
 
@@ -44,6 +45,6 @@ def team_for_key(session: Session, key: str) -> Team | None:
     if len(parts) != 3 or parts[0] != KEY_PREFIX:
         return None
     row = session.scalar(select(ApiKey).where(ApiKey.prefix == parts[1], ApiKey.revoked_at.is_(None)))
-    if row is None or not hmac.compare_digest(row.key_sha256, _digest(key)):
+    if row is None or not hmac.compare_digest(row.key_sha256, key_digest(key)):
         return None
     return session.get(Team, row.team_id)

@@ -3,7 +3,6 @@
 import pytest
 from sqlalchemy import select
 
-from demcal.storage.keys import revoke_key
 from demcal.storage.models import ApiKey
 from tests.fakes import FakeSimulator
 from tests.worker.test_runner import run_next, submit
@@ -62,11 +61,7 @@ def test_lists_hold_only_the_teams_own_calibrations(client, api_keys, valid_requ
     assert [c["id"] for c in listed_by_b["items"]] == [other] and listed_by_b["total"] == 1
 
 
-def test_a_revoked_key_is_refused(client, sessions, api_keys):
-    assert client.get("/calibrations").status_code == 200
-    with sessions.begin() as session:
-        assert revoke_key(session, api_keys["lab-a"].split("_")[1])
-    assert client.get("/calibrations").status_code == 401
+# Revoked keys: tests/service/test_key_cache.py (they work for at most DEMCAL_API_KEY_CACHE_S after).
 
 
 def test_keys_are_stored_only_as_hashes(sessions, api_keys):
