@@ -25,6 +25,10 @@ class Settings(BaseSettings):
     """How long a request waits for a connection before it fails (it never should: see database_max_overflow)."""
 
     # API
+    api_workers: int = Field(1, ge=1)
+    """API processes `demcal-api` starts (uvicorn's workers), sharing one port. Each has its own key cache and rate
+    limits (see those settings); on SQLite (WAL) they read side by side and their few writes (submissions,
+    cancellations) wait for each other under the busy timeout. None migrates: `demcal-admin upgrade` does, before."""
     api_key_cache_s: float = Field(5.0, ge=0)
     """How long an API process trusts a key it has found valid (key → team, in memory, by the key's SHA-256) before
     it reads the database again; 0 reads it on every request. The trade-off: a key revoked with `demcal-admin
@@ -58,11 +62,12 @@ class Settings(BaseSettings):
     calibration (721 evaluations × 3 tests × 42,000 spheres, paper preset) is 9e7."""
     rate_limit_submissions_per_minute: int = 30
     """Per API key and API process: job submissions (calibrations, sensitivities, noise floors, lab-file
-    previews); one more is answered 429 with Retry-After."""
+    previews); one more is answered 429 with Retry-After. Each of the `api_workers` processes counts its own, so a
+    key may get up to that many times the limit in all; the job quota above is the database's and holds across."""
     rate_limit_plots_per_minute: int = 120
-    """Per key: rendered plots (each costs the API a matplotlib figure)."""
+    """Per key and API process: rendered plots (each costs that process a matplotlib figure)."""
     rate_limit_event_streams_per_minute: int = 30
-    """Per key: event streams opened (each holds a connection)."""
+    """Per key and API process: event streams opened (each holds one of its connections)."""
     lease_s: float = 60.0
     """A running calibration whose worker stops renewing this lease is taken over."""
 
