@@ -22,7 +22,7 @@ from demcal.parameters import complete_microparameters
 from demcal.presets import SAMPLE_PRESETS, BrazilianProtocol, LoadingProtocol
 from demcal.worker.simulator import BRAZILIAN_SCRIPT, YadeSimulator, brazilian_input
 
-pytestmark = pytest.mark.yade
+pytestmark = [pytest.mark.yade, pytest.mark.xdist_group("yade_scripts_brazilian")]  # see test_triaxial.py
 YADE_PYTHON = "/usr/bin/python3"
 SAMPLE = SAMPLE_PRESETS["tiny"]
 DISC_DIAMETER_MM = 15.0

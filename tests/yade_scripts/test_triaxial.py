@@ -12,7 +12,8 @@ from demcal.presets import SAMPLE_PRESETS
 from demcal.worker.simulator import YadeSimulator
 from tests.samples import PIPELINE_SAMPLE
 
-pytestmark = pytest.mark.yade
+# One xdist worker runs the whole module (--dist loadgroup): its module fixtures simulate once, not on each worker.
+pytestmark = [pytest.mark.yade, pytest.mark.xdist_group("yade_scripts_triaxial")]
 TABLE_3_2 = complete_microparameters({})
 
 
