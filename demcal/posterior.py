@@ -24,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from demcal.surrogate import FeatureEmulator, unit_to_bounds
+from demcal.surrogate import COMPRESSION_FEATURES, FeatureEmulator, unit_to_bounds
 
 CREDIBLE_LEVELS = (0.5, 0.9, 0.95)
 TRADE_OFF_CORRELATION = 0.7
@@ -82,6 +82,10 @@ class Posterior:
     """The sample of highest posterior density."""
     bands: list[FeatureBand] = field(default_factory=list)
     trade_offs: list[str] = field(default_factory=list)
+    specimen_noise_share: dict[str, float] = field(default_factory=dict)
+    """Per kind of compression feature ("peak_deviatoric_stress_mpa", …) where the packing scatter was measured: a
+    lab specimen's noise about the model, √((1 + 1/M)·s²), as a share of the lab's value (the root mean square over
+    the σ3 that have it). What a prediction of an unseen test adds to the spread of its draws."""
 
     def to_dict(self, max_samples: int = 400) -> dict:
         step = max(1, len(self.samples) // max_samples)
@@ -97,6 +101,7 @@ class Posterior:
             "samples": self.samples[::step].tolist(),
             "bands": [{**vars(band), "covers_lab": band.covers_lab} for band in self.bands],
             "trade_offs": self.trade_offs,
+            "specimen_noise_share": self.specimen_noise_share,
         }
 
 
@@ -251,7 +256,23 @@ def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
         std={n: float(v) for n, v in zip(names, std, strict=True)},
         intervals=intervals, correlation=correlation, effective_sample_size=ess,
         birge_ratio=density.birge_ratio, maximum=maximum,
-        bands=predictive_bands(density, samples, rng), trade_offs=trade_offs)
+        bands=predictive_bands(density, samples, rng), trade_offs=trade_offs,
+        specimen_noise_share=specimen_noise_share(surrogate))
+
+
+def specimen_noise_share(surrogate: FeatureEmulator) -> dict[str, float]:
+    """`Posterior.specimen_noise_share`, from the surrogate's measured packing scatter."""
+    space, shares = surrogate.space, {}
+    scatter = np.asarray(surrogate.replicate_variance, dtype=float)
+    for kind in COMPRESSION_FEATURES:
+        squares = []
+        for j, name in enumerate(space.names):
+            lab = space.lab_values[space.lab_feature == j]
+            if name.endswith(f": {kind}") and math.isfinite(scatter[j]) and len(lab) and np.mean(lab) != 0:
+                squares.append((1 + 1 / surrogate.model_packings) * scatter[j] / float(np.mean(lab)) ** 2)
+        if squares:
+            shares[kind] = math.sqrt(float(np.mean(squares)))
+    return shares
 
 
 def predictive_bands(density: PosteriorDensity, samples: np.ndarray, rng: np.random.Generator) -> list[FeatureBand]:

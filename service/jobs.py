@@ -181,7 +181,8 @@ def prediction_analysis(session: Session, calibration: Job, options: PredictionR
     return _follow_up_analysis(
         calibration, StoredCalibrationRequest.model_validate(calibration.request),
         name=f"prediction by calibration {calibration.id}", tests=[test.model_dump() for test in options.tests],
-        base=best.microparameters, points=evenly_spaced_draws(posterior, options.draws))
+        base=best.microparameters, points=evenly_spaced_draws(posterior, options.draws),
+        peak_noise_share=(posterior.get("specimen_noise_share") or {}).get("peak_deviatoric_stress_mpa"))
 
 
 def _follow_up_analysis(calibration: Job, stored: StoredCalibrationRequest, **fields) -> SensitivityRequest:

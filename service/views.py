@@ -253,11 +253,17 @@ def prediction(request: dict, evaluations: list[Evaluation]) -> PredictionOut:
         peaks = [max(e.simulated_curves[i]["deviatoric_stress_mpa"]) for e in succeeded
                  if e.simulated_curves[i] is not None]
         lab_peak = max(test["deviatoric_stress_mpa"])
+        mean = statistics.mean(peaks) if peaks else None
+        sd = statistics.stdev(peaks) if len(peaks) > 1 else None
+        band = None
+        if mean is not None and sd is not None and request.get("peak_noise_share") is not None:
+            half = 1.96 * (sd**2 + (request["peak_noise_share"] * mean) ** 2) ** 0.5
+            band = [mean - half, mean + half]
         tests.append(PredictedTestOut(
             confining_pressure_mpa=test["confining_pressure_mpa"], lab_peak_deviatoric_stress_mpa=lab_peak,
-            simulated_peaks_mpa=peaks, mean_mpa=statistics.mean(peaks) if peaks else None,
-            sd_mpa=statistics.stdev(peaks) if len(peaks) > 1 else None,
+            simulated_peaks_mpa=peaks, mean_mpa=mean, sd_mpa=sd,
             lab_within_range=min(peaks) <= lab_peak <= max(peaks) if len(peaks) > 1 else None,
+            band_mpa=band, lab_within_band=None if band is None else band[0] <= lab_peak <= band[1],
             r2=[e.tests[i]["r2"] for e in evaluations],
         ))
     return PredictionOut(draws=len(request["points"]), done=len(evaluations),

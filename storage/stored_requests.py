@@ -172,6 +172,7 @@ class StoredSensitivityRequest(StoredModel):
     repeats: int
     repeat_nudge_relative: float
     points: list[dict[str, float]]
+    peak_noise_share: float | None
     objective: StoredObjective
     sample: StoredSample
     loading: StoredLoading

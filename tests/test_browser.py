@@ -133,7 +133,7 @@ def check_prediction(page, posted: dict[str, list]) -> None:
     assert page.text_content("#prediction-status") == "prediction 31 succeeded: 4 of 4 draws simulated"
     cells = page.locator("#prediction-result tbody tr").first.locator("td").all_text_contents()
     assert cells[:5] == ["σ3 10 MPa", lab_peak, "61.88 ± 1.750", "60.00 – 64.00 (4 draws)",
-                         "outside the draws' range"], cells
+                         "inside the 95 % band 50.00 – 74.00"], cells
 
 
 def check_comparison(page, calibrations: dict[int, dict]) -> None:
@@ -414,7 +414,11 @@ def fixed_prediction(summary: dict, request: dict, finished: bool) -> dict:
               "lab_peak_deviatoric_stress_mpa": max(t["deviatoric_stress_mpa"]), "simulated_peaks_mpa": peaks,
               "mean_mpa": float(np.mean(peaks)), "sd_mpa": float(np.std(peaks, ddof=1)) if len(peaks) > 1 else None,
               "lab_within_range": min(peaks) <= max(t["deviatoric_stress_mpa"]) <= max(peaks) if len(peaks) > 1
-              else None, "r2": [0.03, 0.02, 0.025, 0.04][:len(peaks)]} for t in request["tests"]]
+              else None, "r2": [0.03, 0.02, 0.025, 0.04][:len(peaks)],
+              # A band wide enough for the lab's peak: a specimen's scatter that the draws' range lacks.
+              "band_mpa": [50.0, 74.0] if finished else None,
+              "lab_within_band": (50.0 <= max(t["deviatoric_stress_mpa"]) <= 74.0) if finished else None}
+             for t in request["tests"]]
     job = {**summary, "id": 31, "kind": "sensitivity", "name": "prediction by calibration 7", "free_parameters": [],
            "status": "succeeded" if finished else "running", "uncertainty": None, "warnings": []}
     return SensitivityOut.model_validate({

@@ -63,6 +63,10 @@ class SensitivityRequest(StrictModel):
         default_factory=list, max_length=MAX_POINTS, description="microparameter points evaluated as given, after "
         "the sweeps and repeats, each completed by `base` and Table 3.2"
     )
+    peak_noise_share: float | None = Field(
+        None, ge=0.0, le=1.0, description="for a prediction: a lab specimen's noise about the model's peak σd, as a "
+        "share of it (the calibration's measured packing scatter); the prediction's 95 % band adds it to the "
+        "spread of the draws' peaks")
     objective: ObjectiveIn = Field(default_factory=ObjectiveIn)
     sample: SampleIn = Field(default_factory=lambda: SampleIn(preset="small"))
 

@@ -523,11 +523,16 @@ function showPrediction(table, prediction) {
     cell(row, fmt(t.lab_peak_deviatoric_stress_mpa));
     cell(row, t.mean_mpa === null ? "—" : `${fmt(t.mean_mpa)} ± ${fmt(t.sd_mpa)}`);
     cell(row, peaks.length ? `${fmt(Math.min(...peaks))} – ${fmt(Math.max(...peaks))} (${peaks.length} draws)` : "no draw succeeded");
-    const verdict = t.lab_within_range === null ? "undecided: fewer than two draws succeeded"
-      : t.lab_within_range ? "inside the draws' range" : "outside the draws' range";
+    // The band (the draws' spread plus a specimen's measured scatter) where the calibration measured the scatter;
+    // else only the draws' range, which is narrower than what a new specimen may show.
+    const banded = t.band_mpa !== null && t.band_mpa !== undefined;
+    const within = banded ? t.lab_within_band : t.lab_within_range;
+    const verdict = within === null ? "undecided: fewer than two draws succeeded"
+      : banded ? `${within ? "inside" : "outside"} the 95 % band ${fmt(t.band_mpa[0])} – ${fmt(t.band_mpa[1])}`
+      : within ? "inside the draws' range" : "outside the draws' range";
     const judged = cell(row, verdict);
-    judged.className = t.lab_within_range === null ? "" : t.lab_within_range ? "status-succeeded" : "status-failed";
-    judged.dataset.within = String(t.lab_within_range);
+    judged.className = within === null ? "" : within ? "status-succeeded" : "status-failed";
+    judged.dataset.within = String(within);
     cell(row, r2.length ? `median ${fmt(r2[Math.floor(r2.length / 2)])}, best ${fmt(r2[0])}` : "—");
   }
   table.hidden = false;

@@ -232,7 +232,7 @@ def test_sensitivity_requests_stored_before_points_get_none_and_lose_them_going_
     calibration requests are left as they are."""
     url = f"sqlite:///{tmp_path / 'old.db'}"
     stored = SensitivityRequest.model_validate({"tests": valid_request["tests"], "repeats": 1}).to_stored()
-    before = {key: value for key, value in stored.items() if key != "points"}
+    before = {key: value for key, value in stored.items() if key not in ("points", "peak_noise_share")}
     calibration = CalibrationRequest.model_validate(valid_request).to_stored()
     command.upgrade(_alembic_config(url), "0011")
     engine = create_database_engine(url)

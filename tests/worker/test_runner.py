@@ -481,6 +481,7 @@ def test_the_simulator_gets_the_jobs_strain_limit(client, sessions, valid_reques
 
 def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_posterior(client, sessions, valid_request):
     valid_request["optimizer"]["max_evaluations"] = 12
+    valid_request["sample"]["replicates"] = 2  # the packing scatter measured: the band adds a specimen's noise
     calibration_id = submit(client, valid_request)
     unseen = lab_test_json(10.0)
     assert client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [unseen]}).status_code == 404
@@ -505,6 +506,13 @@ def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_poster
     inside = min(predicted["simulated_peaks_mpa"]) <= predicted["lab_peak_deviatoric_stress_mpa"] <= \
         max(predicted["simulated_peaks_mpa"])
     assert predicted["lab_within_range"] is inside
+    # The fake's packings scatter its stiffness, and so its peaks, by ±1 %: the specimen's noise is (1 + 1/2)·s².
+    share = posterior["specimen_noise_share"]["peak_deviatoric_stress_mpa"]
+    assert 0.005 < share < 0.02
+    mean, sd = predicted["mean_mpa"], predicted["sd_mpa"]
+    half = 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5
+    assert predicted["band_mpa"] == pytest.approx([mean - half, mean + half])
+    assert predicted["lab_within_band"] is (mean - half <= predicted["lab_peak_deviatoric_stress_mpa"] <= mean + half)
     assert job["table"] == [] and job["base_r2"] is not None
 
 
