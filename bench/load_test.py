@@ -1,21 +1,21 @@
-"""The API under load while Yade holds both cores: before and after conditional polls and niced simulations.
+"""The API under load while Yade holds both cores: one API process against several, with and without the key cache.
 
     .venv/bin/python bench/load_test.py [--seconds 60] [--clients 100]
 
 Starts an API on a fresh SQLite file (WAL, no connection pool) and queues a
 long calibration (real Yade, tiny preset, σ3 = 1 MPa, two independent runs, so
-that two simulations hold both cores). Then, twice, each time with a worker of
-its own committing evaluations meanwhile:
+that two simulations hold both cores). Then, once per phase, with an API and a
+worker of its own (simulations at nice 10, clients that send back the ETag
+they were given, as a browser's cache does):
 
-- **before**: the worker's simulations at the API's own priority
-  (DEMCAL_SIMULATION_NICENESS=0) and clients that poll unconditionally;
-- **after**: simulations at nice 10 (the default) and clients that send back
-  the ETag they were given (If-None-Match), as a browser's cache does.
+- **one process**: `DEMCAL_API_WORKERS=1`, no key cache (`DEMCAL_API_KEY_CACHE_S=0`): the API as it was;
+- **one process, key cache**: the key → team lookup cached for 5 s;
+- **two processes, key cache**: `DEMCAL_API_WORKERS=2` as well.
 
 Each time it measures wrk (Debian package `wrk`), 100 connections back to back
-on the status route (conditional after: bench/wrk_conditional.lua), and 100
-Python pollers, one request per second each, cycling through four routes.
-Prints a Markdown table for docs/load_test.md.
+on the status route (conditional: bench/wrk_conditional.lua), and 100 Python
+pollers, one request per second each, cycling through four routes. Prints a
+Markdown table for docs/load_test.md.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ from devtools.polling import poll  # noqa: E402
 from devtools.processes import free_port, service_environment, start, wait_until_healthy  # noqa: E402
 
 WRK_CONDITIONAL = ROOT / "bench" / "wrk_conditional.lua"
-PHASES = (("before", "0", False), ("after", "10", True))
-"""(name, the simulations' niceness, conditional clients)."""
+PHASES = (("one process", "1", "0"), ("one process, key cache", "1", "5"), ("two processes, key cache", "2", "5"))
+"""(name, DEMCAL_API_WORKERS, DEMCAL_API_KEY_CACHE_S)."""
 
 
 def lab_test(environment: dict, directory: Path) -> dict:
@@ -80,9 +80,6 @@ def main() -> None:
     test = lab_test(environment, directory)
     key = subprocess.run([sys.executable, "-m", "demcal.storage", "create-key", "--team", "load"], env=environment,
                          check=True, capture_output=True, text=True, cwd=ROOT).stdout.strip()
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    api = start("demcal.service", environment, directory / "api.log", "--port", str(port))
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
 
@@ -90,16 +87,24 @@ def main() -> None:
         with sessions() as session:
             return session.get_one(Job, calibration_id).evaluations_done
 
-    results = []
+    results: list[tuple] = []
+    created: dict = {}
+    conditional = True
     try:
-        wait_until_healthy(url)
-        created = httpx.post(f"{url}/calibrations", headers={"X-API-Key": key}, json={
-            "tests": [test], "parameters": {"em_gpa": {"lower": 5, "upper": 120}},
-            "optimizer": {"max_evaluations": 10_000, "independent_runs": 2},
-            "sample": {"preset": "tiny"}}).raise_for_status().json()
-        status_url = f"{url}{created['url']}"
-        for phase, niceness, conditional in PHASES:
-            worker = start("demcal.worker", {**environment, "DEMCAL_SIMULATION_NICENESS": niceness},
+        for phase, api_workers, key_cache_s in PHASES:
+            port = free_port()
+            url = f"http://127.0.0.1:{port}"
+            api = start("demcal.service", {**environment, "DEMCAL_API_WORKERS": api_workers,
+                                           "DEMCAL_API_KEY_CACHE_S": key_cache_s},
+                        directory / f"api-{phase}.log", "--port", str(port))
+            wait_until_healthy(url)
+            if not created:
+                created = httpx.post(f"{url}/calibrations", headers={"X-API-Key": key}, json={
+                    "tests": [test], "parameters": {"em_gpa": {"lower": 5, "upper": 120}},
+                    "optimizer": {"max_evaluations": 10_000, "independent_runs": 2},
+                    "sample": {"preset": "tiny"}}).raise_for_status().json()
+            status_url = f"{url}{created['url']}"
+            worker = start("demcal.worker", {**environment, "DEMCAL_SIMULATION_NICENESS": "10"},
                            directory / f"worker-{phase}.log")
             try:
                 started_with = evaluations_done(created["id"])
@@ -129,9 +134,9 @@ def main() -> None:
             finally:
                 worker.terminate()
                 worker.wait(timeout=120)
+                api.terminate()
+                api.wait(timeout=60)
     finally:
-        api.terminate()
-        api.wait(timeout=60)
         engine.dispose()
     print(f"{args.seconds} s per load, loopback, one worker committing real Yade evaluations (two simulations at "
           "once) meanwhile")
