@@ -152,6 +152,32 @@ def test_the_workers_shutdown_kills_the_simulation_in_flight_and_gives_the_job_b
     assert claim_next(sessions, "w2", 60) == job_id
 
 
+def test_an_interrupted_bayesian_calibration_resumes_by_replay_through_the_database(client, sessions, valid_request):
+    """Its first round's scatter points (3 packings each) are stored and read back as they were seen live."""
+    valid_request["optimizer"] = {"method": "bayesian", "batch_size": 2, "max_evaluations": 10}
+    reference_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    interrupted_id = submit(client, valid_request)
+    shutdown = threading.Event()
+    first = FakeSimulator(lambda m: shutdown.set() if len(first.calls) == 5 else None)
+    assert run_next(sessions, first, "w1", shutdown)[1] == "running"
+    assert run_next(sessions, FakeSimulator(), "w2")[1] == "succeeded"
+    with sessions() as session:
+        def history(calibration_id):
+            # By the optimizer's index: a round's evaluations are stored in the order they finish.
+            evaluations = session.scalars(select(Evaluation).where(Evaluation.job_id == calibration_id)
+                                          .order_by(Evaluation.run_index)).all()
+            calibration = session.get(Job, calibration_id)
+            return ([(e.run_index, e.parameters, e.r2, e.optimizer_fields) for e in evaluations],
+                    (calibration.best_r2, calibration.best_parameters, calibration.status,
+                     calibration.uncertainty["intervals"]))
+        reference = history(reference_id)
+        assert history(interrupted_id) == reference
+        stored = session.scalars(select(Evaluation).where(Evaluation.job_id == reference_id)
+                                 .order_by(Evaluation.run_index)).all()
+        assert [len(e.replicate_curves[0]) if e.replicate_curves else 1 for e in stored][:3] == [3, 3, 1]
+
+
 def test_an_interrupted_calibration_resumes_without_simulating_twice(client, sessions, valid_request):
     valid_request["optimizer"]["max_evaluations"] = 20
     reference_id = submit(client, valid_request)
