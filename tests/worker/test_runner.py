@@ -152,16 +152,23 @@ def test_the_workers_shutdown_kills_the_simulation_in_flight_and_gives_the_job_b
     assert claim_next(sessions, "w2", 60) == job_id
 
 
+def uninterrupted_and_resumed(client, sessions, request, stop_after_calls):
+    """(reference id, interrupted id): the request run to its end, and again with its worker shut down once the
+    simulator has been called `stop_after_calls` times and another worker finishing it."""
+    reference_id = submit(client, request)
+    run_next(sessions, FakeSimulator())
+    interrupted_id = submit(client, request)
+    shutdown = threading.Event()
+    first = FakeSimulator(lambda m: shutdown.set() if len(first.calls) == stop_after_calls else None)
+    assert run_next(sessions, first, "w1", shutdown)[1] == "running"
+    assert run_next(sessions, FakeSimulator(), "w2")[1] == "succeeded"
+    return reference_id, interrupted_id
+
+
 def test_an_interrupted_bayesian_calibration_resumes_by_replay_through_the_database(client, sessions, valid_request):
     """Its first round's scatter points (3 packings each) are stored and read back as they were seen live."""
     valid_request["optimizer"] = {"method": "bayesian", "batch_size": 2, "max_evaluations": 10}
-    reference_id = submit(client, valid_request)
-    run_next(sessions, FakeSimulator())
-    interrupted_id = submit(client, valid_request)
-    shutdown = threading.Event()
-    first = FakeSimulator(lambda m: shutdown.set() if len(first.calls) == 5 else None)
-    assert run_next(sessions, first, "w1", shutdown)[1] == "running"
-    assert run_next(sessions, FakeSimulator(), "w2")[1] == "succeeded"
+    reference_id, interrupted_id = uninterrupted_and_resumed(client, sessions, valid_request, 5)
     with sessions() as session:
         def history(calibration_id):
             # By the optimizer's index: a round's evaluations are stored in the order they finish.
@@ -234,13 +241,7 @@ def test_independent_runs_each_report_their_best_and_the_spread_across_them(clie
 
 def test_independent_runs_resume_each_from_their_own_history(client, sessions, valid_request):
     valid_request["optimizer"].update(max_evaluations=8, independent_runs=2, seed=5)
-    reference_id = submit(client, valid_request)
-    run_next(sessions, FakeSimulator())
-    interrupted_id = submit(client, valid_request)
-    shutdown = threading.Event()
-    first = FakeSimulator(lambda m: shutdown.set() if len(first.calls) == 7 else None)
-    assert run_next(sessions, first, "w1", shutdown)[1] == "running"
-    assert run_next(sessions, FakeSimulator(), "w2")[1] == "succeeded"
+    reference_id, interrupted_id = uninterrupted_and_resumed(client, sessions, valid_request, 7)
 
     def per_run(calibration_id):
         items = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
