@@ -51,10 +51,9 @@ def observation(space: FeatureSpace, x: tuple[float, ...], failed: bool,
         return Observation(x, None)
     if curves_by_pressure is None:
         return None
-    features, variance = space.simulated(curves_by_pressure, tensile_strengths_mpa)
+    features, variance, per_packing = space.simulated_in_full(curves_by_pressure, tensile_strengths_mpa)
     packings = max([len(runs) for runs in curves_by_pressure.values()] + [len(tensile_strengths_mpa), 1])
-    return Observation(x, features, variance, packings,
-                       space.simulated_packings(curves_by_pressure, tensile_strengths_mpa))
+    return Observation(x, features, variance, packings, per_packing)
 
 
 def posterior_uncertainty(

@@ -105,20 +105,6 @@ class FeatureSpace:
         return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
                    np.array(feature, dtype=int), columns, np.array(specimen, dtype=int))
 
-    def simulated_packings(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
-                           tensile_strengths_mpa: Sequence[float] = ()) -> np.ndarray | None:
-        """Each packing's features (K × features, K ≥ 2), or None with one packing or where a packing's run of
-        some test is missing (its rows would not be one packing's)."""
-        groups = [list(curves_by_pressure.get(pressure) or []) for pressure in self.pressures_mpa]
-        counts = {len(g) for g in groups} | ({len(tensile_strengths_mpa)} if self.brazilian else set())
-        if len(counts) != 1 or (packings := counts.pop()) < 2:
-            return None
-        blocks = [np.array([compression_features(c)[list(kept)] for c in runs]).reshape(packings, len(kept))
-                  for runs, kept in zip(groups, self.compression_columns, strict=True)]
-        if self.brazilian:
-            blocks.append(np.array(tensile_strengths_mpa, dtype=float)[:, None])
-        return np.concatenate(blocks, axis=1)
-
     def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
                   tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
         """(features of the replicates' mean, variance across replicates or None with one packing).
@@ -126,11 +112,19 @@ class FeatureSpace:
         `curves_by_pressure` holds, per σ3, each replicate's curves (missing or empty: a failed test); the mean
         feature is the mean over replicates of each replicate's feature, so that it does not depend on how
         replicate curves are averaged."""
+        mean, variance, _ = self.simulated_in_full(curves_by_pressure, tensile_strengths_mpa)
+        return mean, variance
+
+    def simulated_in_full(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
+                          tensile_strengths_mpa: Sequence[float] = ()) \
+            -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """`simulated`'s mean and variance, and each packing's features (K × features, K ≥ 2), or None with one
+        packing or where a packing's run of some test is missing (its rows would not be one packing's)."""
         rows = []
         for pressure, kept in zip(self.pressures_mpa, self.compression_columns, strict=True):
             runs = list(curves_by_pressure.get(pressure) or [])
-            per_replicate = np.array([compression_features(c)[list(kept)] for c in runs]) if runs else \
-                np.full((1, len(kept)), np.nan)
+            per_replicate = np.array([compression_features(c)[list(kept)] for c in runs]) \
+                if runs else np.full((1, len(kept)), np.nan)
             rows.append(per_replicate)
         if self.brazilian:
             strengths = np.array(list(tensile_strengths_mpa) or [np.nan], dtype=float)[:, None]
@@ -138,10 +132,11 @@ class FeatureSpace:
         replicates = max(len(r) for r in rows) if rows else 1
         mean = np.concatenate([r.mean(axis=0) for r in rows]) if rows else np.empty(0)
         if replicates < 2:
-            return mean, None
+            return mean, None, None
         variance = np.concatenate([r.var(axis=0, ddof=1) if len(r) > 1 else np.full(r.shape[1], np.nan)
                                    for r in rows])
-        return mean, variance
+        per_packing = np.concatenate(rows, axis=1) if len({len(r) for r in rows}) == 1 else None
+        return mean, variance, per_packing
 
     def packing_scatter(self, observations: Sequence["Observation"]) -> tuple[np.ndarray, np.ndarray]:
         """(per feature: one specimen's variance between packings, NaN where no observation simulated several;
