@@ -263,13 +263,12 @@ def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
 def specimen_noise_share(surrogate: FeatureEmulator) -> dict[str, float]:
     """`Posterior.specimen_noise_share`, from the surrogate's measured packing scatter."""
     space, shares = surrogate.space, {}
-    scatter = np.asarray(surrogate.replicate_variance, dtype=float)
+    scatter, levels = np.asarray(surrogate.replicate_variance, dtype=float), space.lab_levels()
     for kind in COMPRESSION_FEATURES:
         squares = []
         for j, name in enumerate(space.names):
-            lab = space.lab_values[space.lab_feature == j]
-            if name.endswith(f": {kind}") and math.isfinite(scatter[j]) and len(lab) and np.mean(lab) != 0:
-                squares.append((1 + 1 / surrogate.model_packings) * scatter[j] / float(np.mean(lab)) ** 2)
+            if name.endswith(f": {kind}") and math.isfinite(scatter[j]) and math.isfinite(levels[j]) and levels[j]:
+                squares.append((1 + 1 / surrogate.model_packings) * scatter[j] / levels[j] ** 2)
         if squares:
             shares[kind] = math.sqrt(float(np.mean(squares)))
     return shares

@@ -151,8 +151,7 @@ class FeatureSpace:
         packings are few degrees of freedom for many features) and kept positive definite."""
         count = len(self.names)
         rows = [o for o in observations if o.features is not None and o.replicate_variance is not None]
-        levels = np.array([float(np.mean(self.lab_values[self.lab_feature == j])) if np.any(self.lab_feature == j)
-                           else math.nan for j in range(count)])
+        levels = self.lab_levels()
         relative = np.zeros(count, dtype=bool)
         variance = np.full(count, np.nan)
         for j in range(count):
@@ -204,6 +203,11 @@ class FeatureSpace:
         shrunk = (vectors * np.maximum(values, MIN_CORRELATION_EIGENVALUE)) @ vectors.T
         d = np.sqrt(np.diag(shrunk))
         return shrunk / np.outer(d, d)
+
+    def lab_levels(self) -> np.ndarray:
+        """Per feature: the mean of the lab values that observe it (NaN where none does)."""
+        return np.array([float(np.mean(self.lab_values[self.lab_feature == j])) if np.any(self.lab_feature == j)
+                         else math.nan for j in range(len(self.names))])
 
     def lab_scatter_variance(self) -> np.ndarray:
         """Per feature: the variance between lab specimens that observe it (NaN with fewer than two)."""
