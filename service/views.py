@@ -8,7 +8,6 @@ from typing import Sequence
 from demcal.curves import LabTest, TriaxialCurves, compression_test_type
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
-from demcal.presets import SampleGeometry
 from demcal.sensitivity import determinism, first_given_point
 from demcal.service.schemas import (
     AcceptedPointOut,
@@ -25,12 +24,14 @@ from demcal.service.schemas import (
     PredictedTestOut,
     PredictionOut,
     ResolutionOut,
+    SampleIn,
     SensitivityOut,
     SensitivityRowOut,
     TestResultOut,
 )
 from demcal.statuses import EvaluationStatus
 from demcal.storage.models import AcceptedPoint, Evaluation, Job, utcnow
+from demcal.storage.stored_requests import StoredSample
 
 
 def summary(calibration: Job) -> JobSummary:
@@ -205,8 +206,7 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
 
 def resolution(sample: dict) -> ResolutionOut:
     """The stored sample (`SampleIn.resolved()`) as the resolution an answer holds for."""
-    geometry = SampleGeometry(**{k: sample[k] for k in ("width_mm", "height_mm", "mean_radius_mm", "radius_fuzz",
-                                                          "packing_seed")})
+    geometry = SampleIn.from_resolved(StoredSample.model_validate(sample)).geometry()
     spheres = geometry.estimated_spheres()
     name = f"the {sample['preset']} preset's " if sample.get("preset") else "a "
     return ResolutionOut(
