@@ -1,0 +1,97 @@
+"""One measured paper-size test: the thesis's 44.3 × 88.6 mm prism at Table 3.2's microparameters.
+
+    DEMCAL_SIMULATION_TIMEOUT_S=21600 .venv/bin/python bench/paper_run.py      # σ3 = 0 (UCS): hours of one core
+    .venv/bin/python bench/paper_run.py --report                               # the table from what is stored
+
+bench/size_effect.py measures four sizes up to small and extrapolates the paper preset's cost with the law
+c·N·H (docs/scale.md). This runs the paper preset once, on one core, to check that extrapolation: spheres, bonds,
+time step, iterations, the packing build, the Yade process's CPU, wall time and peak memory (max RSS), and the
+macro properties beside the thesis's Table 3.3 (E = 24.7 GPa at paper size). The run is cached by content
+(bench/simulation_cache.py, var/bench-paper/), so --report and a second run read it back; an interrupted run
+starts again (a Yade run has no checkpoint). Results: docs/data/paper_run.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bench.simulation_cache import CachedSimulations  # noqa: E402
+from demcal.macro import properties_of_test  # noqa: E402
+from demcal.parameters import complete_microparameters  # noqa: E402
+from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+
+RESULTS = ROOT / "docs" / "data" / "paper_run.json"
+SIZE_EFFECT = ROOT / "docs" / "data" / "size_effect.json"
+
+
+def measure(pressure: float, seed: int) -> dict:
+    cache = CachedSimulations(ROOT / "var" / "bench-paper" / "simulations", SAMPLE_PRESETS["paper"], parallel=1)
+    started = time.monotonic()
+    outcome = cache.run(complete_microparameters({}), pressure, seed)
+    wall_s = time.monotonic() - started
+    if outcome.failure:
+        raise SystemExit(f"paper σ3 {pressure:g}: {outcome.failure}\n{outcome.log_tail}")
+    d = outcome.diagnostics
+    macro = properties_of_test(pressure, outcome.curves)
+    extrapolated = json.loads(SIZE_EFFECT.read_text())["cost"].get(str(float(pressure)), {}).get("paper")
+    fresh = d["packing_cache_hit"] is False and wall_s > 60
+    return {
+        "preset": "paper", "confining_pressure_mpa": pressure, "packing_seed": seed,
+        "spheres": d["spheres"], "bonds_created": d["bonds_created"], "bonds_at_end": d["bonds_at_end"],
+        "time_step_s": d["time_step_s"], "confinement_iterations": d.get("confinement_iterations", 0),
+        "loading_iterations": d["loading_iterations"], "stop_reason": d["stop_reason"],
+        "packing_cache_hit": d["packing_cache_hit"], "packing_seconds": d["packing_seconds"],
+        "cpu_seconds": outcome.cpu_seconds, "duration_s": outcome.duration_s,
+        # Only the run that simulated (not one read back from the cache) measured the Yade child's memory.
+        "max_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024 if fresh else None,
+        "peak_deviatoric_stress_mpa": macro.peak_deviatoric_stress_mpa,
+        "axial_strain_at_peak": macro.axial_strain_at_peak, "youngs_modulus_gpa": macro.youngs_modulus_gpa,
+        "poissons_ratio": macro.poissons_ratio,
+        "extrapolated": extrapolated,
+    }
+
+
+def report(run: dict) -> str:
+    iterations = run["confinement_iterations"] + run["loading_iterations"]
+    lines = ["| what | measured | extrapolated (bench/size_effect.py) |", "|---|---|---|",
+             f"| spheres | {run['spheres']} | {run['extrapolated']['spheres'] if run['extrapolated'] else '–'} |"]
+    if run["extrapolated"]:
+        lines += [f"| iterations | {iterations} | {run['extrapolated']['iterations']:.0f} |",
+                  f"| Yade CPU, packing included (h) | {run['cpu_seconds'] / 3600:.2f} | "
+                  f"{run['extrapolated']['cpu_seconds'] / 3600:.2f} (packing cached) |"]
+    rss = "–" if run["max_rss_mb"] is None else f"{run['max_rss_mb']:.0f}"
+    lines += [f"| packing build (s) | {run['packing_seconds']:.0f} | – |",
+              f"| wall time (h) | {run['duration_s'] / 3600:.2f} | – |",
+              f"| peak memory of the Yade process (MB) | {rss} | – |",
+              f"| time step (s) | {run['time_step_s']:.3g} | – |",
+              f"| bonds at the end / created | {run['bonds_at_end']} / {run['bonds_created']} | – |",
+              f"| stop | {run['stop_reason']} | – |",
+              f"| peak σd (MPa) | {run['peak_deviatoric_stress_mpa']:.1f} | – |",
+              f"| E50 (GPa); thesis Table 3.3: 24.7 | {run['youngs_modulus_gpa']:.1f} | – |"]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--pressure", type=float, default=0.0, help="σ3 in MPa (0: the UCS test, the cheapest)")
+    parser.add_argument("--seed", type=int, default=1, help="packing seed")
+    parser.add_argument("--report", action="store_true", help="print the table of the stored result")
+    args = parser.parse_args()
+    if args.report:
+        print(report(json.loads(RESULTS.read_text())))
+        return
+    run = measure(args.pressure, args.seed)
+    RESULTS.write_text(json.dumps(run, indent=1, allow_nan=False))
+    print(report(run))
+
+
+if __name__ == "__main__":
+    main()
