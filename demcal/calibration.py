@@ -21,6 +21,7 @@ from demcal.bayes import POSTERIOR_CONVERGED
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
 from demcal.early_stopping import r2_lower_bound
 from demcal.executor import Simulator
+from demcal.labtests import ValueScore, ValueTest
 from demcal.objective import (
     BrazilianScore,
     CurvesDoNotOverlap,
@@ -126,6 +127,10 @@ class EvaluationRecord:
     this evaluation's noise estimate."""
     brazilian_scores: list[BrazilianScore | None] = field(default_factory=list)
     """Per Brazilian lab test, in order; None where its simulations failed."""
+    value_tests: tuple[ValueTest, ...] = ()
+    """The problem's value tests (peak strengths, moduli), which `value_scores` score."""
+    value_scores: list[ValueScore | None] = field(default_factory=list)
+    """Per value test, in order; None where its simulations failed."""
     r2_lower_bound: float | None = None
     """Set when the evaluation was stopped early: what its R2 certainly is at least (r2 None)."""
 
@@ -159,6 +164,8 @@ class CalibrationProblem:
     """After the search: this many evaluations around its best (`demcal.uncertainty.local_design`), so that the
     interval rests on the best's neighbourhood; 0 evaluates none."""
     brazilian_tests: list[BrazilianTest] = field(default_factory=list)
+    value_tests: list[ValueTest] = field(default_factory=list)
+    """Peak strengths and elastic moduli (demcal.labtests), each scored on the compression test at its σ3."""
 
     @cached_property
     def lab_noise(self) -> float | None:
@@ -204,9 +211,11 @@ def evaluate_microparameters(
     replicates: int = 1,
     brazilian_tests: Sequence[BrazilianTest] = (),
     stop_at: float | None = None,
+    value_tests: Sequence[ValueTest] = (),
 ) -> EvaluationRecord:
     """Simulate every distinct σ3 (and the Brazilian disc, when there are Brazilian tests) on M packings and score
-    each lab test against the mean of its replicates.
+    each lab test against the mean of its replicates. A value test (peak strength, moduli) reads its values off
+    the compression test at its σ3, simulated once for every test at that σ3.
 
     Several lab specimens at one σ3, or several Brazilian specimens, share its
     simulations and are each a test of the objective's mean.
@@ -214,13 +223,13 @@ def evaluate_microparameters(
     With `stop_at` (one packing only), the simulations stop as soon as their curves so far prove the objective
     to be at least `stop_at` (`demcal.early_stopping`); the record then holds that bound and no objective."""
     started = time.monotonic()
-    pressures = list(dict.fromkeys(test.confining_pressure_mpa for test in lab_tests))
+    pressures = list(dict.fromkeys(test.confining_pressure_mpa for test in (*lab_tests, *value_tests)))
     options: dict = {"brazilian": True} if brazilian_tests else {}
     if stop_at is not None and replicates == 1:
         threshold = stop_at
 
         def stop_early(so_far: list[SimulationOutcome]) -> bool:
-            return r2_lower_bound(lab_tests, brazilian_tests, so_far, objective) >= threshold
+            return r2_lower_bound(lab_tests, brazilian_tests, so_far, objective, value_tests) >= threshold
 
         options["stop_early"] = stop_early
     outcomes = simulator(microparameters, pressures, replicates, **options)
@@ -229,8 +238,9 @@ def evaluate_microparameters(
             index=index, optimizer_fields=dict(optimizer_fields or {}), parameters=parameters,
             microparameters=microparameters, r2=None, scores=[None] * len(lab_tests), outcomes=outcomes,
             failure=None, duration_s=time.monotonic() - started, replicates=replicates,
-            brazilian_scores=[None] * len(brazilian_tests),
-            r2_lower_bound=r2_lower_bound(lab_tests, brazilian_tests, outcomes, objective))
+            brazilian_scores=[None] * len(brazilian_tests), value_tests=tuple(value_tests),
+            value_scores=[None] * len(value_tests),
+            r2_lower_bound=r2_lower_bound(lab_tests, brazilian_tests, outcomes, objective, value_tests))
     triaxial = {p: [o for o in outcomes if not o.brazilian and o.confining_pressure_mpa == p] for p in pressures}
     discs = [o for o in outcomes if o.brazilian]
     failures: dict[float | str, str] = {}
@@ -256,6 +266,7 @@ def evaluate_microparameters(
         except CurvesDoNotOverlap as error:
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
+    value_scores = [_value_score(test, triaxial[test.confining_pressure_mpa], failures) for test in value_tests]
     discs_scorable = "brazilian" not in failures and not any(o.stopped_early for o in discs)
     brazilian_scores = [score_brazilian(lab, [o.disc for o in discs]) if discs_scorable else None
                         for lab in brazilian_tests]
@@ -268,8 +279,11 @@ def evaluate_microparameters(
                  for test in lab_tests]
         if brazilian_tests:
             terms += [pairwise_strength_term([o.disc.tensile_strength_mpa for o in discs])] * len(brazilian_tests)
+        terms += [test.pairwise_term([o.triaxial for o in triaxial[test.confining_pressure_mpa]])
+                  for test in value_tests]
         weights = [lab_test_weight(objective.test_weights, test.test_type, test.curve_pairs) for test in lab_tests] \
-            + [objective.test_weights.brazilian] * len(brazilian_tests)
+            + [objective.test_weights.brazilian] * len(brazilian_tests) \
+            + [test.weight(objective.test_weights) for test in value_tests]
         replicate_noise = float(np.average(terms, weights=weights))
     return EvaluationRecord(
         index=index,
@@ -277,7 +291,7 @@ def evaluate_microparameters(
         parameters=parameters,
         microparameters=microparameters,
         r2=None if failure else objective_value(
-            [s for s in (*scores, *brazilian_scores) if s is not None], objective.test_weights),
+            [s for s in (*scores, *brazilian_scores, *value_scores) if s is not None], objective.test_weights),
         scores=scores,
         outcomes=outcomes,
         failure=failure,
@@ -285,7 +299,21 @@ def evaluate_microparameters(
         replicates=replicates,
         replicate_noise=replicate_noise,
         brazilian_scores=brazilian_scores,
+        value_tests=tuple(value_tests),
+        value_scores=value_scores,
     )
+
+
+def _value_score(test: ValueTest, runs: Sequence[SimulationOutcome], failures: dict) -> ValueScore | None:
+    """A value test's score off its σ3's runs; None, and its reason among `failures`, where they cannot give it."""
+    pressure = test.confining_pressure_mpa
+    if pressure in failures or any(o.stopped_early for o in runs):
+        return None
+    score = test.score([o.triaxial for o in runs])
+    if isinstance(score, str):
+        failures[f"{test.test_type.value} {pressure}"] = score
+        return None
+    return score
 
 
 def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Proposal,
@@ -295,7 +323,7 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
         proposal.evaluation_index, proposal.fields, problem.objective, max(problem.replicates, proposal.packings),
-        problem.brazilian_tests, stop_at,
+        problem.brazilian_tests, stop_at, problem.value_tests,
     )
 
 
@@ -352,7 +380,7 @@ def calibrate(
     bound: it decides exactly as it would have with the final value, so the
     proposals, accepted points and best are those of a run without it.
     """
-    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
+    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests, problem.value_tests)
     optimizer = create_optimizer(settings, list(problem.bounds.values()),
                                  problem.start_point() if start is None else start, space)
     stored = {k if e.evaluation_index is None else e.evaluation_index: e for k, e in enumerate(replay)}
@@ -464,22 +492,3 @@ class _Evaluated:
 SEARCH_ENDS = ("converged", "max_evaluations", "max_chains", WITHIN_NOISE, POSTERIOR_CONVERGED)
 """How a search may end and still be followed by its local exploration (a stop request is not one)."""
 
-
-BOND_SURVIVAL_WARNING = 0.5
-"""Below this fraction of bonds intact at the start of loading, the sample is a granular packing, not a rock: a
-fit is then almost surely an artefact."""
-
-
-def bond_warnings(record: EvaluationRecord, index: int) -> dict[str, str]:
-    """For each σ3 whose sample lost most bonds before loading: a key that is the same at every
-    evaluation (a job keeps the first warning per key), and the warning."""
-    warnings = {}
-    for outcome in record.outcomes:
-        created = outcome.diagnostics.get("bonds_created")
-        intact = outcome.diagnostics.get("bonds_at_loading_start")
-        if created and intact is not None and intact / created < BOND_SURVIVAL_WARNING:
-            test = "Brazilian discs" if outcome.brazilian else f"σ3 = {outcome.confining_pressure_mpa:g} MPa: samples"
-            key = f"{test} lose most bonds before loading"
-            warnings[key] = (f"{key} (evaluation {index}: {intact} of {created} intact); the fit may describe "
-                             "a granular packing, not a bonded rock")
-    return warnings

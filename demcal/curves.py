@@ -1,8 +1,10 @@
 """Lab tests and their curves: what the lab measures and what Yade returns.
 
-Three types of test: triaxial compression, unconfined compression (UCS: a
-triaxial at σ3 = 0, scored like one) and the Brazilian (indirect tensile)
-test, whose result is a tensile strength.
+Types of test: triaxial compression, unconfined compression (UCS: a
+triaxial at σ3 = 0, scored like one), the Brazilian (indirect tensile)
+test, whose result is a tensile strength, and the tests whose results are
+values read off a compression test (peak strengths, elastic moduli:
+`demcal.labtests`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ class LabTestType(StrEnum):
     TRIAXIAL = "triaxial"
     UCS = "ucs"
     BRAZILIAN = "brazilian"
+    STRENGTH = "strength"
+    """A peak strength (σ3, peak σ1): a point of the strength envelope (demcal.labtests.strength)."""
+    MODULI = "moduli"
+    """Elastic moduli E and ν at σ3 over a stated stress range (demcal.labtests.moduli)."""
 
 
 def compression_test_type(confining_pressure_mpa: float) -> LabTestType:

@@ -36,7 +36,9 @@ variant ((max σd − lab peak)/lab peak)², bounded by the partial maximum when
 already exceeds the lab's peak (the final maximum can only be larger), and by 0
 otherwise. The objective is a weighted mean with fixed non-negative weights, so
 the weighted mean of the tests' bounds bounds it; a test not started, and a
-Brazilian disc not finished, count 0. Note that R itself is not monotone in
+Brazilian disc not finished, count 0; so does a value test (demcal.labtests) unless its
+type knows better: a peak strength counts its partial peak's error once that peak exceeds the
+lab's. Note that R itself is not monotone in
 the curve's length (the normalisation grows with the range too): the bound
 takes the largest normalisation the range can reach, not the current one.
 
@@ -53,6 +55,7 @@ from typing import Sequence
 import numpy as np
 
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.labtests import ValueTest
 from demcal.objective import (
     ObjectiveSettings,
     lab_test_weight,
@@ -157,11 +160,13 @@ def r2_lower_bound(
     brazilian_tests: Sequence[BrazilianTest],
     outcomes: Sequence,
     settings: ObjectiveSettings = ObjectiveSettings(),
+    value_tests: Sequence[ValueTest] = (),
 ) -> float:
     """A lower bound of the objective of one packing's simulations, some of them still partial.
 
     `outcomes` are `SimulationOutcome`s of replicate 0: finished ones count their exact score, partial ones
-    (`stopped_early`) the bound of their curves so far, missing or curveless ones 0."""
+    (`stopped_early`) the bound of their curves so far (a value test's `lower_bound`), missing or curveless ones
+    0."""
     compression = {o.confining_pressure_mpa: o for o in outcomes if not o.brazilian and o.replicate == 0}
     disc = next((o for o in outcomes if o.brazilian and o.replicate == 0), None)
     terms, weights = [], []
@@ -180,4 +185,15 @@ def r2_lower_bound(
     for lab in brazilian_tests:
         terms.append(score_brazilian(lab, [finished_disc]).r2 if finished_disc is not None else 0.0)
         weights.append(settings.test_weights.brazilian)
+    for value_test in value_tests:
+        outcome = compression.get(value_test.confining_pressure_mpa)
+        term = 0.0
+        if outcome is not None and not outcome.failure and isinstance(outcome.curves, TriaxialCurves):
+            if outcome.stopped_early:
+                term = value_test.lower_bound(outcome.curves)
+            else:
+                score = value_test.score([outcome.curves])
+                term = 0.0 if isinstance(score, str) else score.r2
+        terms.append(term)
+        weights.append(value_test.weight(settings.test_weights))
     return float(np.average(terms, weights=weights)) if sum(weights) > 0 else 0.0

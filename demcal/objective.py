@@ -41,7 +41,7 @@ half what a test with εv gives it.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 
@@ -60,6 +60,10 @@ class LabTestWeights:
     ucs: float = 1.0
     brazilian: float = 0.5
     """One strength value weighs what one curve pair of a triaxial test does."""
+    strength: float = 0.5
+    """Per peak strength (demcal.labtests): one value, as a Brazilian strength."""
+    moduli: float = 0.5
+    """Per value of a moduli test (E, and ν where given)."""
 
     def of(self, test_type: LabTestType) -> float:
         return getattr(self, test_type.value)
@@ -131,6 +135,9 @@ class TestScore:
     def test_type(self) -> LabTestType:
         return compression_test_type(self.confining_pressure_mpa)
 
+    def weight(self, weights: LabTestWeights) -> float:
+        return lab_test_weight(weights, self.test_type, self.curve_pairs)
+
     @property
     def curve_pairs(self) -> int:
         return 1 if self.r2_volumetric_strain is None else 2
@@ -147,6 +154,9 @@ class BrazilianScore:
     test_type = LabTestType.BRAZILIAN
     curve_pairs = 1
     """Not a curve: one strength; `lab_test_weight` gives it its type's weight."""
+
+    def weight(self, weights: LabTestWeights) -> float:
+        return weights.brazilian
 
 
 def strength_term(lab_mpa: float, simulated_mpa: float) -> float:
@@ -190,10 +200,18 @@ def score_test(
     return TestScore(confining_pressure_mpa, r2 + peak_term, r_stress, r_volume, peak_term)
 
 
-def objective_value(scores: Sequence[TestScore | BrazilianScore], weights: LabTestWeights = LabTestWeights()) -> float:
-    """The weighted mean of the tests' scores, each weighing `lab_test_weight`."""
-    return float(np.average([score.r2 for score in scores],
-                            weights=[lab_test_weight(weights, score.test_type, score.curve_pairs) for score in scores]))
+class WeighedScore(Protocol):
+    """A test's score in the objective: its term and its weight (a curve test's, a Brazilian strength's, or a value
+    test's `demcal.labtests.ValueScore`)."""
+
+    r2: float
+
+    def weight(self, weights: LabTestWeights) -> float: ...
+
+
+def objective_value(scores: Sequence[WeighedScore], weights: LabTestWeights = LabTestWeights()) -> float:
+    """The weighted mean of the tests' scores, each weighing its `weight`."""
+    return float(np.average([score.r2 for score in scores], weights=[score.weight(weights) for score in scores]))
 
 
 def score_tests(

@@ -15,6 +15,7 @@ from dataclasses import replace
 from typing import Sequence
 
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.labtests import ValueTest
 from demcal.posterior import PosteriorSettings, sample_posterior
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 from demcal.uncertainty import (
@@ -65,12 +66,13 @@ def posterior_uncertainty(
     replicates: int,
     lab_noise: float | None = None,
     seed: int = 0,
+    value_tests: Sequence[ValueTest] = (),
 ) -> Uncertainty:
     """The surrogate posterior's credible intervals, beside the R2 figures of `estimate_uncertainty`."""
     base = replace(estimate_uncertainty(points, bounds, replicates, lab_noise, method=NOISE_LIKELIHOOD),
                    method=SURROGATE_POSTERIOR, intervals={}, warnings=[], threshold=None, indistinguishable=[],
                    effective_points=None)
-    space = FeatureSpace.of(lab_tests, brazilian_tests)
+    space = FeatureSpace.of(lab_tests, brazilian_tests, value_tests)
     surrogate = FeatureSurrogate(list(bounds.values()), space, seed=seed).fit(observations)
     posterior = sample_posterior(surrogate, PosteriorSettings(seed=seed), list(bounds))
     if posterior is None:

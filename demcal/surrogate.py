@@ -3,9 +3,10 @@
 Contract:
 - `FeatureSpace.of(lab_tests, brazilian_tests)` names the features a calibration compares: per distinct σ3, the
   peak σd, the axial strain at the peak, the tangent modulus at 40–60 % of the peak, and the volumetric strain at
-  the peak; per calibration with Brazilian tests, the discs' tensile strength. It holds the lab's value of each
-  feature for every lab specimen. A feature no lab specimen at its σ3 gives is not one of them (the volumetric
-  strain at the peak of a σ3 whose tests are σd–εa alone): nothing could be compared with it, so no Gaussian
+  the peak; per calibration with Brazilian tests, the discs' tensile strength; per value test (a peak strength,
+  moduli), its values' features, shared with the compression tests' where they are the same. It holds the lab's
+  value of each feature for every lab specimen. A feature no lab specimen at its σ3 gives is not one of them (the
+  volumetric strain at the peak of a σ3 whose tests are σd–εa alone): nothing could be compared with it, so no Gaussian
   process is fitted to it.
 - `FeatureSpace.simulated(...)` turns one evaluation's simulated curves into its feature vector (NaN where a
   feature cannot be read), from the live record or from the stored curves alike, so that a resumed calibration
@@ -26,11 +27,12 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Mapping, Protocol, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.labtests import ValueTest
 from demcal.macro import WINDOW
 
 COMPRESSION_FEATURES = ("peak_deviatoric_stress_mpa", "axial_strain_at_peak_percent", "tangent_modulus_gpa",
@@ -73,11 +75,15 @@ class FeatureSpace:
     """For each σ3, in `pressures_mpa` order: which of `COMPRESSION_FEATURES` (their indices) its lab specimens
     give, and so which its features are (none without compression tests)."""
     lab_specimen: np.ndarray | None = None
-    """For each lab value, the specimen it was read off (a lab test, or a Brazilian disc): the values of one
-    specimen share its scatter. None: every value its own specimen."""
+    """For each lab value, the specimen it was read off (a lab test, a Brazilian disc, a value test): the values of
+    one specimen share its scatter. None: every value its own specimen."""
+    value_features: tuple[tuple[float, Callable[[TriaxialCurves], float]], ...] = ()
+    """The features only value tests (demcal.labtests) give, after the compression ones: each one's σ3 and how it
+    is read off curves."""
 
     @classmethod
-    def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = ()) -> "FeatureSpace":
+    def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = (),
+           value_tests: Sequence[ValueTest] = ()) -> "FeatureSpace":
         pressures = tuple(dict.fromkeys(t.confining_pressure_mpa for t in lab_tests))
         lab = [(test.confining_pressure_mpa, compression_features(test.curves)) for test in lab_tests]
         columns = tuple(tuple(k for k in range(len(COMPRESSION_FEATURES))
@@ -96,6 +102,16 @@ class FeatureSpace:
                     values.append(value)
                     feature.append(index[pressure, k])
                     specimen.append(test_index)
+        value_features: list[tuple[float, Callable[[TriaxialCurves], float]]] = []
+        for value_index, value_test in enumerate(value_tests):
+            lab_values = value_test.lab_values()
+            for value_name, (feature_name, reader) in value_test.features().items():
+                if feature_name not in names:  # else the feature a compression test or another value test gives
+                    names.append(feature_name)
+                    value_features.append((value_test.confining_pressure_mpa, reader))
+                values.append(lab_values[value_name])
+                feature.append(names.index(feature_name))
+                specimen.append(len(lab) + len(brazilian_tests) + value_index)
         if brazilian_tests:
             names.append(f"Brazilian: {TENSILE_FEATURE}")
             for disc_index, disc in enumerate(brazilian_tests):
@@ -103,7 +119,7 @@ class FeatureSpace:
                 feature.append(len(names) - 1)
                 specimen.append(len(lab) + disc_index)
         return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
-                   np.array(feature, dtype=int), columns, np.array(specimen, dtype=int))
+                   np.array(feature, dtype=int), columns, np.array(specimen, dtype=int), tuple(value_features))
 
     def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
                   tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
@@ -126,6 +142,9 @@ class FeatureSpace:
             per_replicate = np.array([compression_features(c)[list(kept)] for c in runs]) \
                 if runs else np.full((1, len(kept)), np.nan)
             rows.append(per_replicate)
+        for pressure, reader in self.value_features:
+            runs = list(curves_by_pressure.get(pressure) or [])
+            rows.append(np.array([[reader(c)] for c in runs], dtype=float) if runs else np.full((1, 1), np.nan))
         if self.brazilian:
             strengths = np.array(list(tensile_strengths_mpa) or [np.nan], dtype=float)[:, None]
             rows.append(strengths)

@@ -145,6 +145,10 @@ class Evaluation(Base):
     brazilian_tests: Mapped[list] = mapped_column(JSON, default=list)
     """Per Brazilian lab test: the lab and simulated tensile strengths, its term, each replicate's strength,
     load curve and diagnostics."""
+    value_tests: Mapped[list] = mapped_column(JSON, default=list)
+    """Per value test (peak strength, moduli): its type, σ3, lab and simulated values, term and status."""
+    value_test_curves: Mapped[list | None] = deferred(mapped_column(JSON, nullable=True))
+    """Per value test: each replicate's curves at its σ3 (what the surrogate reads its features off on replay)."""
     simulated_curves: Mapped[list] = deferred(mapped_column(JSON))
     """Per lab test: the simulated curves it was scored against (the replicates' mean), or null where a
     simulation failed."""

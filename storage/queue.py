@@ -231,6 +231,8 @@ class StoredCurves:
     """Per lab test: each replicate's curves (with M ≥ 2 packings)."""
     tensile_strengths_mpa: list[float]
     """Each replicate disc's strength (the first Brazilian test's row: every Brazilian test shares the discs)."""
+    value_test_curves: list | None = None
+    """Per value test: each replicate's curves at its σ3."""
 
 
 def evaluation_curves(sessions: sessionmaker[Session], job_id: int) -> list[StoredCurves]:
@@ -238,12 +240,12 @@ def evaluation_curves(sessions: sessionmaker[Session], job_id: int) -> list[Stor
     with sessions() as session:
         rows = session.execute(
             select(Evaluation.run, Evaluation.run_index, Evaluation.simulated_curves, Evaluation.replicate_curves,
-                   Evaluation.brazilian_tests)
+                   Evaluation.brazilian_tests, Evaluation.value_test_curves)
             .where(Evaluation.job_id == job_id).order_by(Evaluation.run, Evaluation.run_index)).all()
     return [StoredCurves(run, run_index, simulated or [], replicates,
                          [r["tensile_strength_mpa"] for r in (discs[0]["replicates"] if discs else [])
-                          if r.get("tensile_strength_mpa") is not None])
-            for run, run_index, simulated, replicates, discs in rows]
+                          if r.get("tensile_strength_mpa") is not None], value_curves)
+            for run, run_index, simulated, replicates, discs, value_curves in rows]
 
 
 def active_jobs(session: Session, team_id: int) -> int:

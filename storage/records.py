@@ -45,6 +45,19 @@ def brazilian_rows(record: EvaluationRecord) -> list[dict]:
     } for score in record.brazilian_scores]
 
 
+def value_test_rows(record: EvaluationRecord) -> tuple[list[dict], list[list]]:
+    """Per value test: its score and its σ3's runs' summary; and each replicate's curves at its σ3."""
+    rows, curves = [], []
+    for test, score in zip(record.value_tests, record.value_scores, strict=True):
+        runs = [o for o in record.outcomes
+                if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
+        rows.append({**test.to_dict(), "simulated": score.simulated if score else None,
+                     "r2": score.r2 if score else None, "replicate_r2": list(score.replicate_r2) if score else [],
+                     **_runs_summary(runs, score is not None)})
+        curves.append([o.triaxial.to_lists() if o.curves is not None else None for o in runs])
+    return rows, curves
+
+
 def evaluation_row(job_id: int, run: int, record: EvaluationRecord, lab_tests: list[LabTest]) -> Evaluation:
     """Per lab test: its scores, and the diagnostics of every replicate simulation of its σ3."""
     tests, scored_curves, replicate_curves = [], [], []
@@ -68,6 +81,7 @@ def evaluation_row(job_id: int, run: int, record: EvaluationRecord, lab_tests: l
         else:
             scored_curves.append(None if _first_failed(runs) else mean_curves([o.triaxial for o in runs]).to_lists())
         replicate_curves.append([o.triaxial.to_lists() if o.curves is not None else None for o in runs])
+    value_rows, value_curves = value_test_rows(record)
     return Evaluation(
         job_id=job_id,
         run=run,
@@ -84,6 +98,8 @@ def evaluation_row(job_id: int, run: int, record: EvaluationRecord, lab_tests: l
         failure_reason=record.failure,
         tests=tests,
         brazilian_tests=brazilian_rows(record),
+        value_tests=value_rows,
+        value_test_curves=value_curves or None,
         simulated_curves=scored_curves,
         replicate_curves=replicate_curves if record.replicates > 1 else None,
         duration_s=record.duration_s,

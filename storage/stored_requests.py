@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, WrapValidator, create_model
+from pydantic import BaseModel, ConfigDict, Field, WrapValidator, create_model
 
 from demcal.optimizer import MethodSettings
 from demcal.optimizers import OPTIMIZERS, optimizer_method
@@ -39,6 +39,24 @@ class StoredBrazilianTest(StoredModel):
     force_kn: list[float] | None
 
 
+class StoredStrengthTest(StoredModel):
+    test_type: Literal["strength"]
+    confining_pressure_mpa: float
+    peak_axial_stress_mpa: float
+
+
+class StoredModulusTest(StoredModel):
+    test_type: Literal["moduli"]
+    confining_pressure_mpa: float
+    youngs_modulus_gpa: float
+    poissons_ratio: float | None
+    stress_range_mpa: tuple[float, float] | None
+
+
+StoredValueTest = Annotated[Union[StoredStrengthTest, StoredModulusTest], Field(discriminator="test_type")]
+"""One per type of `demcal.labtests.VALUE_TEST_TYPES`, as its `to_dict` writes it."""
+
+
 class StoredBounds(StoredModel):
     lower: float
     upper: float
@@ -49,6 +67,8 @@ class StoredTestWeights(StoredModel):
     triaxial: float
     ucs: float
     brazilian: float
+    strength: float
+    moduli: float
 
 
 class StoredObjective(StoredModel):
@@ -151,6 +171,8 @@ class StoredCalibrationRequest(StoredModel):
     """Empty for a JSON submission."""
     tests: list[StoredLabTest]
     brazilian_tests: list[StoredBrazilianTest]
+    value_tests: list[StoredValueTest]
+    """Peak strengths and elastic moduli (migration 0015 gave the jobs stored before it none)."""
     parameters: dict[str, StoredBounds]
     fixed: dict[str, float]
     optimizer: AnyStoredOptimizer

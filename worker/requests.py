@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from demcal import sensitivity
 from demcal.calibration import CalibrationProblem
 from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.labtests import value_test_from_dict
 from demcal.objective import LabTestWeights, ObjectiveSettings
 from demcal.optimizer import OptimizerSettings
 from demcal.presets import LoadingProtocol, SampleGeometry
@@ -31,8 +32,9 @@ class CalibrationJob:
 
     @property
     def simulations_per_point(self) -> int:
-        """Simulations one evaluation runs: each distinct σ3 and the Brazilian disc, on every packing."""
-        pressures = {test.confining_pressure_mpa for test in self.problem.lab_tests}
+        """Simulations one evaluation runs: each distinct σ3 (of curves and value tests) and the Brazilian disc, on
+        every packing."""
+        pressures = {test.confining_pressure_mpa for test in (*self.problem.lab_tests, *self.problem.value_tests)}
         return (len(pressures) + (1 if self.problem.brazilian_tests else 0)) * self.problem.replicates
 
     def run_settings(self, run: int) -> OptimizerSettings:
@@ -69,6 +71,7 @@ def job_from_request(stored: dict) -> CalibrationJob:
     problem = CalibrationProblem(
         lab_tests=lab_tests_from_request(request),
         brazilian_tests=[BrazilianTest.from_dict(test.model_dump()) for test in request.brazilian_tests],
+        value_tests=[value_test_from_dict(test.model_dump()) for test in request.value_tests],
         bounds={name: (b.lower, b.upper) for name, b in request.parameters.items()},
         start={name: b.start for name, b in request.parameters.items() if b.start is not None},
         fixed=dict(request.fixed),

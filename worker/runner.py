@@ -23,6 +23,7 @@ from typing import Callable, Iterator
 from sqlalchemy.orm import Session, sessionmaker
 
 from demcal import sensitivity
+from demcal.bonds import bond_warnings
 from demcal.calibration import (
     FAILED_EVALUATION_R2,
     WITHIN_NOISE,
@@ -30,7 +31,6 @@ from demcal.calibration import (
     ReplayDiverged,
     SimulatorUnavailable,
     StoredEvaluation,
-    bond_warnings,
     calibrate,
 )
 from demcal.curves import LabTest, TriaxialCurves
@@ -280,12 +280,12 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
     if job.uncertainty["method"] == SURROGATE_POSTERIOR:
         stored = queue.load_job(context.sessions, context.job_id).evaluations
         replay = stored_evaluations(job, stored, queue.evaluation_curves(context.sessions, context.job_id))
-        space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
+        space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests, problem.value_tests)
         seen = [observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.tensile_strengths_mpa)
                 for e in replay if e.r2_lower_bound is None]
         return posterior_uncertainty(problem.lab_tests, problem.brazilian_tests, problem.bounds,
                                      [o for o in seen if o is not None], points, problem.replicates,
-                                     problem.lab_noise, job.settings.seed)
+                                     problem.lab_noise, job.settings.seed, problem.value_tests)
     return estimate_uncertainty(points, problem.bounds, problem.replicates, problem.lab_noise,
                                 **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
 
@@ -308,6 +308,9 @@ def stored_evaluations(job: CalibrationJob, evaluations: list, curves: list[queu
                 runs = stored.replicate_curves[i] if stored.replicate_curves else [stored.simulated_curves[i]]
                 curves_by_pressure[test.confining_pressure_mpa] = [
                     TriaxialCurves.from_lists(**c) for c in runs if c is not None]
+            for value_test, runs in zip(job.problem.value_tests, stored.value_test_curves or [], strict=False):
+                curves_by_pressure.setdefault(value_test.confining_pressure_mpa, [
+                    TriaxialCurves.from_lists(**c) for c in runs if c is not None])
         replay.append(StoredEvaluation(tuple(e.parameters[n] for n in names), e.r2, e.replicate_noise,
                                        e.r2_lower_bound, e.run_index, curves_by_pressure,
                                        tuple(stored.tensile_strengths_mpa) if stored else ()))

@@ -77,6 +77,7 @@ from demcal.service.schemas.uncertainty import (
     UncertaintyMethod,
     UncertaintyOut,
 )
+from demcal.service.schemas.value_tests import ModulusTestIn, StrengthTestIn
 
 __all__ = [
     "AcceptedPointOut", "BestBrazilianOut", "BestOut", "BestTestOut", "BrazilianCurveOut", "BrazilianReplicateOut",
@@ -85,7 +86,8 @@ __all__ = [
     "LabTestIn",
     "LabTestWeightsIn", "MAX_DEVIATORIC_STRESS_MPA", "MAX_LOCAL_EVALUATIONS", "MAX_POINTS", "MAX_POINTS_PER_TEST",
     "MAX_REPEATS", "MAX_REPEAT_NUDGE", "MAX_REPLICATES", "MAX_SPHERES", "MAX_SWEEP_VALUES", "MAX_TENSILE_STRENGTH_MPA",
-    "MAX_TESTS", "MIN_MEAN_RADIUS_MM", "MacroComparisonOut", "NoiseFloorRequest", "ObjectiveIn", "PARAMETER_LIMITS",
+    "MAX_TESTS", "MIN_MEAN_RADIUS_MM", "MacroComparisonOut", "ModulusTestIn", "StrengthTestIn",
+    "NoiseFloorRequest", "ObjectiveIn", "PARAMETER_LIMITS",
     "ParameterBoundsIn", "ParameterIntervalOut", "ParameterStatistics", "PredictedTestOut", "PredictionOut",
     "PredictionRequest", "ReplicateResultOut", "ResolutionOut", "RunSummary", "SampleIn", "SensitivityOut",
     "SensitivityRequest",

@@ -25,6 +25,7 @@ from demcal.service.schemas.objective import ObjectiveIn
 from demcal.service.schemas.parameters import ParameterBoundsIn, check_parameter_values
 from demcal.service.schemas.sample import SampleIn
 from demcal.service.schemas.uncertainty import UncertaintyIn
+from demcal.service.schemas.value_tests import MAX_VALUE_TESTS, ModulusTestIn, StrengthTestIn
 from demcal.storage.stored_requests import StoredCalibrationRequest
 
 _PARAMETER_DOC = "; ".join(
@@ -32,11 +33,11 @@ _PARAMETER_DOC = "; ".join(
 )
 
 
-def _check_test_weights(tests: list[LabTestIn], brazilian_tests: list[BrazilianTestIn],
-                        objective: ObjectiveIn) -> None:
-    weights = objective.test_weights
+def _check_test_weights(request: "CalibrationRequest") -> None:
+    weights, tests = request.objective.test_weights, request.tests
     present = {"triaxial": any(t.confining_pressure_mpa > 0 for t in tests),
-               "ucs": any(t.confining_pressure_mpa == 0 for t in tests), "brazilian": bool(brazilian_tests)}
+               "ucs": any(t.confining_pressure_mpa == 0 for t in tests), "brazilian": bool(request.brazilian_tests),
+               "strength": bool(request.strength_tests), "moduli": bool(request.modulus_tests)}
     if not any(getattr(weights, name) > 0 for name, there in present.items() if there):
         raise ValueError("objective.test_weights: every test present has weight 0; give one of "
                          f"{', '.join(name for name, there in present.items() if there)} a positive weight")
@@ -44,11 +45,18 @@ def _check_test_weights(tests: list[LabTestIn], brazilian_tests: list[BrazilianT
 
 class CalibrationRequest(StrictModel):
     name: str | None = Field(None, max_length=200)
-    tests: list[LabTestIn] = Field(min_length=1, max_length=MAX_TESTS,
-                                   description="triaxial tests, and unconfined ones at σ3 = 0")
+    tests: list[LabTestIn] = Field(default_factory=list, max_length=MAX_TESTS,
+                                   description="triaxial tests, and unconfined ones at σ3 = 0: their curves")
     brazilian_tests: list[BrazilianTestIn] = Field(
         default_factory=list, max_length=MAX_TESTS, description="Brazilian tests of the same rock: each scores the "
         "squared relative error of its tensile strength; they share one simulated disc per replicate")
+    strength_tests: list[StrengthTestIn] = Field(
+        default_factory=list, max_length=MAX_VALUE_TESTS, description="peak strengths (σ3, peak σ1), the points of "
+        "a strength envelope: each scores the squared relative error of the peak σd of the compression test at its "
+        "σ3, simulated once for every test at that σ3")
+    modulus_tests: list[ModulusTestIn] = Field(
+        default_factory=list, max_length=MAX_VALUE_TESTS, description="elastic moduli (E, and ν where measured) at "
+        "σ3 over a stated σd range: each value scores its squared relative error")
     parameters: dict[str, ParameterBoundsIn] = Field(
         min_length=1, description=f"the microparameters to calibrate, with bounds in their units. {_PARAMETER_DOC}"
     )
@@ -76,8 +84,11 @@ class CalibrationRequest(StrictModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> "CalibrationRequest":
+        if not (self.tests or self.strength_tests or self.modulus_tests):
+            raise ValueError("nothing to calibrate against: give tests (curves), strength_tests or modulus_tests "
+                             "(a Brazilian strength alone does not constrain a compression model)")
         check_distinct_specimens(self.tests)
-        _check_test_weights(self.tests, self.brazilian_tests, self.objective)
+        _check_test_weights(self)
         plausibility.check_tensile_strengths(self.tests, self.brazilian_tests)
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
@@ -90,10 +101,14 @@ class CalibrationRequest(StrictModel):
         return plausibility.lab_value_warnings(self.tests, self.brazilian_tests) \
             + plausibility.specimen_warnings(geometry.height_mm, geometry.width_mm)
 
+    def confining_pressures_mpa(self) -> list[float]:
+        """The distinct σ3 an evaluation simulates: of the curves, then of the value tests."""
+        return list(dict.fromkeys(t.confining_pressure_mpa
+                                  for t in (*self.tests, *self.strength_tests, *self.modulus_tests)))
+
     def simulations_per_evaluation(self) -> int:
         """One per distinct σ3 and replicate, and one disc per replicate with Brazilian tests."""
-        return (len({t.confining_pressure_mpa for t in self.tests}) + bool(self.brazilian_tests)) \
-            * self.sample.replicates
+        return (len(self.confining_pressures_mpa()) + bool(self.brazilian_tests)) * self.sample.replicates
 
     def sphere_simulations(self) -> float:
         """What the job costs at most: evaluations × runs × simulations per evaluation × spheres."""
@@ -107,7 +122,7 @@ class CalibrationRequest(StrictModel):
         runs = self.optimizer.independent_runs
         own = self.optimizer.method_settings().sized_for(parallel_simulations, self.simulations_per_evaluation())
         return calibration_cost(
-            self.sample.geometry(), [t.confining_pressure_mpa for t in self.tests], bool(self.brazilian_tests),
+            self.sample.geometry(), self.confining_pressures_mpa(), bool(self.brazilian_tests),
             self.sample.replicates, (self.max_evaluations() + self.uncertainty.local_evaluations) * runs,
             own.points_per_round() * runs, parallel_simulations,
             own.extra_point_packings(self.sample.replicates) * runs)
@@ -119,7 +134,8 @@ class CalibrationRequest(StrictModel):
     def to_stored(self, lab_files: Sequence[dict] = ()) -> dict:
         """The request as it is stored and the worker reads it (storage/stored_requests.py): the sample's sizes,
         the evaluation limit, the method's stored-only settings (GSA's sampler) and the strain limit made explicit."""
-        stored = self.model_dump(mode="json")
+        stored = self.model_dump(mode="json", exclude={"strength_tests", "modulus_tests"})
+        stored["value_tests"] = [t.to_stored() for t in (*self.strength_tests, *self.modulus_tests)]
         stored["sample"] = self.sample.resolved()
         stored["optimizer"] = self.optimizer.to_stored(len(self.parameters))
         stored["loading"] = stored_loading(self.tests)

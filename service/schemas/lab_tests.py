@@ -122,5 +122,7 @@ class BrazilianTestIn(StrictModel):
 
 def stored_loading(tests: list[LabTestIn]) -> dict:
     """The simulation's loading as the worker reads it: the strain limit follows the lab's longest curve."""
+    if not tests:  # strengths and moduli alone: the simulation's own stop rule ends it after the peak
+        return {"max_axial_strain": LoadingProtocol().max_axial_strain}
     return {"max_axial_strain": LoadingProtocol.for_lab_strain(max(t.axial_strain[-1] for t in tests))
             .max_axial_strain}

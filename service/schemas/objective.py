@@ -14,6 +14,9 @@ class LabTestWeightsIn(StrictModel):
     triaxial: float = Field(1.0, ge=0.0, le=1000.0)
     ucs: float = Field(1.0, ge=0.0, le=1000.0)
     brazilian: float = Field(0.5, ge=0.0, le=1000.0, description="a strength weighs like one curve pair by default")
+    strength: float = Field(0.5, ge=0.0, le=1000.0, description="per peak strength: like one curve pair by default")
+    moduli: float = Field(0.5, ge=0.0, le=1000.0, description="per value (E, ν) of a moduli test: like one curve "
+                          "pair by default")
 
 
 class ObjectiveIn(StrictModel):
