@@ -7,13 +7,19 @@
   demcal submit lab/*.csv --brazilian 4.4 --brazilian 4.9 --free t:1:13 --free em:5:120 --preset tiny
   demcal submit p_4.txt p_10.txt --columns 'axial_strain[%],axial_stress[MPa]' --sigma3 4,10 --free em:40:250 \
       --preset tiny    # headerless files; what the reader dropped (a post-peak snap-back) is printed
+  demcal submit --strengths envelope.csv --moduli 0:60:0.25 --free em:40:250 --free t:5:60 --preset tiny
+      # peak strengths (a CSV of σ3, σ1 at the peak) and moduli (σ3:E[:ν[:σd-from-to]]), with or without curves
   demcal results 3 --out report/     # also prints each test's term and each parameter's interval
   demcal noise-floor 3 --wait
 
 Parameter names may drop their unit suffix (em = em_gpa, phi_b = phi_b_deg).
 σ3 comes from the file names (`..._5MPa.csv`) unless --sigma3 gives it; a
 σ3 of 0 is an unconfined (UCS) test. --brazilian gives one Brazilian test's
-tensile strength in MPa (repeat it per specimen).
+tensile strength in MPa (repeat it per specimen). --strengths reads a CSV whose
+header names σ3 and the peak σ1 (confining_pressure_mpa,peak_axial_stress_mpa, or
+sigma3,sigma1_peak); --moduli gives one moduli test, e.g. 5:62:0.24:40-120 for E =
+62 GPa and ν = 0.24 at σ3 = 5 MPa, read over σd 40–120 MPa (without a range: 40–60 %
+of the peak).
 `noise-floor` runs the best point again, nudged by (1 + k·1e-6) on repeat k, as
 a sensitivity job: the spread of R2 it reports is the floor under which two
 fits cannot be told apart.
@@ -84,6 +90,10 @@ def test_lines(best: dict) -> list[str]:
     """Each test's term in the best fit's objective, with the strengths a rock mechanic checks."""
     lines = [f"{'UCS' if t['test_type'] == 'ucs' else 'σ3 = %g MPa' % t['confining_pressure_mpa']}: R2 {t['r2']:.3g}"
              for t in best["tests"]]
+    lines += [f"{t['test_type']} at σ3 = {t['confining_pressure_mpa']:g} MPa: "
+              + ", ".join(f"{name} lab {value:.3g}, DEM {(t['simulated_values'] or {}).get(name, float('nan')):.3g}"
+                          for name, value in t["lab_values"].items()) + f", term {t['r2']:.3g}"
+              for t in best.get("value_tests", [])]
     lines += [f"Brazilian {i + 1}: σt lab {t['lab_tensile_strength_mpa']:.3g} MPa, DEM "
               f"{t['simulated_tensile_strength_mpa']:.3g} MPa, term {t['r2']:.3g}"
               for i, t in enumerate(best["brazilian_tests"])]
@@ -94,10 +104,53 @@ def test_lines(best: dict) -> list[str]:
     return lines + ([f"DEM strengths: {', '.join(strengths)}"] if strengths else [])
 
 
+TEST_TYPES = ("triaxial", "ucs", "brazilian", "strength", "moduli")
+STRENGTH_COLUMNS = ({"confining_pressure_mpa", "sigma3", "σ3"}, {"peak_axial_stress_mpa", "sigma1_peak", "σ1_peak"})
+
+
+def strength_tests(path: Path) -> list[dict]:
+    """The (σ3, peak σ1) rows of a CSV whose header names both (units in brackets are dropped: sigma3[MPa])."""
+    import csv
+
+    rows = list(csv.reader(path.read_text(encoding="utf-8-sig").splitlines()))
+    if not rows:
+        raise SystemExit(f"{path}: empty; expected a header confining_pressure_mpa,peak_axial_stress_mpa")
+    header = [name.split("[")[0].strip().lower() for name in rows[0]]
+    sigma3, sigma1 = (next((i for i, name in enumerate(header) if name in names), None) for names in STRENGTH_COLUMNS)
+    if sigma3 is None or sigma1 is None:
+        raise SystemExit(f"{path}: the header {rows[0]} names no σ3 and peak σ1 column; expected "
+                         "confining_pressure_mpa,peak_axial_stress_mpa (or sigma3,sigma1_peak)")
+    tests = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not any(cell.strip() for cell in row):
+            continue
+        try:
+            tests.append({"confining_pressure_mpa": float(row[sigma3]), "peak_axial_stress_mpa": float(row[sigma1])})
+        except (ValueError, IndexError):
+            raise SystemExit(f"{path}, line {number}: {row} is not two numbers in MPa") from None
+    return tests
+
+
+def modulus_test(text: str) -> dict:
+    fields = text.split(":")
+    if not 2 <= len(fields) <= 4:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected SIGMA3:E[:NU[:FROM-TO]] (MPa, GPa, –, MPa)")
+    try:
+        test: dict = {"confining_pressure_mpa": float(fields[0]), "youngs_modulus_gpa": float(fields[1])}
+        if len(fields) > 2 and fields[2]:
+            test["poissons_ratio"] = float(fields[2])
+        if len(fields) > 3:
+            low, _, high = fields[3].partition("-")
+            test["stress_range_mpa"] = [float(low), float(high)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers, SIGMA3:E[:NU[:FROM-TO]]") from None
+    return test
+
+
 def test_weight(text: str) -> tuple[str, float]:
     test_type, _, value = text.partition("=")
-    if test_type not in ("triaxial", "ucs", "brazilian"):
-        raise argparse.ArgumentTypeError(f"{text!r}: the test type is triaxial, ucs or brazilian")
+    if test_type not in TEST_TYPES:
+        raise argparse.ArgumentTypeError(f"{text!r}: the test type is one of {', '.join(TEST_TYPES)}")
     try:
         return test_type, float(value)
     except ValueError:
@@ -170,7 +223,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="the team's key (default: $DEMCAL_API_KEY); make one with demcal-admin create-key")
     commands = parser.add_subparsers(dest="command", required=True)
     submit = commands.add_parser("submit", help="queue a calibration from CSV files")
-    submit.add_argument("files", nargs="+", type=Path)
+    submit.add_argument("files", nargs="*", type=Path, help="lab curve files (none with --strengths or --moduli "
+                        "alone)")
     submit.add_argument("--free", type=free_parameter, action="append", required=True,
                         metavar="NAME:LOWER:UPPER[:START]")
     submit.add_argument("--fixed", type=fixed_parameter, action="append", default=[], metavar="NAME=VALUE")
@@ -192,6 +246,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="a Brazilian test's tensile strength; repeat per specimen")
     submit.add_argument("--weight", type=test_weight, action="append", default=[], metavar="TYPE=WEIGHT",
                         help="a test type's weight in the objective (default triaxial=1, ucs=1, brazilian=0.5)")
+    submit.add_argument("--strengths", type=Path, help="CSV of peak strengths: σ3 and σ1 at the peak, MPa")
+    submit.add_argument("--moduli", type=modulus_test, action="append", default=[], metavar="SIGMA3:E[:NU[:FROM-TO]]",
+                        help="one moduli test: E in GPa (and ν) at σ3, read over σd FROM–TO MPa; repeatable")
     submit.add_argument("--name")
     for name in ("status", "watch"):
         command = commands.add_parser(name, help="show a calibration" if name == "status" else "follow it to its end")
@@ -218,15 +275,23 @@ def main(argv: list[str] | None = None) -> None:
                    "uncertainty": {"local_evaluations": args.local_evaluations},
                    "brazilian_tests": [{"tensile_strength_mpa": strength} for strength in args.brazilian],
                    "objective": {"test_weights": dict(args.weight)}}
+            if args.strengths:
+                job["strength_tests"] = strength_tests(args.strengths)
+            if args.moduli:
+                job["modulus_tests"] = args.moduli
             if args.name:
                 job["name"] = args.name
+            if not (args.files or args.strengths or args.moduli):
+                parser.error("give lab curve files, --strengths or --moduli")
             form = {"job": json.dumps(job)}
             if args.sigma3:
                 form["confining_pressures_mpa"] = args.sigma3
             if args.columns:
                 form["columns"] = args.columns
             files = [("tests", (path.name, path.read_bytes(), "text/csv")) for path in args.files]
-            created = _check(client.post("/calibrations", data=form, files=files))
+            # Without curve files the job is the whole submission: JSON, not a form.
+            created = _check(client.post("/calibrations", data=form, files=files) if files else
+                             client.post("/calibrations", json=job))
             print(f"calibration {created['id']} queued: {args.url}{created['url']}")
             if created.get("cost_estimate"):
                 print(f"estimated cost: {created['cost_estimate']['summary']}")

@@ -223,7 +223,8 @@ def evaluate_microparameters(
     With `stop_at` (one packing only), the simulations stop as soon as their curves so far prove the objective
     to be at least `stop_at` (`demcal.early_stopping`); the record then holds that bound and no objective."""
     started = time.monotonic()
-    pressures = list(dict.fromkeys(test.confining_pressure_mpa for test in (*lab_tests, *value_tests)))
+    pressures = list(dict.fromkeys([t.confining_pressure_mpa for t in lab_tests]
+                                   + [t.confining_pressure_mpa for t in value_tests]))
     options: dict = {"brazilian": True} if brazilian_tests else {}
     if stop_at is not None and replicates == 1:
         threshold = stop_at

@@ -204,7 +204,8 @@ class WeighedScore(Protocol):
     """A test's score in the objective: its term and its weight (a curve test's, a Brazilian strength's, or a value
     test's `demcal.labtests.ValueScore`)."""
 
-    r2: float
+    @property
+    def r2(self) -> float: ...
 
     def weight(self, weights: LabTestWeights) -> float: ...
 

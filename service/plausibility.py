@@ -238,6 +238,35 @@ def lab_value_warnings(tests: Sequence[CompressionTest], brazilian_tests: Sequen
     return warnings + tensile_warnings(tests, brazilian_tests)
 
 
+STRENGTH_FALL_TOLERANCE = 0.05
+"""A peak σ1 may fall by this share between two σ3 (specimen scatter) before the envelope is called falling."""
+
+
+def value_test_warnings(strength_tests: Sequence, modulus_tests: Sequence) -> list[str]:
+    """Peak strengths that fall as σ3 rises (rock strength grows with confinement: σd given for σ1, or swapped
+    columns?), a σ3 ten times its peak σd (kPa beside MPa?), and moduli outside rocks' range."""
+    warnings = []
+    ordered = sorted(enumerate(strength_tests), key=lambda item: item[1].confining_pressure_mpa)
+    for (i, low), (j, high) in zip(ordered, ordered[1:], strict=False):
+        if high.confining_pressure_mpa > low.confining_pressure_mpa and \
+                high.peak_axial_stress_mpa < (1 - STRENGTH_FALL_TOLERANCE) * low.peak_axial_stress_mpa:
+            warnings.append(f"strength_tests[{j}]: peak σ1 {high.peak_axial_stress_mpa:g} MPa at σ3 = "
+                            f"{high.confining_pressure_mpa:g} MPa is below strength_tests[{i}]'s "
+                            f"{low.peak_axial_stress_mpa:g} MPa at σ3 = {low.confining_pressure_mpa:g} MPa; rock "
+                            "strength grows with confinement: are the columns swapped, or is it σd, not σ1?")
+    for index, test in enumerate(strength_tests):
+        peak_deviatoric_mpa = test.peak_axial_stress_mpa - test.confining_pressure_mpa
+        if test.confining_pressure_mpa > MAX_CONFINING_TO_PEAK * peak_deviatoric_mpa:
+            warnings.append(f"strength_tests[{index}]: σ3 = {test.confining_pressure_mpa:g} MPa is over "
+                            f"{MAX_CONFINING_TO_PEAK:g} times its peak σd: is σ3 in kPa?")
+    low, high = WARN_SECANT_MODULUS_GPA
+    for index, test in enumerate(modulus_tests):
+        if not low <= test.youngs_modulus_gpa <= high:
+            warnings.append(f"modulus_tests[{index}]: E = {test.youngs_modulus_gpa:g} GPa is outside rocks' "
+                            f"{low:g}–{high:g} GPa: check the unit (GPa)")
+    return warnings
+
+
 def check_modulus(name: str, value: float) -> None:
     """E_m at or near zero: spheres that carry no load."""
     if name == "em_gpa" and value < MIN_MODULUS_GPA:

@@ -38,10 +38,13 @@ def r2_history(evaluations: list[tuple[int, float | None]], title: str, image_fo
     return _render(figure, image_format)
 
 
-def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian_tests: Sequence[dict] = ()) -> bytes:
+def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian_tests: Sequence[dict] = (),
+                     value_tests: Sequence[dict] = ()) -> bytes:
     """Measured against best simulated σd–εa and εv–εa (the lab's where it has εv), one colour per σ3; with
-    Brazilian tests, a third panel of the discs' load curves."""
-    figure, axes = plt.subplots(1, 3 if brazilian_tests else 2, figsize=(16 if brazilian_tests else 11, 4.2))
+    Brazilian tests, a panel of the discs' load curves; with value tests, a panel of the peak strengths against
+    σ3, the moduli in its legend."""
+    panels = 2 + bool(brazilian_tests) + bool(value_tests)
+    figure, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4.2))
     stress_axis, volume_axis = axes[:2]
     for colour, test in enumerate(tests):
         label = "UCS" if test["confining_pressure_mpa"] == 0 else f"σ3 = {test['confining_pressure_mpa']:g} MPa"
@@ -63,9 +66,12 @@ def curve_comparison(tests: list[dict], title: str, image_format: str, brazilian
     volume_axis.set(xlabel="axial strain εa (%)", ylabel="volumetric strain εv (%, compaction +)")
     if brazilian_tests:
         brazilian_panel(axes[2], brazilian_tests)
+    if value_tests:
+        value_panel(axes[-1], tests, value_tests)
     for axis in axes:
         axis.grid(alpha=0.3)
-        axis.legend(fontsize=7)
+        if axis.get_legend_handles_labels()[0]:
+            axis.legend(fontsize=7)
     figure.suptitle(title)
     return _render(figure, image_format)
 
@@ -85,6 +91,33 @@ def brazilian_panel(axis, brazilian_tests: Sequence[dict]) -> None:
         else:
             axis.plot([], [], " ", label=f"lab {colour + 1}: σt = {test['lab_tensile_strength_mpa']:.3g} MPa")
     axis.set(xlabel="platen displacement (mm)", ylabel="load (kN)", title="Brazilian test")
+
+
+def value_panel(axis, tests: Sequence[dict], value_tests: Sequence[dict]) -> None:
+    """Peak σ1 against σ3: the lab's strengths and the curve tests' peaks, beside the model's at each σ3; each
+    moduli test's E (and ν), lab and model, in the legend."""
+    strengths = [t for t in value_tests if t["test_type"] == "strength"]
+    lab = [(t["confining_pressure_mpa"], t["confining_pressure_mpa"] + t["lab_values"]["peak_deviatoric_stress_mpa"])
+           for t in strengths]
+    lab_curves = [(t["confining_pressure_mpa"], t["confining_pressure_mpa"] + max(t["experimental"]
+                   ["deviatoric_stress_mpa"])) for t in tests]
+    model = {t["confining_pressure_mpa"]: t["confining_pressure_mpa"] + t["simulated_values"]
+             ["peak_deviatoric_stress_mpa"] for t in strengths if t["simulated_values"]}
+    model.update({t["confining_pressure_mpa"]: t["confining_pressure_mpa"] + max(t["simulated"]
+                  ["deviatoric_stress_mpa"]) for t in tests})
+    for points, marker, label in ((lab, "o", "lab peak strengths"), (lab_curves, "s", "lab curves' peaks")):
+        if points:
+            axis.plot(*zip(*points, strict=True), marker, color="C0", fillstyle="none", label=label)
+    if model:
+        sigma3 = sorted(model)
+        axis.plot(sigma3, [model[p] for p in sigma3], "x--", color="C3", label="DEM")
+    for t in value_tests:
+        if t["test_type"] == "moduli":
+            simulated = t["simulated_values"] or {}
+            text = ", ".join(f"{name.split('_')[0]} lab {value:.3g} / DEM {simulated.get(name, float('nan')):.3g}"
+                             for name, value in t["lab_values"].items())
+            axis.plot([], [], " ", label=f"σ3 = {t['confining_pressure_mpa']:g} MPa: {text}")
+    axis.set(xlabel="confining pressure σ3 (MPa)", ylabel="peak axial stress σ1 (MPa)", title="strengths and moduli")
 
 
 def replicate_band(axial_strain: list[float], replicates: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -6,6 +6,7 @@ import statistics
 from typing import Sequence
 
 from demcal.curves import LabTest, TriaxialCurves, compression_test_type
+from demcal.labtests import value_test_from_dict
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
 from demcal.sensitivity import determinism, first_given_point
@@ -28,6 +29,7 @@ from demcal.service.schemas import (
     SensitivityOut,
     SensitivityRowOut,
     TestResultOut,
+    ValueTestResultOut,
 )
 from demcal.statuses import EvaluationStatus
 from demcal.storage.models import AcceptedPoint, Evaluation, Job, utcnow
@@ -110,7 +112,19 @@ def evaluation(row: Evaluation) -> EvaluationOut:
         tests=[TestResultOut(**test, test_type=compression_test_type(test["confining_pressure_mpa"]))
                for test in row.tests],
         brazilian_tests=[BrazilianResultOut(**test) for test in row.brazilian_tests],
+        value_tests=value_test_results(row.value_tests),
     )
+
+
+def value_test_results(rows: list[dict]) -> list[ValueTestResultOut]:
+    results = []
+    for row in rows:
+        test = value_test_from_dict(row)
+        results.append(ValueTestResultOut(
+            test_type=row["test_type"], confining_pressure_mpa=test.confining_pressure_mpa, lab_test=test.to_dict(),
+            lab_values=test.lab_values(), simulated_values=row["simulated"], r2=row["r2"], status=row["status"],
+            failure_reason=row["failure_reason"], duration_s=row["duration_s"], diagnostics=row["diagnostics"]))
+    return results
 
 
 def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
@@ -196,6 +210,7 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
         microparameters=row.microparameters,
         tests=tests,
         brazilian_tests=brazilian,
+        value_tests=value_test_results(row.value_tests),
         macro_properties=macro_comparison(experimental, simulated,
                                           [t.lab_tensile_strength_mpa for t in brazilian],
                                           [t.simulated_tensile_strength_mpa for t in brazilian]),

@@ -58,11 +58,13 @@ class JobKind:
 
 
 def request_summary(request: dict) -> dict:
-    """What a status or a list row shows of a stored request: its name, sample, free parameters and σ3 per test;
-    a few hundred bytes, where the request holds the lab curves (up to 12 tests × 20,000 points)."""
+    """What a status or a list row shows of a stored request: its name, sample, free parameters and σ3 per test
+    (the curve tests', then the value tests'); a few hundred bytes, where the request holds the lab curves (up to
+    12 tests × 20,000 points)."""
+    tests = [*request.get("tests", []), *request.get("value_tests", [])]
     return {"name": request.get("name"), "sample": request.get("sample", {}),
             "free_parameters": list(request.get("parameters", {})),  # a sensitivity analysis has none
-            "confining_pressures_mpa": [test["confining_pressure_mpa"] for test in request.get("tests", [])]}
+            "confining_pressures_mpa": [test["confining_pressure_mpa"] for test in tests]}
 
 
 def _summary_of_inserted_request(context) -> dict:

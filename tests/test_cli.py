@@ -105,3 +105,29 @@ def test_the_methods_offered_are_the_registrys(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["submit", "--help"])
     assert "random: uniform draws" in capsys.readouterr().out
+
+
+def test_strengths_and_moduli_alone_are_submitted_and_reported(cli, client, sessions, tmp_path, capsys):
+    envelope = tmp_path / "envelope.csv"
+    envelope.write_text("sigma3[MPa],sigma1_peak[MPa]\n0,40\n5,70\n\n10,95\n", encoding="utf-8")
+    cli(["submit", "--strengths", str(envelope), "--moduli", "0:20:0.2:2-8", "--free", "em:30:70",
+         "--preset", "tiny", "--max-evaluations", "3", "--method", "gsa"])
+    assert "calibration 1 queued" in capsys.readouterr().out
+    stored = client.get("/calibrations/1/export").json()["request"]
+    assert [(t["test_type"], t["confining_pressure_mpa"]) for t in stored["value_tests"]] == [
+        ("strength", 0.0), ("strength", 5.0), ("strength", 10.0), ("moduli", 0.0)]
+    assert stored["value_tests"][3]["stress_range_mpa"] == [2.0, 8.0] and stored["tests"] == []
+    run_next(sessions, FakeSimulator())
+    cli(["results", "1", "--out", str(tmp_path / "report")])
+    printed = capsys.readouterr().out
+    assert "strength at σ3 = 10 MPa: peak_deviatoric_stress_mpa lab 85, DEM" in printed
+    assert "moduli at σ3 = 0 MPa: youngs_modulus_gpa lab 20, DEM" in printed and "poissons_ratio lab 0.2" in printed
+    assert (tmp_path / "report" / "curves.png").stat().st_size > 0
+
+
+def test_a_strength_file_without_its_columns_is_refused_by_name(cli, tmp_path):
+    envelope = tmp_path / "envelope.csv"
+    envelope.write_text("pressure,strength\n0,40\n", encoding="utf-8")
+    with pytest.raises(SystemExit) as exit_info:
+        cli(["submit", "--strengths", str(envelope), "--free", "em:30:70"])
+    assert "names no σ3 and peak σ1 column" in str(exit_info.value)

@@ -34,7 +34,8 @@ class CalibrationJob:
     def simulations_per_point(self) -> int:
         """Simulations one evaluation runs: each distinct σ3 (of curves and value tests) and the Brazilian disc, on
         every packing."""
-        pressures = {test.confining_pressure_mpa for test in (*self.problem.lab_tests, *self.problem.value_tests)}
+        pressures = {t.confining_pressure_mpa for t in self.problem.lab_tests} | \
+            {t.confining_pressure_mpa for t in self.problem.value_tests}
         return (len(pressures) + (1 if self.problem.brazilian_tests else 0)) * self.problem.replicates
 
     def run_settings(self, run: int) -> OptimizerSettings:

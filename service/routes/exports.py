@@ -9,6 +9,7 @@ from typing import Literal
 from fastapi import APIRouter, HTTPException, Response, status
 from fastapi.concurrency import run_in_threadpool
 
+from demcal.labtests import ValueTest, value_test_from_dict
 from demcal.parameters import MICROPARAMETERS
 from demcal.service import jobs, plots, views
 from demcal.service.deps import SessionDep, TeamDep, rate_limit
@@ -64,7 +65,8 @@ async def plot_curves(calibration_id: CalibrationId, image_format: ImageFormat, 
     best = views.best(calibration, jobs.best_evaluation(session, calibration))
     title = f"calibration {calibration.id}: best R2 = {best.r2:.3g} (evaluation {best.evaluation_index})"
     image = await run_in_threadpool(plots.curve_comparison, [t.model_dump() for t in best.tests], title, image_format,
-                                    [t.model_dump() for t in best.brazilian_tests])
+                                    [t.model_dump() for t in best.brazilian_tests],
+                                    [t.model_dump() for t in best.value_tests])
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])
 
 
@@ -119,11 +121,14 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
     names = list(calibration.request["parameters"])
     evaluations = stored_jobs.evaluations(session, calibration_id)
     fields = optimizer_field_names(e.optimizer_fields for e in evaluations)
+    value_tests = [value_test_from_dict(t) for t in calibration.request.get("value_tests", [])]
     rows = []
     for e in evaluations:
         per_test = [t["r2"] for t in e.tests] + [t["r2"] for t in e.brazilian_tests]
         if e.brazilian_tests:
             per_test.append(e.brazilian_tests[0]["simulated_tensile_strength_mpa"])
+        for test, row in zip(value_tests, e.value_tests, strict=True):
+            per_test += [row["r2"], *((row["simulated"] or {}).get(name) for name in test.lab_values())]
         rows.append([e.index, e.run, e.run_index, *(e.optimizer_fields.get(f) for f in fields),
                      *(e.parameters[n] for n in names),
                      e.r2, e.r2_lower_bound, e.replicate_noise, *per_test, e.status,
@@ -131,6 +136,7 @@ def evaluations_csv(calibration_id: CalibrationId, session: SessionDep, team: Te
     return _csv(f"calibration-{calibration_id}-evaluations.csv",
                 ["index", "run", "run_index", *fields, *names, "r2", "r2_lower_bound", "replicate_noise_r2",
                  *test_columns(calibration.request["tests"], len(calibration.request["brazilian_tests"])),
+                 *value_test_columns(value_tests),
                  "status", "failure_reason", "duration_s", "cpu_seconds"], rows)
 
 
@@ -140,6 +146,19 @@ def test_columns(tests: list[dict], brazilian_tests: int = 0) -> list[str]:
     pressures = [t["confining_pressure_mpa"] for t in tests]
     brazilian = [f"r2_brazilian_specimen{i + 1}" for i in range(brazilian_tests)]
     return _compression_columns(pressures) + (brazilian + ["dem_tensile_strength_mpa"] if brazilian else [])
+
+
+def value_test_columns(value_tests: list[ValueTest]) -> list[str]:
+    """Per value test: r2_strength_sigma3_10mpa (r2_moduli_…), then each simulated value, dem_youngs_modulus_gpa_…;
+    several of one type at one σ3 are told apart by their order."""
+    names: list[str] = []
+    keys = [(t.test_type.value, t.confining_pressure_mpa) for t in value_tests]
+    for i, (test, key) in enumerate(zip(value_tests, keys, strict=True)):
+        suffix = f"sigma3_{test.confining_pressure_mpa:g}mpa"
+        if keys.count(key) > 1:
+            suffix += f"_specimen{keys[:i].count(key) + 1}"
+        names += [f"r2_{test.test_type.value}_{suffix}", *(f"dem_{name}_{suffix}" for name in test.lab_values())]
+    return names
 
 
 def _compression_columns(pressures: list[float]) -> list[str]:

@@ -29,6 +29,7 @@ from demcal.service.schemas.evaluations import (
     EvaluationPage,
     ReplicateResultOut,
     TestResultOut,
+    ValueTestResultOut,
 )
 from demcal.service.schemas.jobs import (
     CostEstimateOut,
@@ -92,5 +93,6 @@ __all__ = [
     "PredictionRequest", "ReplicateResultOut", "ResolutionOut", "RunSummary", "SampleIn", "SensitivityOut",
     "SensitivityRequest",
     "SensitivityRowOut", "Status", "StrictModel", "TestResultOut", "UncertaintyIn", "UncertaintyMethod",
-    "UncertaintyOut", "check_distinct_specimens", "check_increasing_strain", "check_parameter_values", "stored_loading",
+    "UncertaintyOut", "ValueTestResultOut", "check_distinct_specimens", "check_increasing_strain",
+    "check_parameter_values", "stored_loading",
 ]

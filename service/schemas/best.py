@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import BaseModel
 
+from demcal.service.schemas.evaluations import ValueTestResultOut
 from demcal.service.schemas.uncertainty import UncertaintyOut
 
 
@@ -75,6 +76,7 @@ class BestOut(BaseModel):
     microparameters: dict[str, float]
     tests: list[BestTestOut]
     brazilian_tests: list[BestBrazilianOut] = []
+    value_tests: list[ValueTestResultOut] = []
     macro_properties: MacroComparisonOut
     resolution: ResolutionOut
     uncertainty: UncertaintyOut | None = None

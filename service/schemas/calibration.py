@@ -99,12 +99,14 @@ class CalibrationRequest(StrictModel):
         """What is plausible enough to queue but likely a mistake, said with the job."""
         geometry = self.sample.geometry()
         return plausibility.lab_value_warnings(self.tests, self.brazilian_tests) \
+            + plausibility.value_test_warnings(self.strength_tests, self.modulus_tests) \
             + plausibility.specimen_warnings(geometry.height_mm, geometry.width_mm)
 
     def confining_pressures_mpa(self) -> list[float]:
         """The distinct σ3 an evaluation simulates: of the curves, then of the value tests."""
-        return list(dict.fromkeys(t.confining_pressure_mpa
-                                  for t in (*self.tests, *self.strength_tests, *self.modulus_tests)))
+        return list(dict.fromkeys([t.confining_pressure_mpa for t in self.tests]
+                                  + [t.confining_pressure_mpa for t in self.strength_tests]
+                                  + [t.confining_pressure_mpa for t in self.modulus_tests]))
 
     def simulations_per_evaluation(self) -> int:
         """One per distinct σ3 and replicate, and one disc per replicate with Brazilian tests."""
@@ -135,7 +137,8 @@ class CalibrationRequest(StrictModel):
         """The request as it is stored and the worker reads it (storage/stored_requests.py): the sample's sizes,
         the evaluation limit, the method's stored-only settings (GSA's sampler) and the strain limit made explicit."""
         stored = self.model_dump(mode="json", exclude={"strength_tests", "modulus_tests"})
-        stored["value_tests"] = [t.to_stored() for t in (*self.strength_tests, *self.modulus_tests)]
+        stored["value_tests"] = [t.to_stored() for t in self.strength_tests] + \
+            [t.to_stored() for t in self.modulus_tests]
         stored["sample"] = self.sample.resolved()
         stored["optimizer"] = self.optimizer.to_stored(len(self.parameters))
         stored["loading"] = stored_loading(self.tests)

@@ -68,6 +68,25 @@ class BrazilianResultOut(BaseModel):
     replicates: list[BrazilianReplicateOut] = []
 
 
+class ValueTestResultOut(BaseModel):
+    """One value test (a peak strength, or moduli) against the model's compression test at its σ3."""
+
+    test_type: Literal["strength", "moduli"]
+    confining_pressure_mpa: float
+    lab_test: dict
+    """The test as submitted (its stored form)."""
+    lab_values: dict[str, float]
+    """What is scored, by name: the peak σd (σ1 − σ3) of a strength; E (GPa) and ν of moduli."""
+    simulated_values: dict[str, float] | None
+    """The same read off the model's curves (their mean over replicates); null where they could not be."""
+    r2: float | None
+    """The mean of the values' ((simulated − lab) / lab)², this test's term in the objective."""
+    status: EvaluationStatus
+    failure_reason: str | None
+    duration_s: float
+    diagnostics: dict
+
+
 class EvaluationOut(BaseModel):
     index: int
     """Order of completion in the calibration."""
@@ -94,6 +113,7 @@ class EvaluationOut(BaseModel):
     created_at: datetime
     tests: list[TestResultOut]
     brazilian_tests: list[BrazilianResultOut] = []
+    value_tests: list[ValueTestResultOut] = []
 
 
 class EvaluationPage(BaseModel):

@@ -294,7 +294,7 @@ function cornerPlot(container, posterior, units) {
 // A warning that starts with what it is about ("tests[0] (σ3 = 1 MPa): …", "em_gpa: …", "sample: …") joins
 // that subject's group; the others form their source's general group.
 function warningSubject(warning) {
-  const match = warning.match(/^(tests\[\d+\][^:]*|brazilian_tests\[\d+\]|[A-Za-z]\w*): (.+)$/s);
+  const match = warning.match(/^(tests\[\d+\][^:]*|(?:brazilian|strength|modulus)_tests\[\d+\]|[A-Za-z]\w*): (.+)$/s);
   return match ? [match[1], match[2]] : ["general", warning];
 }
 function showWarnings(container, sources) {
@@ -330,6 +330,13 @@ function show(templateId) {
 }
 function cell(row, text) { const td = row.insertCell(); td.textContent = text; return td; }
 const fmt = v => (v === null || v === undefined ? "—" : typeof v === "number" ? v.toPrecision(4) : String(v));
+const VALUE_NAMES = { peak_deviatoric_stress_mpa: "peak σd (MPa)", youngs_modulus_gpa: "E (GPa)", poissons_ratio: "ν" };
+// A pasted table: one row per line, numbers apart by tabs, commas, semicolons or spaces (a decimal comma only
+// where the values are apart by tabs or semicolons).
+const pastedRows = text => (text || "").split(/\r?\n/).map(line => line.trim()).filter(line => line !== "").map(line => {
+  const cells = /[\t;]/.test(line) ? line.split(/[\t;]+/).map(c => c.trim().replace(",", ".")) : line.split(/[,\s]+/);
+  return cells.filter(c => c !== "").map(Number);
+});
 
 async function listView() {
   const view = show("tpl-list");
@@ -420,8 +427,13 @@ async function newView() {
     const brazilian = (form.get("brazilian") || "").split(/[;\s]+/).filter(v => v !== "").map(v => Number(v.replace(",", ".")));
     const job = { parameters: {}, fixed: {}, optimizer: { method: form.get("method") || "gsa" },
                   objective: { pre_peak_fraction: number("pre_peak_fraction") ?? null,
-                               test_weights: { triaxial: number("weight_triaxial") ?? 1, ucs: number("weight_ucs") ?? 1, brazilian: number("weight_brazilian") ?? 0.5 } },
+                               test_weights: { triaxial: number("weight_triaxial") ?? 1, ucs: number("weight_ucs") ?? 1, brazilian: number("weight_brazilian") ?? 0.5,
+                                               strength: number("weight_strength") ?? 0.5, moduli: number("weight_moduli") ?? 0.5 } },
                   brazilian_tests: brazilian.map(strength => ({ tensile_strength_mpa: strength })),
+                  strength_tests: pastedRows(form.get("strengths")).map(([sigma3, sigma1]) => ({ confining_pressure_mpa: sigma3, peak_axial_stress_mpa: sigma1 })),
+                  modulus_tests: pastedRows(form.get("moduli")).map(([sigma3, modulus, ratio, from, to]) => ({
+                    confining_pressure_mpa: sigma3, youngs_modulus_gpa: modulus, poissons_ratio: ratio ?? null,
+                    stress_range_mpa: from !== undefined && to !== undefined ? [from, to] : null })),
                   sample: { ...(form.get("preset") === "custom"
                                  ? { width_mm: number("width_mm"), height_mm: number("height_mm"), mean_radius_mm: number("mean_radius_mm") }
                                  : { preset: form.get("preset") }),
@@ -444,7 +456,9 @@ async function newView() {
     if (columns) body.append("columns", columns);
     for (const u of uploaded) body.append("tests", u.file, u.file.name);
     try {
-      const created = await api("/calibrations", { method: "POST", body });
+      // Without curve files the job is the whole submission: JSON, not a form.
+      const created = await api("/calibrations", uploaded.length ? { method: "POST", body }
+        : { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(job) });
       // What it should cost (core-hours, hours of waiting), shown on its page until it has finished.
       if (created.cost_estimate) sessionStorage.setItem(`demcal_cost_${created.id}`, JSON.stringify(created.cost_estimate));
       location.hash = `#/calibrations/${created.id}`;
@@ -725,6 +739,9 @@ async function calibrationView(id) {
         ...macro.experimental.tests.map((t, i) => [`peak σd ${t.confining_pressure_mpa === 0 ? "in UCS" : `at σ3 ${t.confining_pressure_mpa} MPa`}: lab / DEM`,
           `${fmt(t.peak_deviatoric_stress_mpa)} / ${fmt(macro.simulated.tests[i].peak_deviatoric_stress_mpa)}`, `R2 ${fmt(best.tests[i].r2)}`]),
         ...best.brazilian_tests.map((t, i) => [`Brazilian ${i + 1}: σt lab / DEM (MPa)`, `${fmt(t.lab_tensile_strength_mpa)} / ${fmt(t.simulated_tensile_strength_mpa)}`, `term ${fmt(t.r2)}`]),
+        ...(best.value_tests || []).flatMap(t => Object.entries(t.lab_values).map(([name, value]) => [
+          `${t.test_type} at σ3 ${t.confining_pressure_mpa} MPa, ${VALUE_NAMES[name] || name}: lab / DEM`,
+          `${fmt(value)} / ${fmt(t.simulated_values ? t.simulated_values[name] : null)}`, `term ${fmt(t.r2)}`])),
         ...(macro.simulated.ucs_to_tensile_ratio !== null ? [["UCS/σt: lab / DEM", `${fmt(macro.experimental.ucs_to_tensile_ratio)} / ${fmt(macro.simulated.ucs_to_tensile_ratio)}`, ""]] : [])];
       for (const [name, value, note] of rows) { const r = body.insertRow(); cell(r, name); cell(r, value); cell(r, note && !/^(interval|R2|term)/.test(String(note)) ? `rel. diff ${note}` : note); }
       // The resolution beside the answer: the microparameters hold for this sample (docs/scale.md).

@@ -58,7 +58,7 @@ def json_cases():
 
 
 FIELD_CASES = [
-    (("tests",), [], "at least 1 item"),
+    (("tests",), [], "nothing to calibrate against"),
     (("tests",), None, "valid list"),
     (("tests",), "tests.csv", "valid list"),
     (("tests",), [GOOD_TEST] * 2000, "at most 12 items"),

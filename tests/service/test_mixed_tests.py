@@ -63,5 +63,6 @@ def test_brazilian_tests_cost_one_disc_per_replicate(client, mixed_request):
     summary = client.get(created["url"]).json()
     assert summary["confining_pressures_mpa"] == [0.0, 5.0]
     stored = client.get(f"{created['url']}/export").json()["request"]
-    assert stored["objective"]["test_weights"] == {"triaxial": 1.0, "ucs": 1.0, "brazilian": 1.0}
+    assert stored["objective"]["test_weights"] == {"triaxial": 1.0, "ucs": 1.0, "brazilian": 1.0, "strength": 0.5,
+                                                   "moduli": 0.5}
     assert len(stored["brazilian_tests"]) == 2

@@ -194,6 +194,14 @@ def test_jobs_stored_before_summaries_get_theirs_and_a_new_job_writes_its_own(tm
     engine.dispose()
 
 
+def before_0015(request: dict) -> dict:
+    """A request as revisions before 0015 stored it: no value tests, no weights for their types."""
+    request = {key: value for key, value in request.items() if key != "value_tests"}
+    objective = request["objective"]
+    weights = {k: v for k, v in objective["test_weights"].items() if k not in ("strength", "moduli")}
+    return {**request, "objective": {**objective, "test_weights": weights}}
+
+
 def _insert_job_since_0010(connection, job_id: int, kind: str, request: dict) -> None:
     """A queued job as revisions 0010 on store it (with its summary column)."""
     connection.execute(sa.text(
@@ -209,7 +217,7 @@ def test_lab_files_stored_before_their_warnings_get_none_and_lose_the_key_going_
     url = f"sqlite:///{tmp_path / 'old.db'}"
     lab_file = {"file": "lab_5MPa.csv", "conversions": ["σ3 = 5 MPa from the file name"], "metadata": {}}
     stored = CalibrationRequest.model_validate(valid_request).to_stored()
-    before = {**stored, "lab_files": [lab_file]}
+    before = {**before_0015(stored), "lab_files": [lab_file]}
     command.upgrade(_alembic_config(url), "0010")
     engine = create_database_engine(url)
     with engine.begin() as connection:
@@ -232,7 +240,7 @@ def test_sensitivity_requests_stored_before_points_get_none_and_lose_them_going_
     calibration requests are left as they are."""
     url = f"sqlite:///{tmp_path / 'old.db'}"
     stored = SensitivityRequest.model_validate({"tests": valid_request["tests"], "repeats": 1}).to_stored()
-    before = {key: value for key, value in stored.items() if key not in ("points", "peak_noise_share")}
+    before = before_0015({key: value for key, value in stored.items() if key not in ("points", "peak_noise_share")})
     calibration = CalibrationRequest.model_validate(valid_request).to_stored()
     command.upgrade(_alembic_config(url), "0011")
     engine = create_database_engine(url)
@@ -254,7 +262,7 @@ def test_sensitivity_requests_stored_before_points_get_none_and_lose_them_going_
     assert upgraded == stored and untouched == calibration
     assert len(sensitivity_job_from_request(upgraded).points) == 2  # the base point and its repeat
     command.downgrade(_alembic_config(url), "0011")
-    assert requests() == [before, calibration]
+    assert requests() == [before, before_0015(calibration)]
 
 
 def test_bayesian_jobs_stored_before_scatter_points_replay_without_them_and_lose_them_going_down(
@@ -292,4 +300,39 @@ def test_bayesian_jobs_stored_before_scatter_points_replay_without_them_and_lose
     assert job_from_request(upgraded).settings.method_settings.scatter_points == 0
     assert bayesian["optimizer"]["scatter_points"] == 2  # what a job submitted now runs with
     command.downgrade(_alembic_config(url), "0012")
-    assert stored() == [(before, [run]), (gsa, [])]
+    assert stored() == [(before_0015(before), [run]), (before_0015(gsa), [])]
+
+
+def test_calibrations_stored_before_value_tests_get_none_and_a_job_with_them_loses_them_going_down(
+        tmp_path, valid_request):
+    """0015 gives each stored calibration `value_tests: []` and every stored objective the weights of the new types;
+    each evaluation gains its value tests' rows and curves. Going down, a job with value tests loses them."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    plain = CalibrationRequest.model_validate(valid_request).to_stored()
+    with_values = CalibrationRequest.model_validate({**valid_request, "strength_tests": [
+        {"confining_pressure_mpa": 10.0, "peak_axial_stress_mpa": 120.0}]}).to_stored()
+    sensitivity = SensitivityRequest.model_validate({"tests": valid_request["tests"], "repeats": 1}).to_stored()
+    command.upgrade(_alembic_config(url), "0014")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        for job_id, kind, request in ((1, "calibration", before_0015(plain)),
+                                      (2, "sensitivity", before_0015(sensitivity))):
+            _insert_job_since_0010(connection, job_id, kind, request)
+    engine.dispose()
+    command.upgrade(_alembic_config(url), "head")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        _insert_job_since_0010(connection, 3, "calibration", with_values)
+        found = [json.loads(r) for r in connection.execute(sa.text("SELECT request FROM jobs ORDER BY id")).scalars()]
+        columns = {c["name"] for c in sa.inspect(connection).get_columns("evaluations")}
+    engine.dispose()
+    assert found == [plain, sensitivity, with_values] and {"value_tests", "value_test_curves"} <= columns
+    assert job_from_request(found[0]).problem.value_tests == []
+    assert [t.confining_pressure_mpa for t in job_from_request(found[2]).problem.value_tests] == [10.0]
+    command.downgrade(_alembic_config(url), "0014")
+    engine = create_database_engine(url)
+    with engine.connect() as connection:
+        found = [json.loads(r) for r in connection.execute(sa.text("SELECT request FROM jobs ORDER BY id")).scalars()]
+        assert "value_tests" not in {c["name"] for c in sa.inspect(connection).get_columns("evaluations")}
+    engine.dispose()
+    assert found == [before_0015(plain), before_0015(sensitivity), before_0015(with_values)]

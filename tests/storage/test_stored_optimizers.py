@@ -20,8 +20,10 @@ STORED_BEFORE = json.loads((Path(__file__).parent / "stored_before_method_settin
 
 
 def stored(case: str) -> dict:
-    return {**copy.deepcopy(STORED_BEFORE["request"]),
-            "optimizer": copy.deepcopy(STORED_BEFORE["cases"][case]["optimizer"])}
+    """The request as migration 0015 completes it in the database (no value tests, the new types' weights)."""
+    request = copy.deepcopy(STORED_BEFORE["request"])
+    request["objective"]["test_weights"].update(strength=0.5, moduli=0.5)
+    return {**request, "value_tests": [], "optimizer": copy.deepcopy(STORED_BEFORE["cases"][case]["optimizer"])}
 
 
 @pytest.mark.parametrize("case", sorted(STORED_BEFORE["cases"]))
