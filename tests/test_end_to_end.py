@@ -267,12 +267,17 @@ def test_a_bayesian_calibration_simulates_each_round_at_once_end_to_end(running_
 GRANITE = Path(__file__).resolve().parent.parent / "docs" / "examples" / "lac_du_bonnet_granite"
 
 
-def test_a_granite_file_of_sigma_d_alone_is_calibrated_end_to_end(running_service):
-    # One σ3 of real rock without εv, uploaded as it comes; about 164 spheres, two evaluations of one round.
+def test_a_granite_file_of_sigma_d_alone_and_its_strength_and_modulus_are_calibrated_end_to_end(running_service):
+    # One σ3 of real rock without εv, uploaded as it comes, with its peak strength and a modulus as value tests at
+    # the same σ3 (no simulation more); about 164 spheres, two evaluations of one round.
     url, api_key, tmp_path = running_service
     started = time.monotonic()
+    peak_sigma1_mpa = max(float(line.split()[1]) for line in (GRANITE / "p_10.txt").read_text().splitlines()
+                          if line.strip())
     job = {"name": "granite σd–εa", "parameters": {"em_gpa": {"lower": 40, "upper": 120},
                                                     "phi_b_deg": {"lower": 10, "upper": 50}},
+           "strength_tests": [{"confining_pressure_mpa": 10, "peak_axial_stress_mpa": peak_sigma1_mpa}],
+           "modulus_tests": [{"confining_pressure_mpa": 10, "youngs_modulus_gpa": 65.0}],
            "optimizer": {"method": "bayesian", "max_evaluations": 2, "batch_size": 2},
            "sample": {"width_mm": 7, "height_mm": 14, "mean_radius_mm": 0.8}}
     with httpx.Client(base_url=url, timeout=30.0, headers={"X-API-Key": api_key}) as client:
@@ -288,7 +293,18 @@ def test_a_granite_file_of_sigma_d_alone_is_calibrated_end_to_end(running_servic
         for evaluation in client.get(f"{location}/evaluations").json()["items"]:
             (test,) = evaluation["tests"]
             assert test["r2_volumetric_strain"] is None and test["r2"] == test["r2_deviatoric_stress"] > 0
-        (best_test,) = client.get(f"{location}/best").json()["tests"]
+            assert [v["test_type"] for v in evaluation["value_tests"]] == ["strength", "moduli"]
+            assert all(v["r2"] > 0 and v["status"] == "succeeded" for v in evaluation["value_tests"])
+        best = client.get(f"{location}/best").json()
+        (best_test,) = best["tests"]
         assert best_test["experimental"]["volumetric_strain"] is None
         assert len(best_test["simulated"]["volumetric_strain"]) == len(best_test["simulated"]["axial_strain"]) > 10
+        # The strength is read off the very simulations the curve was scored against: the mean of their peaks
+        # (the design's first points run on several packings).
+        strength, modulus = best["value_tests"]
+        assert strength["lab_values"]["peak_deviatoric_stress_mpa"] == pytest.approx(peak_sigma1_mpa - 10)
+        runs = best_test["replicates"] or [best_test["simulated"]]
+        assert strength["simulated_values"]["peak_deviatoric_stress_mpa"] == pytest.approx(
+            np.mean([max(run["deviatoric_stress_mpa"]) for run in runs]))
+        assert modulus["simulated_values"]["youngs_modulus_gpa"] > 0
     print(f"granite end to end: {time.monotonic() - started:.1f} s for 2 evaluations")
