@@ -5,6 +5,7 @@
     .venv/bin/python bench/bayesian_benchmark.py --truths soft --lab-seeds 201 --methods bayesian   # one problem
     .venv/bin/python bench/bayesian_benchmark.py --methods bayesian --lab-seeds 201 --pressures 1 10 \
         --no-brazilian --max-evaluations 30 --batch-size 4 --predict-pressure 5     # the session's cheaper run
+    .venv/bin/python bench/bayesian_benchmark.py ... --lab-data values   # peak strengths and E, ν, no curves
 
 The problems are new: truths and lab packings that no default was tuned on (the early-stopping, peers and
 held-out benchmarks used bench/heldout.py's truths on lab packings 101–103). Each problem's lab tests are made
@@ -50,6 +51,8 @@ from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import BrazilianTest, LabTest  # noqa: E402
+from demcal.labtests import ModulusTest, StrengthTest, ValueTest  # noqa: E402
+from demcal.labtests.moduli import modulus_over, poisson_over  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
@@ -76,15 +79,24 @@ SPECIMEN_SEED_STEP = 10
 
 
 def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: Sequence[float] = PRESSURES_MPA,
-                brazilian: bool = True) -> CalibrationProblem:
+                brazilian: bool = True, lab_data: str = "curves") -> CalibrationProblem:
+    """The lab's tests at the truth, each on its own packing; with `lab_data` "values", what a lab that reports
+    no curves gives of the same specimens: each one's peak strength and its E and ν at 40–60 % of its peak."""
     values = complete_microparameters(TRUTHS[truth])
     discs_asked = [(values, None, lab_seed + SPECIMEN_SEED_STEP * len(pressures))] if brazilian else []
     runs = cache.run_many([(values, p, lab_seed + SPECIMEN_SEED_STEP * k) for k, p in enumerate(pressures)]
                           + discs_asked)
     lab_tests = [LabTest(p, run.curves) for p, run in zip(pressures, runs, strict=False)]
     discs = [BrazilianTest(runs[-1].curves.tensile_strength_mpa)] if brazilian else []
+    value_tests: list[ValueTest] = []
+    if lab_data == "values":
+        for test in lab_tests:
+            curves, pressure = test.curves, test.confining_pressure_mpa
+            value_tests += [StrengthTest(pressure, pressure + float(max(curves.deviatoric_stress_mpa))),
+                            ModulusTest(pressure, modulus_over(curves, None), poisson_over(curves, None))]
+        lab_tests = []
     return CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), max_consecutive_failures=1000,
-                              brazilian_tests=discs)
+                              brazilian_tests=discs, value_tests=value_tests)
 
 
 MACRO_KEYS = ("peak_deviatoric_stress_mpa", "youngs_modulus_gpa")
@@ -137,7 +149,7 @@ def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure
 
 def search(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args):
     """(the problem, its evaluations in index order, the optimizer's result)."""
-    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian)
+    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian, args.lab_data)
     own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points) \
         if method == "bayesian" else None
     settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations, target_r2=0.0,
@@ -164,14 +176,14 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
     problem, records, result = search(cache, method, truth, lab_seed, args)
     floor = evaluate_microparameters(problem.lab_tests, cache.simulator(MODEL_PACKING_SEED),
                                      complete_microparameters(TRUTHS[truth]), {}, 0,
-                                     brazilian_tests=problem.brazilian_tests).r2
-    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests)
+                                     brazilian_tests=problem.brazilian_tests, value_tests=problem.value_tests).r2
+    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests, problem.value_tests)
     seen = [observation(space, tuple(r.parameters.values()), r.r2 is None, *outcome_curves(r.outcomes))
             for r in records]
     uncertainty = posterior_uncertainty(problem.lab_tests, problem.brazilian_tests, problem.bounds,
                                         [o for o in seen if o is not None],
                                         [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
-                                        seed=lab_seed)
+                                        seed=lab_seed, value_tests=problem.value_tests)
     truth_values = TRUTHS[truth]
     reached = next((k + 1 for k, r in enumerate(records)
                     if r.r2 is not None and r.r2 <= floor), None)
@@ -203,10 +215,11 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
 
 def tests_label(args) -> str:
     """'' for the default tests, else the σ3 list and whether a Brazilian disc is fitted."""
+    values = "_values" if args.lab_data == "values" else ""
     if tuple(args.pressures) == PRESSURES_MPA and args.brazilian and args.predict_pressure is None:
-        return ""
+        return values
     return "_s" + "-".join(f"{p:g}" for p in args.pressures) + ("_br" if args.brazilian else "") + \
-        (f"_predict{args.predict_pressure:g}" if args.predict_pressure is not None else "")
+        (f"_predict{args.predict_pressure:g}" if args.predict_pressure is not None else "") + values
 
 
 def unseen_markdown(runs: list[dict]) -> str:
@@ -276,6 +289,8 @@ def main() -> None:
                         help="predict a triaxial at this σ3 that the fit did not see")
     parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points,
                         help="the bayesian design's points simulated on several packings (0: none)")
+    parser.add_argument("--lab-data", choices=("curves", "values"), default="curves",
+                        help="values: each lab specimen's peak strength and E, ν instead of its curves")
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
     out = ROOT / "docs" / "data" / (f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}"
