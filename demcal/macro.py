@@ -5,7 +5,8 @@
 - ν: −Δε_lateral/Δε_axial in the same window, with ε_lateral = (εv − εa)/2
   (εv = εa + 2·ε_lateral for a cylinder or a square prism, compression positive);
 - the peak σd of each test;
-- the Mohr–Coulomb envelope through the peaks, σ1 = C0 + k·σ3 by least
+- the Mohr–Coulomb envelope through the peaks (the curves' and the peak
+  strengths given without curves), σ1 = C0 + k·σ3 by least
   squares: φ = asin((k − 1)/(k + 1)), cohesion c = C0·(1 − sin φ)/(2 cos φ),
   with R² of the fit (three tests or more);
 - from an unconfined (σ3 = 0) test, the UCS (its peak σ1); from Brazilian
@@ -64,7 +65,7 @@ class MacroProperties:
     poissons_ratio: float | None
     mohr_coulomb: MohrCoulomb | None
     ucs_mpa: float | None = None
-    """Mean peak σ1 of the unconfined tests (the envelope's C0 is `mohr_coulomb.ucs_mpa`)."""
+    """Mean peak σ1 of the unconfined tests and strengths (the envelope's C0 is `mohr_coulomb.ucs_mpa`)."""
     tensile_strength_mpa: float | None = None
     """Mean of the Brazilian tests."""
     ucs_to_tensile_ratio: float | None = None
@@ -184,17 +185,19 @@ def _mean(values: list[float | None]) -> float | None:
     return _finite(float(np.mean(known, dtype=float))) if known else None
 
 
-def macro_properties(tests: Sequence[LabTest], tensile_strengths_mpa: Sequence[float] = ()) -> MacroProperties:
+def macro_properties(tests: Sequence[LabTest], tensile_strengths_mpa: Sequence[float] = (),
+                     peak_strengths: Sequence[tuple[float, float | None]] = ()) -> MacroProperties:
     """Every property the tests give; any finite curves are accepted, and a property they cannot give is null
-    with its reason in `not_computable` (of the series, or of the test)."""
+    with its reason in `not_computable` (of the series, or of the test). `peak_strengths`, (σ3, peak σd) of
+    strength tests without curves, join the curves' peaks in the envelope and the UCS."""
     per_test = [properties_of_test(t.confining_pressure_mpa, t.curves) for t in tests]
+    peaks = [(t.confining_pressure_mpa, t.peak_deviatoric_stress_mpa) for t in per_test] + list(peak_strengths)
     reasons: dict[str, str] = {}
     with np.errstate(over="ignore", invalid="ignore"):
-        ucs = _mean([t.peak_deviatoric_stress_mpa for t in per_test if t.confining_pressure_mpa == 0])
+        ucs = _mean([peak for pressure, peak in peaks if pressure == 0])
         tensile = _mean(list(tensile_strengths_mpa))
         ratio = _finite(ucs / tensile) if ucs is not None and tensile else None
-    envelope = mohr_coulomb_or_reason([t.confining_pressure_mpa for t in per_test],
-                                      [t.peak_deviatoric_stress_mpa for t in per_test])
+    envelope = mohr_coulomb_or_reason([pressure for pressure, _ in peaks], [peak for _, peak in peaks])
     if isinstance(envelope, str):
         reasons["mohr_coulomb"] = envelope
     for name in ("youngs_modulus_gpa", "poissons_ratio"):

@@ -7,6 +7,7 @@ from typing import Sequence
 
 from demcal.curves import LabTest, TriaxialCurves, compression_test_type
 from demcal.labtests import value_test_from_dict
+from demcal.labtests.strength import PEAK
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
 from demcal.sensitivity import determinism, first_given_point
@@ -139,8 +140,15 @@ def accepted_point(row: AcceptedPoint) -> AcceptedPointOut:
 
 
 def macro_comparison(experimental: list[LabTest], simulated: list[LabTest], lab_tensile_mpa: Sequence[float] = (),
-                     model_tensile_mpa: Sequence[float] = ()) -> MacroComparisonOut:
-    lab, model = macro_properties(experimental, lab_tensile_mpa), macro_properties(simulated, model_tensile_mpa)
+                     model_tensile_mpa: Sequence[float] = (),
+                     value_tests: Sequence[ValueTestResultOut] = ()) -> MacroComparisonOut:
+    """The lab's macro properties against the model's; the peak strengths among the value tests join the
+    envelope on both sides (the model's peak at their σ3, null where it failed)."""
+    strengths = [t for t in value_tests if t.test_type == "strength"]
+    lab = macro_properties(experimental, lab_tensile_mpa, [(t.confining_pressure_mpa, t.lab_values[PEAK])
+                                                           for t in strengths])
+    model = macro_properties(simulated, model_tensile_mpa, [
+        (t.confining_pressure_mpa, (t.simulated_values or {}).get(PEAK)) for t in strengths])
 
     def envelope(properties: MacroProperties, field: str) -> float | None:
         return getattr(properties.mohr_coulomb, field) if properties.mohr_coulomb else None
@@ -202,6 +210,7 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
         )
         for lab_test, result in zip(calibration.request["brazilian_tests"], row.brazilian_tests, strict=True)
     ]
+    values = value_test_results(row.value_tests)
     return BestOut(
         calibration_id=calibration.id,
         evaluation_index=row.index,
@@ -210,10 +219,10 @@ def best(calibration: Job, row: Evaluation) -> BestOut:
         microparameters=row.microparameters,
         tests=tests,
         brazilian_tests=brazilian,
-        value_tests=value_test_results(row.value_tests),
+        value_tests=values,
         macro_properties=macro_comparison(experimental, simulated,
                                           [t.lab_tensile_strength_mpa for t in brazilian],
-                                          [t.simulated_tensile_strength_mpa for t in brazilian]),
+                                          [t.simulated_tensile_strength_mpa for t in brazilian], values),
         resolution=resolution(calibration.request["sample"]),
         uncertainty=calibration.uncertainty,
     )

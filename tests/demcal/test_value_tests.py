@@ -147,3 +147,17 @@ def test_the_surrogate_shares_a_feature_the_curves_already_give_and_adds_the_oth
     assert mean[space.names.index(new[0])] == pytest.approx(np.max(analytic_curves(NEAR, 20.0)
                                                                    .deviatoric_stress_mpa))
     assert math.isfinite(mean[space.names.index(new[1])]) and math.isfinite(mean[space.names.index(new[2])])
+
+
+def test_peak_strengths_join_the_curves_peaks_in_the_envelope_and_the_ucs():
+    from demcal.macro import macro_properties
+    curve = elastic_curves(20.0, 0.25, 100.0)  # at σ3 = 5 MPa: σ1 = 105
+    from demcal.curves import LabTest
+    alone = macro_properties([LabTest(5.0, curve)])
+    assert alone.mohr_coulomb is None and alone.ucs_mpa is None
+    both = macro_properties([LabTest(5.0, curve)], peak_strengths=[(0.0, 60.0), (10.0, 140.0)])  # (σ3, peak σd)
+    assert both.ucs_mpa == 60.0
+    # σ1 = 60, 105, 150 at σ3 = 0, 5, 10: k = 9, C0 = 60, φ = asin(8/10).
+    assert both.mohr_coulomb.ucs_mpa == pytest.approx(60.0)
+    assert both.mohr_coulomb.friction_angle_deg == pytest.approx(math.degrees(math.asin(0.8)))
+    assert macro_properties([], peak_strengths=[(0.0, None)]).not_computable["mohr_coulomb"] == "a test has no peak"

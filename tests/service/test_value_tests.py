@@ -73,6 +73,13 @@ def test_strengths_alone_are_a_calibration(client, sessions, value_request):
     assert summary["status"] == "succeeded"
     best = client.get(f"/calibrations/{calibration_id}/best").json()
     assert best["tests"] == [] and len(best["value_tests"]) == 2
+    # The strengths alone give both sides' envelope and UCS.
+    macro = best["macro_properties"]
+    assert macro["experimental"]["ucs_mpa"] == pytest.approx(truth_peak_axial(0.0))
+    assert macro["experimental"]["mohr_coulomb"]["friction_angle_deg"] > 0
+    assert macro["simulated"]["ucs_mpa"] == pytest.approx(
+        best["value_tests"][0]["simulated_values"]["peak_deviatoric_stress_mpa"])
+    assert macro["relative_difference"]["friction_angle"] is not None
 
 
 @pytest.mark.parametrize(("change", "field", "words"), [
