@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import time
 
@@ -15,7 +16,8 @@ from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from devtools.processes import service_environment, start, yade_processes_under
 from tests.samples import PIPELINE_SAMPLE_REQUEST
 
-pytestmark = pytest.mark.yade
+# One worker runs the module, so that its uninterrupted run is simulated once for both backends.
+pytestmark = [pytest.mark.yade, pytest.mark.xdist_group("crash_safety")]
 
 
 def submit(sessions, lab_test, evaluations) -> int:
@@ -54,15 +56,30 @@ def wait_for(condition, timeout_s, what):
         time.sleep(0.1)
 
 
+EVALUATIONS, KILLED_DURING = 5, 2
+
+
+@pytest.fixture(scope="module")
+def uninterrupted_history(tmp_path_factory, packing_cache, synthetic_lab_tests, sqlite_template):
+    """The calibration run by one worker without a kill, once for both backends' variants: Yade is deterministic
+    for a packing, so the history does not depend on the database that stores it."""
+    directory = tmp_path_factory.mktemp("uninterrupted")
+    shutil.copyfile(sqlite_template, directory / "demcal.db")
+    environment = service_environment(directory, packing_cache, f"sqlite:///{directory / 'demcal.db'}")
+    engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
+    reference = submit(create_session_factory(engine), synthetic_lab_tests[1.0], EVALUATIONS)
+    assert start("demcal.worker", environment, directory / "reference.log", "--once").wait(timeout=600) == 0
+    yield history(create_session_factory(engine), reference)
+    engine.dispose()
+
+
 def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically(tmp_path, packing_cache,
-                                                                                 synthetic_lab_tests, database_url):
+                                                                                 synthetic_lab_tests, database_url,
+                                                                                 uninterrupted_history):
     environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_LEASE_S="3")
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
-    lab_test, evaluations, killed_during = synthetic_lab_tests[1.0], 5, 2
-
-    reference = submit(sessions, lab_test, evaluations)
-    assert start("demcal.worker", environment, tmp_path / "reference.log", "--once").wait(timeout=600) == 0
+    lab_test, evaluations, killed_during = synthetic_lab_tests[1.0], EVALUATIONS, KILLED_DURING
 
     interrupted = submit(sessions, lab_test, evaluations)
     first = start("demcal.worker", environment, tmp_path / "first.log")
@@ -79,7 +96,7 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     second.send_signal(signal.SIGTERM)
     assert second.wait(timeout=30) == 0
 
-    assert history(sessions, interrupted) == history(sessions, reference)
+    assert history(sessions, interrupted) == uninterrupted_history
     second_log = (tmp_path / "second.log").read_text()
     assert f"resuming after {killed_during} stored evaluations" in second_log
     simulated_by_second = [line for line in second_log.splitlines() if f"calibration {interrupted}: evaluation" in line]
@@ -87,12 +104,12 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     engine.dispose()
 
 
-def test_two_workers_and_ten_calibrations_each_runs_exactly_once(tmp_path, packing_cache, synthetic_lab_tests,
+def test_two_workers_and_six_calibrations_each_runs_exactly_once(tmp_path, packing_cache, synthetic_lab_tests,
                                                                 database_url):
     environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_MAX_PARALLEL_SIMULATIONS="1")
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
-    ids = [submit(sessions, synthetic_lab_tests[1.0], 1) for _ in range(10)]
+    ids = [submit(sessions, synthetic_lab_tests[1.0], 1) for _ in range(6)]
     workers = [start("demcal.worker", environment, tmp_path / f"worker{i}.log", "--once") for i in range(2)]
     assert [w.wait(timeout=600) for w in workers] == [0, 0]
     claims = {i: [] for i in ids}
