@@ -1,51 +1,17 @@
 """A certain lower bound of an evaluation's objective from its simulations' partial curves.
 
-Why it is a bound. Take one curve pair (lab curve Ie, simulated curve Ic, both
-piecewise linear in the axial strain x, as `np.interp` makes them). The
-objective scores it (`demcal.objective.r2_curve`) as
+Contract:
+- `r2_curve_lower_bound(...)` bounds one curve pair's R from the simulated curve streamed so far: whatever the
+  simulation does next, its final R is at least this;
+- `score_lower_bound(lab, partial, settings)` bounds one compression test's score the same way (the pre-peak
+  variant's peak term included);
+- `r2_lower_bound(lab_tests, brazilian_tests, outcomes, settings, value_tests)` bounds the objective of one
+  packing's simulations, some still partial: finished runs count their exact score, partial ones their bound, a
+  test not started, a disc not finished and a value test without a bound of its own 0.
 
-    R = T[(Ie − Ic)²] / T[Ie²]
-
-where T is the trapezoid rule on N evenly spaced points over the common range
-[s, e], N = 2·max(lab points, simulated points). The simulation has streamed
-its curve up to x_k; how it goes on, and where it ends, is unknown. What is
-known:
-
-- e ∈ [min(x_k, E), E], E = min(lab's last strain, the variant's end): the
-  simulated curve reaches at least x_k, and never extends the range past E.
-  The simulated points up to x_k are final, so Ic is final on [0, x_k].
-- N ≥ N_min = 2·max(lab points, k + 1), so the grid step h = (e − s)/(N − 1)
-  is at most h_max = (E − s)/(N_min − 1).
-- Trapezoid error (Peano kernel): for f continuous, with f'' ≥ 0 on the
-  pieces between the curves' points and derivative jumps J_j at them,
-  T[f] − ∫f = ∫K·f'' + Σ K(c_j)·J_j with 0 ≤ K ≤ h²/8. For f = (Ie − Ic)² on
-  its pieces f'' = 2(Ie' − Ic')² ≥ 0, so T[f] ≥ ∫f − (h²/8)·Σ max(0, −J_j).
-  For f = Ie², T[f] ≤ ∫f + (h²/8)·∫2·Ie'² + (h²/8)·Σ max(0, J_j).
-
-The numerator's terms are all ≥ 0, so T over [s, e] is at least T over the
-grid intervals that lie in [s, min(x_k, e)], which cover [s, x_k − h] (all of
-[s, e] once x_k ≥ E). The denominator grows with e, so it is at most its
-value over [s, E]. Hence, with the integrals computed exactly (both curves are
-linear between their merged points):
-
-    R ≥ (∫_s^{x_k − h_max} (Ie − Ic)² − h_max²/8·ΣJ⁻) / (∫_s^E Ie² + h_max²/4·∫_s^E Ie'² + h_max²/8·ΣJ⁺)
-
-clipped at 0. A test's score is 0.5·R(σd) + 0.5·R(εv) (R(σd) for a lab test
-without εv), plus with the pre-peak
-variant ((max σd − lab peak)/lab peak)², bounded by the partial maximum when it
-already exceeds the lab's peak (the final maximum can only be larger), and by 0
-otherwise. The objective is a weighted mean with fixed non-negative weights, so
-the weighted mean of the tests' bounds bounds it; a test not started, and a
-Brazilian disc not finished, count 0; so does a value test (demcal.labtests) unless its
-type knows better: a peak strength counts its partial peak's error once that peak exceeds the
-lab's. Note that R itself is not monotone in
-the curve's length (the normalisation grows with the range too): the bound
-takes the largest normalisation the range can reach, not the current one.
-
-It holds for one packing (M = 1). With replicates the score is of their mean
-curve, resampled on a grid that depends on where every replicate ends; that
-resampling is not bounded here, so evaluations on M ≥ 2 packings always run to
-their end.
+It holds for one packing (M = 1): evaluations on M ≥ 2 packings always run to their end. The proof (the
+trapezoid rule's Peano kernel on the merged grid, the range that can only grow) is in
+docs/early_stopping.md.
 """
 
 from __future__ import annotations

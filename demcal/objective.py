@@ -1,41 +1,22 @@
-"""The thesis's R2 reliability factor (section 2.4, appendix C).
+"""The objective: the thesis's R2 reliability factor (section 2.4, appendix C) and its mean over mixed tests.
 
-For a curve pair (experimental Ie, calculated Ic) over axial strain x:
-common range, resampled on 2·max(len) evenly spaced points by linear
-interpolation, R = ∫(Ie − Ic)² dx / ∫Ie² dx by the trapezoid rule. A test
-scores 0.5·R(σd–εa) + 0.5·R(εv–εa); the objective is the mean over tests.
+Contract:
+- `r2_curve(...)` is R of one curve pair (lab Ie, simulated Ic against the axial strain): ∫(Ie − Ic)² / ∫Ie² over
+  their common range (and at most `end_at`), resampled on 2·max(len) evenly spaced points by linear interpolation,
+  by the trapezoid rule; `CurvesDoNotOverlap` where the ranges share no interval;
+- `score_test(lab, simulated, σ3, settings)` is a compression test's term: 0.5·R(σd–εa) + 0.5·R(εv–εa), or
+  R(σd–εa) alone where the lab test has no εv. With `ObjectiveSettings(pre_peak_fraction=f)`, demcal's variant for
+  chaotic small samples: the curves count up to the lab's onset of dilatancy (its maximum of εv; f × its strain
+  at peak σd at most, and alone without εv), plus ((peak σd simulated − lab)/lab)²;
+- `score_brazilian(lab, discs)` is ((σt,sim − σt,lab)/σt,lab)² against the discs' mean strength;
+- `objective_value(scores, weights)` is the weighted mean of the tests' terms, each weighing its `weight`: a
+  compression test its type's weight × its curve pairs / 2, a Brazilian strength its type's weight, a value test
+  (demcal.labtests) its type's weight × its values. By default every curve pair and every strength or value
+  weighs the same, and triaxial tests alone give the thesis's plain mean;
+- `pairwise_r2` and `pairwise_strength_term` score one replicate against another: the replicate noise.
 
-A lab test without a volumetric strain (published curves often give σd–εa
-alone) scores R(σd–εa), and weighs half its type's weight in the mean: a
-test's weight is its type's weight × its curve pairs / 2 (`lab_test_weight`). So
-every curve pair weighs the same whatever else its test measured: a test of
-σd alone adds one curve pair, as much as the σd–εa pair of a test with εv,
-and its σ3's strength does not weigh twice the others'. A set of σd-only
-tests is the plain mean of their R(σd–εa); where the thesis's tests all have
-εv, nothing changes.
-
-Unconfined (UCS) tests score the same way. A Brazilian test scores the
-squared relative error of its tensile strength, ((σt,sim − σt,lab)/σt,lab)²:
-R of one curve pair is a relative squared error too (the squared misfit over
-the curve's own square), so the two are on one scale. With tests of several
-types the objective is the weighted mean of the tests' scores, with a weight
-per type (`LabTestWeights`). By default a triaxial or UCS test weighs 1 (its two
-curve pairs 0.5 each; a test of σd alone 0.5) and a Brazilian strength 0.5:
-every curve pair and every strength counts the same, and triaxial-only
-objectives are the thesis's mean.
-
-`ObjectiveSettings(pre_peak_fraction=f)` is demcal's variant for samples
-small enough to be chaotic. Nudging the microparameters by one part in a
-million costs R2 ≈ 1e-2 (docs/benchmarks.md). The part that moves is the curves
-from the onset of dilatancy on, where εv stops compacting and cracks grow
-unstably (the crack-damage threshold), and the last stretch before the peak.
-The curves before that, and the peak stress itself, barely move. So the
-variant scores the curves up to the lab's onset of dilatancy (its maximum of
-εv), and at most up to f × the lab's strain at peak σd. It then adds the
-squared relative error of the peak σd, so that strength is still fitted. A
-lab test without εv has no onset to read: its curves count up to f × its peak
-strain; its peak term is part of its score and so weighs, like its curve,
-half what a test with εv gives it.
+Why these weights: docs/lab_tests.md (the objective over mixed tests) and docs/reliability.md (tests of σd–εa
+alone); why the pre-peak variant: docs/benchmarks.md (what one part in a million does to small samples).
 """
 
 from __future__ import annotations
