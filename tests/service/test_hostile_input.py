@@ -76,6 +76,22 @@ FIELD_CASES = [
     (("brazilian_tests",), [{"tensile_strength_mpa": 5, "force_kn": [1, 2], "platen_displacement_mm": [0, 0]}],
      "strictly increasing"),
     (("brazilian_tests",), [{"tensile_strength_mpa": 5}] * 13, "at most 12 items"),
+    (("strength_tests",), [{"confining_pressure_mpa": 5, "peak_axial_stress_mpa": 4}], "σ1 at the peak exceeds σ3"),
+    (("strength_tests",), [{"confining_pressure_mpa": 5, "peak_axial_stress_mpa": 1e6}], "less than or equal to"),
+    (("strength_tests",), [{"confining_pressure_mpa": "5", "peak_axial_stress_mpa": "x"}], "valid number"),
+    (("strength_tests",), [{"confining_pressure_mpa": 5}], "Field required"),
+    (("strength_tests",), [{"confining_pressure_mpa": 0, "peak_axial_stress_mpa": 50}] * 51, "at most 50 items"),
+    (("strength_tests",), {"confining_pressure_mpa": 0}, "valid list"),
+    (("modulus_tests",), [{"confining_pressure_mpa": 0, "youngs_modulus_gpa": 0}], "greater than or equal to 0.01"),
+    (("modulus_tests",), [{"confining_pressure_mpa": 0, "youngs_modulus_gpa": 62000}], "less than or equal to 1200"),
+    (("modulus_tests",), [{"confining_pressure_mpa": 0, "youngs_modulus_gpa": 60, "poissons_ratio": 25}],
+     "less than 0.5"),
+    (("modulus_tests",), [{"confining_pressure_mpa": 0, "youngs_modulus_gpa": 60, "stress_range_mpa": [50, 5]}],
+     "lower < upper"),
+    (("modulus_tests",), [{"confining_pressure_mpa": 0, "youngs_modulus_gpa": 60, "stress_range_mpa": [5]}],
+     "Field required"),  # at stress_range_mpa.1: the range's upper end
+    (("modulus_tests",), [{"confining_pressure_mpa": 0, "youngs_modulus_gpa": 60, "shear_modulus_gpa": 20}],
+     "Extra inputs"),
     (("objective",), {"test_weights": {"triaxial": 0}}, "every test present has weight 0"),
     (("objective",), {"test_weights": {"brazilian": -1}}, "greater than or equal to 0"),
     (("tests", 0, "axial_strain"), "0,0.001", "valid list"),
@@ -142,6 +158,11 @@ for name in ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain"):
             values[position] = bad
             FIELD_CASES.append((("tests", 0, name), values, "finite number"))
     FIELD_CASES.append((("tests", 0, name), GOOD_TEST[name][:9], "equal lengths"))
+for bad in (float("nan"), float("inf"), float("-inf")):
+    FIELD_CASES.append((("strength_tests",), [{"confining_pressure_mpa": 5, "peak_axial_stress_mpa": bad}],
+                        "finite number"))
+    FIELD_CASES.append((("modulus_tests",), [{"confining_pressure_mpa": 5, "youngs_modulus_gpa": 60,
+                                              "stress_range_mpa": [1, bad]}], "finite number"))
 for short in range(0, 10):
     FIELD_CASES.append((("tests", 0), {**{k: v[:short] for k, v in GOOD_TEST.items() if k != "confining_pressure_mpa"},
                                        "confining_pressure_mpa": 5.0}, f"at least 10 points, got {short}"))

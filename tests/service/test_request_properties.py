@@ -29,6 +29,7 @@ PATHS = st.sampled_from([
     ("parameters",), ("parameters", "em_gpa"), ("parameters", "em_gpa", "lower"), ("parameters", "em_gpa", "upper"),
     ("parameters", "em_gpa", "start"), ("fixed",), ("optimizer",), ("optimizer", "visiting_q"),
     ("optimizer", "seed"), ("objective",), ("uncertainty",), ("sample",), ("sample", "mean_radius_mm"), ("extra",),
+    ("strength_tests",), ("modulus_tests",),
 ])
 
 
@@ -98,3 +99,18 @@ def test_any_finite_lab_curves_are_accepted_or_refused_by_name_and_accepted_ones
     analysis = accepted_or_named(SensitivityRequest, {"tests": tests, "repeats": 1, "sample": {"preset": "tiny"}})
     if analysis is not None:
         json.dumps(analysis.to_stored(), allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(FINITE, FINITE), max_size=4),
+       st.lists(st.tuples(FINITE, FINITE, FINITE | st.none(), st.tuples(FINITE, FINITE) | st.none()), max_size=3))
+def test_any_finite_strengths_and_moduli_are_accepted_or_refused_by_name(strengths, moduli):
+    request = {**GOOD_REQUEST, "tests": [],
+               "strength_tests": [{"confining_pressure_mpa": p, "peak_axial_stress_mpa": s} for p, s in strengths],
+               "modulus_tests": [{"confining_pressure_mpa": p, "youngs_modulus_gpa": e, "poissons_ratio": nu,
+                                  "stress_range_mpa": None if r is None else list(r)} for p, e, nu, r in moduli]}
+    job = accepted_or_named(CalibrationRequest, request)
+    if job is not None:
+        json.dumps(job.to_stored(), allow_nan=False)
+        json.dumps(job.warnings())
+        assert job.cost_estimate(2).core_hours >= 0
