@@ -110,3 +110,21 @@ def test_a_falling_envelope_and_an_odd_modulus_are_queued_with_a_warning(client,
     assert created.status_code == 202
     warnings = " ".join(client.get(created.json()["url"]).json()["warnings"])
     assert "strength grows with confinement" in warnings and "E = 400 GPa" in warnings
+
+
+def test_a_bayesian_calibration_of_values_alone_gives_a_posterior_over_their_features(client, sessions,
+                                                                                       value_request):
+    value_request["tests"] = []
+    value_request["modulus_tests"][0]["stress_range_mpa"] = None
+    value_request["parameters"] = {"em_gpa": {"lower": 20, "upper": 80}}
+    value_request["optimizer"] = {"method": "bayesian", "max_evaluations": 12, "batch_size": 3, "seed": 5}
+    calibration_id = submit(client, value_request)
+    run_next(sessions, FakeSimulator())
+    summary = client.get(f"/calibrations/{calibration_id}").json()
+    assert summary["status"] == "succeeded", summary["status_reason"]
+    posterior = summary["uncertainty"]["posterior"]
+    assert {band["name"] for band in posterior["bands"]} >= {
+        "σ3 = 0 MPa: peak_deviatoric_stress_mpa", "σ3 = 10 MPa: peak_deviatoric_stress_mpa",
+        "σ3 = 5 MPa: tangent_modulus_gpa", "σ3 = 5 MPa: poissons_ratio at 40–60 % of the peak"}
+    interval = posterior["intervals"]["em_gpa"]["90"]
+    assert interval["lower"] <= TRUTH["em_gpa"] <= interval["upper"]
