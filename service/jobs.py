@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 
 from demcal.posterior import evenly_spaced_draws
 from demcal.service import views
+from demcal.service.lab_parsing import UploadError
 from demcal.service.schemas import (
     EvaluationPage,
     JobPage,
@@ -23,7 +24,7 @@ from demcal.service.schemas import (
     SampleIn,
     SensitivityRequest,
 )
-from demcal.service.uploads import UploadError, read_multipart
+from demcal.service.uploads import read_multipart
 from demcal.statuses import FINISHED_JOB_STATUSES
 from demcal.storage import jobs as stored_jobs
 from demcal.storage.models import Evaluation, Job, JobKind, Team

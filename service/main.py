@@ -22,6 +22,7 @@ from demcal.service.optimizer_schemas import default_optimizer, optimizer_method
 from demcal.service.ratelimit import RateLimiter
 from demcal.service.routes import calibrations, events, exports, lab_files, sensitivities
 from demcal.service.schemas import CalibrationRequest, SensitivityRequest
+from demcal.service.uploads import shutdown_parsing_pool
 from demcal.settings import Settings, get_settings
 from demcal.statuses import FINISHED_JOB_STATUSES, EvaluationStatus, JobStatus
 from demcal.storage.database import (
@@ -56,6 +57,7 @@ def create_app(settings: Settings | None = None, clock: Callable[[], float] = ti
         app.state.sessions = create_session_factory(engine)
         app.state.session_slots = asyncio.Semaphore(settings.database_pool_size + settings.database_max_overflow)
         yield
+        shutdown_parsing_pool()
         engine.dispose()
 
     app = FastAPI(

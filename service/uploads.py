@@ -16,14 +16,18 @@
   the axial strain falls back after the peak (a class II snap-back) or at the curve's start are dropped, each
   drop in the file's `warnings` (and the job's).
 
-The files are read off the event loop (a thread of the pool), so that parsing a large upload never holds /health
-or any other request.
+The files are read off the event loop, so that parsing a large upload never holds /health or any other request:
+in a thread of the pool, or, from `PROCESS_PARSE_BYTES` of files on, in a process of the API's parsing pool (a
+thread holds the GIL between switches: measured, a 5 MiB file held /health for up to 270 ms that way; a process
+also gives its memory back when it ends).
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
-from collections import Counter
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
@@ -32,27 +36,37 @@ from demcal.labfiles import (
     CURVE_COLUMNS,
     PRESSURE_COLUMN,
     LabFile,
-    LabFileError,
-    lab_sheets,
     parse_number,
-    read_sheet,
 )
+from demcal.service.lab_parsing import UploadError, parse_lab_files, short
 from demcal.service.schemas import MAX_POINTS_PER_TEST
 
 MAX_FILE_BYTES = 5 * 1024 * 1024
+PROCESS_PARSE_BYTES = 256 * 1024
+"""From this many bytes of files on, a form's files are parsed in another process (below, a thread's few
+milliseconds cost less than a process's start)."""
+PARSING_PROCESSES = 2
+"""Large uploads parsed at once per API process; more wait their turn, so memory stays bounded."""
+_parsing_pool: ProcessPoolExecutor | None = None
+
+
+def parsing_pool() -> ProcessPoolExecutor:
+    """The API process's pool for large uploads: spawned (a fork of a threaded server is unsafe), each process
+    ending after one parse so that its memory goes back to the system."""
+    global _parsing_pool
+    if _parsing_pool is None:
+        _parsing_pool = ProcessPoolExecutor(PARSING_PROCESSES, mp_context=multiprocessing.get_context("spawn"),
+                                            max_tasks_per_child=1)
+    return _parsing_pool
+
+
+def shutdown_parsing_pool() -> None:
+    global _parsing_pool
+    if _parsing_pool is not None:
+        _parsing_pool.shutdown(cancel_futures=True)
+        _parsing_pool = None
 MAX_FIELD_CHARACTERS = 10_000
 """Of the form fields columns and confining_pressures_mpa."""
-
-
-def short(name: str) -> str:
-    """A file name as a message starts with it (the error's location holds it whole)."""
-    return name if len(name) <= 80 else name[:80] + "…"
-
-
-class UploadError(ValueError):
-    def __init__(self, location: tuple, message: str):
-        super().__init__(message)
-        self.location = location
 
 
 def split_by_pressure(columns: dict[str, list[float]]) -> list[dict]:
@@ -107,49 +121,6 @@ def confining_pressures(field: str | None) -> list[float] | None:
     return pressures
 
 
-def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None,
-                    pressures: list[float] | None) -> list[tuple[str, LabFile]]:
-    """(name, what was read) per test: one per text file, one per worksheet of a workbook, in order; the given
-    pressures go to the one-test files in order. Blocking: the routes call it in a thread."""
-    parsed: list[tuple[str, LabFile]] = []
-    given = 0
-    for file_name, content in files:
-        try:
-            sheets = lab_sheets(content, file_name)
-        except LabFileError as error:
-            raise UploadError(("body", "tests", file_name), f"{short(file_name)}: {error}") from None
-        for sheet in sheets:
-            pressure = pressures[given] if pressures is not None and given < len(pressures) else None
-            try:
-                lab_file = read_sheet(sheet, columns, pressure)
-            except LabFileError as error:
-                if pressures is not None and pressure is None:
-                    raise UploadError(("body", "confining_pressures_mpa"),
-                                      f"{len(pressures)} pressures for more files (or workbook sheets) than "
-                                      "that") from None
-                location = ("body", "columns") if error.field == "columns" else ("body", "tests", sheet.name)
-                raise UploadError(location, f"{short(sheet.name)}: {error}") from None
-            if PRESSURE_COLUMN not in lab_file.columns:
-                given += 1
-            _check_points(sheet.name, lab_file)
-            parsed.append((sheet.name, lab_file))
-    if pressures is not None and given != len(pressures):
-        raise UploadError(("body", "confining_pressures_mpa"),
-                          f"{len(pressures)} pressures for {given} files (or workbook sheets)")
-    return parsed
-
-
-def _check_points(name: str, lab_file: LabFile) -> None:
-    """No test over the points a submission takes: the preview's answer stays bounded (about 1 MB a test)."""
-    per_test = Counter(lab_file.columns[PRESSURE_COLUMN]) if PRESSURE_COLUMN in lab_file.columns else \
-        Counter({None: len(lab_file.columns["axial_strain"])})
-    pressure, points = per_test.most_common(1)[0]
-    if points > MAX_POINTS_PER_TEST:
-        at = "" if pressure is None else f" at σ3 = {pressure:g} MPa"
-        raise UploadError(("body", "tests", name), f"{short(name)}: {points:,} points{at}, more than a test may have "
-                          f"({MAX_POINTS_PER_TEST:,}): keep every k-th row, or send fewer points")
-
-
 async def read_lab_files(form) -> list[tuple[str, LabFile]]:
     """(test name, what was read) for each test in the 'tests' parts of the form, in order."""
     uploads = [item for item in form.getlist("tests") if isinstance(item, UploadFile)]
@@ -164,7 +135,10 @@ async def read_lab_files(form) -> list[tuple[str, LabFile]]:
         if len(content) > MAX_FILE_BYTES:
             raise UploadError(("body", "tests", name), f"{short(name)}: file larger than {MAX_FILE_BYTES // 2**20} MiB")
         files.append((name, content))
-    return await run_in_threadpool(parse_lab_files, files, columns, pressures)
+    if sum(len(content) for _, content in files) < PROCESS_PARSE_BYTES:
+        return await run_in_threadpool(parse_lab_files, files, columns, pressures, MAX_POINTS_PER_TEST)
+    return await asyncio.get_running_loop().run_in_executor(parsing_pool(), parse_lab_files, files, columns,
+                                                            pressures, MAX_POINTS_PER_TEST)
 
 
 def lab_tests(parsed: list[tuple[str, LabFile]]) -> list[dict]:

@@ -6,8 +6,9 @@ from fastapi import APIRouter, Request
 
 from demcal.service import jobs
 from demcal.service.deps import TeamDep, rate_limit
+from demcal.service.lab_parsing import UploadError
 from demcal.service.schemas import LabFilePreview
-from demcal.service.uploads import PRESSURE_COLUMN, UploadError, read_lab_files, split_by_pressure
+from demcal.service.uploads import PRESSURE_COLUMN, read_lab_files, split_by_pressure
 
 router = APIRouter(prefix="/lab-files", tags=["lab files"])
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demcal.service import uploads
+from demcal.service import lab_parsing, uploads
 
 GRANITE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "lac_du_bonnet_granite"
 GRANITE_PRESSURES_MPA = (4, 10, 15, 20, 30)
@@ -151,9 +151,10 @@ def test_the_pressures_field_is_read_strictly(client, pressures, files, message)
 
 
 def test_lab_files_are_parsed_off_the_event_loop(client, monkeypatch, valid_request):
-    """A thread of the pool reads them: a large upload never holds /health or any other request."""
+    """A thread of the pool reads small ones (large ones: another process, below): an upload never holds /health
+    or any other request."""
     threads_with_a_loop = []
-    read_sheet = uploads.read_sheet
+    read_sheet = lab_parsing.read_sheet
 
     def watched(*args, **kwargs):
         try:
@@ -163,12 +164,29 @@ def test_lab_files_are_parsed_off_the_event_loop(client, monkeypatch, valid_requ
             threads_with_a_loop.append(False)
         return read_sheet(*args, **kwargs)
 
-    monkeypatch.setattr(uploads, "read_sheet", watched)
+    monkeypatch.setattr(lab_parsing, "read_sheet", watched)
     files = [("tests", ("a_5MPa.csv", b"axial_strain,q (MPa),ev\n0.001,1,0.001\n0.002,2,0.002\n", "text/csv"))]
     assert client.post("/lab-files/preview", files=files).status_code == 200
     valid_request.pop("tests")
     client.post("/calibrations", files=files, data={"job": json.dumps(valid_request)})
     assert threads_with_a_loop == [False, False]
+
+
+def test_large_files_are_parsed_in_another_process_and_their_errors_come_back_by_name(client, monkeypatch):
+    # The API's own process never reads them: its reader would fail if it did.
+    monkeypatch.setattr(lab_parsing, "read_sheet", lambda *args, **kwargs: pytest.fail("read in the API's process"))
+    rows = "\n".join(f"{i * 1e-6:.8g},{i * 1e-3:.8g},{i * 1e-7:.8g}" for i in range(1, 15_000))
+    content = ("axial_strain,q (MPa),ev\n" + rows).encode()
+    assert len(content) >= uploads.PROCESS_PARSE_BYTES
+    response = client.post("/lab-files/preview", files=[("tests", ("large_5MPa.csv", content, "text/csv"))])
+    assert response.status_code == 200, response.text[:300]
+    ((test,),) = [preview["tests"] for preview in response.json()]
+    assert len(test["axial_strain"]) == 14_999 and test["confining_pressure_mpa"] == 5.0
+    broken = content + b"\n0.1,x,0.1\n"
+    response = client.post("/lab-files/preview", files=[("tests", ("large_5MPa.csv", broken, "text/csv"))])
+    assert response.status_code == 422
+    (detail,) = response.json()["detail"]
+    assert detail["loc"] == ["body", "tests", "large_5MPa.csv"] and "'x'" in detail["msg"], detail
 
 
 def test_a_file_with_more_points_than_a_test_may_have_is_refused_before_its_curves_are_sent_back(client):
