@@ -15,7 +15,7 @@ from demcal.storage.database import (
 from demcal.storage.keys import create_key
 from demcal.worker.simulator import YadeSimulator
 from tests.fakes import analytic_curves
-from tests.postgres import PostgresServer
+from devtools.postgres import PostgresServer
 from tests.samples import PIPELINE_SAMPLE
 
 # Tests of these folders that use a database run on SQLite and on a real PostgreSQL server. The PostgreSQL variant

@@ -1,4 +1,5 @@
-"""A real PostgreSQL server for the test session: its own cluster in a temporary folder, on a loopback port.
+"""A real PostgreSQL server for the test session and the soak (bench/soak.py): its own cluster in a temporary
+folder, on a loopback port.
 
 The server binaries (`initdb`, `pg_ctl`) come from PATH or Debian's `postgresql`
 package (/usr/lib/postgresql/N/bin). PostgreSQL refuses to run as root, so under
@@ -53,12 +54,25 @@ class PostgresServer:
         subprocess.run(self._command("initdb", "-D", str(self.data), "-U", USER, "--auth=trust", "--no-sync",
                                      "-E", "UTF8"), check=True, capture_output=True, cwd=self.directory)
         self._log = open(self.directory / "server.log", "wb")
+        self._server = self._start()
+        self._wait_until_ready()
+
+    def _start(self) -> subprocess.Popen:
         # Durability off: a test cluster is thrown away; listening on loopback only, the socket in its own folder.
-        self._server = subprocess.Popen(
+        return subprocess.Popen(
             self._command("postgres", "-D", str(self.data), "-p", str(self.port), "-c", "listen_addresses=127.0.0.1",
                           "-k", str(self.directory), "-c", "fsync=off", "-c", "synchronous_commit=off",
                           "-c", "full_page_writes=off", "-c", "max_connections=300"),
             stdout=self._log, stderr=subprocess.STDOUT, cwd=self.directory)
+
+    def restart(self, down_s: float = 0.0) -> None:
+        """A fast shutdown (open connections are cut, running transactions rolled back), `down_s` seconds with no
+        server, and the same cluster started again on the same port: what a database restart looks like to its
+        clients (the soak, bench/soak.py)."""
+        self._server.send_signal(signal.SIGINT)
+        self._server.wait(timeout=60)
+        time.sleep(down_s)
+        self._server = self._start()
         self._wait_until_ready()
 
     def _command(self, program: str, *arguments: str) -> list[str]:
