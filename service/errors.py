@@ -7,6 +7,7 @@ an echo made the error handler itself fail with a 500. `json_safe` makes any ech
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -15,10 +16,13 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import RedirectResponse
 from starlette.routing import Match
 from starlette.types import Receive, Scope, Send
+
+log = logging.getLogger("demcal.service")
 
 
 def json_safe(value: Any) -> Any:
@@ -46,9 +50,25 @@ async def http_error(request: Request, error: StarletteHTTPException) -> Any:
     return await http_exception_handler(request, error)
 
 
+DATABASE_RETRY_AFTER_S = 5
+"""What a 503 for an unavailable database tells the client to wait (a restart of PostgreSQL takes seconds)."""
+
+
+async def database_unavailable(request: Request, error: Exception) -> JSONResponse:
+    """The database does not answer (down, restarting, its connection cut): 503 with Retry-After, which a client
+    may repeat as is, rather than a 500 that says the request itself broke something. What /health also says then.
+    Measured by the soak (bench/soak.py), which restarts PostgreSQL under polls."""
+    log.warning("%s %s: database unavailable: %s", request.method, request.url.path, error)
+    return JSONResponse(status_code=503, content={"detail": "the database is unavailable; try again shortly"},
+                        headers={"Retry-After": str(DATABASE_RETRY_AFTER_S)})
+
+
 def install(app: FastAPI) -> None:
-    """The JSON-safe error handlers, and a trailing-slash redirect to a relative URL."""
+    """The JSON-safe error handlers, a 503 when the database is unavailable, and a trailing-slash redirect to a
+    relative URL."""
     app.add_exception_handler(RequestValidationError, validation_error)  # type: ignore[arg-type]
+    app.add_exception_handler(OperationalError, database_unavailable)
+    app.add_exception_handler(InterfaceError, database_unavailable)
     app.add_exception_handler(StarletteHTTPException, http_error)  # type: ignore[arg-type]
     app.router.redirect_slashes = False
     not_found = app.router.default
