@@ -14,8 +14,8 @@ from demcal.storage.database import (
 )
 from demcal.storage.keys import create_key
 from demcal.worker.simulator import YadeSimulator
-from tests.fakes import analytic_curves
 from devtools.postgres import PostgresServer
+from tests.fakes import analytic_curves
 from tests.samples import PIPELINE_SAMPLE
 
 # Tests of these folders that use a database run on SQLite and on a real PostgreSQL server. The PostgreSQL variant
