@@ -16,9 +16,10 @@ No Yade runs. The calibration is the thesis's problem at the paper preset (44.3 
   its packing, then its simulation. A packing is built once on the cluster (the shared cache of
   docs/deployment.md): the first task that needs it builds it, the others that need it wait on its lock.
 
-Durations are the cost law's (`demcal.cost.simulation_core_seconds`); with `--spread-seeds`, every point's
-durations are scaled by a lognormal factor of the coefficient of variation measured between a GSA search's points,
-and every simulation's by the one measured between packings. The measured and the assumed inputs are named in
+Durations are the cost law's (`demcal.cost.simulation_core_seconds`), and again with the measured spread (the mean
+of `--spread-seeds` seeded replays, 20 by default): every point's durations scaled by a lognormal factor of the
+coefficient of variation measured between a GSA search's points, every simulation's by the one measured between
+packings. The measured and the assumed inputs are named in
 `measured_inputs` and in docs/scale.md. Results: docs/data/cluster_replay.json.
 """
 
@@ -377,7 +378,10 @@ def sensitivity(inputs: Inputs, cores: int) -> list[dict]:
     variants: list[tuple[str, Inputs, dict]] = [
         ("as in the table (measured spreads)", inputs, {}),
         ("no spread (the cost law's durations)", inputs, {"spread_seeds": 0}),
-        ("packing builds ∝ N instead of N^(4/3)", replace(inputs, packing_build_seconds=linear), {}),
+    ]
+    if inputs.sources["packing_build_seconds"].startswith("assumed"):
+        variants.append(("packing builds ∝ N instead of N^(4/3)", replace(inputs, packing_build_seconds=linear), {}))
+    variants += [
         ("packings built before the calibration", replace(inputs, packing_build_seconds={}), {}),
         ("a packing cache per 16-core node, not one shared", inputs, {"node_cores": 16}),
         ("longest simulation first in a round", inputs, {"longest_first": True}),
