@@ -23,8 +23,9 @@ What it measures, per cell (the goal is 0 for all but kills and requests):
   reference of its request (simulated once into --out/references.json, by the same code without kills);
 - evaluations simulated twice: every Yade run seen under the cell's folder (/proc, sampled every 0.2 s) is either
   stored (one per evaluation: one σ3, one packing) or was killed by the soak (it ran under the process killed);
-  any other ran for nothing and its evaluation was, or will be, simulated again. Plus an evaluation that the
-  workers' logs report stored twice;
+  any other ran for nothing and its evaluation was, or will be, simulated again. On Dask, a killed demcal worker's
+  run is the cluster's and runs on, unread: up to one such run per kill is counted apart, as abandoned, not as
+  simulated twice. Plus an evaluation that the workers' logs report stored twice;
 - orphaned Yade processes: a killed process's Yade still alive 10 s after the kill, or any left at the cell's end.
 
 Restartable: the lab curve, the packing and the references stay in --out and are reused; a run interrupted leaves
@@ -192,6 +193,7 @@ class Cell:
         directory.mkdir(parents=True)
         self.kills, self.unexpected_exits, self.orphans, self.mismatches = Counter(), [], [], []
         self.killed_yade: set = set()
+        self.abandoned_at_most = 0
         self.outages: list[tuple[float, float]] = []
         self._pending_orphan_checks: list[tuple[float, set]] = []
         self._logs = 0
@@ -233,12 +235,14 @@ class Cell:
                             DEMCAL_PACKING_CACHE_DIR=str(self.out / "packings"))
 
     def _kill(self, process: subprocess.Popen, kind: str) -> None:
-        """kill -9; its Yade runs are counted as killed by the soak and checked for orphans. A demcal worker's runs
-        on Dask are the cluster's (not its children), and neither they nor the cluster can tell which worker sent
-        them: there every run in flight at the kill counts as the victim's (an upper bound)."""
+        """kill -9; the Yade runs it was the ancestor of are counted as killed by the soak and checked for orphans.
+        A demcal worker's runs on Dask are the cluster's, not its children: they run on, and the one the victim
+        was waiting for (at most one: one simulation at a time) ends unread and is simulated again by the worker
+        that reclaims the evaluation. Such kills are counted apart (`cluster_runs_abandoned_at_most`)."""
         live = self.yade.live()
-        victims = {key for key, pid in live.items()
-                   if descends_from(pid, process.pid) or (kind == "worker" and self.executor == "dask")}
+        victims = {key for key, pid in live.items() if descends_from(pid, process.pid)}
+        if kind == "worker" and self.executor == "dask" and live:
+            self.abandoned_at_most += 1
         process.kill()
         process.wait()
         self.kills[kind] += 1
@@ -394,6 +398,7 @@ def cell_figures(cell: Cell, result: dict) -> dict:
     expected_503 = sum(1 for _, _, answer in result["answers"] if answer == "503") - failures["503"]
     started = len(cell.yade.seen)
     stored = cell.stored_simulations()
+    unstored = started - stored - len(cell.killed_yade & cell.yade.seen)
     return {
         "backend": cell.backend, "executor": cell.executor, "seconds": result["seconds"],
         "calibrations_submitted": result["submitted"], "calibrations_finished": result["finished"],
@@ -402,7 +407,10 @@ def cell_figures(cell: Cell, result: dict) -> dict:
         "answers_503_during_outage": expected_503, "failures_by_status": dict(failures), "failures": examples[:50],
         "outages": [[f"{datetime.fromtimestamp(t):%H:%M:%S}" for t in outage] for outage in cell.outages],
         "yade_runs": {"started": started, "stored": stored, "killed_by_soak": len(cell.killed_yade & cell.yade.seen)},
-        "simulated_twice": started - stored - len(cell.killed_yade & cell.yade.seen) + cell.stored_twice(),
+        # Runs neither stored nor killed: on the local executor each is an evaluation simulated twice; on Dask
+        # up to cluster_runs_abandoned_at_most of them are the runs of killed demcal workers, which Dask finished.
+        "runs_not_stored_nor_killed": unstored, "cluster_runs_abandoned_at_most": cell.abandoned_at_most,
+        "simulated_twice": max(0, unstored - cell.abandoned_at_most) + cell.stored_twice(),
         "orphaned_yade": len(cell.orphans), "mismatches": cell.mismatches,
         "statuses": dict(Counter(h["final"][0] for h in result["histories"].values())),
     }
@@ -410,13 +418,17 @@ def cell_figures(cell: Cell, result: dict) -> dict:
 
 def markdown(cells: list[dict]) -> str:
     rows = ["| cell | s | calibrations finished | kills survived | unexpected exits | requests served | "
-            "503 in outage | failures | simulated twice | orphans | mismatches |", "|" + "---|" * 11]
+            "503 in outage | failures | Yade runs: started, stored, killed, abandoned on Dask (at most) | "
+            "simulated twice | orphans | mismatches |", "|" + "---|" * 12]
     for c in cells:
         kills = ", ".join(f"{n} {k}" for k, n in c["kills"].items()) or "none"
+        runs = c["yade_runs"]
         failures = ", ".join(f"{n}× {k}" for k, n in c["failures_by_status"].items()) or "0"
         rows.append(f"| {c['backend']} + {c['executor']} | {c['seconds']} | {c['calibrations_finished']}/"
                     f"{c['calibrations_submitted']} | {kills} | {len(c['unexpected_worker_exits'])} | "
                     f"{c['requests_served']} | {c['answers_503_during_outage']} | {failures} | "
+                    f"{runs['started']}, {runs['stored']}, {runs['killed_by_soak']}, "
+                    f"{c['cluster_runs_abandoned_at_most']} | "
                     f"{c['simulated_twice']} | {c['orphaned_yade']} | {len(c['mismatches'])} |")
     return "\n".join(rows)
 
