@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -36,11 +37,13 @@ sys.path.insert(0, str(ROOT))
 
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
-from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate  # noqa: E402
+from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import LabTest, TriaxialCurves  # noqa: E402
 from demcal.labfiles import read_lab_file  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
+from demcal.parameters import complete_microparameters  # noqa: E402
+from demcal.posterior import evenly_spaced_draws  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol  # noqa: E402
 from demcal.service import plausibility  # noqa: E402
 from demcal.service.schemas import LabTestIn  # noqa: E402
@@ -104,6 +107,9 @@ def run(args) -> dict:
                           "lab_peak_mpa": float(test.curves.deviatoric_stress_mpa.max()),
                           "fitted_peak_mpa": None if curves is None else float(curves.deviatoric_stress_mpa.max()),
                           "r2": None if score is None else score.r2})
+    served = uncertainty.to_dict().get("posterior") or {}
+    unseen = [p for p in args.predict if p not in args.pressures]
+    predictions = predict_unseen(cache, args, unseen, best, served) if unseen and best is not None else []
     return {
         "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
         "settings": {k: v for k, v in vars(args).items() if k != "report"}, "bounds": BOUNDS,
@@ -113,8 +119,46 @@ def run(args) -> dict:
         "evaluations": [{"index": r.index, "parameters": r.parameters, "r2": r.r2, "failure": r.failure}
                         for r in records],
         "best": None if best is None else {"index": best.index, "parameters": best.parameters, "r2": best.r2},
-        "peaks": peaks, "uncertainty": uncertainty.to_dict(),
+        "peaks": peaks, "uncertainty": uncertainty.to_dict(), "predictions": predictions,
     }
+
+
+def predict_unseen(cache: CachedSimulations, args, pressures: list[float], best: EvaluationRecord,
+                   posterior: dict, draws: int = 8) -> list[dict]:
+    """The lab tests at `pressures`, which the fit did not see, simulated at the best point and at `draws` of the
+    posterior's samples (as `POST /calibrations/{id}/predictions` chooses them), on the calibration's packing and
+    loading. Per test: the lab's peak σd, the best point's and the draws' (mean, sd, range), the 95 % band as the
+    service computes it (the draws' variance plus a lab specimen's, `specimen_noise_share` × mean), and the R2 of
+    the best point and of each draw."""
+    tests, _ = granite_tests(tuple(pressures), args.columns)
+    points = [best.parameters] + evenly_spaced_draws(posterior, draws) if posterior.get("samples") else \
+        [best.parameters]
+    simulator = cache.simulator(args.packing_seed)
+    records = [evaluate_microparameters(tests, simulator, complete_microparameters(point), point, k)
+               for k, point in enumerate(points)]
+    share = (posterior.get("specimen_noise_share") or {}).get("peak_deviatoric_stress_mpa")
+    reports = []
+    for i, test in enumerate(tests):
+        peaks = []
+        for record in records:
+            curves = {o.confining_pressure_mpa: o.triaxial for o in record.outcomes if o.curves is not None}
+            run = curves.get(test.confining_pressure_mpa)
+            peaks.append(None if run is None else float(run.deviatoric_stress_mpa.max()))
+        drawn = [p for p in peaks[1:] if p is not None]
+        lab_peak = float(test.curves.deviatoric_stress_mpa.max())
+        mean = statistics.mean(drawn) if drawn else None
+        sd = statistics.stdev(drawn) if len(drawn) > 1 else None
+        band = None if mean is None or sd is None or share is None else \
+            [mean - 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5, mean + 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5]
+        reports.append({
+            "confining_pressure_mpa": test.confining_pressure_mpa, "lab_peak_mpa": lab_peak,
+            "best_peak_mpa": peaks[0], "draws": len(points) - 1, "draw_peaks_mpa": peaks[1:], "mean_mpa": mean,
+            "sd_mpa": sd, "range_mpa": [min(drawn), max(drawn)] if drawn else None, "band_mpa": band,
+            "lab_within_band": None if band is None else band[0] <= lab_peak <= band[1],
+            "best_r2": None if records[0].scores[i] is None else records[0].scores[i].r2,
+            "draw_r2": [None if r.scores[i] is None else r.scores[i].r2 for r in records[1:]],
+        })
+    return reports
 
 
 def markdown(result: dict) -> str:
@@ -146,6 +190,18 @@ def markdown(result: dict) -> str:
             lines.append(f"| {name} | {posterior['median'][name]:.4g} | " + " | ".join(cells) + " |")
     else:
         lines.append(f"No posterior: {result['uncertainty'].get('reason')}")
+    if result.get("predictions"):
+        lines += ["", "Lab tests the fit did not see, predicted at the best point and at posterior draws:", "",
+                  "| σ3 (MPa) | lab peak σd | best point's peak | draws' peaks: mean ± sd (range) | 95 % band | "
+                  "lab in band | R2 at the best |", "|---|---|---|---|---|---|---|"]
+        for p in result["predictions"]:
+            spread = "–" if p["mean_mpa"] is None else \
+                f"{p['mean_mpa']:.1f} ± {p['sd_mpa'] or 0:.1f} ({p['range_mpa'][0]:.1f}–{p['range_mpa'][1]:.1f})"
+            band = "–" if p["band_mpa"] is None else f"{p['band_mpa'][0]:.1f}–{p['band_mpa'][1]:.1f}"
+            best_peak = "–" if p["best_peak_mpa"] is None else f"{p['best_peak_mpa']:.1f}"
+            r2 = "–" if p["best_r2"] is None else f"{p['best_r2']:.4g}"
+            lines.append(f"| {p['confining_pressure_mpa']:g} | {p['lab_peak_mpa']:.1f} | {best_peak} | {spread} | "
+                         f"{band} | {p['lab_within_band']} | {r2} |")
     lines += ["", "Warnings:", ""] + [f"- {w}" for w in result["lab_warnings"] + result["uncertainty"]["warnings"]]
     return "\n".join(lines) + "\n"
 
@@ -154,6 +210,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pressures", nargs="+", type=float, default=list(PRESSURES_MPA), choices=PRESSURES_MPA,
                         help="the σ3 whose files are calibrated against")
+    parser.add_argument("--predict", nargs="*", type=float, default=[], choices=PRESSURES_MPA,
+                        help="σ3 whose files the fit does not see, predicted after it (at the best point and at 8 "
+                        "posterior draws)")
     parser.add_argument("--columns", default=COLUMNS, help="the files' column roles, as the upload's form field")
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
     parser.add_argument("--method", choices=METHODS, default="bayesian")
