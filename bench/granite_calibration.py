@@ -40,6 +40,7 @@ from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import LabTest, TriaxialCurves  # noqa: E402
 from demcal.labfiles import read_lab_file  # noqa: E402
+from demcal.macro import macro_properties  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
@@ -110,6 +111,7 @@ def run(args) -> dict:
     served = uncertainty.to_dict().get("posterior") or {}
     unseen = [p for p in args.predict if p not in args.pressures]
     predictions = predict_unseen(cache, args, unseen, best, served) if unseen and best is not None else []
+    macro = macro_comparison(cache, args, best) if best is not None else None
     return {
         "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
         "settings": {k: v for k, v in vars(args).items() if k != "report"}, "bounds": BOUNDS,
@@ -120,7 +122,29 @@ def run(args) -> dict:
                         for r in records],
         "best": None if best is None else {"index": best.index, "parameters": best.parameters, "r2": best.r2},
         "peaks": peaks, "uncertainty": uncertainty.to_dict(), "predictions": predictions,
+        "macro": macro,
     }
+
+
+def macro_comparison(cache: CachedSimulations, args, best: EvaluationRecord) -> dict:
+    """The macro properties of the five lab curves against the model's at the best point: its curves at the five
+    σ3 (simulated or cached), and its own UCS test and Brazilian disc, which the granite's files lack, so that
+    the model's UCS/σt can be set beside what granite shows."""
+    micro = complete_microparameters(best.parameters)
+    lab_tests, _ = granite_tests(PRESSURES_MPA, args.columns)
+    runs = cache.run_many([(micro, pressure, args.packing_seed) for pressure in (*PRESSURES_MPA, 0.0)]
+                          + [(micro, None, args.packing_seed)])
+    failures = [f"σ3 = {o.confining_pressure_mpa:g}: {o.failure}" for o in runs if o.failure]
+    compression = [LabTest(o.confining_pressure_mpa, o.triaxial) for o in runs[:-1] if o.curves is not None]
+    disc = runs[-1]
+    tensile = [] if disc.curves is None else [disc.disc.tensile_strength_mpa]
+    confined = [t for t in compression if t.confining_pressure_mpa > 0]
+    return {"lab": macro_properties(lab_tests).to_dict(),
+            "dem_confined": macro_properties(confined).to_dict(),
+            "dem_with_ucs_and_disc": macro_properties(compression, tensile).to_dict(),
+            "dem_failures": failures,
+            "diagnostics": {f"{o.confining_pressure_mpa:g}" if not o.brazilian else "disc": o.diagnostics
+                            for o in runs}}
 
 
 def predict_unseen(cache: CachedSimulations, args, pressures: list[float], best: EvaluationRecord,
@@ -202,6 +226,48 @@ def markdown(result: dict) -> str:
             r2 = "–" if p["best_r2"] is None else f"{p['best_r2']:.4g}"
             lines.append(f"| {p['confining_pressure_mpa']:g} | {p['lab_peak_mpa']:.1f} | {best_peak} | {spread} | "
                          f"{band} | {p['lab_within_band']} | {r2} |")
+    macro = result.get("macro")
+    if macro:
+        lab, dem, full = macro["lab"], macro["dem_confined"], macro["dem_with_ucs_and_disc"]
+
+        def number(value, digits=".1f"):
+            return "–" if value is None else format(value, digits)
+
+        def envelope(m, key):
+            return None if m["mohr_coulomb"] is None else m["mohr_coulomb"][key]
+
+        lines += ["", "Macro properties, lab against the model at the best point (its curves at all five σ3):", "",
+                  "| property | lab | DEM (five σ3) | DEM with its own UCS test and disc |", "|---|---|---|---|"]
+        for label, key in (("Mohr–Coulomb φ (°)", "friction_angle_deg"), ("C0, the envelope's intercept (MPa)",
+                                                                         "ucs_mpa")):
+            lines.append(f"| {label} | {number(envelope(lab, key))} | {number(envelope(dem, key))} | "
+                         f"{number(envelope(full, key))} |")
+        lines.append(f"| E, mean over tests (GPa) | {number(lab['youngs_modulus_gpa'])} | "
+                     f"{number(dem['youngs_modulus_gpa'])} | {number(full['youngs_modulus_gpa'])} |")
+        lines.append(f"| UCS (MPa) | – (no UCS test) | – | {number(full['ucs_mpa'])} |")
+        lines.append(f"| σt, Brazilian (MPa) | – (no disc) | – | {number(full['tensile_strength_mpa'])} |")
+        lines.append(f"| UCS/σt | – | – | {number(full['ucs_to_tensile_ratio'])} |")
+        lab_peaks = {t["confining_pressure_mpa"]: t["peak_deviatoric_stress_mpa"] for t in lab["tests"]}
+        lines += ["", "| σ3 (MPa) | lab peak σd | DEM peak σd | lab E (GPa) | DEM E (GPa) | DEM strain at peak / "
+                  "lab's |", "|---|---|---|---|---|---|"]
+        lab_by = {t["confining_pressure_mpa"]: t for t in lab["tests"]}
+        for t in full["tests"]:
+            other = lab_by.get(t["confining_pressure_mpa"])
+            ratio = None if other is None or not other["axial_strain_at_peak"] or t["axial_strain_at_peak"] is None \
+                else t["axial_strain_at_peak"] / other["axial_strain_at_peak"]
+            lines.append(f"| {t['confining_pressure_mpa']:g} | {number(lab_peaks.get(t['confining_pressure_mpa']))}"
+                         f" | {number(t['peak_deviatoric_stress_mpa'])} | "
+                         f"{number(None if other is None else other['youngs_modulus_gpa'])} | "
+                         f"{number(t['youngs_modulus_gpa'])} | {number(ratio, '.2f')} |")
+        lines += [f"- the model at the best point failed at {f}" for f in macro["dem_failures"]]
+        lines += ["", "The best point's runs:", "", "| run | spheres | time step (s) | loading iterations | bonds "
+                  "surviving | stop |", "|---|---|---|---|---|---|"]
+        for run, d in macro["diagnostics"].items():
+            created = d.get("bonds_created") or 0
+            survival = "–" if not created or d.get("bonds_at_end") is None else f"{d['bonds_at_end'] / created:.0%}"
+            lines.append(f"| {'disc' if run == 'disc' else f'σ3 = {run} MPa'} | {d.get('spheres', '–')} | "
+                         f"{d.get('time_step_s', 0):.3g} | {d.get('loading_iterations', '–')} | {survival} | "
+                         f"{d.get('stop_reason', '–')} |")
     lines += ["", "Warnings:", ""] + [f"- {w}" for w in result["lab_warnings"] + result["uncertainty"]["warnings"]]
     return "\n".join(lines) + "\n"
 
