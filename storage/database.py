@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import logging
+import time
 from pathlib import Path
+from typing import Callable, TypeVar
 
 from alembic import command
 from alembic.config import Config
@@ -10,7 +13,7 @@ from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import NullPool
 
@@ -105,3 +108,28 @@ def database_health(engine: Engine) -> tuple[dict, str | None]:
     except OperationalError as error:
         return described, str(error.orig)[:300]
     return described, None
+
+
+T = TypeVar("T")
+
+DATABASE_UNAVAILABLE = (OperationalError, InterfaceError)
+"""What a database that does not answer raises: down, restarting, its connection cut, or (SQLite) locked."""
+
+
+def retry_while_unavailable(action: Callable[[], T], patience_s: float, what: str,
+                            wait: Callable[[float], object] | None = None) -> T:
+    """`action()`, tried again while the database is unavailable, waiting 0.5, 1, 2, then 5 s between tries, for
+    up to `patience_s` in all; then the last error is raised. `action` must be one transaction: a failed try has
+    written nothing."""
+    deadline, delay = time.monotonic() + patience_s, 0.5
+    while True:
+        try:
+            return action()
+        except DATABASE_UNAVAILABLE as error:
+            if time.monotonic() + delay > deadline:
+                raise
+            first_line = str(error).splitlines()[0] if str(error) else type(error).__name__
+            logging.getLogger("demcal.storage").warning("%s: the database is unavailable (%s); trying again in "
+                                                        "%.1f s", what, first_line, delay)
+            (wait or time.sleep)(delay)
+            delay = min(2 * delay, 5.0)

@@ -125,15 +125,24 @@ def start_runs(sessions: sessionmaker[Session], job_id: int, runs: list[dict]) -
             job.runs = runs
 
 
-def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation) -> int:
-    """Commit one evaluation and the running totals together; returns its calibration-wide index."""
+class LeaseLost(Exception):
+    """The job is no longer this worker's: another worker took it over (its lease ran out)."""
+
+
+def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation, worker_id: str | None = None) -> int:
+    """Commit one evaluation and the running totals together; returns its calibration-wide index. With
+    `worker_id`, only while that worker holds the job (else LeaseLost, and nothing is written): a worker that
+    retries a store across a database outage cannot store beside the worker that took its job over."""
+    owned = [] if worker_id is None else [Job.worker_id == worker_id]
     with sessions.begin() as session:
         # The counter's UPDATE comes first: it takes SQLite's write lock, so the
         # reads below are current and two runs cannot draw the same index.
         done = session.execute(
-            update(Job).where(Job.id == evaluation.job_id)
+            update(Job).where(Job.id == evaluation.job_id, *owned)
             .values(evaluations_done=Job.evaluations_done + 1).returning(Job.evaluations_done)
-        ).scalar_one()
+        ).scalar_one_or_none()
+        if done is None:
+            raise LeaseLost(f"calibration {evaluation.job_id} is no longer held by {worker_id}")
         evaluation.index = done - 1
         session.add(evaluation)
         job = session.get_one(Job, evaluation.job_id)

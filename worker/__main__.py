@@ -3,6 +3,11 @@
 SIGTERM or SIGINT: stop taking work, abandon the evaluation in flight (its
 Yade runs are killed, nothing of it is stored), give the calibration's lease
 back so another worker resumes it at once, exit 0.
+
+A database that does not answer (down, restarting) does not end the worker:
+it asks again every DATABASE_RETRY_S, keeps an evaluation's store trying for
+up to two minutes (only under its lease), and gives back a job it cannot go on
+with, to be resumed by replay.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import sys
 from demcal.calibration import SimulatorUnavailable
 from demcal.settings import get_settings
 from demcal.storage.database import (
+    DATABASE_UNAVAILABLE,
     SchemaOutdated,
     check_schema,
     create_session_factory,
@@ -27,6 +33,8 @@ from demcal.worker.executors import open_executors
 from demcal.worker.runner import WorkerShutdown, run_job
 
 log = logging.getLogger("demcal.worker")
+DATABASE_RETRY_S = 2.0
+"""How long an idle worker waits before it asks a database that did not answer again."""
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -57,14 +65,21 @@ def main(argv: list[str] | None = None) -> None:
     signal.signal(signal.SIGINT, on_signal)
     log.info("worker %s on %s", worker_id, engine.url.render_as_string(hide_password=True))
     while not shutdown.is_set():
-        calibration_id = claim_next(sessions, worker_id, settings.lease_s)
-        if calibration_id is None:
-            if args.once:
-                break
-            shutdown.wait(settings.poll_interval_s)
-            continue
-        log.info("claimed calibration %s", calibration_id)
-        run_job(sessions, calibration_id, worker_id, executors.make_simulator, settings.lease_s, shutdown)
+        try:
+            calibration_id = claim_next(sessions, worker_id, settings.lease_s)
+            if calibration_id is None:
+                if args.once:
+                    break
+                shutdown.wait(settings.poll_interval_s)
+                continue
+            log.info("claimed calibration %s", calibration_id)
+            run_job(sessions, calibration_id, worker_id, executors.make_simulator, settings.lease_s, shutdown)
+        except DATABASE_UNAVAILABLE as error:
+            # Down or restarting: wait and ask again. A job whose end could not be written is resumed by replay
+            # once its lease runs out.
+            log.warning("the database is unavailable (%s); asking again in %.0f s", type(error).__name__,
+                        max(settings.poll_interval_s, DATABASE_RETRY_S))
+            shutdown.wait(max(settings.poll_interval_s, DATABASE_RETRY_S))
     engine.dispose()
     executors.close()
 

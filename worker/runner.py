@@ -18,7 +18,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, replace
-from typing import Callable, Iterator
+from functools import partial
+from typing import Callable, Iterator, TypeVar
 
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -41,6 +42,7 @@ from demcal.optimizers import optimizer_method
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
 from demcal.storage import queue
+from demcal.storage.database import DATABASE_UNAVAILABLE, retry_while_unavailable
 from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
 from demcal.surrogate import FeatureSpace
@@ -48,12 +50,15 @@ from demcal.uncertainty import SURROGATE_POSTERIOR, EvaluatedPoint, Uncertainty,
 from demcal.worker.executors import MakeSimulator
 from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
 
+T = TypeVar("T")
 log = logging.getLogger("demcal.worker")
 
 CANCELLED = "cancelled"
 SHUTDOWN = "worker shutting down"
 LEASE_LOST = "lease lost"
 INTERRUPTED = (SHUTDOWN, LEASE_LOST)
+DATABASE_PATIENCE_S = 120.0
+"""How long a worker keeps trying a write while the database does not answer (a restart takes seconds)."""
 """Not the job's end: the job goes back to the queue (its lease released, unless lost) and resumes by replay."""
 _SUCCESS_REASONS = {
     "converged": "converged: best R2 at or below the target",
@@ -124,9 +129,19 @@ class JobContext:
             return SHUTDOWN
         if self._lease.lost.is_set():
             return LEASE_LOST
-        if self._lease.cancelled.is_set() or queue.cancel_requested(self.sessions, self.job_id):
+        if self._lease.cancelled.is_set():
             return CANCELLED
+        try:
+            if queue.cancel_requested(self.sessions, self.job_id):
+                return CANCELLED
+        except DATABASE_UNAVAILABLE:
+            pass  # the lease thread keeps asking, and kills the simulations when a cancel comes
         return None
+
+    def write(self, what: str, action: Callable[[], T]) -> T:
+        """One of the job's writes, under its lock, tried again across a database outage."""
+        with self.writes:
+            return retry_while_unavailable(action, DATABASE_PATIENCE_S, f"job {self.job_id}: {what}")
 
     def store(self, record: EvaluationRecord, run: int, lab_tests: list[LabTest]) -> int:
         """Commit an evaluation and its warnings; returns its job-wide index."""
@@ -135,10 +150,15 @@ class JobContext:
             raise _Abandon(SHUTDOWN)
         if self._lease.cancelled.is_set() and record.failure:
             raise _Abandon(CANCELLED)
-        with self.writes:
-            index = queue.store_evaluation(self.sessions, evaluation_row(self.job_id, run, record, lab_tests))
-            for key, warning in bond_warnings(record, index).items():
-                queue.add_warning(self.sessions, self.job_id, warning, key)
+        try:
+            # A simulation's result is the costly thing to lose: kept through an outage, under the job's lease.
+            index = self.write("storing an evaluation", lambda: queue.store_evaluation(
+                self.sessions, evaluation_row(self.job_id, run, record, lab_tests), self._lease.worker_id))
+        except queue.LeaseLost:
+            self._lease.lost.set()
+            raise _Abandon(LEASE_LOST) from None
+        for key, warning in bond_warnings(record, index).items():
+            self.write("a warning", partial(queue.add_warning, self.sessions, self.job_id, warning, key))
         return index
 
 
@@ -164,6 +184,10 @@ def run_job(
             ending = strategy(context)
     except _Abandon as stop:
         ending = cancelled() if stop.reason == CANCELLED else stop.reason
+    except DATABASE_UNAVAILABLE as error:  # not the job's fault: give it back, to be resumed by replay
+        log.warning("%s %s: the database is unavailable (%s); giving the job back", stored.kind, job_id,
+                    type(error).__name__)
+        ending = LEASE_LOST
     except Exception as error:  # a bug or a broken environment: record it, keep the worker alive
         log.exception("%s %s failed", stored.kind, job_id)
         ending = Ending(JobStatus.FAILED, f"{type(error).__name__}: {error}")
@@ -171,9 +195,13 @@ def run_job(
         lease.stop()
     if isinstance(ending, str):  # one of INTERRUPTED
         if not lease.lost.is_set():
-            queue.release_lease(sessions, job_id, worker_id)
+            try:
+                queue.release_lease(sessions, job_id, worker_id)
+            except DATABASE_UNAVAILABLE:
+                pass  # the lease runs out instead
         return JobStatus.RUNNING
-    queue.finish(sessions, job_id, ending.status, ending.reason, ending.uncertainty)
+    retry_while_unavailable(lambda: queue.finish(sessions, job_id, ending.status, ending.reason, ending.uncertainty),
+                            DATABASE_PATIENCE_S, f"job {job_id}: finishing")
     log.info("%s %s %s: %s", stored.kind, job_id, ending.status, ending.reason)
     return ending.status
 
@@ -223,9 +251,9 @@ def run_calibration(context: JobContext) -> Ending | str:
             accepted_seen += 1
             if accepted_seen <= accepted_already:
                 return  # stored before the interruption; met again while replaying
-            with context.writes:
-                queue.store_accepted_point(context.sessions, context.job_id, run, point.evaluation_index,
-                                           point.r2, dict(zip(names, point.x, strict=True)), point.fields)
+            context.write("storing an accepted point", lambda: queue.store_accepted_point(
+                context.sessions, context.job_id, run, point.evaluation_index, point.r2,
+                dict(zip(names, point.x, strict=True)), point.fields))
 
         try:
             own = method.settings.model_validate(recorded[run]) if recorded.get(run) else sized
@@ -244,12 +272,15 @@ def run_calibration(context: JobContext) -> Ending | str:
             reason = SHUTDOWN
         except ReplayDiverged as error:
             reason = f"could not resume: {error}"
+        except DATABASE_UNAVAILABLE as error:  # beyond the writes' patience: the job is given back, not failed
+            log.warning("calibration %s run %d: the database is unavailable (%s)", context.job_id, run,
+                        type(error).__name__)
+            reason = LEASE_LOST
         except Exception as error:  # one run's bug or broken environment: the other runs go on
             log.exception("calibration %s run %d failed", context.job_id, run)
             reason = f"{type(error).__name__}: {error}"
         if reason not in INTERRUPTED:
-            with context.writes:
-                queue.finish_run(context.sessions, context.job_id, run, reason)
+            context.write("finishing a run", lambda: queue.finish_run(context.sessions, context.job_id, run, reason))
         return reason
 
     if job.independent_runs == 1:
@@ -357,6 +388,10 @@ class _LeaseKeeper:
         self.cancelled = threading.Event()
         self.on_cancel: Callable[[], None] = lambda: None
         self._thread = threading.Thread(target=self._run, name=f"lease-{job_id}", daemon=True)
+
+    @property
+    def worker_id(self) -> str:
+        return self._worker_id
 
     def start(self) -> None:
         self._thread.start()
