@@ -57,9 +57,9 @@ CANCELLED = "cancelled"
 SHUTDOWN = "worker shutting down"
 LEASE_LOST = "lease lost"
 INTERRUPTED = (SHUTDOWN, LEASE_LOST)
+"""Not the job's end: the job goes back to the queue (its lease released, unless lost) and resumes by replay."""
 DATABASE_PATIENCE_S = 120.0
 """How long a worker keeps trying a write while the database does not answer (a restart takes seconds)."""
-"""Not the job's end: the job goes back to the queue (its lease released, unless lost) and resumes by replay."""
 _SUCCESS_REASONS = {
     "converged": "converged: best R2 at or below the target",
     "max_evaluations": "evaluation limit reached",
