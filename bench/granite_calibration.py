@@ -172,8 +172,10 @@ def predict_unseen(cache: CachedSimulations, args, pressures: list[float], best:
         lab_peak = float(test.curves.deviatoric_stress_mpa.max())
         mean = statistics.mean(drawn) if drawn else None
         sd = statistics.stdev(drawn) if len(drawn) > 1 else None
-        band = None if mean is None or sd is None or share is None else \
-            [mean - 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5, mean + 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5]
+        band = None
+        if mean is not None and sd is not None and share is not None:
+            half = 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5
+            band = [mean - half, mean + half]
         reports.append({
             "confining_pressure_mpa": test.confining_pressure_mpa, "lab_peak_mpa": lab_peak,
             "best_peak_mpa": peaks[0], "draws": len(points) - 1, "draw_peaks_mpa": peaks[1:], "mean_mpa": mean,

@@ -55,8 +55,9 @@ JOB = {"parameters": {"em_gpa": {"lower": 5, "upper": 120}, "phi_b_deg": {"lower
        "optimizer": {"max_evaluations": 2}, "sample": {"preset": "tiny"}}
 
 
-def resident_mib(pid: int) -> float:
-    return next(int(line.split()[1]) for line in open(f"/proc/{pid}/status") if line.startswith("VmRSS")) / 1024
+def memory_mib(pid: int, field: str = "VmRSS") -> float:
+    """A process's memory from /proc: VmRSS (resident now) or VmHWM (resident at the most so far)."""
+    return next(int(line.split()[1]) for line in open(f"/proc/{pid}/status") if line.startswith(field)) / 1024
 
 
 def submissions_at_once(url: str, key: str, api_pid: int, count: int) -> None:
@@ -64,7 +65,7 @@ def submissions_at_once(url: str, key: str, api_pid: int, count: int) -> None:
     and the API's resident memory sampled throughout, then 5 s after the last answer."""
     import json
 
-    before = resident_mib(api_pid)
+    before = memory_mib(api_pid)
     statuses, done, samples = [], threading.Event(), [before]
 
     def submit(k: int) -> None:
@@ -77,7 +78,7 @@ def submissions_at_once(url: str, key: str, api_pid: int, count: int) -> None:
 
     def sample() -> None:
         while not done.is_set():
-            samples.append(resident_mib(api_pid))
+            samples.append(memory_mib(api_pid))
             time.sleep(0.05)
 
     started = time.perf_counter()
@@ -97,7 +98,7 @@ def submissions_at_once(url: str, key: str, api_pid: int, count: int) -> None:
     time.sleep(5.0)
     done.set()
     sampler.join()
-    after = resident_mib(api_pid)
+    after = memory_mib(api_pid)
     latencies.sort()
     p99 = latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))] if latencies else float("nan")
     print(f"{count} submissions at once, 3 files of {len(LARGEST_ACCEPTED) / 2**20:.2f} MiB ({ROWS} rows) each: "
@@ -150,9 +151,7 @@ def main() -> None:
             print(f"{label}: preview {outcome}; /health n={len(latencies)} p50 "
                   f"{1000 * latencies[len(latencies) // 2]:.0f} ms, p99 {1000 * p99:.0f} ms, "
                   f"max {1000 * latencies[-1]:.0f} ms")
-        peak_kib = next(int(line.split()[1]) for line in open(f"/proc/{api.pid}/status")
-                        if line.startswith("VmHWM"))
-        print(f"API peak resident memory: {peak_kib / 1024:.0f} MB")
+        print(f"API peak resident memory: {memory_mib(api.pid, 'VmHWM'):.0f} MB")
         if args.submissions:
             submissions_at_once(url, key, api.pid, args.submissions)
     finally:

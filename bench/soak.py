@@ -398,7 +398,8 @@ def cell_figures(cell: Cell, result: dict) -> dict:
     expected_503 = sum(1 for _, _, answer in result["answers"] if answer == "503") - failures["503"]
     started = len(cell.yade.seen)
     stored = cell.stored_simulations()
-    unstored = started - stored - len(cell.killed_yade & cell.yade.seen)
+    killed = len(cell.killed_yade & cell.yade.seen)
+    unstored = started - stored - killed
     return {
         "backend": cell.backend, "executor": cell.executor, "seconds": result["seconds"],
         "calibrations_submitted": result["submitted"], "calibrations_finished": result["finished"],
@@ -406,7 +407,7 @@ def cell_figures(cell: Cell, result: dict) -> dict:
         "unexpected_worker_exits": cell.unexpected_exits, "requests_served": served,
         "answers_503_during_outage": expected_503, "failures_by_status": dict(failures), "failures": examples[:50],
         "outages": [[f"{datetime.fromtimestamp(t):%H:%M:%S}" for t in outage] for outage in cell.outages],
-        "yade_runs": {"started": started, "stored": stored, "killed_by_soak": len(cell.killed_yade & cell.yade.seen)},
+        "yade_runs": {"started": started, "stored": stored, "killed_by_soak": killed},
         # Runs neither stored nor killed: on the local executor each is an evaluation simulated twice; on Dask
         # up to cluster_runs_abandoned_at_most of them are the runs of killed demcal workers, which Dask finished.
         "runs_not_stored_nor_killed": unstored, "cluster_runs_abandoned_at_most": cell.abandoned_at_most,

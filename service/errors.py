@@ -16,11 +16,12 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import RedirectResponse
 from starlette.routing import Match
 from starlette.types import Receive, Scope, Send
+
+from demcal.storage.database import DATABASE_UNAVAILABLE
 
 log = logging.getLogger("demcal.service")
 
@@ -67,8 +68,8 @@ def install(app: FastAPI) -> None:
     """The JSON-safe error handlers, a 503 when the database is unavailable, and a trailing-slash redirect to a
     relative URL."""
     app.add_exception_handler(RequestValidationError, validation_error)  # type: ignore[arg-type]
-    app.add_exception_handler(OperationalError, database_unavailable)
-    app.add_exception_handler(InterfaceError, database_unavailable)
+    for unavailable in DATABASE_UNAVAILABLE:
+        app.add_exception_handler(unavailable, database_unavailable)
     app.add_exception_handler(StarletteHTTPException, http_error)  # type: ignore[arg-type]
     app.router.redirect_slashes = False
     not_found = app.router.default

@@ -26,7 +26,6 @@ class UploadError(ValueError):
         return (type(self), (self.location, str(self)))
 
 
-
 def parse_lab_files(files: list[tuple[str, bytes]], columns: str | None, pressures: list[float] | None,
                     max_points_per_test: int) -> list[tuple[str, LabFile]]:
     """(name, what was read) per test: one per text file, one per worksheet of a workbook, in order; the given

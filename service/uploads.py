@@ -65,6 +65,8 @@ def shutdown_parsing_pool() -> None:
     if _parsing_pool is not None:
         _parsing_pool.shutdown(cancel_futures=True)
         _parsing_pool = None
+
+
 MAX_FIELD_CHARACTERS = 10_000
 """Of the form fields columns and confining_pressures_mpa."""
 

@@ -77,9 +77,9 @@ def main(argv: list[str] | None = None) -> None:
         except DATABASE_UNAVAILABLE as error:
             # Down or restarting: wait and ask again. A job whose end could not be written is resumed by replay
             # once its lease runs out.
-            log.warning("the database is unavailable (%s); asking again in %.0f s", type(error).__name__,
-                        max(settings.poll_interval_s, DATABASE_RETRY_S))
-            shutdown.wait(max(settings.poll_interval_s, DATABASE_RETRY_S))
+            pause_s = max(settings.poll_interval_s, DATABASE_RETRY_S)
+            log.warning("the database is unavailable (%s); asking again in %.0f s", type(error).__name__, pause_s)
+            shutdown.wait(pause_s)
     engine.dispose()
     executors.close()
 
