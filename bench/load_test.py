@@ -68,10 +68,23 @@ def yade_processes() -> int:
                               text=True).stdout.strip() or 0)
 
 
+def profile(pid: int, directory: Path, phase: str, seconds: int) -> subprocess.Popen:
+    """py-spy sampling `pid` and its children (the uvicorn workers) for `seconds`, idle frames left out."""
+    directory.mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen(["py-spy", "record", "--pid", str(pid), "--subprocesses", "--duration", str(seconds),
+                             "--rate", "200", "--format", "raw", "--nonblocking",
+                             "--output", str(directory / f"{phase.replace(' ', '_').replace(',', '')}.txt")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=int, default=60)
     parser.add_argument("--clients", type=int, default=100)
+    parser.add_argument("--phases", nargs="+", choices=[name for name, *_ in PHASES], default=[n for n, *_ in PHASES])
+    parser.add_argument("--profile", type=Path, default=None, metavar="DIR",
+                        help="record the API's processes with py-spy (on PATH) during the pollers: DIR/<phase>.txt, "
+                             "collapsed stacks")
     args = parser.parse_args()
     if not shutil.which("wrk"):
         sys.exit("wrk is missing: apt-get install wrk")
@@ -91,7 +104,7 @@ def main() -> None:
     created: dict = {}
     conditional = True
     try:
-        for phase, api_workers, key_cache_s in PHASES:
+        for phase, api_workers, key_cache_s in [p for p in PHASES if p[0] in args.phases]:
             port = free_port()
             url = f"http://127.0.0.1:{port}"
             api = start("demcal.service", {**environment, "DEMCAL_API_WORKERS": api_workers,
@@ -122,8 +135,11 @@ def main() -> None:
                 paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
                          "/calibrations"]
                 before = evaluations_done(created["id"])
+                profiler = None if args.profile is None else profile(api.pid, args.profile, phase, args.seconds)
                 report = asyncio.run(poll(url, {"X-API-Key": key}, paths, args.clients, args.seconds, 1.0,
                                           conditional=conditional))
+                if profiler is not None:
+                    profiler.wait(timeout=120)
                 locked = sum("database is locked" in f for f in report["failures"])
                 results.append((phase, f"{args.clients} pollers, 1 request/s each, 4 routes",
                                 f"{report['p50_ms']:.0f}ms", f"{report['p90_ms']:.0f}ms", f"{report['p99_ms']:.0f}ms",

@@ -38,13 +38,18 @@ def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000, poo
         # The API never lets more requests hold a session than pool_size + max_overflow (service/deps.py).
         return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=max_overflow,
                              pool_timeout=pool_timeout_s)
-    if url.database and url.database != ":memory:":
+    in_memory = not url.database or url.database == ":memory:"
+    if not in_memory:
         Path(url.database).parent.mkdir(parents=True, exist_ok=True)
-    # No pool: a SQLite connection costs well under a millisecond, and a
-    # bounded pool smaller than the API's thread pool deadlocks under load
-    # (threads waiting for a connection starve the requests holding one).
-    engine = create_engine(url, poolclass=NullPool,
-                           connect_args={"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False})
+    connect_args = {"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False}
+    if in_memory:
+        engine = create_engine(url, poolclass=NullPool, connect_args=connect_args)
+    else:
+        # Connections are kept, as on PostgreSQL: opening one and setting its pragmas was a tenth of a status
+        # poll's CPU (docs/load_test.md, the profile). The API never lets more requests hold a session than
+        # pool_size + max_overflow (service/deps.py), so threads cannot starve waiting for one.
+        engine = create_engine(url, pool_size=pool_size, max_overflow=max_overflow, pool_timeout=pool_timeout_s,
+                               connect_args=connect_args)
 
     @event.listens_for(engine, "connect")
     def _sqlite_pragmas(dbapi_connection, _record):
