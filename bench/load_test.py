@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import httpx
+import psutil
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -66,6 +67,18 @@ def wrk_report(output: str) -> dict:
 def yade_processes() -> int:
     return int(subprocess.run(["pgrep", "-c", "-f", "yade_scripts/triaxial.py"], capture_output=True,
                               text=True).stdout.strip() or 0)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU of a process and its children (the uvicorn workers) so far."""
+    processes = [psutil.Process(pid)]
+    processes += processes[0].children(recursive=True)
+    return sum(p.cpu_times().user + p.cpu_times().system for p in processes)
+
+
+def own_cpu_seconds() -> float:
+    times = psutil.Process().cpu_times()
+    return times.user + times.system
 
 
 def profile(pid: int, directory: Path, phase: str, seconds: int) -> subprocess.Popen:
@@ -126,18 +139,25 @@ def main() -> None:
                 before = evaluations_done(created["id"])
                 wrk = ["wrk", "-t2", f"-c{args.clients}", f"-d{args.seconds}s", "--latency", "--timeout", "30s",
                        "-H", f"X-API-Key: {key}", *(["-s", str(WRK_CONDITIONAL)] if conditional else []), status_url]
+                cpu_before = cpu_seconds(api.pid)
                 parsed = wrk_report(subprocess.run(wrk, capture_output=True, text=True, check=True).stdout)
+                wrk_cpu_ms = (cpu_seconds(api.pid) - cpu_before) * 1000 / max(parsed["requests"] or 1, 1)
                 results.append((phase, f"wrk, {args.clients} connections back to back", parsed["percentiles"].get("50"),
                                 parsed["percentiles"].get("90"), parsed["percentiles"].get("99"),
                                 f"{parsed['requests_per_s']:.0f}", parsed["requests"],
                                 f"{parsed['non_2xx']} non-2xx, socket errors: {parsed['socket_errors']}",
-                                evaluations_done(created["id"]) - before))
+                                f"{wrk_cpu_ms:.1f}", evaluations_done(created["id"]) - before))
                 paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
                          "/calibrations"]
                 before = evaluations_done(created["id"])
+                cpu_before, client_before = cpu_seconds(api.pid), own_cpu_seconds()
                 profiler = None if args.profile is None else profile(api.pid, args.profile, phase, args.seconds)
                 report = asyncio.run(poll(url, {"X-API-Key": key}, paths, args.clients, args.seconds, 1.0,
                                           conditional=conditional))
+                poll_cpu_ms = (cpu_seconds(api.pid) - cpu_before) * 1000 / max(report["requests"], 1)
+                # The pollers are 100 httpx clients in this process, on the same cores: their own CPU is part of
+                # every latency they measure.
+                client_cpu_ms = (own_cpu_seconds() - client_before) * 1000 / max(report["requests"], 1)
                 if profiler is not None:
                     profiler.wait(timeout=120)
                 locked = sum("database is locked" in f for f in report["failures"])
@@ -145,8 +165,9 @@ def main() -> None:
                                 f"{report['p50_ms']:.0f}ms", f"{report['p90_ms']:.0f}ms", f"{report['p99_ms']:.0f}ms",
                                 f"{report['requests'] / args.seconds:.0f}", report["requests"],
                                 f"{len(report['failures'])} errors ({locked} 'database is locked'), "
-                                f"{report['not_modified']} answered 304, max {report['max_ms']:.0f}ms",
-                                evaluations_done(created["id"]) - before))
+                                f"{report['not_modified']} answered 304, max {report['max_ms']:.0f}ms, "
+                                f"client CPU {client_cpu_ms:.1f} ms/request",
+                                f"{poll_cpu_ms:.1f}", evaluations_done(created["id"]) - before))
             finally:
                 worker.terminate()
                 worker.wait(timeout=120)
@@ -156,8 +177,9 @@ def main() -> None:
         engine.dispose()
     print(f"{args.seconds} s per load, loopback, one worker committing real Yade evaluations (two simulations at "
           "once) meanwhile")
-    print("| | load | p50 | p90 | p99 | requests/s | requests | errors | evaluations committed |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| | load | p50 | p90 | p99 | requests/s | requests | errors | API CPU per request (ms) "
+          "| evaluations committed |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for row in results:
         print("| " + " | ".join(str(cell) for cell in row) + " |")
 
