@@ -50,8 +50,8 @@ from bench.heldout import FREE_BOUNDS, THESIS_START  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
-from demcal.curves import BrazilianTest, LabTest  # noqa: E402
-from demcal.labtests import ModulusTest, StrengthTest, ValueTest  # noqa: E402
+from demcal.curves import LabTest  # noqa: E402
+from demcal.labtests import BrazilianTest, ModulusTest, StrengthTest, ValueTest  # noqa: E402
 from demcal.labtests.moduli import modulus_over, poisson_over  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
@@ -96,7 +96,7 @@ def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: 
                             ModulusTest(pressure, modulus_over(curves, None), poisson_over(curves, None))]
         lab_tests = []
     return CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), max_consecutive_failures=1000,
-                              brazilian_tests=discs, value_tests=value_tests)
+                              simulated_tests=discs, value_tests=value_tests)
 
 
 MACRO_KEYS = ("peak_deviatoric_stress_mpa", "youngs_modulus_gpa")
@@ -176,11 +176,11 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
     problem, records, result = search(cache, method, truth, lab_seed, args)
     floor = evaluate_microparameters(problem.lab_tests, cache.simulator(MODEL_PACKING_SEED),
                                      complete_microparameters(TRUTHS[truth]), {}, 0,
-                                     brazilian_tests=problem.brazilian_tests, value_tests=problem.value_tests).r2
-    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests, problem.value_tests)
+                                     simulated_tests=problem.simulated_tests, value_tests=problem.value_tests).r2
+    space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
     seen = [observation(space, tuple(r.parameters.values()), r.r2 is None, *outcome_curves(r.outcomes))
             for r in records]
-    uncertainty = posterior_uncertainty(problem.lab_tests, problem.brazilian_tests, problem.bounds,
+    uncertainty = posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds,
                                         [o for o in seen if o is not None],
                                         [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
                                         seed=lab_seed, value_tests=problem.value_tests)

@@ -137,13 +137,13 @@ def macro_comparison(cache: CachedSimulations, args, best: EvaluationRecord) -> 
     failures = [f"σ3 = {o.confining_pressure_mpa:g}: {o.failure}" for o in runs if o.failure]
     compression = [LabTest(o.confining_pressure_mpa, o.triaxial) for o in runs[:-1] if o.curves is not None]
     disc = runs[-1]
-    tensile = [] if disc.curves is None else [disc.disc.tensile_strength_mpa]
+    tensile = [] if disc.curves is None else [disc.specimen.tensile_strength_mpa]
     confined = [t for t in compression if t.confining_pressure_mpa > 0]
     return {"lab": macro_properties(lab_tests).to_dict(),
             "dem_confined": macro_properties(confined).to_dict(),
             "dem_with_ucs_and_disc": macro_properties(compression, tensile).to_dict(),
             "dem_failures": failures,
-            "diagnostics": {f"{o.confining_pressure_mpa:g}" if not o.brazilian else "disc": o.diagnostics
+            "diagnostics": {f"{o.confining_pressure_mpa:g}" if not o.simulation else "disc": o.diagnostics
                             for o in runs}}
 
 

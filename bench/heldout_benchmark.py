@@ -47,7 +47,8 @@ from bench.heldout import (  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.annealing import AnnealingSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters  # noqa: E402
-from demcal.curves import BrazilianTest, LabTest, LabTestType, compression_test_type  # noqa: E402
+from demcal.curves import LabTest, LabTestType, compression_test_type  # noqa: E402
+from demcal.labtests import BrazilianTest  # noqa: E402
 from demcal.objective import ObjectiveSettings  # noqa: E402
 from demcal.optimizer import OptimizerSettings  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
@@ -69,7 +70,7 @@ def yade_cpu_by_test_type(records) -> dict[str, float]:
     totals = {str(t): 0.0 for t in LabTestType}
     for record in records:
         for o in record.outcomes:
-            kind = LabTestType.BRAZILIAN if o.brazilian else compression_test_type(o.confining_pressure_mpa)
+            kind = LabTestType.BRAZILIAN if o.simulation else compression_test_type(o.confining_pressure_mpa)
             totals[kind] += o.diagnostics.get("cpu_seconds", 0.0)
     return totals
 
@@ -88,10 +89,10 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
     brazilian_tests = [BrazilianTest(lab_runs[-1].curves.tensile_strength_mpa)] if with_ucs_and_brazilian else []
     simulator = cache.simulator(MODEL_FIRST_PACKING_SEED)
     truth_on_model = evaluate_microparameters(lab_tests, simulator, truth_values, {}, 0, objective=objective,
-                                              replicates=args.replicates, brazilian_tests=brazilian_tests)
+                                              replicates=args.replicates, simulated_tests=brazilian_tests)
     problem = CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), objective=objective,
                                  replicates=args.replicates, local_evaluations=args.local_evaluations,
-                                 brazilian_tests=brazilian_tests)
+                                 simulated_tests=brazilian_tests)
     records = []
     own = AnnealingSettings(visiting_distribution=args.visiting_distribution) if args.method == "gsa" else None
     settings = OptimizerSettings(method=args.method, seed=args.seed, max_evaluations=args.max_evaluations,
@@ -118,7 +119,7 @@ def run_problem(cache: CachedSimulations, truth: str, lab_seed: int, args, lock:
         "points": [{"index": r.index, "parameters": r.parameters, "objective": r.r2,
                     "replicate_noise": r.replicate_noise,
                     "terms": None if r.r2 is None else
-                    [[str(s.test_type), s.r2] for s in [*r.scores, *r.brazilian_scores]]} for r in records],
+                    [[str(s.test_type), s.r2] for s in [*r.scores, *r.simulated_scores]]} for r in records],
     }
 
 

@@ -18,9 +18,11 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from demcal.calibration import SimulationOutcome, simulation_runs
-from demcal.curves import BrazilianTest, TriaxialCurves
+from demcal.curves import TriaxialCurves
+from demcal.labtests import BrazilianTest
 from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
 from demcal.settings import Settings, get_settings
+from demcal.worker.simulations import brazilian_simulation
 from demcal.worker.simulator import YadeSimulator, brazilian_input, simulation_input
 
 NOT_THE_SIMULATIONS_OWN = ("Yade was killed", "simulation timed out", "not started")
@@ -49,7 +51,8 @@ class CachedSimulations:
                 # `_slots` is the process budget; each simulator may use all of it.
                 self._simulators[packing_seed] = YadeSimulator(
                     replace(self.sample, packing_seed=packing_seed), self.protocol,
-                    brazilian_protocol=self.brazilian_protocol, yade_python=self.settings.yade_python,
+                    simulations={BrazilianTest.simulation: brazilian_simulation(self.brazilian_protocol)},
+                    yade_python=self.settings.yade_python,
                     work_dir=self.settings.work_dir,
                     packing_cache_dir=self.settings.packing_cache_dir, max_parallel=self.parallel,
                     timeout_s=self.settings.simulation_timeout_s)
@@ -79,7 +82,8 @@ class CachedSimulations:
             if path.exists():
                 return self._load(path, pressure, brazilian, replicate)
             with self._slots:
-                outcome = self._simulator(packing_seed).run_test(microparameters, confining_pressure_mpa)
+                outcome = self._simulator(packing_seed).run_test(
+                    microparameters, BrazilianTest.simulation if brazilian else pressure)
             self._store(path, outcome, packing_seed)
             return replace(outcome, replicate=replicate)
 
@@ -91,7 +95,8 @@ class CachedSimulations:
         # Runs cached before the worker measured CPU carry the script's own measure (its process time).
         cpu_seconds = stored.get("cpu_seconds", stored["diagnostics"].get("cpu_seconds"))
         return SimulationOutcome(pressure, curves, stored["diagnostics"], stored["failure"],
-                                 duration_s=stored["duration_s"], replicate=replicate, brazilian=brazilian,
+                                 duration_s=stored["duration_s"], replicate=replicate,
+                                 simulation=BrazilianTest.simulation if brazilian else None,
                                  cpu_seconds=cpu_seconds)
 
     @staticmethod
@@ -100,7 +105,7 @@ class CachedSimulations:
             # Stopped, killed from outside or out of time: not the simulation's own end, so not kept.
             return
         stored = {"curves": None if outcome.curves is None else
-                  outcome.curves.to_dict() if outcome.brazilian else outcome.curves.to_lists(),
+                  outcome.curves.to_dict() if isinstance(outcome.curves, BrazilianTest) else outcome.curves.to_lists(),
                   "diagnostics": outcome.diagnostics, "failure": outcome.failure,
                   "duration_s": outcome.duration_s, "cpu_seconds": outcome.cpu_seconds, "packing_seed": packing_seed}
         temporary = path.with_suffix(f".{threading.get_ident()}.tmp")
@@ -117,12 +122,14 @@ class CachedSimulations:
 
         With `stop_early` (one packing) a call that is not all in the cache runs for real, streaming, and may stop
         early; what runs to its end is cached."""
-        def simulate(microparameters, confining_pressures_mpa, replicates=1, brazilian=False, stop_early=None):
-            runs = simulation_runs(confining_pressures_mpa, replicates, brazilian)
+        def simulate(microparameters, confining_pressures_mpa, replicates=1, simulations=(), stop_early=None):
+            # The cache's runs name the disc σ3 None.
+            runs = [(None if isinstance(p, str) else p, r)
+                    for p, r in simulation_runs(confining_pressures_mpa, replicates, simulations)]
             paths = [self.path(microparameters, p, first_packing_seed + r) for p, r in runs]
             if stop_early is not None and replicates == 1 and not all(path.exists() for path in paths):
                 outcomes = self._simulator(first_packing_seed)(microparameters, confining_pressures_mpa, 1,
-                                                               brazilian, stop_early=stop_early)
+                                                               simulations, stop_early=stop_early)
                 for path, outcome in zip(paths, outcomes, strict=True):
                     if not path.exists():
                         self._store(path, outcome, first_packing_seed)

@@ -39,7 +39,7 @@ def main() -> None:
             if outcome.failure:
                 raise SystemExit(f"{preset} {name}: {outcome.failure}")
             d = outcome.diagnostics
-            strength = outcome.disc.tensile_strength_mpa if pressure is None else d["peak_deviatoric_stress_mpa"]
+            strength = outcome.specimen.tensile_strength_mpa if pressure is None else d["peak_deviatoric_stress_mpa"]
             rows.append({"preset": preset, "test": name, "spheres": d["spheres"], "bonds_created": d["bonds_created"],
                          "bonds_at_end": d["bonds_at_end"], "loading_iterations": d["loading_iterations"],
                          "confinement_iterations": d.get("confinement_iterations", 0),

@@ -13,25 +13,26 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from demcal.bayes import POSTERIOR_CONVERGED
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves, mean_curves
+from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.early_stopping import r2_lower_bound
-from demcal.executor import Simulator
-from demcal.labtests import ValueScore, ValueTest
+from demcal.executor import SimulationOutcome as SimulationOutcome
+from demcal.executor import Simulator, simulations_of
+from demcal.executor import SimulatorUnavailable as SimulatorUnavailable
+from demcal.executor import simulation_runs as simulation_runs
+from demcal.labtests import SimulatedTest, ValueScore, ValueTest
 from demcal.objective import (
-    BrazilianScore,
     CurvesDoNotOverlap,
     ObjectiveSettings,
     TestScore,
+    WeighedScore,
     lab_test_weight,
     objective_value,
     pairwise_r2,
-    pairwise_strength_term,
-    score_brazilian,
     score_test,
 )
 from demcal.observations import observation, outcome_curves
@@ -57,54 +58,6 @@ MIN_CURVE_POINTS = 10
 
 
 @dataclass(frozen=True)
-class SimulationOutcome:
-    confining_pressure_mpa: float
-    """0 for an unconfined test and for a Brazilian test."""
-    curves: TriaxialCurves | BrazilianTest | None
-    diagnostics: dict = field(default_factory=dict)
-    failure: str | None = None
-    log_tail: str = ""
-    duration_s: float = 0.0
-    replicate: int = 0
-    """Which of the model's packings: replicate r runs on the sample's packing seed + r."""
-    brazilian: bool = False
-    """A Brazilian disc test (its curves a `BrazilianTest`), not a triaxial one."""
-    stopped_early: bool = False
-    """Stopped before its end (or never started) because the evaluation could no longer matter: its curves, if
-    any, are those recorded until then."""
-    cpu_seconds: float | None = None
-    """The simulation process's CPU time (user + system), where the simulator measures it."""
-
-    @property
-    def triaxial(self) -> TriaxialCurves:
-        """The curves of a triaxial run that gave some."""
-        if not isinstance(self.curves, TriaxialCurves):
-            raise TypeError(f"not the curves of a triaxial run: {self.curves!r}")
-        return self.curves
-
-    @property
-    def disc(self) -> BrazilianTest:
-        """The result of a Brazilian run that gave one."""
-        if not isinstance(self.curves, BrazilianTest):
-            raise TypeError(f"not the result of a Brazilian run: {self.curves!r}")
-        return self.curves
-
-
-def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: int,
-                    brazilian: bool = False) -> list[tuple[float | None, int]]:
-    """The (σ3, replicate) runs of one `Simulator` call, in the order its outcomes come back; σ3 None is the
-    Brazilian disc."""
-    runs: list[tuple[float | None, int]] = [
-        (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
-    return runs + [(None, replicate) for replicate in range(replicates) if brazilian]
-
-
-class SimulatorUnavailable(RuntimeError):
-    """What a simulator raises when it cannot run simulations now (its cluster is gone): not a failed simulation,
-    so nothing is recorded and the calibration is left to be resumed."""
-
-
-@dataclass(frozen=True)
 class EvaluationRecord:
     index: int
     optimizer_fields: dict[str, float]
@@ -125,8 +78,10 @@ class EvaluationRecord:
     """With M ≥ 2: the objective one replicate scores against another, as if one were the lab specimen and the
     other the model (mean over ordered pairs, weighted mean over lab tests). What packing differences alone cost:
     this evaluation's noise estimate."""
-    brazilian_scores: list[BrazilianScore | None] = field(default_factory=list)
-    """Per Brazilian lab test, in order; None where its simulations failed."""
+    simulated_tests: tuple[SimulatedTest, ...] = ()
+    """The problem's tests with a simulation of their own (the Brazilian discs), which `simulated_scores` score."""
+    simulated_scores: list[WeighedScore | None] = field(default_factory=list)
+    """Per simulated test, in order; None where its simulations failed."""
     value_tests: tuple[ValueTest, ...] = ()
     """The problem's value tests (peak strengths, moduli), which `value_scores` score."""
     value_scores: list[ValueScore | None] = field(default_factory=list)
@@ -163,13 +118,14 @@ class CalibrationProblem:
     local_evaluations: int = 0
     """After the search: this many evaluations around its best (`demcal.uncertainty.local_design`), so that the
     interval rests on the best's neighbourhood; 0 evaluates none."""
-    brazilian_tests: list[BrazilianTest] = field(default_factory=list)
+    simulated_tests: list[SimulatedTest] = field(default_factory=list)
+    """Tests with a simulation of their own (demcal.labtests: the Brazilian discs), each scored on its runs."""
     value_tests: list[ValueTest] = field(default_factory=list)
     """Peak strengths and elastic moduli (demcal.labtests), each scored on the compression test at its σ3."""
 
     @cached_property
     def lab_noise(self) -> float | None:
-        return lab_specimen_noise(self.lab_tests, self.objective, self.brazilian_tests)
+        return lab_specimen_noise(self.lab_tests, self.objective, self.simulated_tests)
 
     @property
     def names(self) -> list[str]:
@@ -197,7 +153,7 @@ def unscorable_reason(curves: TriaxialCurves) -> str | None:
 def _failure_reason(outcome: SimulationOutcome) -> str | None:
     if outcome.failure or outcome.curves is None:
         return outcome.failure or "no curves"
-    return None if outcome.brazilian else unscorable_reason(outcome.triaxial)
+    return None if outcome.simulation is not None else unscorable_reason(outcome.triaxial)
 
 
 def evaluate_microparameters(
@@ -209,15 +165,15 @@ def evaluate_microparameters(
     optimizer_fields: dict[str, float] | None = None,
     objective: ObjectiveSettings = ObjectiveSettings(),
     replicates: int = 1,
-    brazilian_tests: Sequence[BrazilianTest] = (),
+    simulated_tests: Sequence[SimulatedTest] = (),
     stop_at: float | None = None,
     value_tests: Sequence[ValueTest] = (),
 ) -> EvaluationRecord:
-    """Simulate every distinct σ3 (and the Brazilian disc, when there are Brazilian tests) on M packings and score
-    each lab test against the mean of its replicates. A value test (peak strength, moduli) reads its values off
-    the compression test at its σ3, simulated once for every test at that σ3.
+    """Simulate every distinct σ3 (and each simulation of its own the simulated tests ask for: the Brazilian disc)
+    on M packings and score each lab test against the mean of its replicates. A value test (peak strength, moduli)
+    reads its values off the compression test at its σ3, simulated once for every test at that σ3.
 
-    Several lab specimens at one σ3, or several Brazilian specimens, share its
+    Several lab specimens at one σ3, or several specimens of one simulated type, share its
     simulations and are each a test of the objective's mean.
 
     With `stop_at` (one packing only), the simulations stop as soon as their curves so far prove the objective
@@ -225,12 +181,13 @@ def evaluate_microparameters(
     started = time.monotonic()
     pressures = list(dict.fromkeys([t.confining_pressure_mpa for t in lab_tests]
                                    + [t.confining_pressure_mpa for t in value_tests]))
-    options: dict = {"brazilian": True} if brazilian_tests else {}
+    simulations = simulations_of(simulated_tests)
+    options: dict = {"simulations": simulations} if simulations else {}
     if stop_at is not None and replicates == 1:
         threshold = stop_at
 
         def stop_early(so_far: list[SimulationOutcome]) -> bool:
-            return r2_lower_bound(lab_tests, brazilian_tests, so_far, objective, value_tests) >= threshold
+            return r2_lower_bound(lab_tests, simulated_tests, so_far, objective, value_tests) >= threshold
 
         options["stop_early"] = stop_early
     outcomes = simulator(microparameters, pressures, replicates, **options)
@@ -239,18 +196,20 @@ def evaluate_microparameters(
             index=index, optimizer_fields=dict(optimizer_fields or {}), parameters=parameters,
             microparameters=microparameters, r2=None, scores=[None] * len(lab_tests), outcomes=outcomes,
             failure=None, duration_s=time.monotonic() - started, replicates=replicates,
-            brazilian_scores=[None] * len(brazilian_tests), value_tests=tuple(value_tests),
-            value_scores=[None] * len(value_tests),
-            r2_lower_bound=r2_lower_bound(lab_tests, brazilian_tests, outcomes, objective, value_tests))
-    triaxial = {p: [o for o in outcomes if not o.brazilian and o.confining_pressure_mpa == p] for p in pressures}
-    discs = [o for o in outcomes if o.brazilian]
+            simulated_tests=tuple(simulated_tests), simulated_scores=[None] * len(simulated_tests),
+            value_tests=tuple(value_tests), value_scores=[None] * len(value_tests),
+            r2_lower_bound=r2_lower_bound(lab_tests, simulated_tests, outcomes, objective, value_tests))
+    triaxial = {p: [o for o in outcomes if o.simulation is None and o.confining_pressure_mpa == p] for p in pressures}
+    own = {name: [o for o in outcomes if o.simulation == name] for name in simulations}
+    labels = {test.simulation: test.label for test in simulated_tests}
     failures: dict[float | str, str] = {}
     for outcome in outcomes:
         reason = None if outcome.stopped_early else _failure_reason(outcome)
-        key = "brazilian" if outcome.brazilian else outcome.confining_pressure_mpa
+        key = outcome.confining_pressure_mpa if outcome.simulation is None else outcome.simulation
         if reason and key not in failures:
             where = f", replicate {outcome.replicate}" if replicates > 1 else ""
-            which = "Brazilian test" if outcome.brazilian else f"σ3 = {outcome.confining_pressure_mpa:g} MPa"
+            which = f"σ3 = {outcome.confining_pressure_mpa:g} MPa" if outcome.simulation is None else \
+                labels.get(outcome.simulation, outcome.simulation)
             failures[key] = f"{which}{where}: {reason}"
     scores: list[TestScore | None] = []
     for test in lab_tests:
@@ -268,9 +227,9 @@ def evaluate_microparameters(
             failures[pressure] = f"σ3 = {pressure:g} MPa: {error}"
             scores.append(None)
     value_scores = [_value_score(test, triaxial[test.confining_pressure_mpa], failures) for test in value_tests]
-    discs_scorable = "brazilian" not in failures and not any(o.stopped_early for o in discs)
-    brazilian_scores = [score_brazilian(lab, [o.disc for o in discs]) if discs_scorable else None
-                        for lab in brazilian_tests]
+    scorable = {name: name not in failures and not any(o.stopped_early for o in runs) for name, runs in own.items()}
+    simulated_scores = [test.score([o.specimen for o in own[test.simulation]]) if scorable[test.simulation] else None
+                        for test in simulated_tests]
     failure = "; ".join(failures.values()) or None
     replicate_noise = None
     if replicates > 1 and not failure:
@@ -278,12 +237,11 @@ def evaluate_microparameters(
         terms = [pairwise_r2([o.triaxial for o in triaxial[test.confining_pressure_mpa]],
                              test.confining_pressure_mpa, objective, test.curves.has_volumetric_strain)
                  for test in lab_tests]
-        if brazilian_tests:
-            terms += [pairwise_strength_term([o.disc.tensile_strength_mpa for o in discs])] * len(brazilian_tests)
+        terms += [type(test).pairwise_term([o.specimen for o in own[test.simulation]]) for test in simulated_tests]
         terms += [test.pairwise_term([o.triaxial for o in triaxial[test.confining_pressure_mpa]])
                   for test in value_tests]
         weights = [lab_test_weight(objective.test_weights, test.test_type, test.curve_pairs) for test in lab_tests] \
-            + [objective.test_weights.brazilian] * len(brazilian_tests) \
+            + [test.weight(objective.test_weights) for test in simulated_tests] \
             + [test.weight(objective.test_weights) for test in value_tests]
         replicate_noise = float(np.average(terms, weights=weights))
     return EvaluationRecord(
@@ -292,14 +250,15 @@ def evaluate_microparameters(
         parameters=parameters,
         microparameters=microparameters,
         r2=None if failure else objective_value(
-            [s for s in (*scores, *brazilian_scores, *value_scores) if s is not None], objective.test_weights),
+            [s for s in (*scores, *simulated_scores, *value_scores) if s is not None], objective.test_weights),
         scores=scores,
         outcomes=outcomes,
         failure=failure,
         duration_s=time.monotonic() - started,
         replicates=replicates,
         replicate_noise=replicate_noise,
-        brazilian_scores=brazilian_scores,
+        simulated_tests=tuple(simulated_tests),
+        simulated_scores=simulated_scores,
         value_tests=tuple(value_tests),
         value_scores=value_scores,
     )
@@ -324,7 +283,7 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
         proposal.evaluation_index, proposal.fields, problem.objective, max(problem.replicates, proposal.packings),
-        problem.brazilian_tests, stop_at, problem.value_tests,
+        problem.simulated_tests, stop_at, problem.value_tests,
     )
 
 
@@ -344,8 +303,8 @@ class StoredEvaluation:
     """Its index within the run; None: its position in the replay."""
     curves_by_pressure: dict[float, list[TriaxialCurves]] | None = None
     """Each replicate's simulated curves per σ3, as stored (for the methods that model features)."""
-    tensile_strengths_mpa: tuple[float, ...] = ()
-    """Each replicate disc's tensile strength, as stored."""
+    simulated_specimens: Mapping[str, Sequence[SimulatedTest]] = field(default_factory=dict)
+    """Per simulation of its own: each replicate's specimen, as stored (a disc's tensile strength)."""
 
 
 WITHIN_NOISE = "within_noise"
@@ -381,7 +340,7 @@ def calibrate(
     bound: it decides exactly as it would have with the final value, so the
     proposals, accepted points and best are those of a run without it.
     """
-    space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests, problem.value_tests)
+    space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
     optimizer = create_optimizer(settings, list(problem.bounds.values()),
                                  problem.start_point() if start is None else start, space)
     stored = {k if e.evaluation_index is None else e.evaluation_index: e for k, e in enumerate(replay)}
@@ -407,7 +366,7 @@ def calibrate(
             raise ReplayDiverged(
                 f"evaluation {proposal.evaluation_index}: stored {evaluation.x}, proposed {proposal.x}")
         seen = None if evaluation.r2_lower_bound is not None else observation(
-            space, proposal.x, evaluation.r2 is None, evaluation.curves_by_pressure, evaluation.tensile_strengths_mpa)
+            space, proposal.x, evaluation.r2 is None, evaluation.curves_by_pressure, evaluation.simulated_specimens)
         return _Evaluated(evaluation.r2, evaluation.r2_lower_bound, evaluation.replicate_noise, seen)
 
     def simulated(record: EvaluationRecord) -> _Evaluated:

@@ -1,10 +1,10 @@
 """Lab tests and their curves: what the lab measures and what Yade returns.
 
 Types of test: triaxial compression, unconfined compression (UCS: a
-triaxial at σ3 = 0, scored like one), the Brazilian (indirect tensile)
-test, whose result is a tensile strength, and the tests whose results are
-values read off a compression test (peak strengths, elastic moduli:
-`demcal.labtests`).
+triaxial at σ3 = 0, scored like one), and the types in `demcal.labtests`:
+the tests whose results are values read off a compression test (peak
+strengths, elastic moduli) and those with a simulation of their own (the
+Brazilian disc, whose result is a tensile strength).
 """
 
 from __future__ import annotations
@@ -87,30 +87,6 @@ class LabTest:
     def curve_pairs(self) -> int:
         """How many curve pairs R2 scores: σd–εa and εv–εa, or σd–εa alone for a test without εv."""
         return 2 if self.curves.has_volumetric_strain else 1
-
-
-@dataclass(frozen=True)
-class BrazilianTest:
-    """A Brazilian test, lab or simulated: σt = 2P/(πDt) from the peak load P of a disc of diameter D and thickness
-    t, and optionally its load curve."""
-
-    tensile_strength_mpa: float
-    platen_displacement_mm: np.ndarray | None = None
-    force_kn: np.ndarray | None = None
-
-    def curve_lists(self) -> dict[str, list[float]] | None:
-        if self.platen_displacement_mm is None or self.force_kn is None:
-            return None
-        return {"platen_displacement_mm": self.platen_displacement_mm.tolist(), "force_kn": self.force_kn.tolist()}
-
-    def to_dict(self) -> dict:
-        return {"tensile_strength_mpa": self.tensile_strength_mpa, **(self.curve_lists() or {})}
-
-    @classmethod
-    def from_dict(cls, document: dict) -> "BrazilianTest":
-        curve = [document.get(name) for name in ("platen_displacement_mm", "force_kn")]
-        return cls(float(document["tensile_strength_mpa"]),
-                   *(None if values is None else np.asarray(values, dtype=float) for values in curve))
 
 
 def mean_curves(replicates: "list[TriaxialCurves]") -> TriaxialCurves:

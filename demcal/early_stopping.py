@@ -5,9 +5,10 @@ Contract:
   simulation does next, its final R is at least this;
 - `score_lower_bound(lab, partial, settings)` bounds one compression test's score the same way (the pre-peak
   variant's peak term included);
-- `r2_lower_bound(lab_tests, brazilian_tests, outcomes, settings, value_tests)` bounds the objective of one
+- `r2_lower_bound(lab_tests, simulated_tests, outcomes, settings, value_tests)` bounds the objective of one
   packing's simulations, some still partial: finished runs count their exact score, partial ones their bound, a
-  test not started, a disc not finished and a value test without a bound of its own 0.
+  test not started 0, a simulation of its own not finished (the disc) its test's `lower_bound` (0 by default), a
+  value test without a bound of its own 0.
 
 It holds for one packing (M = 1): evaluations on M ≥ 2 packings always run to their end. The proof (the
 trapezoid rule's Peano kernel on the merged grid, the range that can only grow) is in
@@ -20,13 +21,12 @@ from typing import Sequence
 
 import numpy as np
 
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
-from demcal.labtests import ValueTest
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.labtests import SimulatedTest, ValueTest
 from demcal.objective import (
     ObjectiveSettings,
     lab_test_weight,
     pre_peak_end,
-    score_brazilian,
     score_test,
 )
 
@@ -123,7 +123,7 @@ def score_lower_bound(experimental: TriaxialCurves, partial: TriaxialCurves,
 
 def r2_lower_bound(
     lab_tests: Sequence[LabTest],
-    brazilian_tests: Sequence[BrazilianTest],
+    simulated_tests: Sequence[SimulatedTest],
     outcomes: Sequence,
     settings: ObjectiveSettings = ObjectiveSettings(),
     value_tests: Sequence[ValueTest] = (),
@@ -133,8 +133,11 @@ def r2_lower_bound(
     `outcomes` are `SimulationOutcome`s of replicate 0: finished ones count their exact score, partial ones
     (`stopped_early`) the bound of their curves so far (a value test's `lower_bound`), missing or curveless ones
     0."""
-    compression = {o.confining_pressure_mpa: o for o in outcomes if not o.brazilian and o.replicate == 0}
-    disc = next((o for o in outcomes if o.brazilian and o.replicate == 0), None)
+    compression = {o.confining_pressure_mpa: o for o in outcomes if o.simulation is None and o.replicate == 0}
+    own: dict = {}
+    for outcome in outcomes:
+        if outcome.simulation is not None and outcome.replicate == 0:
+            own.setdefault(outcome.simulation, outcome)
     terms, weights = [], []
     for test in lab_tests:
         outcome = compression.get(test.confining_pressure_mpa)
@@ -146,11 +149,15 @@ def r2_lower_bound(
                 term = score_test(test.curves, outcome.curves, test.confining_pressure_mpa, settings).r2
         terms.append(term)
         weights.append(lab_test_weight(settings.test_weights, test.test_type, test.curve_pairs))
-    finished_disc = disc.curves if disc is not None and not disc.stopped_early and not disc.failure and \
-        isinstance(disc.curves, BrazilianTest) else None
-    for lab in brazilian_tests:
-        terms.append(score_brazilian(lab, [finished_disc]).r2 if finished_disc is not None else 0.0)
-        weights.append(settings.test_weights.brazilian)
+    for simulated_test in simulated_tests:
+        run = own.get(simulated_test.simulation)
+        specimen = run.curves if run is not None and not run.failure and \
+            isinstance(run.curves, type(simulated_test)) else None
+        if run is not None and specimen is not None and not run.stopped_early:
+            terms.append(simulated_test.score([specimen]).r2)
+        else:
+            terms.append(simulated_test.lower_bound(specimen))
+        weights.append(simulated_test.weight(settings.test_weights))
     for value_test in value_tests:
         outcome = compression.get(value_test.confining_pressure_mpa)
         term = 0.0

@@ -1,4 +1,5 @@
-"""The executor: what runs an evaluation's simulations, as the calibration loop and the worker know it.
+"""The executor: what runs an evaluation's simulations, as the calibration loop and the worker know it, and what
+each of its runs returns (`SimulationOutcome`, in the order of `simulation_runs`).
 
 Implementations: local Yade processes (worker/simulator.py, `YadeSimulator`), a Dask cluster
 (worker/dask_simulator.py, `DaskSimulator`) and the tests' analytic fake (tests/fakes.py). The worker picks one by
@@ -7,10 +8,67 @@ kind from its registry (worker/executors.py); docs/extending.md shows how to add
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable, Mapping, Protocol, Sequence
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Protocol, Sequence
 
-if TYPE_CHECKING:
-    from demcal.calibration import SimulationOutcome
+from demcal.curves import TriaxialCurves
+from demcal.labtests import SimulatedTest
+
+
+@dataclass(frozen=True)
+class SimulationOutcome:
+    confining_pressure_mpa: float
+    """0 for an unconfined test and for a simulation of its own."""
+    curves: TriaxialCurves | SimulatedTest | None
+    """A compression run's curves; the model's specimen of a simulation of its own (`SimulatedTest.read_output`)."""
+    diagnostics: dict = field(default_factory=dict)
+    failure: str | None = None
+    log_tail: str = ""
+    duration_s: float = 0.0
+    replicate: int = 0
+    """Which of the model's packings: replicate r runs on the sample's packing seed + r."""
+    simulation: str | None = None
+    """The simulation of its own this run is, by name (`SimulatedTest.simulation`: "brazilian", the disc); None for
+    a compression test."""
+    stopped_early: bool = False
+    """Stopped before its end (or never started) because the evaluation could no longer matter: its curves, if
+    any, are those recorded until then."""
+    cpu_seconds: float | None = None
+    """The simulation process's CPU time (user + system), where the simulator measures it."""
+
+    @property
+    def triaxial(self) -> TriaxialCurves:
+        """The curves of a triaxial run that gave some."""
+        if not isinstance(self.curves, TriaxialCurves):
+            raise TypeError(f"not the curves of a triaxial run: {self.curves!r}")
+        return self.curves
+
+    @property
+    def specimen(self) -> SimulatedTest:
+        """The model's specimen of a run of a simulation of its own that gave one."""
+        if not isinstance(self.curves, SimulatedTest):
+            raise TypeError(f"not the result of a simulation of its own: {self.curves!r}")
+        return self.curves
+
+
+def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: int,
+                    simulations: Sequence[str] = ()) -> list[tuple[float | str, int]]:
+    """The (σ3, replicate) runs of one `Simulator` call, in the order its outcomes come back: every σ3's, then every
+    simulation of its own's (by its name in place of σ3), each on every packing."""
+    runs: list[tuple[float | str, int]] = [
+        (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
+    return runs + [(simulation, replicate) for simulation in simulations for replicate in range(replicates)]
+
+
+def simulations_of(simulated_tests: Sequence[SimulatedTest]) -> list[str]:
+    """The simulations of their own that these tests ask for, once each, in the tests' order."""
+    return list(dict.fromkeys(test.simulation for test in simulated_tests))
+
+
+class SimulatorUnavailable(RuntimeError):
+    """What a simulator raises when it cannot run simulations now (its cluster is gone): not a failed simulation,
+    so nothing is recorded and the calibration is left to be resumed."""
+
 
 StopEarly = Callable[[list["SimulationOutcome"]], bool]
 """Told the outcomes of a call so far; True stops every run of the call."""
@@ -20,15 +78,17 @@ class Simulator(Protocol):
     """An executor of simulations. Safe to call from several threads at once (independent runs share one)."""
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, brazilian: bool = False,
+                 replicates: int = 1, simulations: Sequence[str] = (),
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
-        """One outcome per σ3 and replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then with `brazilian` one
-        Brazilian disc outcome per replicate (the order of `demcal.calibration.simulation_runs`). Replicate r runs
-        on the sample's packing seed + r. `brazilian` is passed only when the problem has Brazilian tests, so a
-        simulator of triaxials alone may ignore it.
+        """One outcome per σ3 and replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then one per simulation of
+        its own in `simulations` and replicate (the order of `simulation_runs`), each marked with its
+        `simulation` and holding the model's specimen that its test type's `read_output` made of its output.
+        Replicate r runs on the sample's packing seed + r. `simulations` ("brazilian": the disc) is passed only
+        when the problem has tests with a simulation of their own (`demcal.labtests.SimulatedTest`), so a
+        simulator of compression tests alone may ignore it.
 
         A run that fails is an outcome with its `failure`, not an exception. When the executor cannot run
-        simulations at all now (its cluster is gone) it raises `demcal.calibration.SimulatorUnavailable`: nothing is
+        simulations at all now (its cluster is gone) it raises `SimulatorUnavailable`: nothing is
         recorded and the calibration is left to be resumed.
 
         `stop_early` is passed only when the calibration may stop an evaluation early: a simulator that streams its

@@ -8,12 +8,14 @@ Contract:
   R(σd–εa) alone where the lab test has no εv. With `ObjectiveSettings(pre_peak_fraction=f)`, demcal's variant for
   chaotic small samples: the curves count up to the lab's onset of dilatancy (its maximum of εv; f × its strain
   at peak σd at most, and alone without εv), plus ((peak σd simulated − lab)/lab)²;
-- `score_brazilian(lab, discs)` is ((σt,sim − σt,lab)/σt,lab)² against the discs' mean strength;
+- a test with a simulation of its own (`demcal.labtests.SimulatedTest`: the Brazilian disc) scores itself: the
+  Brazilian test's term is ((σt,sim − σt,lab)/σt,lab)² against the discs' mean strength;
 - `objective_value(scores, weights)` is the weighted mean of the tests' terms, each weighing its `weight`: a
   compression test its type's weight × its curve pairs / 2, a Brazilian strength its type's weight, a value test
   (demcal.labtests) its type's weight × its values. By default every curve pair and every strength or value
   weighs the same, and triaxial tests alone give the thesis's plain mean;
-- `pairwise_r2` and `pairwise_strength_term` score one replicate against another: the replicate noise.
+- `pairwise_r2` scores one replicate's curves against another's: the replicate noise (a value test's and a
+  simulated test's `pairwise_term` theirs).
 
 Why these weights: docs/lab_tests.md (the objective over mixed tests) and docs/reliability.md (tests of σd–εa
 alone); why the pre-peak variant: docs/benchmarks.md (what one part in a million does to small samples).
@@ -26,7 +28,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from demcal.curves import BrazilianTest, LabTest, LabTestType, TriaxialCurves, compression_test_type
+from demcal.curves import LabTest, LabTestType, TriaxialCurves, compression_test_type
 
 
 class CurvesDoNotOverlap(ValueError):
@@ -51,10 +53,8 @@ class LabTestWeights:
 
 
 def lab_test_weight(weights: LabTestWeights, test_type: LabTestType, curve_pairs: int = 2) -> float:
-    """A test's weight in the objective's mean: its type's weight; a compression test's × its curve pairs / 2
-    (2 with εv, 1 for σd–εa alone), so that every curve pair weighs the same."""
-    if test_type == LabTestType.BRAZILIAN:
-        return weights.brazilian
+    """A compression test's weight in the objective's mean: its type's weight × its curve pairs / 2 (2 with εv, 1 for
+    σd–εa alone), so that every curve pair weighs the same."""
     return weights.of(test_type) * curve_pairs / 2
 
 
@@ -124,36 +124,6 @@ class TestScore:
         return 1 if self.r2_volumetric_strain is None else 2
 
 
-@dataclass(frozen=True)
-class BrazilianScore:
-    lab_tensile_strength_mpa: float
-    simulated_tensile_strength_mpa: float
-    """With replicates: their mean."""
-    r2: float
-    """((simulated − lab) / lab)², the test's term in the objective."""
-    replicate_r2: tuple[float, ...] = ()
-    test_type = LabTestType.BRAZILIAN
-    curve_pairs = 1
-    """Not a curve: one strength; `lab_test_weight` gives it its type's weight."""
-
-    def weight(self, weights: LabTestWeights) -> float:
-        return weights.brazilian
-
-
-def strength_term(lab_mpa: float, simulated_mpa: float) -> float:
-    return ((simulated_mpa - lab_mpa) / lab_mpa) ** 2
-
-
-def score_brazilian(lab: BrazilianTest, simulated: Sequence[BrazilianTest]) -> BrazilianScore:
-    """The lab strength against the mean of the replicates' strengths (one replicate without replicates)."""
-    strengths = [s.tensile_strength_mpa for s in simulated]
-    mean = float(np.mean(strengths))
-    per_replicate = tuple(strength_term(lab.tensile_strength_mpa, s) for s in strengths) if len(strengths) > 1 \
-        else ()
-    return BrazilianScore(lab.tensile_strength_mpa, mean, strength_term(lab.tensile_strength_mpa, mean),
-                          per_replicate)
-
-
 def score_test(
     experimental: TriaxialCurves,
     simulated: TriaxialCurves,
@@ -182,8 +152,8 @@ def score_test(
 
 
 class WeighedScore(Protocol):
-    """A test's score in the objective: its term and its weight (a curve test's, a Brazilian strength's, or a value
-    test's `demcal.labtests.ValueScore`)."""
+    """A test's score in the objective: its term and its weight (a curve test's `TestScore`, a value test's
+    `demcal.labtests.ValueScore`, a simulated test's score: `demcal.labtests.BrazilianScore`)."""
 
     @property
     def r2(self) -> float: ...
@@ -216,9 +186,3 @@ def pairwise_r2(curves: Sequence[TriaxialCurves], confining_pressure_mpa: float,
         curves = [replace(c, volumetric_strain=None) for c in curves]
     return float(np.mean([score_test(a, b, confining_pressure_mpa, settings).r2
                           for i, a in enumerate(curves) for j, b in enumerate(curves) if i != j]))
-
-
-def pairwise_strength_term(strengths: Sequence[float]) -> float:
-    """`pairwise_r2` for Brazilian strengths: the mean strength term of each one against each other one."""
-    return float(np.mean([strength_term(a, b) for i, a in enumerate(strengths) for j, b in enumerate(strengths)
-                          if i != j]))

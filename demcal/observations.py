@@ -1,7 +1,8 @@
 """What the surrogate learns from evaluations, live or stored, and the calibration's posterior from all of them.
 
 Contract:
-- `outcome_curves(outcomes)` gives each replicate's curves per σ3 and each disc's strength, from a live evaluation;
+- `outcome_curves(outcomes)` gives each replicate's curves per σ3 and each replicate's specimen per simulation of
+  its own (the discs), from a live evaluation;
   the worker rebuilds the same from the stored rows (`demcal.calibration.StoredEvaluation`), so that
   `observation(...)` is identical for an evaluation met live or on replay.
 - `posterior_uncertainty(...)` is the default interval method ("surrogate posterior"): the surrogate of every
@@ -12,10 +13,10 @@ Contract:
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Sequence
+from typing import Mapping, Sequence
 
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
-from demcal.labtests import ValueTest
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.labtests import SimulatedTest, ValueTest
 from demcal.posterior import PosteriorSettings, sample_posterior
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 from demcal.uncertainty import (
@@ -32,34 +33,36 @@ MIN_EFFECTIVE_SAMPLES = 50
 """Below this, the posterior's importance weights rest on too few draws to trust its tails."""
 
 
-def outcome_curves(outcomes: Sequence) -> tuple[dict[float, list[TriaxialCurves]], tuple[float, ...]]:
-    """(each replicate's curves per σ3, each disc's strength) of one evaluation's `SimulationOutcome`s."""
+def outcome_curves(outcomes: Sequence) -> tuple[dict[float, list[TriaxialCurves]], dict[str, list[SimulatedTest]]]:
+    """(each replicate's curves per σ3, each replicate's specimen per simulation of its own) of one evaluation's
+    `SimulationOutcome`s."""
     curves: dict[float, list[TriaxialCurves]] = {}
+    specimens: dict[str, list[SimulatedTest]] = {}
     for outcome in outcomes:
-        if not outcome.brazilian and isinstance(outcome.curves, TriaxialCurves):
+        if outcome.simulation is None and isinstance(outcome.curves, TriaxialCurves):
             curves.setdefault(outcome.confining_pressure_mpa, []).append(outcome.curves)
-    strengths = tuple(o.curves.tensile_strength_mpa for o in outcomes
-                      if o.brazilian and isinstance(o.curves, BrazilianTest))
-    return curves, strengths
+        elif outcome.simulation is not None and isinstance(outcome.curves, SimulatedTest):
+            specimens.setdefault(outcome.simulation, []).append(outcome.curves)
+    return curves, specimens
 
 
 def observation(space: FeatureSpace, x: tuple[float, ...], failed: bool,
                 curves_by_pressure: dict[float, list[TriaxialCurves]] | None,
-                tensile_strengths_mpa: Sequence[float]) -> Observation | None:
+                specimens: Mapping[str, Sequence[SimulatedTest]]) -> Observation | None:
     """What the surrogate learns from one evaluation: a failure, its features, or nothing when a successful
     evaluation's curves are not known."""
     if failed:
         return Observation(x, None)
     if curves_by_pressure is None:
         return None
-    features, variance, per_packing = space.simulated_in_full(curves_by_pressure, tensile_strengths_mpa)
-    packings = max([len(runs) for runs in curves_by_pressure.values()] + [len(tensile_strengths_mpa), 1])
+    features, variance, per_packing = space.simulated_in_full(curves_by_pressure, specimens)
+    packings = max([len(runs) for runs in (*curves_by_pressure.values(), *specimens.values())] + [1])
     return Observation(x, features, variance, packings, per_packing)
 
 
 def posterior_uncertainty(
     lab_tests: Sequence[LabTest],
-    brazilian_tests: Sequence[BrazilianTest],
+    simulated_tests: Sequence[SimulatedTest],
     bounds: dict[str, tuple[float, float]],
     observations: Sequence[Observation],
     points: Sequence[EvaluatedPoint],
@@ -72,7 +75,7 @@ def posterior_uncertainty(
     base = replace(estimate_uncertainty(points, bounds, replicates, lab_noise, method=NOISE_LIKELIHOOD),
                    method=SURROGATE_POSTERIOR, intervals={}, warnings=[], threshold=None, indistinguishable=[],
                    effective_points=None)
-    space = FeatureSpace.of(lab_tests, brazilian_tests, value_tests)
+    space = FeatureSpace.of(lab_tests, simulated_tests, value_tests)
     surrogate = FeatureSurrogate(list(bounds.values()), space, seed=seed).fit(observations)
     posterior = sample_posterior(surrogate, PosteriorSettings(seed=seed), list(bounds))
     if posterior is None:

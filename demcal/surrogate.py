@@ -1,10 +1,11 @@
 """A surrogate of the simulator: Gaussian processes of what a rock mechanic reads off each simulated test.
 
 Contract:
-- `FeatureSpace.of(lab_tests, brazilian_tests)` names the features a calibration compares: per distinct σ3, the
-  peak σd, the axial strain at the peak, the tangent modulus at 40–60 % of the peak, and the volumetric strain at
-  the peak; per calibration with Brazilian tests, the discs' tensile strength; per value test (a peak strength,
-  moduli), its values' features, shared with the compression tests' where they are the same. It holds the lab's
+- `FeatureSpace.of(lab_tests, simulated_tests, value_tests)` names the features a calibration compares: per
+  distinct σ3, the peak σd, the axial strain at the peak, the tangent modulus at 40–60 % of the peak, and the
+  volumetric strain at the peak; per value test (a peak strength, moduli), its values' features, shared with the
+  compression tests' where they are the same; per test with a simulation of its own, its values' features
+  (`SimulatedTest.features`: the discs' tensile strength), shared by its type's specimens. It holds the lab's
   value of each feature for every lab specimen. A feature no lab specimen at its σ3 gives is not one of them (the
   volumetric strain at the peak of a σ3 whose tests are σd–εa alone): nothing could be compared with it, so no Gaussian
   process is fitted to it.
@@ -31,13 +32,12 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
-from demcal.labtests import ValueTest
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.labtests import SimulatedTest, ValueTest
 from demcal.macro import WINDOW
 
 COMPRESSION_FEATURES = ("peak_deviatoric_stress_mpa", "axial_strain_at_peak_percent", "tangent_modulus_gpa",
                         "volumetric_strain_at_peak_percent")
-TENSILE_FEATURE = "tensile_strength_mpa"
 MIN_CORRELATION_EIGENVALUE = 0.1
 """The packing scatter's correlation matrix keeps every eigenvalue at or above this (then its diagonal at 1)."""
 RELATIVE_RESOLUTION = 1e-3
@@ -66,7 +66,9 @@ class FeatureSpace:
     """One per simulated feature: "σ3 = 1 MPa: peak_deviatoric_stress_mpa", "Brazilian: tensile_strength_mpa"."""
     pressures_mpa: tuple[float, ...]
     """The distinct σ3 of the compression tests, in the order of their features."""
-    brazilian: bool
+    simulated_features: tuple[tuple[str, str], ...]
+    """The features of the simulations of their own, after the value tests' (the disc's strength): each one's
+    simulation and the name of the value of its specimens it is."""
     lab_values: np.ndarray
     """Every lab specimen's value of every feature it has."""
     lab_feature: np.ndarray
@@ -75,14 +77,14 @@ class FeatureSpace:
     """For each σ3, in `pressures_mpa` order: which of `COMPRESSION_FEATURES` (their indices) its lab specimens
     give, and so which its features are (none without compression tests)."""
     lab_specimen: np.ndarray | None = None
-    """For each lab value, the specimen it was read off (a lab test, a Brazilian disc, a value test): the values of
-    one specimen share its scatter. None: every value its own specimen."""
+    """For each lab value, the specimen it was read off (a lab test, a simulated test's specimen, a value test): the
+    values of one specimen share its scatter. None: every value its own specimen."""
     value_features: tuple[tuple[float, Callable[[TriaxialCurves], float]], ...] = ()
     """The features only value tests (demcal.labtests) give, after the compression ones: each one's σ3 and how it
     is read off curves."""
 
     @classmethod
-    def of(cls, lab_tests: Sequence[LabTest], brazilian_tests: Sequence[BrazilianTest] = (),
+    def of(cls, lab_tests: Sequence[LabTest], simulated_tests: Sequence[SimulatedTest] = (),
            value_tests: Sequence[ValueTest] = ()) -> "FeatureSpace":
         pressures = tuple(dict.fromkeys(t.confining_pressure_mpa for t in lab_tests))
         lab = [(test.confining_pressure_mpa, compression_features(test.curves)) for test in lab_tests]
@@ -111,28 +113,34 @@ class FeatureSpace:
                     value_features.append((value_test.confining_pressure_mpa, reader))
                 values.append(lab_values[value_name])
                 feature.append(names.index(feature_name))
-                specimen.append(len(lab) + len(brazilian_tests) + value_index)
-        if brazilian_tests:
-            names.append(f"Brazilian: {TENSILE_FEATURE}")
-            for disc_index, disc in enumerate(brazilian_tests):
-                values.append(disc.tensile_strength_mpa)
-                feature.append(len(names) - 1)
-                specimen.append(len(lab) + disc_index)
-        return cls(tuple(names), pressures, bool(brazilian_tests), np.array(values, dtype=float),
+                specimen.append(len(lab) + len(simulated_tests) + value_index)
+        simulated_features: list[tuple[str, str]] = []
+        for simulated_index, simulated_test in enumerate(simulated_tests):
+            lab_values = simulated_test.values()
+            for value_name, feature_name in simulated_test.features().items():
+                if feature_name not in names:  # else another specimen of its type gives it
+                    names.append(feature_name)
+                    simulated_features.append((simulated_test.simulation, value_name))
+                values.append(lab_values[value_name])
+                feature.append(names.index(feature_name))
+                specimen.append(len(lab) + simulated_index)
+        return cls(tuple(names), pressures, tuple(simulated_features), np.array(values, dtype=float),
                    np.array(feature, dtype=int), columns, np.array(specimen, dtype=int), tuple(value_features))
 
     def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
-                  tensile_strengths_mpa: Sequence[float] = ()) -> tuple[np.ndarray, np.ndarray | None]:
+                  specimens: Mapping[str, Sequence[SimulatedTest]] | None = None) \
+            -> tuple[np.ndarray, np.ndarray | None]:
         """(features of the replicates' mean, variance across replicates or None with one packing).
 
-        `curves_by_pressure` holds, per σ3, each replicate's curves (missing or empty: a failed test); the mean
+        `curves_by_pressure` holds, per σ3, each replicate's curves (missing or empty: a failed test), and
+        `specimens`, per simulation of its own, each replicate's simulated specimen (the discs); the mean
         feature is the mean over replicates of each replicate's feature, so that it does not depend on how
         replicate curves are averaged."""
-        mean, variance, _ = self.simulated_in_full(curves_by_pressure, tensile_strengths_mpa)
+        mean, variance, _ = self.simulated_in_full(curves_by_pressure, specimens)
         return mean, variance
 
     def simulated_in_full(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
-                          tensile_strengths_mpa: Sequence[float] = ()) \
+                          specimens: Mapping[str, Sequence[SimulatedTest]] | None = None) \
             -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """`simulated`'s mean and variance, and each packing's features (K × features, K ≥ 2), or None with one
         packing or where a packing's run of some test is missing (its rows would not be one packing's)."""
@@ -145,9 +153,9 @@ class FeatureSpace:
         for pressure, reader in self.value_features:
             runs = list(curves_by_pressure.get(pressure) or [])
             rows.append(np.array([[reader(c)] for c in runs], dtype=float) if runs else np.full((1, 1), np.nan))
-        if self.brazilian:
-            strengths = np.array(list(tensile_strengths_mpa) or [np.nan], dtype=float)[:, None]
-            rows.append(strengths)
+        for simulation, value_name in self.simulated_features:
+            read = [specimen.values()[value_name] for specimen in (specimens or {}).get(simulation, ())]
+            rows.append(np.array(read or [np.nan], dtype=float)[:, None])
         replicates = max(len(r) for r in rows) if rows else 1
         mean = np.concatenate([r.mean(axis=0) for r in rows]) if rows else np.empty(0)
         if replicates < 2:

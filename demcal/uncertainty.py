@@ -45,8 +45,9 @@ from typing import Final, Sequence
 
 import numpy as np
 
-from demcal.curves import BrazilianTest, LabTest
-from demcal.objective import ObjectiveSettings, pairwise_r2, pairwise_strength_term
+from demcal.curves import LabTest
+from demcal.labtests import SimulatedTest
+from demcal.objective import ObjectiveSettings, pairwise_r2
 
 INDISTINGUISHABLE_SET: Final = "indistinguishable set"
 NOISE_LIKELIHOOD: Final = "noise likelihood"
@@ -136,17 +137,19 @@ def local_design(best: Sequence[float], bounds: Sequence[tuple[float, float]], e
 
 
 def lab_specimen_noise(lab_tests: Sequence[LabTest], objective: ObjectiveSettings = ObjectiveSettings(),
-                       brazilian_tests: Sequence[BrazilianTest] = ()) -> float | None:
-    """The lab side of the noise: R2 of one specimen against another at the same σ3 (or the strength term of one
-    Brazilian specimen against another), mean over the σ3 (and the Brazilian tests) that have two or more; None
-    when none has."""
+                       simulated_tests: Sequence[SimulatedTest] = ()) -> float | None:
+    """The lab side of the noise: R2 of one specimen against another at the same σ3 (or the term of one specimen of
+    a simulated type against another, `SimulatedTest.pairwise_term`: the Brazilian strengths), mean over the σ3
+    (and the simulated types) that have two or more; None when none has."""
     groups: dict[float, list[LabTest]] = {}
     for test in lab_tests:
         groups.setdefault(test.confining_pressure_mpa, []).append(test)
     values = [pairwise_r2([s.curves for s in specimens], pressure, objective)
               for pressure, specimens in groups.items() if len(specimens) > 1]
-    if len(brazilian_tests) > 1:
-        values.append(pairwise_strength_term([test.tensile_strength_mpa for test in brazilian_tests]))
+    of_type: dict[type[SimulatedTest], list[SimulatedTest]] = {}
+    for simulated in simulated_tests:
+        of_type.setdefault(type(simulated), []).append(simulated)
+    values += [kind.pairwise_term(specimens) for kind, specimens in of_type.items() if len(specimens) > 1]
     return statistics.fmean(values) if values else None
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from demcal.calibration import EvaluationRecord, SimulationOutcome
 from demcal.curves import LabTest, mean_curves
+from demcal.labtests import BrazilianScore, BrazilianTest
 from demcal.statuses import EvaluationStatus
 from demcal.storage.models import Evaluation
 
@@ -31,18 +32,21 @@ def _runs_summary(runs: list[SimulationOutcome], scored: bool) -> dict:
 
 def brazilian_rows(record: EvaluationRecord) -> list[dict]:
     """Per Brazilian lab test: its score, and every replicate disc's strength, load curve and diagnostics."""
-    discs = [o for o in record.outcomes if o.brazilian]
+    discs = [o for o in record.outcomes if o.simulation == BrazilianTest.simulation]
+    scores = [score for test, score in zip(record.simulated_tests, record.simulated_scores, strict=True)
+              if isinstance(test, BrazilianTest)]
     return [{
         "lab_tensile_strength_mpa": score.lab_tensile_strength_mpa if score else None,
         "simulated_tensile_strength_mpa": score.simulated_tensile_strength_mpa if score else None,
         "r2": score.r2 if score else None,
         **_runs_summary(discs, score is not None),
         "replicates": [{"replicate": o.replicate,
-                        "tensile_strength_mpa": o.disc.tensile_strength_mpa if o.curves is not None else None,
-                        "curve": o.disc.curve_lists() if o.curves is not None else None,
+                        "tensile_strength_mpa": o.curves.tensile_strength_mpa
+                        if isinstance(o.curves, BrazilianTest) else None,
+                        "curve": o.curves.curve_lists() if isinstance(o.curves, BrazilianTest) else None,
                         "failure_reason": o.failure, "duration_s": o.duration_s, "diagnostics": o.diagnostics}
                        for o in discs],
-    } for score in record.brazilian_scores]
+    } for score in scores if score is None or isinstance(score, BrazilianScore)]
 
 
 def value_test_rows(record: EvaluationRecord) -> tuple[list[dict], list[list]]:
@@ -50,7 +54,7 @@ def value_test_rows(record: EvaluationRecord) -> tuple[list[dict], list[list]]:
     rows, curves = [], []
     for test, score in zip(record.value_tests, record.value_scores, strict=True):
         runs = [o for o in record.outcomes
-                if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
+                if o.simulation is None and o.confining_pressure_mpa == test.confining_pressure_mpa]
         rows.append({**test.to_dict(), "simulated": score.simulated if score else None,
                      "r2": score.r2 if score else None, "replicate_r2": list(score.replicate_r2) if score else [],
                      **_runs_summary(runs, score is not None)})
@@ -63,7 +67,7 @@ def evaluation_row(job_id: int, run: int, record: EvaluationRecord, lab_tests: l
     tests, scored_curves, replicate_curves = [], [], []
     for test, score in zip(lab_tests, record.scores, strict=True):
         runs = [o for o in record.outcomes
-                if not o.brazilian and o.confining_pressure_mpa == test.confining_pressure_mpa]
+                if o.simulation is None and o.confining_pressure_mpa == test.confining_pressure_mpa]
         tests.append({
             "confining_pressure_mpa": test.confining_pressure_mpa,
             "r2": score.r2 if score else None,

@@ -5,7 +5,8 @@ from dataclasses import replace
 import numpy as np
 
 from demcal.calibration import SimulationOutcome
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.labtests import BrazilianTest
 
 STRAIN = np.linspace(0.0, 0.006, 60)
 
@@ -24,13 +25,23 @@ def analytic_tensile_strength(microparameters, replicate=0):
     return 0.6 * microparameters["t_mpa"] * (1.0 + 0.02 * (-1) ** replicate * ((replicate + 1) // 2))
 
 
+def analytic_disc(microparameters, replicate=0):
+    return BrazilianTest(analytic_tensile_strength(microparameters, replicate))
+
+
+SIMULATIONS = {"brazilian": analytic_disc}
+"""The fake's simulations of their own, by name: (microparameters, replicate) to the model's specimen."""
+
+
 class FakeSimulator:
     """A `demcal.calibration.Simulator` of analytic curves, run in the caller's thread."""
 
     max_parallel_simulations = 1
 
-    def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100, stream_every_points=6):
+    def __init__(self, fail_when=lambda microparameters: None, bonds_intact=100, stream_every_points=6,
+                 simulations=None):
         self.calls = []
+        self.simulations = SIMULATIONS if simulations is None else simulations
         self.pressures = []
         """The σ3 each call simulated."""
         self.fail_when = fail_when
@@ -44,28 +55,30 @@ class FakeSimulator:
         # CPU. The bound at every prefix is tested on its own (tests/demcal/test_early_stopping.py).
         self.stream_every_points = stream_every_points
 
-    def __call__(self, microparameters, pressures, replicates=1, brazilian=False, stop_early=None):
+    def __call__(self, microparameters, pressures, replicates=1, simulations=(), stop_early=None):
         self.calls.append(dict(microparameters))
         self.pressures.append(list(pressures))
         failure = self.fail_when(microparameters)
         diagnostics = {"bonds_created": 100, "bonds_at_loading_start": self.bonds_intact}
-        # One CPU second per recorded point, one per disc: what early stopping saves is countable.
+        # One CPU second per recorded point, one per disc (or other simulation of its own): what early stopping
+        # saves is countable.
         outcomes = [
             SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r), diagnostics, failure,
                               "log" if failure else "", replicate=r, cpu_seconds=float(len(STRAIN)))
             for p in pressures for r in range(replicates)
         ] + [
-            SimulationOutcome(0.0, None if failure else BrazilianTest(analytic_tensile_strength(microparameters, r)),
-                              diagnostics, failure, "log" if failure else "", replicate=r, brazilian=True,
+            SimulationOutcome(0.0, None if failure else self.simulations[name](microparameters, r),
+                              diagnostics, failure, "log" if failure else "", replicate=r, simulation=name,
                               cpu_seconds=1.0)
-            for r in range(replicates if brazilian else 0)
+            for name in simulations for r in range(replicates)
         ]
         if stop_early is None or failure:
             return outcomes
         # Streams every compression run in step, the discs finishing last, as Yade would.
         for points in sorted(range(len(STRAIN) - 1, 0, -self.stream_every_points)):
-            partial = [replace(o, curves=None if o.brazilian else _first_points(o.curves, points), stopped_early=True,
-                               cpu_seconds=0.0 if o.brazilian else float(points)) for o in outcomes]
+            partial = [replace(o, curves=None if o.simulation else _first_points(o.curves, points),
+                               stopped_early=True, cpu_seconds=0.0 if o.simulation else float(points))
+                       for o in outcomes]
             if stop_early(partial):
                 return partial
         self.streamed_to_the_end += 1

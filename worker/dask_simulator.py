@@ -36,7 +36,7 @@ from distributed import Client, Event, get_client, get_worker
 
 from demcal.calibration import SimulationOutcome, SimulatorUnavailable, simulation_runs
 from demcal.executor import StopEarly
-from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
+from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from demcal.worker.simulator import YadeSimulator
 
@@ -44,13 +44,12 @@ CONNECT_TIMEOUT_S = 10.0
 STOP_POLL_S = 1.0
 
 
-def simulate_on_dask_worker(microparameters: dict[str, float], confining_pressure_mpa: float | None, replicate: int,
-                            sample: dict, protocol: dict, brazilian_protocol: dict,
-                            stop_event: str) -> SimulationOutcome:
-    """A Dask task: one test on this machine, with this machine's settings; killed when `stop_event` is set."""
+def simulate_on_dask_worker(microparameters: dict[str, float], test: float | str, replicate: int,
+                            sample: dict, protocol: dict, stop_event: str) -> SimulationOutcome:
+    """A Dask task: one test (a σ3, or a simulation of its own by name) on this machine, with this machine's
+    settings and simulations (`demcal.worker.simulations.SIMULATIONS`); killed when `stop_event` is set."""
     settings = get_settings()
-    simulator = YadeSimulator.from_settings(SampleGeometry(**sample), settings, LoadingProtocol(**protocol),
-                                            BrazilianProtocol(**brazilian_protocol))
+    simulator = YadeSimulator.from_settings(SampleGeometry(**sample), settings, LoadingProtocol(**protocol))
     done = threading.Event()
     # Made here, in the task's thread, where Dask knows the worker and its client: a thread of our own has
     # neither, and an Event made there fails (silently, in that thread).
@@ -65,7 +64,7 @@ def simulate_on_dask_worker(microparameters: dict[str, float], confining_pressur
     watcher = threading.Thread(target=watch, daemon=True)
     watcher.start()
     try:
-        outcome = simulator.run_test(microparameters, confining_pressure_mpa, replicate)
+        outcome = simulator.run_test(microparameters, test, replicate)
     finally:
         done.set()
     # Where it ran, for operators (and the Docker smoke test): the Dask worker's name and its machine.
@@ -77,25 +76,25 @@ class DaskSimulator:
     """A `demcal.executor.Simulator` whose runs are tasks of a Dask cluster."""
 
     def __init__(self, sample: SampleGeometry, protocol: LoadingProtocol, scheduler_address: str,
-                 brazilian_protocol: BrazilianProtocol = BrazilianProtocol(), client: Client | None = None):
-        self.sample, self.protocol, self.brazilian_protocol = sample, protocol, brazilian_protocol
+                 client: Client | None = None):
+        self.sample, self.protocol = sample, protocol
         self.scheduler_address = scheduler_address
         self.client = client or connect(scheduler_address)
         self._stop_events: set[str] = set()
         self._lock = threading.Lock()
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, brazilian: bool = False,
+                 replicates: int = 1, simulations: Sequence[str] = (),
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
-        runs = simulation_runs(confining_pressures_mpa, replicates, brazilian)
+        runs = simulation_runs(confining_pressures_mpa, replicates, simulations)
         stop_event = f"demcal-stop-{uuid.uuid4().hex}"
         with self._lock:
             self._stop_events.add(stop_event)
         try:
-            futures = [self.client.submit(simulate_on_dask_worker, dict(microparameters), pressure, replicate,
-                                          asdict(self.sample), asdict(self.protocol), asdict(self.brazilian_protocol),
-                                          stop_event, pure=False, key=f"simulation-{uuid.uuid4().hex}")
-                       for pressure, replicate in runs]
+            futures = [self.client.submit(simulate_on_dask_worker, dict(microparameters), test, replicate,
+                                          asdict(self.sample), asdict(self.protocol), stop_event, pure=False,
+                                          key=f"simulation-{uuid.uuid4().hex}")
+                       for test, replicate in runs]
             try:
                 return list(self.client.gather(futures))
             except (OSError, TimeoutError, CancelledError) as error:

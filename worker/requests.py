@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from demcal import sensitivity
-from demcal.calibration import CalibrationProblem
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
-from demcal.labtests import value_test_from_dict
+from demcal.calibration import CalibrationProblem, simulations_of
+from demcal.curves import LabTest, TriaxialCurves
+from demcal.labtests import BrazilianTest, value_test_from_dict
 from demcal.objective import LabTestWeights, ObjectiveSettings
 from demcal.optimizer import OptimizerSettings
 from demcal.presets import LoadingProtocol, SampleGeometry
@@ -32,11 +32,11 @@ class CalibrationJob:
 
     @property
     def simulations_per_point(self) -> int:
-        """Simulations one evaluation runs: each distinct σ3 (of curves and value tests) and the Brazilian disc, on
-        every packing."""
+        """Simulations one evaluation runs: each distinct σ3 (of curves and value tests) and each simulation of its
+        own (the Brazilian disc), on every packing."""
         pressures = {t.confining_pressure_mpa for t in self.problem.lab_tests} | \
             {t.confining_pressure_mpa for t in self.problem.value_tests}
-        return (len(pressures) + (1 if self.problem.brazilian_tests else 0)) * self.problem.replicates
+        return (len(pressures) + len(simulations_of(self.problem.simulated_tests))) * self.problem.replicates
 
     def run_settings(self, run: int) -> OptimizerSettings:
         return replace(self.settings, seed=self.settings.seed + run)
@@ -71,7 +71,7 @@ def job_from_request(stored: dict) -> CalibrationJob:
     optimizer = request.optimizer
     problem = CalibrationProblem(
         lab_tests=lab_tests_from_request(request),
-        brazilian_tests=[BrazilianTest.from_dict(test.model_dump()) for test in request.brazilian_tests],
+        simulated_tests=[BrazilianTest.from_dict(test.model_dump()) for test in request.brazilian_tests],
         value_tests=[value_test_from_dict(test.model_dump()) for test in request.value_tests],
         bounds={name: (b.lower, b.upper) for name, b in request.parameters.items()},
         start={name: b.start for name, b in request.parameters.items() if b.start is not None},

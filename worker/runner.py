@@ -36,6 +36,7 @@ from demcal.calibration import (
 )
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.executor import Simulator
+from demcal.labtests import BrazilianTest
 from demcal.observations import observation, posterior_uncertainty
 from demcal.optimizer import Acceptance
 from demcal.optimizers import optimizer_method
@@ -311,10 +312,10 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
     if job.uncertainty["method"] == SURROGATE_POSTERIOR:
         stored = queue.load_job(context.sessions, context.job_id).evaluations
         replay = stored_evaluations(job, stored, queue.evaluation_curves(context.sessions, context.job_id))
-        space = FeatureSpace.of(problem.lab_tests, problem.brazilian_tests, problem.value_tests)
-        seen = [observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.tensile_strengths_mpa)
+        space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
+        seen = [observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.simulated_specimens)
                 for e in replay if e.r2_lower_bound is None]
-        return posterior_uncertainty(problem.lab_tests, problem.brazilian_tests, problem.bounds,
+        return posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds,
                                      [o for o in seen if o is not None], points, problem.replicates,
                                      problem.lab_noise, job.settings.seed, problem.value_tests)
     return estimate_uncertainty(points, problem.bounds, problem.replicates, problem.lab_noise,
@@ -344,8 +345,16 @@ def stored_evaluations(job: CalibrationJob, evaluations: list, curves: list[queu
                     TriaxialCurves.from_lists(**c) for c in runs if c is not None])
         replay.append(StoredEvaluation(tuple(e.parameters[n] for n in names), e.r2, e.replicate_noise,
                                        e.r2_lower_bound, e.run_index, curves_by_pressure,
-                                       tuple(stored.tensile_strengths_mpa) if stored else ()))
+                                       _stored_specimens(stored)))
     return replay
+
+
+def _stored_specimens(stored: queue.StoredCurves | None) -> dict[str, tuple[BrazilianTest, ...]]:
+    """Each replicate's simulated specimen per simulation of its own, as the rows store them: the discs' strengths
+    (the rows of a Brazilian test, `storage/records.py`)."""
+    if stored is None:
+        return {}
+    return {BrazilianTest.simulation: tuple(BrazilianTest(strength) for strength in stored.tensile_strengths_mpa)}
 
 
 def run_sensitivity(context: JobContext) -> Ending | str:

@@ -1,4 +1,5 @@
-"""Yade triaxial simulations as subprocesses, one per lab test, several at once."""
+"""Yade simulations as subprocesses, one per run (a compression test at σ3, a simulation of its own such as the
+Brazilian disc: `worker/simulations.py`), several at once."""
 
 from __future__ import annotations
 
@@ -17,15 +18,15 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from demcal.calibration import SimulationOutcome, simulation_runs
-from demcal.curves import BrazilianTest, TriaxialCurves
+from demcal.curves import TriaxialCurves
 from demcal.executor import StopEarly
-from demcal.parameters import to_simulator_microparameters
-from demcal.presets import BrazilianProtocol, LoadingProtocol, SampleGeometry
+from demcal.labtests import SimulatedTest
+from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import Settings
+from demcal.worker.simulations import BRAZILIAN_SCRIPT as BRAZILIAN_SCRIPT
+from demcal.worker.simulations import SIMULATIONS, TRIAXIAL_SCRIPT, Simulation, simulation_input
+from demcal.worker.simulations import brazilian_input as brazilian_input
 
-YADE_SCRIPTS = Path(__file__).resolve().parent.parent / "yade_scripts"
-TRIAXIAL_SCRIPT = YADE_SCRIPTS / "triaxial.py"
-BRAZILIAN_SCRIPT = YADE_SCRIPTS / "brazilian.py"
 LOG_TAIL_CHARS = 4000
 # yade_scripts/triaxial.py prints each recorded point on a stdout line that starts with this.
 STREAM_PREFIX = "demcal-point "
@@ -39,61 +40,6 @@ def launcher(niceness: int) -> tuple[str, ...]:
     return ("nice", "-n", str(niceness), "setpriv", "--pdeathsig", "KILL", "--")
 
 
-def _sample_input(sample: SampleGeometry, protocol: LoadingProtocol) -> dict:
-    return {
-        "width_m": sample.width_mm * 1e-3,
-        "height_m": sample.height_mm * 1e-3,
-        "mean_radius_m": sample.mean_radius_mm * 1e-3,
-        "radius_fuzz": sample.radius_fuzz,
-        "density_kg_m3": protocol.density_kg_m3,
-        "interaction_range": protocol.interaction_range,
-        "packing_seed": sample.packing_seed,
-    }
-
-
-def brazilian_input(
-    microparameters: Mapping[str, float],
-    sample: SampleGeometry,
-    protocol: LoadingProtocol,
-    brazilian: BrazilianProtocol,
-    packing_cache_dir: Path,
-) -> dict:
-    """The JSON document `yade_scripts/brazilian.py` reads, in SI units: the disc of `sample`'s material."""
-    return {
-        "microparameters": to_simulator_microparameters(microparameters),
-        "sample": _sample_input(sample.brazilian_disc(brazilian), protocol),
-        "loading": {
-            "platen_velocity_m_s": brazilian.platen_velocity_m_s,
-            "max_diametral_strain": brazilian.max_diametral_strain,
-            "record_every_iterations": brazilian.record_every_iterations,
-            "max_iterations": brazilian.max_iterations,
-        },
-        "packing_cache_dir": str(packing_cache_dir),
-    }
-
-
-def simulation_input(
-    microparameters: Mapping[str, float],
-    confining_pressure_mpa: float,
-    sample: SampleGeometry,
-    protocol: LoadingProtocol,
-    packing_cache_dir: Path,
-) -> dict:
-    """The JSON document `yade_scripts/triaxial.py` reads, in SI units."""
-    return {
-        "confining_pressure_pa": confining_pressure_mpa * 1e6,
-        "microparameters": to_simulator_microparameters(microparameters),
-        "sample": _sample_input(sample, protocol),
-        "loading": {
-            "platen_velocity_m_s": protocol.platen_velocity_m_s,
-            "max_axial_strain": protocol.max_axial_strain,
-            "record_every_iterations": protocol.record_every_iterations,
-            "max_iterations": protocol.max_iterations,
-        },
-        "packing_cache_dir": str(packing_cache_dir),
-    }
-
-
 def _exit_description(returncode: int) -> str:
     if returncode < 0:
         return f"Yade was killed by {signal.Signals(-returncode).name}"
@@ -103,9 +49,9 @@ def _exit_description(returncode: int) -> str:
 class YadeSimulator:
     """A `demcal.executor.Simulator` running real Yade, with no listening socket.
 
-    Each test runs `yade_scripts/triaxial.py` (or `brazilian.py`) in Debian's
-    Python, which imports Yade as a module (the `yade` launcher would open two
-    servers).
+    Each run is `yade_scripts/triaxial.py` (or its simulation's script, from
+    `simulations`) in Debian's Python, which imports Yade as a module (the
+    `yade` launcher would open two servers).
     """
 
     def __init__(
@@ -113,20 +59,19 @@ class YadeSimulator:
         sample: SampleGeometry,
         protocol: LoadingProtocol = LoadingProtocol(),
         *,
-        brazilian_protocol: BrazilianProtocol = BrazilianProtocol(),
+        simulations: Mapping[str, Simulation] = SIMULATIONS,
         yade_python: str = "/usr/bin/python3",
         work_dir: Path = Path("var/work"),
         packing_cache_dir: Path = Path("var/packings"),
         max_parallel: int = 2,
         timeout_s: float = 3600.0,
         script: Path = TRIAXIAL_SCRIPT,
-        brazilian_script: Path = BRAZILIAN_SCRIPT,
         niceness: int = Settings.model_fields["simulation_niceness"].default,
     ):
         self.sample = sample
         self.protocol = protocol
-        self.brazilian_protocol = brazilian_protocol
-        self.brazilian_script = brazilian_script
+        self.simulations = simulations
+        """The simulations of their own it can run, by name."""
         self.yade_python = yade_python
         self.work_dir = Path(work_dir).resolve()
         self.packing_cache_dir = Path(packing_cache_dir).resolve()
@@ -143,18 +88,18 @@ class YadeSimulator:
     @classmethod
     def from_settings(
         cls, sample: SampleGeometry, settings: Settings, protocol: LoadingProtocol = LoadingProtocol(),
-        brazilian_protocol: BrazilianProtocol = BrazilianProtocol(),
+        simulations: Mapping[str, Simulation] = SIMULATIONS,
     ) -> "YadeSimulator":
         """The simulator the worker's settings describe (interpreter, folders, process budget, timeout)."""
-        return cls(sample, protocol, brazilian_protocol=brazilian_protocol, yade_python=settings.yade_python,
+        return cls(sample, protocol, simulations=simulations, yade_python=settings.yade_python,
                    work_dir=settings.work_dir,
                    packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
                    timeout_s=settings.simulation_timeout_s, niceness=settings.simulation_niceness)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, brazilian: bool = False,
+                 replicates: int = 1, simulations: Sequence[str] = (),
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
-        runs = simulation_runs(confining_pressures_mpa, replicates, brazilian)
+        runs = simulation_runs(confining_pressures_mpa, replicates, simulations)
         watch = _CallWatch(runs, stop_early) if stop_early is not None else None
         with ThreadPoolExecutor(max_workers=len(runs)) as pool:
             return list(pool.map(lambda i: self.run_test(microparameters, *runs[i], watch=watch, run=i),
@@ -167,50 +112,54 @@ class YadeSimulator:
             for process in self._running:
                 _kill_group(process)
 
-    def run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,
+    def run_test(self, microparameters: Mapping[str, float], test: float | str,
                  replicate: int = 0, watch: "_CallWatch | None" = None, run: int = 0) -> SimulationOutcome:
-        """One test on replicate packing `replicate` (the sample's packing seed + replicate): a triaxial one at
-        σ3, or the Brazilian disc for σ3 None. With `watch`, it is run `run` of a call that may stop early."""
-        outcome = self._run_test(microparameters, confining_pressure_mpa, replicate, watch, run)
+        """One test on replicate packing `replicate` (the sample's packing seed + replicate): a compression one at
+        σ3 `test`, or the simulation of its own that `test` names ("brazilian": the disc). With `watch`, it is run
+        `run` of a call that may stop early."""
+        outcome = self._run_test(microparameters, test, replicate, watch, run)
         if watch is not None:
             watch.finished(run, outcome)
         return outcome
 
-    def _run_test(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,
+    def _run_test(self, microparameters: Mapping[str, float], test: float | str,
                   replicate: int, watch: "_CallWatch | None", run: int) -> SimulationOutcome:
         started = time.monotonic()
-        brazilian = confining_pressure_mpa is None
-        pressure = 0.0 if confining_pressure_mpa is None else confining_pressure_mpa
+        name = test if isinstance(test, str) else None
+        if name is not None and name not in self.simulations:
+            return SimulationOutcome(0.0, None, failure=f"no simulation {name!r} on this worker (it runs: "
+                                     f"{', '.join(self.simulations) or 'none'})", simulation=name, replicate=replicate)
+        own = None if name is None else self.simulations[name]
+        pressure = 0.0 if isinstance(test, str) else test
         sample = replace(self.sample, packing_seed=self.sample.packing_seed + replicate)
         self.work_dir.mkdir(parents=True, exist_ok=True)
         self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
-        prefix = "brazilian-" if brazilian else f"sigma3-{pressure:g}MPa-"
+        prefix = f"sigma3-{pressure:g}MPa-" if name is None else f"{name}-"
         run_dir = Path(tempfile.mkdtemp(prefix=prefix, dir=self.work_dir))
         try:
             input_path, output_path, log_path = run_dir / "input.json", run_dir / "output.json", run_dir / "yade.log"
-            document = brazilian_input(microparameters, sample, self.protocol, self.brazilian_protocol,
-                                       self.packing_cache_dir) if brazilian else \
-                simulation_input(microparameters, pressure, sample, self.protocol, self.packing_cache_dir)
+            document = simulation_input(microparameters, pressure, sample, self.protocol, self.packing_cache_dir) \
+                if own is None else own.input(microparameters, sample, self.protocol, self.packing_cache_dir)
             input_path.write_text(json.dumps(document))
             with self._slots:
                 if watch is not None and watch.stopped.is_set():
-                    return SimulationOutcome(pressure, None, brazilian=brazilian, replicate=replicate,
+                    return SimulationOutcome(pressure, None, simulation=name, replicate=replicate,
                                              stopped_early=True, cpu_seconds=0.0)
                 failure, cpu_seconds = self._run_process(
-                    self.brazilian_script if brazilian else self.script, input_path, output_path, log_path,
+                    self.script if own is None else own.script, input_path, output_path, log_path,
                     on_point=None if watch is None else lambda point: watch.point(run, point),
                     on_start=None if watch is None else lambda process: watch.started(run, process))
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
             if watch is not None and watch.stopped.is_set() and failure is not None:
-                return SimulationOutcome(pressure, watch.partial_curves(run), brazilian=brazilian,
+                return SimulationOutcome(pressure, watch.partial_curves(run), simulation=name,
                                          replicate=replicate, stopped_early=True, cpu_seconds=cpu_seconds,
                                          duration_s=time.monotonic() - started)
             if failure is None:
-                outcome = _read_output(output_path, pressure, brazilian)
+                outcome = _read_output(output_path, pressure, name, own)
             else:
                 last_lines = [line for line in log_tail.splitlines() if line.strip()][-1:]
                 outcome = SimulationOutcome(pressure, None, failure=": ".join([failure, *last_lines]),
-                                            brazilian=brazilian)
+                                            simulation=name)
             log_tail = log_tail if outcome.failure else ""
             return replace(outcome, log_tail=log_tail, duration_s=time.monotonic() - started, replicate=replicate,
                            cpu_seconds=cpu_seconds)
@@ -279,7 +228,7 @@ class YadeSimulator:
 class _CallWatch:
     """One simulator call that may stop early: its runs' curves so far, and the stop once `stop_early` says so."""
 
-    def __init__(self, runs: list[tuple[float | None, int]], stop_early: StopEarly):
+    def __init__(self, runs: list[tuple[float | str, int]], stop_early: StopEarly):
         self.runs = runs
         self.stop_early = stop_early
         self.stopped = threading.Event()
@@ -315,9 +264,9 @@ class _CallWatch:
         if self.stopped.is_set():
             return
         so_far = [self._finished.get(i) or SimulationOutcome(
-            0.0 if pressure is None else pressure, None if pressure is None else self.partial_curves(i),
-            replicate=replicate, brazilian=pressure is None, stopped_early=True)
-            for i, (pressure, replicate) in enumerate(self.runs)]
+            0.0 if isinstance(test, str) else test, None if isinstance(test, str) else self.partial_curves(i),
+            replicate=replicate, simulation=test if isinstance(test, str) else None, stopped_early=True)
+            for i, (test, replicate) in enumerate(self.runs)]
         if self.stop_early(so_far):
             self.stopped.set()
             for run, process in self._processes.items():
@@ -334,14 +283,14 @@ def _kill_group(process: subprocess.Popen) -> None:
         pass
 
 
-def _read_output(path: Path, confining_pressure_mpa: float, brazilian: bool = False) -> SimulationOutcome:
+def _read_output(path: Path, confining_pressure_mpa: float, name: str | None = None,
+                 simulation: Simulation | None = None) -> SimulationOutcome:
+    """A compression run's curves, or the specimen of simulation `name`, from its output file."""
     try:
         document = json.loads(path.read_text(), parse_constant=lambda name: math.nan)
-        curves: TriaxialCurves | BrazilianTest
-        if brazilian:
-            curves = BrazilianTest.from_dict(document)
-            if not math.isfinite(curves.tensile_strength_mpa):
-                raise ValueError(f"tensile strength is {curves.tensile_strength_mpa}")
+        curves: TriaxialCurves | SimulatedTest
+        if simulation is not None:
+            curves = simulation.read(document)
         else:
             curves = TriaxialCurves.from_lists(
                 document["axial_strain"], document["deviatoric_stress_mpa"], document["volumetric_strain"]
@@ -349,5 +298,5 @@ def _read_output(path: Path, confining_pressure_mpa: float, brazilian: bool = Fa
         diagnostics = document.get("diagnostics", {})
     except (ValueError, KeyError, TypeError) as error:
         return SimulationOutcome(confining_pressure_mpa, None, failure=f"unreadable simulation output: {error}",
-                                 brazilian=brazilian)
-    return SimulationOutcome(confining_pressure_mpa, curves, diagnostics, brazilian=brazilian)
+                                 simulation=name)
+    return SimulationOutcome(confining_pressure_mpa, curves, diagnostics, simulation=name)

@@ -8,8 +8,9 @@ import pytest
 
 from demcal.annealing import AnnealingSettings, GeneralizedSimulatedAnnealing, acceptance_probability
 from demcal.calibration import CalibrationProblem, SimulationOutcome, StoredEvaluation, calibrate
-from demcal.curves import BrazilianTest, LabTest, TriaxialCurves
+from demcal.curves import LabTest, TriaxialCurves
 from demcal.early_stopping import r2_curve_lower_bound, r2_lower_bound, score_lower_bound
+from demcal.labtests import BrazilianTest
 from demcal.objective import ObjectiveSettings, r2_curve, score_test
 from demcal.optimizer import OptimizerSettings
 from demcal.parameters import complete_microparameters
@@ -100,12 +101,12 @@ def test_the_objectives_bound_weighs_tests_as_the_objective_does_and_counts_unfi
     assert 0 < bound_second <= score_test(labs[1].curves, simulated[1].curves, 5.0).r2
     assert r2_lower_bound(labs, [], [finished, partial]) == pytest.approx((exact_first + bound_second) / 2)
     assert r2_lower_bound(labs, [], [finished]) == pytest.approx(exact_first / 2)
-    disc = SimulationOutcome(0.0, None, brazilian=True, stopped_early=True)
+    disc = SimulationOutcome(0.0, None, simulation="brazilian", stopped_early=True)
     lab_disc = BrazilianTest(5.0)
     # A Brazilian strength weighs 0.5 and counts 0 until its disc is done.
     assert r2_lower_bound(labs, [lab_disc], [finished, partial, disc]) == \
         pytest.approx((exact_first + bound_second) / 2.5)
-    done = SimulationOutcome(0.0, BrazilianTest(6.0), brazilian=True)
+    done = SimulationOutcome(0.0, BrazilianTest(6.0), simulation="brazilian")
     assert r2_lower_bound(labs, [lab_disc], [finished, partial, done]) == \
         pytest.approx((exact_first + bound_second + 0.5 * 0.04) / 2.5)
 

@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters
-from demcal.curves import BrazilianTest, LabTest, LabTestType, TriaxialCurves
+from demcal.curves import LabTest, LabTestType, TriaxialCurves
+from demcal.labtests import BrazilianTest
+from demcal.labtests.brazilian import score_brazilian
 from demcal.objective import (
     LabTestWeights,
     ObjectiveSettings,
     objective_value,
-    score_brazilian,
     score_test,
 )
 from demcal.optimizer import OptimizerSettings
@@ -49,15 +50,15 @@ def test_each_type_is_a_term_weighted_by_its_type_by_hand():
 def test_the_disc_is_simulated_only_when_there_are_brazilian_tests_and_every_specimen_shares_it():
     simulator = FakeSimulator()
     plain = evaluate_microparameters(lab_tests(TRUTH, (0.0, 5.0)), simulator, NEAR, {}, 0)
-    assert plain.brazilian_scores == [] and not any(o.brazilian for o in plain.outcomes)
+    assert plain.simulated_scores == [] and not any(o.simulation for o in plain.outcomes)
 
     lab_strengths = [BrazilianTest(2.6), BrazilianTest(2.8)]
     record = evaluate_microparameters(lab_tests(TRUTH, (0.0, 5.0)), simulator, NEAR, {}, 1, replicates=2,
-                                      brazilian_tests=lab_strengths)
-    discs = [o for o in record.outcomes if o.brazilian]
+                                      simulated_tests=lab_strengths)
+    discs = [o for o in record.outcomes if o.simulation == "brazilian"]
     assert [o.replicate for o in discs] == [0, 1] and len(record.outcomes) == 6
     simulated = np.mean([analytic_tensile_strength(NEAR, r) for r in (0, 1)])
-    assert [s.simulated_tensile_strength_mpa for s in record.brazilian_scores] == [pytest.approx(simulated)] * 2
+    assert [s.simulated_tensile_strength_mpa for s in record.simulated_scores] == [pytest.approx(simulated)] * 2
     terms = [((simulated - lab.tensile_strength_mpa) / lab.tensile_strength_mpa) ** 2 for lab in lab_strengths]
     curve_terms = [s.r2 for s in record.scores]
     assert record.r2 == pytest.approx((sum(curve_terms) + 0.5 * sum(terms)) / 3.0)
@@ -67,14 +68,14 @@ def test_the_disc_is_simulated_only_when_there_are_brazilian_tests_and_every_spe
 def test_a_failed_disc_fails_the_evaluation_with_its_reason():
     simulator = FakeSimulator(lambda m: "Yade exited with code 3")
     record = evaluate_microparameters(lab_tests(TRUTH, (5.0,)), simulator, NEAR, {}, 0,
-                                      brazilian_tests=[BrazilianTest(2.7)])
-    assert record.r2 is None and record.brazilian_scores == [None]
+                                      simulated_tests=[BrazilianTest(2.7)])
+    assert record.r2 is None and record.simulated_scores == [None]
     assert "Brazilian test: Yade exited with code 3" in record.failure
 
 
 def test_the_noise_counts_the_discs_and_the_brazilian_specimens_scatter():
     record = evaluate_microparameters(lab_tests(TRUTH, (5.0,)), FakeSimulator(), NEAR, {}, 0, replicates=2,
-                                      brazilian_tests=[BrazilianTest(2.7)])
+                                      simulated_tests=[BrazilianTest(2.7)])
     without = evaluate_microparameters(lab_tests(TRUTH, (5.0,)), FakeSimulator(), NEAR, {}, 0, replicates=2)
     strengths = [analytic_tensile_strength(NEAR, r) for r in (0, 1)]
     disc_noise = np.mean([((a - b) / b) ** 2 for a, b in (strengths, strengths[::-1])])
@@ -90,6 +91,6 @@ def test_a_calibration_over_mixed_tests_finds_the_bond_strength():
     lab = lab_tests(TRUTH, (0.0, 5.0))
     bounds = {"em_gpa": (5.0, 120.0), "t_mpa": (1.0, 13.0)}
     settings = OptimizerSettings(max_evaluations=150, seed=3)
-    with_disc = calibrate(CalibrationProblem(lab, bounds, brazilian_tests=[
+    with_disc = calibrate(CalibrationProblem(lab, bounds, simulated_tests=[
         BrazilianTest(analytic_tensile_strength(TRUTH))]), FakeSimulator(), settings)
     assert with_disc.best_x[1] == pytest.approx(TRUTH["t_mpa"], rel=0.05)

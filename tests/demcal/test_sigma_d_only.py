@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from demcal.calibration import CalibrationProblem, calibrate, evaluate_microparameters
-from demcal.curves import BrazilianTest, LabTest
+from demcal.curves import LabTest
 from demcal.early_stopping import r2_lower_bound, score_lower_bound
+from demcal.labtests import BrazilianTest
+from demcal.labtests.brazilian import score_brazilian
 from demcal.macro import properties_of_test
 from demcal.objective import (
     LabTestWeights,
@@ -18,7 +20,6 @@ from demcal.objective import (
     pairwise_r2,
     pre_peak_end,
     r2_curve,
-    score_brazilian,
     score_test,
 )
 from demcal.optimizer import OptimizerSettings

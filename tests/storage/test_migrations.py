@@ -120,7 +120,7 @@ def test_a_calibration_stored_before_its_fields_existed_resumes_as_it_ran(tmp_pa
     job = job_from_request(_stored_request(url))
     assert (job.settings.method, job.settings.method_settings.visiting_distribution) == ("gsa", "student_t_legacy")
     assert job.loading.max_axial_strain == 0.007 and job.problem.replicates == 1
-    assert job.problem.brazilian_tests == [] and job.problem.objective == ObjectiveSettings()
+    assert job.problem.simulated_tests == [] and job.problem.objective == ObjectiveSettings()
     assert (job.independent_runs, job.random_starts, job.settings.early_stopping) == (1, False, True)
     assert job.problem.start == {} and job.problem.fixed == {}
 

@@ -97,7 +97,7 @@ class SimulatorThatRunsUntilKilled:
     def __init__(self):
         self.started, self.killed = threading.Event(), threading.Event()
 
-    def __call__(self, microparameters, pressures, replicates=1, brazilian=False, stop_early=None):
+    def __call__(self, microparameters, pressures, replicates=1, simulations=(), stop_early=None):
         self.started.set()
         assert self.killed.wait(60), "the simulation was never killed"
         return [SimulationOutcome(p, None, {}, "Yade was killed (signal 9)", replicate=r)

@@ -52,8 +52,8 @@ def discs(packing_cache):
     simulator = YadeSimulator(SAMPLE, work_dir=packing_cache / "work", packing_cache_dir=packing_cache)
     results = {}
     for t_mpa in BOND_TENSILE_STRENGTHS_MPA:
-        (outcome,) = simulator(complete_microparameters({"t_mpa": t_mpa}), [], brazilian=True)
-        assert outcome.failure is None and outcome.brazilian, outcome.log_tail
+        (outcome,) = simulator(complete_microparameters({"t_mpa": t_mpa}), [], simulations=["brazilian"])
+        assert outcome.failure is None and outcome.simulation == "brazilian", outcome.log_tail
         results[t_mpa] = {**outcome.curves.to_dict(), "diagnostics": outcome.diagnostics}
     return results
 
