@@ -12,7 +12,7 @@ from __future__ import annotations
 from demcal.labtests.base import ValueScore, ValueTest
 from demcal.labtests.brazilian import BrazilianScore, BrazilianTest
 from demcal.labtests.moduli import ModulusTest
-from demcal.labtests.simulated import SimulatedTest
+from demcal.labtests.simulated import SimulatedScore, SimulatedTest
 from demcal.labtests.strength import StrengthTest
 
 VALUE_TEST_TYPES: dict[str, type[ValueTest]] = {
@@ -39,5 +39,5 @@ def simulated_test_type(simulation: str) -> type[SimulatedTest] | None:
 
 
 __all__ = ["SIMULATED_TEST_TYPES", "VALUE_TEST_TYPES", "BrazilianScore", "BrazilianTest", "ModulusTest",
-           "SimulatedTest", "StrengthTest", "ValueScore", "ValueTest", "simulated_test_from_dict",
+           "SimulatedScore", "SimulatedTest", "StrengthTest", "ValueScore", "ValueTest", "simulated_test_from_dict",
            "simulated_test_type", "value_test_from_dict"]

@@ -10,8 +10,11 @@ Contract, in the order an evaluation meets it:
   output it cannot read raises ValueError, KeyError or TypeError, and the run fails with that reason;
 - `score(simulated)` is the lab specimen's term in the objective against the model's specimens (one per packing,
   every run of the simulation having succeeded): any score with `r2` (the term) and `weight(weights)`
-  (`demcal.objective.WeighedScore`); its `weight(weights)` is the specimen's weight in the objective and in the
-  replicate noise, by default its type's weight in `LabTestWeights` (the field named `test_type`) × its values;
+  (`demcal.objective.WeighedScore`). By default a `SimulatedScore`: the mean over its values of
+  ((simulated − lab)/lab)², each simulated value the mean over the packings, as a value test's;
+- `weight(weights)` is the specimen's weight in the objective and in the replicate noise: by default its type's
+  weight in `LabTestWeights` (the field named `test_type`) × its values, so that each value weighs as much as one
+  curve pair or one Brazilian strength; a type the weights do not name yet says its own;
 - `pairwise_term(specimens)` (with M ≥ 2 packings, and for two or more lab specimens of the type) scores each
   specimen against each other one as if one were the lab's: what packing differences (or the specimens'
   scatter) alone cost the term;
@@ -29,6 +32,7 @@ simulation registered on the worker's side (docs/extending.md: "A lab-test type 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, Self, Sequence
 
 import numpy as np
@@ -37,6 +41,22 @@ from demcal.labtests.base import relative_squared_error
 
 if TYPE_CHECKING:
     from demcal.objective import LabTestWeights, WeighedScore
+
+
+@dataclass(frozen=True)
+class SimulatedScore:
+    """The default score of a simulated test: its lab specimen, the model's values (means over the packings) and
+    its term."""
+
+    test: SimulatedTest
+    simulated: dict[str, float]
+    r2: float
+    """The mean over its values of ((simulated − lab)/lab)²."""
+    replicate_r2: tuple[float, ...] = ()
+    """With replicates: the term against each packing's specimen alone."""
+
+    def weight(self, weights: LabTestWeights) -> float:
+        return self.test.weight(weights)
 
 
 class SimulatedTest(ABC):
@@ -63,9 +83,17 @@ class SimulatedTest(ABC):
         """What the specimen measured, by name, in the units the name says: the lab's for a lab specimen (no value is
         0), the simulation's for a simulated one."""
 
-    @abstractmethod
     def score(self, simulated: Sequence[Self]) -> WeighedScore:
         """This lab specimen's score against the model's specimens, one per packing."""
+        lab = self.values()
+        per_packing = [s.values() for s in simulated]
+        mean = {name: float(np.mean([values[name] for values in per_packing])) for name in lab}
+
+        def term(values: dict[str, float]) -> float:
+            return float(np.mean([relative_squared_error(lab[name], values[name]) for name in lab]))
+
+        return SimulatedScore(self, mean, term(mean),
+                              tuple(term(values) for values in per_packing) if len(per_packing) > 1 else ())
 
     @classmethod
     def pairwise_term(cls, specimens: Sequence[Self]) -> float:
