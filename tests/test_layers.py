@@ -68,9 +68,9 @@ MAX_MODULE_LINES = 500
 """No production module is longer (issue 26, item 6): a module that grows past it holds more than one thing and is
 split at a seam. Production: the installed package (demcal/ and its subpackages, migrations included) and
 devtools/."""
-LONGER_FOR_NOW = {"yade_scripts/triaxial.py": 622}
-"""Modules still over MAX_MODULE_LINES, each at most its length here. triaxial.py runs inside Yade (Debian's
-/usr/bin/python3) and only the Yade tests exercise it; it is split in a session that runs them."""
+LONGER_FOR_NOW: dict[str, int] = {}
+"""Modules still over MAX_MODULE_LINES, each at most its length here (none since yade_scripts/triaxial.py's shared
+setup moved to common.py)."""
 
 
 def test_no_production_module_is_over_500_lines():

@@ -5,16 +5,16 @@ Usage (never through the ``yade`` launcher, which opens network ports)::
     OMP_NUM_THREADS=1 /usr/bin/python3 yade_scripts/brazilian.py INPUT.json OUTPUT.json
 
 A sibling of ``triaxial.py``, whose packing cache, material, bonding and
-helpers it imports:
+helpers it shares (``common.py``):
 
-1. the dense walled packing of the box (0,0,0)-(D, T, D) (``triaxial.get_packing``
+1. the dense walled packing of the box (0,0,0)-(D, T, D) (``common.get_packing``
    with width_m = D, height_m = T; cached on disk); the spheres lying wholly
    in the cylinder sqrt(x'^2 + z'^2) <= (D/2)/cos(alpha) around the box
    centre (axis y) are kept: a flattened Brazilian disc of thickness T whose
    two loaded flats, D apart, are the packing's flat wall layers over a
    loading arc 2*alpha (LOADING_FLAT_HALF_ANGLE_DEG; see there why);
 2. JCFpm material, two frictionless rigid platens (the x walls of
-   ``triaxial.build_scene``, touching the disc's extreme spheres) and one step
+   ``common.build_scene``, touching the disc's extreme spheres) and one step
    with interaction range gamma that creates the stress-free bonds, then
    both detection factors back to 1;
 3. diametral loading along x: each platen moves towards the centre at
@@ -47,20 +47,25 @@ import os
 import sys
 import time
 
-# Before triaxial (and with it Yade's libgomp) is loaded: one thread keeps
+# Before common (and with it Yade's libgomp) is loaded: one thread keeps
 # the results bit-for-bit reproducible.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import triaxial  # noqa: E402
-from triaxial import (  # noqa: E402
+from common import (  # noqa: E402
+    MICROPARAMETER_KEYS,
+    PROGRESS_EVERY_ITERATIONS,
+    SAMPLE_KEYS,
     BadInput,
     O,
     SimulationFailed,
     advance,
     bond,
+    build_scene,
     get_packing,
+    main,
     progress,
+    read_input,
     yade,
 )
 from yade.wrapper import JCFpmPhys, TriaxialStressController  # noqa: E402
@@ -97,7 +102,7 @@ CENTRAL_BAND_HALF_WIDTH_OVER_D = 1.0 / 6.0
 # sideways (measured: 2.2 mm past the face within 5000 steps, D = 20 mm, t = 9 MPa).
 ESCAPE_DISTANCE_IN_DIAMETERS = 1.0
 
-# triaxial.build_scene's walls: ids 0..5 = min/max x, y, z.  The x walls are
+# common.build_scene's walls: ids 0..5 = min/max x, y, z.  The x walls are
 # the platens; the others are removed.
 PLATEN_IDS = (0, 1)
 OTHER_WALL_IDS = (2, 3, 4, 5)
@@ -105,8 +110,8 @@ OTHER_WALL_IDS = (2, 3, 4, 5)
 LOADING_KEYS = ["platen_velocity_m_s", "max_diametral_strain", "record_every_iterations",
                 "max_iterations"]
 REQUIRED_KEYS = {
-    "microparameters": triaxial.REQUIRED_KEYS["microparameters"],
-    "sample": triaxial.REQUIRED_KEYS["sample"],
+    "microparameters": MICROPARAMETER_KEYS,
+    "sample": SAMPLE_KEYS,
     "loading": LOADING_KEYS,
 }
 POSITIVE_KEYS = [("sample", "width_m"), ("sample", "height_m"), ("sample", "mean_radius_m"),
@@ -116,7 +121,7 @@ POSITIVE_KEYS = [("sample", "width_m"), ("sample", "height_m"), ("sample", "mean
 
 # ------------------------------------------------------------------- input
 def load_input(path):
-    return triaxial.read_input(path, REQUIRED_KEYS, ("packing_cache_dir",), POSITIVE_KEYS)
+    return read_input(path, REQUIRED_KEYS, ("packing_cache_dir",), POSITIVE_KEYS)
 
 
 # ------------------------------------------------------------------- model
@@ -136,10 +141,10 @@ def cut_disc(spheres, width):
 
 
 def build_disc_scene(cfg, disc):
-    """triaxial.build_scene (materials, walls, spheres, bonding engines, dt)
+    """common.build_scene (materials, walls, spheres, bonding engines, dt)
     less the y and z walls and the stress controller: two fixed frictionless
     platens normal to x remain, on the disc's extreme spheres."""
-    _, sphere_aabb, sphere_geom, _ = triaxial.build_scene(cfg, disc)
+    _, sphere_aabb, sphere_geom, _ = build_scene(cfg, disc)
     for i in OTHER_WALL_IDS:
         O.bodies.erase(i)
     O.engines = [e for e in O.engines if not isinstance(e, TriaxialStressController)]
@@ -254,7 +259,7 @@ def run_test(cfg):
         displacement, force = record()
         if force > peak:
             peak, displacement_at_peak, contacts_at_peak = force, displacement, platen_contacts()
-        if loading_iterations % triaxial.PROGRESS_EVERY_ITERATIONS < record_every:
+        if loading_iterations % PROGRESS_EVERY_ITERATIONS < record_every:
             check_disc_intact(box_lo, box_hi, margin)
             progress("loading it %d: displacement %.4g mm, force %.4g N (peak %.4g)"
                      % (loading_iterations, displacement * 1e3, force, peak))
@@ -314,4 +319,4 @@ def run_test(cfg):
 
 
 if __name__ == "__main__":
-    sys.exit(triaxial.main(sys.argv, load_input, run_test))
+    sys.exit(main(sys.argv, load_input, run_test))
