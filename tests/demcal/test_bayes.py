@@ -31,7 +31,7 @@ def linear_problem(seed):
     rng = np.random.default_rng(seed)
     truth = np.array([4.0, 6.0])
     lab = A @ truth + OFFSET + NOISE_SD * rng.standard_normal(4)
-    space = FeatureSpace(tuple(f"f{j}" for j in range(4)), (), False, lab, np.arange(4))
+    space = FeatureSpace(tuple(f"f{j}" for j in range(4)), (), (), lab, np.arange(4))
     design = qmc.scale(qmc.Sobol(2, seed=seed).random(64), [0, 0], [10, 10])
     observations = [Observation(tuple(x), A @ x + OFFSET + NOISE_SD * rng.standard_normal(4)) for x in design]
     weight = np.diag(1 / NOISE_SD**2)
@@ -64,7 +64,7 @@ def test_the_posterior_of_a_linear_gaussian_problem_is_the_exact_one(seed):
 def test_a_model_that_cannot_match_the_lab_widens_its_posterior_instead_of_narrowing_it():
     space, observations, _, _ = linear_problem(1)
     # The lab's first feature 30 noise widths off any θ that fits the others: a model discrepancy.
-    shifted = FeatureSpace(space.names, (), False, space.lab_values + np.array([9.0, 0, 0, 0]), space.lab_feature)
+    shifted = FeatureSpace(space.names, (), (), space.lab_values + np.array([9.0, 0, 0, 0]), space.lab_feature)
     honest = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, space, seed=0).fit(observations))
     wrong = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, shifted, seed=0).fit(observations))
     assert wrong.birge_ratio > 10
@@ -224,7 +224,7 @@ def test_the_packing_scatter_is_pooled_relative_to_the_lab_and_correlated_betwee
     """Two points on 3 packings whose every feature moves by the same share: the surrogate's scatter is that share
     of the lab's values, and the features are correlated; the noise of a lab value is the scatter of its specimen
     plus the model packing's bias (M = 1: twice the variance)."""
-    space = FeatureSpace(("f0", "f1", "f2"), (), False, np.array([100.0, 10.0, 50.0]), np.arange(3))
+    space = FeatureSpace(("f0", "f1", "f2"), (), (), np.array([100.0, 10.0, 50.0]), np.arange(3))
     rng = np.random.default_rng(0)
     observations = []
     for k, x in enumerate(qmc.Sobol(2, seed=1).random(16) * 10):

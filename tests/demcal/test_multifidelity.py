@@ -25,7 +25,7 @@ def observations(model, count: int, seed: int) -> list[Observation]:
     return [Observation(tuple(x), model(x)) for x in design]
 
 
-SPACE = FeatureSpace(("f0", "f1", "f2"), (), False, expensive(TRUTH), np.arange(3))
+SPACE = FeatureSpace(("f0", "f1", "f2"), (), (), expensive(TRUTH), np.arange(3))
 
 
 def test_a_few_expensive_runs_correct_many_cheap_ones_better_than_they_model_alone():
