@@ -1,0 +1,117 @@
+"""The posterior of the bayesian benchmark's own designs, recomputed with other features or without the disc.
+
+    .venv/bin/python bench/posterior_variants.py --lab-seeds 202      # after bench/bayesian_benchmark.py's runs
+
+For each problem of bench/bayesian_benchmark.py (24 evaluations, q = 6, scatter points 2; its simulations cached
+in var/bench-bayesian/), the search is replayed from the cache (no new simulation where the benchmark ran) and its
+evaluations' posterior is computed four ways: with the compression features as they are or with a post-peak one
+added (the axial strain from the peak to where σd first falls below 95 % of it), and with or without the Brazilian
+disc's strength. The design stays the benchmark's: what changes is only what the posterior reads off it.
+Prints a line per variant (90 % and 50 % coverage and width per parameter, the bands that miss their lab value);
+writes docs/data/posterior_variants_tiny_lab<seeds>.json. Results: docs/benchmarks.md ("What the φb bias is not").
+"""
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import demcal.posterior as posterior_module  # noqa: E402
+import demcal.surrogate as surrogate_module  # noqa: E402
+from bench.bayesian_benchmark import TRUTHS, search  # noqa: E402
+from bench.simulation_cache import CachedSimulations  # noqa: E402
+from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
+from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.surrogate import FeatureSpace  # noqa: E402
+from demcal.uncertainty import EvaluatedPoint  # noqa: E402
+
+BASE_FEATURES = surrogate_module.COMPRESSION_FEATURES
+base_features = surrogate_module.compression_features
+POST_PEAK_LEVEL = 0.95
+
+
+def post_peak_strain_percent(curves) -> float:
+    """Axial strain from the peak to where σd first falls below POST_PEAK_LEVEL of it after the peak, in %."""
+    stress, axial = curves.deviatoric_stress_mpa, curves.axial_strain
+    if len(stress) < 2 or not np.all(np.isfinite(stress)):
+        return math.nan
+    k = int(np.argmax(stress))
+    level = POST_PEAK_LEVEL * stress[k]
+    below = np.nonzero(stress[k:] < level)[0]
+    if not len(below):
+        return math.nan
+    j = k + int(below[0])
+    s0, s1, e0, e1 = stress[j - 1], stress[j], axial[j - 1], axial[j]
+    strain = e0 + (level - s0) / (s1 - s0) * (e1 - e0) if s1 != s0 else e1
+    return 100.0 * float(strain - axial[k])
+
+
+def with_post_peak(curves) -> np.ndarray:
+    return np.append(base_features(curves), post_peak_strain_percent(curves))
+
+
+def use(post_peak: bool) -> None:
+    names = BASE_FEATURES + (("post_peak_strain_percent",) if post_peak else ())
+    surrogate_module.COMPRESSION_FEATURES = names
+    posterior_module.COMPRESSION_FEATURES = names
+    surrogate_module.compression_features = with_post_peak if post_peak else base_features
+
+
+def variant(problem, records, lab_seed, post_peak: bool, disc: bool) -> dict:
+    use(post_peak)
+    discs = problem.simulated_tests if disc else []
+    space = FeatureSpace.of(problem.lab_tests, discs, problem.value_tests)
+    seen = []
+    for r in records:
+        triaxial, found = outcome_curves(r.outcomes)
+        seen.append(observation(space, tuple(r.parameters.values()), r.r2 is None, triaxial, found if disc else {}))
+    uncertainty = posterior_uncertainty(problem.lab_tests, discs, problem.bounds, [o for o in seen if o is not None],
+                                        [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
+                                        seed=lab_seed, value_tests=problem.value_tests)
+    use(False)
+    return uncertainty.posterior or {"intervals": {}}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--lab-seeds", nargs="+", type=int, default=[201])
+    parser.add_argument("--truths", nargs="+", default=list(TRUTHS))
+    cli = parser.parse_args()
+    args = argparse.Namespace(preset="tiny", max_evaluations=24, batch_size=6, pressures=[0.0, 1.0, 10.0],
+                              brazilian=True, predict_pressure=5.0, scatter_points=2, lab_data="curves", parallel=2)
+    cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS["tiny"], parallel=2)
+    out = []
+    for truth in cli.truths:
+        for seed in cli.lab_seeds:
+            problem, records, _ = search(cache, "bayesian", truth, seed, args)
+            for post_peak in (False, True):
+                for disc in (True, False):
+                    posterior = variant(problem, records, seed, post_peak, disc)
+                    row = {"truth": truth, "lab_seed": seed, "post_peak": post_peak, "disc": disc, "intervals": {}}
+                    for name, levels in posterior["intervals"].items():
+                        value = TRUTHS[truth][name]
+                        row["intervals"][name] = {
+                            level: [levels[level]["lower"], levels[level]["upper"], levels[level]["share_of_bounds"],
+                                    levels[level]["lower"] <= value <= levels[level]["upper"]]
+                            for level in ("50", "90")}
+                    row["median"] = posterior.get("median")
+                    row["bands"] = [(b["name"], b["covers_lab"]) for b in posterior.get("bands", [])]
+                    out.append(row)
+                    cells = " ".join(f"{n}: 90 {'Y' if v['90'][3] else 'n'} {100 * v['90'][2]:.0f}% "
+                                     f"50 {'Y' if v['50'][3] else 'n'} {100 * v['50'][2]:.0f}%"
+                                     for n, v in row["intervals"].items())
+                    missed = [n for n, c in row["bands"] if not c]
+                    print(f"{truth} {seed} post_peak={post_peak} disc={disc} | {cells} | bands missed {missed}",
+                          flush=True)
+    name = f"posterior_variants_tiny_lab{'-'.join(map(str, cli.lab_seeds))}.json"
+    (ROOT / "docs" / "data" / name).write_text(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
