@@ -18,6 +18,7 @@ import os
 import signal
 import socket
 import sys
+import threading
 
 from demcal.calibration import SimulatorUnavailable
 from demcal.settings import get_settings
@@ -35,6 +36,19 @@ from demcal.worker.runner import WorkerShutdown, run_job
 log = logging.getLogger("demcal.worker")
 DATABASE_RETRY_S = 2.0
 """How long an idle worker waits before it asks a database that did not answer again."""
+
+
+def stopping_on_signal(shutdown: WorkerShutdown):
+    """A signal handler that sets `shutdown` (which kills the running job's simulations too) from a thread of its
+    own. Set in the handler itself, it could deadlock: the handler runs in the main thread, which may be inside
+    `shutdown.wait()` holding the Event's lock (between its timeout and its return), and `set()` takes that lock.
+    Seen as a worker that logged "SIGTERM: stopping" and never exited."""
+
+    def on_signal(signum, _frame) -> None:
+        log.info("%s: stopping", signal.Signals(signum).name)
+        threading.Thread(target=shutdown.set, name="shutdown", daemon=True).start()
+
+    return on_signal
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -57,10 +71,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"demcal-worker: {error}")
     log.info("executor: %s", executors.description)
 
-    def on_signal(signum, _frame) -> None:
-        log.info("%s: stopping", signal.Signals(signum).name)
-        shutdown.set()  # which kills the running job's simulations too
-
+    on_signal = stopping_on_signal(shutdown)
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     log.info("worker %s on %s", worker_id, engine.url.render_as_string(hide_password=True))

@@ -1,3 +1,4 @@
+import signal
 import threading
 import time
 
@@ -8,6 +9,7 @@ from demcal.calibration import SimulationOutcome
 from demcal.parameters import complete_microparameters
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
+from demcal.worker.__main__ import stopping_on_signal
 from demcal.worker.runner import CANCEL_POLL_S, WorkerShutdown, run_job
 from tests.conftest import lab_test_json
 from tests.fakes import FakeSimulator
@@ -553,3 +555,20 @@ def test_a_prediction_needs_a_posterior_and_a_draws_count_within_limits(client, 
                           ({"tests": [lab_test_json(10.0)], "draws": 33}, "draws")):
         response = client.post(f"/calibrations/{calibration_id}/predictions", json=body)
         assert response.status_code == 422 and problem in response.text, response.text
+
+
+def test_the_stop_signal_never_waits_for_the_lock_an_interrupted_wait_holds():
+    # The handler runs in the main thread, which may be inside shutdown.wait() holding the Event's lock: setting
+    # the Event there would deadlock (a worker that logged "SIGTERM: stopping" and never exited).
+    shutdown = WorkerShutdown()
+    handler = stopping_on_signal(shutdown)
+
+    def interrupted_wait() -> None:
+        with shutdown._cond:  # as Event.wait holds it between its timeout and its return
+            handler(signal.SIGTERM, None)
+
+    waiting = threading.Thread(target=interrupted_wait, daemon=True)
+    waiting.start()
+    waiting.join(timeout=5)
+    assert not waiting.is_alive(), "the handler waited for a lock its own thread holds"
+    assert shutdown.wait(5)
