@@ -2,13 +2,14 @@
 
     .venv/bin/python bench/posterior_variants.py --lab-seeds 202      # after bench/bayesian_benchmark.py's runs
 
-For each problem of bench/bayesian_benchmark.py (24 evaluations, q = 6, scatter points 2; its simulations cached
-in var/bench-bayesian/), the search is replayed from the cache (no new simulation where the benchmark ran) and its
+For each problem of bench/bayesian_benchmark.py (24 evaluations, q = 6, scatter points 2; its simulations cached in
+var/bench-bayesian/), the search is replayed from the cache (no new simulation where the benchmark ran) and its
 evaluations' posterior is computed four ways: with the compression features as they are or with a post-peak one
 added (the axial strain from the peak to where σd first falls below 95 % of it), and with or without the Brazilian
-disc's strength. The design stays the benchmark's: what changes is only what the posterior reads off it.
-Prints a line per variant (90 % and 50 % coverage and width per parameter, the bands that miss their lab value);
-writes docs/data/posterior_variants_tiny_lab<seeds>.json. Results: docs/benchmarks.md ("What the φb bias is not").
+disc's strength (`--variants`: also a Student t likelihood in place of the Gaussian). The design stays the
+benchmark's: what changes is only what the posterior reads off it. Prints a line per variant (90 % and 50 %
+coverage and width per parameter, the bands that miss their lab value); writes
+docs/data/posterior_variants_tiny_lab<seeds>.json. Results: docs/benchmarks.md ("What the φb bias is not").
 """
 
 import argparse
@@ -63,8 +64,32 @@ def use(post_peak: bool) -> None:
     surrogate_module.compression_features = with_post_peak if post_peak else base_features
 
 
-def variant(problem, records, lab_seed, post_peak: bool, disc: bool) -> dict:
+STUDENT_DOF = 4.0
+"""The pooled packing scatter's degrees of freedom (2 scatter points × 3 packings)."""
+gaussian_density = posterior_module.PosteriorDensity.__call__
+
+
+def student_t_density(self, x: np.ndarray) -> np.ndarray:
+    """log p(θ | lab) with a multivariate Student t of STUDENT_DOF degrees of freedom in place of the Gaussian."""
+    chi_square, log_determinant = self._chi_square_and_log_determinant(x)
+    success = 1.0 - self.surrogate.failure_probability(x)
+    values = len(self.lab_values)
+    return -0.5 * (STUDENT_DOF + values) * np.log1p(chi_square / STUDENT_DOF) - 0.5 * log_determinant \
+        + np.log(np.maximum(success, 1e-12))
+
+
+VARIANTS = {  # name: (post-peak feature, the disc's strength, Student t likelihood)
+    "as benchmarked": (False, True, False),
+    "without the disc": (False, False, False),
+    "post-peak feature": (True, True, False),
+    "post-peak feature, without the disc": (True, False, False),
+    "Student t": (False, True, True),
+}
+
+
+def variant(problem, records, lab_seed, post_peak: bool, disc: bool, student_t: bool = False) -> dict:
     use(post_peak)
+    posterior_module.PosteriorDensity.__call__ = student_t_density if student_t else gaussian_density
     discs = problem.simulated_tests if disc else []
     space = FeatureSpace.of(problem.lab_tests, discs, problem.value_tests)
     seen = []
@@ -75,6 +100,7 @@ def variant(problem, records, lab_seed, post_peak: bool, disc: bool) -> dict:
                                         [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
                                         seed=lab_seed, value_tests=problem.value_tests)
     use(False)
+    posterior_module.PosteriorDensity.__call__ = gaussian_density
     return uncertainty.posterior or {"intervals": {}}
 
 
@@ -82,6 +108,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--lab-seeds", nargs="+", type=int, default=[201])
     parser.add_argument("--truths", nargs="+", default=list(TRUTHS))
+    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS)[:4])
     cli = parser.parse_args()
     args = argparse.Namespace(preset="tiny", max_evaluations=24, batch_size=6, pressures=[0.0, 1.0, 10.0],
                               brazilian=True, predict_pressure=5.0, scatter_points=2, lab_data="curves", parallel=2)
@@ -90,26 +117,28 @@ def main() -> None:
     for truth in cli.truths:
         for seed in cli.lab_seeds:
             problem, records, _ = search(cache, "bayesian", truth, seed, args)
-            for post_peak in (False, True):
-                for disc in (True, False):
-                    posterior = variant(problem, records, seed, post_peak, disc)
-                    row = {"truth": truth, "lab_seed": seed, "post_peak": post_peak, "disc": disc, "intervals": {}}
-                    for name, levels in posterior["intervals"].items():
-                        value = TRUTHS[truth][name]
-                        row["intervals"][name] = {
-                            level: [levels[level]["lower"], levels[level]["upper"], levels[level]["share_of_bounds"],
-                                    levels[level]["lower"] <= value <= levels[level]["upper"]]
-                            for level in ("50", "90")}
-                    row["median"] = posterior.get("median")
-                    row["bands"] = [(b["name"], b["covers_lab"]) for b in posterior.get("bands", [])]
-                    out.append(row)
-                    cells = " ".join(f"{n}: 90 {'Y' if v['90'][3] else 'n'} {100 * v['90'][2]:.0f}% "
-                                     f"50 {'Y' if v['50'][3] else 'n'} {100 * v['50'][2]:.0f}%"
-                                     for n, v in row["intervals"].items())
-                    missed = [n for n, c in row["bands"] if not c]
-                    print(f"{truth} {seed} post_peak={post_peak} disc={disc} | {cells} | bands missed {missed}",
-                          flush=True)
-    name = f"posterior_variants_tiny_lab{'-'.join(map(str, cli.lab_seeds))}.json"
+            for name in cli.variants:
+                post_peak, disc, student_t = VARIANTS[name]
+                posterior = variant(problem, records, seed, post_peak, disc, student_t)
+                row = {"truth": truth, "lab_seed": seed, "variant": name, "post_peak": post_peak, "disc": disc,
+                       "student_t": student_t, "intervals": {}}
+                for parameter, levels in posterior["intervals"].items():
+                    value = TRUTHS[truth][parameter]
+                    row["intervals"][parameter] = {
+                        level: [levels[level]["lower"], levels[level]["upper"], levels[level]["share_of_bounds"],
+                                levels[level]["lower"] <= value <= levels[level]["upper"]]
+                        for level in ("50", "90")}
+                row["median"] = posterior.get("median")
+                row["bands"] = [(b["name"], b["covers_lab"]) for b in posterior.get("bands", [])]
+                out.append(row)
+                cells = " ".join(f"{n}: 90 {'Y' if v['90'][3] else 'n'} {100 * v['90'][2]:.0f}% "
+                                 f"50 {'Y' if v['50'][3] else 'n'} {100 * v['50'][2]:.0f}%"
+                                 for n, v in row["intervals"].items())
+                missed = [n for n, c in row["bands"] if not c]
+                print(f"{truth} {seed} {name} | {cells} | bands missed {missed}", flush=True)
+    suffix = "" if cli.variants == list(VARIANTS)[:4] else "_" + "-".join(v.replace(" ", "").replace(",", "")
+                                                                          for v in cli.variants)
+    name = f"posterior_variants_tiny_lab{'-'.join(map(str, cli.lab_seeds))}{suffix}.json"
     (ROOT / "docs" / "data" / name).write_text(json.dumps(out))
 
 
