@@ -16,7 +16,7 @@ the thesis's bounds.
 
 For every run, every method's evaluations feed the same surrogate posterior (the default interval method), so
 the columns compare where each search put its simulations:
-- simulations and (bayesian) rounds to the honest floor, the truth's own R2 on the model's packing;
+- evaluations and (bayesian) rounds to the honest floor, the truth's own R2 on the model's packing;
 - the best point's relative errors;
 - per parameter, whether the 50 % and 90 % credible intervals cover the truth, and their widths as shares of
   the bounds (coverage and width are reported together: an interval that covers by spanning the bounds fails
@@ -250,7 +250,7 @@ def unseen_markdown(runs: list[dict]) -> str:
 
 
 def markdown(runs: list[dict]) -> str:
-    lines = ["| method | problems | median simulations to the floor | median rounds | median errors φb, t, Em | "
+    lines = ["| method | problems | median evaluations to the floor | median rounds | median errors φb, t, Em | "
              "90 % coverage φb, t, Em | 50 % coverage φb, t, Em | median 90 % width φb, t, Em |",
              "|---|---|---|---|---|---|---|---|"]
     for method in METHODS:
