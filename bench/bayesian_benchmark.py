@@ -51,7 +51,8 @@ from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate_microparameters  # noqa: E402
 from demcal.curves import LabTest  # noqa: E402
-from demcal.labtests import BrazilianTest, ModulusTest, StrengthTest, ValueTest  # noqa: E402
+from demcal.executor import simulations_of  # noqa: E402
+from demcal.labtests import BrazilianTest, ModulusTest, SimulatedTest, StrengthTest, ValueTest  # noqa: E402
 from demcal.labtests.moduli import modulus_over, poisson_over  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
@@ -160,6 +161,22 @@ def search(cache: CachedSimulations, method: str, truth: str, lab_seed: int, arg
     return problem, records, result
 
 
+def records_posterior(problem: CalibrationProblem, records: Sequence[EvaluationRecord], seed: int,
+                      simulated_tests: Sequence[SimulatedTest] | None = None):
+    """The surrogate posterior of a search's evaluations, on the problem's tests with a simulation of their own or
+    on `simulated_tests` (bench/posterior_variants.py leaves the disc out)."""
+    tests = problem.simulated_tests if simulated_tests is None else list(simulated_tests)
+    space, kept = FeatureSpace.of(problem.lab_tests, tests, problem.value_tests), simulations_of(tests)
+    seen = []
+    for r in records:
+        curves, specimens = outcome_curves(r.outcomes)
+        seen.append(observation(space, tuple(r.parameters.values()), r.r2 is None, curves,
+                                {name: runs for name, runs in specimens.items() if name in kept}))
+    return posterior_uncertainty(problem.lab_tests, tests, problem.bounds, [o for o in seen if o is not None],
+                                 [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1, seed=seed,
+                                 value_tests=problem.value_tests)
+
+
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
     kept = ROOT / "var" / "bench-bayesian" / \
         f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}" \
@@ -177,13 +194,7 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
     floor = evaluate_microparameters(problem.lab_tests, cache.simulator(MODEL_PACKING_SEED),
                                      complete_microparameters(TRUTHS[truth]), {}, 0,
                                      simulated_tests=problem.simulated_tests, value_tests=problem.value_tests).r2
-    space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
-    seen = [observation(space, tuple(r.parameters.values()), r.r2 is None, *outcome_curves(r.outcomes))
-            for r in records]
-    uncertainty = posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds,
-                                        [o for o in seen if o is not None],
-                                        [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
-                                        seed=lab_seed, value_tests=problem.value_tests)
+    uncertainty = records_posterior(problem, records, lab_seed)
     truth_values = TRUTHS[truth]
     reached = next((k + 1 for k, r in enumerate(records)
                     if r.r2 is not None and r.r2 <= floor), None)

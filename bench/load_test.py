@@ -69,16 +69,12 @@ def yade_processes() -> int:
                               text=True).stdout.strip() or 0)
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU of a process and its children (the uvicorn workers) so far."""
-    processes = [psutil.Process(pid)]
-    processes += processes[0].children(recursive=True)
-    return sum(p.cpu_times().user + p.cpu_times().system for p in processes)
-
-
-def own_cpu_seconds() -> float:
-    times = psutil.Process().cpu_times()
-    return times.user + times.system
+def cpu_seconds(pid: int | None = None, children: bool = True) -> float:
+    """User + system CPU so far of a process (this one by default) and, with `children`, of its descendants (the
+    uvicorn workers)."""
+    process = psutil.Process(pid)
+    processes = [process, *process.children(recursive=True)] if children else [process]
+    return sum(sum(p.cpu_times()[:2]) for p in processes)
 
 
 def profile(pid: int, directory: Path, phase: str, seconds: int) -> subprocess.Popen:
@@ -150,14 +146,14 @@ def main() -> None:
                 paths = [created["url"], f"{created['url']}/evaluations?limit=20", f"{created['url']}/accepted",
                          "/calibrations"]
                 before = evaluations_done(created["id"])
-                cpu_before, client_before = cpu_seconds(api.pid), own_cpu_seconds()
+                cpu_before, client_before = cpu_seconds(api.pid), cpu_seconds(children=False)
                 profiler = None if args.profile is None else profile(api.pid, args.profile, phase, args.seconds)
                 report = asyncio.run(poll(url, {"X-API-Key": key}, paths, args.clients, args.seconds, 1.0,
                                           conditional=conditional))
                 poll_cpu_ms = (cpu_seconds(api.pid) - cpu_before) * 1000 / max(report["requests"], 1)
                 # The pollers are 100 httpx clients in this process, on the same cores: their own CPU is part of
                 # every latency they measure.
-                client_cpu_ms = (own_cpu_seconds() - client_before) * 1000 / max(report["requests"], 1)
+                client_cpu_ms = (cpu_seconds(children=False) - client_before) * 1000 / max(report["requests"], 1)
                 if profiler is not None:
                     profiler.wait(timeout=120)
                 locked = sum("database is locked" in f for f in report["failures"])

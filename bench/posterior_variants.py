@@ -25,12 +25,9 @@ sys.path.insert(0, str(ROOT))
 
 import demcal.posterior as posterior_module  # noqa: E402
 import demcal.surrogate as surrogate_module  # noqa: E402
-from bench.bayesian_benchmark import TRUTHS, search  # noqa: E402
+from bench.bayesian_benchmark import TRUTHS, records_posterior, search  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
-from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.surrogate import FeatureSpace  # noqa: E402
-from demcal.uncertainty import EvaluatedPoint  # noqa: E402
 
 BASE_FEATURES = surrogate_module.COMPRESSION_FEATURES
 base_features = surrogate_module.compression_features
@@ -90,15 +87,7 @@ VARIANTS = {  # name: (post-peak feature, the disc's strength, Student t likelih
 def variant(problem, records, lab_seed, post_peak: bool, disc: bool, student_t: bool = False) -> dict:
     use(post_peak)
     posterior_module.PosteriorDensity.__call__ = student_t_density if student_t else gaussian_density
-    discs = problem.simulated_tests if disc else []
-    space = FeatureSpace.of(problem.lab_tests, discs, problem.value_tests)
-    seen = []
-    for r in records:
-        triaxial, found = outcome_curves(r.outcomes)
-        seen.append(observation(space, tuple(r.parameters.values()), r.r2 is None, triaxial, found if disc else {}))
-    uncertainty = posterior_uncertainty(problem.lab_tests, discs, problem.bounds, [o for o in seen if o is not None],
-                                        [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
-                                        seed=lab_seed, value_tests=problem.value_tests)
+    uncertainty = records_posterior(problem, records, lab_seed, None if disc else [])
     use(False)
     posterior_module.PosteriorDensity.__call__ = gaussian_density
     return uncertainty.posterior or {"intervals": {}}

@@ -38,13 +38,11 @@ def create_database_engine(database_url: str, busy_timeout_ms: int = 30_000, poo
         # The API never lets more requests hold a session than pool_size + max_overflow (service/deps.py).
         return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=max_overflow,
                              pool_timeout=pool_timeout_s)
-    in_memory = url.database in (None, "", ":memory:")
-    if not in_memory:
-        Path(str(url.database)).parent.mkdir(parents=True, exist_ok=True)
     connect_args = {"timeout": busy_timeout_ms / 1000.0, "check_same_thread": False}
-    if in_memory:
+    if url.database in (None, "", ":memory:"):
         engine = create_engine(url, poolclass=NullPool, connect_args=connect_args)
     else:
+        Path(str(url.database)).parent.mkdir(parents=True, exist_ok=True)
         # Connections are kept, as on PostgreSQL: opening one and setting its pragmas was a tenth of a status
         # poll's CPU (docs/load_test.md, the profile). The API never lets more requests hold a session than
         # pool_size + max_overflow (service/deps.py), so threads cannot starve waiting for one.

@@ -47,9 +47,7 @@ import os
 import sys
 import time
 
-# Before common (and with it Yade's libgomp) is loaded: one thread keeps
-# the results bit-for-bit reproducible.
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+# Its own folder first: the shared setup (and through it Yade, with one OpenMP thread) is common.py.
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from common import (  # noqa: E402

@@ -23,17 +23,6 @@ if TYPE_CHECKING:
 TENSILE_STRENGTH = "tensile_strength_mpa"
 
 
-def strength_term(lab_mpa: float, simulated_mpa: float) -> float:
-    return relative_squared_error(lab_mpa, simulated_mpa)
-
-
-def pairwise_strength_term(strengths: Sequence[float]) -> float:
-    """`demcal.objective.pairwise_r2` for Brazilian strengths: the mean strength term of each one against each
-    other one."""
-    return float(np.mean([strength_term(a, b) for i, a in enumerate(strengths) for j, b in enumerate(strengths)
-                          if i != j]))
-
-
 @dataclass(frozen=True)
 class BrazilianScore:
     lab_tensile_strength_mpa: float
@@ -74,13 +63,6 @@ class BrazilianTest(SimulatedTest):
     def score(self, simulated: Sequence["BrazilianTest"]) -> BrazilianScore:
         return score_brazilian(self, simulated)
 
-    @classmethod
-    def pairwise_term(cls, specimens: Sequence["BrazilianTest"]) -> float:
-        return pairwise_strength_term([s.tensile_strength_mpa for s in specimens])
-
-    def weight(self, weights: "LabTestWeights") -> float:
-        return weights.brazilian
-
     def features(self) -> dict[str, str]:
         return {TENSILE_STRENGTH: f"Brazilian: {TENSILE_STRENGTH}"}
 
@@ -103,7 +85,7 @@ def score_brazilian(lab: BrazilianTest, simulated: Sequence[BrazilianTest]) -> B
     """The lab strength against the mean of the replicates' strengths (one replicate without replicates)."""
     strengths = [s.tensile_strength_mpa for s in simulated]
     mean = float(np.mean(strengths))
-    per_replicate = tuple(strength_term(lab.tensile_strength_mpa, s) for s in strengths) if len(strengths) > 1 \
-        else ()
-    return BrazilianScore(lab.tensile_strength_mpa, mean, strength_term(lab.tensile_strength_mpa, mean),
+    per_replicate = tuple(relative_squared_error(lab.tensile_strength_mpa, s) for s in strengths) \
+        if len(strengths) > 1 else ()
+    return BrazilianScore(lab.tensile_strength_mpa, mean, relative_squared_error(lab.tensile_strength_mpa, mean),
                           per_replicate)
