@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> None:
     submit.add_argument("--sigma3", help="confining pressures in MPa, in file order: 1,5,10")
     submit.add_argument("--columns", help="for files without a row of column names: each column's role and unit, "
                         "'axial_strain[%%],axial_stress[MPa]' (docs/lab_files.md)")
-    submit.add_argument("--preset", choices=["tiny", "small", "paper"], default="small")
+    submit.add_argument("--preset", choices=["tiny", "small", "medium", "paper"], default="small")
     submit.add_argument("--replicates", type=int, default=1,
                         help="simulate every test on this many packings (≥ 2 gives intervals)")
     submit.add_argument("--max-evaluations", type=int)

@@ -43,6 +43,8 @@ SAMPLE_PRESETS: dict[str, SampleGeometry] = {
     "tiny": SampleGeometry(width_mm=10.0, height_mm=20.0, mean_radius_mm=0.8),
     # About 1,600 spheres, about 2 minutes per test.
     "small": SampleGeometry(width_mm=15.0, height_mm=30.0, mean_radius_mm=0.8),
+    # Half the thesis's sample in every dimension: about 5,200 spheres, an eighth of its spheres, half an hour per test.
+    "medium": SampleGeometry(width_mm=22.156, height_mm=44.311, mean_radius_mm=0.8),
     # The thesis's sample: 44.3 × 88.6 mm, about 42,000 spheres here, hours per test.
     "paper": SampleGeometry(width_mm=44.311, height_mm=88.622, mean_radius_mm=0.8),
 }
