@@ -37,7 +37,8 @@ from demcal.presets import SAMPLE_PRESETS, BrazilianProtocol  # noqa: E402
 RESULTS = ROOT / "docs" / "data" / "test_type_costs.json"
 PLOT = ROOT / "docs" / "test_type_costs.png"
 CACHE = ROOT / "var" / "bench-heldout" / "simulations"
-TESTS = {"triaxial, σ3 = 1 MPa": 1.0, "triaxial, σ3 = 10 MPa": 10.0, "unconfined (UCS)": 0.0, "Brazilian disc": None}
+TESTS = {"unconfined (UCS)": 0.0, "Brazilian disc": None, "triaxial, σ3 = 1 MPa": 1.0, "triaxial, σ3 = 10 MPa": 10.0}
+"""The cheapest test of each packing first: it builds the packing, and runs again to measure the test alone."""
 PRESETS = ("tiny", "small", "medium")
 
 
@@ -47,13 +48,22 @@ def measure_one(preset: str, test: str) -> dict:
     from demcal.macro import properties_of_test
     from demcal.parameters import complete_microparameters
 
-    pressure = TESTS[test]
+    pressure, table32 = TESTS[test], complete_microparameters({})
     cache = CachedSimulations(CACHE, SAMPLE_PRESETS[preset], parallel=1)
-    cached = cache.path(complete_microparameters({}), pressure, 1).exists()
+    path = cache.path(table32, pressure, 1)
+    cached = path.exists()
     started = time.monotonic()
-    outcome = cache.run(complete_microparameters({}), pressure, 1)
+    outcome = cache.run(table32, pressure, 1)
     if outcome.failure:
         raise SystemExit(f"{preset} {test}: {outcome.failure}\n{outcome.log_tail}")
+    packing_cpu_seconds = None
+    if not outcome.diagnostics["packing_cache_hit"]:
+        # It built its packing: run it again on the cached packing, and the difference is the build's CPU.
+        built = outcome
+        path.rename(path.with_suffix(".built"))
+        cached, started = False, time.monotonic()
+        outcome = cache.run(table32, pressure, 1)
+        packing_cpu_seconds = built.diagnostics["cpu_seconds"] - outcome.diagnostics["cpu_seconds"]
     d = outcome.diagnostics
     row = {"preset": preset, "test": test, "confining_pressure_mpa": pressure,
            "height_mm": SAMPLE_PRESETS[preset].brazilian_disc(BrazilianProtocol()).height_mm if pressure is None
@@ -61,9 +71,7 @@ def measure_one(preset: str, test: str) -> dict:
            **{key: d.get(key) for key in ("spheres", "bonds_created", "bonds_at_end", "time_step_s",
                                           "confinement_iterations", "loading_iterations", "stop_reason",
                                           "packing_cache_hit", "packing_seconds")},
-           # The Yade process's CPU, less the packing's build where this run built it (single-threaded: its
-           # wall time is its CPU).
-           "cpu_seconds": d["cpu_seconds"] - (0.0 if d["packing_cache_hit"] else d["packing_seconds"]),
+           "cpu_seconds": d["cpu_seconds"], "packing_cpu_seconds": packing_cpu_seconds,
            "wall_seconds": outcome.duration_s,
            "max_rss_mb": None if cached else resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
            "measured_at": time.strftime("%Y-%m-%d") if not cached else None, "bench_wall_s": time.monotonic() - started}
@@ -79,8 +87,9 @@ def measure_one(preset: str, test: str) -> dict:
 
 
 def measure(presets: list[str], previous: list[dict]) -> list[dict]:
+    """Every preset's tests in turn, the results written after each (an interrupted run keeps what it measured)."""
     kept = {(r["preset"], r["test"]): r for r in previous}
-    rows = []
+    rows = [r for r in previous if r["preset"] not in presets]
     for preset in presets:
         for test in TESTS:
             child = subprocess.run([sys.executable, __file__, "--one", preset, test], capture_output=True, text=True)
@@ -88,11 +97,18 @@ def measure(presets: list[str], previous: list[dict]) -> list[dict]:
                 raise SystemExit(child.stderr[-3000:])
             row = json.loads(child.stdout.splitlines()[-1])
             if row["max_rss_mb"] is None and (preset, test) in kept:  # read back from the cache: keep what was measured
-                row.update({k: kept[(preset, test)].get(k) for k in ("max_rss_mb", "measured_at")})
+                row.update({k: kept[(preset, test)].get(k) for k in ("max_rss_mb", "measured_at",
+                                                                       "packing_cpu_seconds")})
             rows.append(row)
+            write(rows)
             print(f"{preset} {test}: {row['spheres']} spheres, {row['iterations']} iterations, "
                   f"{row['cpu_seconds']:.0f} s CPU", file=sys.stderr, flush=True)
     return rows
+
+
+def write(rows: list[dict]) -> None:
+    RESULTS.write_text(json.dumps({"runs": rows, "cost_law": cost_law(rows), "macro": macro_by_preset(rows),
+                                   "machine": "2 cores, single-threaded Yade 2023.02a"}, indent=1))
 
 
 def cost_law(rows: list[dict]) -> dict:
@@ -100,11 +116,13 @@ def cost_law(rows: list[dict]) -> dict:
     test; the paper preset's extrapolation."""
     n = np.array([r["spheres"] for r in rows], dtype=float)
     c = np.array([r["cpu_seconds"] / (r["spheres"] * r["iterations"]) for r in rows])
-    b, a = np.polyfit(np.log(n), c, 1)
+    b, a = np.polyfit(np.log(n), c, 1) if len(set(n)) > 1 else (0.0, float(np.mean(c)))
     law = {"c_intercept_s": float(a), "c_per_ln_spheres_s": float(b), "tests": {}}
     paper = SAMPLE_PRESETS["paper"]
     for test, pressure in TESTS.items():
         mine = [r for r in rows if r["test"] == test]
+        if not mine:
+            continue
         per_mm = statistics.mean(r["iterations"] / r["height_mm"] for r in mine)
         height = paper.brazilian_disc(BrazilianProtocol()).height_mm if pressure is None else paper.height_mm
         spheres = (paper.brazilian_disc(BrazilianProtocol()) if pressure is None else paper).estimated_spheres()
@@ -112,6 +130,12 @@ def cost_law(rows: list[dict]) -> dict:
         per_sphere_iteration = a + b * math.log(spheres)
         law["tests"][test] = {"iterations_per_mm": per_mm, "paper_spheres": spheres, "paper_iterations": iterations,
                               "paper_cpu_seconds": per_sphere_iteration * spheres * iterations}
+    built = [r for r in rows if r.get("packing_cpu_seconds")]
+    if len(built) >= 2:  # the packing's build: CPU = A·N^p
+        p, log_a = np.polyfit(np.log([r["spheres"] for r in built]),
+                              np.log([r["packing_cpu_seconds"] for r in built]), 1)
+        law["packing"] = {"exponent": float(p), "coefficient_s": float(math.exp(log_a)),
+                          "paper_prism_cpu_seconds": float(math.exp(log_a) * paper.estimated_spheres() ** p)}
     law["residuals_percent"] = [float(100 * (ci / (a + b * math.log(ni)) - 1)) for ci, ni in zip(c, n, strict=True)]
     return law
 
@@ -120,8 +144,8 @@ def macro_by_preset(rows: list[dict]) -> dict:
     out = {}
     for preset in dict.fromkeys(r["preset"] for r in rows):
         mine = {r["test"]: r for r in rows if r["preset"] == preset}
-        ucs = mine["unconfined (UCS)"]["peak_deviatoric_stress_mpa"]
-        tensile = mine["Brazilian disc"]["tensile_strength_mpa"]
+        ucs = mine.get("unconfined (UCS)", {}).get("peak_deviatoric_stress_mpa")
+        tensile = mine.get("Brazilian disc", {}).get("tensile_strength_mpa")
         out[preset] = {"ucs_mpa": ucs, "tensile_strength_mpa": tensile,
                        "ucs_to_tensile_ratio": ucs / tensile if ucs and tensile else None}
     return out
@@ -149,10 +173,17 @@ def report(document: dict) -> str:
     for test, t in law["tests"].items():
         lines.append(f"| {test} | {t['iterations_per_mm']:.0f} | {t['paper_spheres']:,} | {t['paper_iterations']:,.0f} "
                      f"| {t['paper_cpu_seconds'] / 3600:.1f} h |")
+    if "packing" in law:
+        packing = law["packing"]
+        lines += ["", "Packing builds: " + ", ".join(f"{r['preset']} {r['test']}'s ({r['spheres']:,} spheres) "
+                                                    f"{r['packing_cpu_seconds']:.0f} s" for r in document["runs"]
+                                                    if r.get("packing_cpu_seconds"))
+                  + f"; CPU ∝ N^{packing['exponent']:.2f}, the paper prism's about "
+                  f"{packing['paper_prism_cpu_seconds'] / 3600:.1f} h"]
     lines += ["", "| preset | UCS (MPa) | σt (MPa) | UCS/σt |", "|---|---|---|---|"]
     for preset, m in document["macro"].items():
-        lines.append(f"| {preset} | {m['ucs_mpa']:.1f} | {m['tensile_strength_mpa']:.2f} | "
-                     f"{m['ucs_to_tensile_ratio']:.1f} |")
+        lines.append(f"| {preset} | {_cell(m['ucs_mpa'], '.1f')} | {_cell(m['tensile_strength_mpa'], '.2f')} | "
+                     f"{_cell(m['ucs_to_tensile_ratio'], '.1f')} |")
     return "\n".join(lines)
 
 
@@ -195,9 +226,7 @@ def main() -> None:
         return
     if not args.report:
         stored = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-        rows = measure(args.presets, stored.get("runs", []) if isinstance(stored, dict) else [])
-        RESULTS.write_text(json.dumps({"runs": rows, "cost_law": cost_law(rows), "macro": macro_by_preset(rows),
-                                       "machine": "2 cores, single-threaded Yade 2023.02a"}, indent=1))
+        measure(args.presets, stored.get("runs", []) if isinstance(stored, dict) else [])
     document = json.loads(RESULTS.read_text())
     plot(document)
     print(report(document))

@@ -10,6 +10,9 @@ Contract (`demcal.optimizer.Optimizer`, with rounds):
   then, one at a time, the sample where the surrogate is least sure relative to the noise (the sum over lab
   values of the trend's variance over the noise), each pick's predicted features added to the surrogate as if
   observed (the kriging believer), so that a round spreads over the posterior instead of piling up.
+- With `low_fidelity_scale`, the first rounds are a Sobol design of `low_fidelity_points` on the cheap sample
+  (`Proposal.low_fidelity`), then the design and the rounds above on the calibration's sample, with the surrogate
+  `demcal.multifidelity.TwoFidelitySurrogate` of both; a cheap evaluation is never the best point.
 - `tell(proposal, r2, status, observation)` records the evaluation; a failed one is an observation without
   features (the surrogate's failure estimate avoids its region), not a value.
 - The search ends when the posterior's 5th, 50th and 95th percentiles of every parameter have moved by less than
@@ -27,7 +30,8 @@ from typing import Sequence
 import numpy as np
 from pydantic import Field
 
-from demcal.optimizer import Acceptance, MethodSettings, OptimizerResult, OptimizerSettings, Proposal
+from demcal.multifidelity import TwoFidelitySurrogate, fit_surrogate
+from demcal.optimizer import LOW_FIDELITY, Acceptance, MethodSettings, OptimizerResult, OptimizerSettings, Proposal
 from demcal.posterior import Posterior, PosteriorDensity, PosteriorSettings, sample_posterior
 from demcal.statuses import EvaluationStatus
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation, scale_to_unit, unit_to_bounds
@@ -57,10 +61,17 @@ class BayesianSettings(MethodSettings):
     point cannot measure (0: none; with sample.replicates ≥ scatter_packings every point measures it anyway)"""
     scatter_packings: int = Field(3, ge=2, le=16)
     """The packings of each scatter point"""
+    low_fidelity_scale: float | None = Field(None, gt=0.0, lt=1.0)
+    """Two fidelities: the cheap sample is the calibration's, every dimension times this (the same spheres, so
+    about scale³ of their number, and the same height/width). Its `low_fidelity_points` come first, then the
+    design and the rounds at the calibration's sample, whose surrogate is ρ times the cheap sample's trend plus a
+    discrepancy (`demcal.multifidelity`). None: one fidelity"""
+    low_fidelity_points: int = Field(24, ge=3, le=1000)
+    """With low_fidelity_scale: the cheap sample's space-filling design, rounded up to whole rounds"""
 
     def default_max_evaluations(self, dimensions: int) -> int:
-        """The design and 20 points per parameter after it (the posterior usually settles well before)."""
-        return self.initial_design(dimensions) + 20 * dimensions
+        """The designs and 20 points per parameter after them (the posterior usually settles well before)."""
+        return self.low_fidelity_design_size() + self.initial_design(dimensions) + 20 * dimensions
 
     def sized_for(self, parallel_simulations: int, simulations_per_point: int) -> "BayesianSettings":
         if self.batch_size is not None:
@@ -77,12 +88,19 @@ class BayesianSettings(MethodSettings):
         return self.batch_size or DEFAULT_BATCH_SIZE
 
     def design_size(self, dimensions: int) -> int:
+        return self._whole_rounds(self.initial_design(dimensions))
+
+    def low_fidelity_design_size(self) -> int:
+        return self._whole_rounds(self.low_fidelity_points) if self.low_fidelity_scale else 0
+
+    def _whole_rounds(self, points: int) -> int:
         q = self.round_size()
-        return max(q, math.ceil(self.initial_design(dimensions) / q) * q)
+        return max(q, math.ceil(points / q) * q)
 
     def initial_design(self, dimensions: int) -> int:
-        """The design's points as asked: `initial_points`, or 2·D + 2."""
-        return self.initial_points or 2 * dimensions + 2
+        """The design's points as asked: `initial_points`, or 2·D + 2 (D + 1 after a cheap sample's design, whose
+        trend the expensive points correct rather than learn)."""
+        return self.initial_points or (dimensions + 1 if self.low_fidelity_scale else 2 * dimensions + 2)
 
 
 class BatchBayesianCalibration:
@@ -104,7 +122,11 @@ class BatchBayesianCalibration:
         self.design = unit_to_bounds(design, self.bounds)
         if start is not None:
             self.design[0] = np.asarray(start, dtype=float)
+        cheap = sobol_points(len(self.bounds), self.own.low_fidelity_design_size(), [settings.seed, 7])
+        self.low_fidelity_design = unit_to_bounds(cheap, self.bounds)
+        """The cheap sample's points, before everything else (none with one fidelity)."""
         self.observations: dict[int, Observation] = {}
+        self.low_fidelity_observations: dict[int, Observation] = {}
         self.evaluations = 0
         self.rounds = 0
         self.best_x: tuple[float, ...] | None = None
@@ -113,7 +135,7 @@ class BatchBayesianCalibration:
         self._queue: list[Proposal] = []
         self._stop_reason: str | None = None
         self.posterior: Posterior | None = None
-        self.surrogate: FeatureSurrogate | None = None
+        self.surrogate: FeatureSurrogate | TwoFidelitySurrogate | None = None
         self._tracked: list[np.ndarray] = []
         self._stable = 0
 
@@ -129,8 +151,13 @@ class BatchBayesianCalibration:
         if not points:
             return []
         room = self.settings.max_evaluations - self.evaluations
-        proposals = [Proposal(index, tuple(float(v) for v in x), {"round": float(self.rounds)},
-                              self.own.scatter_packings if index < self.own.scatter_points else 0)
+        low_fidelity = self.evaluations < len(self.low_fidelity_design)
+        fields = {"round": float(self.rounds), **({LOW_FIDELITY: 1.0} if low_fidelity else {})}
+        # The scatter points are the first of the calibration's own sample: the scatter of the sample it answers for.
+        first_design_index = len(self.low_fidelity_design)
+        proposals = [Proposal(index, tuple(float(v) for v in x), dict(fields),
+                              self.own.scatter_packings if not low_fidelity
+                              and index - first_design_index < self.own.scatter_points else 0, low_fidelity)
                      for index, x in enumerate(points[:room], start=self.evaluations)]
         self.rounds += 1
         self.pending = {p.evaluation_index: p for p in proposals}
@@ -151,6 +178,10 @@ class BatchBayesianCalibration:
         if self.pending.pop(proposal.evaluation_index, None) is None:
             raise RuntimeError(f"evaluation {proposal.evaluation_index} was not asked")
         self.evaluations += 1
+        if proposal.low_fidelity:  # the cheap sample's R2 is not the calibration's: it informs, never competes
+            if observation is not None:
+                self.low_fidelity_observations[proposal.evaluation_index] = observation
+            return None
         if observation is not None:  # None: nothing known of its curves (stopped early)
             self.observations[proposal.evaluation_index] = observation
         improved = status == EvaluationStatus.SUCCEEDED and r2 < self.best_r2
@@ -172,11 +203,15 @@ class BatchBayesianCalibration:
 
     # -- the rounds ----------------------------------------------------------------------------------------------
     def _next_points(self) -> list[np.ndarray]:
-        if self.evaluations < len(self.design):
-            return list(self.design[self.evaluations:self.evaluations + self.batch_size])
+        cheap = len(self.low_fidelity_design)
+        if self.evaluations < cheap:
+            return list(self.low_fidelity_design[self.evaluations:self.evaluations + self.batch_size])
+        if self.evaluations - cheap < len(self.design):
+            return list(self.design[self.evaluations - cheap:self.evaluations - cheap + self.batch_size])
         ordered = [self.observations[i] for i in sorted(self.observations)]
-        surrogate = FeatureSurrogate(self.bounds, self.space, seed=self.settings.seed,
-                                     warm_start=self.surrogate).fit(ordered)
+        low = [self.low_fidelity_observations[i] for i in sorted(self.low_fidelity_observations)]
+        surrogate = fit_surrogate(self.bounds, self.space, ordered, low, self.settings.seed,
+                                  self.surrogate if isinstance(self.surrogate, FeatureSurrogate) else None)
         self.surrogate = surrogate
         posterior = sample_posterior(surrogate, PosteriorSettings(seed=self.settings.seed + self.rounds))
         if posterior is None:  # nothing modelled yet (too many failures): more of a space-filling design
@@ -198,7 +233,7 @@ class BatchBayesianCalibration:
         return self._stable >= self.own.stable_rounds
 
 
-def select_batch(surrogate: FeatureSurrogate, posterior: Posterior, q: int) -> list[np.ndarray]:
+def select_batch(surrogate: FeatureSurrogate | TwoFidelitySurrogate, posterior: Posterior, q: int) -> list[np.ndarray]:
     """q points among the posterior samples: its mode, then the kriging believer on the surrogate's uncertainty."""
     density = PosteriorDensity(surrogate)
     density.birge_ratio = posterior.birge_ratio
@@ -224,7 +259,7 @@ class _Believer:
     """The surrogate's Gaussian processes with their fitted kernels, conditioned on pretended observations at their
     own predicted mean: only the variance changes, which is all the batch's later picks need."""
 
-    def __init__(self, surrogate: FeatureSurrogate, features: list[int]):
+    def __init__(self, surrogate: FeatureSurrogate | TwoFidelitySurrogate, features: list[int]):
         self.surrogate, self.features = surrogate, features
         self.models = {j: surrogate.models[j] for j in features}
         self.extra: list[np.ndarray] = []

@@ -319,6 +319,7 @@ def calibrate(
     should_stop: Callable[[], str | None] = lambda: None,
     replay: Sequence[StoredEvaluation] = (),
     start: Sequence[float] | None = None,
+    low_fidelity_simulator: Simulator | None = None,
 ) -> OptimizerResult:
     """Run the optimizer `settings.method` until convergence, its limits, a stop request or too many failures.
 
@@ -339,6 +340,10 @@ def calibrate(
     (`Optimizer.rejection_bound`) is stopped, and the optimizer is told the
     bound: it decides exactly as it would have with the final value, so the
     proposals, accepted points and best are those of a run without it.
+
+    A proposal marked `low_fidelity` (the bayesian method's cheap sample) runs on
+    `low_fidelity_simulator`; it enters neither the stop within the noise nor
+    the best point.
     """
     space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
     optimizer = create_optimizer(settings, list(problem.bounds.values()),
@@ -369,6 +374,13 @@ def calibrate(
             space, proposal.x, evaluation.r2 is None, evaluation.curves_by_pressure, evaluation.simulated_specimens)
         return _Evaluated(evaluation.r2, evaluation.r2_lower_bound, evaluation.replicate_noise, seen)
 
+    def simulator_for(proposal: Proposal) -> Simulator:
+        if not proposal.low_fidelity:
+            return simulator
+        if low_fidelity_simulator is None:
+            raise ValueError("the optimizer asked for the cheap sample, and calibrate was given no simulator of it")
+        return low_fidelity_simulator
+
     def simulated(record: EvaluationRecord) -> _Evaluated:
         on_evaluation(record)
         seen = None if record.stopped_early else observation(
@@ -382,10 +394,10 @@ def calibrate(
                                           if p.evaluation_index in stored}
         new = [p for p in proposals if p.evaluation_index not in stored]
         if len(new) == 1:
-            results[new[0].evaluation_index] = simulated(evaluate(problem, simulator, new[0], stop_at))
+            results[new[0].evaluation_index] = simulated(evaluate(problem, simulator_for(new[0]), new[0], stop_at))
         elif new:
             with ThreadPoolExecutor(max_workers=len(new), thread_name_prefix="round") as pool:
-                futures = {pool.submit(evaluate, problem, simulator, p): p for p in new}
+                futures = {pool.submit(evaluate, problem, simulator_for(p), p): p for p in new}
                 for future in as_completed(futures):
                     results[futures[future].evaluation_index] = simulated(future.result())
         return [results[p.evaluation_index] for p in proposals]
@@ -395,6 +407,12 @@ def calibrate(
         stop_at = optimizer.rejection_bound(proposals[0]) if settings.early_stopping and len(proposals) == 1 \
             else None
         for proposal, result in zip(proposals, evaluate_round(proposals, stop_at), strict=True):
+            if proposal.low_fidelity:
+                consecutive_failures = consecutive_failures + 1 if result.r2 is None else 0
+                optimizer.tell(proposal, FAILED_EVALUATION_R2 if result.r2 is None else result.r2,
+                               EvaluationStatus.FAILED if result.r2 is None else EvaluationStatus.SUCCEEDED,
+                               result.observation)
+                continue
             # A stopped evaluation enters the history at its bound: it is no better than the best, which is all
             # the stop within the noise asks of it (with one packing there is no replicate noise to miss).
             history.append(EvaluatedPoint(proposal.evaluation_index, {},

@@ -65,6 +65,12 @@ class CostEstimate:
     """The simulations the estimate lets run at once."""
     slowest_simulation_hours: float
 
+    def plus(self, other: "CostEstimate") -> "CostEstimate":
+        """This and `other` run one after the other (a cheap sample's design, then the calibration's sample)."""
+        return CostEstimate(self.simulations + other.simulations, self.core_hours + other.core_hours,
+                            self.wall_hours + other.wall_hours, self.parallel_simulations,
+                            max(self.slowest_simulation_hours, other.slowest_simulation_hours))
+
     def sentence(self) -> str:
         return (f"about {_round(self.core_hours)} core-hours in {self.simulations} simulations; about "
                 f"{_round(self.wall_hours)} h with {self.parallel_simulations} simulations at once (the slowest "

@@ -47,6 +47,10 @@ class TwoFidelitySurrogate:
         return sorted(self.models)
 
     @property
+    def min_points(self) -> int:
+        return self.discrepancy.min_points
+
+    @property
     def noise_variance(self) -> np.ndarray:
         return self.discrepancy.noise_variance
 
@@ -98,3 +102,13 @@ class TwoFidelitySurrogate:
     def failure_probability(self, x: np.ndarray, bandwidth: float = 0.1) -> np.ndarray:
         low, high = self.low.failure_probability(x, bandwidth), self.discrepancy.failure_probability(x, bandwidth)
         return 1.0 - (1.0 - low) * (1.0 - high)
+
+
+def fit_surrogate(bounds: Sequence[tuple[float, float]], space: FeatureSpace, observations: Sequence[Observation],
+                  low_fidelity: Sequence[Observation] = (), seed: int = 0,
+                  warm_start: FeatureSurrogate | None = None) -> FeatureSurrogate | TwoFidelitySurrogate:
+    """The surrogate of a calibration's sample from its observations, corrected from a cheap sample's where it has
+    any: what the bayesian rounds and the final posterior both fit."""
+    if low_fidelity:
+        return TwoFidelitySurrogate(bounds, space, seed=seed).fit(low_fidelity, observations)
+    return FeatureSurrogate(bounds, space, seed=seed, warm_start=warm_start).fit(observations)

@@ -17,8 +17,9 @@ from typing import Mapping, Sequence
 
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.labtests import SimulatedTest, ValueTest
+from demcal.multifidelity import fit_surrogate
 from demcal.posterior import PosteriorSettings, sample_posterior
-from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
+from demcal.surrogate import FeatureSpace, Observation
 from demcal.uncertainty import (
     NOISE_LIKELIHOOD,
     SURROGATE_POSTERIOR,
@@ -70,13 +71,15 @@ def posterior_uncertainty(
     lab_noise: float | None = None,
     seed: int = 0,
     value_tests: Sequence[ValueTest] = (),
+    low_fidelity_observations: Sequence[Observation] = (),
 ) -> Uncertainty:
-    """The surrogate posterior's credible intervals, beside the R2 figures of `estimate_uncertainty`."""
+    """The surrogate posterior's credible intervals, beside the R2 figures of `estimate_uncertainty`; with
+    `low_fidelity_observations` (a cheap sample's), of the two-fidelity surrogate (`demcal.multifidelity`)."""
     base = replace(estimate_uncertainty(points, bounds, replicates, lab_noise, method=NOISE_LIKELIHOOD),
                    method=SURROGATE_POSTERIOR, intervals={}, warnings=[], threshold=None, indistinguishable=[],
                    effective_points=None)
     space = FeatureSpace.of(lab_tests, simulated_tests, value_tests)
-    surrogate = FeatureSurrogate(list(bounds.values()), space, seed=seed).fit(observations)
+    surrogate = fit_surrogate(list(bounds.values()), space, observations, low_fidelity_observations, seed)
     posterior = sample_posterior(surrogate, PosteriorSettings(seed=seed), list(bounds))
     if posterior is None:
         return replace(base, reason=f"too few successful evaluations for a surrogate "

@@ -102,6 +102,11 @@ class OptimizerSettings:
         return self.method_settings
 
 
+LOW_FIDELITY = "low_fidelity"
+"""The optimizer field (1.0) of an evaluation on the cheap sample: stored with it, it keeps the evaluation out of
+the best point and the R2 figures."""
+
+
 @dataclass(frozen=True)
 class Proposal:
     """A point the optimizer asks to evaluate, and where in its own search it is."""
@@ -113,6 +118,9 @@ class Proposal:
     packings: int = 0
     """At least this many packings for this point (0: the sample's replicates). The bayesian method asks for a
     few points on several packings, whose spread measures the scatter between specimens."""
+    low_fidelity: bool = False
+    """Simulate this point on the cheap sample (`BayesianSettings.low_fidelity_scale`), not the calibration's: it
+    informs the surrogate and never competes for the best point."""
 
 
 @dataclass(frozen=True)

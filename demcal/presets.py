@@ -31,6 +31,10 @@ class SampleGeometry:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    def scaled(self, factor: float) -> "SampleGeometry":
+        """The same spheres in a prism `factor` times this one in every dimension (a cheaper fidelity)."""
+        return replace(self, width_mm=self.width_mm * factor, height_mm=self.height_mm * factor)
+
     def brazilian_disc(self, protocol: "BrazilianProtocol") -> "SampleGeometry":
         """The Brazilian test's disc of this sample's spheres, as the box D × t × D it is cut from (its axis along
         the height): D the sample's width, or the protocol's smallest disc where that is wider."""

@@ -10,6 +10,7 @@ from typing import cast
 from sqlalchemy import CursorResult, and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
+from demcal.optimizer import LOW_FIDELITY
 from demcal.statuses import JobStatus
 from demcal.storage.models import (
     AcceptedPoint,
@@ -157,6 +158,8 @@ def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation, wo
         elif evaluation.r2 is None:
             job.failed_evaluations += 1
             run["failed_evaluations"] += 1
+        elif (evaluation.optimizer_fields or {}).get(LOW_FIDELITY):
+            pass  # the cheap sample's R2 is not the calibration's: never its best
         else:
             if run["best_r2"] is None or evaluation.r2 < run["best_r2"]:
                 run.update(best_r2=evaluation.r2, best_parameters=evaluation.parameters,
@@ -219,13 +222,16 @@ def finish(sessions: sessionmaker[Session], job_id: int, status: str, reason: st
 
 def evaluated_points(sessions: sessionmaker[Session], job_id: int) -> list[tuple[int, dict, float | None,
                                                                                           float | None]]:
-    """(index, parameters, R2, replicate dispersion) of every evaluation, in order. An evaluation stopped
-    early counts at its lower bound: the interval's weights are then at least its true weight, never less."""
+    """(index, parameters, R2, replicate dispersion) of every evaluation on the calibration's sample (not the
+    cheap one of two fidelities), in order. An evaluation stopped early counts at its lower bound: the interval's
+    weights are then at least its true weight, never less."""
     with sessions() as session:
-        return [tuple(row) for row in session.execute(
+        return [(index, parameters, r2, noise) for index, parameters, r2, noise, fields in session.execute(
             select(Evaluation.index, Evaluation.parameters,
-                   func.coalesce(Evaluation.r2, Evaluation.r2_lower_bound), Evaluation.replicate_noise)
-            .where(Evaluation.job_id == job_id).order_by(Evaluation.index))]
+                   func.coalesce(Evaluation.r2, Evaluation.r2_lower_bound), Evaluation.replicate_noise,
+                   Evaluation.optimizer_fields)
+            .where(Evaluation.job_id == job_id).order_by(Evaluation.index))
+            if not (fields or {}).get(LOW_FIDELITY)]
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from demcal.curves import LabTest, TriaxialCurves
 from demcal.executor import Simulator
 from demcal.labtests import BrazilianTest
 from demcal.observations import observation, posterior_uncertainty
-from demcal.optimizer import Acceptance
+from demcal.optimizer import LOW_FIDELITY, Acceptance
 from demcal.optimizers import optimizer_method
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
@@ -46,7 +46,7 @@ from demcal.storage import queue
 from demcal.storage.database import DATABASE_UNAVAILABLE, retry_while_unavailable
 from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
-from demcal.surrogate import FeatureSpace
+from demcal.surrogate import FeatureSpace, Observation
 from demcal.uncertainty import SURROGATE_POSTERIOR, EvaluatedPoint, Uncertainty, estimate_uncertainty
 from demcal.worker.executors import MakeSimulator
 from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
@@ -233,6 +233,9 @@ def run_calibration(context: JobContext) -> Ending | str:
         for run in range(job.independent_runs)
     ])
     recorded = {r["run"]: r.get("method_settings") for r in context.stored.runs}
+    # Two fidelities (the bayesian method's low_fidelity_scale): the cheap sample, the same spheres in a smaller prism.
+    scale = getattr(sized, "low_fidelity_scale", None)
+    low_fidelity_simulator = context.make_simulator(job.sample.scaled(scale), job.loading) if scale else None
     if evaluations:
         log.info("calibration %s: resuming after %d stored evaluations", context.job_id, len(evaluations))
 
@@ -260,7 +263,7 @@ def run_calibration(context: JobContext) -> Ending | str:
             own = method.settings.model_validate(recorded[run]) if recorded.get(run) else sized
             settings = replace(job.run_settings(run), method_settings=own)
             result = calibrate(job.problem, simulator, settings, on_evaluation, on_accept,
-                               context.should_stop, replays[run], job.run_start(run))
+                               context.should_stop, replays[run], job.run_start(run), low_fidelity_simulator)
             reason = result.stop_reason
             if reason in _SUCCESS_REASONS and result.best_r2 >= FAILED_EVALUATION_R2:
                 reason = f"{_SUCCESS_REASONS[reason]}, but no evaluation succeeded"
@@ -313,11 +316,15 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
         stored = queue.load_job(context.sessions, context.job_id).evaluations
         replay = stored_evaluations(job, stored, queue.evaluation_curves(context.sessions, context.job_id))
         space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
-        seen = [observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.simulated_specimens)
-                for e in replay if e.r2_lower_bound is None]
-        return posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds,
-                                     [o for o in seen if o is not None], points, problem.replicates,
-                                     problem.lab_noise, job.settings.seed, problem.value_tests)
+        seen: dict[bool, list[Observation]] = {False: [], True: []}
+        for row, e in zip(stored, replay, strict=True):
+            seen_here = observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.simulated_specimens) \
+                if e.r2_lower_bound is None else None
+            if seen_here is not None:
+                seen[bool((row.optimizer_fields or {}).get(LOW_FIDELITY))].append(seen_here)
+        return posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds, seen[False],
+                                     points, problem.replicates, problem.lab_noise, job.settings.seed,
+                                     problem.value_tests, low_fidelity_observations=seen[True])
     return estimate_uncertainty(points, problem.bounds, problem.replicates, problem.lab_noise,
                                 **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
 

@@ -93,6 +93,13 @@ class CalibrationRequest(StrictModel):
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
+        scale = getattr(self.optimizer, "low_fidelity_scale", None)
+        if scale is not None:
+            cheap = self.sample.geometry().scaled(scale)
+            if cheap.width_mm < 4 * cheap.mean_radius_mm * (1 + cheap.radius_fuzz) or cheap.estimated_spheres() < 50:
+                raise ValueError(f"optimizer.low_fidelity_scale {scale:g} makes a cheap sample of "
+                                 f"{cheap.width_mm:.3g} × {cheap.height_mm:.3g} mm (about {cheap.estimated_spheres()} "
+                                 "spheres): it must be at least 4 largest sphere radii wide and hold 50 spheres")
         return self
 
     def warnings(self) -> list[str]:
@@ -123,11 +130,18 @@ class CalibrationRequest(StrictModel):
         and the bayesian scatter points included."""
         runs = self.optimizer.independent_runs
         own = self.optimizer.method_settings().sized_for(parallel_simulations, self.simulations_per_evaluation())
-        return calibration_cost(
-            self.sample.geometry(), self.confining_pressures_mpa(), bool(self.brazilian_tests),
-            self.sample.replicates, (self.max_evaluations() + self.uncertainty.local_evaluations) * runs,
+        scale = getattr(own, "low_fidelity_scale", None)
+        cheap_points = min(own.low_fidelity_design_size(), self.max_evaluations()) if scale else 0
+        tests = (self.confining_pressures_mpa(), bool(self.brazilian_tests), self.sample.replicates)
+        estimate = calibration_cost(
+            self.sample.geometry(), *tests,
+            (self.max_evaluations() - cheap_points + self.uncertainty.local_evaluations) * runs,
             own.points_per_round() * runs, parallel_simulations,
             own.extra_point_packings(self.sample.replicates) * runs)
+        if not cheap_points:
+            return estimate
+        return estimate.plus(calibration_cost(self.sample.geometry().scaled(scale), *tests, cheap_points * runs,
+                                              own.points_per_round() * runs, parallel_simulations))
 
     def max_evaluations(self) -> int:
         """Per run, the local exploration after the search not included."""

@@ -21,7 +21,8 @@ class SampleIn(StrictModel):
     """A named preset, or an explicit prism (all three sizes, in mm)."""
 
     preset: Literal["tiny", "small", "medium", "paper"] | None = Field(
-        None, description="tiny ≈ 300 spheres (tests), small ≈ 1,600, medium ≈ 5,200 (half the paper prism), paper = the thesis's 44.3 × 88.6 mm"
+        None, description="tiny ≈ 480 spheres (tests), small ≈ 1,600, medium ≈ 5,200 (half the paper prism in "
+        "each dimension), paper = the thesis's 44.3 × 88.6 mm (about 42,000)"
     )
     width_mm: float | None = Field(None, gt=0, le=1000)
     height_mm: float | None = Field(None, gt=0, le=2000)

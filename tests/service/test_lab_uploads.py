@@ -224,3 +224,22 @@ def test_a_submission_states_its_cost_and_warns_when_the_specimen_is_larger_than
     again = client.post("/calibrations", data={"job": json.dumps(valid_request), "confining_pressures_mpa": "5"},
                         files=[("tests", ("specimen.csv", same.encode(), "text/csv"))])
     assert not any("mm across" in w for w in client.get(again.headers["location"]).json()["warnings"])
+
+
+def test_a_cheap_fidelity_lowers_the_cost_estimate_and_a_sample_too_small_for_it_is_refused_by_name(
+        client, valid_request):
+    valid_request["sample"] = {"preset": "small"}
+    one = {"method": "bayesian", "batch_size": 4, "max_evaluations": 32}
+    costs = {}
+    for name, optimizer in (("one", one), ("two", {**one, "low_fidelity_scale": 0.5, "low_fidelity_points": 24})):
+        response = client.post("/calibrations", json={**valid_request, "optimizer": optimizer})
+        assert response.status_code == 202, response.text
+        costs[name] = response.json()["cost_estimate"]
+    # The same 32 evaluations and 2 scatter points on 2 more packings each: 36 point-packings, of which the cheap
+    # design's 24 cost about 1/16 (an eighth of the spheres in half the height): (8 + 4 + 24/16) / 36 ≈ 0.375.
+    assert costs["two"]["simulations"] == costs["one"]["simulations"]
+    assert 0.3 < costs["two"]["core_hours"] / costs["one"]["core_hours"] < 0.4, costs
+    refused = client.post("/calibrations", json={**valid_request, "sample": {"preset": "tiny"},
+                                                 "optimizer": {**one, "low_fidelity_scale": 0.2}})
+    assert refused.status_code == 422 and "low_fidelity_scale 0.2" in refused.text, refused.text
+    assert client.get("/calibrations").json()["total"] == 2

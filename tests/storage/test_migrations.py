@@ -272,7 +272,7 @@ def test_bayesian_jobs_stored_before_scatter_points_replay_without_them_and_lose
     url = f"sqlite:///{tmp_path / 'old.db'}"
     bayesian = CalibrationRequest.model_validate(
         {**valid_request, "optimizer": {"method": "bayesian", "max_evaluations": 12}}).to_stored()
-    new_keys = ("scatter_points", "scatter_packings")
+    new_keys = ("scatter_points", "scatter_packings", *LOW_FIDELITY_KEYS)
     before = {**bayesian, "optimizer": {k: v for k, v in bayesian["optimizer"].items() if k not in new_keys}}
     run = {"run": 0, "seed": 1, "method_settings": {"batch_size": 2, "initial_points": None,
                                                     "posterior_tolerance": 0.02, "stable_rounds": 2}}
@@ -301,6 +301,41 @@ def test_bayesian_jobs_stored_before_scatter_points_replay_without_them_and_lose
     assert bayesian["optimizer"]["scatter_points"] == 2  # what a job submitted now runs with
     command.downgrade(_alembic_config(url), "0012")
     assert stored() == [(before_0015(before), [run]), (before_0015(gsa), [])]
+
+
+LOW_FIDELITY_KEYS = ("low_fidelity_scale", "low_fidelity_points")
+"""The bayesian settings of revision 0016."""
+
+
+def test_bayesian_jobs_stored_before_a_cheap_fidelity_run_on_one_sample_and_lose_the_keys_going_down(
+        tmp_path, valid_request):
+    """0016 gives each stored bayesian calibration, and each of its recorded runs, `low_fidelity_scale: null`."""
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    bayesian = CalibrationRequest.model_validate(
+        {**valid_request, "optimizer": {"method": "bayesian", "max_evaluations": 12}}).to_stored()
+    before = {**bayesian, "optimizer": {k: v for k, v in bayesian["optimizer"].items() if k not in LOW_FIDELITY_KEYS}}
+    run = {"run": 0, "seed": 1, "method_settings": {k: v for k, v in before["optimizer"].items()
+                                                    if k in ("batch_size", "initial_points", "scatter_points")}}
+    command.upgrade(_alembic_config(url), "0015")
+    engine = create_database_engine(url)
+    with engine.begin() as connection:
+        _insert_job_since_0010(connection, 1, "calibration", before)
+        connection.execute(sa.text("UPDATE jobs SET runs = :runs WHERE id = 1"), {"runs": json.dumps([run])})
+    engine.dispose()
+
+    def stored() -> tuple[dict, list]:
+        engine = create_database_engine(url)
+        with engine.connect() as connection:
+            request, runs = connection.execute(sa.text("SELECT request, runs FROM jobs")).one()
+        engine.dispose()
+        return json.loads(request), json.loads(runs)
+
+    command.upgrade(_alembic_config(url), "head")
+    upgraded, runs = stored()
+    assert upgraded["optimizer"]["low_fidelity_scale"] is None and runs[0]["method_settings"]["low_fidelity_points"]
+    assert job_from_request(upgraded).settings.method_settings.low_fidelity_scale is None
+    command.downgrade(_alembic_config(url), "0015")
+    assert stored() == (before, [run])
 
 
 def test_calibrations_stored_before_value_tests_get_none_and_a_job_with_them_loses_them_going_down(

@@ -572,3 +572,36 @@ def test_the_stop_signal_never_waits_for_the_lock_an_interrupted_wait_holds():
     waiting.join(timeout=5)
     assert not waiting.is_alive(), "the handler waited for a lock its own thread holds"
     assert shutdown.wait(5)
+
+
+def test_a_two_fidelity_calibration_runs_its_cheap_design_on_the_scaled_sample_and_serves_only_its_own(
+        client, sessions, valid_request):
+    valid_request["optimizer"] = {"method": "bayesian", "batch_size": 2, "max_evaluations": 10,
+                                  "low_fidelity_scale": 0.5, "low_fidelity_points": 4, "scatter_points": 0}
+    calibration_id = submit(client, valid_request)
+    claimed = claim_next(sessions, "w1", 60)
+    simulators = {}
+
+    class LabsOwnCurves(FakeSimulator):
+        """A cheap sample that fits the lab perfectly wherever it is asked (R2 0): it must still not be the best."""
+
+        def __call__(self, microparameters, *args, **kwargs):
+            self.calls.append(dict(microparameters))
+            return super().__call__(complete_microparameters({}), *args, **kwargs)
+
+    def make_simulator(sample, loading):
+        simulators[sample.width_mm] = LabsOwnCurves() if simulators else FakeSimulator()
+        return simulators[sample.width_mm]
+
+    assert run_job(sessions, claimed, "w1", make_simulator, 60, threading.Event()) == "succeeded"
+    (width, calibration_sample), (cheap_width, cheap) = simulators.items()
+    assert cheap_width == pytest.approx(0.5 * width)
+    assert len(cheap.calls) == 2 * 4 and len(calibration_sample.calls) == 6
+    evaluations = client.get(f"/calibrations/{calibration_id}/evaluations").json()["items"]
+    cheap_r2 = [e["r2"] for e in evaluations if e["optimizer_fields"].get("low_fidelity")]
+    assert len(cheap_r2) == 4 and max(cheap_r2) < 1e-9
+    calibration = client.get(f"/calibrations/{calibration_id}").json()
+    best = client.get(f"/calibrations/{calibration_id}/best").json()
+    own = {e["index"]: e["r2"] for e in evaluations if not e["optimizer_fields"].get("low_fidelity")}
+    assert best["evaluation_index"] in own and calibration["best_r2"] == best["r2"] == min(own.values())
+    assert calibration["uncertainty"]["method"] == "surrogate posterior"
