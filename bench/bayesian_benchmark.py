@@ -56,11 +56,11 @@ from demcal.labtests import BrazilianTest, ModulusTest, SimulatedTest, StrengthT
 from demcal.labtests.moduli import modulus_over, poisson_over  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
-from demcal.optimizer import OptimizerSettings  # noqa: E402
+from demcal.optimizer import LOW_FIDELITY, OptimizerSettings  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import evenly_spaced_draws  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.surrogate import FeatureSpace  # noqa: E402
+from demcal.surrogate import FeatureSpace, Observation  # noqa: E402
 from demcal.uncertainty import EvaluatedPoint  # noqa: E402
 
 TRUTHS = {
@@ -151,12 +151,19 @@ def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure
 def search(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args):
     """(the problem, its evaluations in index order, the optimizer's result)."""
     problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian, args.lab_data)
-    own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points) \
+    scale = getattr(args, "low_fidelity_scale", None)  # bench/posterior_variants.py runs one fidelity
+    own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points, low_fidelity_scale=scale,
+                           low_fidelity_points=getattr(args, "low_fidelity_points", 24)) \
         if method == "bayesian" else None
-    settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations, target_r2=0.0,
-                                 early_stopping=False, method_settings=own)
+    # With two fidelities the budget is the calibration's own sample's: the cheap design comes on top.
+    cheap = own.low_fidelity_design_size() if own is not None else 0
+    settings = OptimizerSettings(method=method, seed=lab_seed, max_evaluations=args.max_evaluations + cheap,
+                                 target_r2=0.0, early_stopping=False, method_settings=own)
     records: list[EvaluationRecord] = []
-    result = calibrate(problem, cache.simulator(MODEL_PACKING_SEED), settings, records.append)
+    cheap_simulator = CachedSimulations(cache.directory, cache.sample.scaled(scale), parallel=cache.parallel) \
+        .simulator(MODEL_PACKING_SEED) if scale else None
+    result = calibrate(problem, cache.simulator(MODEL_PACKING_SEED), settings, records.append,
+                       low_fidelity_simulator=cheap_simulator)
     records.sort(key=lambda r: r.index)
     return problem, records, result
 
@@ -167,20 +174,27 @@ def records_posterior(problem: CalibrationProblem, records: Sequence[EvaluationR
     on `simulated_tests` (bench/posterior_variants.py leaves the disc out)."""
     tests = problem.simulated_tests if simulated_tests is None else list(simulated_tests)
     space, kept = FeatureSpace.of(problem.lab_tests, tests, problem.value_tests), simulations_of(tests)
-    seen = []
+    seen: dict[bool, list[Observation]] = {False: [], True: []}
     for r in records:
         curves, specimens = outcome_curves(r.outcomes)
-        seen.append(observation(space, tuple(r.parameters.values()), r.r2 is None, curves,
-                                {name: runs for name, runs in specimens.items() if name in kept}))
-    return posterior_uncertainty(problem.lab_tests, tests, problem.bounds, [o for o in seen if o is not None],
-                                 [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1, seed=seed,
-                                 value_tests=problem.value_tests)
+        seen_here = observation(space, tuple(r.parameters.values()), r.r2 is None, curves,
+                                {name: runs for name, runs in specimens.items() if name in kept})
+        if seen_here is not None:
+            seen[is_cheap(r)].append(seen_here)
+    return posterior_uncertainty(problem.lab_tests, tests, problem.bounds, seen[False],
+                                 [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records if not is_cheap(r)], 1,
+                                 seed=seed, value_tests=problem.value_tests, low_fidelity_observations=seen[True])
+
+
+def is_cheap(record: EvaluationRecord) -> bool:
+    """On the cheap sample of two fidelities."""
+    return bool(record.optimizer_fields.get(LOW_FIDELITY))
 
 
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
     kept = ROOT / "var" / "bench-bayesian" / \
         f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}" \
-        f"{f'_scatter{args.scatter_points}' if method == 'bayesian' else ''}.json"
+        f"{f'_scatter{args.scatter_points}{fidelity_label(args)}' if method == 'bayesian' else ''}.json"
     if kept.exists():
         report = json.loads(kept.read_text())
         if "unseen_test" in report and "band" not in report["unseen_test"]["peak_deviatoric_stress_mpa"]:
@@ -190,11 +204,12 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
                                                    report["uncertainty"]["posterior"], specimen_scatter(records))
             kept.write_text(json.dumps(report))
         return report
-    problem, records, result = search(cache, method, truth, lab_seed, args)
+    problem, all_records, result = search(cache, method, truth, lab_seed, args)
+    records = [r for r in all_records if not is_cheap(r)]  # the calibration's own sample's
     floor = evaluate_microparameters(problem.lab_tests, cache.simulator(MODEL_PACKING_SEED),
                                      complete_microparameters(TRUTHS[truth]), {}, 0,
                                      simulated_tests=problem.simulated_tests, value_tests=problem.value_tests).r2
-    uncertainty = records_posterior(problem, records, lab_seed)
+    uncertainty = records_posterior(problem, all_records, lab_seed)
     truth_values = TRUTHS[truth]
     reached = next((k + 1 for k, r in enumerate(records)
                     if r.r2 is not None and r.r2 <= floor), None)
@@ -214,6 +229,8 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
         "bands_covering_lab": [band["covers_lab"] for band in posterior.get("bands", [])],
         "uncertainty": uncertainty.to_dict(),
         "cpu_seconds": sum(r.cpu_seconds or 0.0 for r in records),
+        "low_fidelity_evaluations": len(all_records) - len(records),
+        "low_fidelity_cpu_seconds": sum(r.cpu_seconds or 0.0 for r in all_records if is_cheap(r)),
     }
     if args.predict_pressure is not None and posterior.get("samples"):
         report["unseen_test"] = predict_unseen(cache, truth, lab_seed, args.predict_pressure, posterior,
@@ -222,6 +239,11 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
     kept.write_text(json.dumps(report))
     print(f"{method} {truth} lab {lab_seed}: best {report['best_r2']} (floor {floor:.4f}) at {reached}", flush=True)
     return report
+
+
+def fidelity_label(args) -> str:
+    """'' with one fidelity, else the cheap sample's scale and its design's points."""
+    return f"_cheap{args.low_fidelity_scale:g}x{args.low_fidelity_points}" if args.low_fidelity_scale else ""
 
 
 def tests_label(args) -> str:
@@ -302,10 +324,14 @@ def main() -> None:
                         help="the bayesian design's points simulated on several packings (0: none)")
     parser.add_argument("--lab-data", choices=("curves", "values"), default="curves",
                         help="values: each lab specimen's peak strength and E, ν instead of its curves")
+    parser.add_argument("--low-fidelity-scale", type=float, default=None,
+                        help="two fidelities: the bayesian method's cheap sample, the preset scaled by this")
+    parser.add_argument("--low-fidelity-points", type=int, default=BayesianSettings().low_fidelity_points,
+                        help="the cheap sample's design (on top of --max-evaluations)")
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
     out = ROOT / "docs" / "data" / (f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}"
-                                    f"_scatter{args.scatter_points}.json")
+                                    f"_scatter{args.scatter_points}{fidelity_label(args)}.json")
     if args.report:
         runs = json.loads(out.read_text())["runs"]
     else:
