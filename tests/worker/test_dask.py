@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -80,6 +81,39 @@ def test_each_simulation_runs_on_a_dask_worker_as_it_would_locally(cluster, synt
     assert {o.diagnostics["dask_worker"] for o in outcomes} <= {"a", "b"}
     # The same curve as the same run made locally (the session's Table 3.2 run at 1 MPa).
     assert outcomes[0].curves.deviatoric_stress_mpa.tolist() == synthetic_lab_tests[1.0]["deviatoric_stress_mpa"]
+
+
+def test_workers_sharing_a_packing_cache_build_a_missing_packing_once_and_a_corrupted_one_again(tmp_path):
+    """Two Dask workers with one DEMCAL_PACKING_CACHE_DIR (a cluster's shared directory): a miss is built by one
+    task while the other waits for it; a cache file cut short is built again, whole, and then read by both."""
+    from demcal.worker.dask_simulator import DaskSimulator
+
+    shared = tmp_path / "shared-packings"
+    address, scheduler = start_scheduler(tmp_path)
+    workers = [dask_process(tmp_path / f"worker-{name}.log", "worker", address, "--nthreads", "1", "--no-nanny",
+                            "--no-dashboard", "--host", "127.0.0.1", "--name", name,
+                            DEMCAL_WORK_DIR=str(tmp_path / name), DEMCAL_PACKING_CACHE_DIR=str(shared))
+               for name in ("a", "b")]
+    client = distributed.Client(address, timeout=30, set_as_default=False)
+    try:
+        client.wait_for_workers(2, timeout=60)
+        simulator = DaskSimulator(PIPELINE_SAMPLE, YadeSimulator(PIPELINE_SAMPLE).protocol, address, client=client)
+        outcomes = simulator(TABLE_3_2, [1.0, 2.0])
+        assert [o.failure for o in outcomes] == [None, None]
+        assert {o.diagnostics["dask_worker"] for o in outcomes} == {"a", "b"}
+        assert sorted(o.diagnostics["packing_cache_hit"] for o in outcomes) == [False, True]
+        (cached,) = shared.glob("packing-*.json")
+        cached.write_text(cached.read_text()[:1000])  # a write cut short
+        rebuilt = simulator(TABLE_3_2, [1.0, 2.0])
+        assert [o.failure for o in rebuilt] == [None, None]
+        assert sorted(o.diagnostics["packing_cache_hit"] for o in rebuilt) == [False, True]
+        assert len(json.loads(cached.read_text())["spheres"]) == outcomes[0].diagnostics["spheres"]  # whole again
+        assert rebuilt[0].curves.to_lists() == outcomes[0].curves.to_lists()
+    finally:
+        client.close()
+        for process in [*workers, scheduler]:
+            process.terminate()
+            process.wait(timeout=30)
 
 
 def test_a_wrong_scheduler_address_stops_the_worker_at_start_naming_it(tmp_path):
