@@ -93,6 +93,9 @@ class BayesianSettings(MethodSettings):
     def low_fidelity_design_size(self) -> int:
         return self._whole_rounds(self.low_fidelity_points) if self.low_fidelity_scale else 0
 
+    def cheap_sample(self) -> tuple[float, int] | None:
+        return (self.low_fidelity_scale, self.low_fidelity_design_size()) if self.low_fidelity_scale else None
+
     def _whole_rounds(self, points: int) -> int:
         q = self.round_size()
         return max(q, math.ceil(points / q) * q)

@@ -66,6 +66,11 @@ class MethodSettings(BaseModel):
         estimate."""
         return 0
 
+    def cheap_sample(self) -> tuple[float, int] | None:
+        """(scale, points): a run's first points on the calibration's sample scaled down (the bayesian method's two
+        fidelities), for the cost estimate; None: every point on the calibration's sample."""
+        return None
+
     def sized_for(self, parallel_simulations: int, simulations_per_point: int) -> "MethodSettings":
         """These settings for an executor that runs `parallel_simulations` at once, an evaluation being
         `simulations_per_point` simulations: unchanged unless the method sizes itself by it (the bayesian

@@ -234,8 +234,8 @@ def run_calibration(context: JobContext) -> Ending | str:
     ])
     recorded = {r["run"]: r.get("method_settings") for r in context.stored.runs}
     # Two fidelities (the bayesian method's low_fidelity_scale): the cheap sample, the same spheres in a smaller prism.
-    scale = getattr(sized, "low_fidelity_scale", None)
-    low_fidelity_simulator = context.make_simulator(job.sample.scaled(scale), job.loading) if scale else None
+    cheap = sized.cheap_sample()
+    low_fidelity_simulator = context.make_simulator(job.sample.scaled(cheap[0]), job.loading) if cheap else None
     if evaluations:
         log.info("calibration %s: resuming after %d stored evaluations", context.job_id, len(evaluations))
 

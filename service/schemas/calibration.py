@@ -93,8 +93,9 @@ class CalibrationRequest(StrictModel):
         both = sorted(set(self.parameters) & set(self.fixed))
         if both:
             raise ValueError(f"{', '.join(both)} cannot be both calibrated and fixed")
-        scale = getattr(self.optimizer, "low_fidelity_scale", None)
-        if scale is not None:
+        cheap_sample = self.optimizer.method_settings().cheap_sample()
+        if cheap_sample is not None:
+            scale = cheap_sample[0]
             cheap = self.sample.geometry().scaled(scale)
             if cheap.width_mm < 4 * cheap.mean_radius_mm * (1 + cheap.radius_fuzz) or cheap.estimated_spheres() < 50:
                 raise ValueError(f"optimizer.low_fidelity_scale {scale:g} makes a cheap sample of "
@@ -130,8 +131,8 @@ class CalibrationRequest(StrictModel):
         and the bayesian scatter points included."""
         runs = self.optimizer.independent_runs
         own = self.optimizer.method_settings().sized_for(parallel_simulations, self.simulations_per_evaluation())
-        scale = getattr(own, "low_fidelity_scale", None)
-        cheap_points = min(own.low_fidelity_design_size(), self.max_evaluations()) if scale else 0
+        scale, cheap_points = own.cheap_sample() or (1.0, 0)
+        cheap_points = min(cheap_points, self.max_evaluations())
         tests = (self.confining_pressures_mpa(), bool(self.brazilian_tests), self.sample.replicates)
         estimate = calibration_cost(
             self.sample.geometry(), *tests,

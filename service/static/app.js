@@ -232,7 +232,8 @@ function sharedRanges(testSets) {
 
 // ---------------------------------------------------------------- R2 against evaluation
 function r2Chart(container, evaluations) {
-  const ordered = [...evaluations].sort((a, b) => a.index - b.index);
+  // A two-fidelity search's cheap evaluations score the cheap sample, not the calibration's: not on this chart.
+  const ordered = evaluations.filter(e => !e.optimizer_fields?.low_fidelity).sort((a, b) => a.index - b.index);
   let best = Infinity;
   const bestSoFar = ordered.map(e => (best = Math.min(best, e.r2 ?? Infinity), isFinite(best) ? best : null));
   const x = ordered.map(e => e.index + 1);
@@ -707,7 +708,7 @@ async function calibrationView(id) {
     cell(row, Object.entries(e.parameters).map(([k, v]) => `${k} ${v.toPrecision(4)}`).join(", "));
     // An evaluation stopped early has no R2, only what it certainly is at least.
     cell(row, e.r2_lower_bound !== null && e.r2 === null ? `≥ ${fmt(e.r2_lower_bound)}` : fmt(e.r2));
-    cell(row, e.status).className = `status-${e.status}`;
+    cell(row, e.optimizer_fields?.low_fidelity ? `${e.status} (cheap sample)` : e.status).className = `status-${e.status}`;
     cell(row, e.tests.map(t => t.diagnostics.bonds_created ? `${(100 * t.diagnostics.bonds_at_loading_start / t.diagnostics.bonds_created).toFixed(0)} %` : "—").join(" / "));
     cell(row, e.duration_s.toFixed(1));
   };
