@@ -218,8 +218,9 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
     report = {
         "method": method, "truth": truth, "lab_seed": lab_seed, "floor": floor, "stop_reason": result.stop_reason,
         "evaluations": len(records), "evaluations_to_floor": reached,
+        # The calibration's own sample's rounds: the cheap design's (whole rounds of q) before them not counted.
         "rounds_to_floor": int(records[reached - 1].optimizer_fields.get("round", -1)) + 1
-        if reached and method == "bayesian" else None,
+        - (len(all_records) - len(records)) // args.batch_size if reached and method == "bayesian" else None,
         "best_r2": best.r2 if best else None,
         "relative_errors": {n: abs(best.parameters[n] - v) / v for n, v in truth_values.items()} if best else None,
         "coverage": {n: {level: levels[level]["lower"] <= truth_values[n] <= levels[level]["upper"]

@@ -131,6 +131,14 @@ class CalibrationProblem:
     def names(self) -> list[str]:
         return list(self.bounds)
 
+    @property
+    def simulations_per_point(self) -> int:
+        """Simulations one evaluation runs: each distinct σ3 (of curves and value tests) and each simulation of its
+        own (the Brazilian disc), on every packing."""
+        pressures = {t.confining_pressure_mpa for t in self.lab_tests} | \
+            {t.confining_pressure_mpa for t in self.value_tests}
+        return (len(pressures) + len(simulations_of(self.simulated_tests))) * self.replicates
+
     def start_point(self, random_seed: int | None = None) -> list[float]:
         """Given starts, the middle of the bounds for a parameter without one; or a random point for the seed."""
         if random_seed is not None:
@@ -446,15 +454,15 @@ def calibrate(
             FAILED_EVALUATION_R2:
         return result
     design = local_design(result.best_x, list(problem.bounds.values()), problem.local_evaluations, settings.seed)
-    for k, x in enumerate(design):
+    local = [Proposal(result.evaluations + k, x, {"local": k}) for k, x in enumerate(design)]
+    # Its points are independent: as many at once as the simulator runs (one where it runs one point's tests).
+    # (A plain function, as the benchmarks' caches are, runs one.)
+    at_once = max(1, getattr(simulator, "max_parallel_simulations", 1) // problem.simulations_per_point)
+    for start_at in range(0, len(local), at_once):
         reason = should_stop()
         if reason:
             return replace(result, stop_reason=reason)
-        local = Proposal(result.evaluations + k, x, {"local": k})
-        if local.evaluation_index in stored:
-            replayed(local)
-        else:
-            simulated(evaluate(problem, simulator, local))
+        evaluate_round(local[start_at:start_at + at_once], None)
     return result
 
 

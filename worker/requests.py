@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from demcal import sensitivity
-from demcal.calibration import CalibrationProblem, simulations_of
+from demcal.calibration import CalibrationProblem
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.labtests import BrazilianTest, value_test_from_dict
 from demcal.objective import LabTestWeights, ObjectiveSettings
@@ -32,11 +32,7 @@ class CalibrationJob:
 
     @property
     def simulations_per_point(self) -> int:
-        """Simulations one evaluation runs: each distinct σ3 (of curves and value tests) and each simulation of its
-        own (the Brazilian disc), on every packing."""
-        pressures = {t.confining_pressure_mpa for t in self.problem.lab_tests} | \
-            {t.confining_pressure_mpa for t in self.problem.value_tests}
-        return (len(pressures) + len(simulations_of(self.problem.simulated_tests))) * self.problem.replicates
+        return self.problem.simulations_per_point
 
     def run_settings(self, run: int) -> OptimizerSettings:
         return replace(self.settings, seed=self.settings.seed + run)

@@ -176,3 +176,34 @@ def test_the_local_exploration_follows_the_search_and_replays():
     result = calibrate(problem, FakeSimulator(), settings, stopped.append,
                        should_stop=lambda: "cancelled" if len(stopped) >= 22 else None)
     assert result.stop_reason == "cancelled" and len(stopped) == 22
+
+
+def test_the_local_exploration_runs_as_many_points_at_once_as_the_simulator_runs():
+    import threading
+    import time
+
+    class EightAtOnce(FakeSimulator):
+        """Eight simulations at once: two σ3 × two packings is four a point, so two points a round."""
+
+        max_parallel_simulations = 8
+
+        def __init__(self):
+            super().__init__()
+            self.running, self.most, self.lock = 0, 0, threading.Lock()
+
+        def __call__(self, *args, **kwargs):
+            with self.lock:
+                self.running += 1
+                self.most = max(self.most, self.running)
+            time.sleep(0.05)
+            try:
+                return super().__call__(*args, **kwargs)
+            finally:
+                with self.lock:
+                    self.running -= 1
+
+    problem = held_out_problem(lab_replicate=2, local_evaluations=6)
+    simulator, records = EightAtOnce(), []
+    calibrate(problem, simulator, OptimizerSettings(max_evaluations=10, target_r2=0.0), records.append)
+    assert problem.simulations_per_point == 4 and simulator.most == 2
+    assert sorted(r.optimizer_fields["local"] for r in records[10:]) == list(range(6))
