@@ -187,6 +187,8 @@ GSA_EVALUATIONS = 68
 ROUND_SECONDS = 60.0
 """Assumed: the optimizer between rounds. TPE's is seconds (docs/benchmarks.md); the bayesian method's surrogate fit
 and posterior sampling at 50–100 observations are not measured, and even 10 min a round is small against hours."""
+TWO_FIDELITY_BENCHMARK = "bayesian_tiny_evals12_s0-1-10_br_predict5_scatter2_cheap0.7x24.json"
+"""bench/bayesian_benchmark.py with a cheap sample: its budget on the calibration's own sample."""
 PACKING_BUILD_EXPONENT = 4 / 3
 """Assumed: a packing's build grows as a test's cost does, N^(4/3) (iterations ∝ size, each ∝ N)."""
 
@@ -317,7 +319,8 @@ METHODS = ("gsa", "tpe", "bayesian")
 CORES = (2, 16, 64, 256)
 SPREAD_SEEDS = 20
 LOCAL_EVALUATIONS = 12
-"""The held-out benchmarks' local exploration (`uncertainty.local_evaluations`), which calibrate runs one at a time."""
+"""The held-out benchmarks' local exploration (`uncertainty.local_evaluations`): calibrate runs as many of its
+points at once as the cluster runs (cores over a point's simulations, at least one)."""
 
 
 def mean_replay(replays: Sequence[Replay]) -> Replay:
@@ -330,13 +333,16 @@ def mean_replay(replays: Sequence[Replay]) -> Replay:
 
 def replay_method(method: str, cores: int, inputs: Inputs, spread_seeds: int = SPREAD_SEEDS,
                   longest_first: bool = False, node_cores: int | None = None, slowdown: float = 1.0,
-                  local_evaluations: int = 0, local_at_once: bool = False, batch_size: int | None = None) -> dict:
+                  local_evaluations: int = 0, local_at_once: bool = True, batch_size: int | None = None) -> dict:
     """One method on `cores`: the replay at the cost law's durations and the mean of `spread_seeds` replays with
     the measured spreads (seeds 0, 1, ...), and what the wall time is lost to. `local_evaluations` more points
-    after the search: one a round, as `calibrate` runs them, or with `local_at_once` all in one round."""
+    after the search: in rounds of as many points as the cores run, as `calibrate` runs them, or with
+    `local_at_once` False one a round (as it ran them before 2026-12-18)."""
     points, q = method_rounds(method, cores, inputs, batch_size)
-    local = [[REPLICATES] * local_evaluations] if local_at_once else [[REPLICATES]] * local_evaluations
-    points = points + (local if local_evaluations else [])
+    at_once = max(1, cores // SIMULATIONS_PER_POINT) if local_at_once else 1
+    local = [[REPLICATES] * len(range(k, min(k + at_once, local_evaluations)))
+             for k in range(0, local_evaluations, at_once)]
+    points = points + local
     costs = overheads(inputs, node_cores)
 
     def run(rng: np.random.Generator | None) -> Replay:
@@ -370,6 +376,37 @@ def limit(row: dict, inputs: Inputs) -> str:
     return "; ".join(said) or "the work itself: every core busy"
 
 
+def cheap_inputs(inputs: Inputs, scale: float) -> Inputs:
+    """The inputs of the paper prism scaled by `scale` in every dimension (the cheap sample of two fidelities):
+    its tests' durations by the cost law, its packings' builds by their growth with the spheres."""
+    paper = SAMPLE_PRESETS["paper"]
+    cheap = paper.scaled(scale)
+    growth = (cheap.estimated_spheres() / paper.estimated_spheres()) ** PACKING_BUILD_EXPONENT
+    return replace(inputs, simulation_core_seconds={_test_key(p): simulation_core_seconds(cheap, p) for p in TESTS},
+                   packing_build_seconds={k: v * growth for k, v in inputs.packing_build_seconds.items()})
+
+
+def replay_two_fidelities(cores: int, inputs: Inputs, scale: float, cheap_points: int, posterior_rounds: int,
+                          spread_seeds: int = SPREAD_SEEDS) -> float:
+    """The bayesian method with a cheap sample: its design of `cheap_points` on the paper prism scaled by `scale`,
+    then the design on the paper prism (D + 1 points, its scatter points first) and `posterior_rounds` rounds of
+    q; the two phases run one after the other. Its mean wall time in hours with the measured spreads."""
+    settings = BayesianSettings(low_fidelity_scale=scale, low_fidelity_points=cheap_points) \
+        .sized_for(cores, SIMULATIONS_PER_POINT)
+    q = settings.round_size()
+    cheap_rounds = [[REPLICATES] * q] * (settings.low_fidelity_design_size() // q)
+    packings = [max(REPLICATES, settings.scatter_packings) if k < settings.scatter_points else REPLICATES
+                for k in range(settings.design_size(PARAMETERS))]
+    target_rounds = [packings[k:k + q] for k in range(0, len(packings), q)] + [[REPLICATES] * q] * posterior_rounds
+    walls = []
+    for seed in range(spread_seeds):
+        rng = np.random.default_rng(seed)
+        walls.append(sum(replay(schedule(rounds, phase_inputs, rng), cores, overheads(phase_inputs)).wall_hours
+                         for rounds, phase_inputs in ((cheap_rounds, cheap_inputs(inputs, scale)),
+                                                      (target_rounds, inputs))))
+    return statistics.fmean(walls)
+
+
 def sensitivity(inputs: Inputs, cores: int) -> list[dict]:
     """Each method's mean wall time with the spreads at `cores`, one input changed at a time."""
     paper, small = SAMPLE_PRESETS["paper"], SAMPLE_PRESETS["small"]
@@ -387,10 +424,10 @@ def sensitivity(inputs: Inputs, cores: int) -> list[dict]:
         ("longest simulation first in a round", inputs, {"longest_first": True}),
         (f"every simulation {inputs.busy_slowdown - 1:.0%} slower (a machine's cores all busy)", inputs,
          {"slowdown": inputs.busy_slowdown}),
-        (f"+{LOCAL_EVALUATIONS} local evaluations, one at a time (as calibrate runs them)", inputs,
+        (f"+{LOCAL_EVALUATIONS} local evaluations, one at a time (as calibrate ran them before 2026-12-18)", inputs,
+         {"local_evaluations": LOCAL_EVALUATIONS, "local_at_once": False}),
+        (f"+{LOCAL_EVALUATIONS} local evaluations, as many at once as the cores run (as calibrate runs them)", inputs,
          {"local_evaluations": LOCAL_EVALUATIONS}),
-        (f"+{LOCAL_EVALUATIONS} local evaluations in one round (not built)", inputs,
-         {"local_evaluations": LOCAL_EVALUATIONS, "local_at_once": True}),
         ("scheduler latency 1 s a task", replace(inputs, scheduler_seconds=1.0), {}),
         ("optimizer 10 min a round", replace(inputs, round_seconds=600.0), {}),
     ]
@@ -411,6 +448,17 @@ def sensitivity(inputs: Inputs, cores: int) -> list[dict]:
     rows.append({"variant": f"bayesian: {posterior} evaluations after the design", "gsa": None, "tpe": None,
                  "bayesian": replay_method("bayesian", cores, replace(inputs, bayesian_posterior_evaluations=posterior))
                  ["wall_hours_spread"]})
+    two = DATA / TWO_FIDELITY_BENCHMARK
+    if two.exists():  # the budget the two-fidelity benchmark measured at tiny, after its design
+        measured = json.loads(two.read_text())
+        q = measured["batch_size"]
+        after = (measured["max_evaluations"] - BayesianSettings(batch_size=q, low_fidelity_scale=0.5)
+                 .design_size(PARAMETERS)) // q
+        stop = BayesianSettings().stable_rounds
+        for rounds, why in ((after, "as benchmarked"), (stop, "as the posterior stop needs")):
+            rows.append({"variant": f"bayesian, two fidelities: 24 points at medium (scale 0.5), then the paper "
+                                    f"prism's design and {rounds} round{'s' * (rounds > 1)} ({why})",
+                         "gsa": None, "tpe": None, "bayesian": replay_two_fidelities(cores, inputs, 0.5, 24, rounds)})
     return rows
 
 

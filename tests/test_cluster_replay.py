@@ -2,6 +2,7 @@
 paper-size schedules it builds."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -92,3 +93,25 @@ def test_gsa_on_more_cores_than_a_point_takes_its_slowest_test_per_evaluation():
     slowest = inputs.simulation_core_seconds["10"]
     expected = 68 * (per_task + slowest) + inputs.packing_build_seconds["prism"] + 67 * inputs.round_seconds
     assert math.isclose(result.wall_seconds, expected, rel_tol=1e-12)
+
+
+def test_two_fidelities_add_the_cheap_samples_rounds_at_their_own_cost_and_packings():
+    """At 64 cores without spreads the two phases' walls add up: each cheap round lasts the cheap sample's 10 MPa
+    test, each of the paper prism's its own, and each phase's first round waits for its own packing's build."""
+    from bench.cluster_replay import cheap_inputs, replay_two_fidelities
+
+    inputs = measured_inputs()
+    cheap = cheap_inputs(inputs, 0.5)
+    # Half the prism in each dimension: an eighth of the spheres over half the height, about 1/16 of each test.
+    for test, seconds in inputs.simulation_core_seconds.items():
+        if test != "brazilian":
+            assert 1 / 20 < cheap.simulation_core_seconds[test] / seconds < 1 / 12, test
+    assert cheap.packing_build_seconds["prism"] < inputs.packing_build_seconds["prism"] / 8
+    still = replace(inputs, point_cv=0.0, packing_cv=0.0)
+    wall = replay_two_fidelities(64, still, 0.5, 24, 1, spread_seeds=1)
+    # 24 cheap points are 4 rounds of q = 6, then the paper prism's 6-point design and one round: 2 rounds.
+    per_task = inputs.startup_seconds + inputs.scheduler_seconds
+    expected = (4 * (per_task + cheap.simulation_core_seconds["10"]) + cheap.packing_build_seconds["prism"]
+                + 2 * (per_task + inputs.simulation_core_seconds["10"]) + inputs.packing_build_seconds["prism"]
+                + 4 * inputs.round_seconds) / 3600
+    assert math.isclose(wall, expected, rel_tol=0.02), (wall, expected)
