@@ -176,6 +176,8 @@ class Inputs:
     bayesian_posterior_evaluations: int
     """Evaluations after the design, spread over at least BayesianSettings.stable_rounds rounds."""
     sources: dict[str, str]
+    packing_build_exponent: float = 4 / 3
+    """A packing's build ∝ N to this power: measured where test_type_costs.json has its fit, else assumed."""
 
 
 TESTS: tuple[float | None, ...] = (1.0, 5.0, 10.0, 0.0, None)
@@ -216,6 +218,13 @@ def measured_inputs() -> Inputs:
               for name, geometry in (("prism", paper), ("disc", disc))}
     build_source = (f"assumed: small's measured build ({small_build:.0f} s at {small_spheres} spheres, "
                     f"table32_small.json) × N^{PACKING_BUILD_EXPONENT:.3g}")
+    packing_law = json.loads((DATA / "test_type_costs.json").read_text()).get("cost_law", {}).get("packing")
+    if packing_law:  # measured at tiny, small and medium: the fit's extrapolation replaces the assumed growth
+        builds = {name: packing_law["coefficient_s"] * geometry.estimated_spheres() ** packing_law["exponent"]
+                  for name, geometry in (("prism", paper), ("disc", disc))}
+        build_source = (f"extrapolated from builds measured at 478–5,203 spheres (test_type_costs.json): CPU ∝ "
+                        f"N^{packing_law['exponent']:.2f}")
+    exponent = packing_law["exponent"] if packing_law else PACKING_BUILD_EXPONENT
     paper_run = DATA / "paper_run.json"
     if paper_run.exists() and json.loads(paper_run.read_text())["packing_cache_hit"] is False:
         measured = json.loads(paper_run.read_text())["packing_seconds"]
@@ -257,7 +266,7 @@ def measured_inputs() -> Inputs:
     return Inputs(durations, startup, scheduler_seconds, builds, ROUND_SECONDS, _pooled_cv(point_groups),
                   _pooled_cv(list(packing_groups.values())), busy, GSA_EVALUATIONS,
                   round(GSA_EVALUATIONS * to_floor["tpe"] / to_floor["gsa"]), bayes["max_evaluations"] - design,
-                  sources)
+                  sources, exponent)
 
 
 # ------------------------------------------------------------------------------------------------ the schedules
@@ -381,7 +390,7 @@ def cheap_inputs(inputs: Inputs, scale: float) -> Inputs:
     its tests' durations by the cost law, its packings' builds by their growth with the spheres."""
     paper = SAMPLE_PRESETS["paper"]
     cheap = paper.scaled(scale)
-    growth = (cheap.estimated_spheres() / paper.estimated_spheres()) ** PACKING_BUILD_EXPONENT
+    growth = (cheap.estimated_spheres() / paper.estimated_spheres()) ** inputs.packing_build_exponent
     return replace(inputs, simulation_core_seconds={_test_key(p): simulation_core_seconds(cheap, p) for p in TESTS},
                    packing_build_seconds={k: v * growth for k, v in inputs.packing_build_seconds.items()})
 
@@ -410,14 +419,16 @@ def replay_two_fidelities(cores: int, inputs: Inputs, scale: float, cheap_points
 def sensitivity(inputs: Inputs, cores: int) -> list[dict]:
     """Each method's mean wall time with the spreads at `cores`, one input changed at a time."""
     paper, small = SAMPLE_PRESETS["paper"], SAMPLE_PRESETS["small"]
-    linear = {name: seconds / (paper.estimated_spheres() / small.estimated_spheres()) ** (PACKING_BUILD_EXPONENT - 1)
+    linear = {name: seconds / (paper.estimated_spheres() / small.estimated_spheres())
+              ** (inputs.packing_build_exponent - 1)
               for name, seconds in inputs.packing_build_seconds.items()}
     variants: list[tuple[str, Inputs, dict]] = [
         ("as in the table (measured spreads)", inputs, {}),
         ("no spread (the cost law's durations)", inputs, {"spread_seeds": 0}),
     ]
     if inputs.sources["packing_build_seconds"].startswith("assumed"):
-        variants.append(("packing builds ∝ N instead of N^(4/3)", replace(inputs, packing_build_seconds=linear), {}))
+        variants.append((f"packing builds ∝ N instead of N^{inputs.packing_build_exponent:.2f}",
+                         replace(inputs, packing_build_seconds=linear), {}))
     variants += [
         ("packings built before the calibration", replace(inputs, packing_build_seconds={}), {}),
         ("a packing cache per 16-core node, not one shared", inputs, {"node_cores": 16}),

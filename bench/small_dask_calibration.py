@@ -124,14 +124,18 @@ class Cluster:
 
 
 def wait_for(client: httpx.Client, location: str, what: str) -> dict:
+    """The job at `location` once it has ended (a sensitivity job's answer holds its summary under "job")."""
     last = None
-    while (job := client.get(location).json())["status"] in ("queued", "running"):
-        progress = (job.get("evaluations_done"), job.get("best_r2"))
+    while True:
+        answer = client.get(location).json()
+        job = answer.get("job", answer)
+        if job["status"] not in ("queued", "running"):
+            return answer
+        progress = (job["status"], job.get("evaluations_done"), job.get("best_r2"))
         if progress != last:
-            print(f"{time.strftime('%H:%M:%S')} {what}: {job['status']}, {progress}", flush=True)
+            print(f"{time.strftime('%H:%M:%S')} {what}: {progress}", flush=True)
             last = progress
         time.sleep(10.0)
-    return job
 
 
 def honest_floor(cache: CachedSimulations, lab: dict) -> float | None:
