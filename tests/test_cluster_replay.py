@@ -106,7 +106,8 @@ def test_two_fidelities_add_the_cheap_samples_rounds_at_their_own_cost_and_packi
     for test, seconds in inputs.simulation_core_seconds.items():
         if test != "brazilian":
             assert 1 / 20 < cheap.simulation_core_seconds[test] / seconds < 1 / 12, test
-    assert cheap.packing_build_seconds["prism"] < inputs.packing_build_seconds["prism"] / 8
+    assert cheap.packing_build_seconds["prism"] == pytest.approx(
+        inputs.packing_build_seconds["prism"] * (1 / 8) ** inputs.packing_build_exponent, rel=0.01)
     still = replace(inputs, point_cv=0.0, packing_cv=0.0)
     wall = replay_two_fidelities(64, still, 0.5, 24, 1, spread_seeds=1)
     # 24 cheap points are 4 rounds of q = 6, then the paper prism's 6-point design and one round: 2 rounds.
