@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -177,19 +176,55 @@ def run(args) -> dict:
             state["prediction"] = response.headers["location"]
             state_file.write_text(json.dumps(state))
         prediction = wait_for(client, state["prediction"], "prediction") if "prediction" in state else None
-        evaluations = client.get(f"{state['calibration']}/evaluations", params={"limit": 1000}).json()["items"]
+        evaluations = client.get(f"{state['calibration']}/evaluations").json()["items"]
         best = client.get(f"{state['calibration']}/best").json()
     state.setdefault("wall_s", []).append(time.monotonic() - started)
     state_file.write_text(json.dumps(state))
-    return {"calibration": calibration, "prediction": prediction, "evaluations": evaluations, "best": best,
-            "lab_diagnostics": lab["lab_diagnostics"], "floor_r2": honest_floor(cache, lab),
-            "wall_s": state["wall_s"], "children_cpu_s": _children_cpu_s(),
-            "truth": TRUTHS[TRUTH], "bounds": FREE_BOUNDS, "settings": request(lab, args)["optimizer"]}
+    return {"truth": TRUTHS[TRUTH], "bounds": FREE_BOUNDS, "settings": request(lab, args)["optimizer"],
+            "floor_r2": honest_floor(cache, lab), "calibration": calibration,
+            "prediction": prediction["prediction"] if prediction else None,
+            "prediction_job": {k: prediction["job"][k] for k in ("status", "elapsed_s", "simulation_cpu_seconds")}
+            if prediction else None,
+            "evaluations": [_scalars_of(e) for e in evaluations], "best_evaluation": best["evaluation_index"],
+            "lab_diagnostics": [_scalars(d) for d in lab["lab_diagnostics"]]}
 
 
-def _children_cpu_s() -> float:
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+def _scalars(mapping: dict) -> dict:
+    return {k: v for k, v in mapping.items() if not isinstance(v, (list, dict))}
+
+
+def _scalars_of(evaluation: dict) -> dict:
+    """An evaluation without its curves: what the report reads."""
+    return {**_scalars(evaluation), "parameters": evaluation["parameters"],
+            "optimizer_fields": evaluation["optimizer_fields"],
+            "tests": [{**_scalars(t), "diagnostics": _scalars(t["diagnostics"])} for t in evaluation["tests"]]}
+
+
+def report(document: dict) -> str:
+    """The calibration's figures: wall, CPU, rounds to the floor, the intervals against the truth, the prediction."""
+    calibration, truth = document["calibration"], document["truth"]
+    intervals = calibration["uncertainty"]["posterior"]["intervals"]
+    to_floor = next((e for e in sorted(document["evaluations"], key=lambda e: e["index"])
+                     if e["r2"] is not None and e["r2"] <= document["floor_r2"]), None)
+    lines = [f"{calibration['status']} ({calibration['status_reason']}): {calibration['evaluations_done']} evaluations "
+             f"in {calibration['elapsed_s'] / 3600:.2f} h, {calibration['simulation_cpu_seconds'] / 3600:.2f} CPU-h of "
+             f"simulation; best R2 {calibration['best_r2']:.3f}, the truth's own {document['floor_r2']:.3f}"
+             + (f", reached at evaluation {to_floor['index'] + 1} (round {to_floor['optimizer_fields']['round'] + 1:g})"
+                if to_floor else ""), "", "| parameter | truth | best | 50 % interval | 90 % interval |",
+             "|---|---|---|---|---|"]
+    for name, value in truth.items():
+        cells = []
+        for level in ("50", "90"):
+            i = intervals[name][level]
+            covers = "covers" if i["lower"] <= value <= i["upper"] else "**misses**"
+            cells.append(f"{i['lower']:.3g}–{i['upper']:.3g} ({100 * i['share_of_bounds']:.0f} %), {covers}")
+        lines.append(f"| {name} | {value:g} | {calibration['best_parameters'][name]:.3g} | {' | '.join(cells)} |")
+    for test in (document["prediction"] or {}).get("tests", []):
+        peaks, band = test["simulated_peaks_mpa"], test["band_mpa"]
+        lines += ["", f"Unseen σ3 = {test['confining_pressure_mpa']:g} MPa: lab peak "
+                  f"{test['lab_peak_deviatoric_stress_mpa']:.1f} MPa, draws {min(peaks):.1f}–{max(peaks):.1f}, 95 % "
+                  f"band {band[0]:.1f}–{band[1]:.1f}: lab {'inside' if test['lab_within_band'] else 'outside'}"]
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -204,8 +239,7 @@ def main() -> None:
     args = parser.parse_args()
     if not args.report:
         RESULTS.write_text(json.dumps(run(args), indent=1))
-    print(json.dumps(json.loads(RESULTS.read_text())["calibration"].get("uncertainty", {}).get("intervals"),
-                     indent=1))
+    print(report(json.loads(RESULTS.read_text())))
 
 
 if __name__ == "__main__":
