@@ -107,6 +107,8 @@ def measure(presets: list[str], previous: list[dict]) -> list[dict]:
 
 
 def write(rows: list[dict]) -> None:
+    order = list(SAMPLE_PRESETS)
+    rows = sorted(rows, key=lambda r: (order.index(r["preset"]), list(TESTS).index(r["test"])))
     RESULTS.write_text(json.dumps({"runs": rows, "cost_law": cost_law(rows), "macro": macro_by_preset(rows),
                                    "machine": "2 cores, single-threaded Yade 2023.02a"}, indent=1))
 
@@ -227,6 +229,8 @@ def main() -> None:
     if not args.report:
         stored = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
         measure(args.presets, stored.get("runs", []) if isinstance(stored, dict) else [])
+    if args.report:  # in the presets' order, as `write` keeps them
+        write(json.loads(RESULTS.read_text())["runs"])
     document = json.loads(RESULTS.read_text())
     plot(document)
     print(report(document))
