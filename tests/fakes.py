@@ -1,5 +1,7 @@
 """An analytic stand-in for Yade, for unit tests of the loop and the queue only."""
 
+import threading
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -95,3 +97,23 @@ def _first_points(curves, count):
 
 def lab_tests(microparameters, pressures=(1.0, 5.0)):
     return [LabTest(p, analytic_curves(microparameters, p)) for p in pressures]
+
+
+class ConcurrencyProbe(FakeSimulator):
+    """The fake, slowed down, counting how many calls run at once."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.running = self.most_at_once = 0
+        self.lock = threading.Lock()
+
+    def __call__(self, *args, **kwargs):
+        with self.lock:
+            self.running += 1
+            self.most_at_once = max(self.most_at_once, self.running)
+        time.sleep(0.05)
+        try:
+            return super().__call__(*args, **kwargs)
+        finally:
+            with self.lock:
+                self.running -= 1

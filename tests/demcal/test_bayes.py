@@ -1,7 +1,5 @@
 """The surrogate, its posterior and the batch method, on fakes with a known answer."""
 
-import threading
-import time
 
 import numpy as np
 import pytest
@@ -16,7 +14,7 @@ from demcal.parameters import complete_microparameters
 from demcal.posterior import PosteriorSettings, sample_posterior
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 from demcal.uncertainty import EvaluatedPoint
-from tests.fakes import FakeSimulator, analytic_curves, lab_tests
+from tests.fakes import ConcurrencyProbe, FakeSimulator, analytic_curves, lab_tests
 
 # A linear-Gaussian problem: 4 features of 2 parameters, each with its own noise. With a flat prior whose bounds
 # lie far from the truth, the exact posterior is Gaussian: mean the weighted least squares fit, covariance
@@ -77,26 +75,6 @@ BOUNDS = {"em_gpa": (5.0, 120.0), "phi_b_deg": (10.0, 50.0), "t_mpa": (1.0, 15.0
 
 def fake_problem(**kwargs):
     return CalibrationProblem(lab_tests(TRUTH), BOUNDS, **kwargs)
-
-
-class ConcurrencyProbe(FakeSimulator):
-    """The fake, slowed down, counting how many calls run at once."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.running = self.most_at_once = 0
-        self.lock = threading.Lock()
-
-    def __call__(self, *args, **kwargs):
-        with self.lock:
-            self.running += 1
-            self.most_at_once = max(self.most_at_once, self.running)
-        time.sleep(0.05)
-        try:
-            return super().__call__(*args, **kwargs)
-        finally:
-            with self.lock:
-                self.running -= 1
 
 
 def test_a_round_of_q_points_is_simulated_at_once_and_the_search_finds_the_truth():

@@ -22,7 +22,7 @@ from demcal.uncertainty import (
     lab_specimen_noise,
     local_design,
 )
-from tests.fakes import FakeSimulator, analytic_curves, lab_tests
+from tests.fakes import ConcurrencyProbe, FakeSimulator, analytic_curves, lab_tests
 
 BOUNDS = {"em_gpa": (5.0, 120.0), "phi_b_deg": (10.0, 50.0)}
 
@@ -179,31 +179,13 @@ def test_the_local_exploration_follows_the_search_and_replays():
 
 
 def test_the_local_exploration_runs_as_many_points_at_once_as_the_simulator_runs():
-    import threading
-    import time
-
-    class EightAtOnce(FakeSimulator):
+    class EightAtOnce(ConcurrencyProbe):
         """Eight simulations at once: two σ3 × two packings is four a point, so two points a round."""
 
         max_parallel_simulations = 8
 
-        def __init__(self):
-            super().__init__()
-            self.running, self.most, self.lock = 0, 0, threading.Lock()
-
-        def __call__(self, *args, **kwargs):
-            with self.lock:
-                self.running += 1
-                self.most = max(self.most, self.running)
-            time.sleep(0.05)
-            try:
-                return super().__call__(*args, **kwargs)
-            finally:
-                with self.lock:
-                    self.running -= 1
-
     problem = held_out_problem(lab_replicate=2, local_evaluations=6)
     simulator, records = EightAtOnce(), []
     calibrate(problem, simulator, OptimizerSettings(max_evaluations=10, target_r2=0.0), records.append)
-    assert problem.simulations_per_point == 4 and simulator.most == 2
+    assert problem.simulations_per_point == 4 and simulator.most_at_once == 2
     assert sorted(r.optimizer_fields["local"] for r in records[10:]) == list(range(6))
