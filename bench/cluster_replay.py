@@ -218,12 +218,14 @@ def measured_inputs() -> Inputs:
               for name, geometry in (("prism", paper), ("disc", disc))}
     build_source = (f"assumed: small's measured build ({small_build:.0f} s at {small_spheres} spheres, "
                     f"table32_small.json) × N^{PACKING_BUILD_EXPONENT:.3g}")
-    packing_law = json.loads((DATA / "test_type_costs.json").read_text()).get("cost_law", {}).get("packing")
+    costs = json.loads((DATA / "test_type_costs.json").read_text())
+    packing_law = costs.get("cost_law", {}).get("packing")
     if packing_law:  # measured at tiny, small and medium: the fit's extrapolation replaces the assumed growth
         builds = {name: packing_law["coefficient_s"] * geometry.estimated_spheres() ** packing_law["exponent"]
                   for name, geometry in (("prism", paper), ("disc", disc))}
-        build_source = (f"extrapolated from builds measured at 478–5,203 spheres (test_type_costs.json): CPU ∝ "
-                        f"N^{packing_law['exponent']:.2f}")
+        measured = [r["spheres"] for r in costs["runs"] if r.get("packing_cpu_seconds")]
+        build_source = (f"extrapolated from {len(measured)} builds measured at {min(measured):,}–{max(measured):,} "
+                        f"spheres (test_type_costs.json): CPU ∝ N^{packing_law['exponent']:.2f}")
     exponent = packing_law["exponent"] if packing_law else PACKING_BUILD_EXPONENT
     paper_run = DATA / "paper_run.json"
     if paper_run.exists() and json.loads(paper_run.read_text())["packing_cache_hit"] is False:
