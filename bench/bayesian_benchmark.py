@@ -56,7 +56,7 @@ from demcal.labtests import BrazilianTest, ModulusTest, SimulatedTest, StrengthT
 from demcal.labtests.moduli import modulus_over, poisson_over  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.observations import observation, outcome_curves, posterior_uncertainty  # noqa: E402
-from demcal.optimizer import LOW_FIDELITY, OptimizerSettings  # noqa: E402
+from demcal.optimizer import OptimizerSettings, on_cheap_sample  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import evenly_spaced_draws  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
@@ -188,7 +188,7 @@ def records_posterior(problem: CalibrationProblem, records: Sequence[EvaluationR
 
 def is_cheap(record: EvaluationRecord) -> bool:
     """On the cheap sample of two fidelities."""
-    return bool(record.optimizer_fields.get(LOW_FIDELITY))
+    return on_cheap_sample(record.optimizer_fields)
 
 
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:

@@ -285,11 +285,16 @@ def method_rounds(method: str, cores: int, inputs: Inputs,
         return [[REPLICATES]] * inputs.tpe_evaluations, 1
     settings = BayesianSettings(batch_size=batch_size).sized_for(cores, SIMULATIONS_PER_POINT)
     q = settings.round_size()
+    posterior_rounds = max(settings.stable_rounds, math.ceil(inputs.bayesian_posterior_evaluations / q))
+    return design_rounds(settings) + [[REPLICATES] * q] * posterior_rounds, q
+
+
+def design_rounds(settings: BayesianSettings) -> list[list[int]]:
+    """The bayesian design's rounds on the paper prism, each point's packings: its scatter points first."""
+    q = settings.round_size()
     packings = [max(REPLICATES, settings.scatter_packings) if k < settings.scatter_points else REPLICATES
                 for k in range(settings.design_size(PARAMETERS))]
-    design = [packings[k:k + q] for k in range(0, len(packings), q)]
-    posterior_rounds = max(settings.stable_rounds, math.ceil(inputs.bayesian_posterior_evaluations / q))
-    return design + [[REPLICATES] * q] * posterior_rounds, q
+    return [packings[k:k + q] for k in range(0, len(packings), q)]
 
 
 def lognormal_factor(rng: np.random.Generator, cv: float) -> float:
@@ -406,9 +411,7 @@ def replay_two_fidelities(cores: int, inputs: Inputs, scale: float, cheap_points
         .sized_for(cores, SIMULATIONS_PER_POINT)
     q = settings.round_size()
     cheap_rounds = [[REPLICATES] * q] * (settings.low_fidelity_design_size() // q)
-    packings = [max(REPLICATES, settings.scatter_packings) if k < settings.scatter_points else REPLICATES
-                for k in range(settings.design_size(PARAMETERS))]
-    target_rounds = [packings[k:k + q] for k in range(0, len(packings), q)] + [[REPLICATES] * q] * posterior_rounds
+    target_rounds = design_rounds(settings) + [[REPLICATES] * q] * posterior_rounds
     walls = []
     for seed in range(spread_seeds):
         rng = np.random.default_rng(seed)

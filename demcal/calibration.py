@@ -415,17 +415,13 @@ def calibrate(
         stop_at = optimizer.rejection_bound(proposals[0]) if settings.early_stopping and len(proposals) == 1 \
             else None
         for proposal, result in zip(proposals, evaluate_round(proposals, stop_at), strict=True):
-            if proposal.low_fidelity:
-                consecutive_failures = consecutive_failures + 1 if result.r2 is None else 0
-                optimizer.tell(proposal, FAILED_EVALUATION_R2 if result.r2 is None else result.r2,
-                               EvaluationStatus.FAILED if result.r2 is None else EvaluationStatus.SUCCEEDED,
-                               result.observation)
-                continue
             # A stopped evaluation enters the history at its bound: it is no better than the best, which is all
-            # the stop within the noise asks of it (with one packing there is no replicate noise to miss).
-            history.append(EvaluatedPoint(proposal.evaluation_index, {},
-                                          result.r2 if result.bound is None else result.bound,
-                                          result.replicate_noise))
+            # the stop within the noise asks of it (with one packing there is no replicate noise to miss). A cheap
+            # sample's R2 is not the calibration's: it stays out (and its optimizer accepts none of them).
+            if not proposal.low_fidelity:
+                history.append(EvaluatedPoint(proposal.evaluation_index, {},
+                                              result.r2 if result.bound is None else result.bound,
+                                              result.replicate_noise))
             if result.bound is not None:
                 consecutive_failures = 0
                 accepted = optimizer.tell(proposal, result.bound, EvaluationStatus.STOPPED_EARLY, result.observation)

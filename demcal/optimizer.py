@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, ClassVar, Generator, Protocol, Sequence, TypeVar
+from typing import Callable, ClassVar, Generator, Mapping, Protocol, Sequence, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -110,6 +110,12 @@ class OptimizerSettings:
 LOW_FIDELITY = "low_fidelity"
 """The optimizer field (1.0) of an evaluation on the cheap sample: stored with it, it keeps the evaluation out of
 the best point and the R2 figures."""
+
+
+def on_cheap_sample(optimizer_fields: Mapping[str, float] | None) -> bool:
+    """Whether an evaluation with these optimizer fields (live or stored) ran on a two-fidelity search's cheap
+    sample."""
+    return bool((optimizer_fields or {}).get(LOW_FIDELITY))
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from typing import cast
 from sqlalchemy import CursorResult, and_, func, or_, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
-from demcal.optimizer import LOW_FIDELITY
+from demcal.optimizer import on_cheap_sample
 from demcal.statuses import JobStatus
 from demcal.storage.models import (
     AcceptedPoint,
@@ -158,7 +158,7 @@ def store_evaluation(sessions: sessionmaker[Session], evaluation: Evaluation, wo
         elif evaluation.r2 is None:
             job.failed_evaluations += 1
             run["failed_evaluations"] += 1
-        elif (evaluation.optimizer_fields or {}).get(LOW_FIDELITY):
+        elif on_cheap_sample(evaluation.optimizer_fields):
             pass  # the cheap sample's R2 is not the calibration's: never its best
         else:
             if run["best_r2"] is None or evaluation.r2 < run["best_r2"]:
@@ -231,7 +231,7 @@ def evaluated_points(sessions: sessionmaker[Session], job_id: int) -> list[tuple
                    func.coalesce(Evaluation.r2, Evaluation.r2_lower_bound), Evaluation.replicate_noise,
                    Evaluation.optimizer_fields)
             .where(Evaluation.job_id == job_id).order_by(Evaluation.index))
-            if not (fields or {}).get(LOW_FIDELITY)]
+            if not on_cheap_sample(fields)]
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from demcal.curves import LabTest, TriaxialCurves
 from demcal.executor import Simulator
 from demcal.labtests import BrazilianTest
 from demcal.observations import observation, posterior_uncertainty
-from demcal.optimizer import LOW_FIDELITY, Acceptance
+from demcal.optimizer import Acceptance, on_cheap_sample
 from demcal.optimizers import optimizer_method
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.statuses import JobStatus
@@ -321,7 +321,7 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
             seen_here = observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.simulated_specimens) \
                 if e.r2_lower_bound is None else None
             if seen_here is not None:
-                seen[bool((row.optimizer_fields or {}).get(LOW_FIDELITY))].append(seen_here)
+                seen[on_cheap_sample(row.optimizer_fields)].append(seen_here)
         return posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds, seen[False],
                                      points, problem.replicates, problem.lab_noise, job.settings.seed,
                                      problem.value_tests, low_fidelity_observations=seen[True])

@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from demcal.labtests import ValueTest, value_test_from_dict
-from demcal.optimizer import LOW_FIDELITY
+from demcal.optimizer import on_cheap_sample
 from demcal.parameters import MICROPARAMETERS
 from demcal.service import jobs, plots, views
 from demcal.service.deps import SessionDep, TeamDep, rate_limit
@@ -54,7 +54,7 @@ async def plot_r2(calibration_id: CalibrationId, image_format: ImageFormat, sess
     calibration = jobs.get_calibration(session, team, calibration_id)
     # A two-fidelity search's cheap evaluations score the cheap sample, not the calibration's: not in its history.
     history = [(e.index, e.r2) for e in stored_jobs.evaluations(session, calibration_id)
-               if not (e.optimizer_fields or {}).get(LOW_FIDELITY)]
+               if not on_cheap_sample(e.optimizer_fields)]
     image = await run_in_threadpool(plots.r2_history, history, f"calibration {calibration.id}: R2 history",
                                     image_format)
     return Response(image, media_type=plots.MEDIA_TYPES[image_format])

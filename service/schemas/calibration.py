@@ -23,7 +23,7 @@ from demcal.service.schemas.lab_tests import (
 )
 from demcal.service.schemas.objective import ObjectiveIn
 from demcal.service.schemas.parameters import ParameterBoundsIn, check_parameter_values
-from demcal.service.schemas.sample import SampleIn
+from demcal.service.schemas.sample import MIN_SPHERES, SampleIn, too_narrow
 from demcal.service.schemas.uncertainty import UncertaintyIn
 from demcal.service.schemas.value_tests import MAX_VALUE_TESTS, ModulusTestIn, StrengthTestIn
 from demcal.storage.stored_requests import StoredCalibrationRequest
@@ -97,10 +97,11 @@ class CalibrationRequest(StrictModel):
         if cheap_sample is not None:
             scale = cheap_sample[0]
             cheap = self.sample.geometry().scaled(scale)
-            if cheap.width_mm < 4 * cheap.mean_radius_mm * (1 + cheap.radius_fuzz) or cheap.estimated_spheres() < 50:
+            if too_narrow(cheap) or cheap.estimated_spheres() < MIN_SPHERES:
                 raise ValueError(f"optimizer.low_fidelity_scale {scale:g} makes a cheap sample of "
                                  f"{cheap.width_mm:.3g} × {cheap.height_mm:.3g} mm (about {cheap.estimated_spheres()} "
-                                 "spheres): it must be at least 4 largest sphere radii wide and hold 50 spheres")
+                                 f"spheres): it must be at least 4 largest sphere radii wide and hold {MIN_SPHERES} "
+                                 "spheres")
         return self
 
     def warnings(self) -> list[str]:

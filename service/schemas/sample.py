@@ -13,8 +13,14 @@ from demcal.service.schemas.base import StrictModel
 from demcal.storage.stored_requests import StoredSample
 
 MAX_SPHERES = 200_000
+MIN_SPHERES = 50
 MIN_MEAN_RADIUS_MM = 1e-3
 MAX_REPLICATES = 16
+
+
+def too_narrow(geometry: SampleGeometry) -> bool:
+    """Narrower than 4 largest sphere radii: too few spheres across for a prism (the calibration's, or a cheap one)."""
+    return geometry.width_mm < 4 * geometry.mean_radius_mm * (1 + geometry.radius_fuzz)
 
 
 class SampleIn(StrictModel):
@@ -45,12 +51,12 @@ class SampleIn(StrictModel):
             if self.width_mm is None or self.height_mm is None or self.mean_radius_mm is None:
                 raise ValueError("without a preset, width_mm, height_mm and mean_radius_mm are all required")
             geometry = self.geometry()
-            if self.width_mm < 4 * self.mean_radius_mm * (1 + self.radius_fuzz):
+            if too_narrow(geometry):
                 raise ValueError("width_mm must be at least 4 largest sphere radii")
-            if not 50 <= geometry.estimated_spheres() <= MAX_SPHERES:
+            if not MIN_SPHERES <= geometry.estimated_spheres() <= MAX_SPHERES:
                 raise ValueError(
                     f"the sample would hold about {geometry.estimated_spheres()} spheres; "
-                    f"between 50 and {MAX_SPHERES} are supported"
+                    f"between {MIN_SPHERES} and {MAX_SPHERES} are supported"
                 )
         return self
 
