@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
@@ -41,14 +40,21 @@ from demcal.curves import LabTest, TriaxialCurves  # noqa: E402
 from demcal.labtests import BrazilianTest  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS, LoadingProtocol  # noqa: E402
-from devtools.processes import create_api_key, free_port, service_environment, start, wait_until_healthy  # noqa: E402
+from devtools.processes import (  # noqa: E402
+    create_api_key,
+    free_port,
+    service_environment,
+    start,
+    start_scheduler,
+    start_worker,
+    wait_until_healthy,
+)
 
 RESULTS = ROOT / "docs" / "data" / "small_dask_calibration.json"
 TRUTH = "dense"
 LAB_SEED = 301
 PRESSURES_MPA = (0.0, 1.0, 10.0)
 UNSEEN_PRESSURE_MPA = 5.0
-DASK = str(Path(sys.executable).with_name("dask"))
 
 
 def lab_tests(cache: CachedSimulations) -> dict:
@@ -86,14 +92,10 @@ class Cluster:
         self.out, self.processes = out, []
 
     def __enter__(self) -> "Cluster":
-        port = free_port()
-        self.address = f"tcp://127.0.0.1:{port}"
-        self._dask("scheduler", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
-        for name in ("a", "b"):
-            self._dask(f"worker-{name}", "worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
-                       "--host", "127.0.0.1", "--name", name, DEMCAL_WORK_DIR=str(self.out / name / "work"),
-                       DEMCAL_PACKING_CACHE_DIR=str(self.out / "shared-packings"),
-                       DEMCAL_SIMULATION_TIMEOUT_S="7200")
+        self.address, scheduler = start_scheduler(self.out)
+        self.processes.append(scheduler)
+        self.processes += [start_worker(self.address, self.out, name, self.out / "shared-packings",
+                                        DEMCAL_SIMULATION_TIMEOUT_S="7200") for name in ("a", "b")]
         self.environment = service_environment(self.out, self.out / "shared-packings",
                                                DEMCAL_DASK_SCHEDULER=self.address)
         key_file = self.out / "api_key"
@@ -106,11 +108,6 @@ class Cluster:
         self.processes.append(start("demcal.worker", self.environment, self.out / "worker.log"))
         wait_until_healthy(self.url)
         return self
-
-    def _dask(self, log: str, *arguments: str, **environment: str) -> None:
-        with open(self.out / f"{log}.log", "ab") as handle:
-            self.processes.append(subprocess.Popen(["nice", "-n", "19", DASK, *arguments], stdout=handle,
-                                                   stderr=subprocess.STDOUT, env={**os.environ, **environment}))
 
     def __exit__(self, *exc) -> None:
         for process in reversed(self.processes):

@@ -79,3 +79,30 @@ def wait_until_healthy(url: str, timeout_s: float = 60.0) -> None:
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.1)
+
+
+DASK = str(Path(sys.executable).with_name("dask"))
+
+
+def dask_process(log_path: Path, *arguments: str, **environment: str) -> subprocess.Popen:
+    """A `dask` command, its output in log_path."""
+    with open(log_path, "wb") as log:
+        return subprocess.Popen([DASK, *arguments], stdout=log, stderr=subprocess.STDOUT,
+                                env={**os.environ, **environment})
+
+
+def start_scheduler(directory: Path) -> tuple[str, subprocess.Popen]:
+    """A loopback Dask scheduler without a dashboard: its address, and its process."""
+    port = free_port()
+    return f"tcp://127.0.0.1:{port}", dask_process(directory / "scheduler.log", "scheduler", "--host", "127.0.0.1",
+                                                   "--port", str(port), "--no-dashboard")
+
+
+def start_worker(address: str, directory: Path, name: str, packing_cache_dir: Path | None = None,
+                 **environment: str) -> subprocess.Popen:
+    """A single-threaded Dask worker with its own work folder under directory/name; its own packing cache there too,
+    unless `packing_cache_dir` is one that several workers share (a cluster's shared directory)."""
+    return dask_process(directory / f"worker-{name}.log", "worker", address, "--nthreads", "1", "--no-nanny",
+                        "--no-dashboard", "--host", "127.0.0.1", "--name", name,
+                        DEMCAL_WORK_DIR=str(directory / name / "work"),
+                        DEMCAL_PACKING_CACHE_DIR=str(packing_cache_dir or directory / name / "packings"), **environment)

@@ -9,18 +9,16 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
 from demcal.parameters import complete_microparameters
 from demcal.worker.simulator import YadeSimulator
-from devtools.processes import free_port, yade_processes_under
+from devtools.processes import free_port, start_scheduler, start_worker, yade_processes_under
 from tests.samples import PIPELINE_SAMPLE
 
 pytestmark = pytest.mark.yade
 distributed = pytest.importorskip("distributed")
-DASK = str(Path(sys.executable).with_name("dask"))
 TABLE_3_2 = complete_microparameters({})
 
 
@@ -29,28 +27,6 @@ def wait_for(condition, timeout_s, what):
     while not condition():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.1)
-
-
-def dask_process(log_path: Path, *arguments: str, **environment: str) -> subprocess.Popen:
-    """A `dask` command, its output in log_path."""
-    with open(log_path, "wb") as log:
-        return subprocess.Popen([DASK, *arguments], stdout=log, stderr=subprocess.STDOUT,
-                                env={**os.environ, **environment})
-
-
-def start_scheduler(directory: Path) -> tuple[str, subprocess.Popen]:
-    port = free_port()
-    return f"tcp://127.0.0.1:{port}", dask_process(directory / "scheduler.log", "scheduler", "--host", "127.0.0.1",
-                                                   "--port", str(port), "--no-dashboard")
-
-
-def start_worker(address: str, directory: Path, name: str) -> subprocess.Popen:
-    """Single-threaded, with its own folders under directory/name: it shares no disk with the demcal side or
-    another worker."""
-    return dask_process(directory / f"worker-{name}.log", "worker", address, "--nthreads", "1", "--no-nanny",
-                        "--no-dashboard", "--host", "127.0.0.1", "--name", name,
-                        DEMCAL_WORK_DIR=str(directory / name / "work"),
-                        DEMCAL_PACKING_CACHE_DIR=str(directory / name / "packings"))
 
 
 @pytest.fixture(scope="module")
@@ -90,10 +66,7 @@ def test_workers_sharing_a_packing_cache_build_a_missing_packing_once_and_a_corr
 
     shared = tmp_path / "shared-packings"
     address, scheduler = start_scheduler(tmp_path)
-    workers = [dask_process(tmp_path / f"worker-{name}.log", "worker", address, "--nthreads", "1", "--no-nanny",
-                            "--no-dashboard", "--host", "127.0.0.1", "--name", name,
-                            DEMCAL_WORK_DIR=str(tmp_path / name), DEMCAL_PACKING_CACHE_DIR=str(shared))
-               for name in ("a", "b")]
+    workers = [start_worker(address, tmp_path, name, packing_cache_dir=shared) for name in ("a", "b")]
     client = distributed.Client(address, timeout=30, set_as_default=False)
     try:
         client.wait_for_workers(2, timeout=60)
