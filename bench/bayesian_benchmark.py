@@ -67,6 +67,11 @@ TRUTHS = {
     "soft": {"phi_b_deg": 15.0, "t_mpa": 7.0, "em_gpa": 30.0},
     "dense": {"phi_b_deg": 30.0, "t_mpa": 12.0, "em_gpa": 95.0},
     "brittle": {"phi_b_deg": 35.0, "t_mpa": 2.5, "em_gpa": 60.0},
+    # Out of sample for the scatter points' own packings (2026-12-18), which were chosen on the three above: run on
+    # lab packings 204 and 205 only.
+    "tough": {"phi_b_deg": 20.0, "t_mpa": 13.0, "em_gpa": 70.0},
+    "granular": {"phi_b_deg": 45.0, "t_mpa": 5.0, "em_gpa": 45.0},
+    "glassy": {"phi_b_deg": 27.0, "t_mpa": 4.0, "em_gpa": 110.0},
 }
 LAB_PACKING_SEEDS = (201, 202, 203)
 MODEL_PACKING_SEED = 1
@@ -312,7 +317,7 @@ def main() -> None:
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
     parser.add_argument("--max-evaluations", type=int, default=48, help="every method's budget of evaluations")
     parser.add_argument("--batch-size", type=int, default=6, help="the bayesian method's q")
-    parser.add_argument("--truths", nargs="+", choices=sorted(TRUTHS), default=list(TRUTHS))
+    parser.add_argument("--truths", nargs="+", choices=sorted(TRUTHS), default=list(TRUTHS)[:3])
     parser.add_argument("--lab-seeds", nargs="+", type=int, default=list(LAB_PACKING_SEEDS))
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--parallel", type=int, default=2, help="simulations at once")

@@ -60,7 +60,7 @@ class BayesianSettings(MethodSettings):
     another specimen moves each feature, the noise a lab specimen has about the model and which one packing per
     point cannot measure (0: none; with sample.replicates ≥ scatter_packings every point measures it anyway)"""
     scatter_packings: int = Field(3, ge=2, le=16)
-    """The packings of each scatter point"""
+    """The packings of each scatter point: the sample's own and scatter_packings − 1 of its own"""
     low_fidelity_scale: float | None = Field(None, gt=0.0, lt=1.0)
     """Two fidelities: the cheap sample is the calibration's, every dimension times this (the same spheres, so
     about scale³ of their number, and the same height/width). Its `low_fidelity_points` come first, then the
@@ -80,6 +80,16 @@ class BayesianSettings(MethodSettings):
 
     def points_per_round(self) -> int:
         return self.round_size()
+
+    def scatter_packings_of(self, design_index: int) -> tuple[int, ...]:
+        """The packings of the design's point `design_index` (by index; () where it is not a scatter point): the
+        sample's own (0) and scatter_packings − 1 that no other scatter point runs on. Packings, not points, are what
+        measure how one packing differs from another: scatter points on the same few packings would measure those
+        packings' own differences again at every point."""
+        if design_index >= self.scatter_points:
+            return ()
+        others = self.scatter_packings - 1
+        return (0, *range(1 + design_index * others, 1 + (design_index + 1) * others))
 
     def extra_point_packings(self, replicates: int) -> int:
         return self.scatter_points * max(0, self.scatter_packings - replicates)
@@ -159,8 +169,8 @@ class BatchBayesianCalibration:
         # The scatter points are the first of the calibration's own sample: the scatter of the sample it answers for.
         first_design_index = len(self.low_fidelity_design)
         proposals = [Proposal(index, tuple(float(v) for v in x), dict(fields),
-                              self.own.scatter_packings if not low_fidelity
-                              and index - first_design_index < self.own.scatter_points else 0, low_fidelity)
+                              self.own.scatter_packings_of(index - first_design_index) if not low_fidelity else (),
+                              low_fidelity)
                      for index, x in enumerate(points[:room], start=self.evaluations)]
         self.rounds += 1
         self.pending = {p.evaluation_index: p for p in proposals}

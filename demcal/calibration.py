@@ -20,8 +20,8 @@ import numpy as np
 from demcal.bayes import POSTERIOR_CONVERGED
 from demcal.curves import LabTest, TriaxialCurves, mean_curves
 from demcal.early_stopping import r2_lower_bound
+from demcal.executor import Replicates, Simulator, packing_indices, simulations_of
 from demcal.executor import SimulationOutcome as SimulationOutcome
-from demcal.executor import Simulator, simulations_of
 from demcal.executor import SimulatorUnavailable as SimulatorUnavailable
 from demcal.executor import simulation_runs as simulation_runs
 from demcal.labtests import SimulatedTest, ValueScore, ValueTest
@@ -172,14 +172,15 @@ def evaluate_microparameters(
     index: int,
     optimizer_fields: dict[str, float] | None = None,
     objective: ObjectiveSettings = ObjectiveSettings(),
-    replicates: int = 1,
+    replicates: Replicates = 1,
     simulated_tests: Sequence[SimulatedTest] = (),
     stop_at: float | None = None,
     value_tests: Sequence[ValueTest] = (),
 ) -> EvaluationRecord:
     """Simulate every distinct σ3 (and each simulation of its own the simulated tests ask for: the Brazilian disc)
-    on M packings and score each lab test against the mean of its replicates. A value test (peak strength, moduli)
-    reads its values off the compression test at its σ3, simulated once for every test at that σ3.
+    on M packings (`replicates`: M, or the packings by index, `demcal.executor.packing_indices`) and score each
+    lab test against the mean of its replicates. A value test (peak strength, moduli) reads its values off the
+    compression test at its σ3, simulated once for every test at that σ3.
 
     Several lab specimens at one σ3, or several specimens of one simulated type, share its
     simulations and are each a test of the objective's mean.
@@ -187,6 +188,7 @@ def evaluate_microparameters(
     With `stop_at` (one packing only), the simulations stop as soon as their curves so far prove the objective
     to be at least `stop_at` (`demcal.early_stopping`); the record then holds that bound and no objective."""
     started = time.monotonic()
+    packings, replicates = replicates, len(packing_indices(replicates))  # from here on, how many
     pressures = list(dict.fromkeys([t.confining_pressure_mpa for t in lab_tests]
                                    + [t.confining_pressure_mpa for t in value_tests]))
     simulations = simulations_of(simulated_tests)
@@ -198,7 +200,7 @@ def evaluate_microparameters(
             return r2_lower_bound(lab_tests, simulated_tests, so_far, objective, value_tests) >= threshold
 
         options["stop_early"] = stop_early
-    outcomes = simulator(microparameters, pressures, replicates, **options)
+    outcomes = simulator(microparameters, pressures, packings, **options)
     if any(o.stopped_early for o in outcomes) and not any(o.failure for o in outcomes):
         return EvaluationRecord(
             index=index, optimizer_fields=dict(optimizer_fields or {}), parameters=parameters,
@@ -290,7 +292,7 @@ def evaluate(problem: CalibrationProblem, simulator: Simulator, proposal: Propos
     parameters = dict(zip(problem.names, proposal.x, strict=True))
     return evaluate_microparameters(
         problem.lab_tests, simulator, complete_microparameters(parameters, problem.fixed), parameters,
-        proposal.evaluation_index, proposal.fields, problem.objective, max(problem.replicates, proposal.packings),
+        proposal.evaluation_index, proposal.fields, problem.objective, proposal.packings_of(problem.replicates),
         problem.simulated_tests, stop_at, problem.value_tests,
     )
 

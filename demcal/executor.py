@@ -51,13 +51,24 @@ class SimulationOutcome:
         return self.curves
 
 
-def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: int,
+Replicates = int | Sequence[int]
+"""Which of the model's packings a `Simulator` call runs on: how many, from the sample's own (0, 1, …, M − 1), or the
+packings themselves by index (replicate r runs on the sample's packing seed + r)."""
+
+
+def packing_indices(replicates: Replicates) -> tuple[int, ...]:
+    """The replicates of a `Simulator` call, as packing indices."""
+    return tuple(range(replicates)) if isinstance(replicates, int) else tuple(int(r) for r in replicates)
+
+
+def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: Replicates,
                     simulations: Sequence[str] = ()) -> list[tuple[float | str, int]]:
     """The (σ3, replicate) runs of one `Simulator` call, in the order its outcomes come back: every σ3's, then every
     simulation of its own's (by its name in place of σ3), each on every packing."""
+    packings = packing_indices(replicates)
     runs: list[tuple[float | str, int]] = [
-        (pressure, replicate) for pressure in confining_pressures_mpa for replicate in range(replicates)]
-    return runs + [(simulation, replicate) for simulation in simulations for replicate in range(replicates)]
+        (pressure, replicate) for pressure in confining_pressures_mpa for replicate in packings]
+    return runs + [(simulation, replicate) for simulation in simulations for replicate in packings]
 
 
 def simulations_of(simulated_tests: Sequence[SimulatedTest]) -> list[str]:
@@ -78,12 +89,13 @@ class Simulator(Protocol):
     """An executor of simulations. Safe to call from several threads at once (independent runs share one)."""
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, simulations: Sequence[str] = (),
+                 replicates: Replicates = 1, simulations: Sequence[str] = (),
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
         """One outcome per σ3 and replicate, σ3 by σ3: [σ3₀ r0, σ3₀ r1, …, σ3₁ r0, …], then one per simulation of
         its own in `simulations` and replicate (the order of `simulation_runs`), each marked with its
         `simulation` and holding the model's specimen that its test type's `read_output` made of its output.
-        Replicate r runs on the sample's packing seed + r. `simulations` ("brazilian": the disc) is passed only
+        `replicates` is a count (replicates 0 … M − 1) or the replicates themselves (`packing_indices`); replicate
+        r runs on the sample's packing seed + r. `simulations` ("brazilian": the disc) is passed only
         when the problem has tests with a simulation of their own (`demcal.labtests.SimulatedTest`), so a
         simulator of compression tests alone may ignore it.
 

@@ -126,12 +126,18 @@ class Proposal:
     x: tuple[float, ...]
     fields: dict[str, float] = field(default_factory=dict)
     """The optimizer's own bookkeeping, stored with the evaluation: GSA's chain and temperature."""
-    packings: int = 0
-    """At least this many packings for this point (0: the sample's replicates). The bayesian method asks for a
-    few points on several packings, whose spread measures the scatter between specimens."""
+    packings: tuple[int, ...] = ()
+    """The model's packings for this point, by index (0: the sample's own; `demcal.executor.packing_indices`), where
+    they are more than the sample's replicates; (): the sample's replicates. The bayesian method asks for a few
+    points on several packings, each point on packings of its own besides the sample's, whose spread measures the
+    scatter between specimens."""
     low_fidelity: bool = False
     """Simulate this point on the cheap sample (`BayesianSettings.low_fidelity_scale`), not the calibration's: it
     informs the surrogate and never competes for the best point."""
+
+    def packings_of(self, replicates: int) -> int | tuple[int, ...]:
+        """What this point runs on, for a sample of `replicates` packings: its own packings where they are more."""
+        return self.packings if len(self.packings) > replicates else replicates
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ import numpy as np
 
 from demcal.calibration import SimulationOutcome
 from demcal.curves import LabTest, TriaxialCurves
+from demcal.executor import packing_indices
 from demcal.labtests import BrazilianTest
 
 STRAIN = np.linspace(0.0, 0.006, 60)
@@ -67,12 +68,12 @@ class FakeSimulator:
         outcomes = [
             SimulationOutcome(p, None if failure else analytic_curves(microparameters, p, r), diagnostics, failure,
                               "log" if failure else "", replicate=r, cpu_seconds=float(len(STRAIN)))
-            for p in pressures for r in range(replicates)
+            for p in pressures for r in packing_indices(replicates)
         ] + [
             SimulationOutcome(0.0, None if failure else self.simulations[name](microparameters, r),
                               diagnostics, failure, "log" if failure else "", replicate=r, simulation=name,
                               cpu_seconds=1.0)
-            for name in simulations for r in range(replicates)
+            for name in simulations for r in packing_indices(replicates)
         ]
         if stop_early is None or failure:
             return outcomes

@@ -35,7 +35,7 @@ from typing import Mapping, Sequence
 from distributed import Client, Event, get_client, get_worker
 
 from demcal.calibration import SimulationOutcome, SimulatorUnavailable, simulation_runs
-from demcal.executor import StopEarly
+from demcal.executor import Replicates, StopEarly
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import get_settings
 from demcal.worker.simulator import YadeSimulator
@@ -84,7 +84,7 @@ class DaskSimulator:
         self._lock = threading.Lock()
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, simulations: Sequence[str] = (),
+                 replicates: Replicates = 1, simulations: Sequence[str] = (),
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
         runs = simulation_runs(confining_pressures_mpa, replicates, simulations)
         stop_event = f"demcal-stop-{uuid.uuid4().hex}"

@@ -19,7 +19,7 @@ from typing import Callable, Mapping, Sequence
 
 from demcal.calibration import SimulationOutcome, simulation_runs
 from demcal.curves import TriaxialCurves
-from demcal.executor import StopEarly
+from demcal.executor import Replicates, StopEarly
 from demcal.labtests import SimulatedTest
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import Settings
@@ -97,7 +97,7 @@ class YadeSimulator:
                    timeout_s=settings.simulation_timeout_s, niceness=settings.simulation_niceness)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
-                 replicates: int = 1, simulations: Sequence[str] = (),
+                 replicates: Replicates = 1, simulations: Sequence[str] = (),
                  stop_early: StopEarly | None = None) -> list[SimulationOutcome]:
         runs = simulation_runs(confining_pressures_mpa, replicates, simulations)
         watch = _CallWatch(runs, stop_early) if stop_early is not None else None

@@ -8,8 +8,9 @@ from scipy.stats import qmc
 from demcal.bayes import POSTERIOR_CONVERGED, BatchBayesianCalibration, BayesianSettings
 from demcal.calibration import CalibrationProblem, StoredEvaluation, calibrate
 from demcal.curves import LabTest
+from demcal.executor import simulation_runs
 from demcal.observations import observation, outcome_curves, posterior_uncertainty
-from demcal.optimizer import OptimizerSettings
+from demcal.optimizer import OptimizerSettings, Proposal
 from demcal.parameters import complete_microparameters
 from demcal.posterior import PosteriorSettings, sample_posterior
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
@@ -145,6 +146,14 @@ def test_the_method_refuses_to_run_without_the_lab_features():
         BatchBayesianCalibration(list(BOUNDS.values()), OptimizerSettings(method="bayesian"))
 
 
+def test_each_scatter_point_runs_on_packings_of_its_own_and_a_sample_of_more_replicates_runs_its_own():
+    own = BayesianSettings(scatter_points=3, scatter_packings=4)
+    assert [own.scatter_packings_of(k) for k in range(4)] == [(0, 1, 2, 3), (0, 4, 5, 6), (0, 7, 8, 9), ()]
+    assert simulation_runs([1.0], (0, 4), ["brazilian"]) == [(1.0, 0), (1.0, 4), ("brazilian", 0), ("brazilian", 4)]
+    point = Proposal(0, (1.0,), packings=(0, 4, 5))
+    assert point.packings_of(1) == (0, 4, 5) and point.packings_of(3) == 3 and Proposal(1, (1.0,)).packings_of(2) == 2
+
+
 def test_the_round_is_sized_by_the_executor_unless_given():
     assert BayesianSettings().sized_for(8, 3).batch_size == 2
     assert BayesianSettings().sized_for(2, 3).batch_size == 1
@@ -187,7 +196,11 @@ def held_out_calibration(scatter_points):
 def test_the_design_measures_the_packing_scatter_and_the_interval_covers_a_held_out_specimen():
     records, measured = held_out_calibration(scatter_points=2)
     # The design's first two points ran on 3 packings, the rest on the sample's one.
-    assert [r.replicates for r in sorted(records, key=lambda r: r.index)][:3] == [3, 3, 1]
+    ordered = sorted(records, key=lambda r: r.index)
+    assert [r.replicates for r in ordered][:3] == [3, 3, 1]
+    # Each on packings of its own besides the sample's: two scatter points on the same 3 packings would measure
+    # those 3 packings' differences twice (the scatter points of the 9 tiny problems of docs/benchmarks.md did).
+    assert [sorted({o.replicate for o in r.outcomes}) for r in ordered[:3]] == [[0, 1, 2], [0, 3, 4], [0]]
     em = measured.posterior["intervals"]["em_gpa"]["90"]
     assert em["lower"] <= TRUTH["em_gpa"] <= em["upper"] and em["share_of_bounds"] < 0.1
     assert not any("sample.replicates" in w for w in measured.warnings)

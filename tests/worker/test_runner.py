@@ -6,6 +6,7 @@ import pytest
 from sqlalchemy import select
 
 from demcal.calibration import SimulationOutcome
+from demcal.executor import packing_indices
 from demcal.parameters import complete_microparameters
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
@@ -103,7 +104,7 @@ class SimulatorThatRunsUntilKilled:
         self.started.set()
         assert self.killed.wait(60), "the simulation was never killed"
         return [SimulationOutcome(p, None, {}, "Yade was killed (signal 9)", replicate=r)
-                for p in pressures for r in range(replicates)]
+                for p in pressures for r in packing_indices(replicates)]
 
     def terminate_all(self):
         self.killed.set()
