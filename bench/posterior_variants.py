@@ -96,7 +96,7 @@ def variant(problem, records, lab_seed, post_peak: bool, disc: bool, student_t: 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--lab-seeds", nargs="+", type=int, default=[201])
-    parser.add_argument("--truths", nargs="+", default=list(TRUTHS))
+    parser.add_argument("--truths", nargs="+", default=list(TRUTHS)[:3])
     parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS)[:4])
     cli = parser.parse_args()
     args = argparse.Namespace(preset="tiny", max_evaluations=24, batch_size=6, pressures=[0.0, 1.0, 10.0],
