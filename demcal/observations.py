@@ -91,8 +91,12 @@ def posterior_uncertainty(
         credible = posterior.intervals[name]["95"]
         intervals[name] = ParameterInterval(best[name], credible.lower, credible.upper, credible.share_of_bounds)
         if credible.share_of_bounds > WIDE_INTERVAL_SHARE:
+            pinned_by = ", ".join(f"{value} ({100 * share:.0f} %)"
+                                  for value, share in posterior.information.get(name, {}).items())
             warnings.append(f"{name}: the 95 % credible interval spans {100 * credible.share_of_bounds:.0f} % of "
-                            "its bounds; these lab tests barely constrain it")
+                            "its bounds; these lab tests barely constrain it"
+                            + (f" (what they tell of it comes from {pinned_by}: more specimens of those, or a "
+                               "larger sample, would narrow it)" if pinned_by else ""))
     if posterior.birge_ratio > 1.0:
         warnings.append(f"the best fit misses the lab values by more than their noise: the noise was scaled by "
                         f"{posterior.birge_ratio:.2g} (a model that cannot match this rock everywhere)")

@@ -82,6 +82,9 @@ class Posterior:
     """The sample of highest posterior density."""
     bands: list[FeatureBand] = field(default_factory=list)
     trade_offs: list[str] = field(default_factory=list)
+    information: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Per parameter: the share of its information at the posterior median that each lab value carries (the
+    largest INFORMATION_SHOWN, `information_shares`): which tests pin it, and so which would narrow it."""
     specimen_noise_share: dict[str, float] = field(default_factory=dict)
     """Per kind of compression feature ("peak_deviatoric_stress_mpa", …) where the packing scatter was measured: a
     lab specimen's noise about the model, √((1 + 1/M)·s²), as a share of the lab's value (the root mean square over
@@ -101,6 +104,7 @@ class Posterior:
             "samples": self.samples[::step].tolist(),
             "bands": [{**vars(band), "covers_lab": band.covers_lab} for band in self.bands],
             "trade_offs": self.trade_offs,
+            "information": self.information,
             "specimen_noise_share": self.specimen_noise_share,
         }
 
@@ -257,7 +261,44 @@ def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
         intervals=intervals, correlation=correlation, effective_sample_size=ess,
         birge_ratio=density.birge_ratio, maximum=maximum,
         bands=predictive_bands(density, samples, rng), trade_offs=trade_offs,
+        information=information_shares(density, np.array([_weighted_quantile(x[:, k], weight, 0.5)
+                                                          for k in range(dimensions)]), names),
         specimen_noise_share=specimen_noise_share(surrogate))
+
+
+INFORMATION_SHOWN = 3
+SENSITIVITY_STEP = 0.01
+"""The finite difference of `information_shares`, as a share of each parameter's bounds."""
+
+
+def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence[str]) -> dict[str, dict[str, float]]:
+    """Per parameter: how much of its Fisher information at x each lab value carries, J²/σ² over their sum (J the
+    surrogate trend's slope, σ² the lab value's noise: the diagonal of the likelihood's variance), the largest
+    INFORMATION_SHOWN by lab value name. A parameter that one noisy value pins is loose for that reason, and a
+    better measure of that value (more specimens, a larger sample) is what narrows it."""
+    bounds = np.array(density.surrogate.bounds, dtype=float)
+    step = SENSITIVITY_STEP * (bounds[:, 1] - bounds[:, 0])
+    if density.noise_covariance is not None:
+        noise = density.birge_ratio * np.diag(density.noise_covariance)
+    else:
+        noise = density.birge_ratio * density.noise[density.columns]
+    value_names = [density.surrogate.space.names[density.features[c]] for c in density.columns]
+    shares: dict[str, dict[str, float]] = {}
+    for k, name in enumerate(names):
+        up, down = x.copy(), x.copy()
+        up[k], down[k] = min(x[k] + step[k], bounds[k, 1]), max(x[k] - step[k], bounds[k, 0])
+        (high, high_variance), (low, low_variance) = density._residuals(down[None]), density._residuals(up[None])
+        slope = (high[0] - low[0]) / (up[k] - down[k])  # residuals are lab − trend: their difference is the trend's
+        information = slope**2 / np.maximum(noise + 0.5 * (high_variance[0] + low_variance[0]), 1e-300)
+        total = float(information.sum())
+        if total <= 0 or not math.isfinite(total):
+            continue
+        by_name: dict[str, float] = {}
+        for value_name, value in zip(value_names, information, strict=True):  # two specimens of one σ3: one name
+            by_name[value_name] = by_name.get(value_name, 0.0) + float(value) / total
+        largest = sorted(by_name.items(), key=lambda item: -item[1])[:INFORMATION_SHOWN]
+        shares[name] = {value_name: round(share, 3) for value_name, share in largest}
+    return shares
 
 
 def specimen_noise_share(surrogate: FeatureEmulator) -> dict[str, float]:

@@ -58,6 +58,15 @@ def test_the_posterior_of_a_linear_gaussian_problem_is_the_exact_one(seed):
         assert abs(interval.lower - (exact_mean[k] - half_width)) < 0.3 * half_width
         assert abs(interval.upper - (exact_mean[k] + half_width)) < 0.3 * half_width
     assert all(band.covers_lab for band in posterior.bands)
+    # Which lab values pin each parameter: a_jk² / σ_j² over their sum (σ_j² the learned noise), f2 (no slope in
+    # a) pinning nothing of a.
+    exact = A**2 / surrogate.noise_variance[:, None]
+    exact /= exact.sum(axis=0)
+    for k, name in enumerate("ab"):
+        shown = posterior.information[name]
+        assert set(shown) == {f"f{j}" for j in np.argsort(exact[:, k])[::-1][:3]}
+        assert all(abs(share - exact[int(value[1:]), k]) < 0.03 for value, share in shown.items())
+    assert "f2" not in posterior.information["a"]
 
 
 def test_a_model_that_cannot_match_the_lab_widens_its_posterior_instead_of_narrowing_it():
