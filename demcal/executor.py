@@ -9,7 +9,7 @@ kind from its registry (worker/executors.py); docs/extending.md shows how to add
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Protocol, Sequence
+from typing import Callable, Mapping, Protocol, Sequence, runtime_checkable
 
 from demcal.curves import TriaxialCurves
 from demcal.labtests import SimulatedTest
@@ -74,6 +74,31 @@ def simulation_runs(confining_pressures_mpa: Sequence[float], replicates: Replic
 def simulations_of(simulated_tests: Sequence[SimulatedTest]) -> list[str]:
     """The simulations of their own that these tests ask for, once each, in the tests' order."""
     return list(dict.fromkeys(test.simulation for test in simulated_tests))
+
+
+@dataclass(frozen=True)
+class SimulationProgress:
+    """One simulation running now, and how far its loading has gone: what a long run (hours at the lab's size)
+    shows before its evaluation is stored."""
+
+    test: str
+    """"σ3 = 10 MPa", or the name of a simulation of its own ("brazilian")."""
+    replicate: int
+    elapsed_s: float
+    axial_strain_percent: float | None
+    """The last recorded point's axial strain; None before the loading's first point, and for a simulation that
+    streams no points (the disc)."""
+    strain_limit_percent: float | None
+    """Where the loading ends (the sample's strain limit; it may end earlier, at the residual stage)."""
+
+
+@runtime_checkable
+class ReportsProgress(Protocol):
+    """A `Simulator` that can say what it runs now (the local processes; not Dask's tasks)."""
+
+    def in_flight(self) -> list[SimulationProgress]:
+        """The simulations running at this moment (not those waiting for a process slot). Safe from any thread."""
+        ...
 
 
 class SimulatorUnavailable(RuntimeError):

@@ -142,12 +142,14 @@ def get_calibration(session: Session, team: Team, calibration_id: int) -> Job:
     return get_job(session, team, calibration_id, JobKind.CALIBRATION)
 
 
-def calibration_etag(calibration: Job) -> str:
+def calibration_etag(calibration: Job, with_simulations_in_flight: bool = False) -> str:
     """A weak validator of what the calibration's status and evaluation pages show: it changes whenever the worker
-    stores an evaluation, a warning, a run's end or a status, and costs no read of the request or the evaluations.
-    (A summary served as 304 keeps the elapsed and remaining times of its last change.)"""
+    stores an evaluation, a warning, a run's end or a status (and, for the status, its simulations in flight), and
+    costs no read of the request or the evaluations. (A summary served as 304 keeps the elapsed and remaining times
+    of its last change.)"""
     state = (calibration.status, calibration.status_reason, calibration.evaluations_done, calibration.started_at,
-             calibration.finished_at, calibration.warnings, calibration.runs, calibration.uncertainty is not None)
+             calibration.finished_at, calibration.warnings, calibration.runs, calibration.uncertainty is not None,
+             calibration.simulations_in_flight if with_simulations_in_flight else None)
     return 'W/"%s"' % hashlib.sha256(repr(state).encode()).hexdigest()[:20]
 
 

@@ -77,6 +77,7 @@ def summary(calibration: Job) -> JobSummary:
         runs=calibration.runs,
         parameter_statistics=parameter_statistics(calibration.runs),
         uncertainty=calibration.uncertainty,
+        simulations_in_flight=calibration.simulations_in_flight or [],
     )
 
 

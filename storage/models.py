@@ -105,6 +105,9 @@ class Job(Base):
     """Per independent annealing run: seed, start, evaluations, best R2 and parameters, how it ended."""
     uncertainty: Mapped[dict | None] = mapped_column(JSON)
     """A finished calibration's intervals per free parameter and how they were found (demcal.uncertainty)."""
+    simulations_in_flight: Mapped[list | None] = mapped_column(JSON)
+    """While a worker runs the job on local processes: its simulations running at its last lease renewal, each
+    `demcal.executor.SimulationProgress` as a dict; None when it runs none, on Dask, or has ended."""
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     worker_id: Mapped[str | None] = mapped_column(String(128))
     lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime)

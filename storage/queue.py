@@ -67,8 +67,10 @@ def claim_next(sessions: sessionmaker[Session], worker_id: str, lease_s: float) 
     return claimed
 
 
-def renew_lease(sessions: sessionmaker[Session], job_id: int, worker_id: str, lease_s: float) -> bool:
-    """Extend the lease; False when this worker no longer holds it."""
+def renew_lease(sessions: sessionmaker[Session], job_id: int, worker_id: str, lease_s: float,
+                simulations_in_flight: list[dict] | None = None) -> bool:
+    """Extend the lease, and record the job's simulations running now; False when this worker no longer holds
+    it."""
     with sessions.begin() as session:
         result = session.execute(
             update(Job)
@@ -77,7 +79,8 @@ def renew_lease(sessions: sessionmaker[Session], job_id: int, worker_id: str, le
                 Job.worker_id == worker_id,
                 Job.status == JobStatus.RUNNING,
             )
-            .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
+            .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s),
+                    simulations_in_flight=simulations_in_flight or None)
         )
         return cast(CursorResult, result).rowcount == 1
 
@@ -89,7 +92,7 @@ def release_lease(sessions: sessionmaker[Session], job_id: int, worker_id: str) 
             update(Job)
             .where(Job.id == job_id, Job.worker_id == worker_id,
                    Job.status == JobStatus.RUNNING)
-            .values(worker_id=None, lease_expires_at=utcnow())
+            .values(worker_id=None, lease_expires_at=utcnow(), simulations_in_flight=None)
         )
 
 
@@ -216,7 +219,7 @@ def finish(sessions: sessionmaker[Session], job_id: int, status: str, reason: st
             update(Job)
             .where(Job.id == job_id)
             .values(status=status, status_reason=reason, finished_at=utcnow(), lease_expires_at=None,
-                    uncertainty=uncertainty)
+                    uncertainty=uncertainty, simulations_in_flight=None)
         )
 
 

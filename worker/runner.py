@@ -17,7 +17,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from typing import Callable, Iterator, TypeVar
 
@@ -35,7 +35,7 @@ from demcal.calibration import (
     calibrate,
 )
 from demcal.curves import LabTest, TriaxialCurves
-from demcal.executor import Simulator
+from demcal.executor import ReportsProgress, Simulator
 from demcal.labtests import BrazilianTest
 from demcal.observations import observation, posterior_uncertainty
 from demcal.optimizer import Acceptance, on_cheap_sample
@@ -125,6 +125,11 @@ class JobContext:
         for simulator in self._simulators:
             simulator.terminate_all()
 
+    def simulations_in_flight(self) -> list[dict]:
+        """What the job's simulators run now (`demcal.executor.ReportsProgress`; Dask's tasks are not seen)."""
+        return [asdict(progress) for simulator in list(self._simulators) if isinstance(simulator, ReportsProgress)
+                for progress in simulator.in_flight()]
+
     def should_stop(self) -> str | None:
         if self.shutdown.is_set():
             return SHUTDOWN
@@ -176,7 +181,7 @@ def run_job(
     strategy = run_sensitivity if stored.kind == JobKind.SENSITIVITY else run_calibration
     lease = _LeaseKeeper(sessions, job_id, worker_id, lease_s)
     context = JobContext(sessions, job_id, stored, make_simulator, shutdown, lease)
-    lease.on_cancel = context.kill_simulations
+    lease.on_cancel, lease.in_flight = context.kill_simulations, context.simulations_in_flight
     lease.start()
     kills_on_shutdown = shutdown.killing(context.kill_simulations) if isinstance(shutdown, WorkerShutdown) \
         else nullcontext()
@@ -403,6 +408,8 @@ class _LeaseKeeper:
         self.lost = threading.Event()
         self.cancelled = threading.Event()
         self.on_cancel: Callable[[], None] = lambda: None
+        self.in_flight: Callable[[], list[dict]] = lambda: []
+        """The job's simulations running now, written with each renewal."""
         self._thread = threading.Thread(target=self._run, name=f"lease-{job_id}", daemon=True)
 
     @property
@@ -425,7 +432,8 @@ class _LeaseKeeper:
                     log.info("job %s: cancel requested, killing its simulations in flight", self._job_id)
                     self.on_cancel()
                 if time.monotonic() - renewed_at >= self._renew_every_s:
-                    if not queue.renew_lease(self._sessions, self._job_id, self._worker_id, self._lease_s):
+                    if not queue.renew_lease(self._sessions, self._job_id, self._worker_id, self._lease_s,
+                                             self.in_flight()):
                         self.lost.set()
                         return
                     renewed_at = time.monotonic()

@@ -19,7 +19,7 @@ from typing import Callable, Mapping, Sequence
 
 from demcal.calibration import SimulationOutcome, simulation_runs
 from demcal.curves import TriaxialCurves
-from demcal.executor import Replicates, StopEarly
+from demcal.executor import Replicates, SimulationProgress, StopEarly
 from demcal.labtests import SimulatedTest
 from demcal.presets import LoadingProtocol, SampleGeometry
 from demcal.settings import Settings
@@ -84,6 +84,9 @@ class YadeSimulator:
         self._running: set[subprocess.Popen] = set()
         self._terminated = False
         self._lock = threading.Lock()
+        self._in_flight: dict[int, list] = {}
+        """Per running simulation: [test, replicate, started, axial strain or None, a compression test?]."""
+        self._next_run_id = 0
 
     @classmethod
     def from_settings(
@@ -104,6 +107,14 @@ class YadeSimulator:
         with ThreadPoolExecutor(max_workers=len(runs)) as pool:
             return list(pool.map(lambda i: self.run_test(microparameters, *runs[i], watch=watch, run=i),
                                  range(len(runs))))
+
+    def in_flight(self) -> list[SimulationProgress]:
+        now = time.monotonic()
+        with self._lock:
+            running = [list(progress) for progress in self._in_flight.values()]
+        return [SimulationProgress(test, replicate, now - started, None if strain is None else 100.0 * strain,
+                                   100.0 * self.protocol.max_axial_strain if compression else None)
+                for test, replicate, started, strain, compression in running]
 
     def terminate_all(self) -> None:
         """Kill every Yade run in flight (worker shutdown)."""
@@ -145,10 +156,24 @@ class YadeSimulator:
                 if watch is not None and watch.stopped.is_set():
                     return SimulationOutcome(pressure, None, simulation=name, replicate=replicate,
                                              stopped_early=True, cpu_seconds=0.0)
-                failure, cpu_seconds = self._run_process(
-                    self.script if own is None else own.script, input_path, output_path, log_path,
-                    on_point=None if watch is None else lambda point: watch.point(run, point),
-                    on_start=None if watch is None else lambda process: watch.started(run, process))
+                with self._lock:
+                    run_id, self._next_run_id = self._next_run_id, self._next_run_id + 1
+                    progress = [name or f"σ3 = {pressure:g} MPa", replicate, time.monotonic(), None, name is None]
+                    self._in_flight[run_id] = progress
+
+                def on_point(point: list[float]) -> None:
+                    progress[3] = point[0]  # [axial strain, σd, εv, lateral strain]
+                    if watch is not None:
+                        watch.point(run, point)
+
+                try:
+                    failure, cpu_seconds = self._run_process(
+                        self.script if own is None else own.script, input_path, output_path, log_path,
+                        on_point=on_point,
+                        on_start=None if watch is None else lambda process: watch.started(run, process))
+                finally:
+                    with self._lock:
+                        del self._in_flight[run_id]
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
             if watch is not None and watch.stopped.is_set() and failure is not None:
                 return SimulationOutcome(pressure, watch.partial_curves(run), simulation=name,

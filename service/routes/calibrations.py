@@ -107,9 +107,10 @@ IfNoneMatch = Annotated[str | None, Header(description="an ETag this route gave:
 _CONDITIONAL: dict[int | str, dict[str, Any]] = {304: {"description": "Not modified since the ETag in If-None-Match"}}
 
 
-def _not_modified(calibration: Job, if_none_match: str | None, response: Response) -> Response | None:
+def _not_modified(calibration: Job, if_none_match: str | None, response: Response,
+                  with_simulations_in_flight: bool = False) -> Response | None:
     """304 when the client's copy is current; otherwise None, with the ETag set on the response to come."""
-    etag = jobs.calibration_etag(calibration)
+    etag = jobs.calibration_etag(calibration, with_simulations_in_flight)
     if if_none_match is not None and etag in (tag.strip() for tag in if_none_match.split(",")):
         return Response(status_code=status.HTTP_304_NOT_MODIFIED, headers={"ETag": etag})
     response.headers["ETag"] = etag
@@ -121,7 +122,8 @@ def _not_modified(calibration: Job, if_none_match: str | None, response: Respons
 def get_calibration(calibration_id: CalibrationId, session: SessionDep, team: TeamDep, response: Response,
                     if_none_match: IfNoneMatch = None) -> JobSummary | Response:
     calibration = _get_calibration(session, team, calibration_id)
-    return _not_modified(calibration, if_none_match, response) or views.summary(calibration)
+    return _not_modified(calibration, if_none_match, response, with_simulations_in_flight=True) or \
+        views.summary(calibration)
 
 
 @router.get("/{calibration_id}/evaluations", response_model=EvaluationPage, responses=_CONDITIONAL,

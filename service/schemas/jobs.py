@@ -67,6 +67,17 @@ class ParameterStatistics(BaseModel):
     runs: int
 
 
+class SimulationInFlightOut(BaseModel):
+    """One simulation running now (`demcal.executor.SimulationProgress`)."""
+
+    test: str
+    replicate: int
+    elapsed_s: float
+    axial_strain_percent: float | None
+    """The loading's last recorded axial strain; null before its first point and for the Brazilian disc."""
+    strain_limit_percent: float | None
+
+
 class JobSummary(BaseModel):
     id: int
     kind: Literal["calibration", "sensitivity"]
@@ -99,6 +110,9 @@ class JobSummary(BaseModel):
     parameter_statistics: dict[str, ParameterStatistics]
     uncertainty: UncertaintyOut | None = None
     """Once the calibration has finished: an interval per free parameter."""
+    simulations_in_flight: list[SimulationInFlightOut] = []
+    """While it runs on the worker's local processes: its simulations running at the worker's last lease renewal
+    (every lease_s / 3, 20 s by default), each with its axial strain so far; empty on Dask and once ended."""
 
 
 class JobPage(BaseModel):

@@ -32,16 +32,25 @@ def lengths(outcomes):
 
 
 def test_the_stream_is_the_curve_and_a_stopped_call_keeps_what_it_streamed(simulator, synthetic_lab_tests):
-    snapshots = []
+    snapshots, in_flight = [], []
 
     def watch(so_far):
         snapshots.append(so_far)
+        in_flight.append(simulator.in_flight())
         return False
 
     microparameters = complete_microparameters({"em_gpa": 60.0})
     (full,) = simulator(microparameters, [1.0], stop_early=watch)
     assert not full.stopped_early and full.failure is None
     points = len(full.curves.axial_strain)
+    # What the job's status shows of a long run: the simulation in flight and its axial strain so far, at every
+    # streamed point (the watch's last call comes once the run has ended).
+    assert all(len(running) == 1 and running[0].test == "σ3 = 1 MPa" and running[0].replicate == 0
+               and running[0].strain_limit_percent == 100 * simulator.protocol.max_axial_strain
+               for running in in_flight[:points])
+    assert [running[0].axial_strain_percent for running in in_flight[:points]] == \
+        pytest.approx(100 * full.curves.axial_strain, rel=1e-12)
+    assert simulator.in_flight() == []
     assert [lengths(s)[0] for s in snapshots[:points]] == list(range(1, points + 1))
     streamed = snapshots[points - 1][0].curves
     for name, values in full.curves.to_lists().items():

@@ -6,7 +6,7 @@ import pytest
 from sqlalchemy import select
 
 from demcal.calibration import SimulationOutcome
-from demcal.executor import packing_indices
+from demcal.executor import SimulationProgress, packing_indices
 from demcal.parameters import complete_microparameters
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
@@ -606,3 +606,47 @@ def test_a_two_fidelity_calibration_runs_its_cheap_design_on_the_scaled_sample_a
     own = {e["index"]: e["r2"] for e in evaluations if not e["optimizer_fields"].get("low_fidelity")}
     assert best["evaluation_index"] in own and calibration["best_r2"] == best["r2"] == min(own.values())
     assert calibration["uncertainty"]["method"] == "surrogate posterior"
+
+
+class LongSimulationReportingProgress(SimulatorThatRunsUntilKilled):
+    """A long run that says how far its loading has gone, as `YadeSimulator.in_flight` does."""
+
+    def __init__(self):
+        super().__init__()
+        self.strain_percent = 0.1
+
+    def in_flight(self):
+        return [SimulationProgress("σ3 = 10 MPa", 0, 12.0, self.strain_percent, 0.7)] if self.started.is_set() \
+            and not self.killed.is_set() else []
+
+
+def test_a_running_calibration_shows_its_simulations_in_flight_and_their_strain(client, sessions, valid_request):
+    job_id = submit(client, valid_request)
+    simulator = LongSimulationReportingProgress()
+    claim_next(sessions, "w1", 0.6)
+    worker = threading.Thread(target=run_job, args=(sessions, job_id, "w1", lambda sample, loading: simulator, 0.6,
+                                                    threading.Event()))
+    worker.start()
+
+    def shown(strain_percent):
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            response = client.get(f"/calibrations/{job_id}")
+            if [s["axial_strain_percent"] for s in response.json()["simulations_in_flight"]] == [strain_percent]:
+                return response
+            time.sleep(0.05)
+        raise AssertionError(f"{strain_percent} % never shown")
+
+    first = shown(0.1)
+    assert first.json()["simulations_in_flight"] == [{"test": "σ3 = 10 MPa", "replicate": 0, "elapsed_s": 12.0,
+                                                      "axial_strain_percent": 0.1, "strain_limit_percent": 0.7}]
+    evaluations = client.get(f"/calibrations/{job_id}/evaluations").headers["ETag"]
+    simulator.strain_percent = 0.35  # the loading goes on: the status changes, though no evaluation was stored
+    later = shown(0.35)
+    assert later.headers["ETag"] != first.headers["ETag"]
+    # The evaluations page has nothing new: its validator does not move with the simulations' strain.
+    assert client.get(f"/calibrations/{job_id}/evaluations",
+                      headers={"If-None-Match": evaluations}).status_code == 304
+    assert client.post(f"/calibrations/{job_id}/cancel").status_code == 202
+    worker.join(30)
+    assert client.get(f"/calibrations/{job_id}").json()["simulations_in_flight"] == []
