@@ -212,6 +212,11 @@ def progress_line(calibration: dict) -> str:
         parts.append(f"≤ {calibration['estimated_time_left_s'] / 60:.0f} min left")
     if calibration["status_reason"]:
         parts.append(calibration["status_reason"])
+    running = [f"{s['test']} at {s['axial_strain_percent']:.2f}/{s['strain_limit_percent']:.2f} % strain"
+               if s["axial_strain_percent"] is not None and s["strain_limit_percent"] else s["test"]
+               for s in calibration.get("simulations_in_flight") or []]
+    if running:
+        parts.append("running " + "; ".join(running))
     return ", ".join(parts)
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from demcal.cli.__main__ import main
+from demcal.cli.__main__ import main, progress_line
 from demcal.optimizers import OPTIMIZERS
 from demcal.worker.synthetic import write_curves_csv
 from tests.fakes import FakeSimulator
@@ -131,3 +131,14 @@ def test_a_strength_file_without_its_columns_is_refused_by_name(cli, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         cli(["submit", "--strengths", str(envelope), "--free", "em:30:70"])
     assert "names no σ3 and peak σ1 column" in str(exit_info.value)
+
+
+def test_the_watch_line_shows_the_simulations_in_flight():
+    calibration = {"id": 3, "status": "running", "evaluations_done": 2, "max_evaluations": 8, "best_r2": 0.25,
+                   "estimated_time_left_s": None, "status_reason": None, "simulations_in_flight": [
+                       {"test": "σ3 = 10 MPa", "replicate": 0, "elapsed_s": 7200.0, "axial_strain_percent": 0.314,
+                        "strain_limit_percent": 0.7},
+                       {"test": "brazilian", "replicate": 0, "elapsed_s": 30.0, "axial_strain_percent": None,
+                        "strain_limit_percent": None}]}
+    assert progress_line(calibration).endswith("running σ3 = 10 MPa at 0.31/0.70 % strain; brazilian")
+    assert "running" not in progress_line({**calibration, "simulations_in_flight": []})
