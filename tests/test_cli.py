@@ -141,4 +141,4 @@ def test_the_watch_line_shows_the_simulations_in_flight():
                        {"test": "brazilian", "replicate": 0, "elapsed_s": 30.0, "axial_strain_percent": None,
                         "strain_limit_percent": None}]}
     assert progress_line(calibration).endswith("running σ3 = 10 MPa at 0.31/0.70 % strain; brazilian")
-    assert "running" not in progress_line({**calibration, "simulations_in_flight": []})
+    assert progress_line({**calibration, "simulations_in_flight": []}).endswith("best R2 0.25")
