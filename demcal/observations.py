@@ -97,6 +97,10 @@ def posterior_uncertainty(
                             "its bounds; these lab tests barely constrain it"
                             + (f" (what they tell of it comes from {pinned_by}: more specimens of those, or a "
                                "larger sample, would narrow it)" if pinned_by else ""))
+    for name, (test, share) in posterior.single_specimens.items():
+        warnings.append(f"{name}: {100 * share:.0f} % of what the lab tests tell of it comes from one specimen, the "
+                        f"{test} test's: how that specimen's packing differs from the model's is read as {name}, and "
+                        "nothing in the fit can show it; a second specimen of that test would")
     if posterior.birge_ratio > 1.0:
         warnings.append(f"the best fit misses the lab values by more than their noise: the noise was scaled by "
                         f"{posterior.birge_ratio:.2g} (a model that cannot match this rock everywhere)")

@@ -85,6 +85,10 @@ class Posterior:
     information: dict[str, dict[str, float]] = field(default_factory=dict)
     """Per parameter: the share of its information at the posterior median that each lab value carries (the
     largest INFORMATION_SHOWN, `information_shares`): which tests pin it, and so which would narrow it."""
+    single_specimens: dict[str, tuple[str, float]] = field(default_factory=dict)
+    """Per parameter that one lab specimen pins (at least SINGLE_SPECIMEN_SHARE of its information) and that is the
+    only specimen of its test ("σ3 = 10 MPa", "Brazilian"): that test and the share. Such a specimen's packing is
+    read as the parameter: an outlier specimen moves the answer, and nothing in the fit can show it."""
     specimen_noise_share: dict[str, float] = field(default_factory=dict)
     """Per kind of compression feature ("peak_deviatoric_stress_mpa", …) where the packing scatter was measured: a
     lab specimen's noise about the model, √((1 + 1/M)·s²), as a share of the lab's value (the root mean square over
@@ -105,6 +109,8 @@ class Posterior:
             "bands": [{**vars(band), "covers_lab": band.covers_lab} for band in self.bands],
             "trade_offs": self.trade_offs,
             "information": self.information,
+            "single_specimens": {name: {"test": test, "share": share}
+                                 for name, (test, share) in self.single_specimens.items()},
             "specimen_noise_share": self.specimen_noise_share,
         }
 
@@ -261,8 +267,8 @@ def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
         intervals=intervals, correlation=correlation, effective_sample_size=ess,
         birge_ratio=density.birge_ratio, maximum=maximum,
         bands=predictive_bands(density, samples, rng), trade_offs=trade_offs,
-        information=information_shares(density, np.array([_weighted_quantile(x[:, k], weight, 0.5)
-                                                          for k in range(dimensions)]), names),
+        **information_shares(density, np.array([_weighted_quantile(x[:, k], weight, 0.5)
+                                                for k in range(dimensions)]), names),
         specimen_noise_share=specimen_noise_share(surrogate))
 
 
@@ -271,19 +277,28 @@ SENSITIVITY_STEP = 0.01
 """The finite difference of `information_shares`, as a share of each parameter's bounds."""
 
 
-def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence[str]) -> dict[str, dict[str, float]]:
-    """Per parameter: how much of its Fisher information at x each lab value carries, J²/σ² over their sum (J the
-    surrogate trend's slope, σ² the lab value's noise: the diagonal of the likelihood's variance), the largest
-    INFORMATION_SHOWN by lab value name. A parameter that one noisy value pins is loose for that reason, and a
-    better measure of that value (more specimens, a larger sample) is what narrows it."""
+SINGLE_SPECIMEN_SHARE = 0.6
+
+
+def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence[str]) -> dict[str, dict]:
+    """`Posterior.information` and `Posterior.single_specimens` at x. A lab value's share of a parameter's Fisher
+    information is J²/σ² over their sum (J the surrogate trend's slope, σ² the lab value's noise: the diagonal of
+    the likelihood's variance). A parameter that one noisy value pins is loose for that reason, and a better
+    measure of that value (more specimens, a larger sample) is what narrows it."""
     bounds = np.array(density.surrogate.bounds, dtype=float)
     step = SENSITIVITY_STEP * (bounds[:, 1] - bounds[:, 0])
     if density.noise_covariance is not None:
         noise = density.birge_ratio * np.diag(density.noise_covariance)
     else:
         noise = density.birge_ratio * density.noise[density.columns]
-    value_names = [density.surrogate.space.names[density.features[c]] for c in density.columns]
+    space = density.surrogate.space
+    value_names = [space.names[density.features[c]] for c in density.columns]
+    tests = [name.split(":")[0] for name in value_names]  # "σ3 = 10 MPa", "Brazilian"
+    observed = [i for i, j in enumerate(space.lab_feature) if j in density.surrogate.models]
+    specimens = space.lab_specimen[observed] if space.lab_specimen is not None else np.arange(len(observed))
+    specimens_of_test = {test: len({s for s, t in zip(specimens, tests, strict=True) if t == test}) for test in tests}
     shares: dict[str, dict[str, float]] = {}
+    single: dict[str, tuple[str, float]] = {}
     for k, name in enumerate(names):
         up, down = x.copy(), x.copy()
         up[k], down[k] = min(x[k] + step[k], bounds[k, 1]), max(x[k] - step[k], bounds[k, 0])
@@ -298,7 +313,14 @@ def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence
             by_name[value_name] = by_name.get(value_name, 0.0) + float(value) / total
         largest = sorted(by_name.items(), key=lambda item: -item[1])[:INFORMATION_SHOWN]
         shares[name] = {value_name: round(share, 3) for value_name, share in largest}
-    return shares
+        by_specimen: dict[int, float] = {}
+        for specimen, value in zip(specimens, information, strict=True):
+            by_specimen[int(specimen)] = by_specimen.get(int(specimen), 0.0) + float(value) / total
+        specimen, share = max(by_specimen.items(), key=lambda item: item[1])
+        test = tests[list(specimens).index(specimen)]
+        if share >= SINGLE_SPECIMEN_SHARE and specimens_of_test[test] == 1:
+            single[name] = (test, round(share, 3))
+    return {"information": shares, "single_specimens": single}
 
 
 def specimen_noise_share(surrogate: FeatureEmulator) -> dict[str, float]:

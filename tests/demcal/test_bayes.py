@@ -69,6 +69,27 @@ def test_the_posterior_of_a_linear_gaussian_problem_is_the_exact_one(seed):
     assert "f2" not in posterior.information["a"]
 
 
+def test_a_parameter_that_one_specimen_pins_is_named_unless_its_test_has_a_second_specimen():
+    # b enters f2 alone: all that the lab tells of b is f2's one specimen.
+    only_f2 = A * np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    rng = np.random.default_rng(3)
+    truth = np.array([4.0, 6.0])
+    design = qmc.scale(qmc.Sobol(2, seed=3).random(64), [0, 0], [10, 10])
+    observations = [Observation(tuple(x), only_f2 @ x + OFFSET + NOISE_SD * rng.standard_normal(4)) for x in design]
+    lab = only_f2 @ truth + OFFSET
+    one = FeatureSpace(tuple(f"f{j}: value" for j in range(4)), (), (), lab, np.arange(4))
+    posterior = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, one, seed=0).fit(observations),
+                                 PosteriorSettings(seed=1), ["a", "b"])
+    assert posterior.single_specimens["b"][0] == "f2" and posterior.single_specimens["b"][1] > 0.99
+    assert "a" not in posterior.single_specimens  # f0, f1 and f3 share it
+    # Two specimens of f2: each carries half, and the test has a second one.
+    two = FeatureSpace(one.names, (), (), np.append(lab, lab[2]), np.array([0, 1, 2, 3, 2]),
+                       lab_specimen=np.arange(5))
+    posterior = sample_posterior(FeatureSurrogate(LINEAR_BOUNDS, two, seed=0).fit(observations),
+                                 PosteriorSettings(seed=1), ["a", "b"])
+    assert posterior.single_specimens == {}
+
+
 def test_a_model_that_cannot_match_the_lab_widens_its_posterior_instead_of_narrowing_it():
     space, observations, _, _ = linear_problem(1)
     # The lab's first feature 30 noise widths off any θ that fits the others: a model discrepancy.
