@@ -278,6 +278,7 @@ SENSITIVITY_STEP = 0.01
 
 
 SINGLE_SPECIMEN_SHARE = 0.6
+"""A parameter with at least this share of its information from one lab specimen rests on that specimen."""
 
 
 def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence[str]) -> dict[str, dict]:
@@ -302,9 +303,9 @@ def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence
     for k, name in enumerate(names):
         up, down = x.copy(), x.copy()
         up[k], down[k] = min(x[k] + step[k], bounds[k, 1]), max(x[k] - step[k], bounds[k, 0])
-        (high, high_variance), (low, low_variance) = density._residuals(down[None]), density._residuals(up[None])
-        slope = (high[0] - low[0]) / (up[k] - down[k])  # residuals are lab − trend: their difference is the trend's
-        information = slope**2 / np.maximum(noise + 0.5 * (high_variance[0] + low_variance[0]), 1e-300)
+        (below, below_variance), (above, above_variance) = density._residuals(down[None]), density._residuals(up[None])
+        slope = (below[0] - above[0]) / (up[k] - down[k])  # residuals are lab − trend: their drop is the trend's rise
+        information = slope**2 / np.maximum(noise + 0.5 * (below_variance[0] + above_variance[0]), 1e-300)
         total = float(information.sum())
         if total <= 0 or not math.isfinite(total):
             continue
