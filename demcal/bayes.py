@@ -248,6 +248,16 @@ class BatchBayesianCalibration:
 
 def select_batch(surrogate: FeatureSurrogate | TwoFidelitySurrogate, posterior: Posterior, q: int) -> list[np.ndarray]:
     """q points among the posterior samples: its mode, then the kriging believer on the surrogate's uncertainty."""
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread, as the fits and the posterior: a round must be the same on replay, and a multi-threaded
+    # reduction need not be bit-for-bit the same from one run to the next.
+    with threadpool_limits(limits=1):
+        return _select_batch(surrogate, posterior, q)
+
+
+def _select_batch(surrogate: FeatureSurrogate | TwoFidelitySurrogate, posterior: Posterior,
+                  q: int) -> list[np.ndarray]:
     density = PosteriorDensity(surrogate)
     density.birge_ratio = posterior.birge_ratio
     candidates = np.unique(posterior.samples, axis=0)
