@@ -79,6 +79,7 @@ def test_finds_its_way_down_on_the_fake(method):
     budget = 24 if method == "bayesian" else 80
     calibrate(problem(), FakeSimulator(), settings_of(method, max_evaluations=budget, target_r2=0.0),
               records.append)
+    records.sort(key=lambda r: r.index)  # the start point first, whichever of its round finished first
     assert min(r.r2 for r in records if r.r2 is not None) < records[0].r2 / 10
 
 
