@@ -123,6 +123,10 @@ def evenly_spaced_draws(served: dict, count: int) -> list[dict[str, float]]:
     return [dict(zip(names, samples[int(k * step)], strict=True)) for k in range(min(count, len(samples)))]
 
 
+SENSITIVITY_STEP = 0.01
+"""The finite difference of `PosteriorDensity.trend_slopes`, as a share of each parameter's bounds."""
+
+
 class PosteriorDensity:
     """log p(θ | lab) up to a constant, for points in the calibration's units."""
 
@@ -134,6 +138,8 @@ class PosteriorDensity:
         self.features = sorted({int(space.lab_feature[i]) for i in observed})
         column = {j: c for c, j in enumerate(self.features)}
         self.columns = np.array([column[int(space.lab_feature[i])] for i in observed], dtype=int)
+        self.specimens = space.lab_specimen[observed] if space.lab_specimen is not None else np.arange(len(observed))
+        """Per lab value: the lab specimen it was read off (values of one specimen share its scatter)."""
         self.noise = surrogate.noise_variance[self.features] if self.features else np.empty(0)
         """Per modelled feature: one lab value's noise variance (the diagonal of `noise_covariance`)."""
         self.noise_covariance = self._noise_covariance(np.array(observed, dtype=int))
@@ -147,8 +153,7 @@ class PosteriorDensity:
         scatter = np.nan_to_num(np.asarray(surrogate.replicate_variance, dtype=float), nan=0.0)
         if not len(observed) or not np.any(scatter > 0):
             return None
-        feature = space.lab_feature[observed]
-        specimen = space.lab_specimen[observed] if space.lab_specimen is not None else np.arange(len(observed))
+        feature, specimen = space.lab_feature[observed], self.specimens
         sd = np.sqrt(scatter[feature])
         shared = 1.0 / surrogate.model_packings + (specimen[:, None] == specimen[None, :])
         covariance = np.outer(sd, sd) * surrogate.packing_correlation[np.ix_(feature, feature)] * shared
@@ -175,6 +180,22 @@ class PosteriorDensity:
         solved = np.linalg.solve(covariance, residual[:, :, None])[:, :, 0]
         _, log_determinant = np.linalg.slogdet(2 * math.pi * covariance)
         return (residual * solved).sum(axis=1), log_determinant
+
+    def trend_slopes(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """At one point x: (lab values × parameters, the slope of each lab value's trend along each parameter, by
+        central differences of SENSITIVITY_STEP of its bounds, kept within them; lab values × parameters, the
+        trend's variance there, the mean of the two ends')."""
+        bounds = np.array(self.surrogate.bounds, dtype=float)
+        step = SENSITIVITY_STEP * (bounds[:, 1] - bounds[:, 0])
+        slopes, variances = [], []
+        for k in range(len(x)):
+            up, down = x.copy(), x.copy()
+            up[k], down[k] = min(x[k] + step[k], bounds[k, 1]), max(x[k] - step[k], bounds[k, 0])
+            residual, variance = self._residuals(np.array([down, up]))
+            # The residuals are lab − trend: their drop from down to up is the trend's rise.
+            slopes.append((residual[0] - residual[1]) / (up[k] - down[k]))
+            variances.append(0.5 * (variance[0] + variance[1]))
+        return np.array(slopes).T, np.array(variances).T
 
     def chi_square(self, x: np.ndarray) -> np.ndarray:
         return self._chi_square_and_log_determinant(x)[0]
@@ -247,6 +268,7 @@ def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
             high = _weighted_quantile(x[:, k], weight, 0.5 + level / 2)
             intervals[name][f"{round(100 * level)}"] = CredibleInterval(low, high, (high - low) / width)
     mean = weight @ x
+    median = np.array([_weighted_quantile(x[:, k], weight, 0.5) for k in range(dimensions)])
     deviation = x - mean
     covariance = (weight[:, None] * deviation).T @ deviation
     std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
@@ -262,19 +284,16 @@ def _sample_posterior(surrogate: FeatureEmulator, settings: PosteriorSettings,
     return Posterior(
         names=names, samples=samples,
         mean={n: float(v) for n, v in zip(names, mean, strict=True)},
-        median={n: _weighted_quantile(x[:, k], weight, 0.5) for k, n in enumerate(names)},
+        median={n: float(v) for n, v in zip(names, median, strict=True)},
         std={n: float(v) for n, v in zip(names, std, strict=True)},
         intervals=intervals, correlation=correlation, effective_sample_size=ess,
         birge_ratio=density.birge_ratio, maximum=maximum,
         bands=predictive_bands(density, samples, rng), trade_offs=trade_offs,
-        **information_shares(density, np.array([_weighted_quantile(x[:, k], weight, 0.5)
-                                                for k in range(dimensions)]), names),
+        **information_shares(density, median, names),
         specimen_noise_share=specimen_noise_share(surrogate))
 
 
 INFORMATION_SHOWN = 3
-SENSITIVITY_STEP = 0.01
-"""The finite difference of `information_shares`, as a share of each parameter's bounds."""
 
 
 SINGLE_SPECIMEN_SHARE = 0.6
@@ -286,8 +305,7 @@ def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence
     information is J²/σ² over their sum (J the surrogate trend's slope, σ² the lab value's noise: the diagonal of
     the likelihood's variance). A parameter that one noisy value pins is loose for that reason, and a better
     measure of that value (more specimens, a larger sample) is what narrows it."""
-    bounds = np.array(density.surrogate.bounds, dtype=float)
-    step = SENSITIVITY_STEP * (bounds[:, 1] - bounds[:, 0])
+    slopes, trend_variance = density.trend_slopes(x)
     if density.noise_covariance is not None:
         noise = density.birge_ratio * np.diag(density.noise_covariance)
     else:
@@ -295,17 +313,12 @@ def information_shares(density: PosteriorDensity, x: np.ndarray, names: Sequence
     space = density.surrogate.space
     value_names = [space.names[density.features[c]] for c in density.columns]
     tests = [name.split(":")[0] for name in value_names]  # "σ3 = 10 MPa", "Brazilian"
-    observed = [i for i, j in enumerate(space.lab_feature) if j in density.surrogate.models]
-    specimens = space.lab_specimen[observed] if space.lab_specimen is not None else np.arange(len(observed))
+    specimens = density.specimens
     specimens_of_test = {test: len({s for s, t in zip(specimens, tests, strict=True) if t == test}) for test in tests}
     shares: dict[str, dict[str, float]] = {}
     single: dict[str, tuple[str, float]] = {}
     for k, name in enumerate(names):
-        up, down = x.copy(), x.copy()
-        up[k], down[k] = min(x[k] + step[k], bounds[k, 1]), max(x[k] - step[k], bounds[k, 0])
-        (below, below_variance), (above, above_variance) = density._residuals(down[None]), density._residuals(up[None])
-        slope = (below[0] - above[0]) / (up[k] - down[k])  # residuals are lab − trend: their drop is the trend's rise
-        information = slope**2 / np.maximum(noise + 0.5 * (below_variance[0] + above_variance[0]), 1e-300)
+        information = slopes[:, k] ** 2 / np.maximum(noise + trend_variance[:, k], 1e-300)
         total = float(information.sum())
         if total <= 0 or not math.isfinite(total):
             continue
