@@ -178,7 +178,19 @@ def records_posterior(problem: CalibrationProblem, records: Sequence[EvaluationR
     """The surrogate posterior of a search's evaluations, on the problem's tests with a simulation of their own or
     on `simulated_tests` (bench/posterior_variants.py leaves the disc out)."""
     tests = problem.simulated_tests if simulated_tests is None else list(simulated_tests)
-    space, kept = FeatureSpace.of(problem.lab_tests, tests, problem.value_tests), simulations_of(tests)
+    seen = records_observations(problem, records, tests)[1]
+    return posterior_uncertainty(problem.lab_tests, tests, problem.bounds, seen[False],
+                                 [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records if not is_cheap(r)], 1,
+                                 seed=seed, value_tests=problem.value_tests, low_fidelity_observations=seen[True])
+
+
+def records_observations(problem: CalibrationProblem, records: Sequence[EvaluationRecord],
+                         simulated_tests: Sequence[SimulatedTest]
+                         ) -> tuple[FeatureSpace, dict[bool, list[Observation]]]:
+    """(the problem's feature space with `simulated_tests`, what the surrogate learns of each evaluation: on the
+    calibration's sample under False, on a cheap one under True)."""
+    space, kept = FeatureSpace.of(problem.lab_tests, simulated_tests, problem.value_tests), \
+        simulations_of(simulated_tests)
     seen: dict[bool, list[Observation]] = {False: [], True: []}
     for r in records:
         curves, specimens = outcome_curves(r.outcomes)
@@ -186,9 +198,7 @@ def records_posterior(problem: CalibrationProblem, records: Sequence[EvaluationR
                                 {name: runs for name, runs in specimens.items() if name in kept})
         if seen_here is not None:
             seen[is_cheap(r)].append(seen_here)
-    return posterior_uncertainty(problem.lab_tests, tests, problem.bounds, seen[False],
-                                 [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records if not is_cheap(r)], 1,
-                                 seed=seed, value_tests=problem.value_tests, low_fidelity_observations=seen[True])
+    return space, seen
 
 
 def is_cheap(record: EvaluationRecord) -> bool:

@@ -30,17 +30,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.bayesian_benchmark import MODEL_PACKING_SEED, TRUTHS, search  # noqa: E402
+from bench.bayesian_benchmark import MODEL_PACKING_SEED, TRUTHS, records_observations, search  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.executor import simulations_of  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.multifidelity import fit_surrogate  # noqa: E402
-from demcal.observations import observation, outcome_curves  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import PosteriorDensity, PosteriorSettings, sample_posterior  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.surrogate import FeatureSpace  # noqa: E402
 
 BENCHMARK_TRUTHS = ("soft", "dense", "brittle")
 LAB_SEEDS = (201, 202, 203)
@@ -70,25 +68,13 @@ def truth_scatter(cache: CachedSimulations) -> list[dict]:
 
 def surrogate_of(cache: CachedSimulations, problem, records, seed: int, packings: dict[int, tuple[int, ...]]):
     """The surrogate of a search's evaluations, those in `packings` re-run on the packings given."""
-    space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
-    simulations = simulations_of(problem.simulated_tests)
+    simulate = cache.simulator(MODEL_PACKING_SEED)
     pressures = list(dict.fromkeys(t.confining_pressure_mpa for t in problem.lab_tests))
-    observations = []
-    for record in records:
-        outcomes = record.outcomes
-        if record.index in packings:
-            microparameters = complete_microparameters(record.parameters)
-            runs = [(p, r) for p in pressures for r in packings[record.index]] + \
-                [(None, r) for r in packings[record.index]]
-            got = cache.run_many([(microparameters, p, MODEL_PACKING_SEED + r) for p, r in runs])
-            outcomes = [o if p is not None else dataclasses.replace(o, simulation=simulations[0])
-                        for o, (p, _) in zip(got, runs, strict=True)]
-        curves, specimens = outcome_curves(outcomes)
-        seen = observation(space, tuple(record.parameters.values()), record.r2 is None, curves,
-                           {n: v for n, v in specimens.items() if n in simulations})
-        if seen is not None:
-            observations.append(seen)
-    return space, fit_surrogate(list(problem.bounds.values()), space, observations, [], seed)
+    rerun = [dataclasses.replace(r, outcomes=simulate(complete_microparameters(r.parameters), pressures,
+                                                      packings[r.index], simulations_of(problem.simulated_tests)))
+             if r.index in packings else r for r in records]
+    space, seen = records_observations(problem, rerun, problem.simulated_tests)
+    return space, fit_surrogate(list(problem.bounds.values()), space, seen[False], [], seed)
 
 
 def local_bound(surrogate, space, problem, truth: str) -> dict:
@@ -96,16 +82,8 @@ def local_bound(surrogate, space, problem, truth: str) -> dict:
     value (shares of the diagonal information)."""
     density = PosteriorDensity(surrogate)
     names = list(problem.bounds)
-    x0 = np.array([TRUTHS[truth][n] for n in names])
     widths = np.array([high - low for low, high in problem.bounds.values()])
-    columns = []
-    for k in range(len(names)):
-        step = np.zeros(len(names))
-        step[k] = 0.01 * widths[k]
-        up, _ = surrogate.predict((x0 + step)[None], density.features)
-        down, _ = surrogate.predict((x0 - step)[None], density.features)
-        columns.append((up[0, density.columns] - down[0, density.columns]) / (2 * step[k]))
-    jacobian = np.array(columns).T
+    jacobian = density.trend_slopes(np.array([TRUTHS[truth][n] for n in names]))[0]
     noise = density.noise_covariance if density.noise_covariance is not None \
         else np.diag(density.noise[density.columns])
     information = jacobian.T @ np.linalg.solve(noise, jacobian)
