@@ -13,7 +13,7 @@ import tempfile
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -44,6 +44,20 @@ def _exit_description(returncode: int) -> str:
     if returncode < 0:
         return f"Yade was killed by {signal.Signals(-returncode).name}"
     return f"Yade exited with code {returncode}"
+
+
+@dataclass(eq=False)
+class _Running:
+    """A simulation of `YadeSimulator` running now (`YadeSimulator.in_flight`), one per process, told apart by
+    identity."""
+
+    test: str
+    replicate: int
+    started: float
+    compression: bool
+    """A compression test, whose loading ends at the protocol's strain limit (not the disc)."""
+    axial_strain: float | None = None
+    """The last streamed point's, as a fraction."""
 
 
 class YadeSimulator:
@@ -84,9 +98,7 @@ class YadeSimulator:
         self._running: set[subprocess.Popen] = set()
         self._terminated = False
         self._lock = threading.Lock()
-        self._in_flight: dict[int, list] = {}
-        """Per running simulation: [test, replicate, started, axial strain or None, a compression test?]."""
-        self._next_run_id = 0
+        self._in_flight: set[_Running] = set()
 
     @classmethod
     def from_settings(
@@ -111,10 +123,11 @@ class YadeSimulator:
     def in_flight(self) -> list[SimulationProgress]:
         now = time.monotonic()
         with self._lock:
-            running = [list(progress) for progress in self._in_flight.values()]
-        return [SimulationProgress(test, replicate, now - started, None if strain is None else 100.0 * strain,
-                                   100.0 * self.protocol.max_axial_strain if compression else None)
-                for test, replicate, started, strain, compression in running]
+            running = list(self._in_flight)
+        return [SimulationProgress(r.test, r.replicate, now - r.started,
+                                   None if r.axial_strain is None else 100.0 * r.axial_strain,
+                                   100.0 * self.protocol.max_axial_strain if r.compression else None)
+                for r in running]
 
     def terminate_all(self) -> None:
         """Kill every Yade run in flight (worker shutdown)."""
@@ -156,13 +169,12 @@ class YadeSimulator:
                 if watch is not None and watch.stopped.is_set():
                     return SimulationOutcome(pressure, None, simulation=name, replicate=replicate,
                                              stopped_early=True, cpu_seconds=0.0)
+                running = _Running(name or f"σ3 = {pressure:g} MPa", replicate, time.monotonic(), name is None)
                 with self._lock:
-                    run_id, self._next_run_id = self._next_run_id, self._next_run_id + 1
-                    progress = [name or f"σ3 = {pressure:g} MPa", replicate, time.monotonic(), None, name is None]
-                    self._in_flight[run_id] = progress
+                    self._in_flight.add(running)
 
                 def on_point(point: list[float]) -> None:
-                    progress[3] = point[0]  # [axial strain, σd, εv, lateral strain]
+                    running.axial_strain = point[0]  # [axial strain, σd, εv, lateral strain]
                     if watch is not None:
                         watch.point(run, point)
 
@@ -173,7 +185,7 @@ class YadeSimulator:
                         on_start=None if watch is None else lambda process: watch.started(run, process))
                 finally:
                     with self._lock:
-                        del self._in_flight[run_id]
+                        self._in_flight.discard(running)
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
             if watch is not None and watch.stopped.is_set() and failure is not None:
                 return SimulationOutcome(pressure, watch.partial_curves(run), simulation=name,
