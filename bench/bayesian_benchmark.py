@@ -72,6 +72,11 @@ TRUTHS = {
     "tough": {"phi_b_deg": 20.0, "t_mpa": 13.0, "em_gpa": 70.0},
     "granular": {"phi_b_deg": 45.0, "t_mpa": 5.0, "em_gpa": 45.0},
     "glassy": {"phi_b_deg": 27.0, "t_mpa": 4.0, "em_gpa": 110.0},
+    # Out of sample for the second specimen at the highest σ3 (2026-12-18), which was chosen on the three above: run
+    # with --problems, each truth on lab packings of its own (301–309), so that every problem is its own draw.
+    "hard": {"phi_b_deg": 42.0, "t_mpa": 11.0, "em_gpa": 100.0},
+    "weak": {"phi_b_deg": 13.0, "t_mpa": 2.0, "em_gpa": 18.0},
+    "middling": {"phi_b_deg": 33.0, "t_mpa": 6.5, "em_gpa": 55.0},
 }
 LAB_PACKING_SEEDS = (201, 202, 203)
 MODEL_PACKING_SEED = 1
@@ -322,6 +327,14 @@ def markdown(runs: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def problem_pair(text: str) -> tuple[str, int]:
+    """'hard:301' → ('hard', 301): one truth on one lab seed's specimens."""
+    truth, _, seed = text.partition(":")
+    if truth not in TRUTHS or not seed.isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r}: want TRUTH:LAB_SEED with TRUTH one of {', '.join(TRUTHS)}")
+    return truth, int(seed)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
@@ -329,6 +342,8 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=6, help="the bayesian method's q")
     parser.add_argument("--truths", nargs="+", choices=sorted(TRUTHS), default=list(TRUTHS)[:3])
     parser.add_argument("--lab-seeds", nargs="+", type=int, default=list(LAB_PACKING_SEEDS))
+    parser.add_argument("--problems", nargs="+", type=problem_pair, default=None, metavar="TRUTH:LAB_SEED",
+                        help="these pairs instead of every truth on every lab seed: each problem its own lab draw")
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--parallel", type=int, default=2, help="simulations at once")
     parser.add_argument("--pressures", nargs="+", type=float, default=list(PRESSURES_MPA),
@@ -346,15 +361,16 @@ def main() -> None:
                         help="the cheap sample's design (on top of --max-evaluations)")
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
+    problems = args.problems or [(truth, seed) for truth in args.truths for seed in args.lab_seeds]
     out = ROOT / "docs" / "data" / (f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}"
-                                    f"_scatter{args.scatter_points}{fidelity_label(args)}.json")
+                                    f"_scatter{args.scatter_points}{fidelity_label(args)}"
+                                    f"{'_drawn' if args.problems else ''}.json")
     if args.report:
         runs = json.loads(out.read_text())["runs"]
     else:
         cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset],
                                   parallel=args.parallel)
-        runs = [run_one(cache, method, truth, seed, args)
-                for truth in args.truths for seed in args.lab_seeds for method in args.methods]
+        runs = [run_one(cache, method, truth, seed, args) for truth, seed in problems for method in args.methods]
         out.write_text(json.dumps({"preset": args.preset, "max_evaluations": args.max_evaluations,
                                    "batch_size": args.batch_size, "runs": runs}, indent=1))
     print(markdown(runs) + unseen_markdown(runs))
