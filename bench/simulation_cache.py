@@ -55,7 +55,8 @@ class CachedSimulations:
                     yade_python=self.settings.yade_python,
                     work_dir=self.settings.work_dir,
                     packing_cache_dir=self.settings.packing_cache_dir, max_parallel=self.parallel,
-                    timeout_s=self.settings.simulation_timeout_s)
+                    timeout_s=self.settings.simulation_timeout_s,
+                    checkpoint_sphere_iterations=self.settings.simulation_checkpoint_sphere_iterations)
             return self._simulators[packing_seed]
 
     def path(self, microparameters: Mapping[str, float], confining_pressure_mpa: float | None,

@@ -41,6 +41,12 @@ class Settings(BaseSettings):
     max_parallel_simulations: int = 2
     """Yade processes one worker runs at once (one lab test each)."""
     simulation_timeout_s: float = 3600.0
+    simulation_checkpoint_sphere_iterations: float = Field(2e8, ge=0)
+    """How often a long Yade run saves its state, in sphere-iterations (iterations × spheres; a step costs about
+    3 µs per sphere on one core, so 2e8 is about 10 minutes at any size; 0: never). A run cut by the worker's end
+    (kill -9, shutdown, a lost machine) goes on from its last save when it is asked again, bit for bit the same run.
+    The saves live in `packing_cache_dir`/checkpoints, beside the packings every Dask worker reads. Runs shorter than
+    the period (tiny and small) never save."""
     yade_python: str = "/usr/bin/python3"
     """Debian's interpreter, which imports Yade as a module (no open ports)."""
     poll_interval_s: float = 1.0

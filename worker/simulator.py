@@ -3,6 +3,7 @@ Brazilian disc: `worker/simulations.py`), several at once."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -81,6 +82,7 @@ class YadeSimulator:
         timeout_s: float = 3600.0,
         script: Path = TRIAXIAL_SCRIPT,
         niceness: int = Settings.model_fields["simulation_niceness"].default,
+        checkpoint_sphere_iterations: float = Settings.model_fields["simulation_checkpoint_sphere_iterations"].default,
     ):
         self.sample = sample
         self.protocol = protocol
@@ -92,6 +94,7 @@ class YadeSimulator:
         self.timeout_s = timeout_s
         self.script = script
         self.niceness = niceness
+        self.checkpoint_sphere_iterations = checkpoint_sphere_iterations
         self.max_parallel_simulations = max_parallel
         """Yade processes at once, whatever the callers: concurrent runs of a calibration share the budget."""
         self._slots = threading.BoundedSemaphore(max_parallel)
@@ -109,7 +112,8 @@ class YadeSimulator:
         return cls(sample, protocol, simulations=simulations, yade_python=settings.yade_python,
                    work_dir=settings.work_dir,
                    packing_cache_dir=settings.packing_cache_dir, max_parallel=settings.max_parallel_simulations,
-                   timeout_s=settings.simulation_timeout_s, niceness=settings.simulation_niceness)
+                   timeout_s=settings.simulation_timeout_s, niceness=settings.simulation_niceness,
+                   checkpoint_sphere_iterations=settings.simulation_checkpoint_sphere_iterations)
 
     def __call__(self, microparameters: Mapping[str, float], confining_pressures_mpa: Sequence[float],
                  replicates: Replicates = 1, simulations: Sequence[str] = (),
@@ -157,13 +161,16 @@ class YadeSimulator:
         pressure = 0.0 if isinstance(test, str) else test
         sample = replace(self.sample, packing_seed=self.sample.packing_seed + replicate)
         self.work_dir.mkdir(parents=True, exist_ok=True)
-        self.packing_cache_dir.mkdir(parents=True, exist_ok=True)
+        (self.packing_cache_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
         prefix = f"sigma3-{pressure:g}MPa-" if name is None else f"{name}-"
         run_dir = Path(tempfile.mkdtemp(prefix=prefix, dir=self.work_dir))
         try:
             input_path, output_path, log_path = run_dir / "input.json", run_dir / "output.json", run_dir / "yade.log"
             document = simulation_input(microparameters, pressure, sample, self.protocol, self.packing_cache_dir) \
                 if own is None else own.input(microparameters, sample, self.protocol, self.packing_cache_dir)
+            checkpoint = self.checkpoint_path(document, name or "triaxial")
+            document["checkpoint"] = {"path": str(checkpoint),
+                                      "every_sphere_iterations": self.checkpoint_sphere_iterations}
             input_path.write_text(json.dumps(document))
             with self._slots:
                 if watch is not None and watch.stopped.is_set():
@@ -187,6 +194,10 @@ class YadeSimulator:
                     with self._lock:
                         self._in_flight.discard(running)
             log_tail = log_path.read_text(errors="replace")[-LOG_TAIL_CHARS:]
+            if failure is not None and not self._terminated:
+                # Stopped early, timed out or failed: asked again, it starts afresh. Only a run cut by the worker's
+                # end keeps its save (the script clears it on success).
+                _remove_checkpoint(checkpoint)
             if watch is not None and watch.stopped.is_set() and failure is not None:
                 return SimulationOutcome(pressure, watch.partial_curves(run), simulation=name,
                                          replicate=replicate, stopped_early=True, cpu_seconds=cpu_seconds,
@@ -202,6 +213,13 @@ class YadeSimulator:
                            cpu_seconds=cpu_seconds)
         finally:
             shutil.rmtree(run_dir, ignore_errors=True)
+
+    def checkpoint_path(self, document: Mapping, kind: str) -> Path:
+        """Where the run of this input saves its state: the same input (its packing folder aside) finds the same
+        save, on any worker that shares the packing folder."""
+        key = hashlib.sha256(json.dumps({k: v for k, v in document.items() if k != "packing_cache_dir"},
+                                        sort_keys=True).encode()).hexdigest()[:24]
+        return self.packing_cache_dir / "checkpoints" / f"{kind}-{key}"
 
     def _run_process(self, script: Path, input_path: Path, output_path: Path, log_path: Path,
                      on_point: Callable[[list[float]], None] | None = None,
@@ -309,6 +327,11 @@ class _CallWatch:
             for run, process in self._processes.items():
                 if run not in self._finished:
                     _kill_group(process)
+
+
+def _remove_checkpoint(path: Path) -> None:
+    for saved in path.parent.glob(f"{path.name}.*"):
+        saved.unlink(missing_ok=True)
 
 
 def _kill_group(process: subprocess.Popen) -> None:

@@ -60,6 +60,7 @@ from common import (  # noqa: E402
     advance,
     bond,
     build_scene,
+    checkpoint_settings,
     get_packing,
     main,
     progress,
@@ -197,7 +198,8 @@ def run_test(cfg):
     t_start = time.time()
     sample, loading = cfg["sample"], cfg["loading"]
     width = float(sample["width_m"])
-    spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"])
+    # A long packing build is checkpointed (common.Checkpoint); the disc's own loading, shorter, is not.
+    spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"], checkpoint_settings(cfg)[1])
     disc = cut_disc(spheres, width)
     if len(disc) < 2:
         raise BadInput("the disc holds %d spheres: D is too small for mean_radius_m" % len(disc))

@@ -11,6 +11,7 @@ only on success.
 """
 
 import fcntl
+import glob
 import hashlib
 import json
 import math
@@ -84,6 +85,7 @@ DT_SAFETY = 0.5                  # O.dt = DT_SAFETY * PWaveTimeStep() [-]
 STRESS_STRAIN_INTERVAL = 1
 
 PROGRESS_EVERY_ITERATIONS = 5000  # stdout progress line (and explosion check) period
+MIN_CHECKPOINT_ITERATIONS = 100   # saving costs a few steps' time at any size: never more often
 
 EXIT_ERROR, EXIT_BAD_INPUT, EXIT_SIMULATION_FAILED = 1, 2, 3
 
@@ -149,13 +151,135 @@ def write_json_atomically(path, data):
         raise
 
 
+def checkpoint_settings(cfg):
+    """(path, every_sphere_iterations) of the input's optional ``checkpoint`` object, or (None, 0) without one."""
+    checkpoint = cfg.get("checkpoint")
+    if checkpoint is None:
+        return None, 0.0
+    every = checkpoint.get("every_sphere_iterations") if isinstance(checkpoint, dict) else None
+    if not isinstance(checkpoint, dict) or not isinstance(checkpoint.get("path"), str) \
+            or isinstance(every, bool) or not isinstance(every, (int, float)) or not math.isfinite(every):
+        raise BadInput("checkpoint must be an object with a string path and a finite every_sphere_iterations")
+    return checkpoint["path"], float(every)
+
+
+# ------------------------------------------------------------- checkpoints
+class Checkpoint:
+    """A long run's scene (``O.save``) and the script's own state (JSON), saved every so many iterations, so that
+    a run killed after hours (a worker's kill -9, a lost machine) goes on from its last save, bit for bit.
+
+    The period is `every_sphere_iterations` / spheres (about the same wall time at every size: a step costs about
+    3 µs per sphere on one core), at least ``MIN_CHECKPOINT_ITERATIONS``; `path` None or a period <= 0 saves
+    nothing. Two files per save: ``<path>.scene-<n>.bin.gz`` and ``<path>.json``, the state, written last and
+    naming its scene, so that a kill between the two leaves the previous pair whole.
+
+    Every save is followed by loading the scene just saved. A loaded scene does not go on exactly as the saved one
+    would have (Yade does not save the collider's timing nor the wall servo's last translation: measured, the
+    walls move 3e-8 m apart in the first step); loading it in the uninterrupted run too makes the run that was
+    killed and the one that was not the same run.
+    """
+
+    def __init__(self, path, every_sphere_iterations):
+        self.path, self.every_sphere_iterations = path, every_sphere_iterations
+        self.every_iterations = None  # set by start() or load()
+        self.saves = 0
+        self.saved_at_iteration = 0
+        self.resumed_at_iteration = None
+
+    @property
+    def enabled(self):
+        return self.path is not None and self.every_sphere_iterations > 0
+
+    def start(self, spheres):
+        """The run is fresh, with this many spheres: its period follows from them."""
+        self.every_iterations = max(MIN_CHECKPOINT_ITERATIONS, int(round(self.every_sphere_iterations / spheres))) \
+            if self.enabled else None
+
+    def load(self):
+        """The state saved last, with its scene loaded into O; None where there is none. An unreadable one is said
+        on stderr and cleared: the run starts again rather than failing on it."""
+        if not self.enabled or not os.path.exists(self.path + ".json"):
+            return None
+        try:
+            with open(self.path + ".json") as f:
+                saved = json.load(f)
+            O.load(os.path.join(os.path.dirname(self.path), saved["scene"]))
+            self.saves, self.every_iterations = saved["saves"], saved["every_iterations"]
+        except Exception as exc:  # a truncated or foreign file: Yade raises RuntimeError, JSON ValueError
+            print("checkpoint %s unreadable (%s): starting again" % (self.path, exc), file=sys.stderr, flush=True)
+            self.clear()
+            return None
+        self.saved_at_iteration = self.resumed_at_iteration = O.iter
+        progress("checkpoint %d loaded: resuming at iteration %d" % (self.saves, O.iter))
+        return saved["state"]
+
+    def save_if_due(self, state_of):
+        """Save ``state_of()`` with the scene once the period has passed since the last save (or the start), and
+        load it back. True when it did: the Python handles of the scene's engines are then stale (``engine``)."""
+        if self.every_iterations is None or O.iter - self.saved_at_iteration < self.every_iterations:
+            return False
+        self.saves += 1
+        directory, name = os.path.split(self.path)
+        scene = "%s.scene-%d.bin.gz" % (name, self.saves)
+        tmp = os.path.join(directory, ".tmp-" + scene)  # O.save picks the format from the name's ending
+        O.save(tmp)
+        os.replace(tmp, os.path.join(directory, scene))
+        write_json_atomically(self.path + ".json", {"scene": scene, "saves": self.saves,
+                                                    "every_iterations": self.every_iterations,
+                                                    "state": state_of()})
+        for old in glob.glob(glob.escape(self.path) + ".scene-*.bin.gz"):
+            if os.path.basename(old) != scene:
+                os.unlink(old)
+        O.load(os.path.join(directory, scene))
+        self.saved_at_iteration = O.iter
+        progress("checkpoint %d saved at iteration %d" % (self.saves, O.iter))
+        return True
+
+    def clear(self):
+        if self.path is not None:
+            prefix = glob.escape(self.path)
+            for old in glob.glob(prefix + ".scene-*.bin.gz") + glob.glob(prefix + ".json"):
+                os.unlink(old)
+
+    def diagnostics(self):
+        return {"checkpoint_every_iterations": self.every_iterations, "checkpoint_saves": self.saves,
+                "resumed_at_iteration": self.resumed_at_iteration}
+
+
+def engine(kind):
+    """The scene's engine of this type (after ``O.load`` the Python handles of the old scene are stale)."""
+    return next(e for e in O.engines if isinstance(e, kind))
+
+
 # ----------------------------------------------------------------- packing
-def generate_packing(sample):
-    """Dense packing of the box (0,0,0)-(w,h,w): list of ((x, y, z), r).
+def generate_packing(sample, checkpoint):
+    """Dense packing of the box (0,0,0)-(w,h,w): list of ((x, y, z), r), going on from `checkpoint`'s last save
+    where it has one.
 
     Deterministic for a given seed with one OpenMP thread (makeCloud is
     seeded; the dynamics is then sequential).
     """
+    if checkpoint.load() is None:
+        checkpoint.start(build_packing_scene(sample))
+    grower = engine(TriaxialStressController)
+    while True:
+        advance(PACKING_CHUNK_ITERATIONS)
+        unbalanced = utils.unbalancedForce()
+        if math.isfinite(unbalanced) and unbalanced < PACKING_UNBALANCED and \
+                abs(grower.meanStress + PACKING_STRESS_PA) / PACKING_STRESS_PA < PACKING_STRESS_TOLERANCE:
+            break
+        if O.iter > MAX_PACKING_ITERATIONS:
+            raise SimulationFailed("packing did not settle in %d iterations" % MAX_PACKING_ITERATIONS)
+        if checkpoint.save_if_due(dict):
+            grower = engine(TriaxialStressController)
+    spheres = [(tuple(float(v) for v in b.state.pos), float(b.shape.radius))
+               for b in O.bodies if b.dynamic]
+    O.reset()
+    return spheres
+
+
+def build_packing_scene(sample):
+    """The loose cloud in the box's six walls and the engines that grow it; returns the number of spheres."""
     width, height = sample["width_m"], sample["height_m"]
     r, fuzz = sample["mean_radius_m"], sample["radius_fuzz"]
     r_min, r_max = r * (1 - fuzz), r * (1 + fuzz)
@@ -187,22 +311,12 @@ def generate_packing(sample):
         NewtonIntegrator(damping=0.4, gravity=(0, 0, 0)),
     ]
     O.dt = DT_SAFETY * utils.PWaveTimeStep()
-    while True:
-        advance(PACKING_CHUNK_ITERATIONS)
-        unbalanced = utils.unbalancedForce()
-        if math.isfinite(unbalanced) and unbalanced < PACKING_UNBALANCED and \
-                abs(grower.meanStress + PACKING_STRESS_PA) / PACKING_STRESS_PA < PACKING_STRESS_TOLERANCE:
-            break
-        if O.iter > MAX_PACKING_ITERATIONS:
-            raise SimulationFailed("packing did not settle in %d iterations" % MAX_PACKING_ITERATIONS)
-    spheres = [(tuple(float(v) for v in b.state.pos), float(b.shape.radius))
-               for b in O.bodies if b.dynamic]
-    O.reset()
-    return spheres
+    return n_spheres
 
 
-def get_packing(sample, cache_dir):
-    """Return (list of ((x, y, z), r), cache_hit, seconds).
+def get_packing(sample, cache_dir, every_sphere_iterations=0.0):
+    """Return (list of ((x, y, z), r), cache_hit, seconds). A build is checkpointed (``Checkpoint``) beside its
+    cache file, as ``packing-<key>.json.partial``, where every worker that reads the cache finds it.
 
     The cache is JSON, not SpherePack.save(): save() writes 6 significant
     digits, so a reloaded packing would differ from a freshly generated one
@@ -224,9 +338,11 @@ def get_packing(sample, cache_dir):
             spheres = read_cached_packing(path, geometry)
             if spheres is not None:
                 return spheres, True, time.time() - start
-        spheres = generate_packing(sample)
+        checkpoint = Checkpoint(path + ".partial", every_sphere_iterations)
+        spheres = generate_packing(sample, checkpoint)
         write_json_atomically(path, {"geometry": geometry,
                                      "spheres": [list(c) + [r] for c, r in spheres]})
+        checkpoint.clear()
     return spheres, False, time.time() - start
 
 

@@ -41,12 +41,16 @@ from common import (  # noqa: E402
     PROGRESS_EVERY_ITERATIONS,
     SAMPLE_KEYS,
     BadInput,
+    Checkpoint,
     O,
     SimulationFailed,
+    TriaxialStressController,
     advance,
     bond,
     build_scene,
+    checkpoint_settings,
     count_bonds,
+    engine,
     get_packing,
     main,
     progress,
@@ -110,40 +114,45 @@ def axis_stress(triax, axis):
     return -(triax.stress(a)[k] + triax.stress(b)[k]) / 2.0
 
 
-def free_the_sides(triax, r_max):
+def park_the_sides(triax, r_max):
     """Unconfined compression: move the four side walls away and return a gauge of the lateral strains.
 
     Side walls held at zero stress by the controller run away from the sample
     (measured: an apparent dilation of 1 % at 0.05 % axial strain), so they
     are parked out of reach and the lateral strains are read, as a lab's
-    gauges do, from the spheres on the side faces: (e_x, e_z), compression
-    positive, from the mean displacement of each face's spheres.
+    gauges do, from the spheres on the side faces (``lateral_strains``). The
+    gauge is plain data, so that a checkpoint keeps it: per side axis, each
+    face's spheres as [id, starting coordinate] and the sample's size.
     """
     triax.stressMask = 0b000
     triax.goal1 = triax.goal3 = 0.0  # strain-controlled at zero rate: the parked walls stay put
     spheres = [b for b in O.bodies if b.dynamic]
-    faces = {}
+    gauge = {}
     for axis in "xz":
         k = AXIS_COMPONENT[axis]
         low = min(b.state.pos[k] - b.shape.radius for b in spheres)
         high = max(b.state.pos[k] + b.shape.radius for b in spheres)
-        faces[axis] = ([b for b in spheres if b.state.pos[k] - b.shape.radius < low + r_max],
-                       [b for b in spheres if b.state.pos[k] + b.shape.radius > high - r_max], high - low)
+        gauge[axis] = {
+            "low": [[b.id, b.state.pos[k]] for b in spheres if b.state.pos[k] - b.shape.radius < low + r_max],
+            "high": [[b.id, b.state.pos[k]] for b in spheres if b.state.pos[k] + b.shape.radius > high - r_max],
+            "size": high - low}
     park = SIDE_WALL_PARKING_IN_RADII * r_max
     for wall_id, k, away in ((triax.wall_left_id, 0, -park), (triax.wall_right_id, 0, park),
                              (triax.wall_back_id, 2, -park), (triax.wall_front_id, 2, park)):
         position = O.bodies[wall_id].state.pos  # a copy: assign it back
         position[k] += away
         O.bodies[wall_id].state.pos = position
-    start = {b.id: [b.state.pos[k] for k in range(3)] for b in spheres}
+    return gauge
 
-    def face_mean(bodies, k):
-        return sum(b.state.pos[k] - start[b.id][k] for b in bodies) / len(bodies)
 
-    def measure():
-        return tuple(-(face_mean(high, AXIS_COMPONENT[axis]) - face_mean(low, AXIS_COMPONENT[axis])) / size
-                     for axis, (low, high, size) in ((a, faces[a]) for a in "xz"))
-    return measure
+def lateral_strains(gauge):
+    """(e_x, e_z) of the side faces' spheres since the gauge was set, compression positive."""
+    def face_mean(face, k):
+        return sum(O.bodies[i].state.pos[k] - start for i, start in face) / len(face)
+
+    return tuple(-(face_mean(gauge[axis]["high"], AXIS_COMPONENT[axis])
+                   - face_mean(gauge[axis]["low"], AXIS_COMPONENT[axis])) / gauge[axis]["size"]
+                 for axis in "xz")
 
 
 def platen_force(triax):
@@ -172,24 +181,82 @@ def check_sample_intact(triax, r_max):
 
 # -------------------------------------------------------------- simulation
 def run_test(cfg):
+    """The test, from its input or from its checkpoint's last save. Everything the phases after the bonding
+    read is in `run`, plain data, which each save keeps with the scene."""
     t_start = time.time()
     sigma3 = float(cfg["confining_pressure_pa"])
     sample, loading = cfg["sample"], cfg["loading"]
+    checkpoint_path, every_sphere_iterations = checkpoint_settings(cfg)
+    checkpoint = Checkpoint(checkpoint_path, every_sphere_iterations)
+    run = checkpoint.load()
+    if run is None:
+        spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"], every_sphere_iterations)
+        _, sphere_aabb, sphere_geom, r_max = build_scene(cfg, spheres)
+        n_spheres = len(spheres)
+        progress("packing: %d spheres, mean radius %.4g m, cache %s, %.1f s; dt = %.3e s"
+                 % (n_spheres, sum(r for _, r in spheres) / n_spheres,
+                    "hit" if cache_hit else "miss", packing_seconds, O.dt))
+        checkpoint.start(n_spheres)
+        run = {"phase": "confinement", "spheres": n_spheres, "r_max": r_max, "packing_cache_hit": cache_hit,
+               "packing_seconds": packing_seconds, "bonds_created": bond(sphere_aabb, sphere_geom, n_spheres),
+               "iter0": O.iter, "earlier_cpu_seconds": 0.0, "earlier_wall_seconds": 0.0}
+        # The bonding step's interaction ranges, set back to 1, are part of the scene a save keeps.
+    else:
+        # The CPU and wall time of the attempts before this one, as far as their last save.
+        run["earlier_cpu_seconds"], run["earlier_wall_seconds"] = run.pop("cpu_seconds"), run.pop("wall_seconds")
+    r_max = run["r_max"]
 
-    spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"])
-    triax, sphere_aabb, sphere_geom, r_max = build_scene(cfg, spheres)
-    n_spheres = len(spheres)
-    progress("packing: %d spheres, mean radius %.4g m, cache %s, %.1f s; dt = %.3e s"
-             % (n_spheres, sum(r for _, r in spheres) / n_spheres,
-                "hit" if cache_hit else "miss", packing_seconds, O.dt))
+    def save_if_due():
+        return checkpoint.save_if_due(lambda: dict(run, cpu_seconds=run["earlier_cpu_seconds"] + time.process_time(),
+                                                   wall_seconds=run["earlier_wall_seconds"] + time.time() - t_start))
 
-    bonds_created = bond(sphere_aabb, sphere_geom, n_spheres)
+    try:
+        if run["phase"] == "confinement":
+            confine(sigma3, r_max, run, save_if_due)
+            start_loading(engine(TriaxialStressController), sigma3, r_max, run, loading)
+        else:
+            for point in zip(*(run["curves"][name] for name in CURVE_NAMES), strict=True):
+                print(STREAM_PREFIX + json.dumps(point), flush=True)  # the stream's readers see the whole curve
+        load(sigma3, r_max, run, loading, save_if_due)
+    except SimulationFailed:
+        checkpoint.clear()  # the same run would fail the same way from its save
+        raise
 
-    # --- isotropic confinement by the six walls.  An unconfined (UCS) test has
-    # nothing to confine: the bonds are stress-free and the sample at rest.
+    curves = run["curves"]
+    curves["diagnostics"] = {
+        "spheres": run["spheres"],
+        "bonds_created": run["bonds_created"],
+        "bonds_at_loading_start": run["bonds_at_loading_start"],
+        "bonds_at_end": run["bonds_at_end"],
+        "bonded_coordination": 2.0 * run["bonds_created"] / run["spheres"],
+        "time_step_s": O.dt,
+        "confinement_iterations": run["confinement_iterations"],
+        "confinement_converged": run["confinement_converged"],
+        "loading_iterations": run["loading_iterations"],
+        "stop_reason": run["stop_reason"],
+        "peak_deviatoric_stress_mpa": run["peak"],
+        "axial_strain_at_peak": run["strain_at_peak"],
+        "packing_cache_hit": run["packing_cache_hit"],
+        "packing_seconds": run["packing_seconds"],
+        "wall_seconds": run["earlier_wall_seconds"] + time.time() - t_start,
+        "cpu_seconds": run["earlier_cpu_seconds"] + time.process_time(),
+        "yade_version": yade.config.version,
+        **checkpoint.diagnostics(),
+    }
+    checkpoint.clear()
+    return curves
+
+
+CURVE_NAMES = ("axial_strain", "deviatoric_stress_mpa", "volumetric_strain", "lateral_strain")
+
+
+def confine(sigma3, r_max, run, save_if_due):
+    """Isotropic confinement by the six walls, from iteration ``run["iter0"]``.  An unconfined (UCS) test has
+    nothing to confine: the bonds are stress-free and the sample at rest."""
+    triax = engine(TriaxialStressController)
     triax.stressMask = 0b111
     triax.goal1 = triax.goal2 = triax.goal3 = -sigma3
-    iter0 = O.iter
+    iter0 = run["iter0"]
     converged = sigma3 == 0.0
     while not converged and O.iter - iter0 < MAX_CONFINEMENT_ITERATIONS:
         advance(CONFINEMENT_CHUNK_ITERATIONS)
@@ -201,105 +268,94 @@ def run_test(cfg):
                      % (O.iter - iter0, unbalanced, -triax.meanStress / 1e6))
         converged = math.isfinite(unbalanced) and unbalanced < STABILITY_TOLERANCE \
             and stress_error < STABILITY_TOLERANCE
-    confinement_iterations = O.iter - iter0
+        if not converged and save_if_due():
+            triax = engine(TriaxialStressController)
     check_sample_intact(triax, r_max)
-    bonds_at_loading_start = count_bonds()
+    bonds = count_bonds()
+    run.update(confinement_iterations=O.iter - iter0, confinement_converged=converged, bonds_at_loading_start=bonds)
     progress("confinement %s after %d iterations: sigma_x %.4f, sigma_y %.4f, sigma_z %.4f MPa;"
              " bonds %d (%.1f %% of created)"
-             % ("converged" if converged else "NOT converged", confinement_iterations,
+             % ("converged" if converged else "NOT converged", O.iter - iter0,
                 axis_stress(triax, "x") / 1e6, axis_stress(triax, "y") / 1e6,
-                axis_stress(triax, "z") / 1e6, bonds_at_loading_start,
-                100.0 * bonds_at_loading_start / max(bonds_created, 1)))
+                axis_stress(triax, "z") / 1e6, bonds, 100.0 * bonds / max(run["bonds_created"], 1)))
 
-    # --- axial loading: y strain-controlled, x and z held at sigma3 (at zero
-    # stress in a UCS test: they follow the sample's lateral expansion without
-    # pushing on it, and so still measure its lateral strain).
-    # The controller's strain-controlled goal is a strain *rate*: each y wall
-    # moves at 0.5*goal2*height, so the platens close at goal2*height.  With
-    # goal2 = -v/H0 the sample shortens at v (thesis: rate = v/H).
-    h0, w0, d0 = triax.height, triax.width, triax.depth
-    strain_rate = loading["platen_velocity_m_s"] / h0
+
+def start_loading(triax, sigma3, r_max, run, loading):
+    """Set up the axial loading: y strain-controlled, x and z held at sigma3 (parked, with a gauge of the side
+    faces, in a UCS test); record its first point.
+
+    The controller's strain-controlled goal is a strain *rate*: each y wall
+    moves at 0.5*goal2*height, so the platens close at goal2*height.  With
+    goal2 = -v/H0 the sample shortens at v (thesis: rate = v/H).
+    """
+    run.update(phase="loading", h0=triax.height, w0=triax.width, d0=triax.depth, iter_load0=O.iter,
+               curves={name: [] for name in CURVE_NAMES}, peak=-math.inf, strain_at_peak=0.0)
     if sigma3 == 0.0:
-        measure_sides = free_the_sides(triax, r_max)
+        run["side_gauge"] = park_the_sides(triax, r_max)
     else:
         triax.stressMask = 0b101
         triax.goal1 = triax.goal3 = -sigma3
-    triax.goal2 = -strain_rate
+    triax.goal2 = -loading["platen_velocity_m_s"] / run["h0"]
+    record(triax, sigma3, run)  # strain 0 (sigma_d ~ 0 after the isotropic phase)
 
+
+def record(triax, sigma3, run):
+    """Append the current point to the curves and stream it; (axial strain, sigma_d MPa)."""
+    h0, w0, d0 = run["h0"], run["w0"], run["d0"]
+    e_a = (h0 - triax.height) / h0
+    if sigma3 == 0.0:
+        e_x, e_z = lateral_strains(run["side_gauge"])
+        sigma_d = platen_force(triax) / (w0 * d0) / 1e6
+    else:
+        e_x = (w0 - triax.width) / w0
+        e_z = (d0 - triax.depth) / d0
+        sigma_d = (axis_stress(triax, "y") - sigma3) / 1e6
+    point = (e_a, sigma_d, e_a + e_x + e_z, (e_x + e_z) / 2.0)
+    if not all(math.isfinite(v) for v in point):
+        raise SimulationFailed("non-finite record at loading iteration %d: %r"
+                               % (O.iter - run["iter_load0"], point))
+    for name, v in zip(CURVE_NAMES, point, strict=True):
+        run["curves"][name].append(v)
+    print(STREAM_PREFIX + json.dumps(point), flush=True)
+    return e_a, sigma_d
+
+
+def load(sigma3, r_max, run, loading, save_if_due):
+    """Load until the post-peak drop, the strain limit or the iteration limit (loading phase only), recording
+    every ``record_every_iterations`` steps."""
+    triax = engine(TriaxialStressController)
     record_every = int(loading["record_every_iterations"])
-    max_iterations = int(loading["max_iterations"])  # loading phase only
+    max_iterations = int(loading["max_iterations"])
     max_strain = float(loading["max_axial_strain"])
     drop_ratio = POST_PEAK_RATIO_LOW_CONFINEMENT if sigma3 <= LOW_CONFINEMENT_PA else POST_PEAK_RATIO
-    curves = {"axial_strain": [], "deviatoric_stress_mpa": [], "volumetric_strain": [],
-              "lateral_strain": []}
-
-    def record():
-        e_a = (h0 - triax.height) / h0
-        if sigma3 == 0.0:
-            e_x, e_z = measure_sides()
-            sigma_d = platen_force(triax) / (w0 * d0) / 1e6
-        else:
-            e_x = (w0 - triax.width) / w0
-            e_z = (d0 - triax.depth) / d0
-            sigma_d = (axis_stress(triax, "y") - sigma3) / 1e6
-        point = (e_a, sigma_d, e_a + e_x + e_z, (e_x + e_z) / 2.0)
-        if not all(math.isfinite(v) for v in point):
-            raise SimulationFailed("non-finite record at loading iteration %d: %r"
-                                   % (O.iter - iter_load0, point))
-        for name, v in zip(curves, point, strict=True):
-            curves[name].append(v)
-        print(STREAM_PREFIX + json.dumps(point), flush=True)
-        return e_a, sigma_d
-
-    iter_load0 = O.iter
-    record()  # strain 0 (sigma_d ~ 0 after the isotropic phase)
-    peak, strain_at_peak = -math.inf, 0.0
+    iter_load0 = run["iter_load0"]
     stop_reason = None
     while stop_reason is None:
         advance(record_every)
         loading_iterations = O.iter - iter_load0
-        e_a, sigma_d = record()
-        if sigma_d > peak:
-            peak, strain_at_peak = sigma_d, e_a
+        e_a, sigma_d = record(triax, sigma3, run)
+        if sigma_d > run["peak"]:
+            run["peak"], run["strain_at_peak"] = sigma_d, e_a
         if loading_iterations % PROGRESS_EVERY_ITERATIONS < record_every:
             check_sample_intact(triax, r_max)
             progress("loading it %d: axial strain %.5f, sigma_d %.3f MPa (peak %.3f)"
-                     % (loading_iterations, e_a, sigma_d, peak))
-        if loading_iterations > MIN_LOADING_ITERATIONS_BEFORE_STOP and sigma_d < drop_ratio * peak:
+                     % (loading_iterations, e_a, sigma_d, run["peak"]))
+        if loading_iterations > MIN_LOADING_ITERATIONS_BEFORE_STOP and sigma_d < drop_ratio * run["peak"]:
             stop_reason = "post_peak_drop"
         elif e_a > max_strain:
             stop_reason = "strain_limit"
         elif loading_iterations >= max_iterations:
             stop_reason = "iteration_limit"
+        elif save_if_due():
+            triax = engine(TriaxialStressController)
     check_sample_intact(triax, r_max)
     loading_iterations = O.iter - iter_load0
-    bonds_at_end = count_bonds()
-    closing_velocity = (h0 - triax.height) / (loading_iterations * O.dt)
+    run.update(loading_iterations=loading_iterations, stop_reason=stop_reason, bonds_at_end=count_bonds())
+    closing_velocity = (run["h0"] - triax.height) / (loading_iterations * O.dt)
     progress("loading stopped (%s) after %d iterations: peak sigma_d %.3f MPa at axial strain"
              " %.5f; bonds %d; platen closing velocity %.4f m/s (asked %.4f)"
-             % (stop_reason, loading_iterations, peak, strain_at_peak, bonds_at_end,
+             % (stop_reason, loading_iterations, run["peak"], run["strain_at_peak"], run["bonds_at_end"],
                 closing_velocity, loading["platen_velocity_m_s"]))
-
-    curves["diagnostics"] = {
-        "spheres": n_spheres,
-        "bonds_created": bonds_created,
-        "bonds_at_loading_start": bonds_at_loading_start,
-        "bonds_at_end": bonds_at_end,
-        "bonded_coordination": 2.0 * bonds_created / n_spheres,
-        "time_step_s": O.dt,
-        "confinement_iterations": confinement_iterations,
-        "confinement_converged": converged,
-        "loading_iterations": loading_iterations,
-        "stop_reason": stop_reason,
-        "peak_deviatoric_stress_mpa": peak,
-        "axial_strain_at_peak": strain_at_peak,
-        "packing_cache_hit": cache_hit,
-        "packing_seconds": packing_seconds,
-        "wall_seconds": time.time() - t_start,
-        "cpu_seconds": time.process_time(),
-        "yade_version": yade.config.version,
-    }
-    return curves
 
 
 if __name__ == "__main__":

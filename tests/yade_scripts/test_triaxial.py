@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -102,3 +104,82 @@ def test_unconfined_compression_peaks_softens_and_dilates(unconfined_run, table3
     assert diagnostics["peak_deviatoric_stress_mpa"] < table32_runs[0].diagnostics["peak_deviatoric_stress_mpa"]
     assert diagnostics["bonds_at_loading_start"] == diagnostics["bonds_created"]
     assert diagnostics["bonds_at_end"] < 0.8 * diagnostics["bonds_created"]
+
+
+def checkpointing(directory, spheres_per_save_iterations=200):
+    """The pipeline prism (164 spheres), saving every ~200 iterations: a 4,000-iteration run saves ~20 times."""
+    return YadeSimulator(PIPELINE_SAMPLE, work_dir=directory / "work", packing_cache_dir=directory / "packings",
+                         checkpoint_sphere_iterations=164 * spheres_per_save_iterations)
+
+
+def saves_in(directory):
+    return sorted((directory / "packings" / "checkpoints").glob("*"))
+
+
+@pytest.mark.parametrize("pressure", [1.0, 0.0])
+def test_a_run_cut_by_the_workers_end_goes_on_from_its_last_save_bit_for_bit(tmp_path, pressure):
+    reference = checkpointing(tmp_path / "reference")
+    (whole,) = reference(TABLE_3_2, [pressure])
+    assert whole.failure is None, whole.log_tail
+    assert whole.diagnostics["checkpoint_saves"] > 5 and whole.diagnostics["resumed_at_iteration"] is None
+    assert saves_in(tmp_path / "reference") == []  # cleared on success
+
+    cut = checkpointing(tmp_path / "cut")
+    threading.Thread(target=lambda: cut_after_saves(cut, tmp_path / "cut", 3), daemon=True).start()
+    (stopped,) = cut(TABLE_3_2, [pressure])
+    assert stopped.failure is not None and saves_in(tmp_path / "cut")  # the worker's end keeps the save
+
+    (resumed,) = checkpointing(tmp_path / "cut")(TABLE_3_2, [pressure])  # a new worker, the same folders
+    assert resumed.failure is None, resumed.log_tail
+    assert resumed.diagnostics["resumed_at_iteration"] > 0
+    assert resumed.curves.to_lists() == whole.curves.to_lists()
+    assert resumed.diagnostics["checkpoint_saves"] == whole.diagnostics["checkpoint_saves"]
+    assert saves_in(tmp_path / "cut") == []
+
+
+def cut_after_saves(simulator, directory, saves):
+    """Shut the simulator down (as the worker's SIGTERM does) once the run has saved `saves` times."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        for state in (directory / "packings" / "checkpoints").glob("*.json"):
+            try:
+                if json.loads(state.read_text())["saves"] >= saves:
+                    simulator.terminate_all()
+                    return
+            except (ValueError, OSError):
+                pass  # being replaced
+        time.sleep(0.05)
+
+
+def test_an_unreadable_save_is_said_and_the_run_starts_again(tmp_path):
+    simulator = checkpointing(tmp_path)
+    (whole,) = simulator(TABLE_3_2, [1.0])
+    cut = checkpointing(tmp_path)
+    threading.Thread(target=lambda: cut_after_saves(cut, tmp_path, 2), daemon=True).start()
+    cut(TABLE_3_2, [1.0])
+    (scene,) = (tmp_path / "packings" / "checkpoints").glob("*.bin.gz")
+    scene.write_bytes(scene.read_bytes()[:100])  # a write cut short
+    (again,) = checkpointing(tmp_path)(TABLE_3_2, [1.0])
+    assert again.failure is None and again.diagnostics["resumed_at_iteration"] is None
+    assert again.curves.to_lists() == whole.curves.to_lists()  # from the start, the same run
+
+
+def test_a_run_stopped_by_the_simulator_itself_leaves_no_save(tmp_path):
+    checkpointing(tmp_path)(TABLE_3_2, [0.0])  # the packing, built
+    simulator = YadeSimulator(PIPELINE_SAMPLE, work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings",
+                              checkpoint_sphere_iterations=164 * 200, timeout_s=3.0)
+    saved = threading.Event()
+
+    def watch():
+        deadline = time.monotonic() + 60
+        while not saved.is_set() and time.monotonic() < deadline:
+            if any(p.suffix == ".json" for p in saves_in(tmp_path)):
+                saved.set()
+            time.sleep(0.02)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    (timed_out,) = simulator(TABLE_3_2, [10.0])
+    assert "timed out" in timed_out.failure
+    assert saved.is_set()  # it had saved before it was cut
+    assert saves_in(tmp_path) == []
