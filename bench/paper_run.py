@@ -8,7 +8,9 @@ c·N·H (docs/scale.md). This runs the paper preset once, on one core, to check 
 time step, iterations, the packing build, the Yade process's CPU, wall time and peak memory (max RSS), and the
 macro properties beside the thesis's Table 3.3 (E = 24.7 GPa at paper size). The run is cached by content
 (bench/simulation_cache.py, var/bench-paper/), so --report and a second run read it back; an interrupted run
-starts again (a Yade run has no checkpoint). Results: docs/data/paper_run.json.
+goes on from its last checkpoint (every 2e8 sphere-iterations, about 10 minutes: the packing build and the test
+alike), so the run may span several sessions: run the same command again. CPU and wall time are the Yade run's
+own, its earlier attempts included as far as their last save. Results: docs/data/paper_run.json.
 """
 
 from __future__ import annotations
@@ -49,8 +51,10 @@ def measure(pressure: float, seed: int) -> dict:
         "time_step_s": d["time_step_s"], "confinement_iterations": d.get("confinement_iterations", 0),
         "loading_iterations": d["loading_iterations"], "stop_reason": d["stop_reason"],
         "packing_cache_hit": d["packing_cache_hit"], "packing_seconds": d["packing_seconds"],
-        "cpu_seconds": outcome.cpu_seconds, "duration_s": outcome.duration_s,
-        # Only the run that simulated (not one read back from the cache) measured the Yade child's memory.
+        # The script's own: every attempt's, as far as its last save (what it did after one is done again).
+        "cpu_seconds": d["cpu_seconds"], "duration_s": d["wall_seconds"],
+        "checkpoint_saves": d.get("checkpoint_saves"), "resumed_at_iteration": d.get("resumed_at_iteration"),
+        # Only the attempt that simulated last (not one read back from the cache) measured the Yade child's memory.
         "max_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024 if fresh else None,
         "peak_deviatoric_stress_mpa": macro.peak_deviatoric_stress_mpa,
         "axial_strain_at_peak": macro.axial_strain_at_peak, "youngs_modulus_gpa": macro.youngs_modulus_gpa,

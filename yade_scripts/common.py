@@ -185,6 +185,17 @@ class Checkpoint:
         self.saves = 0
         self.saved_at_iteration = 0
         self.resumed_at_iteration = None
+        self.started_at = time.time()
+        # The attempts' before this one, as far as their last save (what they did after it is done again).
+        self.earlier_wall_seconds = self.earlier_cpu_seconds = 0.0
+
+    def wall_seconds(self):
+        """Of the run, its earlier attempts included."""
+        return self.earlier_wall_seconds + time.time() - self.started_at
+
+    def cpu_seconds(self):
+        """This process's, and the earlier attempts'."""
+        return self.earlier_cpu_seconds + time.process_time()
 
     @property
     def enabled(self):
@@ -205,6 +216,7 @@ class Checkpoint:
                 saved = json.load(f)
             O.load(os.path.join(os.path.dirname(self.path), saved["scene"]))
             self.saves, self.every_iterations = saved["saves"], saved["every_iterations"]
+            self.earlier_wall_seconds, self.earlier_cpu_seconds = saved["wall_seconds"], saved["cpu_seconds"]
         except Exception as exc:  # a truncated or foreign file: Yade raises RuntimeError, JSON ValueError
             print("checkpoint %s unreadable (%s): starting again" % (self.path, exc), file=sys.stderr, flush=True)
             self.clear()
@@ -226,7 +238,8 @@ class Checkpoint:
         os.replace(tmp, os.path.join(directory, scene))
         write_json_atomically(self.path + ".json", {"scene": scene, "saves": self.saves,
                                                     "every_iterations": self.every_iterations,
-                                                    "state": state_of()})
+                                                    "wall_seconds": self.wall_seconds(),
+                                                    "cpu_seconds": self.cpu_seconds(), "state": state_of()})
         for old in glob.glob(glob.escape(self.path) + ".scene-*.bin.gz"):
             if os.path.basename(old) != scene:
                 os.unlink(old)
@@ -343,7 +356,7 @@ def get_packing(sample, cache_dir, every_sphere_iterations=0.0):
         write_json_atomically(path, {"geometry": geometry,
                                      "spheres": [list(c) + [r] for c, r in spheres]})
         checkpoint.clear()
-    return spheres, False, time.time() - start
+    return spheres, False, checkpoint.earlier_wall_seconds + time.time() - start
 
 
 def read_cached_packing(path, geometry):

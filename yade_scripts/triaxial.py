@@ -31,7 +31,6 @@ import json
 import math
 import os
 import sys
-import time
 
 # Its own folder first: the shared setup (and through it Yade, with one OpenMP thread) is common.py.
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -183,7 +182,6 @@ def check_sample_intact(triax, r_max):
 def run_test(cfg):
     """The test, from its input or from its checkpoint's last save. Everything the phases after the bonding
     read is in `run`, plain data, which each save keeps with the scene."""
-    t_start = time.time()
     sigma3 = float(cfg["confining_pressure_pa"])
     sample, loading = cfg["sample"], cfg["loading"]
     checkpoint_path, every_sphere_iterations = checkpoint_settings(cfg)
@@ -199,16 +197,12 @@ def run_test(cfg):
         checkpoint.start(n_spheres)
         run = {"phase": "confinement", "spheres": n_spheres, "r_max": r_max, "packing_cache_hit": cache_hit,
                "packing_seconds": packing_seconds, "bonds_created": bond(sphere_aabb, sphere_geom, n_spheres),
-               "iter0": O.iter, "earlier_cpu_seconds": 0.0, "earlier_wall_seconds": 0.0}
+               "iter0": O.iter}
         # The bonding step's interaction ranges, set back to 1, are part of the scene a save keeps.
-    else:
-        # The CPU and wall time of the attempts before this one, as far as their last save.
-        run["earlier_cpu_seconds"], run["earlier_wall_seconds"] = run.pop("cpu_seconds"), run.pop("wall_seconds")
     r_max = run["r_max"]
 
     def save_if_due():
-        return checkpoint.save_if_due(lambda: dict(run, cpu_seconds=run["earlier_cpu_seconds"] + time.process_time(),
-                                                   wall_seconds=run["earlier_wall_seconds"] + time.time() - t_start))
+        return checkpoint.save_if_due(lambda: run)
 
     try:
         if run["phase"] == "confinement":
@@ -238,8 +232,8 @@ def run_test(cfg):
         "axial_strain_at_peak": run["strain_at_peak"],
         "packing_cache_hit": run["packing_cache_hit"],
         "packing_seconds": run["packing_seconds"],
-        "wall_seconds": run["earlier_wall_seconds"] + time.time() - t_start,
-        "cpu_seconds": run["earlier_cpu_seconds"] + time.process_time(),
+        "wall_seconds": checkpoint.wall_seconds(),
+        "cpu_seconds": checkpoint.cpu_seconds(),
         "yade_version": yade.config.version,
         **checkpoint.diagnostics(),
     }

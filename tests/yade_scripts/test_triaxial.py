@@ -165,21 +165,13 @@ def test_an_unreadable_save_is_said_and_the_run_starts_again(tmp_path):
 
 
 def test_a_run_stopped_by_the_simulator_itself_leaves_no_save(tmp_path):
-    checkpointing(tmp_path)(TABLE_3_2, [0.0])  # the packing, built
-    simulator = YadeSimulator(PIPELINE_SAMPLE, work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings",
-                              checkpoint_sphere_iterations=164 * 200, timeout_s=3.0)
-    saved = threading.Event()
+    simulator = checkpointing(tmp_path)
+    saved = []
 
-    def watch():
-        deadline = time.monotonic() + 60
-        while not saved.is_set() and time.monotonic() < deadline:
-            if any(p.suffix == ".json" for p in saves_in(tmp_path)):
-                saved.set()
-            time.sleep(0.02)
+    def stop_once_saved(outcomes) -> bool:  # told at every streamed point
+        saved.extend(p for p in saves_in(tmp_path) if p.suffix == ".json")
+        return bool(saved)
 
-    watcher = threading.Thread(target=watch, daemon=True)
-    watcher.start()
-    (timed_out,) = simulator(TABLE_3_2, [10.0])
-    assert "timed out" in timed_out.failure
-    assert saved.is_set()  # it had saved before it was cut
-    assert saves_in(tmp_path) == []
+    (stopped,) = simulator(TABLE_3_2, [10.0], stop_early=stop_once_saved)
+    assert stopped.stopped_early and saved  # it had saved before it was stopped
+    assert saves_in(tmp_path) == []  # asked again, it starts afresh
