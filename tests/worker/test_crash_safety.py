@@ -49,6 +49,14 @@ def history(sessions, calibration_id):
         }
 
 
+def run_diagnostics(sessions, calibration_id, index):
+    """The Yade diagnostics of evaluation `index`'s (only) simulation."""
+    with sessions() as session:
+        evaluation = session.scalars(select(Evaluation).where(Evaluation.job_id == calibration_id,
+                                                              Evaluation.index == index)).one()
+        return evaluation.tests[0]["diagnostics"]
+
+
 def wait_for(condition, timeout_s, what):
     deadline = time.monotonic() + timeout_s
     while not condition():
@@ -57,6 +65,9 @@ def wait_for(condition, timeout_s, what):
 
 
 EVALUATIONS, KILLED_DURING = 5, 2
+# Every worker of the module saves its Yade runs every ~200 iterations of the 164-sphere prism (~20 saves a run), so
+# that the run the kill cuts has a save to go on from.
+CHECKPOINTS = {"DEMCAL_SIMULATION_CHECKPOINT_SPHERE_ITERATIONS": str(164 * 200)}
 
 
 @pytest.fixture(scope="module")
@@ -65,10 +76,11 @@ def uninterrupted_history(tmp_path_factory, packing_cache, synthetic_lab_tests, 
     for a packing, so the history does not depend on the database that stores it."""
     directory = tmp_path_factory.mktemp("uninterrupted")
     shutil.copyfile(sqlite_template, directory / "demcal.db")
-    environment = service_environment(directory, packing_cache, f"sqlite:///{directory / 'demcal.db'}")
+    environment = service_environment(directory, packing_cache, f"sqlite:///{directory / 'demcal.db'}", **CHECKPOINTS)
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     reference = submit(create_session_factory(engine), synthetic_lab_tests[1.0], EVALUATIONS)
     assert start("demcal.worker", environment, directory / "reference.log", "--once").wait(timeout=600) == 0
+    assert run_diagnostics(create_session_factory(engine), reference, KILLED_DURING)["checkpoint_saves"] > 5
     yield history(create_session_factory(engine), reference)
     engine.dispose()
 
@@ -76,7 +88,7 @@ def uninterrupted_history(tmp_path_factory, packing_cache, synthetic_lab_tests, 
 def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically(tmp_path, packing_cache,
                                                                                  synthetic_lab_tests, database_url,
                                                                                  uninterrupted_history):
-    environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_LEASE_S="3")
+    environment = service_environment(tmp_path, packing_cache, database_url, DEMCAL_LEASE_S="3", **CHECKPOINTS)
     engine = create_database_engine(environment["DEMCAL_DATABASE_URL"])
     sessions = create_session_factory(engine)
     lab_test, evaluations, killed_during = synthetic_lab_tests[1.0], EVALUATIONS, KILLED_DURING
@@ -85,6 +97,7 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     first = start("demcal.worker", environment, tmp_path / "first.log")
     wait_for(lambda: history(sessions, interrupted)["final"][4] == killed_during, 300, "two evaluations")
     wait_for(lambda: yade_processes_under(tmp_path), 60, "evaluation 3 to start")
+    wait_for(lambda: list((packing_cache / "checkpoints").glob("*.json")), 60, "evaluation 3's run to save")
     os.kill(first.pid, signal.SIGKILL)
     first.wait()
     # Its Yade run dies with it (PR_SET_PDEATHSIG), leaving no orphan.
@@ -97,6 +110,9 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     assert second.wait(timeout=30) == 0
 
     assert history(sessions, interrupted) == uninterrupted_history
+    # The run the kill cut went on from its save: the same history, not simulated again from the start.
+    assert run_diagnostics(sessions, interrupted, KILLED_DURING)["resumed_at_iteration"] > 0
+    assert not list((packing_cache / "checkpoints").glob("*"))
     second_log = (tmp_path / "second.log").read_text()
     assert f"resuming after {killed_during} stored evaluations" in second_log
     simulated_by_second = [line for line in second_log.splitlines() if f"calibration {interrupted}: evaluation" in line]
