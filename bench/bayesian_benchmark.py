@@ -38,10 +38,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Sequence
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -81,7 +85,7 @@ TRUTHS = {
 LAB_PACKING_SEEDS = (201, 202, 203)
 MODEL_PACKING_SEED = 1
 PRESSURES_MPA = (0.0, 1.0, 10.0)
-METHODS = ("bayesian", "gsa", "tpe")
+METHODS = ("bayesian", "gsa", "tpe", "grainlearning")
 LEVELS = ("50", "90")
 
 
@@ -158,9 +162,89 @@ def predict_unseen(cache: CachedSimulations, truth: str, lab_seed: int, pressure
     return report
 
 
+GRAINLEARNING_SAMPLES = 8
+"""GrainLearning's samples per iteration: its first iteration a Halton design, the next ones drawn from its filter's
+posterior; each iteration's samples run at once, as the bayesian method's q points do."""
+
+
+class _BudgetSpent(Exception):
+    """Raised in GrainLearning's callback once it has had its evaluations."""
+
+
+def grainlearning_search(problem: CalibrationProblem, simulator, seed: int, budget: int) -> list[EvaluationRecord]:
+    """GrainLearning 2.0.5's iterative Bayesian filter (bench/peers.py has its settings and why) on the problem's
+    curves and, where the problem has a disc, its tensile strength as one more row: a ramp scaled by the simulated
+    strength over the lab's, against the ramp (GrainLearning divides by each row's range: a flat row fails).
+    Install it with `.venv/bin/pip install --no-deps grainlearning==2.0.5`."""
+    from grainlearning import BayesianCalibration
+
+    from bench.peers import GRID_POINTS, on_grid
+    from demcal.calibration import evaluate
+    from demcal.optimizer import Proposal
+
+    records: list[EvaluationRecord] = []
+    grid = [np.linspace(test.curves.axial_strain[-1] / GRID_POINTS, test.curves.axial_strain[-1], GRID_POINTS)
+            for test in problem.lab_tests]
+    scales = [(float(np.max(np.abs(test.curves.deviatoric_stress_mpa))),
+               float(np.max(np.abs(test.curves.volumetric_strain)))) for test in problem.lab_tests]
+    discs = [t for t in problem.simulated_tests if isinstance(t, BrazilianTest)]
+    ramp = np.linspace(1.0 / GRID_POINTS, 1.0, GRID_POINTS)
+    lab = np.vstack([row for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True)
+                     for row in on_grid(test.curves, strains, test_scales)] + [ramp] * len(discs))
+
+    def observables(record: EvaluationRecord) -> np.ndarray:
+        """A failed simulation is all zeros, far from any loaded specimen."""
+        by_pressure = {o.confining_pressure_mpa: o.curves for o in record.outcomes
+                       if o.failure is None and o.simulation is None}
+        strengths = [o.curves.tensile_strength_mpa for o in record.outcomes
+                     if o.failure is None and o.simulation == "brazilian"]
+        rows: list[np.ndarray] = []
+        for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True):
+            curves = by_pressure.get(test.confining_pressure_mpa)
+            rows += [np.zeros_like(strains)] * 2 if curves is None else on_grid(curves, strains, test_scales)
+        for disc in discs:
+            rows.append(ramp * (strengths[0] / disc.tensile_strength_mpa if strengths else 0.0))
+        return np.vstack(rows)
+
+    def callback(calibration) -> None:
+        points = [tuple(float(v) for v in x) for x in calibration.system.param_data][:budget - len(records)]
+        first = len(records)
+        with ThreadPoolExecutor(max_workers=len(points)) as pool:
+            records.extend(pool.map(lambda k: evaluate(problem, simulator, Proposal(first + k, points[k])),
+                                    range(len(points))))
+        if len(records) >= budget:
+            raise _BudgetSpent
+        calibration.system.set_sim_data([observables(r) for r in records[first:]])
+
+    calibration = BayesianCalibration.from_dict({
+        "num_iter": math.ceil(budget / GRAINLEARNING_SAMPLES) + 1,
+        "callback": callback,
+        "system": {"param_names": problem.names,
+                   "param_min": [low for low, _ in problem.bounds.values()],
+                   "param_max": [high for _, high in problem.bounds.values()],
+                   "num_samples": GRAINLEARNING_SAMPLES, "obs_data": lab,
+                   "obs_names": [f"{name}@{test.confining_pressure_mpa:g}MPa" for test in problem.lab_tests
+                                 for name in ("deviatoric_stress", "volumetric_strain")]
+                   + [f"tensile_strength_{k}" for k in range(len(discs))],
+                   "ctrl_data": grid[0], "ctrl_name": "axial_strain", "sim_name": "demcal"},
+        "inference": {"Bayes_filter": {"ess_target": 0.3},
+                      "sampling": {"max_num_components": 2, "n_init": 1, "random_state": seed,
+                                   "slice_sampling": True}},
+        "save_fig": -1,
+    })
+    try:
+        calibration.run()
+    except _BudgetSpent:
+        pass
+    return records
+
+
 def search(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args):
-    """(the problem, its evaluations in index order, the optimizer's result)."""
+    """(the problem, its evaluations in index order, the optimizer's result; None for GrainLearning)."""
     problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian, args.lab_data)
+    if method == "grainlearning":
+        return problem, grainlearning_search(problem, cache.simulator(MODEL_PACKING_SEED), lab_seed,
+                                             args.max_evaluations), None
     scale = getattr(args, "low_fidelity_scale", None)  # bench/posterior_variants.py runs one fidelity
     own = BayesianSettings(batch_size=args.batch_size, scatter_points=args.scatter_points, low_fidelity_scale=scale,
                            low_fidelity_points=getattr(args, "low_fidelity_points", 24)) \
@@ -236,7 +320,8 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
     best = min((r for r in records if r.r2 is not None), key=lambda r: r.r2, default=None)
     posterior = uncertainty.posterior or {"intervals": {}}
     report = {
-        "method": method, "truth": truth, "lab_seed": lab_seed, "floor": floor, "stop_reason": result.stop_reason,
+        "method": method, "truth": truth, "lab_seed": lab_seed, "floor": floor,
+        "stop_reason": result.stop_reason if result else "budget",
         "evaluations": len(records), "evaluations_to_floor": reached,
         # The calibration's own sample's rounds: the cheap design's (whole rounds of q) before them not counted.
         "rounds_to_floor": int(records[reached - 1].optimizer_fields.get("round", -1)) + 1
