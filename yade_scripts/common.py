@@ -283,6 +283,9 @@ def generate_packing(sample, checkpoint):
             break
         if O.iter > MAX_PACKING_ITERATIONS:
             raise SimulationFailed("packing did not settle in %d iterations" % MAX_PACKING_ITERATIONS)
+        if O.iter % PROGRESS_EVERY_ITERATIONS < PACKING_CHUNK_ITERATIONS:
+            progress("packing it %d: unbalanced %.4g, mean stress %.4g kPa (goal %.4g)"
+                     % (O.iter, unbalanced, -grower.meanStress / 1e3, PACKING_STRESS_PA / 1e3))
         if checkpoint.save_if_due(dict):
             grower = engine(TriaxialStressController)
     spheres = [(tuple(float(v) for v in b.state.pos), float(b.shape.radius))
