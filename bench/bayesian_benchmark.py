@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -167,30 +166,19 @@ GRAINLEARNING_SAMPLES = 8
 posterior; each iteration's samples run at once, as the bayesian method's q points do."""
 
 
-class _BudgetSpent(Exception):
-    """Raised in GrainLearning's callback once it has had its evaluations."""
-
-
 def grainlearning_search(problem: CalibrationProblem, simulator, seed: int, budget: int) -> list[EvaluationRecord]:
-    """GrainLearning 2.0.5's iterative Bayesian filter (bench/peers.py has its settings and why) on the problem's
+    """GrainLearning 2.0.5's iterative Bayesian filter (bench/peers.py: its settings and why) on the problem's
     curves and, where the problem has a disc, its tensile strength as one more row: a ramp scaled by the simulated
     strength over the lab's, against the ramp (GrainLearning divides by each row's range: a flat row fails).
     Install it with `.venv/bin/pip install --no-deps grainlearning==2.0.5`."""
-    from grainlearning import BayesianCalibration
-
-    from bench.peers import GRID_POINTS, on_grid
+    from bench.peers import GRID_POINTS, BudgetSpent, grainlearning_calibration, lab_grid, on_grid
     from demcal.calibration import evaluate
     from demcal.optimizer import Proposal
 
     records: list[EvaluationRecord] = []
-    grid = [np.linspace(test.curves.axial_strain[-1] / GRID_POINTS, test.curves.axial_strain[-1], GRID_POINTS)
-            for test in problem.lab_tests]
-    scales = [(float(np.max(np.abs(test.curves.deviatoric_stress_mpa))),
-               float(np.max(np.abs(test.curves.volumetric_strain)))) for test in problem.lab_tests]
+    grid, scales, lab_rows = lab_grid(problem)
     discs = [t for t in problem.simulated_tests if isinstance(t, BrazilianTest)]
     ramp = np.linspace(1.0 / GRID_POINTS, 1.0, GRID_POINTS)
-    lab = np.vstack([row for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True)
-                     for row in on_grid(test.curves, strains, test_scales)] + [ramp] * len(discs))
 
     def observables(record: EvaluationRecord) -> np.ndarray:
         """A failed simulation is all zeros, far from any loaded specimen."""
@@ -213,28 +201,15 @@ def grainlearning_search(problem: CalibrationProblem, simulator, seed: int, budg
             records.extend(pool.map(lambda k: evaluate(problem, simulator, Proposal(first + k, points[k])),
                                     range(len(points))))
         if len(records) >= budget:
-            raise _BudgetSpent
+            raise BudgetSpent
         calibration.system.set_sim_data([observables(r) for r in records[first:]])
 
-    calibration = BayesianCalibration.from_dict({
-        "num_iter": math.ceil(budget / GRAINLEARNING_SAMPLES) + 1,
-        "callback": callback,
-        "system": {"param_names": problem.names,
-                   "param_min": [low for low, _ in problem.bounds.values()],
-                   "param_max": [high for _, high in problem.bounds.values()],
-                   "num_samples": GRAINLEARNING_SAMPLES, "obs_data": lab,
-                   "obs_names": [f"{name}@{test.confining_pressure_mpa:g}MPa" for test in problem.lab_tests
-                                 for name in ("deviatoric_stress", "volumetric_strain")]
-                   + [f"tensile_strength_{k}" for k in range(len(discs))],
-                   "ctrl_data": grid[0], "ctrl_name": "axial_strain", "sim_name": "demcal"},
-        "inference": {"Bayes_filter": {"ess_target": 0.3},
-                      "sampling": {"max_num_components": 2, "n_init": 1, "random_state": seed,
-                                   "slice_sampling": True}},
-        "save_fig": -1,
-    })
+    calibration = grainlearning_calibration(problem, np.vstack(lab_rows + [ramp] * len(discs)),
+                                            [f"tensile_strength_{k}" for k in range(len(discs))], grid[0],
+                                            GRAINLEARNING_SAMPLES, budget, seed, callback)
     try:
         calibration.run()
-    except _BudgetSpent:
+    except BudgetSpent:
         pass
     return records
 

@@ -130,29 +130,30 @@ def observables(problem: CalibrationProblem, record: EvaluationRecord, grid: lis
     return np.vstack(rows)
 
 
-def run_grainlearning(problem: CalibrationProblem, simulator, seed: int, budget: int,
-                      samples_per_iteration: int) -> list[dict]:
-    from grainlearning import BayesianCalibration
+def lab_grid(problem: CalibrationProblem) -> tuple[list[np.ndarray], list[tuple[float, float]], list[np.ndarray]]:
+    """(each lab test's strain grid, its curves' scales, the lab's rows: σd and εv per test on its grid).
 
-    rows: list[dict] = []
-    evaluate_point = counted(problem, simulator, budget, rows)
+    Each curve scaled by its largest absolute value: unscaled, MPa beside strain fractions makes the likelihood's
+    covariance fail as not positive definite, and a curve scaled by its maximum alone (a dilating εv crosses 0)
+    weighs ~150× too much."""
     grid = [np.linspace(test.curves.axial_strain[-1] / GRID_POINTS, test.curves.axial_strain[-1], GRID_POINTS)
             for test in problem.lab_tests]
-    # Each curve scaled by its largest absolute value: unscaled, MPa beside strain fractions makes the
-    # likelihood's covariance fail as not positive definite, and a curve scaled by its maximum alone (a dilating
-    # εv crosses 0) weighs ~150× too much.
     scales = [(float(np.max(np.abs(test.curves.deviatoric_stress_mpa))),
                float(np.max(np.abs(test.curves.volumetric_strain)))) for test in problem.lab_tests]
-    lab = np.vstack([row for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True)
-                     for row in on_grid(test.curves, strains, test_scales)])
+    rows = [row for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True)
+            for row in on_grid(test.curves, strains, test_scales)]
+    return grid, scales, rows
 
-    def callback(calibration) -> None:
-        data = [observables(problem, evaluate_point(x), grid, scales) for x in calibration.system.param_data]
-        calibration.system.set_sim_data(data)
 
-    calibration = BayesianCalibration.from_dict({
-        # Iterations until the budget is spent (BudgetSpent); no error tolerance, which stops this problem after
-        # its first iteration.
+def grainlearning_calibration(problem: CalibrationProblem, lab: np.ndarray, extra_names: list[str],
+                              ctrl_data: np.ndarray, samples_per_iteration: int, budget: int, seed: int,
+                              callback: Callable):
+    """GrainLearning's BayesianCalibration of the problem's free parameters against `lab` (its curves' rows, then
+    one row per name of `extra_names`): iterations until the budget is spent (BudgetSpent in `callback`), no error
+    tolerance, which stops this problem after its first iteration."""
+    from grainlearning import BayesianCalibration
+
+    return BayesianCalibration.from_dict({
         "num_iter": math.ceil(budget / samples_per_iteration) + 1,
         "callback": callback,
         "system": {"param_names": problem.names,
@@ -160,13 +161,27 @@ def run_grainlearning(problem: CalibrationProblem, simulator, seed: int, budget:
                    "param_max": [high for _, high in problem.bounds.values()],
                    "num_samples": samples_per_iteration, "obs_data": lab,
                    "obs_names": [f"{name}@{test.confining_pressure_mpa:g}MPa" for test in problem.lab_tests
-                                 for name in ("deviatoric_stress", "volumetric_strain")],
-                   "ctrl_data": grid[0], "ctrl_name": "axial_strain", "sim_name": "demcal"},
+                                 for name in ("deviatoric_stress", "volumetric_strain")] + extra_names,
+                   "ctrl_data": ctrl_data, "ctrl_name": "axial_strain", "sim_name": "demcal"},
         "inference": {"Bayes_filter": {"ess_target": 0.3},
                       "sampling": {"max_num_components": 2, "n_init": 1, "random_state": seed,
                                    "slice_sampling": True}},
         "save_fig": -1,
     })
+
+
+def run_grainlearning(problem: CalibrationProblem, simulator, seed: int, budget: int,
+                      samples_per_iteration: int) -> list[dict]:
+    rows: list[dict] = []
+    evaluate_point = counted(problem, simulator, budget, rows)
+    grid, scales, lab_rows = lab_grid(problem)
+
+    def callback(calibration) -> None:
+        data = [observables(problem, evaluate_point(x), grid, scales) for x in calibration.system.param_data]
+        calibration.system.set_sim_data(data)
+
+    calibration = grainlearning_calibration(problem, np.vstack(lab_rows), [], grid[0], samples_per_iteration,
+                                            budget, seed, callback)
     try:
         calibration.run()
     except BudgetSpent:
