@@ -419,12 +419,14 @@ def main() -> None:
                         help="two fidelities: the bayesian method's cheap sample, the preset scaled by this")
     parser.add_argument("--low-fidelity-points", type=int, default=BayesianSettings().low_fidelity_points,
                         help="the cheap sample's design (on top of --max-evaluations)")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="the results' file (default: docs/data/bayesian_<preset>_evals<N><tests>….json)")
     parser.add_argument("--report", action="store_true", help="print the table of the stored results")
     args = parser.parse_args()
     problems = args.problems or [(truth, seed) for truth in args.truths for seed in args.lab_seeds]
     out = ROOT / "docs" / "data" / (f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}"
                                     f"_scatter{args.scatter_points}{fidelity_label(args)}"
-                                    f"{'_drawn' if args.problems else ''}.json")
+                                    f"{'_drawn' if args.problems else ''}.json") if args.output is None else args.output
     if args.report:
         runs = json.loads(out.read_text())["runs"]
     else:
