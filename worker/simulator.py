@@ -330,8 +330,10 @@ class _CallWatch:
 
 
 def _remove_checkpoint(path: Path) -> None:
+    """Its saves; not its lock file, on which another run of the same input may be waiting."""
     for saved in path.parent.glob(f"{path.name}.*"):
-        saved.unlink(missing_ok=True)
+        if saved.suffix != ".lock":
+            saved.unlink(missing_ok=True)
 
 
 def _kill_group(process: subprocess.Popen) -> None:

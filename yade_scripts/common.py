@@ -173,6 +173,10 @@ class Checkpoint:
     nothing. Two files per save: ``<path>.scene-<n>.bin.gz`` and ``<path>.json``, the state, written last and
     naming its scene, so that a kill between the two leaves the previous pair whole.
 
+    Two runs of the same input at once (two calibrations that ask for the same point) would write the same files:
+    the first to save or to find a save holds ``<path>.lock`` until it exits, and the other waits for it there,
+    then goes on from what it finds (nothing, once the first has succeeded): the same run either way.
+
     Every save is followed by loading the scene just saved. A loaded scene does not go on exactly as the saved one
     would have (Yade does not save the collider's timing nor the wall servo's last translation: measured, the
     walls move 3e-8 m apart in the first step); loading it in the uninterrupted run too makes the run that was
@@ -186,6 +190,7 @@ class Checkpoint:
         self.saved_at_iteration = 0
         self.resumed_at_iteration = None
         self.started_at = time.time()
+        self._lock = None
         # The attempts' before this one, as far as their last save (what they did after it is done again).
         self.earlier_wall_seconds = self.earlier_cpu_seconds = 0.0
 
@@ -211,6 +216,9 @@ class Checkpoint:
         on stderr and cleared: the run starts again rather than failing on it."""
         if not self.enabled or not os.path.exists(self.path + ".json"):
             return None
+        self.hold()
+        if not os.path.exists(self.path + ".json"):  # the run that held it has finished
+            return None
         try:
             with open(self.path + ".json") as f:
                 saved = json.load(f)
@@ -230,6 +238,7 @@ class Checkpoint:
         load it back. True when it did: the Python handles of the scene's engines are then stale (``engine``)."""
         if self.every_iterations is None or O.iter - self.saved_at_iteration < self.every_iterations:
             return False
+        self.hold()
         self.saves += 1
         directory, name = os.path.split(self.path)
         scene = "%s.scene-%d.bin.gz" % (name, self.saves)
@@ -248,7 +257,14 @@ class Checkpoint:
         progress("checkpoint %d saved at iteration %d" % (self.saves, O.iter))
         return True
 
+    def hold(self):
+        """Hold the run's lock until the process exits (waiting for another run of the same input to end)."""
+        if self._lock is None:
+            self._lock = open(self.path + ".lock", "a")
+            fcntl.flock(self._lock, fcntl.LOCK_EX)
+
     def clear(self):
+        """Remove the saves; the lock file stays, since another run may be waiting on it."""
         if self.path is not None:
             prefix = glob.escape(self.path)
             for old in glob.glob(prefix + ".scene-*.bin.gz") + glob.glob(prefix + ".json"):

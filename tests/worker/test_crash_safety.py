@@ -112,7 +112,7 @@ def test_kill_9_during_an_evaluation_then_another_worker_finishes_it_identically
     assert history(sessions, interrupted) == uninterrupted_history
     # The run the kill cut went on from its save: the same history, not simulated again from the start.
     assert run_diagnostics(sessions, interrupted, KILLED_DURING)["resumed_at_iteration"] > 0
-    assert not list((packing_cache / "checkpoints").glob("*"))
+    assert not [p for p in (packing_cache / "checkpoints").glob("*") if p.suffix != ".lock"]  # no save left
     second_log = (tmp_path / "second.log").read_text()
     assert f"resuming after {killed_during} stored evaluations" in second_log
     simulated_by_second = [line for line in second_log.splitlines() if f"calibration {interrupted}: evaluation" in line]

@@ -113,7 +113,8 @@ def checkpointing(directory, spheres_per_save_iterations=200):
 
 
 def saves_in(directory):
-    return sorted((directory / "packings" / "checkpoints").glob("*"))
+    """The saves, not the lock files (which stay: another run may be waiting on one)."""
+    return sorted(p for p in (directory / "packings" / "checkpoints").glob("*") if p.suffix != ".lock")
 
 
 @pytest.mark.parametrize("pressure", [1.0, 0.0])
@@ -175,3 +176,14 @@ def test_a_run_stopped_by_the_simulator_itself_leaves_no_save(tmp_path):
     (stopped,) = simulator(TABLE_3_2, [10.0], stop_early=stop_once_saved)
     assert stopped.stopped_early and saved  # it had saved before it was stopped
     assert saves_in(tmp_path) == []  # asked again, it starts afresh
+
+
+def test_two_runs_of_the_same_input_at_once_are_the_same_run(tmp_path):
+    reference = checkpointing(tmp_path / "reference")
+    (alone,) = reference(TABLE_3_2, [1.0])
+    together = checkpointing(tmp_path / "together")
+    together(TABLE_3_2, [0.0])  # the packing, built
+    first, second = together(TABLE_3_2, [1.0], replicates=[0, 0])  # the same input twice, at once
+    assert first.failure is None and second.failure is None, first.log_tail + second.log_tail
+    assert first.curves.to_lists() == second.curves.to_lists() == alone.curves.to_lists()
+    assert saves_in(tmp_path / "together") == []
