@@ -6,7 +6,7 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 PACKING_SOLID_FRACTION = 0.57
-"""What the Yade scripts' packing reaches in a walled box (the wall effect). yade_scripts/common.py, which runs in
+"""What the Yade scripts' packing reaches in a walled box (the wall effect). yade_scripts/packing.py, which runs in
 Yade's Python and cannot import demcal, holds the same constant; tests/demcal/test_presets.py keeps them equal."""
 
 

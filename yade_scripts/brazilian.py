@@ -7,7 +7,7 @@ Usage (never through the ``yade`` launcher, which opens network ports)::
 A sibling of ``triaxial.py``, whose packing cache, material, bonding and
 helpers it shares (``common.py``):
 
-1. the dense walled packing of the box (0,0,0)-(D, T, D) (``common.get_packing``
+1. the dense walled packing of the box (0,0,0)-(D, T, D) (``packing.get_packing``
    with width_m = D, height_m = T; cached on disk); the spheres lying wholly
    in the cylinder sqrt(x'^2 + z'^2) <= (D/2)/cos(alpha) around the box
    centre (axis y) are kept: a flattened Brazilian disc of thickness T whose
@@ -50,6 +50,7 @@ import time
 # Its own folder first: the shared setup (and through it Yade, with one OpenMP thread) is common.py.
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from checkpoint import checkpoint_settings  # noqa: E402
 from common import (  # noqa: E402
     MICROPARAMETER_KEYS,
     PROGRESS_EVERY_ITERATIONS,
@@ -60,13 +61,12 @@ from common import (  # noqa: E402
     advance,
     bond,
     build_scene,
-    checkpoint_settings,
-    get_packing,
     main,
     progress,
     read_input,
     yade,
 )
+from packing import get_packing  # noqa: E402
 from yade.wrapper import JCFpmPhys, TriaxialStressController  # noqa: E402
 
 # ---------------------------------------------------------------- constants

@@ -35,28 +35,26 @@ import sys
 # Its own folder first: the shared setup (and through it Yade, with one OpenMP thread) is common.py.
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from checkpoint import Checkpoint, checkpoint_settings, engine  # noqa: E402
 from common import (  # noqa: E402
     MICROPARAMETER_KEYS,
     PROGRESS_EVERY_ITERATIONS,
     SAMPLE_KEYS,
     BadInput,
-    Checkpoint,
     O,
     SimulationFailed,
     TriaxialStressController,
     advance,
     bond,
     build_scene,
-    checkpoint_settings,
     count_bonds,
-    engine,
-    get_packing,
     main,
     progress,
     read_input,
     utils,
     yade,
 )
+from packing import get_packing  # noqa: E402
 
 # ---------------------------------------------------------------- constants
 # Isotropic confinement (thesis stability rule).

@@ -3,7 +3,7 @@ from pathlib import Path
 
 from demcal.presets import PACKING_SOLID_FRACTION
 
-PACKING_SCRIPT = Path(__file__).resolve().parents[2] / "yade_scripts" / "common.py"
+PACKING_SCRIPT = Path(__file__).resolve().parents[2] / "yade_scripts" / "packing.py"
 
 
 def test_the_sphere_estimate_uses_the_solid_fraction_the_yade_script_packs_to():
