@@ -387,6 +387,20 @@ def markdown(runs: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that name kept problems of this benchmark, for the scripts that read them back
+    (bench/truth_residuals.py, bench/noise_floor.py): their searches replay from the cache only when these match."""
+    parser.add_argument("--problems", nargs="+", type=problem_pair, required=True, metavar="TRUTH:LAB_SEED")
+    parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
+    parser.add_argument("--max-evaluations", type=int, default=24)
+    parser.add_argument("--batch-size", type=int, default=6)
+    parser.add_argument("--pressures", nargs="+", type=float, default=[0.0, 1.0, 10.0])
+    parser.add_argument("--no-brazilian", dest="brazilian", action="store_false")
+    parser.add_argument("--predict-pressure", type=float, default=5.0)
+    parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points)
+    parser.set_defaults(lab_data="curves")
+
+
 def problem_pair(text: str) -> tuple[str, int]:
     """'hard:301' → ('hard', 301): one truth on one lab seed's specimens."""
     truth, _, seed = text.partition(":")

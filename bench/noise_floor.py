@@ -22,9 +22,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.bayesian_benchmark import LEVELS, TRUTHS, problem_pair, records_posterior, search, tests_label  # noqa: E402
+from bench.bayesian_benchmark import (  # noqa: E402
+    LEVELS,
+    TRUTHS,
+    add_problem_arguments,
+    records_posterior,
+    search,
+    tests_label,
+)
 from bench.simulation_cache import CachedSimulations  # noqa: E402
-from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.posterior import PosteriorDensity  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 from demcal.surrogate import FeatureSpace  # noqa: E402
@@ -35,16 +41,8 @@ def main() -> None:
     parser.add_argument("--floor", type=float, required=True, help="the least noise scale κ0")
     parser.add_argument("--correlation", choices=("measured", "none"), default="measured",
                         help="none: the packing scatter independent between features (no cross-feature correlation)")
-    parser.add_argument("--problems", nargs="+", type=problem_pair, required=True, metavar="TRUTH:LAB_SEED")
-    parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
-    parser.add_argument("--max-evaluations", type=int, default=24)
-    parser.add_argument("--batch-size", type=int, default=6)
-    parser.add_argument("--pressures", nargs="+", type=float, default=[0.0, 1.0, 10.0])
-    parser.add_argument("--no-brazilian", dest="brazilian", action="store_false")
-    parser.add_argument("--predict-pressure", type=float, default=5.0)
-    parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points)
+    add_problem_arguments(parser)
     args = parser.parse_args()
-    args.lab_data = "curves"
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
     searched = [(truth, seed, search(cache, "bayesian", truth, seed, args)) for truth, seed in args.problems]
     # Only now: the searches must replay as they ran, without the floor.

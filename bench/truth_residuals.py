@@ -29,13 +29,12 @@ sys.path.insert(0, str(ROOT))
 from bench.bayesian_benchmark import (  # noqa: E402
     MODEL_PACKING_SEED,
     TRUTHS,
-    problem_pair,
+    add_problem_arguments,
     records_observations,
     search,
     tests_label,
 )
 from bench.simulation_cache import CachedSimulations  # noqa: E402
-from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.executor import simulations_of  # noqa: E402
 from demcal.multifidelity import fit_surrogate  # noqa: E402
 from demcal.observations import observation, outcome_curves  # noqa: E402
@@ -75,16 +74,8 @@ def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, args
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--problems", nargs="+", type=problem_pair, required=True, metavar="TRUTH:LAB_SEED")
-    parser.add_argument("--preset", choices=sorted(SAMPLE_PRESETS), default="tiny")
-    parser.add_argument("--max-evaluations", type=int, default=24)
-    parser.add_argument("--batch-size", type=int, default=6)
-    parser.add_argument("--pressures", nargs="+", type=float, default=[0.0, 1.0, 10.0])
-    parser.add_argument("--no-brazilian", dest="brazilian", action="store_false")
-    parser.add_argument("--predict-pressure", type=float, default=5.0)
-    parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points)
+    add_problem_arguments(parser)
     args = parser.parse_args()
-    args.lab_data = "curves"
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
     rows = []
     for truth, seed in args.problems:
