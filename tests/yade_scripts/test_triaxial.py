@@ -106,10 +106,10 @@ def test_unconfined_compression_peaks_softens_and_dilates(unconfined_run, table3
     assert diagnostics["bonds_at_end"] < 0.8 * diagnostics["bonds_created"]
 
 
-def checkpointing(directory, spheres_per_save_iterations=200):
+def checkpointing(directory, iterations_per_save=200):
     """The pipeline prism (164 spheres), saving every ~200 iterations: a 4,000-iteration run saves ~20 times."""
     return YadeSimulator(PIPELINE_SAMPLE, work_dir=directory / "work", packing_cache_dir=directory / "packings",
-                         checkpoint_sphere_iterations=164 * spheres_per_save_iterations)
+                         checkpoint_sphere_iterations=164 * iterations_per_save)
 
 
 def saves_in(directory):
@@ -187,3 +187,25 @@ def test_two_runs_of_the_same_input_at_once_are_the_same_run(tmp_path):
     assert first.failure is None and second.failure is None, first.log_tail + second.log_tail
     assert first.curves.to_lists() == second.curves.to_lists() == alone.curves.to_lists()
     assert saves_in(tmp_path / "together") == []
+
+
+def test_a_packing_build_cut_by_the_workers_end_goes_on_from_its_last_save_bit_for_bit(tmp_path):
+    """The build saves beside its cache file (packing-<key>.json.partial.*), every ~100 iterations here."""
+    (checkpointing(tmp_path / "reference", 100))(TABLE_3_2, [0.0])
+    (built,) = (tmp_path / "reference" / "packings").glob("packing-*.json")
+
+    cut = checkpointing(tmp_path / "cut", 100)
+    packings = tmp_path / "cut" / "packings"
+
+    def cut_once_saved():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list(packings.glob("*.partial.json")):
+            time.sleep(0.02)
+        cut.terminate_all()
+
+    threading.Thread(target=cut_once_saved, daemon=True).start()
+    (stopped,) = cut(TABLE_3_2, [0.0])
+    assert stopped.failure is not None and list(packings.glob("*.partial.json"))
+    (resumed,) = checkpointing(tmp_path / "cut", 100)(TABLE_3_2, [0.0])
+    assert resumed.failure is None and not [p for p in packings.glob("*.partial.*") if p.suffix != ".lock"]
+    assert (packings / built.name).read_text() == built.read_text()
