@@ -44,8 +44,6 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -167,32 +165,14 @@ posterior; each iteration's samples run at once, as the bayesian method's q poin
 
 
 def grainlearning_search(problem: CalibrationProblem, simulator, seed: int, budget: int) -> list[EvaluationRecord]:
-    """GrainLearning 2.0.5's iterative Bayesian filter (bench/peers.py: its settings and why) on the problem's
-    curves and, where the problem has a disc, its tensile strength as one more row: a ramp scaled by the simulated
-    strength over the lab's, against the ramp (GrainLearning divides by each row's range: a flat row fails).
-    Install it with `.venv/bin/pip install --no-deps grainlearning==2.0.5`."""
-    from bench.peers import GRID_POINTS, BudgetSpent, grainlearning_calibration, lab_grid, on_grid
+    """GrainLearning 2.0.5's iterative Bayesian filter (bench/peers.py: its settings, and its observations of the
+    problem's curves and disc). Install it with `.venv/bin/pip install --no-deps grainlearning==2.0.5`."""
+    from bench.peers import BudgetSpent, grainlearning_calibration, lab_grid, observables
     from demcal.calibration import evaluate
     from demcal.optimizer import Proposal
 
     records: list[EvaluationRecord] = []
-    grid, scales, lab_rows = lab_grid(problem)
-    discs = [t for t in problem.simulated_tests if isinstance(t, BrazilianTest)]
-    ramp = np.linspace(1.0 / GRID_POINTS, 1.0, GRID_POINTS)
-
-    def observables(record: EvaluationRecord) -> np.ndarray:
-        """A failed simulation is all zeros, far from any loaded specimen."""
-        by_pressure = {o.confining_pressure_mpa: o.curves for o in record.outcomes
-                       if o.failure is None and o.simulation is None}
-        strengths = [o.curves.tensile_strength_mpa for o in record.outcomes
-                     if o.failure is None and o.simulation == "brazilian"]
-        rows: list[np.ndarray] = []
-        for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True):
-            curves = by_pressure.get(test.confining_pressure_mpa)
-            rows += [np.zeros_like(strains)] * 2 if curves is None else on_grid(curves, strains, test_scales)
-        for disc in discs:
-            rows.append(ramp * (strengths[0] / disc.tensile_strength_mpa if strengths else 0.0))
-        return np.vstack(rows)
+    grid, scales, lab = lab_grid(problem)
 
     def callback(calibration) -> None:
         points = [tuple(float(v) for v in x) for x in calibration.system.param_data][:budget - len(records)]
@@ -202,11 +182,9 @@ def grainlearning_search(problem: CalibrationProblem, simulator, seed: int, budg
                                     range(len(points))))
         if len(records) >= budget:
             raise BudgetSpent
-        calibration.system.set_sim_data([observables(r) for r in records[first:]])
+        calibration.system.set_sim_data([observables(problem, r, grid, scales) for r in records[first:]])
 
-    calibration = grainlearning_calibration(problem, np.vstack(lab_rows + [ramp] * len(discs)),
-                                            [f"tensile_strength_{k}" for k in range(len(discs))], grid[0],
-                                            GRAINLEARNING_SAMPLES, budget, seed, callback)
+    calibration = grainlearning_calibration(problem, lab, grid[0], GRAINLEARNING_SAMPLES, budget, seed, callback)
     try:
         calibration.run()
     except BudgetSpent:

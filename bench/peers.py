@@ -52,6 +52,7 @@ from bench.heldout import FREE_BOUNDS, MODEL_FIRST_PACKING_SEED, THESIS_START, T
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.calibration import CalibrationProblem, EvaluationRecord, calibrate, evaluate, evaluate_microparameters  # noqa: E402
 from demcal.curves import LabTest  # noqa: E402
+from demcal.labtests import BrazilianTest  # noqa: E402
 from demcal.optimizer import OptimizerSettings, Proposal  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 
@@ -118,20 +119,35 @@ def on_grid(curves, strains: np.ndarray, scales: tuple[float, float]) -> list[np
             np.interp(strains, curves.axial_strain, curves.volumetric_strain) / scales[1]]
 
 
+def discs_of(problem: CalibrationProblem) -> list[BrazilianTest]:
+    return [t for t in problem.simulated_tests if isinstance(t, BrazilianTest)]
+
+
+DISC_RAMP = np.linspace(1.0 / GRID_POINTS, 1.0, GRID_POINTS)
+"""A disc's row: this ramp scaled by the simulated strength over the lab's, against the ramp itself (GrainLearning
+divides each row by its range: a flat row fails)."""
+
+
 def observables(problem: CalibrationProblem, record: EvaluationRecord, grid: list[np.ndarray],
                 scales: list[tuple[float, float]]) -> np.ndarray:
-    """Each lab test's simulation on the lab's grid, scaled as the lab's curves are; a failed simulation is all
-    zeros, far from any loaded specimen."""
-    by_pressure = {o.confining_pressure_mpa: o.curves for o in record.outcomes if o.failure is None}
+    """Each lab test's simulation on the lab's grid, scaled as the lab's curves are, then each disc's row; a failed
+    simulation is all zeros, far from any loaded specimen."""
+    by_pressure = {o.confining_pressure_mpa: o.curves for o in record.outcomes
+                   if o.failure is None and o.simulation is None}
+    strengths = [o.curves.tensile_strength_mpa for o in record.outcomes
+                 if o.failure is None and o.simulation == "brazilian"]
     rows: list[np.ndarray] = []
     for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True):
         curves = by_pressure.get(test.confining_pressure_mpa)
         rows += [np.zeros_like(strains)] * 2 if curves is None else on_grid(curves, strains, test_scales)
+    for disc in discs_of(problem):
+        rows.append(DISC_RAMP * (strengths[0] / disc.tensile_strength_mpa if strengths else 0.0))
     return np.vstack(rows)
 
 
-def lab_grid(problem: CalibrationProblem) -> tuple[list[np.ndarray], list[tuple[float, float]], list[np.ndarray]]:
-    """(each lab test's strain grid, its curves' scales, the lab's rows: σd and εv per test on its grid).
+def lab_grid(problem: CalibrationProblem) -> tuple[list[np.ndarray], list[tuple[float, float]], np.ndarray]:
+    """(each lab test's strain grid, its curves' scales, the lab's rows: σd and εv per test on its grid, then each
+    disc's ramp).
 
     Each curve scaled by its largest absolute value: unscaled, MPa beside strain fractions makes the likelihood's
     covariance fail as not positive definite, and a curve scaled by its maximum alone (a dilating εv crosses 0)
@@ -142,15 +158,14 @@ def lab_grid(problem: CalibrationProblem) -> tuple[list[np.ndarray], list[tuple[
                float(np.max(np.abs(test.curves.volumetric_strain)))) for test in problem.lab_tests]
     rows = [row for test, strains, test_scales in zip(problem.lab_tests, grid, scales, strict=True)
             for row in on_grid(test.curves, strains, test_scales)]
-    return grid, scales, rows
+    return grid, scales, np.vstack(rows + [DISC_RAMP] * len(discs_of(problem)))
 
 
-def grainlearning_calibration(problem: CalibrationProblem, lab: np.ndarray, extra_names: list[str],
-                              ctrl_data: np.ndarray, samples_per_iteration: int, budget: int, seed: int,
-                              callback: Callable):
-    """GrainLearning's BayesianCalibration of the problem's free parameters against `lab` (its curves' rows, then
-    one row per name of `extra_names`): iterations until the budget is spent (BudgetSpent in `callback`), no error
-    tolerance, which stops this problem after its first iteration."""
+def grainlearning_calibration(problem: CalibrationProblem, lab: np.ndarray, ctrl_data: np.ndarray,
+                              samples_per_iteration: int, budget: int, seed: int, callback: Callable):
+    """GrainLearning's BayesianCalibration of the problem's free parameters against `lab` (`lab_grid`'s rows):
+    iterations until the budget is spent (BudgetSpent in `callback`), no error tolerance, which stops this problem
+    after its first iteration."""
     from grainlearning import BayesianCalibration
 
     return BayesianCalibration.from_dict({
@@ -161,7 +176,8 @@ def grainlearning_calibration(problem: CalibrationProblem, lab: np.ndarray, extr
                    "param_max": [high for _, high in problem.bounds.values()],
                    "num_samples": samples_per_iteration, "obs_data": lab,
                    "obs_names": [f"{name}@{test.confining_pressure_mpa:g}MPa" for test in problem.lab_tests
-                                 for name in ("deviatoric_stress", "volumetric_strain")] + extra_names,
+                                 for name in ("deviatoric_stress", "volumetric_strain")]
+                   + [f"tensile_strength_{k}" for k in range(len(discs_of(problem)))],
                    "ctrl_data": ctrl_data, "ctrl_name": "axial_strain", "sim_name": "demcal"},
         "inference": {"Bayes_filter": {"ess_target": 0.3},
                       "sampling": {"max_num_components": 2, "n_init": 1, "random_state": seed,
@@ -174,14 +190,13 @@ def run_grainlearning(problem: CalibrationProblem, simulator, seed: int, budget:
                       samples_per_iteration: int) -> list[dict]:
     rows: list[dict] = []
     evaluate_point = counted(problem, simulator, budget, rows)
-    grid, scales, lab_rows = lab_grid(problem)
+    grid, scales, lab = lab_grid(problem)
 
     def callback(calibration) -> None:
         data = [observables(problem, evaluate_point(x), grid, scales) for x in calibration.system.param_data]
         calibration.system.set_sim_data(data)
 
-    calibration = grainlearning_calibration(problem, np.vstack(lab_rows), [], grid[0], samples_per_iteration,
-                                            budget, seed, callback)
+    calibration = grainlearning_calibration(problem, lab, grid[0], samples_per_iteration, budget, seed, callback)
     try:
         calibration.run()
     except BudgetSpent:
