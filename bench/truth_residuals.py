@@ -30,13 +30,12 @@ from bench.bayesian_benchmark import (  # noqa: E402
     MODEL_PACKING_SEED,
     TRUTHS,
     add_problem_arguments,
-    records_observations,
     search,
     tests_label,
 )
+from bench.scatter_packings import surrogate_of  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.executor import simulations_of  # noqa: E402
-from demcal.multifidelity import fit_surrogate  # noqa: E402
 from demcal.observations import observation, outcome_curves  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import PosteriorDensity, PosteriorSettings, sample_posterior  # noqa: E402
@@ -45,8 +44,7 @@ from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 
 def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, args) -> dict:
     problem, records, _ = search(cache, "bayesian", truth, lab_seed, args)
-    space, seen = records_observations(problem, records, problem.simulated_tests)
-    surrogate = fit_surrogate(list(problem.bounds.values()), space, seen[False], [], lab_seed)
+    space, surrogate = surrogate_of(cache, problem, records, lab_seed, {})
     density = PosteriorDensity(surrogate)
     posterior = sample_posterior(surrogate, PosteriorSettings(seed=lab_seed), list(problem.bounds))
     names = list(problem.bounds)
@@ -56,14 +54,14 @@ def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, args
     outcomes = cache.simulator(MODEL_PACKING_SEED)(complete_microparameters(TRUTHS[truth]), pressures, 1,
                                                    simulations_of(problem.simulated_tests))
     simulated = observation(space, tuple(at_truth), False, *outcome_curves(outcomes)).features
-    trend = density.lab_values - density._residuals(at_truth[None, :])[0][0]
+    trend_residual = density._residuals(at_truth[None, :])[0][0]  # lab − the surrogate's trend at the truth
     sd = np.sqrt(density.noise[density.columns])
     values = []
     for i, column in enumerate(density.columns):
         feature = density.features[column]
         values.append({"name": space.names[feature], "specimen": int(density.specimens[i]),
                        "lab": float(density.lab_values[i]),
-                       "z_trend": float((density.lab_values[i] - trend[i]) / sd[i]),
+                       "z_trend": float(trend_residual[i] / sd[i]),
                        "z_simulated": float((density.lab_values[i] - simulated[feature]) / sd[i])})
     return {"truth": truth, "lab_seed": lab_seed, "lab_values": len(density.lab_values),
             "chi_square_at_truth": float(density.chi_square(at_truth[None, :])[0]),
