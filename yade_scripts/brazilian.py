@@ -198,7 +198,7 @@ def run_test(cfg):
     t_start = time.time()
     sample, loading = cfg["sample"], cfg["loading"]
     width = float(sample["width_m"])
-    # A long packing build is checkpointed (common.Checkpoint); the disc's own loading, shorter, is not.
+    # A long packing build is checkpointed (checkpoint.Checkpoint); the disc's own loading, shorter, is not.
     spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"], checkpoint_settings(cfg)[1])
     disc = cut_disc(spheres, width)
     if len(disc) < 2:
