@@ -33,6 +33,7 @@ from bench.bayesian_benchmark import (  # noqa: E402
     search,
     tests_label,
 )
+from bench.noise_floor import pool_with_prior  # noqa: E402
 from bench.scatter_packings import surrogate_of  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.executor import simulations_of  # noqa: E402
@@ -42,8 +43,8 @@ from demcal.posterior import PosteriorDensity, PosteriorSettings, sample_posteri
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
 
 
-def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, args) -> dict:
-    problem, records, _ = search(cache, "bayesian", truth, lab_seed, args)
+def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, searched) -> dict:
+    problem, records, _ = searched
     space, surrogate = surrogate_of(cache, problem, records, lab_seed, {})
     density = PosteriorDensity(surrogate)
     posterior = sample_posterior(surrogate, PosteriorSettings(seed=lab_seed), list(problem.bounds))
@@ -72,18 +73,26 @@ def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, args
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scatter-prior", type=Path, default=None,
+                        help="bench/packing_scatter.py's output, pooled as bench/noise_floor.py --scatter-prior does "
+                             "(with the prior's correlation)")
     add_problem_arguments(parser)
     args = parser.parse_args()
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
+    searched = [(truth, seed, search(cache, "bayesian", truth, seed, args)) for truth, seed in args.problems]
+    if args.scatter_prior:  # only now: the searches replay as they ran
+        pool_with_prior(json.loads(args.scatter_prior.read_text()), prior_only=False, prior_correlation=True)
     rows = []
-    for truth, seed in args.problems:
-        rows.append(residuals_at_truth(cache, truth, seed, args))
+    for truth, seed, run in searched:
+        rows.append(residuals_at_truth(cache, truth, seed, run))
         row = rows[-1]
         print(f"{truth} {seed}: χ² at the truth {row['chi_square_at_truth']:.1f}, at the median "
               f"{row['chi_square_at_median']:.1f} ({row['lab_values']} values); largest |z|: "
               + "; ".join(f"{v['name']} (specimen {v['specimen']}) {v['z_simulated']:+.1f} simulated, "
                           f"{v['z_trend']:+.1f} trend" for v in row["values"][:3]), flush=True)
-    out = ROOT / "docs" / "data" / f"truth_residuals_{args.preset}_evals{args.max_evaluations}{tests_label(args)}.json"
+    prior = "_prior-correlation" if args.scatter_prior else ""
+    out = ROOT / "docs" / "data" / \
+        f"truth_residuals_{args.preset}_evals{args.max_evaluations}{tests_label(args)}{prior}.json"
     out.write_text(json.dumps(rows, indent=1))
 
 
