@@ -61,6 +61,7 @@ from demcal.optimizer import OptimizerSettings, on_cheap_sample  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import evenly_spaced_draws  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.scatter_prior import scatter_prior_for  # noqa: E402
 from demcal.surrogate import FeatureSpace, Observation  # noqa: E402
 from demcal.uncertainty import EvaluatedPoint  # noqa: E402
 
@@ -78,6 +79,11 @@ TRUTHS = {
     "hard": {"phi_b_deg": 42.0, "t_mpa": 11.0, "em_gpa": 100.0},
     "weak": {"phi_b_deg": 13.0, "t_mpa": 2.0, "em_gpa": 18.0},
     "middling": {"phi_b_deg": 33.0, "t_mpa": 6.5, "em_gpa": 55.0},
+    # Out of sample for the preset's measured packing scatter (demcal.scatter_prior, 2026-12-18), which was chosen
+    # on the 9 draws above: run with --problems on lab packings 401–406.
+    "stiff": {"phi_b_deg": 38.0, "t_mpa": 8.0, "em_gpa": 80.0},
+    "crumbly": {"phi_b_deg": 20.0, "t_mpa": 3.5, "em_gpa": 25.0},
+    "cohesive": {"phi_b_deg": 27.0, "t_mpa": 9.5, "em_gpa": 40.0},
 }
 LAB_PACKING_SEEDS = (201, 202, 203)
 MODEL_PACKING_SEED = 1
@@ -91,9 +97,10 @@ SPECIMEN_SEED_STEP = 10
 
 
 def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: Sequence[float] = PRESSURES_MPA,
-                brazilian: bool = True, lab_data: str = "curves") -> CalibrationProblem:
+                brazilian: bool = True, lab_data: str = "curves", scatter_prior: bool = False) -> CalibrationProblem:
     """The lab's tests at the truth, each on its own packing; with `lab_data` "values", what a lab that reports
-    no curves gives of the same specimens: each one's peak strength and its E and ν at 40–60 % of its peak."""
+    no curves gives of the same specimens: each one's peak strength and its E and ν at 40–60 % of its peak. With
+    `scatter_prior`, the preset's measured packing scatter is the noise's prior, as the worker sets it."""
     values = complete_microparameters(TRUTHS[truth])
     discs_asked = [(values, None, lab_seed + SPECIMEN_SEED_STEP * len(pressures))] if brazilian else []
     runs = cache.run_many([(values, p, lab_seed + SPECIMEN_SEED_STEP * k) for k, p in enumerate(pressures)]
@@ -108,7 +115,8 @@ def lab_problem(cache: CachedSimulations, truth: str, lab_seed: int, pressures: 
                             ModulusTest(pressure, modulus_over(curves, None), poisson_over(curves, None))]
         lab_tests = []
     return CalibrationProblem(lab_tests, dict(FREE_BOUNDS), dict(THESIS_START), max_consecutive_failures=1000,
-                              simulated_tests=discs, value_tests=value_tests)
+                              simulated_tests=discs, value_tests=value_tests,
+                              scatter_prior=scatter_prior_for(cache.sample) if scatter_prior else None)
 
 
 MACRO_KEYS = ("peak_deviatoric_stress_mpa", "youngs_modulus_gpa")
@@ -194,7 +202,8 @@ def grainlearning_search(problem: CalibrationProblem, simulator, seed: int, budg
 
 def search(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args):
     """(the problem, its evaluations in index order, the optimizer's result; None for GrainLearning)."""
-    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian, args.lab_data)
+    problem = lab_problem(cache, truth, lab_seed, args.pressures, args.brazilian, args.lab_data,
+                          getattr(args, "scatter_prior", "none") == "measured")
     if method == "grainlearning":
         return problem, grainlearning_search(problem, cache.simulator(MODEL_PACKING_SEED), lab_seed,
                                              args.max_evaluations), None
@@ -223,7 +232,8 @@ def records_posterior(problem: CalibrationProblem, records: Sequence[EvaluationR
     seen = records_observations(problem, records, tests)[1]
     return posterior_uncertainty(problem.lab_tests, tests, problem.bounds, seen[False],
                                  [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records if not is_cheap(r)], 1,
-                                 seed=seed, value_tests=problem.value_tests, low_fidelity_observations=seen[True])
+                                 seed=seed, value_tests=problem.value_tests, low_fidelity_observations=seen[True],
+                                 scatter_prior=problem.scatter_prior)
 
 
 def records_observations(problem: CalibrationProblem, records: Sequence[EvaluationRecord],
@@ -231,7 +241,7 @@ def records_observations(problem: CalibrationProblem, records: Sequence[Evaluati
                          ) -> tuple[FeatureSpace, dict[bool, list[Observation]]]:
     """(the problem's feature space with `simulated_tests`, what the surrogate learns of each evaluation: on the
     calibration's sample under False, on a cheap one under True)."""
-    space, kept = FeatureSpace.of(problem.lab_tests, simulated_tests, problem.value_tests), \
+    space, kept = FeatureSpace.of(problem.lab_tests, simulated_tests, problem.value_tests, problem.scatter_prior), \
         simulations_of(simulated_tests)
     seen: dict[bool, list[Observation]] = {False: [], True: []}
     for r in records:
@@ -251,7 +261,8 @@ def is_cheap(record: EvaluationRecord) -> bool:
 def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, args) -> dict:
     kept = ROOT / "var" / "bench-bayesian" / \
         f"{args.preset}_{method}_{truth}_lab{lab_seed}_{args.max_evaluations}{tests_label(args)}" \
-        f"{f'_scatter{args.scatter_points}{fidelity_label(args)}' if method == 'bayesian' else ''}.json"
+        f"{f'_scatter{args.scatter_points}{fidelity_label(args)}' if method == 'bayesian' else ''}" \
+        f"{prior_label(args)}.json"
     if kept.exists():
         report = json.loads(kept.read_text())
         if "unseen_test" in report and "band" not in report["unseen_test"]["peak_deviatoric_stress_mpa"]:
@@ -303,6 +314,12 @@ def run_one(cache: CachedSimulations, method: str, truth: str, lab_seed: int, ar
 def fidelity_label(args) -> str:
     """'' with one fidelity, else the cheap sample's scale and its design's points."""
     return f"_cheap{args.low_fidelity_scale:g}x{args.low_fidelity_points}" if args.low_fidelity_scale else ""
+
+
+def prior_label(args) -> str:
+    """'_prior' where the preset's measured packing scatter is the noise's prior, '' where it is not (the runs kept
+    before it was: replayed with --scatter-prior none)."""
+    return "_prior" if getattr(args, "scatter_prior", "none") == "measured" else ""
 
 
 def tests_label(args) -> str:
@@ -376,6 +393,7 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-brazilian", dest="brazilian", action="store_false")
     parser.add_argument("--predict-pressure", type=float, default=5.0)
     parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points)
+    parser.add_argument("--scatter-prior", choices=("measured", "none"), default="measured")
     parser.set_defaults(lab_data="curves")
 
 
@@ -405,6 +423,9 @@ def main() -> None:
                         help="predict a triaxial at this σ3 that the fit did not see")
     parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points,
                         help="the bayesian design's points simulated on several packings (0: none)")
+    parser.add_argument("--scatter-prior", choices=("measured", "none"), default="measured",
+                        help="measured: the preset's packing scatter (demcal.scatter_prior) is the noise's prior, "
+                             "as in the worker; none: the evaluations' own measure alone (the runs before it)")
     parser.add_argument("--lab-data", choices=("curves", "values"), default="curves",
                         help="values: each lab specimen's peak strength and E, ν instead of its curves")
     parser.add_argument("--low-fidelity-scale", type=float, default=None,
@@ -418,7 +439,8 @@ def main() -> None:
     problems = args.problems or [(truth, seed) for truth in args.truths for seed in args.lab_seeds]
     out = ROOT / "docs" / "data" / (f"bayesian_{args.preset}_evals{args.max_evaluations}{tests_label(args)}"
                                     f"_scatter{args.scatter_points}{fidelity_label(args)}"
-                                    f"{'_drawn' if args.problems else ''}.json") if args.output is None else args.output
+                                    f"{'_drawn' if args.problems else ''}{prior_label(args)}.json") \
+        if args.output is None else args.output
     if args.report:
         runs = json.loads(out.read_text())["runs"]
     else:

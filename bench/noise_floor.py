@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,42 +34,8 @@ from bench.bayesian_benchmark import (  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.posterior import PosteriorDensity  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.surrogate import MIN_CORRELATION_EIGENVALUE, FeatureSpace  # noqa: E402
-
-
-def pool_with_prior(report: dict, prior_only: bool, prior_correlation: bool) -> None:
-    """FeatureSpace.packing_scatter's variances pooled with the measured prior's: (ν0·s0² + ν·s²) / (ν0 + ν); with
-    `prior_correlation`, the prior's correlation between the features it measured."""
-    measured, prior = FeatureSpace.packing_scatter, report["scatter"]
-    prior_names = report["correlation"]["names"]
-    prior_matrix = np.array(report["correlation"]["matrix"])
-
-    def pooled(self, observations):
-        variance, correlation = measured(self, observations)
-        levels = self.lab_levels()
-        for j, name in enumerate(self.names):
-            if name not in prior or not math.isfinite(levels[j]):
-                continue
-            row = prior[name]
-            prior_variance = (row["sd"] * levels[j]) ** 2 if row["relative"] else row["sd"] ** 2
-            dof = sum(o.packings - 1 for o in observations if o.replicate_variance is not None
-                      and o.features is not None and math.isfinite(o.replicate_variance[j]))
-            if prior_only or not math.isfinite(variance[j]):
-                dof = 0
-            own = variance[j] if dof else 0.0
-            variance[j] = (row["degrees_of_freedom"] * prior_variance + dof * own) / (row["degrees_of_freedom"] + dof)
-        if prior_correlation:
-            known = [(j, prior_names.index(n)) for j, n in enumerate(self.names) if n in prior_names]
-            mine, theirs = (np.array(k) for k in zip(*known, strict=True))
-            correlation = np.eye(len(self.names)) if prior_only else correlation.copy()
-            correlation[np.ix_(mine, mine)] = prior_matrix[np.ix_(theirs, theirs)]
-            values, vectors = np.linalg.eigh(correlation)
-            correlation = (vectors * np.maximum(values, MIN_CORRELATION_EIGENVALUE)) @ vectors.T
-            d = np.sqrt(np.diag(correlation))
-            correlation = correlation / np.outer(d, d)
-        return variance, correlation
-
-    FeatureSpace.packing_scatter = pooled  # type: ignore[method-assign]
+from demcal.scatter_prior import scatter_prior_for  # noqa: E402
+from demcal.surrogate import FeatureSpace  # noqa: E402
 
 
 def main() -> None:
@@ -77,12 +43,9 @@ def main() -> None:
     parser.add_argument("--floor", type=float, required=True, help="the least noise scale κ0")
     parser.add_argument("--correlation", choices=("measured", "none"), default="measured",
                         help="none: the packing scatter independent between features (no cross-feature correlation)")
-    parser.add_argument("--scatter-prior", type=Path, default=None,
-                        help="bench/packing_scatter.py's output: its variances pooled with each run's measured ones "
-                             "by their degrees of freedom")
-    parser.add_argument("--prior-only", action="store_true", help="with --scatter-prior: the prior's variances alone")
-    parser.add_argument("--prior-correlation", action="store_true",
-                        help="with --scatter-prior: the prior's correlation between features instead of the run's")
+    parser.add_argument("--posterior-prior", action="store_true",
+                        help="the preset's measured packing scatter (demcal.scatter_prior) as the noise's prior of "
+                             "the posterior alone, the searches replayed as they ran (with --scatter-prior none)")
     add_problem_arguments(parser)
     args = parser.parse_args()
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
@@ -97,8 +60,10 @@ def main() -> None:
     PosteriorDensity.calibrate_noise_scale = with_floor  # type: ignore[method-assign]
     if args.correlation == "none":
         FeatureSpace._packing_correlation = lambda self, rows, relative: np.eye(len(self.names))  # type: ignore[method-assign]
-    if args.scatter_prior:
-        pool_with_prior(json.loads(args.scatter_prior.read_text()), args.prior_only, args.prior_correlation)
+    if args.posterior_prior:
+        prior = scatter_prior_for(SAMPLE_PRESETS[args.preset])
+        searched = [(truth, seed, (replace(problem, scatter_prior=prior), records, result))
+                    for truth, seed, (problem, records, result) in searched]
     rows = []
     for truth, seed, (problem, records, _) in searched:
         posterior = records_posterior(problem, records, seed).posterior
@@ -117,8 +82,7 @@ def main() -> None:
                       "covers_50": sum(r["coverage"][name]["50"] for r in rows),
                       "median_width_90": statistics.median(r["width"][name]["90"] for r in rows)} for name in names}
     print(f"κ ≥ {args.floor:g}, {args.correlation} correlation, over {len(rows)}:", summary)
-    prior = "" if not args.scatter_prior else "_prior-only" if args.prior_only else "_prior"
-    prior += "-correlation" if args.scatter_prior and args.prior_correlation else ""
+    prior = "_posterior-prior" if args.posterior_prior else ""
     out = ROOT / "docs" / "data" / f"noise_floor_{args.floor:g}_{args.correlation}{prior}{tests_label(args)}.json"
     out.write_text(json.dumps({"floor": args.floor, "correlation": args.correlation, "runs": rows,
                                "summary": summary}, indent=1))

@@ -15,7 +15,8 @@ problems'), for the tests a calibration runs (UCS, σ3 = 1, 5 and 10 MPa, the di
 - the worst packing's deviation in sds (the tails: are one packing's features out together?);
 - the correlation of one packing's deviations between the features, pooled over the truths.
 
-Writes docs/data/packing_scatter_<preset>.json, which demcal/presets.py's measured scatter is copied from.
+Writes docs/data/packing_scatter_<preset>.json (every value) and demcal/data/packing_scatter_<preset>.json (the
+sample, the sds and the correlation: what `demcal.scatter_prior` reads as the preset's noise prior).
 Results: docs/benchmarks.md ("The packing scatter measured once per preset").
 """
 
@@ -35,6 +36,7 @@ from bench.bayesian_benchmark import TRUTHS  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.scatter_prior import MEASURED  # noqa: E402
 from demcal.surrogate import COMPRESSION_FEATURES, compression_features  # noqa: E402
 
 TUNING_TRUTHS = ("soft", "dense", "brittle", "tough", "granular", "glassy")
@@ -125,6 +127,14 @@ def main() -> None:
                          for t, table in zip(args.truths, per_truth, strict=True)]}
     (ROOT / "docs" / "data" / f"packing_scatter_{args.preset}.json").write_text(
         json.dumps(report, indent=1, allow_nan=False))
+    geometry = SAMPLE_PRESETS[args.preset].to_dict()
+    del geometry["packing_seed"]
+    prior = {"preset": args.preset, "geometry": geometry, "measured_by": "bench/packing_scatter.py",
+             "truths": args.truths, "packings": args.packings,
+             "scatter": {name: {k: row[k] for k in ("sd", "relative", "degrees_of_freedom")}
+                         for name, row in scatter.items()},
+             "correlation": report["correlation"]}
+    (MEASURED / f"packing_scatter_{args.preset}.json").write_text(json.dumps(prior, indent=1, allow_nan=False))
 
 
 if __name__ == "__main__":

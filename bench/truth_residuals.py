@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,6 @@ from bench.bayesian_benchmark import (  # noqa: E402
     search,
     tests_label,
 )
-from bench.noise_floor import pool_with_prior  # noqa: E402
 from bench.scatter_packings import surrogate_of  # noqa: E402
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.executor import simulations_of  # noqa: E402
@@ -41,6 +41,7 @@ from demcal.observations import observation, outcome_curves  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import PosteriorDensity, PosteriorSettings, sample_posterior  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.scatter_prior import scatter_prior_for  # noqa: E402
 
 
 def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, searched) -> dict:
@@ -73,15 +74,17 @@ def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, sear
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scatter-prior", type=Path, default=None,
-                        help="bench/packing_scatter.py's output, pooled as bench/noise_floor.py --scatter-prior does "
-                             "(with the prior's correlation)")
+    parser.add_argument("--posterior-prior", action="store_true",
+                        help="the preset's measured packing scatter as the noise's prior of the posterior alone, "
+                             "as bench/noise_floor.py --posterior-prior")
     add_problem_arguments(parser)
     args = parser.parse_args()
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
     searched = [(truth, seed, search(cache, "bayesian", truth, seed, args)) for truth, seed in args.problems]
-    if args.scatter_prior:  # only now: the searches replay as they ran
-        pool_with_prior(json.loads(args.scatter_prior.read_text()), prior_only=False, prior_correlation=True)
+    if args.posterior_prior:  # only now: the searches replay as they ran
+        prior = scatter_prior_for(SAMPLE_PRESETS[args.preset])
+        searched = [(truth, seed, (replace(problem, scatter_prior=prior), records, result))
+                    for truth, seed, (problem, records, result) in searched]
     rows = []
     for truth, seed, run in searched:
         rows.append(residuals_at_truth(cache, truth, seed, run))
@@ -90,7 +93,7 @@ def main() -> None:
               f"{row['chi_square_at_median']:.1f} ({row['lab_values']} values); largest |z|: "
               + "; ".join(f"{v['name']} (specimen {v['specimen']}) {v['z_simulated']:+.1f} simulated, "
                           f"{v['z_trend']:+.1f} trend" for v in row["values"][:3]), flush=True)
-    prior = "_prior-correlation" if args.scatter_prior else ""
+    prior = "_posterior-prior" if args.posterior_prior else ""
     out = ROOT / "docs" / "data" / \
         f"truth_residuals_{args.preset}_evals{args.max_evaluations}{tests_label(args)}{prior}.json"
     out.write_text(json.dumps(rows, indent=1))

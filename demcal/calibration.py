@@ -44,6 +44,7 @@ from demcal.optimizer import (
 )
 from demcal.optimizers import create_optimizer
 from demcal.parameters import complete_microparameters
+from demcal.scatter_prior import ScatterPrior
 from demcal.statuses import EvaluationStatus
 from demcal.surrogate import FeatureSpace, Observation
 from demcal.uncertainty import EvaluatedPoint, lab_specimen_noise, local_design, noise_floor
@@ -122,6 +123,13 @@ class CalibrationProblem:
     """Tests with a simulation of their own (demcal.labtests: the Brazilian discs), each scored on its runs."""
     value_tests: list[ValueTest] = field(default_factory=list)
     """Peak strengths and elastic moduli (demcal.labtests), each scored on the compression test at its σ3."""
+    scatter_prior: ScatterPrior | None = None
+    """The packing scatter measured once for the sample (`demcal.scatter_prior.scatter_prior_for`): the prior of
+    the surrogate's noise. None: what the evaluations measure alone."""
+
+    def feature_space(self) -> FeatureSpace:
+        """The features the surrogate of this problem compares (`demcal.surrogate.FeatureSpace`)."""
+        return FeatureSpace.of(self.lab_tests, self.simulated_tests, self.value_tests, self.scatter_prior)
 
     @cached_property
     def lab_noise(self) -> float | None:
@@ -355,7 +363,7 @@ def calibrate(
     `low_fidelity_simulator`; it enters neither the stop within the noise nor
     the best point.
     """
-    space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
+    space = problem.feature_space()
     optimizer = create_optimizer(settings, list(problem.bounds.values()),
                                  problem.start_point() if start is None else start, space)
     stored = {k if e.evaluation_index is None else e.evaluation_index: e for k, e in enumerate(replay)}

@@ -19,6 +19,7 @@ from demcal.curves import LabTest, TriaxialCurves
 from demcal.labtests import SimulatedTest, ValueTest
 from demcal.multifidelity import fit_surrogate
 from demcal.posterior import PosteriorSettings, sample_posterior
+from demcal.scatter_prior import ScatterPrior
 from demcal.surrogate import FeatureSpace, Observation
 from demcal.uncertainty import (
     NOISE_LIKELIHOOD,
@@ -72,13 +73,15 @@ def posterior_uncertainty(
     seed: int = 0,
     value_tests: Sequence[ValueTest] = (),
     low_fidelity_observations: Sequence[Observation] = (),
+    scatter_prior: ScatterPrior | None = None,
 ) -> Uncertainty:
     """The surrogate posterior's credible intervals, beside the R2 figures of `estimate_uncertainty`; with
-    `low_fidelity_observations` (a cheap sample's), of the two-fidelity surrogate (`demcal.multifidelity`)."""
+    `low_fidelity_observations` (a cheap sample's), of the two-fidelity surrogate (`demcal.multifidelity`); with a
+    `scatter_prior`, its noise pooled with the sample's measured packing scatter (`demcal.scatter_prior`)."""
     base = replace(estimate_uncertainty(points, bounds, replicates, lab_noise, method=NOISE_LIKELIHOOD),
                    method=SURROGATE_POSTERIOR, intervals={}, warnings=[], threshold=None, indistinguishable=[],
                    effective_points=None)
-    space = FeatureSpace.of(lab_tests, simulated_tests, value_tests)
+    space = FeatureSpace.of(lab_tests, simulated_tests, value_tests, scatter_prior)
     surrogate = fit_surrogate(list(bounds.values()), space, observations, low_fidelity_observations, seed)
     posterior = sample_posterior(surrogate, PosteriorSettings(seed=seed), list(bounds))
     if posterior is None:

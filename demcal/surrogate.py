@@ -35,6 +35,7 @@ import numpy as np
 from demcal.curves import LabTest, TriaxialCurves
 from demcal.labtests import SimulatedTest, ValueTest
 from demcal.macro import WINDOW
+from demcal.scatter_prior import ScatterPrior
 
 COMPRESSION_FEATURES = ("peak_deviatoric_stress_mpa", "axial_strain_at_peak_percent", "tangent_modulus_gpa",
                         "volumetric_strain_at_peak_percent")
@@ -60,6 +61,16 @@ def compression_features(curves: TriaxialCurves) -> np.ndarray:
     return np.array([peak, 100.0 * float(axial[peak_index]), modulus, volumetric_at_peak])
 
 
+def _positive_definite(correlation: np.ndarray) -> np.ndarray:
+    """No direction of the features gets less than a tenth of a specimen's scatter: a few packings cannot show
+    that two features never move apart, and a near-singular noise would read the surrogate's own small errors in
+    such a direction as decisive evidence. Then the diagonal back at 1."""
+    values, vectors = np.linalg.eigh(correlation)
+    kept = (vectors * np.maximum(values, MIN_CORRELATION_EIGENVALUE)) @ vectors.T
+    d = np.sqrt(np.diag(kept))
+    return kept / np.outer(d, d)
+
+
 @dataclass(frozen=True)
 class FeatureSpace:
     names: tuple[str, ...]
@@ -82,10 +93,13 @@ class FeatureSpace:
     value_features: tuple[tuple[float, Callable[[TriaxialCurves], float]], ...] = ()
     """The features only value tests (demcal.labtests) give, after the compression ones: each one's σ3 and how it
     is read off curves."""
+    scatter_prior: ScatterPrior | None = None
+    """The packing scatter measured once for the calibration's sample (`demcal.scatter_prior`), pooled with what
+    its own evaluations measure; None: theirs alone."""
 
     @classmethod
     def of(cls, lab_tests: Sequence[LabTest], simulated_tests: Sequence[SimulatedTest] = (),
-           value_tests: Sequence[ValueTest] = ()) -> "FeatureSpace":
+           value_tests: Sequence[ValueTest] = (), scatter_prior: ScatterPrior | None = None) -> "FeatureSpace":
         pressures = tuple(dict.fromkeys(t.confining_pressure_mpa for t in lab_tests))
         lab = [(test.confining_pressure_mpa, compression_features(test.curves)) for test in lab_tests]
         columns = tuple(tuple(k for k in range(len(COMPRESSION_FEATURES))
@@ -125,7 +139,8 @@ class FeatureSpace:
                 feature.append(names.index(feature_name))
                 specimen.append(len(lab) + simulated_index)
         return cls(tuple(names), pressures, tuple(simulated_features), np.array(values, dtype=float),
-                   np.array(feature, dtype=int), columns, np.array(specimen, dtype=int), tuple(value_features))
+                   np.array(feature, dtype=int), columns, np.array(specimen, dtype=int), tuple(value_features),
+                   scatter_prior)
 
     def simulated(self, curves_by_pressure: Mapping[float, Sequence[TriaxialCurves]],
                   specimens: Mapping[str, Sequence[SimulatedTest]] | None = None) \
@@ -175,7 +190,11 @@ class FeatureSpace:
         lab's strength still measure the scatter near it. A feature that changes sign across the observations
         (the volumetric strain at the peak, near the turn from compaction to dilation) pools the deviations
         themselves. The correlation is the pooled one, shrunk halfway to its mean off-diagonal value (a few
-        packings are few degrees of freedom for many features) and kept positive definite."""
+        packings are few degrees of freedom for many features) and kept positive definite.
+
+        With a `scatter_prior`, each feature's variance is the two measures pooled by their degrees of freedom,
+        (ν0·s0² + ν·s²) / (ν0 + ν), the prior's alone where the evaluations measured none; and between the features
+        the prior measured, its correlation replaces theirs (its 42 degrees of freedom against their few)."""
         count = len(self.names)
         rows = [o for o in observations if o.features is not None and o.replicate_variance is not None]
         levels = self.lab_levels()
@@ -191,7 +210,27 @@ class FeatureSpace:
                                and np.all(np.sign(means) == np.sign(levels[j])))
             variance[j] = float(np.mean(variances / means**2)) * levels[j] ** 2 if relative[j] else \
                 float(np.mean(variances))
-        return variance, self._packing_correlation(rows, relative)
+        if self.scatter_prior is None:
+            return variance, self._packing_correlation(rows, relative)
+        for j, name in enumerate(self.names):
+            prior = self.scatter_prior.variance(name, levels[j])
+            if prior is None:
+                continue
+            # The evaluations' degrees of freedom: M − 1 for each that measured this feature on M packings.
+            own_dof = 0
+            for o in rows if math.isfinite(variance[j]) else ():
+                own_dof += o.packings - 1 if math.isfinite(o.replicate_variance[j]) else 0  # type: ignore[index]
+            own = float(variance[j]) if own_dof else 0.0
+            variance[j] = (prior[1] * prior[0] + own_dof * own) / (prior[1] + own_dof)
+        return variance, self._with_prior_correlation(self._packing_correlation(rows, relative))
+
+    def _with_prior_correlation(self, correlation: np.ndarray) -> np.ndarray:
+        known, measured = self.scatter_prior.correlation(self.names)  # type: ignore[union-attr]
+        if not len(known):
+            return correlation
+        correlation = correlation.copy()
+        correlation[np.ix_(known, known)] = measured
+        return _positive_definite(correlation)
 
     def _packing_correlation(self, rows: Sequence["Observation"], relative: np.ndarray) -> np.ndarray:
         count = len(self.names)
@@ -222,14 +261,7 @@ class FeatureSpace:
         mean_off = float(np.mean(correlation[off])) if off.any() else 0.0
         target = np.where(off, mean_off, 0.0)
         np.fill_diagonal(target, 1.0)
-        shrunk = np.where(off, 0.5 * correlation + 0.5 * target, correlation)
-        # No direction of the features gets less than a tenth of a specimen's scatter: a few packings cannot show
-        # that two features never move apart, and a near-singular noise would read the surrogate's own small
-        # errors in such a direction as decisive evidence.
-        values, vectors = np.linalg.eigh(shrunk)
-        shrunk = (vectors * np.maximum(values, MIN_CORRELATION_EIGENVALUE)) @ vectors.T
-        d = np.sqrt(np.diag(shrunk))
-        return shrunk / np.outer(d, d)
+        return _positive_definite(np.where(off, 0.5 * correlation + 0.5 * target, correlation))
 
     def lab_levels(self) -> np.ndarray:
         """Per feature: the mean of the lab values that observe it (NaN where none does)."""

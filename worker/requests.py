@@ -16,6 +16,7 @@ from demcal.labtests import BrazilianTest, value_test_from_dict
 from demcal.objective import LabTestWeights, ObjectiveSettings
 from demcal.optimizer import OptimizerSettings
 from demcal.presets import LoadingProtocol, SampleGeometry
+from demcal.scatter_prior import scatter_prior_for
 from demcal.storage.stored_requests import StoredCalibrationRequest, StoredSensitivityRequest
 
 
@@ -65,6 +66,7 @@ def loading_from_request(request: StoredCalibrationRequest | StoredSensitivityRe
 def job_from_request(stored: dict) -> CalibrationJob:
     request = StoredCalibrationRequest.model_validate(stored)
     optimizer = request.optimizer
+    sample = sample_from_request(request)
     problem = CalibrationProblem(
         lab_tests=lab_tests_from_request(request),
         simulated_tests=[BrazilianTest.from_dict(test.model_dump()) for test in request.brazilian_tests],
@@ -76,11 +78,12 @@ def job_from_request(stored: dict) -> CalibrationJob:
         replicates=request.sample.replicates,
         stop_within_noise_chains=optimizer.stop_within_noise_chains,
         local_evaluations=request.uncertainty.local_evaluations,
+        scatter_prior=scatter_prior_for(sample),
     )
     settings = OptimizerSettings(method=optimizer.method, seed=optimizer.seed, target_r2=optimizer.target_r2,
                                  max_evaluations=optimizer.max_evaluations, early_stopping=optimizer.early_stopping,
                                  method_settings=optimizer.method_settings())
-    return CalibrationJob(problem, settings, sample_from_request(request), optimizer.independent_runs,
+    return CalibrationJob(problem, settings, sample, optimizer.independent_runs,
                           optimizer.random_starts, request.uncertainty.model_dump(), loading_from_request(request))
 
 

@@ -46,7 +46,7 @@ from demcal.storage import queue
 from demcal.storage.database import DATABASE_UNAVAILABLE, retry_while_unavailable
 from demcal.storage.models import JobKind
 from demcal.storage.records import evaluation_row, run_totals
-from demcal.surrogate import FeatureSpace, Observation
+from demcal.surrogate import Observation
 from demcal.uncertainty import SURROGATE_POSTERIOR, EvaluatedPoint, Uncertainty, estimate_uncertainty
 from demcal.worker.executors import MakeSimulator
 from demcal.worker.requests import CalibrationJob, job_from_request, sensitivity_job_from_request
@@ -320,7 +320,7 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
     if job.uncertainty["method"] == SURROGATE_POSTERIOR:
         stored = queue.load_job(context.sessions, context.job_id).evaluations
         replay = stored_evaluations(job, stored, queue.evaluation_curves(context.sessions, context.job_id))
-        space = FeatureSpace.of(problem.lab_tests, problem.simulated_tests, problem.value_tests)
+        space = problem.feature_space()
         seen: dict[bool, list[Observation]] = {False: [], True: []}
         for row, e in zip(stored, replay, strict=True):
             seen_here = observation(space, e.x, e.r2 is None, e.curves_by_pressure, e.simulated_specimens) \
@@ -329,7 +329,8 @@ def calibration_uncertainty(context: JobContext, job: CalibrationJob) -> Uncerta
                 seen[on_cheap_sample(row.optimizer_fields)].append(seen_here)
         return posterior_uncertainty(problem.lab_tests, problem.simulated_tests, problem.bounds, seen[False],
                                      points, problem.replicates, problem.lab_noise, job.settings.seed,
-                                     problem.value_tests, low_fidelity_observations=seen[True])
+                                     problem.value_tests, low_fidelity_observations=seen[True],
+                                     scatter_prior=problem.scatter_prior)
     return estimate_uncertainty(points, problem.bounds, problem.replicates, problem.lab_noise,
                                 **{k: v for k, v in job.uncertainty.items() if k in ("method", "floor_multiple")})
 

@@ -511,7 +511,9 @@ def test_the_simulator_gets_the_jobs_strain_limit(client, sessions, valid_reques
 
 def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_posterior(client, sessions, valid_request):
     valid_request["optimizer"]["max_evaluations"] = 12
-    valid_request["sample"]["replicates"] = 2  # the packing scatter measured: the band adds a specimen's noise
+    # The packing scatter measured by the fake's own 2 packings: the band adds a specimen's noise. (At tiny the
+    # preset's measured scatter, demcal.scatter_prior, would be pooled with it: small has none.)
+    valid_request["sample"] = {"preset": "small", "replicates": 2}
     calibration_id = submit(client, valid_request)
     unseen = lab_test_json(10.0)
     assert client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [unseen]}).status_code == 404
