@@ -10,6 +10,8 @@ from demcal.labtests import value_test_from_dict
 from demcal.labtests.strength import PEAK
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
+from demcal.presets import SampleGeometry
+from demcal.scatter_prior import scatter_prior_for
 from demcal.sensitivity import determinism, first_given_point
 from demcal.service.schemas import (
     AcceptedPointOut,
@@ -269,6 +271,20 @@ def sensitivity(job: Job, evaluations: list[Evaluation]) -> SensitivityOut:
     )
 
 
+def peak_noise_share(request: dict, confining_pressure_mpa: float) -> float | None:
+    """A lab specimen's noise about the draws' peak σd at σ3, as a share of it: where the sample's packing scatter
+    is measured (`demcal.scatter_prior`), the measure at that σ3 times √(1 + 1/M), M the sample's packings (the
+    draws' shared bias); else the calibration's own share over the σ3 it fitted (`peak_noise_share`)."""
+    sample = StoredSample.model_validate(request["sample"])
+    prior = scatter_prior_for(SampleGeometry(sample.width_mm, sample.height_mm, sample.mean_radius_mm,
+                                             sample.radius_fuzz, sample.packing_seed))
+    measured = prior.variance(f"σ3 = {confining_pressure_mpa:g} MPa: peak_deviatoric_stress_mpa", 1.0) \
+        if prior is not None else None
+    if measured is None:
+        return request.get("peak_noise_share")
+    return ((1 + 1 / sample.replicates) * measured[0]) ** 0.5
+
+
 def prediction(request: dict, evaluations: list[Evaluation]) -> PredictionOut:
     """Each unseen lab test's peak against the peaks simulated at the points (the mean curve of a point's
     replicates), and each point's R2 of it."""
@@ -280,9 +296,9 @@ def prediction(request: dict, evaluations: list[Evaluation]) -> PredictionOut:
         lab_peak = max(test["deviatoric_stress_mpa"])
         mean = statistics.mean(peaks) if peaks else None
         sd = statistics.stdev(peaks) if len(peaks) > 1 else None
-        band = None
-        if mean is not None and sd is not None and request.get("peak_noise_share") is not None:
-            half = 1.96 * (sd**2 + (request["peak_noise_share"] * mean) ** 2) ** 0.5
+        band, share = None, peak_noise_share(request, test["confining_pressure_mpa"])
+        if mean is not None and sd is not None and share is not None:
+            half = 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5
             band = [mean - half, mean + half]
         tests.append(PredictedTestOut(
             confining_pressure_mpa=test["confining_pressure_mpa"], lab_peak_deviatoric_stress_mpa=lab_peak,

@@ -44,7 +44,8 @@ class PredictedTestOut(BaseModel):
     """Whether the lab's peak lies between the smallest and the largest simulated one (None before two draws)."""
     band_mpa: list[float] | None = None
     """The 95 % band of a new specimen's peak: the draws' mean ± 1.96·√(their variance + (share × mean)²), the share
-    being the calibration's measured specimen noise (None where it was not measured, or before two draws)."""
+    being a specimen's noise at this test's σ3 where the sample's packing scatter is measured (demcal.scatter_prior),
+    else the calibration's measured specimen noise (None where neither is, or before two draws)."""
     lab_within_band: bool | None = None
     r2: list[float | None]
     """Each draw's R2 of this test's curves against the lab's."""

@@ -8,6 +8,8 @@ from sqlalchemy import select
 from demcal.calibration import SimulationOutcome
 from demcal.executor import SimulationProgress, packing_indices
 from demcal.parameters import complete_microparameters
+from demcal.presets import SAMPLE_PRESETS
+from demcal.scatter_prior import scatter_prior_for
 from demcal.storage.models import AcceptedPoint, Evaluation, Job
 from demcal.storage.queue import claim_next
 from demcal.worker.__main__ import stopping_on_signal
@@ -509,11 +511,13 @@ def test_the_simulator_gets_the_jobs_strain_limit(client, sessions, valid_reques
     assert job_from_request(client.get(f"/calibrations/{claimed}/export").json()["request"]).loading == asked[0]
 
 
-def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_posterior(client, sessions, valid_request):
+@pytest.mark.parametrize("preset", ["small", "tiny"])
+def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_posterior(client, sessions, valid_request,
+                                                                                   preset):
     valid_request["optimizer"]["max_evaluations"] = 12
-    # The packing scatter measured by the fake's own 2 packings: the band adds a specimen's noise. (At tiny the
-    # preset's measured scatter, demcal.scatter_prior, would be pooled with it: small has none.)
-    valid_request["sample"] = {"preset": "small", "replicates": 2}
+    # The band adds a specimen's noise: at small the packing scatter the fake's own 2 packings measure; at tiny the
+    # preset's measure at the test's σ3 (demcal.scatter_prior).
+    valid_request["sample"] = {"preset": preset, "replicates": 2}
     calibration_id = submit(client, valid_request)
     unseen = lab_test_json(10.0)
     assert client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [unseen]}).status_code == 404
@@ -538,9 +542,13 @@ def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_poster
     inside = min(predicted["simulated_peaks_mpa"]) <= predicted["lab_peak_deviatoric_stress_mpa"] <= \
         max(predicted["simulated_peaks_mpa"])
     assert predicted["lab_within_range"] is inside
-    # The fake's packings scatter its stiffness, and so its peaks, by ±1 %: the specimen's noise is (1 + 1/2)·s².
-    share = posterior["specimen_noise_share"]["peak_deviatoric_stress_mpa"]
-    assert 0.005 < share < 0.02
+    if preset == "small":
+        # The fake's packings scatter its stiffness, and so its peaks, by ±1 %: the specimen's noise is (1 + 1/2)·s².
+        share = posterior["specimen_noise_share"]["peak_deviatoric_stress_mpa"]
+        assert 0.005 < share < 0.02
+    else:
+        sd = scatter_prior_for(SAMPLE_PRESETS["tiny"]).scatter["σ3 = 10 MPa: peak_deviatoric_stress_mpa"]["sd"]
+        share = (1 + 1 / 2) ** 0.5 * sd
     mean, sd = predicted["mean_mpa"], predicted["sd_mpa"]
     half = 1.96 * (sd**2 + (share * mean) ** 2) ** 0.5
     assert predicted["band_mpa"] == pytest.approx([mean - half, mean + half])
