@@ -41,6 +41,7 @@ import json
 import statistics
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -394,7 +395,22 @@ def add_problem_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predict-pressure", type=float, default=5.0)
     parser.add_argument("--scatter-points", type=int, default=BayesianSettings().scatter_points)
     parser.add_argument("--scatter-prior", choices=("measured", "none"), default="measured")
+    parser.add_argument("--posterior-prior", action="store_true",
+                        help="the preset's measured packing scatter (demcal.scatter_prior) as the noise's prior of "
+                             "the posterior alone, the searches replayed as they ran (with --scatter-prior none)")
     parser.set_defaults(lab_data="curves")
+
+
+def kept_searches(cache: CachedSimulations, args) -> list[tuple[str, int, tuple]]:
+    """(truth, lab seed, `search`'s answer) of each of `args.problems`, replayed from the cache; with
+    `--posterior-prior`, each problem then carries the preset's measured scatter (after its search, which replayed
+    as it ran)."""
+    searched = [(truth, seed, search(cache, "bayesian", truth, seed, args)) for truth, seed in args.problems]
+    if not args.posterior_prior:
+        return searched
+    prior = scatter_prior_for(cache.sample)
+    return [(truth, seed, (replace(problem, scatter_prior=prior), records, result))
+            for truth, seed, (problem, records, result) in searched]
 
 
 def problem_pair(text: str) -> tuple[str, int]:

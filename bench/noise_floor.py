@@ -15,7 +15,6 @@ import argparse
 import json
 import statistics
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -27,14 +26,13 @@ from bench.bayesian_benchmark import (  # noqa: E402
     LEVELS,
     TRUTHS,
     add_problem_arguments,
+    kept_searches,
     records_posterior,
-    search,
     tests_label,
 )
 from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.posterior import PosteriorDensity  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.scatter_prior import scatter_prior_for  # noqa: E402
 from demcal.surrogate import FeatureSpace  # noqa: E402
 
 
@@ -43,13 +41,10 @@ def main() -> None:
     parser.add_argument("--floor", type=float, required=True, help="the least noise scale κ0")
     parser.add_argument("--correlation", choices=("measured", "none"), default="measured",
                         help="none: the packing scatter independent between features (no cross-feature correlation)")
-    parser.add_argument("--posterior-prior", action="store_true",
-                        help="the preset's measured packing scatter (demcal.scatter_prior) as the noise's prior of "
-                             "the posterior alone, the searches replayed as they ran (with --scatter-prior none)")
     add_problem_arguments(parser)
     args = parser.parse_args()
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
-    searched = [(truth, seed, search(cache, "bayesian", truth, seed, args)) for truth, seed in args.problems]
+    searched = kept_searches(cache, args)
     # Only now: the searches must replay as they ran, without the floor.
     measured = PosteriorDensity.calibrate_noise_scale
 
@@ -60,10 +55,6 @@ def main() -> None:
     PosteriorDensity.calibrate_noise_scale = with_floor  # type: ignore[method-assign]
     if args.correlation == "none":
         FeatureSpace._packing_correlation = lambda self, rows, relative: np.eye(len(self.names))  # type: ignore[method-assign]
-    if args.posterior_prior:
-        prior = scatter_prior_for(SAMPLE_PRESETS[args.preset])
-        searched = [(truth, seed, (replace(problem, scatter_prior=prior), records, result))
-                    for truth, seed, (problem, records, result) in searched]
     rows = []
     for truth, seed, (problem, records, _) in searched:
         posterior = records_posterior(problem, records, seed).posterior

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from bench.bayesian_benchmark import (  # noqa: E402
     MODEL_PACKING_SEED,
     TRUTHS,
     add_problem_arguments,
-    search,
+    kept_searches,
     tests_label,
 )
 from bench.scatter_packings import surrogate_of  # noqa: E402
@@ -41,7 +40,6 @@ from demcal.observations import observation, outcome_curves  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.posterior import PosteriorDensity, PosteriorSettings, sample_posterior  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
-from demcal.scatter_prior import scatter_prior_for  # noqa: E402
 
 
 def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, searched) -> dict:
@@ -74,17 +72,10 @@ def residuals_at_truth(cache: CachedSimulations, truth: str, lab_seed: int, sear
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--posterior-prior", action="store_true",
-                        help="the preset's measured packing scatter as the noise's prior of the posterior alone, "
-                             "as bench/noise_floor.py --posterior-prior")
     add_problem_arguments(parser)
     args = parser.parse_args()
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
-    searched = [(truth, seed, search(cache, "bayesian", truth, seed, args)) for truth, seed in args.problems]
-    if args.posterior_prior:  # only now: the searches replay as they ran
-        prior = scatter_prior_for(SAMPLE_PRESETS[args.preset])
-        searched = [(truth, seed, (replace(problem, scatter_prior=prior), records, result))
-                    for truth, seed, (problem, records, result) in searched]
+    searched = kept_searches(cache, args)
     rows = []
     for truth, seed, run in searched:
         rows.append(residuals_at_truth(cache, truth, seed, run))

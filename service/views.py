@@ -10,7 +10,6 @@ from demcal.labtests import value_test_from_dict
 from demcal.labtests.strength import PEAK
 from demcal.macro import MacroProperties, macro_properties, relative_difference
 from demcal.parameters import complete_microparameters
-from demcal.presets import SampleGeometry
 from demcal.scatter_prior import scatter_prior_for
 from demcal.sensitivity import determinism, first_given_point
 from demcal.service.schemas import (
@@ -276,8 +275,7 @@ def peak_noise_share(request: dict, confining_pressure_mpa: float) -> float | No
     is measured (`demcal.scatter_prior`), the measure at that σ3 times √(1 + 1/M), M the sample's packings (the
     draws' shared bias); else the calibration's own share over the σ3 it fitted (`peak_noise_share`)."""
     sample = StoredSample.model_validate(request["sample"])
-    prior = scatter_prior_for(SampleGeometry(sample.width_mm, sample.height_mm, sample.mean_radius_mm,
-                                             sample.radius_fuzz, sample.packing_seed))
+    prior = scatter_prior_for(sample.geometry())
     measured = prior.variance(f"σ3 = {confining_pressure_mpa:g} MPa: peak_deviatoric_stress_mpa", 1.0) \
         if prior is not None else None
     if measured is None:

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, WrapValidator, create_model
 
 from demcal.optimizer import MethodSettings
 from demcal.optimizers import OPTIMIZERS, optimizer_method
+from demcal.presets import SampleGeometry
 
 
 class StoredModel(BaseModel):
@@ -147,6 +148,10 @@ class StoredSample(StoredModel):
     radius_fuzz: float
     packing_seed: int
     replicates: int
+
+    def geometry(self) -> SampleGeometry:
+        """The prism it stood for, on its packing seed."""
+        return SampleGeometry(self.width_mm, self.height_mm, self.mean_radius_mm, self.radius_fuzz, self.packing_seed)
 
 
 class StoredLoading(StoredModel):

@@ -54,9 +54,7 @@ def objective_from_request(request: StoredCalibrationRequest | StoredSensitivity
 
 
 def sample_from_request(request: StoredCalibrationRequest | StoredSensitivityRequest) -> SampleGeometry:
-    sample = request.sample
-    return SampleGeometry(sample.width_mm, sample.height_mm, sample.mean_radius_mm, sample.radius_fuzz,
-                          sample.packing_seed)
+    return request.sample.geometry()
 
 
 def loading_from_request(request: StoredCalibrationRequest | StoredSensitivityRequest) -> LoadingProtocol:
