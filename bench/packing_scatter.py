@@ -45,10 +45,11 @@ SIGNED = {"volumetric_strain_at_peak_percent"}
 """Features that change sign across the parameters: their scatter is absolute, not a share of the value."""
 
 
-def features_of(cache: CachedSimulations, truth: str, packings: range) -> dict[str, np.ndarray]:
+def features_of(cache: CachedSimulations, truth: str, packings: range,
+                pressures: tuple[float, ...] = PRESSURES_MPA) -> dict[str, np.ndarray]:
     """Feature name → its value on each packing (NaN where unreadable or failed)."""
     values = complete_microparameters(TRUTHS[truth])
-    asked = [(values, p, seed) for p in PRESSURES_MPA for seed in packings] + \
+    asked = [(values, p, seed) for p in pressures for seed in packings] + \
         [(values, None, seed) for seed in packings]
     runs = cache.run_many(asked)
     table: dict[str, list[float]] = {}
@@ -108,11 +109,13 @@ def main() -> None:
     parser.add_argument("--preset", default="tiny", choices=sorted(SAMPLE_PRESETS))
     parser.add_argument("--packings", type=int, default=8, help="packing seeds 1 … N at every truth")
     parser.add_argument("--truths", nargs="+", default=list(TUNING_TRUTHS), choices=sorted(TRUTHS))
+    parser.add_argument("--pressures", nargs="+", type=float, default=list(PRESSURES_MPA),
+                        help="the triaxials' σ3 (MPa); a calibration's σ3 between them is interpolated")
     args = parser.parse_args()
     cache = CachedSimulations(ROOT / "var" / "bench-bayesian" / "simulations", SAMPLE_PRESETS[args.preset])
     per_truth = []
     for truth in args.truths:
-        per_truth.append(features_of(cache, truth, range(1, args.packings + 1)))
+        per_truth.append(features_of(cache, truth, range(1, args.packings + 1), tuple(args.pressures)))
         print(truth, "done", flush=True)
     scatter = pooled(per_truth)
     for name, row in scatter.items():
@@ -120,7 +123,8 @@ def main() -> None:
         print(f"{name:55s} sd {row['sd']:.4f}{unit} dof {row['degrees_of_freedom']} "
               f"worst {row['worst_packing_sds']:.1f} sd")
     names = list(scatter)
-    report = {"preset": args.preset, "truths": args.truths, "packings": args.packings, "scatter": scatter,
+    report = {"preset": args.preset, "truths": args.truths, "packings": args.packings,
+              "pressures_mpa": args.pressures, "scatter": scatter,
               "correlation": {"names": names, "matrix": correlation(per_truth, names)},
               "values": [{"truth": t, **{k: [round(float(x), 5) if np.isfinite(x) else None for x in v]
                                        for k, v in table.items()}}
@@ -130,7 +134,7 @@ def main() -> None:
     geometry = SAMPLE_PRESETS[args.preset].to_dict()
     del geometry["packing_seed"]
     prior = {"preset": args.preset, "geometry": geometry, "measured_by": "bench/packing_scatter.py",
-             "truths": args.truths, "packings": args.packings,
+             "truths": args.truths, "packings": args.packings, "pressures_mpa": args.pressures,
              "scatter": {name: {k: row[k] for k in ("sd", "relative", "degrees_of_freedom")}
                          for name, row in scatter.items()},
              "correlation": report["correlation"]}

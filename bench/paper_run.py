@@ -11,14 +11,21 @@ macro properties beside the thesis's Table 3.3 (E = 24.7 GPa at paper size). The
 goes on from its last checkpoint (every 2e8 sphere-iterations, about 10 minutes: the packing build and the test
 alike), so the run may span several sessions: run the same command again. CPU and wall time are the Yade run's
 own, its earlier attempts included as far as their last save. Results: docs/data/paper_run.json.
+
+The packing's build is about 2 CPU-hours of the run, and a session's machine does not outlive it: once built, the
+packing is kept in the repository (docs/data/packings/, gzipped JSON, about 2 MB), and a later run on a fresh
+machine puts it back in the packing cache instead of building it again. It is the cache's own file, so the run
+reads exactly the spheres a build would give (the build is deterministic for its seed).
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import resource
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -29,9 +36,56 @@ from bench.simulation_cache import CachedSimulations  # noqa: E402
 from demcal.macro import properties_of_test  # noqa: E402
 from demcal.parameters import complete_microparameters  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS  # noqa: E402
+from demcal.settings import Settings  # noqa: E402
 
 RESULTS = ROOT / "docs" / "data" / "paper_run.json"
 SIZE_EFFECT = ROOT / "docs" / "data" / "size_effect.json"
+KEPT_PACKINGS = ROOT / "docs" / "data" / "packings"
+
+
+def is_paper_packing(document: dict, seed: int) -> bool:
+    geometry, paper = document.get("geometry", {}), SAMPLE_PRESETS["paper"]
+    return geometry.get("packing_seed") == seed and abs(geometry.get("width_m", 0) - paper.width_mm / 1e3) < 1e-9 \
+        and abs(geometry.get("height_m", 0) - paper.height_mm / 1e3) < 1e-9
+
+
+def kept_packing(seed: int) -> Path:
+    return KEPT_PACKINGS / f"paper_seed{seed}.json.gz"
+
+
+def restore_packing(cache_dir: Path, seed: int) -> None:
+    """Put the kept packing back in the cache, under the name the Yade script derives (the kept file's own)."""
+    kept = kept_packing(seed)
+    if not kept.exists():
+        return
+    with gzip.open(kept, "rt") as f:
+        document = json.load(f)
+    name = document.pop("cache_file")
+    target = cache_dir / name
+    if not target.exists():
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        target.write_text(json.dumps(document))
+        print(f"packing restored from {kept} to {target}", flush=True)
+
+
+def keep_packing_when_built(cache_dir: Path, seed: int, done: threading.Event) -> None:
+    """Poll the cache until the paper packing appears (the run builds it, then loads its test), and keep it."""
+    while not done.wait(60):
+        if kept_packing(seed).exists():
+            return
+        for path in sorted(cache_dir.glob("packing-*.json")):
+            try:
+                document = json.loads(path.read_text())
+            except (OSError, ValueError):
+                continue  # being written (it is written atomically, so this is another file) or unreadable
+            if is_paper_packing(document, seed):
+                KEPT_PACKINGS.mkdir(parents=True, exist_ok=True)
+                partial = kept_packing(seed).with_suffix(".partial")
+                with gzip.open(partial, "wt", compresslevel=9) as f:
+                    json.dump({"cache_file": path.name, **document}, f)
+                partial.replace(kept_packing(seed))
+                print(f"packing kept in {kept_packing(seed)}", flush=True)
+                return
 
 
 def measure(pressure: float, seed: int) -> dict:
@@ -92,7 +146,12 @@ def main() -> None:
     if args.report:
         print(report(json.loads(RESULTS.read_text())))
         return
+    cache_dir = Settings().packing_cache_dir
+    restore_packing(cache_dir, args.seed)
+    done = threading.Event()
+    threading.Thread(target=keep_packing_when_built, args=(cache_dir, args.seed, done), daemon=True).start()
     run = measure(args.pressure, args.seed)
+    done.set()
     RESULTS.write_text(json.dumps(run, indent=1, allow_nan=False))
     print(report(run))
 
