@@ -110,7 +110,13 @@ def posterior_uncertainty(
     missed = [band.name for band in posterior.bands if not band.covers_lab]
     if missed:
         warnings.append(f"lab values outside the posterior's 95 % predictive band: {', '.join(missed)}")
-    if replicates == 1 and not lab_noise and not any(o.replicate_variance is not None for o in observations):
+    if scatter_prior is not None and scatter_prior.extrapolated_from is not None:
+        measured = scatter_prior.extrapolated_from
+        warnings.append(f"the packing scatter in the noise was measured on the {measured['width_mm']:g} × "
+                        f"{measured['height_mm']:g} mm prism and scaled to this sample's spheres (as 1/√N), not "
+                        "measured at this size: scatter points or sample.replicates ≥ 2 measure it here")
+    if replicates == 1 and not lab_noise and scatter_prior is None and \
+            not any(o.replicate_variance is not None for o in observations):
         warnings.append("the noise is learned from the scatter of the evaluations about the surrogate's trend alone: "
                         "run on sample.replicates ≥ 2 packings, or give two specimens at one σ3, to measure the "
                         "scatter between specimens")

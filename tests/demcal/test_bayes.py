@@ -13,6 +13,8 @@ from demcal.observations import observation, outcome_curves, posterior_uncertain
 from demcal.optimizer import OptimizerSettings, Proposal
 from demcal.parameters import complete_microparameters
 from demcal.posterior import PosteriorSettings, sample_posterior
+from demcal.presets import SAMPLE_PRESETS
+from demcal.scatter_prior import scatter_prior_for
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 from demcal.uncertainty import EvaluatedPoint
 from tests.fakes import ConcurrencyProbe, FakeSimulator, analytic_curves, lab_tests
@@ -206,6 +208,13 @@ def test_one_free_parameter_has_a_posterior_too():
                                         [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1)
     interval = uncertainty.intervals["em_gpa"]
     assert interval.lower <= TRUTH["em_gpa"] <= interval.upper and interval.share_of_bounds < 0.1
+    # With the sample's packing scatter scaled from another size (medium's, from small's), the answer says so.
+    scaled = scatter_prior_for(SAMPLE_PRESETS["medium"])
+    warned = posterior_uncertainty(lab_tests(TRUTH), [], {"em_gpa": (5.0, 120.0)}, observations,
+                                   [EvaluatedPoint(r.index, r.parameters, r.r2) for r in records], 1,
+                                   scatter_prior=scaled).warnings
+    assert not any("measured on" in w for w in uncertainty.warnings)
+    assert any("measured on the 15 × 30 mm prism and scaled to this sample's spheres" in w for w in warned)
 
 
 def held_out_calibration(scatter_points):

@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import qmc
 
 from demcal.calibration import CalibrationProblem
-from demcal.presets import SAMPLE_PRESETS
+from demcal.presets import SAMPLE_PRESETS, BrazilianProtocol
 from demcal.scatter_prior import ScatterPrior, scatter_prior_for
 from demcal.surrogate import FeatureSpace, FeatureSurrogate, Observation
 
@@ -24,15 +24,48 @@ def prior(sds: dict[str, float], degrees_of_freedom: int = 12, correlation: floa
                              for n, sd in sds.items()}, names, matrix)
 
 
-def test_the_tiny_preset_has_its_measure_whatever_the_packing_seed_and_other_samples_have_none():
+def test_tiny_and_small_have_their_measure_whatever_the_packing_seed_and_other_spheres_have_none():
     tiny = scatter_prior_for(replace(SAMPLE_PRESETS["tiny"], packing_seed=7))
-    assert tiny is not None
-    assert scatter_prior_for(SAMPLE_PRESETS["small"]) is None
-    assert scatter_prior_for(replace(SAMPLE_PRESETS["tiny"], width_mm=11.0)) is None
+    small = scatter_prior_for(SAMPLE_PRESETS["small"])
+    assert tiny is not None and small is not None and tiny.extrapolated_from is small.extrapolated_from is None
+    assert scatter_prior_for(replace(SAMPLE_PRESETS["tiny"], mean_radius_mm=1.0)) is None
+    assert scatter_prior_for(replace(SAMPLE_PRESETS["tiny"], height_mm=10.0)) is None  # other proportions
     # Strength scatters less under confinement (more contacts carry the load), and every feature was measured.
     sd = {p: tiny.variance(f"σ3 = {p:g} MPa: peak_deviatoric_stress_mpa", 1.0)[0] ** 0.5 for p in (0, 1, 5, 10)}
     assert sd[0] > sd[1] > sd[5] > sd[10] > 0.01
     assert tiny.variance("Brazilian: tensile_strength_mpa", 10.0)[1] >= 40
+    assert small.variance("σ3 = 10 MPa: peak_deviatoric_stress_mpa", 1.0)[1] >= 14
+
+
+def test_the_measured_sizes_scatter_as_one_over_the_square_root_of_their_spheres():
+    # What scaling a measure to another size rests on (demcal.scatter_prior, Notes): a specimen's sds shrink as
+    # 1/√N from tiny to small, and the disc, the same 15 mm disc at both sizes, scatters alike.
+    tiny, small = scatter_prior_for(SAMPLE_PRESETS["tiny"]), scatter_prior_for(SAMPLE_PRESETS["small"])
+    compression = [n for n in small.scatter if n.startswith("σ3") and n in tiny.scatter]
+    assert len(compression) >= 12
+    log_ratio = np.mean([np.log(small.scatter[n]["sd"] / tiny.scatter[n]["sd"]) for n in compression])
+    law = 0.5 * np.log(SAMPLE_PRESETS["tiny"].estimated_spheres() / SAMPLE_PRESETS["small"].estimated_spheres())
+    assert abs(log_ratio - law) < 0.25
+    disc = "Brazilian: tensile_strength_mpa"
+    assert small.scatter[disc]["sd"] == pytest.approx(tiny.scatter[disc]["sd"], rel=0.15)
+
+
+def test_an_unmeasured_size_of_the_same_spheres_gets_the_nearest_measure_scaled_to_its_spheres():
+    small, medium = scatter_prior_for(SAMPLE_PRESETS["small"]), scatter_prior_for(SAMPLE_PRESETS["medium"])
+    assert medium.extrapolated_from == small.geometry
+    prism = (SAMPLE_PRESETS["small"].estimated_spheres() / SAMPLE_PRESETS["medium"].estimated_spheres()) ** 0.5
+    variance, dof = medium.variance(PEAK_10, 100.0)
+    assert variance ** 0.5 == pytest.approx(small.variance(PEAK_10, 100.0)[0] ** 0.5 * prism)
+    assert dof == 5
+    # Medium's disc is 22 mm across where small's is the protocol's smallest (15 mm): it scales by its own spheres.
+    disc = "Brazilian: tensile_strength_mpa"
+    discs = [SAMPLE_PRESETS[p].brazilian_disc(BrazilianProtocol()).estimated_spheres() for p in ("small", "medium")]
+    assert medium.scatter[disc]["sd"] == pytest.approx(small.scatter[disc]["sd"] * (discs[0] / discs[1]) ** 0.5)
+    assert medium.correlation((PEAK_10, PEAK_1))[1].tolist() == small.correlation((PEAK_10, PEAK_1))[1].tolist()
+    # A prism smaller than tiny is scaled from tiny, upwards.
+    narrow = scatter_prior_for(replace(SAMPLE_PRESETS["tiny"], width_mm=8.0, height_mm=16.0))
+    assert narrow.extrapolated_from == scatter_prior_for(SAMPLE_PRESETS["tiny"]).geometry
+    assert narrow.variance(PEAK_10, 1.0)[0] > scatter_prior_for(SAMPLE_PRESETS["tiny"]).variance(PEAK_10, 1.0)[0]
 
 
 def test_a_feature_between_the_measured_pressures_is_interpolated_and_held_beyond_them():
@@ -89,8 +122,10 @@ def test_a_calibration_without_scatter_points_takes_the_prior_alone_and_the_prob
     assert problem.feature_space().scatter_prior is measured
 
 
-@pytest.mark.parametrize(("preset", "measured"), [("tiny", True), ("small", False)])
-def test_the_worker_gives_a_job_its_presets_measured_scatter(preset, measured):
+@pytest.mark.parametrize(("sample", "measured"), [
+    ({"preset": "tiny"}, True), ({"preset": "small"}, True), ({"preset": "medium"}, True),
+    ({"width_mm": 10, "height_mm": 20, "mean_radius_mm": 1.0}, False)])
+def test_the_worker_gives_a_job_its_samples_packing_scatter(sample, measured):
     import json
 
     from demcal.service.schemas import CalibrationRequest
@@ -98,7 +133,7 @@ def test_the_worker_gives_a_job_its_presets_measured_scatter(preset, measured):
     from tests.conftest import lab_test_json
 
     stored = CalibrationRequest.model_validate({
-        "tests": [lab_test_json(1.0), lab_test_json(5.0)], "sample": {"preset": preset},
+        "tests": [lab_test_json(1.0), lab_test_json(5.0)], "sample": sample,
         "parameters": {"em_gpa": {"lower": 5, "upper": 120}}}).to_stored()
     problem = job_from_request(json.loads(json.dumps(stored))).problem
     assert (problem.scatter_prior is not None) is measured
