@@ -1,6 +1,7 @@
 """The scatter between packings of one preset, measured once on many packings: the noise prior of a calibration.
 
     .venv/bin/python bench/packing_scatter.py                  # tiny: 6 truths × 8 packings × 5 tests, ~45 CPU min
+    .venv/bin/python bench/packing_scatter.py --preset small --truths tough glassy --pressures 0 1 10   # ~30 CPU min
 
 A calibration measures the scatter between packings at its scatter points: 2 points × 3 packings, 4 degrees of
 freedom for each of its ~17 features. Such an estimate is itself scattered (a variance from 4 degrees of freedom
