@@ -86,12 +86,12 @@ def measure_one(preset: str, test: str) -> dict:
     return row
 
 
-def measure(presets: list[str], previous: list[dict]) -> list[dict]:
+def measure(presets: list[str], tests: list[str], previous: list[dict]) -> list[dict]:
     """Every preset's tests in turn, the results written after each (an interrupted run keeps what it measured)."""
     kept = {(r["preset"], r["test"]): r for r in previous}
-    rows = [r for r in previous if r["preset"] not in presets]
+    rows = [r for r in previous if r["preset"] not in presets or r["test"] not in tests]
     for preset in presets:
-        for test in TESTS:
+        for test in tests:
             child = subprocess.run([sys.executable, __file__, "--one", preset, test], capture_output=True, text=True)
             if child.returncode:
                 raise SystemExit(child.stderr[-3000:])
@@ -110,7 +110,17 @@ def write(rows: list[dict]) -> None:
     order = list(SAMPLE_PRESETS)
     rows = sorted(rows, key=lambda r: (order.index(r["preset"]), list(TESTS).index(r["test"])))
     RESULTS.write_text(json.dumps({"runs": rows, "cost_law": cost_law(rows), "macro": macro_by_preset(rows),
-                                   "machine": "2 cores, single-threaded Yade 2023.02a"}, indent=1))
+                                   "machine": f"2 cores ({cpu_model()}), single-threaded Yade 2023.02a"},
+                                  indent=1))
+
+
+def cpu_model() -> str:
+    """The processor's name, as the kernel gives it: CPU times are only comparable on the same one."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return "unknown processor"
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown")
 
 
 def cost_law(rows: list[dict]) -> dict:
@@ -220,6 +230,8 @@ def plot(document: dict) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--presets", nargs="+", choices=sorted(SAMPLE_PRESETS), default=list(PRESETS))
+    parser.add_argument("--tests", nargs="+", choices=list(TESTS), default=list(TESTS),
+                        help="the tests to run at those presets (the paper prism's UCS alone is hours)")
     parser.add_argument("--report", action="store_true", help="the tables and the plot from the stored results")
     parser.add_argument("--one", nargs=2, metavar=("PRESET", "TEST"), help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -228,7 +240,7 @@ def main() -> None:
         return
     if not args.report:
         stored = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-        measure(args.presets, stored.get("runs", []) if isinstance(stored, dict) else [])
+        measure(args.presets, args.tests, stored.get("runs", []) if isinstance(stored, dict) else [])
     if args.report:  # in the presets' order, as `write` keeps them
         write(json.loads(RESULTS.read_text())["runs"])
     document = json.loads(RESULTS.read_text())
