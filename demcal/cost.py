@@ -2,8 +2,8 @@
 
 Contract: `calibration_cost(...)` returns a `CostEstimate` for a sample, its tests, its evaluations and the
 simulations that can run at once. It is an estimate from the measurements in docs/scale.md, not a bound: one test
-costs c(N) · N · (iterations per mm of height at its σ3) · H, with c the Yade CPU per sphere-iteration (measured at
-478 and 1,615 spheres, held at the larger value beyond: a lower estimate there).
+costs c(N) · N · (iterations per mm of height at its σ3) · H, with c the Yade CPU per sphere-iteration measured
+at the presets' sizes on one core of the machine docs/scale.md names (a cluster's cores may be faster or slower).
 """
 
 from __future__ import annotations
@@ -16,23 +16,25 @@ import numpy as np
 
 from demcal.presets import BrazilianProtocol, SampleGeometry
 
-MEASURED_SPHERES = (478, 1615)
-MICROSECONDS_PER_SPHERE_ITERATION = (4.6, 6.5)
-"""Yade CPU per sphere and iteration at the tiny and small presets, triaxial at σ3 = 5 MPa (docs/scale.md)."""
-ITERATIONS_PER_MM = ((0.0, 270.0), (1.0, 340.0), (5.0, 540.0), (10.0, 810.0))
-"""(σ3 MPa, loading iterations per mm of the sample's height): measured unconfined and at 5 MPa (tiny and small
-alike), 1 MPa measured at tiny as 0.63 of 5 MPa, 10 MPa assumed at 1.5 times (its peak comes later); linear
-between, and beyond 10 MPa with the last slope."""
+MEASURED_SPHERES = (478, 1615, 5203)
+MICROSECONDS_PER_SPHERE_ITERATION = (0.90, 0.905, 1.69)
+"""Yade CPU per sphere and iteration at the tiny, small and medium presets: the mean over each one's UCS and
+triaxials at σ3 = 1 and 10 MPa at Table 3.2, one core of the 2026-12-24 sandbox (bench/test_type_costs.py,
+docs/data/test_type_costs.json; docs/scale.md). It nearly doubles from small to medium: the scene outgrows the
+processor's caches."""
+ITERATIONS_PER_MM = ((0.0, 269.0), (1.0, 355.0), (5.0, 540.0), (10.0, 662.0))
+"""(σ3 MPa, loading iterations per mm of the sample's height): the same at every preset, since the platen's velocity
+and the time step are (measured at 0, 1 and 10 MPa on tiny, small and medium, 5 MPa on tiny and small); linear
+between, and beyond 10 MPa with the last slope. Iterations do not depend on the machine."""
 CONFINEMENT_ITERATIONS = 300
-DISC_ITERATIONS_PER_MM = 228.0
-"""The 15 mm disc's 3,420 iterations over its diameter."""
+DISC_ITERATIONS_PER_MM = 240.0
+"""The 15 mm disc's 3,420 iterations and the 22 mm disc's 5,600, over their diameters."""
 
 
 def microseconds_per_sphere_iteration(spheres: int) -> float:
-    """c(N): linear in log N between the two measured sizes, held at the nearer one outside them."""
-    (n0, n1), (c0, c1) = MEASURED_SPHERES, MICROSECONDS_PER_SPHERE_ITERATION
-    share = (math.log(max(spheres, 1)) - math.log(n0)) / (math.log(n1) - math.log(n0))
-    return c0 + (c1 - c0) * min(max(share, 0.0), 1.0)
+    """c(N): linear in log N between the measured sizes, held at the nearest one outside them (beyond the largest
+    measured, a lower estimate: c still grows there)."""
+    return float(np.interp(math.log(max(spheres, 1)), np.log(MEASURED_SPHERES), MICROSECONDS_PER_SPHERE_ITERATION))
 
 
 def iterations_per_mm(confining_pressure_mpa: float) -> float:

@@ -1,5 +1,8 @@
 """The cost law against the measured simulations, and the estimate's arithmetic on toy schedules."""
 
+import json
+from pathlib import Path
+
 import pytest
 
 from demcal.cost import calibration_cost, simulation_core_seconds
@@ -8,13 +11,17 @@ from demcal.presets import SAMPLE_PRESETS, SampleGeometry
 TINY, SMALL = SAMPLE_PRESETS["tiny"], SAMPLE_PRESETS["small"]
 
 
-@pytest.mark.parametrize("geometry, pressure, measured_s, tolerance", [
-    (TINY, 5.0, 24.6, 0.05), (SMALL, 5.0, 164.5, 0.1),  # where c was measured: the iteration count agrees
-    (TINY, 0.0, 9.2, 0.35), (SMALL, 0.0, 72.1, 0.25),   # UCS: c of the triaxial, a looser estimate
-    (TINY, None, 5.6, 0.15),                             # the 15 mm disc
-])
-def test_the_law_gives_back_the_measured_yade_cpu(geometry, pressure, measured_s, tolerance):
-    assert simulation_core_seconds(geometry, pressure) == pytest.approx(measured_s, rel=tolerance)
+MEASURED = json.loads((Path(__file__).parents[2] / "docs" / "data" / "test_type_costs.json").read_text())["runs"]
+
+
+@pytest.mark.parametrize("run", MEASURED, ids=lambda r: f"{r['preset']}, {r['test']}")
+def test_the_law_gives_back_the_measured_yade_cpu(run):
+    # bench/test_type_costs.py's runs, which the law's constants were read from: within a quarter for the
+    # compression tests; the discs cost a second or so, mostly the process's own start.
+    pressure = run["confining_pressure_mpa"]
+    tolerance = 0.25 if pressure is not None else 0.6
+    estimated = simulation_core_seconds(SAMPLE_PRESETS[run["preset"]], pressure)
+    assert estimated == pytest.approx(run["cpu_seconds"], rel=tolerance)
 
 
 def test_a_higher_confinement_and_a_bigger_sample_cost_more():
