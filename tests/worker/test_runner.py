@@ -444,11 +444,17 @@ def test_on_one_packing_the_interval_rests_on_the_residual_and_says_so(client, s
 
 def test_on_one_packing_the_posterior_says_its_noise_rests_on_the_residuals(client, sessions, valid_request):
     valid_request["optimizer"]["max_evaluations"] = 12
+    # tiny's packing scatter is measured (demcal.scatter_prior): the noise rests on that, and no warning is due.
     calibration_id = submit(client, valid_request)
     run_next(sessions, FakeSimulator())
     uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
     assert uncertainty["method"] == "surrogate posterior" and uncertainty["reason"] is None
-    assert any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
+    assert not any("sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
+    valid_request["sample"] = {"width_mm": 10, "height_mm": 20, "mean_radius_mm": 1.0}  # spheres nobody measured
+    calibration_id = submit(client, valid_request)
+    run_next(sessions, FakeSimulator())
+    uncertainty = client.get(f"/calibrations/{calibration_id}").json()["uncertainty"]
+    assert any("surrogate's trend alone" in w and "sample.replicates ≥ 2" in w for w in uncertainty["warnings"])
     valid_request["optimizer"]["max_evaluations"] = 3  # fewer than a surrogate needs
     calibration_id = submit(client, valid_request)
     run_next(sessions, FakeSimulator())
