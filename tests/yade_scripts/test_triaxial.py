@@ -158,7 +158,9 @@ def test_an_unreadable_save_is_said_and_the_run_starts_again(tmp_path):
     cut = checkpointing(tmp_path)
     threading.Thread(target=lambda: cut_after_saves(cut, tmp_path, 2), daemon=True).start()
     cut(TABLE_3_2, [1.0])
-    (scene,) = (tmp_path / "packings" / "checkpoints").glob("*.bin.gz")
+    # The save a resume reads is the one its state names (a cut during a save may leave the previous scene too).
+    (state,) = (tmp_path / "packings" / "checkpoints").glob("*.json")
+    scene = state.parent / json.loads(state.read_text())["scene"]
     scene.write_bytes(scene.read_bytes()[:100])  # a write cut short
     (again,) = checkpointing(tmp_path)(TABLE_3_2, [1.0])
     assert again.failure is None and again.diagnostics["resumed_at_iteration"] is None
