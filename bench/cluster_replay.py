@@ -251,7 +251,7 @@ def measured_inputs() -> Inputs:
     cpu = {(r["executor"], r["workers"]): r["cpu_seconds"] / r["simulations"] for r in throughput}
     busy = statistics.fmean(cpu[executor, 2] / cpu[executor, 1] for executor in ("local", "dask"))
     sources = {
-        "simulation_core_seconds": "the cost law (demcal.cost): measured at 478 and 1,615 spheres, extrapolated",
+        "simulation_core_seconds": "the cost law (demcal.cost): c measured at 478, 1,615, 5,203 and 41,622 spheres",
         "startup_seconds": "measured: median of the Yade process's wall minus its script's own, table32_*.json",
         "scheduler_seconds": "measured: Dask task round trip on loopback, dask_scheduler_latency.json",
         "packing_build_seconds": build_source,

@@ -17,6 +17,7 @@ from bench.cluster_replay import (
     replay,
     schedule,
 )
+from demcal.presets import SAMPLE_PRESETS
 
 
 def sims(*durations: float, packing: str | None = None) -> list[Simulation]:
@@ -102,10 +103,17 @@ def test_two_fidelities_add_the_cheap_samples_rounds_at_their_own_cost_and_packi
 
     inputs = measured_inputs()
     cheap = cheap_inputs(inputs, 0.5)
-    # Half the prism in each dimension: an eighth of the spheres over half the height, about 1/16 of each test.
+    # Half the prism in each dimension: an eighth of the spheres over half the height, 1/16 of each test's
+    # sphere-iterations, at the cost per sphere-iteration of the smaller scene.
+    from demcal.cost import microseconds_per_sphere_iteration
+    paper = SAMPLE_PRESETS["paper"]
+    half = paper.scaled(0.5)
+    ratio = half.estimated_spheres() / paper.estimated_spheres() * 0.5 * \
+        microseconds_per_sphere_iteration(half.estimated_spheres()) / \
+        microseconds_per_sphere_iteration(paper.estimated_spheres())
     for test, seconds in inputs.simulation_core_seconds.items():
         if test != "brazilian":
-            assert 1 / 20 < cheap.simulation_core_seconds[test] / seconds < 1 / 12, test
+            assert cheap.simulation_core_seconds[test] / seconds == pytest.approx(ratio, rel=0.05), test
     assert cheap.packing_build_seconds["prism"] == pytest.approx(
         inputs.packing_build_seconds["prism"] * (1 / 8) ** inputs.packing_build_exponent, rel=0.01)
     still = replace(inputs, point_cv=0.0, packing_cv=0.0)
