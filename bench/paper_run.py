@@ -12,8 +12,8 @@ goes on from its last checkpoint (every 2e8 sphere-iterations, about 10 minutes:
 alike), so the run may span several sessions: run the same command again. CPU and wall time are the Yade run's
 own, its earlier attempts included as far as their last save. Results: docs/data/paper_run.json.
 
-The packing's build is about 2 CPU-hours of the run, and a session's machine does not outlive it: once built, the
-packing is kept in the repository (docs/data/packings/, gzipped JSON, about 2 MB), and a later run on a fresh
+The packing's build is 1–2 CPU-hours of the run (by the machine), and a session's machine does not outlive it: once
+built, the packing is kept in the repository (docs/data/packings/, gzipped JSON, 1.5 MB), and a later run on a fresh
 machine puts it back in the packing cache instead of building it again. It is the cache's own file, so the run
 reads exactly the spheres a build would give (the build is deterministic for its seed).
 """

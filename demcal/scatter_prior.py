@@ -46,7 +46,6 @@ MEASURED = Path(__file__).with_name("data")
 _COMPRESSION_NAME = re.compile(r"^σ3 = (?P<pressure>[-+0-9.e]+) MPa: (?P<kind>\w+)$")
 EXTRAPOLATED_DEGREES_OF_FREEDOM = 5
 """What an sd scaled from another size is worth (Notes)."""
-DISC_FEATURES = ("Brazilian: tensile_strength_mpa",)
 
 
 @dataclass(frozen=True)
@@ -69,13 +68,14 @@ class ScatterPrior:
 
     def scaled_to(self, sample: SampleGeometry) -> "ScatterPrior":
         """This measure at another size of the same spheres: every sd times √(N measured / N), N the prism's spheres
-        (the disc's own spheres for the disc), its degrees of freedom at most `EXTRAPOLATED_DEGREES_OF_FREEDOM`."""
+        for a compression feature and the disc's own for the others (the Brazilian disc's), its degrees of freedom
+        at most `EXTRAPOLATED_DEGREES_OF_FREEDOM`."""
         measured = SampleGeometry(**self.geometry)
         prism = math.sqrt(measured.estimated_spheres() / sample.estimated_spheres())
         protocol = BrazilianProtocol()
         disc = math.sqrt(measured.brazilian_disc(protocol).estimated_spheres()
                          / sample.brazilian_disc(protocol).estimated_spheres())
-        scatter = {name: {**row, "sd": row["sd"] * (disc if name in DISC_FEATURES else prism),
+        scatter = {name: {**row, "sd": row["sd"] * (prism if _COMPRESSION_NAME.match(name) else disc),
                           "degrees_of_freedom": min(row["degrees_of_freedom"], EXTRAPOLATED_DEGREES_OF_FREEDOM)}
                    for name, row in self.scatter.items()}
         return ScatterPrior(_geometry_key(sample), scatter, self.correlation_names, self.correlation_matrix,

@@ -517,14 +517,14 @@ def test_the_simulator_gets_the_jobs_strain_limit(client, sessions, valid_reques
     assert job_from_request(client.get(f"/calibrations/{claimed}/export").json()["request"]).loading == asked[0]
 
 
-@pytest.mark.parametrize("preset", ["unmeasured", "tiny"])
+@pytest.mark.parametrize("sample", [{"width_mm": 10, "height_mm": 20, "mean_radius_mm": 1.0}, {"preset": "tiny"}],
+                         ids=["unmeasured", "tiny"])
 def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_posterior(client, sessions, valid_request,
-                                                                                   preset):
+                                                                                   sample):
     valid_request["optimizer"]["max_evaluations"] = 12
     # The band adds a specimen's noise: on spheres demcal has no measure of (1 mm), the packing scatter the fake's own
     # 2 packings measure; at tiny the preset's measure at the test's σ3 (demcal.scatter_prior).
-    valid_request["sample"] = {"preset": "tiny", "replicates": 2} if preset == "tiny" else \
-        {"width_mm": 10, "height_mm": 20, "mean_radius_mm": 1.0, "replicates": 2}
+    valid_request["sample"] = {**sample, "replicates": 2}
     calibration_id = submit(client, valid_request)
     unseen = lab_test_json(10.0)
     assert client.post(f"/calibrations/{calibration_id}/predictions", json={"tests": [unseen]}).status_code == 404
@@ -549,7 +549,7 @@ def test_a_calibration_predicts_a_lab_test_it_did_not_fit_at_draws_of_its_poster
     inside = min(predicted["simulated_peaks_mpa"]) <= predicted["lab_peak_deviatoric_stress_mpa"] <= \
         max(predicted["simulated_peaks_mpa"])
     assert predicted["lab_within_range"] is inside
-    if preset == "unmeasured":
+    if "preset" not in sample:
         # The fake's packings scatter its stiffness, and so its peaks, by ±1 %: the specimen's noise is (1 + 1/2)·s².
         share = posterior["specimen_noise_share"]["peak_deviatoric_stress_mpa"]
         assert 0.005 < share < 0.02
