@@ -227,9 +227,10 @@ def measured_inputs() -> Inputs:
         build_source = (f"extrapolated from {len(measured)} builds measured at {min(measured):,}–{max(measured):,} "
                         f"spheres (test_type_costs.json): CPU ∝ N^{packing_law['exponent']:.2f}")
     exponent = packing_law["exponent"] if packing_law else PACKING_BUILD_EXPONENT
-    paper_run = DATA / "paper_run.json"
-    if paper_run.exists() and json.loads(paper_run.read_text())["packing_cache_hit"] is False:
-        measured = json.loads(paper_run.read_text())["packing_seconds"]
+    paper_builds = [run["packing_seconds"] for run in json.loads((DATA / "paper_run.json").read_text())["runs"]
+                    if run["packing_cache_hit"] is False] if (DATA / "paper_run.json").exists() else []
+    if paper_builds:
+        measured = paper_builds[0]
         builds = {"prism": measured, "disc": measured * (disc.estimated_spheres() / paper.estimated_spheres())
                   ** PACKING_BUILD_EXPONENT}
         build_source = "prism measured (paper_run.json); disc scaled from it by N^(4/3)"

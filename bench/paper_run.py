@@ -1,7 +1,8 @@
 """One measured paper-size test: the thesis's 44.3 × 88.6 mm prism at Table 3.2's microparameters.
 
     DEMCAL_SIMULATION_TIMEOUT_S=21600 .venv/bin/python bench/paper_run.py      # σ3 = 0 (UCS): hours of one core
-    .venv/bin/python bench/paper_run.py --report                               # the table from what is stored
+    DEMCAL_SIMULATION_TIMEOUT_S=21600 .venv/bin/python bench/paper_run.py --pressure 1     # a triaxial
+    .venv/bin/python bench/paper_run.py --report                               # the tables from what is stored
 
 bench/size_effect.py measures four sizes up to small and extrapolates the paper preset's cost with the law
 c·N·H (docs/scale.md). This runs the paper preset once, on one core, to check that extrapolation: spheres, bonds,
@@ -10,7 +11,8 @@ macro properties beside the thesis's Table 3.3 (E = 24.7 GPa at paper size). The
 (bench/simulation_cache.py, var/bench-paper/), so --report and a second run read it back; an interrupted run
 goes on from its last checkpoint (every 2e8 sphere-iterations, about 10 minutes: the packing build and the test
 alike), so the run may span several sessions: run the same command again. CPU and wall time are the Yade run's
-own, its earlier attempts included as far as their last save. Results: docs/data/paper_run.json.
+own, its earlier attempts included as far as their last save. Results: docs/data/paper_run.json, one run per σ3
+(a run replaces the stored one at its σ3 only).
 
 The packing's build is 1–2 CPU-hours of the run (by the machine), and a session's machine does not outlive it: once
 built, the packing is kept in the repository (docs/data/packings/, gzipped JSON, 1.5 MB), and a later run on a fresh
@@ -105,6 +107,7 @@ def measure(pressure: float, seed: int) -> dict:
         "time_step_s": d["time_step_s"], "confinement_iterations": d.get("confinement_iterations", 0),
         "loading_iterations": d["loading_iterations"], "stop_reason": d["stop_reason"],
         "packing_cache_hit": d["packing_cache_hit"], "packing_seconds": d["packing_seconds"],
+        "packing_cpu_seconds": d.get("packing_cpu_seconds"),
         # The script's own: every attempt's, as far as its last save (what it did after one is done again).
         "cpu_seconds": d["cpu_seconds"], "duration_s": d["wall_seconds"],
         "checkpoint_saves": d.get("checkpoint_saves"), "resumed_at_iteration": d.get("resumed_at_iteration"),
@@ -119,14 +122,16 @@ def measure(pressure: float, seed: int) -> dict:
 
 def report(run: dict) -> str:
     iterations = run["confinement_iterations"] + run["loading_iterations"]
-    lines = ["| what | measured | extrapolated (bench/size_effect.py) |", "|---|---|---|",
+    lines = [f"σ3 = {run['confining_pressure_mpa']:g} MPa", "",
+             "| what | measured | extrapolated (bench/size_effect.py) |", "|---|---|---|",
              f"| spheres | {run['spheres']} | {run['extrapolated']['spheres'] if run['extrapolated'] else '–'} |"]
     if run["extrapolated"]:
         lines += [f"| iterations | {iterations} | {run['extrapolated']['iterations']:.0f} |",
-                  f"| Yade CPU, packing included (h) | {run['cpu_seconds'] / 3600:.2f} | "
+                  f"| Yade CPU, its packing's build included where built (h) | {run['cpu_seconds'] / 3600:.2f} | "
                   f"{run['extrapolated']['cpu_seconds'] / 3600:.2f} (packing cached) |"]
     rss = "–" if run["max_rss_mb"] is None else f"{run['max_rss_mb']:.0f}"
-    lines += [f"| packing build (s) | {run['packing_seconds']:.0f} | – |",
+    build = "read from the cache" if run["packing_cache_hit"] else f"{run['packing_seconds']:.0f} s wall"
+    lines += [f"| packing build | {build} | – |",
               f"| wall time (h) | {run['duration_s'] / 3600:.2f} | – |",
               f"| peak memory of the Yade process (MB) | {rss} | – |",
               f"| time step (s) | {run['time_step_s']:.3g} | – |",
@@ -137,14 +142,19 @@ def report(run: dict) -> str:
     return "\n".join(lines)
 
 
+def stored_runs() -> list[dict]:
+    return json.loads(RESULTS.read_text())["runs"] if RESULTS.exists() else []
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pressure", type=float, default=0.0, help="σ3 in MPa (0: the UCS test, the cheapest)")
     parser.add_argument("--seed", type=int, default=1, help="packing seed")
     parser.add_argument("--report", action="store_true", help="print the table of the stored result")
     args = parser.parse_args()
+    runs = stored_runs()
     if args.report:
-        print(report(json.loads(RESULTS.read_text())))
+        print("\n\n".join(report(run) for run in runs))
         return
     cache_dir = Settings().packing_cache_dir
     restore_packing(cache_dir, args.seed)
@@ -152,7 +162,9 @@ def main() -> None:
     threading.Thread(target=keep_packing_when_built, args=(cache_dir, args.seed, done), daemon=True).start()
     run = measure(args.pressure, args.seed)
     done.set()
-    RESULTS.write_text(json.dumps(run, indent=1, allow_nan=False))
+    runs = [r for r in runs if r["confining_pressure_mpa"] != run["confining_pressure_mpa"]] + [run]
+    runs.sort(key=lambda r: r["confining_pressure_mpa"])
+    RESULTS.write_text(json.dumps({"runs": runs}, indent=1, allow_nan=False))
     print(report(run))
 
 

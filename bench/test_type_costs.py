@@ -106,23 +106,27 @@ def measure(presets: list[str], tests: list[str], previous: list[dict]) -> list[
     return rows
 
 
-def paper_row(packing_cpu_seconds: float) -> dict:
-    """bench/paper_run.py's test (docs/data/paper_run.json) as a row of this table. Its Yade CPU counts the packing's
-    build, which ran in the same process: `packing_cpu_seconds` (read off the process's CPU clock when the packing
-    file was written) is taken off."""
-    run = json.loads((RESULTS.parent / "paper_run.json").read_text())
-    pressure = run["confining_pressure_mpa"]
-    test = next(name for name, p in TESTS.items() if p == pressure)
-    return {"preset": "paper", "test": test, "confining_pressure_mpa": pressure,
+def paper_rows() -> list[dict]:
+    """bench/paper_run.py's tests (docs/data/paper_run.json) as rows of this table. A run that built its packing
+    counts the build in its Yade CPU (the same process): its `packing_cpu_seconds` is taken off."""
+    rows = []
+    for run in json.loads((RESULTS.parent / "paper_run.json").read_text())["runs"]:
+        pressure = run["confining_pressure_mpa"]
+        test = next(name for name, p in TESTS.items() if p == pressure)
+        packing_cpu_seconds = run["packing_cpu_seconds"] or 0.0
+        rows.append({
+            "preset": "paper", "test": test, "confining_pressure_mpa": pressure,
             "height_mm": SAMPLE_PRESETS["paper"].height_mm,
             **{key: run[key] for key in ("spheres", "bonds_created", "bonds_at_end", "time_step_s",
                                          "confinement_iterations", "loading_iterations", "stop_reason",
                                          "packing_cache_hit", "packing_seconds", "max_rss_mb")},
-            "cpu_seconds": run["cpu_seconds"] - packing_cpu_seconds, "packing_cpu_seconds": packing_cpu_seconds,
+            "cpu_seconds": run["cpu_seconds"] - packing_cpu_seconds,
+            "packing_cpu_seconds": packing_cpu_seconds if not run["packing_cache_hit"] else None,
             "wall_seconds": run["duration_s"], "measured_at": run.get("measured_at"),
             "iterations": run["confinement_iterations"] + run["loading_iterations"],
             **{key: run[key] for key in ("peak_deviatoric_stress_mpa", "axial_strain_at_peak", "youngs_modulus_gpa",
-                                         "poissons_ratio")}}
+                                         "poissons_ratio")}})
+    return rows
 
 
 def write(rows: list[dict]) -> None:
@@ -251,8 +255,8 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", choices=sorted(SAMPLE_PRESETS), default=list(PRESETS))
     parser.add_argument("--tests", nargs="+", choices=list(TESTS), default=list(TESTS),
                         help="the tests to run at those presets (the paper prism's UCS alone is hours)")
-    parser.add_argument("--paper-run", type=float, metavar="PACKING_CPU_SECONDS",
-                        help="add bench/paper_run.py's test as the paper preset's row, less its packing's build")
+    parser.add_argument("--paper-run", action="store_true",
+                        help="add bench/paper_run.py's tests as the paper preset's rows, less their packing's build")
     parser.add_argument("--report", action="store_true", help="the tables and the plot from the stored results")
     parser.add_argument("--one", nargs=2, metavar=("PRESET", "TEST"), help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -262,10 +266,12 @@ def main() -> None:
     if not args.report:
         stored = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
         measure(args.presets, args.tests, stored.get("runs", []) if isinstance(stored, dict) else [])
-    if args.paper_run is not None:
-        row = paper_row(args.paper_run)
-        write([r for r in json.loads(RESULTS.read_text())["runs"] if (r["preset"], r["test"]) != ("paper", row["test"])]
-              + [row])
+    if args.paper_run:
+        paper = paper_rows()
+        replaced = {row["test"] for row in paper}
+        stored = json.loads(RESULTS.read_text())["runs"]
+        kept = [r for r in stored if r["preset"] != "paper" or r["test"] not in replaced]
+        write(kept + paper)
     elif args.report:  # in the presets' order, as `write` keeps them
         write(json.loads(RESULTS.read_text())["runs"])
     document = json.loads(RESULTS.read_text())

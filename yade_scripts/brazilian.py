@@ -199,7 +199,8 @@ def run_test(cfg):
     sample, loading = cfg["sample"], cfg["loading"]
     width = float(sample["width_m"])
     # A long packing build is checkpointed (checkpoint.Checkpoint); the disc's own loading, shorter, is not.
-    spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"], checkpoint_settings(cfg)[1])
+    spheres, cache_hit, packing_seconds, packing_cpu_seconds = get_packing(sample, cfg["packing_cache_dir"],
+                                                                           checkpoint_settings(cfg)[1])
     disc = cut_disc(spheres, width)
     if len(disc) < 2:
         raise BadInput("the disc holds %d spheres: D is too small for mean_radius_m" % len(disc))
@@ -311,6 +312,7 @@ def run_test(cfg):
             "central_band_bond_fraction": band_bond_fraction,
             "packing_cache_hit": cache_hit,
             "packing_seconds": packing_seconds,
+            "packing_cpu_seconds": packing_cpu_seconds,
             "wall_seconds": time.time() - t_start,
             "cpu_seconds": time.process_time(),
             "yade_version": yade.config.version,

@@ -128,8 +128,10 @@ def build_packing_scene(sample):
 
 
 def get_packing(sample, cache_dir, every_sphere_iterations=0.0):
-    """Return (list of ((x, y, z), r), cache_hit, seconds). A build is checkpointed (``Checkpoint``) beside its
-    cache file, as ``packing-<key>.json.partial``, where every worker that reads the cache finds it.
+    """Return (list of ((x, y, z), r), cache_hit, seconds, cpu_seconds): the wall time of the read or the build,
+    and the CPU of this process's build (0 on a hit), its checkpointed attempts included. A build is checkpointed
+    (``Checkpoint``) beside its cache file, as ``packing-<key>.json.partial``, where every worker that reads the
+    cache finds it.
 
     The cache is JSON, not SpherePack.save(): save() writes 6 significant
     digits, so a reloaded packing would differ from a freshly generated one
@@ -141,7 +143,7 @@ def get_packing(sample, cache_dir, every_sphere_iterations=0.0):
     geometry["recipe"] = PACKING_RECIPE
     key = hashlib.sha256(json.dumps(geometry, sort_keys=True).encode()).hexdigest()[:20]
     path = os.path.join(cache_dir, "packing-%s.json" % key)
-    start = time.time()
+    start, cpu_start = time.time(), time.process_time()
     os.makedirs(cache_dir, exist_ok=True)
     # One process builds a missing packing while the others wait for it on
     # this lock, instead of all building the same one (minutes at large sizes).
@@ -150,13 +152,14 @@ def get_packing(sample, cache_dir, every_sphere_iterations=0.0):
         if os.path.exists(path):
             spheres = read_cached_packing(path, geometry)
             if spheres is not None:
-                return spheres, True, time.time() - start
+                return spheres, True, time.time() - start, 0.0
         checkpoint = Checkpoint(path + ".partial", every_sphere_iterations)
         spheres = generate_packing(sample, checkpoint)
         write_json_atomically(path, {"geometry": geometry,
                                      "spheres": [list(c) + [r] for c, r in spheres]})
         checkpoint.clear()
-    return spheres, False, checkpoint.earlier_wall_seconds + time.time() - start
+    return (spheres, False, checkpoint.earlier_wall_seconds + time.time() - start,
+            checkpoint.earlier_cpu_seconds + time.process_time() - cpu_start)
 
 
 def read_cached_packing(path, geometry):

@@ -186,7 +186,8 @@ def run_test(cfg):
     checkpoint = Checkpoint(checkpoint_path, every_sphere_iterations)
     run = checkpoint.load()
     if run is None:
-        spheres, cache_hit, packing_seconds = get_packing(sample, cfg["packing_cache_dir"], every_sphere_iterations)
+        spheres, cache_hit, packing_seconds, packing_cpu_seconds = get_packing(sample, cfg["packing_cache_dir"],
+                                                                               every_sphere_iterations)
         _, sphere_aabb, sphere_geom, r_max = build_scene(cfg, spheres)
         n_spheres = len(spheres)
         progress("packing: %d spheres, mean radius %.4g m, cache %s, %.1f s; dt = %.3e s"
@@ -194,7 +195,8 @@ def run_test(cfg):
                     "hit" if cache_hit else "miss", packing_seconds, O.dt))
         checkpoint.start(n_spheres)
         run = {"phase": "confinement", "spheres": n_spheres, "r_max": r_max, "packing_cache_hit": cache_hit,
-               "packing_seconds": packing_seconds, "bonds_created": bond(sphere_aabb, sphere_geom, n_spheres),
+               "packing_seconds": packing_seconds, "packing_cpu_seconds": packing_cpu_seconds,
+               "bonds_created": bond(sphere_aabb, sphere_geom, n_spheres),
                "iter0": O.iter}
         # The bonding step's interaction ranges, set back to 1, are part of the scene a save keeps.
     r_max = run["r_max"]
@@ -230,6 +232,8 @@ def run_test(cfg):
         "axial_strain_at_peak": run["strain_at_peak"],
         "packing_cache_hit": run["packing_cache_hit"],
         "packing_seconds": run["packing_seconds"],
+        # A save from before this field had none: None says "not measured", not "no build".
+        "packing_cpu_seconds": run.get("packing_cpu_seconds"),
         "wall_seconds": checkpoint.wall_seconds(),
         "cpu_seconds": checkpoint.cpu_seconds(),
         "yade_version": yade.config.version,

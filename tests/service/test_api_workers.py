@@ -107,8 +107,10 @@ def test_two_api_processes_serve_one_database(tmp_path, database_url, sessions, 
 
         # Revocation: a process that checked the key keeps it at most CACHE_S after that check, then refuses it.
         revoked_headers = {"X-API-Key": revoked_key}
-        assert set(statuses(url, "GET", "/calibrations", revoked_headers)) == {200}
+        # Taken before the checks: a process's entry dates from its first check there, which on a starved machine
+        # may come seconds after this but never before, so every entry lives at least until checked + CACHE_S.
         checked = time.monotonic()
+        assert set(statuses(url, "GET", "/calibrations", revoked_headers)) == {200}
         subprocess.run([sys.executable, "-m", "demcal.storage", "revoke-key", revoked_key.split("_")[1]],
                        env=environment, check=True, capture_output=True)
         revoked = time.monotonic()

@@ -72,6 +72,10 @@ def test_parallel_runs_build_a_missing_packing_once_and_a_corrupted_one_again(tm
     fresh = YadeSimulator(PIPELINE_SAMPLE, work_dir=tmp_path / "work", packing_cache_dir=tmp_path / "packings")
     outcomes = fresh(TABLE_3_2, [1.0, 2.0])
     assert sorted(o.diagnostics["packing_cache_hit"] for o in outcomes) == [False, True]
+    # The build's CPU is the builder's alone; the one that waited for it spent none on it.
+    built, waited = sorted(outcomes, key=lambda o: o.diagnostics["packing_cache_hit"])
+    assert 0 < built.diagnostics["packing_cpu_seconds"] <= built.diagnostics["cpu_seconds"]
+    assert waited.diagnostics["packing_cpu_seconds"] == 0
     assert outcomes[0].diagnostics["spheres"] == outcomes[1].diagnostics["spheres"]
     (cached,) = (tmp_path / "packings").glob("packing-*.json")
     cached.write_text(cached.read_text()[:1000])  # a write cut short
