@@ -387,16 +387,20 @@ class FeatureSurrogate:
     def modelled(self) -> list[int]:
         return sorted(self.models)
 
-    def fit(self, observations: Sequence[Observation]) -> "FeatureSurrogate":
+    def fit(self, observations: Sequence[Observation],
+            scatter_of: Sequence[Observation] | None = None) -> "FeatureSurrogate":
+        """Fit the trends to `observations`; the packing scatter is measured on `scatter_of` (default: the same).
+        A model of residuals (`demcal.multifidelity`'s discrepancy) passes the sample's own observations there:
+        a packing moves a strength by a share of the strength, not of a residual near 0."""
         from threadpoolctl import threadpool_limits
 
         # The matrices are at most a few hundred rows: one BLAS thread is faster than several, and it leaves the
         # other cores to Yade (a fit of 3 features on 32 points: 6.9 CPU s with the default threads, 1.9 s with
         # one, on the loaded 2-core machine).
         with threadpool_limits(limits=1):
-            return self._fit(observations)
+            return self._fit(observations, observations if scatter_of is None else scatter_of)
 
-    def _fit(self, observations: Sequence[Observation]) -> "FeatureSurrogate":
+    def _fit(self, observations: Sequence[Observation], scatter_of: Sequence[Observation]) -> "FeatureSurrogate":
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.gaussian_process import GaussianProcessRegressor
         from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
@@ -407,7 +411,8 @@ class FeatureSurrogate:
                                        self.bounds)
         self.success_u = scale_to_unit(np.array([o.x for o in succeeded]).reshape(-1, dimensions), self.bounds)
         lab_scatter = self.space.lab_scatter_variance()
-        self.replicate_variance, self.packing_correlation = self.space.packing_scatter(succeeded)
+        self.replicate_variance, self.packing_correlation = self.space.packing_scatter(
+            [o for o in scatter_of if not o.failed])
         typical = [o.packings for o in succeeded] or [1]
         self.model_packings = max(set(typical), key=lambda m: (typical.count(m), -m))
         # The trend is fitted to means of M packings, each of them biased alike at every θ by its own geometry: a lab

@@ -60,3 +60,18 @@ def test_too_few_expensive_runs_model_nothing_and_failures_count_from_either_fid
     assert sample_posterior(two) is None
     assert two.failure_probability(np.array([[9.5, 9.5]]))[0] > 0.4
     assert two.failure_probability(np.array([[0.5, 0.5]]))[0] < 0.05
+
+
+def test_the_noise_is_the_samples_packing_scatter_not_a_share_of_the_residuals():
+    # Three of the expensive runs simulated 3 packings each, each feature 5 % apart between them: the discrepancy
+    # (residuals near 0) must carry that scatter as the sample's, 5 % of the lab's value, as one fidelity does.
+    rng = np.random.default_rng(4)
+    low, high = observations(cheap, 32, seed=1), observations(expensive, 8, seed=2)
+    for k in range(3):
+        specimens = high[k].features * (1 + 0.05 * rng.standard_normal((3, 3)))
+        high[k] = Observation(high[k].x, specimens.mean(axis=0), specimens.var(axis=0, ddof=1), 3, specimens)
+    two = TwoFidelitySurrogate(BOUNDS, SPACE, seed=0).fit(low, high)
+    alone = FeatureSurrogate(BOUNDS, SPACE, seed=0, min_points=3).fit(high)
+    np.testing.assert_allclose(two.replicate_variance, alone.replicate_variance)
+    relative_sd = np.sqrt(two.replicate_variance) / expensive(TRUTH)
+    assert np.all((relative_sd > 0.02) & (relative_sd < 0.1)), relative_sd
