@@ -100,7 +100,7 @@ def measure(pressure: float, seed: int) -> dict:
     d = outcome.diagnostics
     macro = properties_of_test(pressure, outcome.curves)
     extrapolated = json.loads(SIZE_EFFECT.read_text())["cost"].get(str(float(pressure)), {}).get("paper")
-    fresh = d["packing_cache_hit"] is False and wall_s > 60
+    fresh = wall_s > 60  # simulated here, not read back from the simulation cache (a second at most)
     return {
         "preset": "paper", "confining_pressure_mpa": pressure, "packing_seed": seed,
         "spheres": d["spheres"], "bonds_created": d["bonds_created"], "bonds_at_end": d["bonds_at_end"],

@@ -17,12 +17,12 @@ import numpy as np
 from demcal.presets import BrazilianProtocol, SampleGeometry
 
 MEASURED_SPHERES = (478, 1615, 5203, 41622)
-MICROSECONDS_PER_SPHERE_ITERATION = (0.90, 0.905, 1.69, 2.94)
+MICROSECONDS_PER_SPHERE_ITERATION = (0.90, 0.905, 1.69, 2.84)
 """Yade CPU per sphere and iteration at the tiny, small, medium and paper presets, one core of the 2026-12-24
-sandbox: at the first three the mean over each one's UCS and triaxials at σ3 = 1 and 10 MPa at Table 3.2
-(bench/test_type_costs.py, docs/data/test_type_costs.json); at paper the UCS test's first 19,220 iterations, its
-bonding included (bench/paper_run.py: 2,352 s of Yade CPU; docs/scale.md). It doubles from small to medium and
-grows again to paper: the scene outgrows the processor's caches."""
+sandbox: the mean over each one's UCS and triaxials at σ3 = 1 and 10 MPa at Table 3.2 (bench/test_type_costs.py,
+docs/data/test_type_costs.json); at paper over its UCS test (2.73) and its triaxial at 1 MPa (2.96), each measured
+whole (bench/paper_run.py, docs/scale.md). It doubles from small to medium and grows again to paper: the scene
+outgrows the processor's caches."""
 ITERATIONS_PER_MM = ((0.0, 269.0), (1.0, 355.0), (5.0, 540.0), (10.0, 662.0))
 """(σ3 MPa, loading iterations per mm of the sample's height): the same at every preset, since the platen's velocity
 and the time step are (measured at 0, 1 and 10 MPa on tiny, small and medium, 5 MPa on tiny and small); linear
