@@ -167,12 +167,20 @@ def cost_law(rows: list[dict]) -> dict:
                               "paper_cpu_seconds": per_sphere_iteration * spheres * iterations}
     built = [r for r in rows if r.get("packing_cpu_seconds")]
     if len(built) >= 2:  # the packing's build: CPU = A·N^p
-        p, log_a = np.polyfit(np.log([r["spheres"] for r in built]),
+        p, log_a = np.polyfit(np.log([packed_spheres(r) for r in built]),
                               np.log([r["packing_cpu_seconds"] for r in built]), 1)
         law["packing"] = {"exponent": float(p), "coefficient_s": float(math.exp(log_a)),
                           "paper_prism_cpu_seconds": float(math.exp(log_a) * paper.estimated_spheres() ** p)}
     law["residuals_percent"] = [float(100 * (ci / (a + b * math.log(ni)) - 1)) for ci, ni in zip(c, n, strict=True)]
     return law
+
+
+def packed_spheres(row: dict) -> int:
+    """The spheres of the packing a test's run built: the prism's own, or for a disc the D × t × D box it is cut
+    from (its diagnostics count the disc's)."""
+    if row["confining_pressure_mpa"] is not None:
+        return int(row["spheres"])
+    return SAMPLE_PRESETS[row["preset"]].brazilian_disc(BrazilianProtocol()).estimated_spheres()
 
 
 def macro_by_preset(rows: list[dict]) -> dict:
@@ -210,7 +218,7 @@ def report(document: dict) -> str:
                      f"| {t['paper_cpu_seconds'] / 3600:.1f} h |")
     if "packing" in law:
         packing = law["packing"]
-        lines += ["", "Packing builds: " + ", ".join(f"{r['preset']} {r['test']}'s ({r['spheres']:,} spheres) "
+        lines += ["", "Packing builds: " + ", ".join(f"{r['preset']} {r['test']}'s ({packed_spheres(r):,} spheres) "
                                                     f"{r['packing_cpu_seconds']:.0f} s" for r in document["runs"]
                                                     if r.get("packing_cpu_seconds"))
                   + f"; CPU ∝ N^{packing['exponent']:.2f}, the paper prism's about "
