@@ -41,6 +41,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench.paper_run import stored_runs as paper_runs  # noqa: E402
 from demcal.bayes import BayesianSettings  # noqa: E402
 from demcal.cost import simulation_core_seconds  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS, BrazilianProtocol  # noqa: E402
@@ -227,8 +228,7 @@ def measured_inputs() -> Inputs:
         build_source = (f"extrapolated from {len(measured)} builds measured at {min(measured):,}–{max(measured):,} "
                         f"spheres (test_type_costs.json): CPU ∝ N^{packing_law['exponent']:.2f}")
     exponent = packing_law["exponent"] if packing_law else PACKING_BUILD_EXPONENT
-    paper_builds = [run["packing_seconds"] for run in json.loads((DATA / "paper_run.json").read_text())["runs"]
-                    if run["packing_cache_hit"] is False] if (DATA / "paper_run.json").exists() else []
+    paper_builds = [run["packing_seconds"] for run in paper_runs() if run["packing_cache_hit"] is False]
     if paper_builds:
         measured = paper_builds[0]
         builds = {"prism": measured, "disc": measured * (disc.estimated_spheres() / paper.estimated_spheres())

@@ -143,6 +143,7 @@ def report(run: dict) -> str:
 
 
 def stored_runs() -> list[dict]:
+    """The measured paper runs, one per σ3 (bench/test_type_costs.py and bench/cluster_replay.py read them here)."""
     return json.loads(RESULTS.read_text())["runs"] if RESULTS.exists() else []
 
 

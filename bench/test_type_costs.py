@@ -32,6 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench.paper_run import stored_runs  # noqa: E402
 from demcal.presets import SAMPLE_PRESETS, BrazilianProtocol  # noqa: E402
 
 RESULTS = ROOT / "docs" / "data" / "test_type_costs.json"
@@ -110,7 +111,7 @@ def paper_rows() -> list[dict]:
     """bench/paper_run.py's tests (docs/data/paper_run.json) as rows of this table. A run that built its packing
     counts the build in its Yade CPU (the same process): its `packing_cpu_seconds` is taken off."""
     rows = []
-    for run in json.loads((RESULTS.parent / "paper_run.json").read_text())["runs"]:
+    for run in stored_runs():
         pressure = run["confining_pressure_mpa"]
         test = next(name for name, p in TESTS.items() if p == pressure)
         packing_cpu_seconds = run["packing_cpu_seconds"] or 0.0

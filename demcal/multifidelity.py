@@ -87,9 +87,9 @@ class TwoFidelitySurrogate:
             for j, predicted in low_mean.items():
                 if math.isfinite(self.scale[j]):
                     features[j] = o.features[j] - self.scale[j] * predicted[k]  # type: ignore[index]
-            residuals.append(Observation(o.x, features, o.replicate_variance, o.packings))
-        # The residuals' scatter is the sample's: measured on its own features, not on the residuals (a share of a
-        # residual near 0 is no scatter at all; before 2026-12-24 this inflated the noise tenfold).
+            residuals.append(Observation(o.x, features, packings=o.packings))
+        # The residuals' scatter is the sample's: measured on its own features (scatter_of), not on the residuals (a
+        # share of a residual near 0 is no scatter at all; before 2026-12-24 this inflated the noise tenfold).
         self.discrepancy.fit([*residuals, *(o for o in high if o.failed)], scatter_of=succeeded)
         return self
 
